@@ -1,0 +1,281 @@
+"""The controller: phi (the solution of (5)), its derivatives, laws (10) and (12), the limits.
+
+The controller always uses the simplified model (CY_dm = 0) and never reads the
+plant's CY_dm entry of the parameter vector.
+
+Numerical guards (also in README, "Numerical guards"):
+
+* Law (10) is evaluated multiplied through by ``F_alpha``:
+  ``dP_dot = -(F_a (a4 pitch_bar - a2 alpha_bar - A2s) + F_t + F_v A1s + F_h v sin(theta)
+  + F_theta A2s) / F_dP``.  This is algebraically identical to
+  ``(a4 pitch_bar - a2 alpha_bar - A2s - W0) / phi_dP`` with the implicit-function
+  derivatives ``phi_x = -F_x / F_a``, but stays finite at the fold ``F_a = 0``
+  (``phi`` clamped to ``a_star``), where the quotient form is 0/0.
+* ``F_dP = P cos(phi + dP) / (m v)`` is kept at least :data:`FDP_MIN` in magnitude
+  (sign kept); it vanishes only for zero thrust or ``phi + dP = 90 deg``, where
+  the commanded rate saturates at the rate limit anyway.
+* The dynamic-pressure divisor of law (12) is kept at least :data:`QSL_MIN`.
+* Airspeed divisors use ``max(v, V_GUARD)`` as in the plant.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .aircraft import G, CaseParams
+from .model import (A1, A2, A3, A4, CHORD, CM_A, CM_DM, CM_Q, CX0, CY_A, DM_MAX, DP_MAX, DP_RATE_MAX,
+                    IZZ, K, MASS, OMEGA, PITCH_REF, RHO_SCALE, S, THETA_M, THRUST, V_GUARD, XP, YP,
+                    density, density_slope, param_vector, plant_rhs)
+
+ALPHA_BRANCH_MIN = -math.pi / 4
+"""Left end of the front-side branch of (5) [rad]."""
+ALPHA_FOLD_SEARCH_MIN = math.pi / 4
+"""Left end of the interval searched for the fold a_star [rad]."""
+ROOT_XTOL = 1e-15
+"""Absolute tolerance on the root of (5) and on a_star [rad]."""
+ROOT_MAXITER = 100
+"""Iteration cap of the safeguarded Newton solvers."""
+FDP_MIN = 1e-9
+"""Smallest |F_dP| used as a divisor in law (10) [1/s per rad]."""
+QSL_MIN = 1e-6
+"""Smallest dynamic-pressure product 0.5 rho v^2 S l used as a divisor in law (12) [N m]."""
+
+# Indices of the controller's output record (see :func:`control_law`).
+(C_DM, C_DM_CMD, C_DP_RATE, C_DP_RATE_CMD, C_PHI, C_INFEASIBLE, C_DM_LIMITED, C_DP_LIMITED,
+ C_A_STAR) = range(9)
+N_CONTROL = 9
+
+
+@njit(cache=True, error_model="numpy")
+def reference(t, p):
+    """theta_r(t) and its first two derivatives [rad, rad/s, rad/s^2]."""
+    w, tm = p[OMEGA], p[THETA_M]
+    s, c = math.sin(w * t), math.cos(w * t)
+    return tm * (1.0 + s), tm * w * c, -tm * w * w * s
+
+
+@njit(cache=True, error_model="numpy")
+def _f_alpha(a, c1, c2, dP):
+    # dF/da with F(a) = c1 sin(a + dP) + c2 sin(2a) + c0.
+    return c1 * math.cos(a + dP) + 2.0 * c2 * math.cos(2.0 * a)
+
+
+@njit(cache=True, error_model="numpy")
+def fold_angle(c1, c2, dP):
+    """a_star: the zero of dF/da in [pi/4, min(pi/2, pi/2 - dP)], or the right end.
+
+    dF/da decreases strictly on that interval (its derivative is negative there),
+    so safeguarded Newton from the right end converges monotonically.
+    """
+    lo = ALPHA_FOLD_SEARCH_MIN
+    hi = min(0.5 * math.pi, 0.5 * math.pi - dP)
+    if hi <= lo:
+        return hi
+    f_hi = _f_alpha(hi, c1, c2, dP)
+    if f_hi >= 0.0:
+        return hi
+    if _f_alpha(lo, c1, c2, dP) <= 0.0:
+        return lo
+    a = hi
+    for _ in range(ROOT_MAXITER):
+        f = _f_alpha(a, c1, c2, dP)
+        if f > 0.0:
+            lo = a
+        else:
+            hi = a
+        df = -c1 * math.sin(a + dP) - 4.0 * c2 * math.sin(2.0 * a)
+        a_new = a - f / df if df < 0.0 else 0.5 * (lo + hi)
+        if not (lo <= a_new <= hi):
+            a_new = 0.5 * (lo + hi)
+        if abs(a_new - a) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
+            return a_new
+        a = a_new
+    return a
+
+
+@njit(cache=True, error_model="numpy")
+def solve_phi(c0, c1, c2, dP, guess):
+    """Solve (5), ``c1 sin(a + dP) + c2 sin(2a) + c0 = 0``, on the front-side branch.
+
+    Returns
+    -------
+    phi : float
+        The root, or the nearer branch end when (5) has no root on the branch.
+    infeasible : bool
+        True when phi was clamped.
+    a_star : float
+        The right end of the branch (the fold).
+    """
+    a_star = fold_angle(c1, c2, dP)
+    lo, hi = ALPHA_BRANCH_MIN, a_star
+    f_lo = c1 * math.sin(lo + dP) + c2 * math.sin(2.0 * lo) + c0
+    if f_lo >= 0.0:
+        return lo, f_lo > 0.0, a_star
+    f_hi = c1 * math.sin(hi + dP) + c2 * math.sin(2.0 * hi) + c0
+    if f_hi <= 0.0:
+        return hi, f_hi < 0.0, a_star
+    a = min(max(guess, lo), hi)
+    for _ in range(ROOT_MAXITER):
+        f = c1 * math.sin(a + dP) + c2 * math.sin(2.0 * a) + c0
+        if f < 0.0:
+            lo = a
+        else:
+            hi = a
+        df = _f_alpha(a, c1, c2, dP)
+        a_new = a - f / df if df > 0.0 else 0.5 * (lo + hi)
+        if not (lo <= a_new <= hi):
+            a_new = 0.5 * (lo + hi)
+        if abs(a_new - a) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
+            return a_new, False, a_star
+        a = a_new
+    return a, False, a_star
+
+
+@njit(cache=True, error_model="numpy")
+def simplified_rates(y, p):
+    """A1s and A2s, the simplified model's dv/dt and dtheta/dt at the current state."""
+    v, theta, alpha, dP, h = y[0], y[1], y[2], y[5], y[4]
+    vs = max(v, V_GUARD)
+    m, P = p[MASS], p[THRUST]
+    rho = density(h, p[RHO_SCALE])
+    CY = p[CY_A] * math.sin(2.0 * alpha)
+    A1s = P / m * math.cos(alpha + dP) - 0.5 * rho * v * v * p[S] * (p[CX0] + p[K] * CY * CY) / m \
+        - G * math.sin(theta)
+    A2s = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * p[S] * CY / m - G * math.cos(theta) / vs
+    return A1s, A2s
+
+
+@njit(cache=True, error_model="numpy")
+def phi_terms(t, y, p):
+    """phi and the partial derivatives of F at (t, state, phi).
+
+    Returns ``(phi, infeasible, a_star, F_a, F_t, F_theta, F_dP, F_v, F_h)``.
+    """
+    v, theta, alpha, h, dP = y[0], y[1], y[2], y[4], y[5]
+    vs = max(v, V_GUARD)
+    m, P = p[MASS], p[THRUST]
+    rho = density(h, p[RHO_SCALE])
+    th_r, th_r1, th_r2 = reference(t, p)
+    a1 = p[A1]
+    c1 = P / (m * vs)
+    c2 = 0.5 * rho * v * p[S] * p[CY_A] / m
+    c0 = -G * math.cos(theta) / vs - th_r1 - a1 * (theta - th_r)
+    phi, infeasible, a_star = solve_phi(c0, c1, c2, dP, alpha)
+    s2p = math.sin(2.0 * phi)
+    F_a = _f_alpha(phi, c1, c2, dP)
+    F_t = -th_r2 + a1 * th_r1
+    F_theta = G * math.sin(theta) / vs - a1
+    F_dP = c1 * math.cos(phi + dP)
+    F_v = -P * math.sin(phi + dP) / (m * vs * vs) + 0.5 * rho * p[S] * p[CY_A] * s2p / m \
+        + G * math.cos(theta) / (vs * vs)
+    F_h = 0.5 * density_slope(h, p[RHO_SCALE]) * v * p[S] * p[CY_A] * s2p / m
+    return phi, infeasible, a_star, F_a, F_t, F_theta, F_dP, F_v, F_h
+
+
+@njit(cache=True, error_model="numpy")
+def control_law(t, y, p, out):
+    """Laws (10) and (12) with the limits; writes the record ``out`` (N_CONTROL,).
+
+    ``out[C_DM]`` applied stabilizer deflection [rad], ``out[C_DM_CMD]`` law (12)
+    before the limit, ``out[C_DP_RATE]`` applied nozzle rate [rad/s],
+    ``out[C_DP_RATE_CMD]`` law (10) before the limits, ``out[C_PHI]`` phi [rad],
+    then the flags (1.0 / 0.0) infeasible, dm_limited, dP_limited, and a_star.
+    """
+    v, theta, alpha, q, dP = y[0], y[1], y[2], y[3], y[5]
+    vs = max(v, V_GUARD)
+    P = p[THRUST]
+    A1s, A2s = simplified_rates(y, p)
+    phi, infeasible, a_star, F_a, F_t, F_theta, F_dP, F_v, F_h = phi_terms(t, y, p)
+    pitch_bar = theta + alpha - p[PITCH_REF]
+    a2, a3, a4 = p[A2], p[A3], p[A4]
+
+    # Law (10), multiplied through by F_a (see the module docstring).
+    numer = F_a * (a4 * pitch_bar - a2 * (alpha - phi) - A2s) + F_t + F_v * A1s \
+        + F_h * v * math.sin(theta) + F_theta * A2s
+    if abs(F_dP) < FDP_MIN:
+        F_dP = FDP_MIN if F_dP >= 0.0 else -FDP_MIN
+    rate_cmd = -numer / F_dP
+    rate_max = p[DP_RATE_MAX]
+    rate = min(max(rate_cmd, -rate_max), rate_max)
+    dP_limited = rate != rate_cmd
+    if (dP >= p[DP_MAX] and rate > 0.0) or (dP <= -p[DP_MAX] and rate < 0.0):
+        rate = 0.0
+        dP_limited = True
+
+    # Law (12) with W2 = a3 (q - a4 pitch_bar), W3 = a4 q (the exact reduction).
+    rho = density(y[4], p[RHO_SCALE])
+    qsl = max(0.5 * rho * v * v * p[S] * p[CHORD], QSL_MIN)
+    w23 = a3 * (q - a4 * pitch_bar) + a4 * q
+    dm_cmd = ((p[IZZ] * w23 - P * (p[YP] + p[XP] * math.sin(dP))) / qsl
+              - p[CM_A] * math.sin(2.0 * alpha) - p[CM_Q] * p[CHORD] * q / vs) / p[CM_DM]
+    dm_max = p[DM_MAX]
+    dm = min(max(dm_cmd, -dm_max), dm_max)
+
+    out[C_DM] = dm
+    out[C_DM_CMD] = dm_cmd
+    out[C_DP_RATE] = rate
+    out[C_DP_RATE_CMD] = rate_cmd
+    out[C_PHI] = phi
+    out[C_INFEASIBLE] = 1.0 if infeasible else 0.0
+    out[C_DM_LIMITED] = 1.0 if dm != dm_cmd else 0.0
+    out[C_DP_LIMITED] = 1.0 if dP_limited else 0.0
+    out[C_A_STAR] = a_star
+
+
+@njit(cache=True, error_model="numpy")
+def closed_loop_rhs(t, y, p, dy, work):
+    """The closed loop f(t, y, p): controller then plant; writes ``dy`` (6,).
+
+    ``work`` (N_CONTROL,) receives the controller record.
+    """
+    control_law(t, y, p, work)
+    plant_rhs(y, p, work[C_DM], work[C_DP_RATE], dy)
+
+
+def closed_loop(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Python convenience wrapper: the closed-loop derivative at (t, y)."""
+    dy = np.empty(6)
+    closed_loop_rhs(float(t), np.asarray(y, dtype=float), p, dy, np.empty(N_CONTROL))
+    return dy
+
+
+class TrimError(ValueError):
+    """The ``dP: trim`` initial condition has no solution in the nozzle range."""
+
+
+def initial_state(params: CaseParams) -> np.ndarray:
+    """Initial state (6,) of a case, resolving ``ref`` and ``trim`` entries.
+
+    ``theta: ref`` -> theta_r(0); ``alpha: ref`` -> pitch_ref - theta0;
+    ``dP: trim`` -> the dP in [-dP_max, dP_max] with
+    ``A2s(alpha0, dP) = theta_r'(0) + a1 (theta0 - theta_r(0))``, so that
+    phi(0) = alpha0.  Raises :class:`TrimError` when there is no such dP.
+    """
+    from scipy.optimize import brentq
+
+    theta_r0 = params.theta_m
+    theta_r1 = params.theta_m * params.omega
+    theta0 = theta_r0 if params.theta0 is None else params.theta0
+    alpha0 = params.pitch_ref - theta0 if params.alpha0 is None else params.alpha0
+    y = np.array([params.v0, theta0, alpha0, params.q0, params.h0, 0.0])
+    if params.dP0 is not None:
+        y[5] = params.dP0
+        return y
+    p = param_vector(params, "simplified")
+    target = theta_r1 + params.a1 * (theta0 - theta_r0)
+
+    def residual(dP: float) -> float:
+        y[5] = dP
+        return simplified_rates(y, p)[1] - target
+
+    lo, hi = -params.dP_max, params.dP_max
+    r_lo, r_hi = residual(lo), residual(hi)
+    if r_lo * r_hi > 0.0:
+        raise TrimError(
+            f"initial.dP: trim has no solution in [-{math.degrees(hi):g}, {math.degrees(hi):g}] deg "
+            f"(theta_dot error {math.degrees(r_lo):.4g}..{math.degrees(r_hi):.4g} deg/s at the ends); "
+            "give initial.dP as a number (rad) or change the initial state or thrust")
+    y[5] = brentq(residual, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    return y

@@ -1,0 +1,122 @@
+"""The plant: equations (1) with the aerodynamics (2) (full) or (3) (simplified).
+
+All functions here are numba-compiled and take the parameter vector ``p`` built
+by :func:`param_vector`.  The two models differ only in one entry of ``p``: the
+stabilizer lift coefficient the *plant* sees (``p[CY_DM_PLANT]``), which is the
+case's ``CY_dm`` for the full model and 0 for the simplified model.  The
+controller never reads that entry, so both closed loops run the same law.
+
+State vector ``y`` (6,): ``(v, theta, alpha, q, h, dP)``; see :data:`STATE_NAMES`.
+
+Guards against division by zero (documented in README, "Numerical guards"):
+divisions by the airspeed use ``max(v, V_GUARD)``; the density law is taken as
+0 above the altitude where its base turns negative.  Both only matter far
+outside the flight envelope, which stops a run at ``v < 10 m/s`` long before.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams
+
+STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
+N_STATE = 6
+IV, ITHETA, IALPHA, IQ, IH, IDP = range(N_STATE)
+
+# Layout of the parameter vector.
+(MASS, S, CHORD, IZZ, CY_A, CY_DM_PLANT, CX0, K, CM_A, CM_DM, CM_Q, XP, YP, THRUST,
+ RHO_SCALE, DM_MAX, DP_MAX, DP_RATE_MAX, THETA_M, OMEGA, PITCH_REF, A1, A2, A3, A4) = range(25)
+N_PARAMS = 25
+
+MODEL_CY_DM = {"simplified": False, "full": True}
+"""Registry of plant models: whether the plant's lift sees the stabilizer (CY_dm term)."""
+
+V_GUARD = 1.0
+"""Smallest airspeed used as a divisor [m/s]; the envelope ends a run at 10 m/s."""
+
+
+def param_vector(params: CaseParams, model: str, *, thrust: float | None = None) -> np.ndarray:
+    """Flat parameter vector for the compiled functions.
+
+    Parameters
+    ----------
+    params : CaseParams
+        The resolved case.
+    model : {"simplified", "full"}
+        Which plant; selects the CY_dm the plant sees.
+    thrust : float, optional
+        Thrust [N] to store (default: the thrust in force at t = 0).
+
+    Returns
+    -------
+    ndarray, shape (N_PARAMS,)
+        A read-only vector.
+    """
+    if model not in MODEL_CY_DM:
+        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
+    p = np.empty(N_PARAMS)
+    p[MASS], p[S], p[CHORD], p[IZZ] = params.mass, params.wing_area, params.chord, params.Izz
+    p[CY_A] = params.CY_alpha
+    p[CY_DM_PLANT] = params.CY_dm if MODEL_CY_DM[model] else 0.0
+    p[CX0], p[K] = params.CX0, params.k
+    p[CM_A], p[CM_DM], p[CM_Q] = params.Cm_alpha, params.Cm_dm, params.Cm_q
+    p[XP], p[YP] = params.x_P, params.y_P
+    p[THRUST] = params.schedule[0][1] if thrust is None else thrust
+    p[RHO_SCALE] = params.rho_scale
+    p[DM_MAX], p[DP_MAX], p[DP_RATE_MAX] = params.dm_max, params.dP_max, params.dP_rate_max
+    p[THETA_M], p[OMEGA], p[PITCH_REF] = params.theta_m, params.omega, params.pitch_ref
+    p[A1], p[A2], p[A3], p[A4] = params.a1, params.a2, params.a3, params.a4
+    p.flags.writeable = False
+    return p
+
+
+@njit(cache=True, error_model="numpy")
+def density(h, rho_scale):
+    """Air density rho(h) [kg/m^3]."""
+    base = max(1.0 - RHO_LAPSE * h, 0.0)
+    return rho_scale * RHO0 * base ** RHO_EXPONENT
+
+
+@njit(cache=True, error_model="numpy")
+def density_slope(h, rho_scale):
+    """d rho / d h [kg/m^4]."""
+    base = max(1.0 - RHO_LAPSE * h, 0.0)
+    return -rho_scale * RHO0 * RHO_EXPONENT * RHO_LAPSE * base ** (RHO_EXPONENT - 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def plant_rhs(y, p, dm, dP_rate, dy):
+    """Right-hand side of the plant (1) for given controls; writes ``dy`` (6,).
+
+    Parameters
+    ----------
+    y : ndarray (6,)
+        State (v [m/s], theta [rad], alpha [rad], q [rad/s], h [m], dP [rad]).
+    p : ndarray (N_PARAMS,)
+        Parameter vector.
+    dm : float
+        Stabilizer deflection actually applied [rad].
+    dP_rate : float
+        Nozzle deflection rate actually applied [rad/s].
+    dy : ndarray (6,)
+        Output: the state derivative.
+    """
+    v, theta, alpha, q, h, dP = y[0], y[1], y[2], y[3], y[4], y[5]
+    vs = max(v, V_GUARD)
+    m, P = p[MASS], p[THRUST]
+    rho = density(h, p[RHO_SCALE])
+    s2a = math.sin(2.0 * alpha)
+    CY = p[CY_A] * s2a + p[CY_DM_PLANT] * dm
+    CX = p[CX0] + p[K] * CY * CY
+    Cm = p[CM_A] * s2a + p[CM_DM] * dm + p[CM_Q] * (p[CHORD] / vs) * q
+    qdyn_S = 0.5 * rho * v * v * p[S]
+    dtheta = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * p[S] * CY / m - G * math.cos(theta) / vs
+    dy[0] = P / m * math.cos(alpha + dP) - qdyn_S * CX / m - G * math.sin(theta)
+    dy[1] = dtheta
+    dy[2] = q - dtheta
+    dy[3] = (qdyn_S * p[CHORD] * Cm + P * (p[YP] + p[XP] * math.sin(dP))) / p[IZZ]
+    dy[4] = v * math.sin(theta)
+    dy[5] = dP_rate

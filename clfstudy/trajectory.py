@@ -1,0 +1,93 @@
+"""The result of one simulation: a trajectory on the output grid plus its status.
+
+Column names, units and the status vocabulary are defined here once; the store
+writes them to Parquet, the adequacy metrics read them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+MODELS = ("simplified", "full")
+"""Registry of plant models: the simplified model (1)-(3) and the full model (1)-(2)."""
+
+STATUSES = ("completed", "diverged", "solver_failed", "error")
+"""Run outcomes.  ``diverged``: left the flight envelope; ``solver_failed``: step size
+collapsed or too many steps; ``error``: an exception inside the run."""
+
+# name -> unit; order is the column order of trajectories.parquet after case_id, model.
+TRAJECTORY_COLUMNS: dict[str, str] = {
+    "t": "s",
+    "v": "m/s",
+    "theta": "rad",
+    "alpha": "rad",
+    "q": "rad/s",
+    "h": "m",
+    "pitch": "rad",
+    "dP": "rad",
+    "dm": "rad",
+    "dm_cmd": "rad",
+    "dP_rate": "rad/s",
+    "theta_ref": "rad",
+    "phi": "rad",
+    "e_theta": "rad",
+    "e_alpha": "rad",
+    "e_pitch": "rad",
+    "e_q": "rad/s",
+    "V": "rad^2",
+    "infeasible": "bool",
+    "dm_limited": "bool",
+    "dP_limited": "bool",
+}
+BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited")
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One closed-loop simulation on the output grid.
+
+    Attributes
+    ----------
+    model : str
+        ``"simplified"`` or ``"full"``.
+    status : str
+        One of :data:`STATUSES`.
+    message : str
+        Human-readable reason for a non-completed status (empty otherwise).
+    t_final : float
+        Time the integration reached [s] (the envelope crossing for ``diverged``).
+    n_rhs, n_steps, n_rejected : int
+        Right-hand-side evaluations, accepted and rejected steps.
+    wall_s : float
+        Wall-clock time of the integration [s].
+    columns : mapping of str to ndarray, shape (n_samples,)
+        The trajectory, keys of :data:`TRAJECTORY_COLUMNS`; samples up to ``t_final``.
+    """
+
+    model: str
+    status: str
+    message: str
+    t_final: float
+    n_rhs: int
+    n_steps: int
+    n_rejected: int
+    wall_s: float
+    columns: Mapping[str, np.ndarray] = field(repr=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "completed"
+
+    def __len__(self) -> int:
+        return len(self.columns["t"])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def to_pandas(self):
+        """The trajectory as a :class:`pandas.DataFrame` (SI units, radians)."""
+        import pandas as pd
+
+        return pd.DataFrame({name: self.columns[name] for name in TRAJECTORY_COLUMNS})
