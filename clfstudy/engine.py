@@ -144,7 +144,7 @@ def _initial_step(t, y, f, p, rtol, atol, work, tmp_y, tmp_f):
 
 
 @njit(cache=True, error_model="numpy")
-def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, Y):
+def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y):
     """Integrate the closed loop over ``[0, t_out[-1]]`` and sample it at ``t_out``.
 
     Parameters
@@ -163,6 +163,8 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, Y):
         Max-step guard [s].
     max_steps : int
         Step budget (accepted plus rejected).
+    first_step : float
+        First step of each thrust segment [s]; 0 selects it automatically (Hairer's rule).
     Y : ndarray (n_out, 6)
         Output: states at the output times (filled up to the returned count).
 
@@ -208,8 +210,11 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, Y):
         p[THRUST] = seg_P[seg]
         closed_loop_rhs(t, y, p, f, work)
         n_rhs += 1
-        h = _initial_step(t, y, f, p, rtol, atol, work, tmp, f_new)
-        n_rhs += 1
+        if first_step > 0.0:
+            h = first_step
+        else:
+            h = _initial_step(t, y, f, p, rtol, atol, work, tmp, f_new)
+            n_rhs += 1
         while t < t_seg_end:
             min_step = 10.0 * (np.nextafter(abs(t), np.inf) - abs(t))
             h = min(h, h_max)
@@ -337,19 +342,20 @@ def as_params(case: Mapping | CaseParams | None) -> CaseParams:
 
 
 def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
-         rtol: float, atol: float, h_max: float = MAX_STEP, max_steps: int = MAX_STEPS):
+         rtol: float, atol: float, h_max: float = MAX_STEP, max_steps: int = MAX_STEPS,
+         first_step: float = 0.0):
     """Integrate from ``y0`` and return ``(Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h)``."""
     p = param_vector(params, model)
     seg_t, seg_P = _schedule_arrays(params)
     Y = np.full((len(t_out), N_STATE), np.nan)
     out = integrate(p, seg_t, seg_P, np.asarray(y0, dtype=float), np.asarray(t_out, dtype=float),
-                    float(rtol), float(atol), float(h_max), int(max_steps), Y)
+                    float(rtol), float(atol), float(h_max), int(max_steps), float(first_step), Y)
     return (Y,) + tuple(out)
 
 
 def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
              rtol: float | None = None, atol: float | None = None,
-             h_max: float = MAX_STEP, max_steps: int = MAX_STEPS) -> RunResult:
+             h_max: float = MAX_STEP, max_steps: int = MAX_STEPS, first_step: float = 0.0) -> RunResult:
     """Simulate one closed loop on the case's output grid.
 
     Parameters
@@ -365,6 +371,8 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
         Max-step guard [s].
     max_steps : int
         Step budget.
+    first_step : float
+        First step of each thrust segment [s]; 0 (default) chooses it automatically.
 
     Returns
     -------
@@ -385,7 +393,7 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     Y = np.full((len(t_out), N_STATE), np.nan)
     start = time.perf_counter()
     code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h_last = integrate(
-        p, seg_t, seg_P, y0, t_out, rtol, atol, float(h_max), int(max_steps), Y)
+        p, seg_t, seg_P, y0, t_out, rtol, atol, float(h_max), int(max_steps), float(first_step), Y)
     wall = time.perf_counter() - start
     if code == OK:
         status, message = "completed", ""

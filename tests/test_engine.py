@@ -1,0 +1,231 @@
+"""The simulation core against closed forms, the SciPy reference path and the nominal facts."""
+import math
+
+import numpy as np
+import pytest
+
+from clfstudy import simulate
+from clfstudy.aircraft import resolve
+from clfstudy.control import TrimError, initial_state, simplified_rates
+from clfstudy.engine import output_times
+from clfstudy.model import param_vector
+from clfstudy.reference import simulate_reference
+
+DEG = math.pi / 180
+OFFSET_CASE = {
+    # Nominal simplified case started off the manifolds: limits stay inactive.
+    # dP fixed at the nominal trim (not re-trimmed), so alpha_bar(0) != 0 and every mode is excited.
+    "initial": {"q": 0.03, "theta_deg": 5.5, "alpha_deg": 44.7, "dP": -4.657 * math.pi / 180},
+    "simulation": {"t_end": 8.0, "dt_out": 0.05},
+}
+STATE = ("v", "theta", "alpha", "q", "h", "dP")
+
+
+def states(run):
+    return np.column_stack([run[name] for name in STATE])
+
+
+@pytest.fixture(scope="module")
+def offset_run():
+    return simulate(OFFSET_CASE, "simplified", rtol=1e-11, atol=1e-13)
+
+
+def test_closed_form_cascade(offset_run):
+    run = offset_run
+    assert run.status == "completed"
+    assert not run["dP_limited"].any() and not run["dm_limited"].any() and not run["infeasible"].any()
+    pr = resolve(OFFSET_CASE)
+    a2, a3, a4 = pr.a2, pr.a3, pr.a4
+    t = run["t"]
+    qb0, pb0, ab0 = run["e_q"][0], run["e_pitch"][0], run["e_alpha"][0]
+    assert qb0 == pytest.approx(0.03 - a4 * 0.2 * DEG, rel=1e-12)
+    assert abs(ab0) > 1e-3  # phi(0) differs from alpha0: all three modes are excited
+    q_bar = qb0 * np.exp(a3 * t)
+    pitch_bar = pb0 * np.exp(a4 * t) + qb0 * (np.exp(a3 * t) - np.exp(a4 * t)) / (a3 - a4)
+    alpha_bar = ab0 * np.exp(a2 * t) + qb0 * (np.exp(a3 * t) - np.exp(a2 * t)) / (a3 - a2)
+    assert np.max(np.abs(run["e_q"] - q_bar)) <= 1e-8
+    assert np.max(np.abs(run["e_pitch"] - pitch_bar)) <= 1e-8
+    assert np.max(np.abs(run["e_alpha"] - alpha_bar)) <= 1e-8
+    # The canonical Lyapunov function decays: after its peak it falls monotonically, to < 1 % of V(0).
+    V = run["V"]
+    peak = int(np.argmax(V))
+    assert np.all(np.diff(V[peak:]) < 0)
+    assert V[-1] < 1e-2 * V[0]
+
+
+def test_theta_bar_equation(offset_run):
+    """theta_bar' = a1 theta_bar + A2s(alpha) - A2s(phi) along the simplified closed loop."""
+    run = offset_run
+    pr = resolve(OFFSET_CASE)
+    p = param_vector(pr, "simplified")
+    t, dt = run["t"], run["t"][1] - run["t"][0]
+    Y = states(run)
+    a2s_alpha = np.array([simplified_rates(y, p)[1] for y in Y])
+    Yphi = Y.copy()
+    Yphi[:, 2] = run["phi"]
+    a2s_phi = np.array([simplified_rates(y, p)[1] for y in Yphi])
+    e = run["e_theta"]
+    de = (-e[4:] + 8 * e[3:-1] - 8 * e[1:-3] + e[:-4]) / (12 * dt)  # 4th-order central difference
+    rhs = (pr.a1 * e + a2s_alpha - a2s_phi)[2:-2]
+    assert np.max(np.abs(de - rhs)) < 1e-6
+    assert np.max(np.abs(rhs)) > 1e-3  # the check is not vacuous
+
+
+def test_w2_w3_reduction():
+    """The paper's W2 and W3, by finite differences along the trajectory, equal the reduced form."""
+    case = dict(OFFSET_CASE, simulation={"t_end": 3.0, "dt_out": 0.002})
+    run = simulate(case, "simplified", rtol=1e-12, atol=1e-14)
+    assert run.status == "completed" and not run["dP_limited"].any()
+    pr = resolve(case)
+    p = param_vector(pr, "simplified")
+    dt = run["t"][1] - run["t"][0]
+    a2s = np.array([simplified_rates(y, p)[1] for y in states(run)])
+
+    def d1(x):
+        return (-x[4:] + 8 * x[3:-1] - 8 * x[1:-3] + x[:-4]) / (12 * dt)
+
+    def d2(x):
+        return (-x[4:] + 16 * x[3:-1] - 30 * x[2:-2] + 16 * x[1:-3] - x[:-4]) / (12 * dt * dt)
+
+    inner = slice(2, -2)
+    q, alpha, phi = run["q"][inner], run["alpha"][inner], run["phi"][inner]
+    pitch_bar = run["e_pitch"][inner]
+    dphi = d1(run["phi"])
+    W2 = pr.a3 * (q - pr.a2 * (alpha - phi) - a2s[inner] - dphi)
+    W3 = pr.a2 * (d1(run["alpha"]) - dphi) + d1(a2s) + d2(run["phi"])
+    W2_reduced = pr.a3 * (q - pr.a4 * pitch_bar)
+    W3_reduced = pr.a4 * q
+    assert np.max(np.abs(W2 - W2_reduced)) < 1e-6
+    assert np.max(np.abs(W2 + W3 - (W2_reduced + W3_reduced))) < 1e-5
+    assert np.max(np.abs(W2_reduced + W3_reduced)) > 1e-2
+
+
+@pytest.mark.parametrize("model", ["simplified", "full"])
+@pytest.mark.parametrize("engine", [{}, {"schedule": [[0.0, 45200.0], [12.0, 44000.0]]}],
+                         ids=["constant", "thrust_step"])
+def test_engine_matches_scipy_reference(model, engine):
+    case = {"engine": engine} if engine else {}
+    run = simulate(case, model, rtol=1e-10, atol=1e-12)
+    ref = simulate_reference(case, model, rtol=1e-11, atol=1e-13, method="DOP853")
+    assert run.status == ref["status"] == "completed"
+    np.testing.assert_array_equal(run["t"], ref["t"])
+    diff = np.abs(states(run) - ref["y"])
+    assert diff[:, 1].max() <= 1e-6  # theta [rad]
+    assert diff[:, 2].max() <= 1e-6  # alpha [rad]
+    assert diff[:, 0].max() <= 1e-4  # v [m/s]
+
+
+def test_convergence_order_is_five():
+    """Fixed steps (error control off, steps set by the max-step guard) on the closed loop whose
+    q_bar = q_bar0 exp(a3 t) is known exactly: the error falls as h^5."""
+    case = dict(OFFSET_CASE, simulation={"t_end": 2.0, "dt_out": 0.5})
+    pr = resolve(case)
+    steps = np.array([0.125, 0.0625, 0.03125, 0.015625])
+    errors = []
+    for h in steps:
+        run = simulate(case, "simplified", rtol=1e6, atol=1e6, h_max=h, first_step=h)
+        assert run.n_rejected == 0 and run.n_steps == round(2.0 / h)
+        exact = run["e_q"][0] * np.exp(pr.a3 * run["t"])
+        errors.append(np.max(np.abs(run["e_q"] - exact)))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > 4.6) and np.all(orders < 5.6), orders
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return {model: simulate(None, model) for model in ("simplified", "full")}
+
+
+def _range_deg(x):
+    return np.degrees(x.min()), np.degrees(x.max())
+
+
+def test_nominal_simplified_facts(nominal):
+    run = nominal["simplified"]
+    assert run.status == "completed" and len(run) == 629
+    assert np.degrees(np.abs(run["e_theta"]).max()) < 1e-3
+    assert run["v"].min() == pytest.approx(49.640, abs=0.1)
+    assert run["v"].max() == pytest.approx(61.341, abs=0.1)
+    assert run["h"].max() == pytest.approx(5147.125, abs=0.1)
+    np.testing.assert_allclose(_range_deg(run["alpha"]), (40.000, 50.000), atol=0.1)
+    np.testing.assert_allclose(_range_deg(run["dP"]), (-15.285, 8.249), atol=0.1)
+    np.testing.assert_allclose(_range_deg(run["dm"]), (-11.304, 4.581), atol=0.1)
+    assert np.degrees(run["dP"][0]) == pytest.approx(-4.657, abs=1e-3)
+    assert 1500 < run.n_rhs < 3000
+
+
+def test_nominal_full_facts(nominal):
+    run = nominal["full"]
+    assert run.status == "completed"
+    assert np.degrees(np.abs(run["e_theta"]).max()) == pytest.approx(0.77, abs=0.03)
+    assert np.degrees(np.abs(run["e_pitch"]).max()) < 1e-3  # pitch held
+    np.testing.assert_allclose((run["v"].min(), run["v"].max()), (50.481, 62.332), atol=0.1)
+    assert run["h"].max() == pytest.approx(5151.306, abs=0.1)
+    np.testing.assert_allclose(_range_deg(run["alpha"]), (40.265, 49.772), atol=0.1)
+    np.testing.assert_allclose(_range_deg(run["dP"]), (-20.000, 9.328), atol=0.1)
+    np.testing.assert_allclose(_range_deg(run["dm"]), (-11.946, 8.141), atol=0.1)
+    assert run["dP_limited"].any()
+
+
+def test_nozzle_limit_holds(nominal):
+    pr = resolve({})
+    for run in nominal.values():
+        assert np.abs(run["dP"]).max() <= pr.dP_max + 1e-6
+        assert np.abs(run["dP_rate"]).max() <= pr.dP_rate_max + 1e-12
+
+
+def test_stabilizer_limit_holds():
+    case = {"limits": {"dm_max_deg": 5.0}}
+    run = simulate(case, "full")
+    dm_max = 5.0 * DEG
+    assert run["dm_limited"].any()
+    assert np.abs(run["dm_cmd"]).max() > dm_max  # the law asks for more than the limit
+    assert np.abs(run["dm"]).max() <= dm_max + 1e-15
+    limited = run["dm_limited"]
+    np.testing.assert_allclose(np.abs(run["dm"][limited]), dm_max, rtol=1e-15)
+
+
+def test_infeasible_phi_is_flagged_and_finite():
+    # +1 % mass: the speed is not controlled, (5) loses its root on the branch.
+    run = simulate({"aircraft": {"mass": 9393.0}}, "simplified")
+    assert run.status == "completed"
+    assert run["infeasible"].sum() > 50
+    for name, column in run.columns.items():
+        assert np.all(np.isfinite(column.astype(float))), name
+    # Clamped phi lies on a branch end: the fold a_star (well above 45 deg) here.
+    assert np.all(run["phi"][run["infeasible"]] > 45 * DEG)
+
+
+def test_engine_failure_departure_is_diverged_with_partial_trajectory():
+    case = {"engine": {"schedule": [[0.0, 45200.0], [2.0, 1000.0]]}}
+    run = simulate(case, "full")
+    assert run.status == "diverged"
+    assert "alpha" in run.message
+    assert 2.0 < run.t_final < 31.4
+    assert len(run) == int(run.t_final / 0.05) + 1
+    assert run["t"][-1] <= run.t_final
+    assert np.abs(run["alpha"]).max() <= math.pi / 2
+    assert np.abs(run["alpha"][-1]) > 80 * DEG  # kept up to the crossing
+
+
+def test_trim_initial_state_and_error():
+    pr = resolve({})
+    y0 = initial_state(pr)
+    assert np.degrees(y0[1]) == pytest.approx(5.0)
+    assert np.degrees(y0[2]) == pytest.approx(45.0)
+    p = param_vector(pr, "simplified")
+    assert simplified_rates(y0, p)[1] == pytest.approx(pr.theta_m * pr.omega, abs=1e-14)
+    with pytest.raises(TrimError, match=r"initial\.dP: trim has no solution"):
+        initial_state(resolve({"atmosphere": {"rho_scale": 0.5}}))
+
+
+def test_output_grid_includes_t_end():
+    t = output_times(31.4, 0.05)
+    assert len(t) == 629 and t[0] == 0.0 and t[-1] == pytest.approx(31.4, abs=1e-12)
+
+
+def test_to_pandas_columns(nominal):
+    df = nominal["full"].to_pandas()
+    assert list(df.columns)[:3] == ["t", "v", "theta"]
+    assert df.shape == (629, 21)
+    assert df["dP_limited"].dtype == bool
