@@ -27,7 +27,7 @@ from numba import njit
 from .aircraft import G, CaseParams
 from .model import (A1, A2, A3, A4, CHORD, CM_A, CM_DM, CM_Q, CX0, CY_A, DM_MAX, DP_MAX, DP_RATE_MAX,
                     IZZ, K, MASS, OMEGA, PITCH_REF, RHO_SCALE, S, THETA_M, THRUST, V_GUARD, XP, YP,
-                    density, density_slope, param_vector, plant_rhs)
+                    density, density_and_slope, param_vector, plant_rhs)
 
 ALPHA_BRANCH_MIN = -math.pi / 4
 """Left end of the front-side branch of (5) [rad]."""
@@ -37,15 +37,18 @@ ROOT_XTOL = 1e-15
 """Absolute tolerance on the root of (5) and on a_star [rad]."""
 ROOT_MAXITER = 100
 """Iteration cap of the safeguarded Newton solvers."""
+NEWTON_FAST_ITER = 8
+"""Iterations of the unbracketed Newton fast path for phi before the bracketed solver takes over."""
+NEWTON_FAST_STEP = 1e-10
+"""A Newton step this small [rad] ends the fast path: the next one would be below 1e-18 rad."""
 FDP_MIN = 1e-9
 """Smallest |F_dP| used as a divisor in law (10) [1/s per rad]."""
 QSL_MIN = 1e-6
 """Smallest dynamic-pressure product 0.5 rho v^2 S l used as a divisor in law (12) [N m]."""
 
 # Indices of the controller's output record (see :func:`control_law`).
-(C_DM, C_DM_CMD, C_DP_RATE, C_DP_RATE_CMD, C_PHI, C_INFEASIBLE, C_DM_LIMITED, C_DP_LIMITED,
- C_A_STAR) = range(9)
-N_CONTROL = 9
+(C_DM, C_DM_CMD, C_DP_RATE, C_DP_RATE_CMD, C_PHI, C_INFEASIBLE, C_DM_LIMITED, C_DP_LIMITED) = range(8)
+N_CONTROL = 8
 
 
 @njit(cache=True, error_model="numpy")
@@ -99,23 +102,48 @@ def fold_angle(c1, c2, dP):
 def solve_phi(c0, c1, c2, dP, guess):
     """Solve (5), ``c1 sin(a + dP) + c2 sin(2a) + c0 = 0``, on the front-side branch.
 
+    Fast path: plain Newton from ``guess`` (the current alpha, close to phi on the
+    attracting manifold).  A root it converges to with ``dF/da > 0`` inside
+    ``[-pi/4, min(pi/2, pi/2 - dP)]`` lies left of the fold (dF/da decreases right of
+    pi/4), so it is the branch's unique root and a_star is not needed.  Otherwise the
+    bracketed solver on ``[-pi/4, a_star]`` decides, and clamps when there is no root.
+
     Returns
     -------
     phi : float
         The root, or the nearer branch end when (5) has no root on the branch.
     infeasible : bool
         True when phi was clamped.
-    a_star : float
-        The right end of the branch (the fold).
     """
+    right = min(0.5 * math.pi, 0.5 * math.pi - dP)
+    a = min(max(guess, ALPHA_BRANCH_MIN), right)
+    for _ in range(NEWTON_FAST_ITER):
+        f = c1 * math.sin(a + dP) + c2 * math.sin(2.0 * a) + c0
+        df = _f_alpha(a, c1, c2, dP)
+        if not df > 0.0:
+            break
+        step = f / df
+        a -= step
+        if abs(step) <= NEWTON_FAST_STEP:
+            if ALPHA_BRANCH_MIN <= a <= right:
+                return a, False
+            break
+        if a < ALPHA_BRANCH_MIN or a > right:
+            break
+    return solve_phi_bracketed(c0, c1, c2, dP, guess)
+
+
+@njit(cache=True, error_model="numpy")
+def solve_phi_bracketed(c0, c1, c2, dP, guess):
+    """(5) on ``[-pi/4, a_star]`` by safeguarded Newton; clamps and flags when there is no root."""
     a_star = fold_angle(c1, c2, dP)
     lo, hi = ALPHA_BRANCH_MIN, a_star
     f_lo = c1 * math.sin(lo + dP) + c2 * math.sin(2.0 * lo) + c0
     if f_lo >= 0.0:
-        return lo, f_lo > 0.0, a_star
+        return lo, f_lo > 0.0
     f_hi = c1 * math.sin(hi + dP) + c2 * math.sin(2.0 * hi) + c0
     if f_hi <= 0.0:
-        return hi, f_hi < 0.0, a_star
+        return hi, f_hi < 0.0
     a = min(max(guess, lo), hi)
     for _ in range(ROOT_MAXITER):
         f = c1 * math.sin(a + dP) + c2 * math.sin(2.0 * a) + c0
@@ -128,18 +156,22 @@ def solve_phi(c0, c1, c2, dP, guess):
         if not (lo <= a_new <= hi):
             a_new = 0.5 * (lo + hi)
         if abs(a_new - a) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
-            return a_new, False, a_star
+            return a_new, False
         a = a_new
-    return a, False, a_star
+    return a, False
 
 
 @njit(cache=True, error_model="numpy")
 def simplified_rates(y, p):
     """A1s and A2s, the simplified model's dv/dt and dtheta/dt at the current state."""
-    v, theta, alpha, dP, h = y[0], y[1], y[2], y[5], y[4]
+    return _simplified_rates(y, p, density(y[4], p[RHO_SCALE]))
+
+
+@njit(cache=True, error_model="numpy")
+def _simplified_rates(y, p, rho):
+    v, theta, alpha, dP = y[0], y[1], y[2], y[5]
     vs = max(v, V_GUARD)
     m, P = p[MASS], p[THRUST]
-    rho = density(h, p[RHO_SCALE])
     CY = p[CY_A] * math.sin(2.0 * alpha)
     A1s = P / m * math.cos(alpha + dP) - 0.5 * rho * v * v * p[S] * (p[CX0] + p[K] * CY * CY) / m \
         - G * math.sin(theta)
@@ -148,21 +180,21 @@ def simplified_rates(y, p):
 
 
 @njit(cache=True, error_model="numpy")
-def phi_terms(t, y, p):
+def phi_terms(t, y, p, rho, drho):
     """phi and the partial derivatives of F at (t, state, phi).
 
-    Returns ``(phi, infeasible, a_star, F_a, F_t, F_theta, F_dP, F_v, F_h)``.
+    ``rho``, ``drho``: density and its altitude slope at the current altitude.
+    Returns ``(phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h)``.
     """
-    v, theta, alpha, h, dP = y[0], y[1], y[2], y[4], y[5]
+    v, theta, alpha, dP = y[0], y[1], y[2], y[5]
     vs = max(v, V_GUARD)
     m, P = p[MASS], p[THRUST]
-    rho = density(h, p[RHO_SCALE])
     th_r, th_r1, th_r2 = reference(t, p)
     a1 = p[A1]
     c1 = P / (m * vs)
     c2 = 0.5 * rho * v * p[S] * p[CY_A] / m
     c0 = -G * math.cos(theta) / vs - th_r1 - a1 * (theta - th_r)
-    phi, infeasible, a_star = solve_phi(c0, c1, c2, dP, alpha)
+    phi, infeasible = solve_phi(c0, c1, c2, dP, alpha)
     s2p = math.sin(2.0 * phi)
     F_a = _f_alpha(phi, c1, c2, dP)
     F_t = -th_r2 + a1 * th_r1
@@ -170,24 +202,33 @@ def phi_terms(t, y, p):
     F_dP = c1 * math.cos(phi + dP)
     F_v = -P * math.sin(phi + dP) / (m * vs * vs) + 0.5 * rho * p[S] * p[CY_A] * s2p / m \
         + G * math.cos(theta) / (vs * vs)
-    F_h = 0.5 * density_slope(h, p[RHO_SCALE]) * v * p[S] * p[CY_A] * s2p / m
-    return phi, infeasible, a_star, F_a, F_t, F_theta, F_dP, F_v, F_h
+    F_h = 0.5 * drho * v * p[S] * p[CY_A] * s2p / m
+    return phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h
 
 
 @njit(cache=True, error_model="numpy")
 def control_law(t, y, p, out):
     """Laws (10) and (12) with the limits; writes the record ``out`` (N_CONTROL,).
 
+    See :func:`_control_law`."""
+    rho, drho = density_and_slope(y[4], p[RHO_SCALE])
+    _control_law(t, y, p, rho, drho, out)
+
+
+@njit(cache=True, error_model="numpy")
+def _control_law(t, y, p, rho, drho, out):
+    """Laws (10) and (12) with the limits, given the density and its slope.
+
     ``out[C_DM]`` applied stabilizer deflection [rad], ``out[C_DM_CMD]`` law (12)
     before the limit, ``out[C_DP_RATE]`` applied nozzle rate [rad/s],
     ``out[C_DP_RATE_CMD]`` law (10) before the limits, ``out[C_PHI]`` phi [rad],
-    then the flags (1.0 / 0.0) infeasible, dm_limited, dP_limited, and a_star.
+    then the flags (1.0 / 0.0) infeasible, dm_limited, dP_limited.
     """
     v, theta, alpha, q, dP = y[0], y[1], y[2], y[3], y[5]
     vs = max(v, V_GUARD)
     P = p[THRUST]
-    A1s, A2s = simplified_rates(y, p)
-    phi, infeasible, a_star, F_a, F_t, F_theta, F_dP, F_v, F_h = phi_terms(t, y, p)
+    A1s, A2s = _simplified_rates(y, p, rho)
+    phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h = phi_terms(t, y, p, rho, drho)
     pitch_bar = theta + alpha - p[PITCH_REF]
     a2, a3, a4 = p[A2], p[A3], p[A4]
 
@@ -205,7 +246,6 @@ def control_law(t, y, p, out):
         dP_limited = True
 
     # Law (12) with W2 = a3 (q - a4 pitch_bar), W3 = a4 q (the exact reduction).
-    rho = density(y[4], p[RHO_SCALE])
     qsl = max(0.5 * rho * v * v * p[S] * p[CHORD], QSL_MIN)
     w23 = a3 * (q - a4 * pitch_bar) + a4 * q
     dm_cmd = ((p[IZZ] * w23 - P * (p[YP] + p[XP] * math.sin(dP))) / qsl
@@ -221,7 +261,6 @@ def control_law(t, y, p, out):
     out[C_INFEASIBLE] = 1.0 if infeasible else 0.0
     out[C_DM_LIMITED] = 1.0 if dm != dm_cmd else 0.0
     out[C_DP_LIMITED] = 1.0 if dP_limited else 0.0
-    out[C_A_STAR] = a_star
 
 
 @njit(cache=True, error_model="numpy")
@@ -230,8 +269,9 @@ def closed_loop_rhs(t, y, p, dy, work):
 
     ``work`` (N_CONTROL,) receives the controller record.
     """
-    control_law(t, y, p, work)
-    plant_rhs(y, p, work[C_DM], work[C_DP_RATE], dy)
+    rho, drho = density_and_slope(y[4], p[RHO_SCALE])
+    _control_law(t, y, p, rho, drho, work)
+    plant_rhs(y, p, rho, work[C_DM], work[C_DP_RATE], dy)
 
 
 def closed_loop(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from . import _numba_cache  # noqa: F401  (keys the kernel cache by code version; before any @njit)
 from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams
 
 STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
@@ -81,14 +82,15 @@ def density(h, rho_scale):
 
 
 @njit(cache=True, error_model="numpy")
-def density_slope(h, rho_scale):
-    """d rho / d h [kg/m^4]."""
+def density_and_slope(h, rho_scale):
+    """rho(h) [kg/m^3] and d rho / d h [kg/m^4], with one power evaluation."""
     base = max(1.0 - RHO_LAPSE * h, 0.0)
-    return -rho_scale * RHO0 * RHO_EXPONENT * RHO_LAPSE * base ** (RHO_EXPONENT - 1.0)
+    rho_over_base = rho_scale * RHO0 * base ** (RHO_EXPONENT - 1.0)
+    return rho_over_base * base, -RHO_EXPONENT * RHO_LAPSE * rho_over_base
 
 
 @njit(cache=True, error_model="numpy")
-def plant_rhs(y, p, dm, dP_rate, dy):
+def plant_rhs(y, p, rho, dm, dP_rate, dy):
     """Right-hand side of the plant (1) for given controls; writes ``dy`` (6,).
 
     Parameters
@@ -97,6 +99,8 @@ def plant_rhs(y, p, dm, dP_rate, dy):
         State (v [m/s], theta [rad], alpha [rad], q [rad/s], h [m], dP [rad]).
     p : ndarray (N_PARAMS,)
         Parameter vector.
+    rho : float
+        Air density at the current altitude [kg/m^3] (:func:`density`, computed once by the caller).
     dm : float
         Stabilizer deflection actually applied [rad].
     dP_rate : float
@@ -104,10 +108,9 @@ def plant_rhs(y, p, dm, dP_rate, dy):
     dy : ndarray (6,)
         Output: the state derivative.
     """
-    v, theta, alpha, q, h, dP = y[0], y[1], y[2], y[3], y[4], y[5]
+    v, theta, alpha, q, dP = y[0], y[1], y[2], y[3], y[5]
     vs = max(v, V_GUARD)
     m, P = p[MASS], p[THRUST]
-    rho = density(h, p[RHO_SCALE])
     s2a = math.sin(2.0 * alpha)
     CY = p[CY_A] * s2a + p[CY_DM_PLANT] * dm
     CX = p[CX0] + p[K] * CY * CY
