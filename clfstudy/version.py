@@ -12,7 +12,8 @@ from pathlib import Path
 __version__ = "0.1.0"
 
 # The modules whose source defines what a run computes.
-SIMULATION_MODULES = ("aircraft.py", "model.py", "control.py", "engine.py")
+SIMULATION_MODULES = ("aircraft.py", "model.py", "control.py", "engine.py", "diagnostics.py", "pipeline.py",
+                      "adequacy.py")
 
 
 @lru_cache(maxsize=1)

@@ -1,0 +1,959 @@
+"""YAML -> validated study -> cases with stable ids.
+
+A study file (see ``study-and-results.md``) names a set of cases: a ``base``
+partial case tree merged over :data:`clfstudy.aircraft.NOMINAL_CASE`, and the
+inputs that vary along ``grid`` axes, one ``zip`` axis and ``sample`` points.
+This module is where every input is validated: :func:`load_study`,
+:func:`parse_study` and :func:`study_from_mapping` check the whole batch and
+either return a :class:`Study` or raise one :class:`StudyError` whose message
+names the YAML path (with its line when known), what came, what is allowed
+and the fix.  Nothing here touches the disk except reading the study file,
+and nothing simulates.
+
+Resolution order of one case tree (later wins):
+nominal <- ``base`` <- top-level ``simulation`` <- the case's axis values.
+An axis on a whole group (e.g. ``gains``) takes mappings; each mapping is
+merged over the *nominal* group, and the result replaces the group of the
+case (so ``base`` settings of that group do not apply to it).  Setting
+``engine.thrust`` removes ``engine.schedule`` and vice versa.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import numbers
+import re
+import reprlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, NoReturn
+
+import numpy as np
+import yaml
+
+from clfstudy import version
+from clfstudy.adequacy import ALL_CHANNELS, DEFAULT_CHANNELS, DEFAULT_TOLERANCES
+from clfstudy.aircraft import ENGINE_ALTERNATIVES, NOMINAL_CASE, merge_case
+from clfstudy.trajectory import MODELS
+
+__all__ = [
+    "CHANNELS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "SAMPLE_METHODS",
+    "Case", "Study", "StudyError", "load_study", "parse_study", "study_from_mapping",
+]
+
+# Adequacy tolerances (keys carry their unit), the channels that may enter the
+# verdict and the default verdict channels are defined once, in adequacy.py.
+CHANNELS = ALL_CHANNELS
+SAMPLE_METHODS = ("uniform", "lhs")
+"""Sampling methods of the ``sample`` section."""
+TOP_LEVEL_KEYS = ("name", "description", "base", "grid", "zip", "sample", "models",
+                  "simulation", "adequacy")
+SAMPLE_KEYS = ("method", "n", "seed", "ranges")
+ADEQUACY_KEYS = ("tolerances", "channels")
+
+MAX_CASES = 1_000_000
+"""Largest number of cases a study may expand to (a guard against typos in ``n``)."""
+ID_HEX_DIGITS = 16
+"""Length of case ids and study hashes (hex digits of a SHA-256)."""
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
+# t_end must be an output time (t_k = k dt_out, t_end included); this is the
+# relative slack allowed on t_end / dt_out being a whole number.
+WHOLE_RATIO_RTOL = 1e-9
+
+
+class StudyError(ValueError):
+    """A study that cannot be run: the message names the YAML path and the fix."""
+
+
+# ---------------------------------------------------------------- the schema
+@dataclass(frozen=True)
+class _Leaf:
+    """What one leaf of the case tree accepts."""
+
+    rule: str                   # key of _RULES, or "schedule"
+    unit: str = ""
+    words: tuple[str, ...] = ()  # strings accepted besides numbers
+
+
+_RULES = {  # rule -> (test, what it says)
+    "real": (lambda x: True, "a finite number"),
+    "positive": (lambda x: x > 0, "a positive number"),
+    "negative": (lambda x: x < 0, "a negative number"),
+    "nonnegative": (lambda x: x >= 0, "a number >= 0"),
+    "nonzero": (lambda x: x != 0, "a non-zero number"),
+    "unit_open": (lambda x: 0 < x < 1, "a number between 0 and 1 (both excluded)"),
+}
+
+_CASE_SCHEMA: dict[str, dict[str, _Leaf]] = {
+    "aircraft": {
+        "mass": _Leaf("positive", "kg"), "wing_area": _Leaf("positive", "m^2"),
+        "chord": _Leaf("positive", "m"), "Izz": _Leaf("positive", "kg m^2"),
+        "CY_alpha": _Leaf("real"), "CY_dm": _Leaf("real"), "CX0": _Leaf("real"),
+        "k": _Leaf("real"), "Cm_alpha": _Leaf("real"), "Cm_dm": _Leaf("nonzero"),
+        "Cm_q": _Leaf("real"), "x_P": _Leaf("real", "m"), "y_P": _Leaf("real", "m"),
+    },
+    "engine": {"thrust": _Leaf("positive", "N"), "schedule": _Leaf("schedule")},
+    "atmosphere": {"rho_scale": _Leaf("positive")},
+    "limits": {"dm_max_deg": _Leaf("positive", "deg"), "dP_max_deg": _Leaf("positive", "deg"),
+               "dP_rate_max_deg_s": _Leaf("positive", "deg/s")},
+    "maneuver": {"theta_m_deg": _Leaf("real", "deg"), "omega": _Leaf("nonnegative", "rad/s"),
+                 "pitch_ref_deg": _Leaf("real", "deg")},
+    "gains": {key: _Leaf("negative", "1/s") for key in ("a1", "a2", "a3", "a4")},
+    "initial": {
+        "v": _Leaf("positive", "m/s"), "h": _Leaf("real", "m"),
+        "theta_deg": _Leaf("real", "deg", ("ref",)), "alpha_deg": _Leaf("real", "deg", ("ref",)),
+        "q": _Leaf("real", "rad/s"), "dP": _Leaf("real", "rad", ("trim",)),
+    },
+    "simulation": {"t_end": _Leaf("positive", "s"), "dt_out": _Leaf("positive", "s"),
+                   "rtol": _Leaf("unit_open"), "atol": _Leaf("positive")},
+}
+assert all(set(NOMINAL_CASE[g]) <= set(_CASE_SCHEMA[g]) for g in NOMINAL_CASE)
+assert set(_CASE_SCHEMA) == set(NOMINAL_CASE)
+
+_SCHEDULE_EXAMPLE = "[[0, 45200], [10.0, 22600]]"
+
+
+# Numbers shown in messages for the leaves whose nominal value is a word.
+_NUMERIC_EXAMPLES = {"theta_deg": "5.0", "alpha_deg": "45.0", "dP": "-0.08"}
+
+
+def _example(group: str, key: str, *, numbers_only: bool = False) -> str:
+    """An accepted value of a leaf, as text for messages (from the nominal case)."""
+    value = NOMINAL_CASE[group].get(key)
+    if key == "schedule":
+        return _SCHEDULE_EXAMPLE
+    if isinstance(value, str):
+        number = _NUMERIC_EXAMPLES[key]
+        return number if numbers_only else f"{number} or {value}"
+    return repr(float(value))
+
+
+# ---------------------------------------------------------------- messages
+def _fmt(path: tuple) -> str:
+    out = ""
+    for part in path:
+        if isinstance(part, int) and not isinstance(part, bool):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+_SHORT = reprlib.Repr()  # bounded: a list in a message never expands an alias bomb
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxstring = 3, 4, 40
+
+
+def _describe(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, (bool, np.bool_)):
+        return f"a boolean ({str(bool(value)).lower()})"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, numbers.Real):
+        x = float(value)
+        if math.isnan(x):
+            return ".nan"
+        if math.isinf(x):
+            return ".inf" if x > 0 else "-.inf"
+        return repr(value)
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return f"a list {_SHORT.repr(list(value))}"
+    return f"a {type(value).__name__}"
+
+
+class _Context:
+    """Where a study came from: prefixes messages and maps paths to lines."""
+
+    def __init__(self, source: str, lines: dict | None = None, overridden: set | None = None):
+        self.source = source
+        self.lines = lines or {}
+        self.overridden = overridden or set()
+
+    def where(self, path: tuple) -> str:
+        if not path:
+            return ""
+        if any(path[:len(p)] == p for p in self.overridden):
+            return f"{_fmt(path)} (from overrides): "
+        for cut in range(len(path), 0, -1):
+            if path[:cut] in self.lines:
+                return f"{_fmt(path)} (line {self.lines[path[:cut]]}): "
+        return f"{_fmt(path)}: "
+
+    def fail(self, path: tuple, message: str) -> NoReturn:
+        raise StudyError(f"{self.source}: {self.where(path)}{message}")
+
+    def unknown(self, path: tuple, key: Any, allowed: tuple | list, what: str = "key") -> NoReturn:
+        near = difflib.get_close_matches(str(key), list(allowed), n=1)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        self.fail(path, f"unknown {what} {key!r}; {hint}Allowed: {', '.join(allowed)}")
+
+
+# ---------------------------------------------------------------- primitives
+def _plain(value: Any) -> Any:
+    """Mappings to dicts, tuples to lists, numpy scalars to Python numbers."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _hash(obj: Any) -> str:
+    return hashlib.sha256(_canonical(obj).encode()).hexdigest()[:ID_HEX_DIGITS]
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _real(ctx: _Context, path: tuple, value: Any, *, expected: str, example: str,
+          words: tuple[str, ...] = ()) -> float:
+    """A finite real number as float (not bool, nan or inf), else fail."""
+    also = "".join(f" or {w!r}" for w in words)
+    if not _is_real(value):
+        hint = ""
+        if isinstance(value, str):
+            try:
+                float(value)
+                hint = " (remove the quotes)"
+            except ValueError:
+                pass
+        ctx.fail(path, f"expected {expected}{also}, got {_describe(value)}; write e.g. {example}{hint}")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        ctx.fail(path, f"got {_describe(value)}, which is not finite; expected {expected}{also}, "
+                       f"e.g. {example}")
+    return x
+
+
+def _check_leaf(ctx: _Context, path: tuple, group: str, key: str, value: Any, *,
+                numbers_only: bool = False) -> Any:
+    """Validate one leaf of the case tree; numbers come back as float."""
+    leaf = _CASE_SCHEMA[group][key]
+    if leaf.rule == "schedule":
+        return _check_schedule(ctx, path, value)
+    test, says = _RULES[leaf.rule]
+    expected = says + (f" [{leaf.unit}]" if leaf.unit else "")
+    words = () if numbers_only else leaf.words
+    example = _example(group, key, numbers_only=numbers_only)
+    if isinstance(value, str) and value in words:
+        return value
+    x = _real(ctx, path, value, expected=expected, example=example, words=words)
+    if not test(x):
+        ctx.fail(path, f"got {_describe(value)}; expected {expected}{''.join(f' or {w!r}' for w in words)}"
+                       f", e.g. {example}")
+    return x
+
+
+def _check_schedule(ctx: _Context, path: tuple, value: Any) -> list[list[float]]:
+    fix = f"write [[t, P], ...] with t starting at 0 and increasing, e.g. {_SCHEDULE_EXAMPLE}"
+    if not isinstance(value, (list, tuple)) or not value:
+        ctx.fail(path, f"expected a non-empty list of [time s, thrust N] steps, got {_describe(value)}; {fix}")
+    out: list[list[float]] = []
+    for i, step in enumerate(value):
+        if not isinstance(step, (list, tuple)) or len(step) != 2:
+            ctx.fail(path + (i,), f"expected a [time s, thrust N] pair, got {_describe(step)}; {fix}")
+        t = _real(ctx, path + (i, 0), step[0], expected="a time [s]", example="10.0")
+        p = _real(ctx, path + (i, 1), step[1], expected="a positive thrust [N]", example="22600.0")
+        if i == 0 and t != 0.0:
+            ctx.fail(path + (i, 0), f"the first step must start at t = 0, got {_describe(step[0])}; {fix}")
+        if i > 0 and t <= out[-1][0]:
+            ctx.fail(path + (i, 0), f"times must increase strictly: {_describe(step[0])} follows "
+                                    f"{out[-1][0]!r}; {fix}")
+        if p <= 0:
+            ctx.fail(path + (i, 1), f"got {_describe(step[1])}; expected a positive thrust [N], e.g. 22600.0")
+        out.append([t, p])
+    return out
+
+
+def _check_group(ctx: _Context, path: tuple, group: str, value: Any) -> dict:
+    """Validate a partial mapping of one case group (keys and values)."""
+    if not isinstance(value, Mapping):
+        first = next(iter(NOMINAL_CASE[group]))
+        ctx.fail(path, f"expected a mapping of {group} keys, got {_describe(value)}; "
+                       f"write e.g. {{{first}: {_example(group, first)}}}")
+    allowed = tuple(_CASE_SCHEMA[group])
+    out = {}
+    for key, item in value.items():
+        if key not in _CASE_SCHEMA[group]:
+            ctx.unknown(path + (key,), key, allowed)
+        out[key] = _check_leaf(ctx, path + (key,), group, key, item)
+    if group == "engine" and all(k in out for k in ENGINE_ALTERNATIVES):
+        ctx.fail(path, "give either engine.thrust or engine.schedule, not both; remove one of them")
+    return out
+
+
+def _check_tree(ctx: _Context, path: tuple, value: Any) -> dict:
+    """Validate a partial case tree ({group: {key: value}})."""
+    if not isinstance(value, Mapping):
+        ctx.fail(path, f"expected a mapping of case groups, got {_describe(value)}; "
+                       f"write e.g. {{initial: {{q: 0.0}}}}")
+    out = {}
+    for group, sub in value.items():
+        if group not in _CASE_SCHEMA:
+            ctx.unknown(path + (group,), group, tuple(_CASE_SCHEMA), what="group")
+        out[group] = _check_group(ctx, path + (group,), group, sub)
+    return out
+
+
+def _check_path(ctx: _Context, ypath: tuple, key: Any, *, leaf_only: bool = False) -> tuple[str, str | None]:
+    """Parse a dotted path (``group`` or ``group.key``) used as an axis name."""
+    all_leaves = [f"{g}.{k}" for g in _CASE_SCHEMA for k in _CASE_SCHEMA[g]]
+    if not isinstance(key, str):
+        ctx.fail(ypath, f"expected a dotted path such as 'aircraft.mass', got {_describe(key)}")
+    parts = key.split(".")
+    group = parts[0]
+    if group not in _CASE_SCHEMA:
+        near = difflib.get_close_matches(group, list(_CASE_SCHEMA), n=1)
+        if not near and len(parts) == 1:
+            near = [p for p in all_leaves if p.split(".")[1] == group][:1]
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        ctx.fail(ypath, f"unknown group {group!r}; {hint}Allowed groups: {', '.join(_CASE_SCHEMA)}")
+    if len(parts) > 2:
+        ctx.fail(ypath, f"a path has at most two parts, group.key; got {key!r}; write e.g. "
+                        f"'{group}.{next(iter(_CASE_SCHEMA[group]))}'")
+    sub = parts[1] if len(parts) == 2 else None
+    if sub is not None and sub not in _CASE_SCHEMA[group]:
+        ctx.unknown(ypath, sub, tuple(_CASE_SCHEMA[group]))
+    if leaf_only and (sub is None or _CASE_SCHEMA[group][sub].rule == "schedule"):
+        numeric = [p for p in all_leaves if p.startswith(group + ".") and p != "engine.schedule"]
+        ctx.fail(ypath, f"{key!r} is not a numeric leaf; sample ranges need group.key of a number, "
+                        f"e.g. {', '.join(numeric[:3])}")
+    return group, sub
+
+
+def _check_axis_value(ctx: _Context, ypath: tuple, target: tuple[str, str | None], value: Any) -> Any:
+    """A leaf value, or for a group-level axis the validated partial mapping."""
+    group, key = target
+    if key is not None:
+        return _check_leaf(ctx, ypath, group, key, value)
+    return _check_group(ctx, ypath, group, value)
+
+
+def _resolved_axis_value(target: tuple[str, str | None], value: Any) -> Any:
+    """What an axis value sets: a leaf value, or the full group merged over nominal."""
+    return merge_case({target[0]: value})[target[0]] if target[1] is None else value
+
+
+def _conflict(a: tuple[str, str | None], b: tuple[str, str | None]) -> bool:
+    if a[0] != b[0]:
+        return False
+    if a[1] is None or b[1] is None or a[1] == b[1]:
+        return True
+    return a[0] == "engine" and {a[1], b[1]} == set(ENGINE_ALTERNATIVES)
+
+
+# ---------------------------------------------------------------- axes
+@dataclass(frozen=True)
+class _Axis:
+    """One factor of the product: each value is a list of assignments."""
+
+    values: list  # list of list of (target, value, origin ypath)
+
+
+def _check_list(ctx: _Context, ypath: tuple, value: Any, what: str) -> list:
+    if not isinstance(value, (list, tuple)):
+        ctx.fail(ypath, f"expected a list of values for {what}, got {_describe(value)}; write e.g. [a, b, c]")
+    if not value:
+        ctx.fail(ypath, f"empty list; give at least one value for {what}, or remove the entry")
+    return list(value)
+
+
+def _no_repeats(ctx: _Context, ypath: tuple, keys: list[str]) -> None:
+    seen: dict[str, int] = {}
+    for i, k in enumerate(keys):
+        if k in seen:
+            ctx.fail(ypath + (i,), f"value repeats {_fmt(ypath + (seen[k],))}; every value of an axis "
+                                   f"must differ: remove the repeat")
+        seen[k] = i
+
+
+def _grid_axes(ctx: _Context, grid: Any, claimed: list) -> tuple[list[_Axis], dict]:
+    if grid is None:
+        return [], {}
+    if not isinstance(grid, Mapping):
+        ctx.fail(("grid",), f"expected a mapping of dotted path -> list of values, got {_describe(grid)}; "
+                            f"write e.g. grid: {{aircraft.mass: [9207, 9300, 9393]}}")
+    axes, shown = [], {}
+    for key, raw in grid.items():
+        ypath = ("grid", key)
+        target = _check_path(ctx, ypath, key)
+        _claim(ctx, ypath, target, claimed)
+        items = _check_list(ctx, ypath, raw, key)
+        values = [_check_axis_value(ctx, ypath + (i,), target, v) for i, v in enumerate(items)]
+        _no_repeats(ctx, ypath, [_canonical(_resolved_axis_value(target, v)) for v in values])
+        axes.append(_Axis([[(target, _resolved_axis_value(target, v), ypath + (i,))]
+                           for i, v in enumerate(values)]))
+        shown[key] = values
+    return axes, shown
+
+
+def _claim(ctx: _Context, ypath: tuple, target: tuple, claimed: list) -> None:
+    for other, where in claimed:
+        if _conflict(target, other):
+            if target[1] != other[1] and target[1] is not None and other[1] is not None:
+                ctx.fail(ypath, f"engine.thrust and engine.schedule are alternatives and "
+                                f"{_fmt(where)} already varies the other; vary only one of them")
+            ctx.fail(ypath, f"overlaps {_fmt(where)}: an input may vary along one axis only; "
+                            f"merge the two into one axis or remove one")
+    claimed.append((target, ypath))
+
+
+def _zip_axis(ctx: _Context, zipped: Any, claimed: list) -> tuple[list[_Axis], dict]:
+    if zipped is None:
+        return [], {}
+    if not isinstance(zipped, Mapping):
+        ctx.fail(("zip",), f"expected a mapping of dotted path -> list of values, got {_describe(zipped)}; "
+                           f"write e.g. zip: {{aircraft.mass: [9207, 9393], engine.thrust: [44748, 45652]}}")
+    if not zipped:
+        return [], {}
+    columns, first = {}, None
+    for key, raw in zipped.items():
+        ypath = ("zip", key)
+        target = _check_path(ctx, ypath, key)
+        _claim(ctx, ypath, target, claimed)
+        items = _check_list(ctx, ypath, raw, key)
+        if first is None:
+            first = (key, len(items))
+        elif len(items) != first[1]:
+            ctx.fail(ypath, f"has {len(items)} values but zip.{first[0]} has {first[1]}; "
+                            f"all zip lists must have the same length")
+        columns[key] = (target, [_check_axis_value(ctx, ypath + (i,), target, v) for i, v in enumerate(items)])
+    n = first[1]
+    rows = [[(t, _resolved_axis_value(t, vals[i]), ("zip", key, i)) for key, (t, vals) in columns.items()]
+            for i in range(n)]
+    label = "zip(" + ", ".join(columns) + ")"
+    _no_repeats(ctx, ("zip", first[0]), [_canonical([v for _, v, _ in row]) for row in rows])
+    shown = {label: [tuple(vals[i] for _, vals in columns.values()) for i in range(n)]}
+    return [_Axis(rows)], shown
+
+
+def _sample_unit(method: str, n: int, d: int, seed: int) -> np.ndarray:
+    """Points in the unit cube, shape (n, d): uniform, or Latin hypercube.
+
+    LHS puts exactly one point in each of the n equal bins of every dimension,
+    with an independent random permutation of the bins per dimension.
+    """
+    rng = np.random.default_rng(seed)
+    if method == "uniform":
+        return rng.random((n, d))
+    unit = np.empty((n, d))
+    for j in range(d):
+        unit[:, j] = (rng.permutation(n) + rng.random(n)) / n
+    return unit
+
+
+def _sample_axis(ctx: _Context, sample: Any, claimed: list) -> tuple[list[_Axis], dict]:
+    if sample is None:
+        return [], {}
+    ypath = ("sample",)
+    example = "{method: lhs, n: 100, seed: 7, ranges: {aircraft.mass: [9200, 9400]}}"
+    if not isinstance(sample, Mapping):
+        ctx.fail(ypath, f"expected a mapping, got {_describe(sample)}; write e.g. sample: {example}")
+    for key in sample:
+        if key not in SAMPLE_KEYS:
+            ctx.unknown(ypath + (key,), key, SAMPLE_KEYS)
+    for key in SAMPLE_KEYS:
+        if key not in sample:
+            ctx.fail(ypath, f"missing key {key!r}; a sample needs {', '.join(SAMPLE_KEYS)}, e.g. {example}")
+    method = sample["method"]
+    if method not in SAMPLE_METHODS:
+        if isinstance(method, str):
+            ctx.unknown(ypath + ("method",), method, SAMPLE_METHODS, what="method")
+        ctx.fail(ypath + ("method",), f"expected one of {', '.join(SAMPLE_METHODS)}, got {_describe(method)}")
+    n, seed = sample["n"], sample["seed"]
+    if not _is_int(n) or n <= 0:
+        ctx.fail(ypath + ("n",), f"expected a positive whole number of points, got {_describe(n)}; write e.g. n: 100")
+    if n > MAX_CASES:
+        ctx.fail(ypath + ("n",), f"{n} points is more than the {MAX_CASES} cases a study may have; "
+                                 f"reduce n")
+    if not _is_int(seed) or seed < 0:
+        ctx.fail(ypath + ("seed",), f"expected a whole number >= 0, got {_describe(seed)}; write e.g. seed: 7")
+    ranges = sample["ranges"]
+    rpath = ypath + ("ranges",)
+    if not isinstance(ranges, Mapping) or not ranges:
+        ctx.fail(rpath, f"expected a non-empty mapping of dotted path -> [low, high], got {_describe(ranges)}; "
+                        f"write e.g. ranges: {{aircraft.mass: [9200, 9400]}}")
+    targets, lows, highs = [], [], []
+    for key, bounds in ranges.items():
+        kpath = rpath + (key,)
+        target = _check_path(ctx, kpath, key, leaf_only=True)
+        _claim(ctx, kpath, target, claimed)
+        if not isinstance(bounds, (list, tuple)) or len(bounds) != 2:
+            ctx.fail(kpath, f"expected [low, high], got {_describe(bounds)}; write e.g. [9200, 9400]")
+        lo, hi = (_check_leaf(ctx, kpath + (i,), *target, b, numbers_only=True) for i, b in enumerate(bounds))
+        if not lo < hi:
+            ctx.fail(kpath, f"low {lo!r} is not below high {hi!r}; write [low, high] with low < high")
+        targets.append((key, target))
+        lows.append(lo)
+        highs.append(hi)
+    unit = _sample_unit(method, int(n), len(targets), int(seed))
+    points = np.asarray(lows) + unit * (np.asarray(highs) - np.asarray(lows))
+    rows = [[(t, float(points[i, j]), rpath + (key,)) for j, (key, t) in enumerate(targets)]
+            for i in range(int(n))]
+    shown = {key: [float(x) for x in points[:, j]] for j, (key, _) in enumerate(targets)}
+    return [_Axis(rows)], shown
+
+
+# ---------------------------------------------------------------- sections
+def _check_name(ctx: _Context, data: Mapping) -> str:
+    if "name" not in data:
+        ctx.fail((), "missing required key 'name'; add e.g. name: my_study (it names results/<name>/)")
+    name = data["name"]
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        safe = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_") if isinstance(name, str) else ""
+        shown = repr(name) if isinstance(name, str) else _describe(name)
+        ctx.fail(("name",), f"unsafe name {shown}: only letters, digits, '_' and '-' are allowed "
+                            f"(it names the results directory); write e.g. name: {safe or 'my_study'}")
+    return name
+
+
+def _check_models(ctx: _Context, value: Any) -> tuple[str, ...]:
+    if value is None:
+        return tuple(MODELS)
+    items = _check_list(ctx, ("models",), value, "models")
+    seen = set()
+    for i, item in enumerate(items):
+        if item not in MODELS:
+            if isinstance(item, str):
+                ctx.unknown(("models", i), item, MODELS, what="model")
+            ctx.fail(("models", i), f"expected a model name ({', '.join(MODELS)}), got {_describe(item)}")
+        if item in seen:
+            ctx.fail(("models", i), f"model {item!r} is listed twice; list each model once")
+        seen.add(item)
+    return tuple(m for m in MODELS if m in seen)
+
+
+def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...]]:
+    tolerances = dict(DEFAULT_TOLERANCES)
+    if value is None:
+        return tolerances, DEFAULT_CHANNELS
+    ypath = ("adequacy",)
+    if not isinstance(value, Mapping):
+        ctx.fail(ypath, f"expected a mapping with {', '.join(ADEQUACY_KEYS)}, got {_describe(value)}; "
+                        f"write e.g. adequacy: {{tolerances: {{theta_deg: 1.5}}}}")
+    for key in value:
+        if key not in ADEQUACY_KEYS:
+            ctx.unknown(ypath + (key,), key, ADEQUACY_KEYS)
+    given = value.get("tolerances")
+    if given is not None:
+        if not isinstance(given, Mapping):
+            ctx.fail(ypath + ("tolerances",), f"expected a mapping of tolerance -> number, got {_describe(given)}; "
+                                              f"write e.g. {{theta_deg: 1.5}}")
+        for key, tol in given.items():
+            tpath = ypath + ("tolerances", key)
+            if key not in DEFAULT_TOLERANCES:
+                ctx.unknown(tpath, key, tuple(DEFAULT_TOLERANCES))
+            x = _real(ctx, tpath, tol, expected="a positive number", example=repr(DEFAULT_TOLERANCES[key]))
+            if x <= 0:
+                ctx.fail(tpath, f"got {_describe(tol)}; expected a positive number, e.g. {DEFAULT_TOLERANCES[key]!r}")
+            tolerances[key] = x
+    channels = value.get("channels")
+    if channels is None:
+        return tolerances, DEFAULT_CHANNELS
+    cpath = ypath + ("channels",)
+    items = _check_list(ctx, cpath, channels, "adequacy.channels")
+    for i, item in enumerate(items):
+        if item not in CHANNELS:
+            if isinstance(item, str):
+                ctx.unknown(cpath + (i,), item, CHANNELS, what="channel")
+            ctx.fail(cpath + (i,), f"expected a channel name ({', '.join(CHANNELS)}), got {_describe(item)}")
+        if item in items[:i]:
+            ctx.fail(cpath + (i,), f"channel {item!r} is listed twice; list each channel once")
+    return tolerances, tuple(items)
+
+
+def _check_case(ctx: _Context, index: int, tree: dict, origins: dict) -> None:
+    """Checks that involve more than one leaf of a resolved case."""
+    sim = tree["simulation"]
+    t_end, dt_out = sim["t_end"], sim["dt_out"]
+    where = origins.get("simulation.dt_out") or origins.get("simulation.t_end") or ()
+    if dt_out > t_end:
+        ctx.fail(where, f"case {index}: simulation.dt_out = {dt_out!r} is larger than simulation.t_end = "
+                        f"{t_end!r}; make dt_out <= t_end")
+    ratio = t_end / dt_out
+    if abs(ratio - round(ratio)) > WHOLE_RATIO_RTOL * max(1.0, ratio):
+        ctx.fail(where, f"case {index}: simulation.t_end = {t_end!r} is not a whole number of "
+                        f"dt_out = {dt_out!r} (ratio {ratio:.6g}); t_end must be an output time: "
+                        f"choose dt_out = t_end / N for a whole N, e.g. {t_end / max(1, round(ratio)):.6g}")
+    if sum(k in tree["engine"] for k in ENGINE_ALTERNATIVES) != 1:  # pragma: no cover - merge_case keeps one
+        ctx.fail(where, f"case {index}: the engine needs exactly one of thrust, schedule")
+
+
+def _floatify(value: Any) -> Any:
+    """Integers to floats throughout a tree, so 9300 and 9300.0 hash alike."""
+    if isinstance(value, dict):
+        return {k: _floatify(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_floatify(v) for v in value]
+    if _is_real(value):
+        return float(value)
+    return value
+
+
+def _flatten(tree: dict) -> dict:
+    flat = {}
+    for group, sub in tree.items():
+        for key, value in sub.items():
+            flat[f"{group}.{key}"] = json.dumps(value) if isinstance(value, list) else value
+    return flat
+
+
+# ---------------------------------------------------------------- public API
+@dataclass(frozen=True)
+class Case:
+    """One fully resolved case of a study.
+
+    Attributes
+    ----------
+    case_id : str
+        16 hex digits: SHA-256 of the canonical JSON of ``tree`` (sorted keys,
+        numbers as float repr) and :func:`clfstudy.version.code_hash`.
+    index : int
+        Position in the expansion order, from 0.
+    tree : dict
+        The full case tree (nominal <- base <- simulation <- axis values), numbers
+        as float; the engine group holds exactly one of ``thrust``, ``schedule``.
+    inputs : dict
+        ``{"group.key": value}`` for every leaf of ``tree``; a list value (thrust
+        schedule) as its JSON text.
+    """
+
+    case_id: str
+    index: int
+    tree: dict
+    inputs: dict
+
+    def __hash__(self) -> int:
+        return hash(self.case_id)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated, expanded study.
+
+    Attributes
+    ----------
+    name, description : str
+        From the study file; ``name`` matches ``[A-Za-z0-9_-]+``.
+    source_text : str
+        The YAML as given.
+    path : str or None
+        The file it came from, if any.
+    cases : tuple of Case
+        In expansion order: grid axes in given order (the first slowest), then
+        the zip axis, then the sample points (fastest).
+    axes : dict
+        What varies, in order: ``{"group.key": [values]}`` per grid axis (for
+        a group-level axis ``{"group": [mappings as given]}``), one
+        ``{"zip(p1, p2)": [(v1, v2), ...]}`` for the zip axis, and
+        ``{"group.key": [n sampled values]}`` per sampled range.  Numbers as float.
+    models : tuple of str
+        Models run per case, in registry order (:data:`clfstudy.trajectory.MODELS`).
+    tolerances : dict
+        :data:`DEFAULT_TOLERANCES` overridden by ``adequacy.tolerances``.
+    channels : tuple of str
+        Adequacy verdict channels.
+    study_hash : str
+        16 hex digits over the case ids, models, tolerances and channels.
+    """
+
+    name: str
+    description: str
+    source_text: str
+    path: str | None
+    cases: tuple[Case, ...]
+    axes: dict
+    models: tuple[str, ...]
+    tolerances: dict
+    channels: tuple[str, ...]
+    study_hash: str
+
+    def __hash__(self) -> int:
+        return hash(self.study_hash)
+
+
+def study_from_mapping(data: dict, *, source: str = "<mapping>", source_text: str = "") -> Study:
+    """Validate and expand a study given as a mapping (the parsed YAML).
+
+    Parameters
+    ----------
+    data : mapping
+        The top-level study mapping (keys ``name``, ``description``, ``base``,
+        ``grid``, ``zip``, ``sample``, ``models``, ``simulation``, ``adequacy``).
+    source : str, optional
+        Prefix of error messages (a file name).
+    source_text : str, optional
+        Text stored as :attr:`Study.source_text`; when empty, ``data`` dumped
+        as YAML.
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    StudyError
+        On the first problem found; nothing is returned unless every case is valid.
+    """
+    return _build(data, _Context(source), source_text=source_text, path=None)
+
+
+def parse_study(text: str, *, source: str = "<string>") -> Study:
+    """Validate and expand a study given as YAML text (safe loader only).
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+    source : str, optional
+        Prefix of error messages (a file name).
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    StudyError
+        On YAML syntax errors (with their line) and on any invalid input.
+    """
+    data, lines = _load_yaml(text, source)
+    return _build(data, _Context(source, lines), source_text=text, path=None)
+
+
+def load_study(path, *, overrides: dict | None = None) -> Study:
+    """Read, validate and expand a study file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The YAML study file.
+    overrides : mapping, optional
+        Merged over the file's top-level mapping before validation: a mapping
+        merges key by key (recursively), anything else replaces, e.g.
+        ``{"simulation": {"t_end": 10.0}}`` or ``{"name": "robust_short"}``.
+        Errors in overridden entries say ``(from overrides)``.
+
+    Returns
+    -------
+    Study
+
+    Raises
+    ------
+    StudyError
+        When the file is missing or unreadable, is not UTF-8 YAML, or the study is invalid.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StudyError(f"{source}: cannot read the study file: no such file; check the path") from None
+    except IsADirectoryError:
+        raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file") from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"{source}: cannot read the study file: not UTF-8 text (byte {exc.start}); "
+                         f"save it as UTF-8") from None
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read the study file: {exc.strerror or exc}; "
+                         f"check the path and its permissions") from None
+    data, lines = _load_yaml(text, source)
+    overridden: set = set()
+    if overrides:
+        if not isinstance(data, Mapping):
+            _Context(source).fail((), _top_level_message(data))
+        if not isinstance(overrides, Mapping):
+            raise StudyError(f"{source}: overrides must be a mapping, got {_describe(overrides)}")
+        data = _deep_merge(data, overrides, (), overridden)
+    return _build(data, _Context(source, lines, overridden), source_text=text, path=source)
+
+
+# ---------------------------------------------------------------- loading
+class _StudyLoader(yaml.SafeLoader):
+    """The safe loader, also reading ``1e-7`` (no dot) as a float, as YAML 1.2 does."""
+
+
+_StudyLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_StudyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def _load_yaml(text: str, source: str) -> tuple[Any, dict]:
+    """Parse one YAML document; return the data and ``{path tuple: line}``."""
+    if not isinstance(text, str):
+        raise StudyError(f"{source}: expected YAML text (str), got {_describe(text)}")
+    loader = _StudyLoader(text)
+    try:
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
+        lines: dict = {}
+        if node is not None:
+            _line_map(loader, node, (), lines, source, set())
+    except yaml.constructor.ConstructorError as exc:
+        raise StudyError(f"{source}: unsupported YAML{_mark(exc)}: {_problem(exc)}; "
+                         f"use plain YAML (no tags such as !!python/...)") from None
+    except yaml.MarkedYAMLError as exc:
+        raise StudyError(f"{source}: YAML syntax error{_mark(exc)}: {_problem(exc)}; "
+                         f"fix the YAML there") from None
+    except yaml.YAMLError as exc:
+        raise StudyError(f"{source}: YAML error: {exc}; fix the YAML") from None
+    finally:
+        loader.dispose()
+    return data, lines
+
+
+def _mark(exc: yaml.MarkedYAMLError) -> str:
+    mark = exc.problem_mark or exc.context_mark
+    return f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+
+
+def _problem(exc: yaml.MarkedYAMLError) -> str:
+    return "; ".join(p for p in (exc.context, exc.problem) if p)
+
+
+def _line_map(loader, node, path: tuple, out: dict, source: str, visited: set) -> None:
+    # An aliased node is walked once only (its other paths fall back to the
+    # alias's line): this keeps recursive aliases and alias bombs linear.
+    if id(node) in visited:
+        return
+    visited.add(id(node))
+    if isinstance(node, yaml.MappingNode):
+        first: dict = {}
+        for knode, vnode in node.value:
+            if not isinstance(knode, yaml.ScalarNode) or knode.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = loader.construct_object(knode, deep=True)
+            line = knode.start_mark.line + 1
+            if key in first:
+                raise StudyError(f"{source}: {_fmt(path + (key,))} (line {line}): duplicate key {key!r} "
+                                 f"(first at line {first[key]}); keep only one")
+            first[key] = line
+            out[path + (key,)] = line
+            _line_map(loader, vnode, path + (key,), out, source, visited)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            out[path + (i,)] = item.start_mark.line + 1
+            _line_map(loader, item, path + (i,), out, source, visited)
+
+
+def _deep_merge(data: Mapping, overrides: Mapping, path: tuple, touched: set) -> dict:
+    out = dict(data)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _deep_merge(out[key], value, path + (key,), touched)
+        else:
+            out[key] = copy.deepcopy(value)
+            touched.add(path + (key,))
+    return out
+
+
+def _top_level_message(data: Any) -> str:
+    return (f"the study must be a mapping with keys such as name, base, grid; got {_describe(data)}; "
+            f"start the file with e.g. 'name: my_study'")
+
+
+# ---------------------------------------------------------------- building
+def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> Study:
+    if not isinstance(data, Mapping):
+        ctx.fail((), _top_level_message(data))
+    for key in data:
+        if key not in TOP_LEVEL_KEYS:
+            ctx.unknown((key,), key, TOP_LEVEL_KEYS)
+    name = _check_name(ctx, data)
+    description = data.get("description")
+    if description is None:
+        description = ""
+    if not isinstance(description, str):
+        ctx.fail(("description",), f"expected text, got {_describe(description)}; write e.g. "
+                                   f"description: \"mass robustness\"")
+    models = _check_models(ctx, data.get("models"))
+    tolerances, channels = _check_adequacy(ctx, data.get("adequacy"))
+
+    base = _check_tree(ctx, ("base",), data.get("base") or {})
+    base_tree = merge_case(base)
+    origins = {f"{g}.{k}": ("base", g, k) for g, sub in base.items() for k in sub}
+    simulation = data.get("simulation")
+    if simulation is not None:
+        sim = _check_group(ctx, ("simulation",), "simulation", simulation)
+        base_tree = merge_case({"simulation": sim}, base=base_tree)
+        origins.update({f"simulation.{k}": ("simulation", k) for k in sim})
+
+    claimed: list = []
+    axes: list[_Axis] = []
+    shown: dict = {}
+    for section in (_grid_axes(ctx, data.get("grid"), claimed), _zip_axis(ctx, data.get("zip"), claimed),
+                    _sample_axis(ctx, data.get("sample"), claimed)):
+        axes.extend(section[0])
+        shown.update(section[1])
+
+    n_cases = math.prod(len(axis.values) for axis in axes)
+    if n_cases > MAX_CASES:
+        ctx.fail((), f"the study expands to {n_cases} cases, more than {MAX_CASES}; "
+                     f"reduce the axes or sample.n")
+    code = version.code_hash()
+    cases, seen = [], {}
+    for index, combo in enumerate(itertools.product(*(axis.values for axis in axes))):
+        assignments = [a for value in combo for a in value]
+        tree, case_origins = _resolve(base_tree, origins, assignments)
+        _check_case(ctx, index, tree, case_origins)
+        text = _canonical(tree)
+        if text in seen:
+            ctx.fail((), f"cases {seen[text]} and {index} resolve to the same case tree "
+                         f"({_differences(cases[seen[text]][1], assignments)}); "
+                         f"remove the values that repeat the other case")
+        seen[text] = index
+        case_id = _hash({"tree": tree, "code_hash": code})
+        cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=_flatten(tree)), assignments))
+
+    case_list = tuple(case for case, _ in cases)
+    study_hash = _hash({"case_ids": [c.case_id for c in case_list], "models": list(models),
+                        "tolerances": tolerances, "channels": list(channels)})
+    if not source_text:
+        source_text = yaml.safe_dump(_plain(data), sort_keys=False)
+    return Study(name=name, description=description, source_text=source_text, path=path,
+                 cases=case_list, axes=shown, models=models, tolerances=tolerances,
+                 channels=channels, study_hash=study_hash)
+
+
+def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, dict]:
+    """Apply a case's axis values over the base tree; also say where each leaf came from."""
+    replaced, partial = {}, {}
+    case_origins = dict(origins)
+    for (group, key), value, where in assignments:
+        if key is None:
+            replaced[group] = value
+            for k in _CASE_SCHEMA[group]:
+                case_origins.pop(f"{group}.{k}", None)
+            case_origins.update({f"{group}.{k}": where for k in value})  # the item names them all
+        else:
+            partial.setdefault(group, {})[key] = value
+            case_origins[f"{group}.{key}"] = where
+    tree = merge_case(partial, base={**base_tree, **replaced})
+    return _floatify(tree), case_origins
+
+
+def _differences(first: list, second: list) -> str:
+    pairs = [f"{_fmt(a[2])} vs {_fmt(b[2])}" for a, b in zip(first, second) if a[2] != b[2]]
+    return "; ".join(pairs) if pairs else "same values"
