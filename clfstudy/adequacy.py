@@ -317,7 +317,8 @@ def b2_weighted_rms(
     return {"B2": j, "B2_pass": _ok(j, B2_LIMIT)}
 
 
-def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray) -> tuple[float, float, float, float]:
+def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray, *,
+                        floor: float = 0.0) -> tuple[float, float, float, float]:
     """Theil inequality coefficient of two series on their deviations from the initial value.
 
     With ``d_S = y_S - y_S[0]``, ``d_F = y_F - y_F[0]`` and ``MSE = mean((d_F - d_S)^2)``:
@@ -331,10 +332,17 @@ def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray) -> tuple[float, float,
     Taking deviations removes a constant offset (a different trim, say): B3 measures
     the shape of the response, B1/B2 the absolute difference.
 
+    ``floor`` bounds the denominator from below: ``U = sqrt(MSE) / max(rms(d_S) + rms(d_F),
+    floor)``.  B3 passes the channel's tolerance, so a channel the controller holds
+    (pitch, whose deviations are round-off) is not judged by noise over noise: there U
+    measures the difference in tolerance units instead, as B1 does.
+
     Parameters
     ----------
     y_s, y_f : ndarray, shape (n,)
         The two series, any unit (U is dimensionless), ``n >= 1``.
+    floor : float
+        Smallest denominator, in the unit of the series (default 0: the textbook U).
 
     Returns
     -------
@@ -347,7 +355,7 @@ def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray) -> tuple[float, float,
     mse = float(np.mean((d_f - d_s) ** 2))
     if mse == 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    u = math.sqrt(mse) / (math.sqrt(np.mean(d_s**2)) + math.sqrt(np.mean(d_f**2)))
+    u = math.sqrt(mse) / max(math.sqrt(np.mean(d_s**2)) + math.sqrt(np.mean(d_f**2)), floor)
     m_s, m_f = float(np.mean(d_s)), float(np.mean(d_f))
     s_s, s_f = float(np.std(d_s)), float(np.std(d_f))
     cov = float(np.mean((d_s - m_s) * (d_f - m_f)))
@@ -358,14 +366,19 @@ def b3_theil(
     traj_s: Mapping[str, np.ndarray],
     traj_f: Mapping[str, np.ndarray],
     *,
+    tolerances: Mapping[str, float] | None = None,
     channels: Sequence[str] | None = None,
 ) -> dict[str, float | bool]:
     """B3, Theil's U per channel on deviations from the initial value (:func:`theil_decomposition`).
+
+    The channel's tolerance is the floor of U's denominator (see :func:`theil_decomposition`).
 
     Parameters
     ----------
     traj_s, traj_f : mapping of str to ndarray, shape (n_s,), (n_f,)
         As :func:`b1_tolerance_box`.
+    tolerances : mapping, optional
+        Overrides of :data:`DEFAULT_TOLERANCES` (user units).
     channels : sequence of str, optional
         Verdict channels (default :data:`DEFAULT_CHANNELS`).
 
@@ -377,10 +390,12 @@ def b3_theil(
         every verdict channel.  NaN / False for too few samples.
     """
     verdict = _verdict_channels(channels)
+    tol = si_tolerances(tolerances)
     cs, cf, n = _common_prefix(traj_s, traj_f, ALL_CHANNELS)
     out: dict[str, float | bool] = {}
     for ch in ALL_CHANNELS:
-        values = theil_decomposition(cs[ch], cf[ch]) if n >= MIN_SAMPLES else (math.nan,) * 4
+        values = (theil_decomposition(cs[ch], cf[ch], floor=tol[ch]) if n >= MIN_SAMPLES
+                  else (math.nan,) * 4)
         for suffix, value in zip(_B3_SUFFIXES, values):
             out[f"B3_{ch}{suffix}"] = float(value)
     out["B3_pass"] = all(_ok(out[f"B3_{ch}"], B3_LIMIT) for ch in verdict)
@@ -885,7 +900,7 @@ def compare_pair(
     row: dict[str, Any] = {}
     row.update(b1_tolerance_box(traj_s, traj_f, tolerances=tolerances, channels=verdict))
     row.update(b2_weighted_rms(traj_s, traj_f, tolerances=tolerances, channels=verdict))
-    row.update(b3_theil(traj_s, traj_f, channels=verdict))
+    row.update(b3_theil(traj_s, traj_f, tolerances=tolerances, channels=verdict))
     row.update(b4_frechet(traj_s, traj_f, tolerances=tolerances))
     row.update(t1_outcome(traj_s, traj_f, status_s=status_s, status_f=status_f, tolerances=tolerances))
     row.update(t2_attractor(traj_s, traj_f, tolerances=tolerances))

@@ -183,7 +183,8 @@ def test_theil_offset_after_start_closed_form():
 def test_theil_fails_on_a_different_shape():
     traj = make_traj()
     other = dict(traj, alpha=traj["alpha"][0] - (traj["alpha"] - traj["alpha"][0]))  # mirrored
-    row = ad.b3_theil(traj, other)
+    # a tolerance far below the signal: the textbook U, no floor
+    row = ad.b3_theil(traj, other, tolerances={"alpha_deg": 1e-9})
     assert row["B3_alpha"] == pytest.approx(1.0, rel=1e-12)
     assert not row["B3_pass"]
 
@@ -392,3 +393,16 @@ def test_check_registry_matches_columns():
         assert f"{check}_pass" in ad.PAIR_COLUMNS
     assert len(set(ad.PAIR_COLUMNS)) == len(ad.PAIR_COLUMNS)
     assert list(itertools.islice(ad.PAIR_COLUMNS, 3)) == ["status_simplified", "status_full", "reason"]
+
+
+def test_theil_floor_ignores_round_off_on_a_held_channel():
+    """A channel the controller holds (deviations at round-off) is judged in tolerance units."""
+    traj = make_traj()
+    n = len(traj["t"])
+    held = np.full(n, 0.8)
+    noise = held + 1e-16 * np.sin(np.arange(n))
+    textbook = ad.theil_decomposition(held + 2e-16 * np.cos(np.arange(n)), noise)[0]
+    assert textbook > 0.1  # noise over noise
+    row = ad.b3_theil(dict(traj, pitch=held + 2e-16 * np.cos(np.arange(n))), dict(traj, pitch=noise))
+    assert row["B3_pitch"] < 1e-12
+    assert row["B3_pass"]
