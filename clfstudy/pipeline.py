@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import adequacy
+from . import adequacy as metrics
 from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
 from .diagnostics import closed_loop_jacobians, ftle
@@ -73,7 +73,7 @@ def topology_figures(params: CaseParams, run: RunResult, *, h_max: float = MAX_S
     if len(run) == 0:
         return None, math.nan
     t = run["t"]
-    wanted = adequacy.jacobian_times(params.t_end)
+    wanted = metrics.jacobian_times(params.t_end)
     wanted = wanted[wanted <= t[-1]]
     index = np.clip(np.rint(wanted / params.dt_out).astype(int), 0, len(t) - 1)
     Y = _states(run)
@@ -106,7 +106,7 @@ def run_summary(run: RunResult) -> dict:
 
 
 def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None = None,
-             channels: Sequence[str] | None = None) -> CaseOutcome:
+             channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
     """Run one case on each model and compare the pair.
 
     Parameters
@@ -117,6 +117,9 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         Models to run; the adequacy row needs both.
     tolerances, channels
         Adequacy settings (see :func:`clfstudy.adequacy.compare_pair`).
+    adequacy : bool
+        False skips the T3/T4 figures and the pair row (runs only; used to measure the
+        cost of the metrics).
     """
     runs: dict[str, RunResult] = {}
     figures: dict[str, tuple] = {}
@@ -124,7 +127,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         try:
             params = resolve(case.tree)
             run = simulate(params, model)
-            figures[model] = topology_figures(params, run)
+            figures[model] = topology_figures(params, run) if adequacy else (None, math.nan)
         except Exception as error:  # failure isolation: the error becomes data
             run = _failed_run(model, error)
             figures[model] = (None, math.nan)
@@ -136,14 +139,14 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
                "ftle": figures[model][1]}
         rows.append(row)
     pair = None
-    if all(m in runs for m in MODELS):
+    if adequacy and all(m in runs for m in MODELS):
         s, f = runs[MODELS[0]], runs[MODELS[1]]
-        metrics = adequacy.compare_pair(
+        row = metrics.compare_pair(
             s.columns, f.columns, status_s=s.status, status_f=f.status, message_s=s.message,
             message_f=f.message, jacobians_s=figures[MODELS[0]][0], jacobians_f=figures[MODELS[1]][0],
             ftle_s=figures[MODELS[0]][1], ftle_f=figures[MODELS[1]][1],
             tolerances=tolerances, channels=channels)
-        pair = {"case_id": case.case_id, **case.inputs, **metrics}
+        pair = {"case_id": case.case_id, **case.inputs, **row}
     return CaseOutcome(case_id=case.case_id, runs=rows, pair=pair, trajectories=runs)
 
 

@@ -1,0 +1,4 @@
+"""``python -m clfstudy``: the command line."""
+from .cli import main
+
+main()

@@ -1,0 +1,486 @@
+"""Parallel execution of a study: batches, backends, resume, progress.
+
+The cases are cut, in case order, into batches on a fixed grid (batch ``k``
+holds the cases ``k*batch_size .. (k+1)*batch_size - 1`` that are not finished
+yet, split where a finished case interrupts them).  One batch is one task: the
+worker runs the case function on each case and writes the batch's part files
+itself (:class:`clfstudy.store.BatchWriter`); the parent only receives the
+statuses, so its memory does not grow with the study.  What a batch writes
+depends on its cases alone, never on which worker ran it or when, so every
+backend and every number of jobs gives the same tables.
+
+Exit codes: 0 when every run completed, 1 when any run is ``diverged``,
+``solver_failed`` or ``error``, 130 when interrupted (finished batches are kept;
+run the same command again to resume).
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+from . import store
+from .trajectory import MODELS, STATUSES
+
+__all__ = ["run_study", "StudySummary", "RunOptionError", "BACKENDS", "default_batch_size",
+           "plan_batches", "run_batch", "BatchTask", "BatchReport"]
+
+log = logging.getLogger("clfstudy")
+
+BACKENDS = ("loky", "dask", "serial")
+"""Registry of execution backends (the CLI's ``--backend`` choices)."""
+FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
+"""Run statuses that make the exit code 1."""
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+
+MAX_BATCH_SIZE = 32
+"""Upper bound of the default batch size [cases]."""
+BATCHES_PER_WORKER = 8
+"""Default batches per worker: enough for load balance, few enough that dispatch is cheap."""
+THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}
+"""One thread per worker process: the parallelism is across processes."""
+LOG_EVERY_FRACTION = 0.1
+"""Without a terminal, a progress line every this fraction of the cases."""
+
+
+class RunOptionError(ValueError):
+    """An option of :func:`run_study` is invalid (raised before anything runs)."""
+
+
+# --------------------------------------------------------------------------- batches
+def default_batch_size(n_cases: int, jobs: int) -> int:
+    """``max(1, min(MAX_BATCH_SIZE, n_cases // (jobs * BATCHES_PER_WORKER)))``."""
+    return max(1, min(MAX_BATCH_SIZE, n_cases // (max(1, jobs) * BATCHES_PER_WORKER)))
+
+
+def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> list[list[Any]]:
+    """Pending cases cut into batches of consecutive cases on the fixed grid of ``batch_size``.
+
+    Each batch is a contiguous range of case positions holding no finished case,
+    so part files (named by a batch's first position) sort in case order.
+    """
+    done = set(done)
+    batches: list[list[Any]] = []
+    current: list[Any] = []
+    for pos, case in enumerate(cases):
+        if case.case_id in done or (pos % batch_size == 0 and current):
+            if current:
+                batches.append(current)
+            current = []
+        if case.case_id not in done:
+            current.append((pos, case))
+    if current:
+        batches.append(current)
+    return batches
+
+
+@dataclass(frozen=True)
+class BatchTask:
+    """Everything a worker needs for one batch (small and picklable)."""
+
+    root: str
+    bid: str
+    session: str
+    cases: tuple
+    models: tuple
+    tolerances: dict
+    channels: tuple
+    case_fn: Callable | None
+    input_types: dict
+    limit_threads: bool = True
+
+
+@dataclass(frozen=True)
+class BatchReport:
+    """What a worker sends back: ``(case_id, model, status)`` per run."""
+
+    bid: str
+    statuses: tuple
+    committed: bool
+    wall_s: float
+
+
+def _limit_threads() -> None:
+    # For a scheduler we did not start; before numba / BLAS start their pools.
+    for key, value in THREAD_ENV.items():
+        os.environ.setdefault(key, value)
+
+
+def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: float):
+    message = f"{type(exc).__name__}: {exc}"
+    runs = [{"case_id": case.case_id, "model": m, **case.inputs, "status": "error",
+             "message": message, "t_final": math.nan, "n_rhs": 0, "n_steps": 0,
+             "wall_s": wall} for m in models]
+    pair = None
+    if set(MODELS) <= set(models):
+        pair = {"case_id": case.case_id, **case.inputs,
+                **{f"status_{m}": "error" for m in MODELS}, "reason": message,
+                "bounded": False, "equivalent": False, "adequate": False}
+    return runs, pair, {}
+
+
+def _run_case(case_fn: Callable, case: Any, task: BatchTask):
+    start = time.perf_counter()
+    try:
+        outcome = case_fn(case, models=task.models, tolerances=task.tolerances,
+                          channels=task.channels)
+        runs = [dict(r) for r in outcome.runs]
+        for r in runs:
+            r.setdefault("case_id", case.case_id)
+        pair = None if outcome.pair is None else dict(outcome.pair)
+        trajectories = dict(outcome.trajectories or {})
+        if {r.get("model") for r in runs} != set(task.models):
+            raise ValueError(f"the case function returned runs for {[r.get('model') for r in runs]}, "
+                             f"expected one per model of {list(task.models)}")
+        return runs, pair, trajectories
+    except Exception as exc:  # noqa: BLE001 - a failed case is data (style rule 5)
+        return _error_outcome(case, task.models, exc, time.perf_counter() - start)
+
+
+def run_batch(task: BatchTask) -> BatchReport:
+    """Run one batch and write its parts (executed in a worker)."""
+    if task.limit_threads:
+        _limit_threads()
+    start = time.perf_counter()
+    case_fn = task.case_fn
+    if case_fn is None:
+        from .pipeline import run_case as case_fn
+    writer = store.BatchWriter(task.root, task.bid, task.session, input_types=task.input_types)
+    statuses = []
+    try:
+        for case in task.cases:
+            runs, pair, trajectories = _run_case(case_fn, case, task)
+            writer.add(case.case_id, runs, pair, trajectories)
+            statuses.extend((case.case_id, r.get("model"), r.get("status")) for r in runs)
+        committed = writer.commit()
+    finally:
+        writer.abort()
+    return BatchReport(bid=task.bid, statuses=tuple(statuses), committed=committed,
+                       wall_s=time.perf_counter() - start)
+
+
+# --------------------------------------------------------------------------- backends
+def _serial(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
+    for task in tasks:
+        yield run_batch(task)
+
+
+def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
+    import joblib
+
+    # inner_max_num_threads sets the OMP/OPENBLAS/MKL/NUMBA_NUM_THREADS of the workers.
+    with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
+        parallel = joblib.Parallel(n_jobs=jobs, batch_size=1, return_as="generator_unordered")
+        yield from parallel(joblib.delayed(run_batch)(t) for t in tasks)
+
+
+def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None, env=dict(THREAD_ENV))
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    futures = []
+    try:
+        futures = [client.submit(run_batch, t, key=f"clfstudy-batch-{t.session}-{t.bid}",
+                                 pure=False) for t in tasks]
+        for future in as_completed(futures):
+            yield future.result()
+            future.release()
+    finally:
+        if futures:
+            client.cancel(futures)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+_EXECUTORS = {"serial": _serial, "loky": _loky, "dask": _dask}
+
+
+# --------------------------------------------------------------------------- progress
+class _Progress:
+    """A tqdm bar on a terminal, plain lines otherwise, nothing when disabled."""
+
+    def __init__(self, name: str, total: int, initial: int, mode: bool | None, verbose: bool):
+        stream = sys.stderr
+        tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.kind = None if mode is False else ("bar" if (mode is True or tty) else "lines")
+        self.name, self.total, self.done, self.failed = name, total, initial, 0
+        self.initial, self.verbose, self.stream = initial, verbose, stream
+        self.start = time.perf_counter()
+        step = max(1, math.ceil(total * LOG_EVERY_FRACTION))
+        self.next_line = initial + step
+        self.step = step
+        self.bar = None
+        if self.kind == "bar":
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, unit="case", desc=name, file=stream,
+                            dynamic_ncols=True, smoothing=0.1)
+            self.bar.set_postfix(failed=0)
+
+    def update(self, n_cases: int, n_failed: int) -> None:
+        self.done += n_cases
+        self.failed += n_failed
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(n_cases)
+        elif self.kind == "lines" and (self.verbose or self.done >= self.next_line
+                                       or self.done == self.total):
+            while self.next_line <= self.done:
+                self.next_line += self.step
+            elapsed = time.perf_counter() - self.start
+            rate = (self.done - self.initial) / elapsed if elapsed > 0 else float("nan")
+            eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+            print(f"{self.name}: {self.done}/{self.total} cases "
+                  f"({100 * self.done / max(1, self.total):.0f} %), {self.failed} failed runs, "
+                  f"{rate:.1f} cases/s, ETA {eta:.0f} s", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# --------------------------------------------------------------------------- summary
+@dataclass
+class StudySummary:
+    """The outcome of :func:`run_study`.
+
+    Attributes
+    ----------
+    counts : dict
+        Runs by status over the whole study (resumed runs included).
+    n_skipped : int
+        Cases already finished by an earlier run, not run again.
+    wall_s : float
+        Wall-clock time of this call [s].
+    exit_code : int
+        0 all completed, 1 some run not completed, 130 interrupted.
+    """
+
+    name: str
+    out_dir: Path
+    n_cases: int
+    n_runs: int
+    n_skipped: int
+    counts: dict
+    wall_s: float
+    exit_code: int
+    interrupted: bool = False
+    backend: str = "loky"
+    jobs: int = 1
+    batch_size: int = 1
+    n_orphans: int = 0
+
+    @property
+    def n_failed(self) -> int:
+        return sum(self.counts.get(s, 0) for s in FAILED_STATUSES)
+
+    def format(self) -> str:
+        """A human-readable summary (what the CLI prints)."""
+        counts = ", ".join(f"{s} {n}" for s, n in self.counts.items() if n) or "no runs"
+        state = "interrupted" if self.interrupted else "done"
+        lines = [f"study {self.name!r} {state}: {self.n_cases} cases, {self.n_runs} runs "
+                 f"({self.n_skipped} cases resumed) in {self.wall_s:.1f} s "
+                 f"[{self.backend}, {self.jobs} jobs]",
+                 f"  runs by status: {counts}",
+                 f"  results: {self.out_dir}"]
+        if not self.interrupted:
+            lines += ["  read them with:",
+                      f"    import clfstudy; r = clfstudy.load({str(self.out_dir)!r})",
+                      "    r.runs, r.pairs, r.trajectories(case_id=..., model=...)",
+                      f"    pandas.read_parquet({str(self.out_dir / 'runs.parquet')!r})",
+                      f"    pandas.read_parquet({str(self.out_dir / 'trajectories')!r})"]
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- entry point
+def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | None,
+                   case_fn: Callable | None, batch_size: int | None) -> int:
+    if backend not in BACKENDS:
+        raise RunOptionError(f"backend {backend!r} is unknown; expected one of {list(BACKENDS)}")
+    if scheduler is not None and backend != "dask":
+        raise RunOptionError(f"a scheduler address ({scheduler!r}) needs backend 'dask', "
+                             f"not {backend!r}")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise RunOptionError(f"jobs must be a positive integer or None (all cores), got {jobs!r}")
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int)
+                                   or batch_size < 1):
+        raise RunOptionError(f"batch_size must be a positive integer or None, got {batch_size!r}")
+    if case_fn is not None and not callable(case_fn):
+        raise RunOptionError(f"case_fn must be callable, got {type(case_fn).__name__}")
+    unknown = [m for m in study.models if m not in MODELS]
+    if unknown or not study.models:
+        raise RunOptionError(f"study models {list(study.models)}: expected some of {list(MODELS)}")
+    if backend == "serial":
+        return 1
+    if jobs is not None:
+        return jobs
+    if backend == "dask" and scheduler is not None:
+        return 0  # the cluster's size, known once connected
+    import joblib
+
+    return max(1, joblib.cpu_count())
+
+
+def _check_cases(study: Any) -> None:
+    """What the pipeline can check before the first job (every trim has a solution)."""
+    from .pipeline import check_initial_states
+    from .study import StudyError
+
+    try:
+        check_initial_states(study.cases)
+    except StudyError:
+        raise
+    except ValueError as exc:
+        raise StudyError(f"{study.path or study.name}: {exc}") from None
+
+
+SCHEDULER_TIMEOUT = 30
+"""Seconds to wait for a dask scheduler to answer."""
+
+
+def _cluster_size(scheduler: str) -> int:
+    from distributed import Client
+
+    try:
+        with Client(scheduler, timeout=SCHEDULER_TIMEOUT) as probe:
+            return max(1, sum(probe.nthreads().values()))
+    except Exception as exc:  # noqa: BLE001 - any failure to connect is the same problem
+        raise RunOptionError(f"cannot reach the dask scheduler {scheduler!r} ({exc}); check "
+                             f"--scheduler or drop it for a local cluster") from None
+
+
+def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None,
+              backend: str = "loky", scheduler: str | None = None, force: bool = False,
+              progress: bool | None = None, case_fn: Callable | None = None,
+              batch_size: int | None = None, verbose: bool = False) -> StudySummary:
+    """Run every case of ``study`` and store the results in ``out_dir``.
+
+    Parameters
+    ----------
+    study : clfstudy.study.Study
+        A validated study (:func:`clfstudy.study.load_study`).
+    out_dir : path
+        The results directory (created).  If it holds results of the same study,
+        finished cases are kept and skipped (resume).
+    jobs : int, optional
+        Worker processes; default all cores (``serial``: 1; ``dask`` with a
+        scheduler: the cluster's threads).
+    backend : {"loky", "dask", "serial"}
+    scheduler : str, optional
+        Address of a running dask scheduler (``backend="dask"``); workers must
+        see ``out_dir`` (shared file system).  Default: a local cluster on
+        127.0.0.1.
+    force : bool
+        Start over when ``out_dir`` holds results of another study (they are deleted).
+    progress : bool or None
+        ``None``: a bar on a terminal, log lines otherwise; ``True``: a bar;
+        ``False``: silent.
+    case_fn : callable, optional
+        ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
+        default :func:`clfstudy.pipeline.run_case`.  Must be importable by the
+        workers (a module-level function).
+    batch_size : int, optional
+        Cases per task; default :func:`default_batch_size`.
+    verbose : bool
+        A progress line per batch (without a terminal) and more log detail.
+
+    Returns
+    -------
+    StudySummary
+
+    Raises
+    ------
+    RunOptionError
+        An invalid option (before anything is written).
+    clfstudy.study.StudyError
+        A case whose initial state cannot be resolved (default ``case_fn`` only;
+        before anything is written).
+    clfstudy.store.ResultsError
+        ``out_dir`` holds another study's results (without ``force``), is not a
+        results directory, or is in use by another run.
+    """
+    jobs = _check_options(study, jobs, backend, scheduler, case_fn, batch_size)
+    if case_fn is None:
+        _check_cases(study)
+    t0 = time.perf_counter()
+    if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
+        jobs = _cluster_size(scheduler)
+    results = store.ResultsDir(out_dir)
+    results.check(study.study_hash, force=force)  # refuse before writing anything
+    cases = tuple(study.cases)
+    with store.RunLock(results.root):
+        mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock
+        if mode == "overwrite":
+            log.info("removing the old results in %s (--force)", results.root)
+            results.wipe()
+        previous = results.read_manifest() if mode == "resume" else None
+        manifest = store.new_manifest(study, previous=previous)
+        state = results.begin(study, manifest)
+        size = batch_size or default_batch_size(len(cases), jobs)
+        batches = plan_batches(cases, state.done_case_ids, size)
+        n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
+        if n_skipped or state.n_orphans:
+            log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
+                     results.root, n_skipped, len(cases), state.n_orphans)
+        types = store.input_types(cases)
+        tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
+                           session=state.session, cases=tuple(c for _, c in b),
+                           models=tuple(study.models), tolerances=dict(study.tolerances),
+                           channels=tuple(study.channels), case_fn=case_fn, input_types=types,
+                           limit_threads=backend != "serial")
+                 for b in batches]
+        workers = max(1, min(jobs, len(tasks)) if tasks else jobs)
+        bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
+        interrupted = False
+        try:
+            if tasks:
+                for report in _EXECUTORS[backend](tasks, workers, scheduler):
+                    if not report.committed:
+                        raise store.ResultsError(
+                            f"{results.root}: batch {report.bid} was refused (another run took "
+                            f"over the directory)")
+                    failed = sum(s in FAILED_STATUSES for _, _, s in report.statuses)
+                    log.debug("batch %s: %d runs, %d failed, %.2f s", report.bid,
+                              len(report.statuses), failed, report.wall_s)
+                    bar.update(len({c for c, _, _ in report.statuses}), failed)
+        except KeyboardInterrupt:
+            interrupted = True
+        except BaseException:
+            # A worker died (e.g. killed), the disk is full...: keep what is finished.
+            results.write_manifest(store.finish_manifest(
+                manifest, status="failed", counts=results.part_counts(), backend=backend,
+                jobs=workers, batch_size=size, n_cases_resumed=n_skipped))
+            raise
+        finally:
+            bar.close()
+        session = {"backend": backend, "jobs": workers, "batch_size": size,
+                   "n_cases_resumed": n_skipped}
+        if interrupted:
+            counts = results.part_counts()
+            results.write_manifest(store.finish_manifest(manifest, status="interrupted",
+                                                         counts=counts, **session))
+            exit_code = EXIT_INTERRUPTED
+        else:
+            counts = results.consolidate([c.case_id for c in cases], model_order=MODELS)
+            results.write_manifest(store.finish_manifest(manifest, status="complete",
+                                                         counts=counts, **session))
+            failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
+            exit_code = EXIT_FAILED if failed else EXIT_OK
+    return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
+                        n_runs=len(cases) * len(study.models), n_skipped=n_skipped,
+                        counts=counts, wall_s=time.perf_counter() - t0, exit_code=exit_code,
+                        interrupted=interrupted, backend=backend, jobs=workers, batch_size=size,
+                        n_orphans=state.n_orphans)

@@ -1,0 +1,123 @@
+"""Test-local case functions with the shape of :func:`clfstudy.pipeline.run_case`.
+
+They are importable by worker processes and subprocesses (the tests put this
+directory on ``sys.path`` / ``PYTHONPATH``).  Every value is a deterministic
+function of the case's inputs, so serial, loky and dask runs must agree exactly.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from clfstudy.trajectory import BOOL_COLUMNS, TRAJECTORY_COLUMNS, RunResult
+
+SLEEP_ENV = "CLFSTUDY_TEST_SLEEP"
+"""Seconds :func:`slow_case` sleeps per case."""
+FAIL_MASS = 9300.0
+""":func:`flaky_case` raises for cases of this mass and thrust 45200 N."""
+FAIL_THRUST = 45200.0
+
+
+@dataclass
+class Outcome:
+    case_id: str
+    runs: list
+    pair: dict | None
+    trajectories: dict = field(default_factory=dict)
+
+
+def _result(case, model: str) -> RunResult:
+    inp = case.inputs
+    t_end, dt = inp["simulation.t_end"], inp["simulation.dt_out"]
+    t = np.arange(int(round(t_end / dt)) + 1) * dt
+    scale = inp["aircraft.mass"] / 9300.0 * (1.0 if model == "full" else 1.01)
+    cols = {}
+    for k, name in enumerate(TRAJECTORY_COLUMNS):
+        if name == "t":
+            cols[name] = t
+        elif name in BOOL_COLUMNS:
+            cols[name] = np.sin(t * (k + 1) * scale) > 0.5
+        else:
+            cols[name] = np.sin(t * scale + k) * inp["engine.thrust"] / 45200.0
+    diverged = inp["aircraft.mass"] > 9350.0 and model == "full"
+    status = "diverged" if diverged else "completed"
+    return RunResult(model=model, status=status, message="left the envelope" if diverged else "",
+                     t_final=float(t[-1]), n_rhs=100 + len(t), n_steps=len(t), n_rejected=0,
+                     wall_s=time.perf_counter() % 1.0, columns=cols)
+
+
+def fake_case(case, *, models, tolerances, channels) -> Outcome:
+    """A deterministic stand-in for the pipeline: synthetic trajectories, summary rows."""
+    trajectories = {m: _result(case, m) for m in models}
+    runs = []
+    for m, r in trajectories.items():
+        runs.append({"case_id": case.case_id, "model": m, **case.inputs, "status": r.status,
+                     "message": r.message, "t_final": r.t_final, "n_rhs": r.n_rhs,
+                     "n_steps": r.n_steps, "wall_s": r.wall_s,
+                     "e_theta_max": float(np.max(np.abs(r["e_theta"]))),
+                     "frac_dm_limited": float(np.mean(r["dm_limited"]))})
+    pair = None
+    if len(models) == 2:
+        s, f = trajectories["simplified"], trajectories["full"]
+        b1 = float(np.max(np.abs(f["theta"] - s["theta"])) / np.radians(1.5))
+        pair = {"case_id": case.case_id, **case.inputs, "status_simplified": s.status,
+                "status_full": f.status, "B1_theta": b1, "B1": b1, "B1_pass": b1 <= 1.0,
+                "adequate": b1 <= 1.0}
+    return Outcome(case.case_id, runs, pair, trajectories)
+
+
+def slow_case(case, *, models, tolerances, channels) -> Outcome:
+    """:func:`fake_case` after sleeping ``$CLFSTUDY_TEST_SLEEP`` seconds."""
+    time.sleep(float(os.environ.get(SLEEP_ENV, "0.05")))
+    return fake_case(case, models=models, tolerances=tolerances, channels=channels)
+
+
+def flaky_case(case, *, models, tolerances, channels) -> Outcome:
+    """:func:`fake_case`, but raises for one (mass, thrust) combination."""
+    if case.inputs["aircraft.mass"] == FAIL_MASS and case.inputs["engine.thrust"] == FAIL_THRUST:
+        raise RuntimeError("boom in the case function")
+    return fake_case(case, models=models, tolerances=tolerances, channels=channels)
+
+
+# ---------------------------------------------------------------- helpers shared by the tests
+def study_yaml(name: str = "quick", masses=(9200, 9300, 9400), thrusts=(45000, 45200),
+               models=None, t_end: float = 2.0) -> str:
+    """The text of a small grid study."""
+    lines = [f"name: {name}", "description: a tiny test study", "grid:",
+             f"  aircraft.mass: {list(masses)}", f"  engine.thrust: {list(thrusts)}"]
+    if models is not None:
+        lines.append(f"models: {list(models)}")
+    lines.append(f"simulation: {{t_end: {t_end}, dt_out: 0.05}}")
+    return "\n".join(lines) + "\n"
+
+
+def write_study(directory, name: str = "quick", **kwargs):
+    """Write :func:`study_yaml` to ``directory/<name>.yaml``; return the path."""
+    from pathlib import Path
+
+    path = Path(directory) / f"{name}.yaml"
+    path.write_text(study_yaml(name, **kwargs))
+    return path
+
+
+WALL_COLUMNS = ("wall_s",)
+"""Columns that measure time and so differ between any two runs."""
+
+
+def tables(results_dir):
+    """(runs, pairs, trajectories) as read by pandas, wall-clock columns dropped, sorted."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    d = Path(results_dir)
+    runs = pd.read_parquet(d / "runs.parquet")
+    runs = runs.drop(columns=[c for c in runs.columns if c in WALL_COLUMNS])
+    pairs = pd.read_parquet(d / "pairs.parquet") if (d / "pairs.parquet").exists() else None
+    traj = pd.read_parquet(d / "trajectories")
+    traj["model"] = traj["model"].astype(str)
+    traj = traj.sort_values(["case_id", "model", "t"], kind="stable").reset_index(drop=True)
+    return runs, pairs, traj

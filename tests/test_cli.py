@@ -1,0 +1,163 @@
+"""The command line: exit codes 0 / 1 / 2, messages, nothing written on bad input."""
+from __future__ import annotations
+
+import json
+import sys
+import types
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _cases  # noqa: E402
+
+from clfstudy.cli import main  # noqa: E402
+from clfstudy.version import __version__  # noqa: E402
+
+
+
+@pytest.fixture
+def cli(tmp_path, monkeypatch):
+    """A CliRunner in an empty current directory."""
+    monkeypatch.chdir(tmp_path)
+    return CliRunner()
+
+
+@pytest.fixture
+def fake_pipeline(monkeypatch):
+    """``clfstudy.pipeline.run_case`` replaced by the fake case function (serial runs only)."""
+    module = types.ModuleType("clfstudy.pipeline")
+    module.run_case = _cases.fake_case
+    module.check_initial_states = lambda cases: None
+    monkeypatch.setitem(sys.modules, "clfstudy.pipeline", module)
+
+
+def test_version(cli):
+    result = cli.invoke(main, ["--version"])
+    assert result.exit_code == 0
+    assert result.output.strip() == f"clfstudy, version {__version__}"
+
+
+def test_validate_prints_cases_runs_and_axes(cli, tmp_path):
+    path = _cases.write_study(tmp_path)
+    result = cli.invoke(main, ["validate", str(path)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert lines[0] == "study: quick - a tiny test study"
+    assert "cases: 6" in lines
+    assert "models: simplified, full" in lines
+    assert "runs: 12" in lines
+    assert "  aircraft.mass (3): 9200.0, 9300.0, 9400.0" in lines
+    assert "  engine.thrust (2): 45000.0, 45200.0" in lines
+    assert list(tmp_path.iterdir()) == [path]  # validate writes nothing
+
+
+def test_missing_study_file_exit_2_nothing_written(cli, tmp_path):
+    result = cli.invoke(main, ["run", "nope.yaml", "--no-report"])
+    assert result.exit_code == 2
+    assert "nope.yaml" in result.stderr
+    assert result.stderr.count("\n") == 1  # one clear message
+    assert list(tmp_path.iterdir()) == []
+    result = cli.invoke(main, ["validate", "nope.yaml"])
+    assert result.exit_code == 2 and "nope.yaml" in result.stderr
+
+
+def test_invalid_study_exit_2_nothing_written(cli, tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: bad\ngrid:\n  aircraft.mas: [9300]\n")
+    result = cli.invoke(main, ["run", str(path), "--no-report"])
+    assert result.exit_code == 2
+    assert "aircraft.mas" in result.stderr and "mass" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--backend", "threads"], "'threads' is not one of 'loky', 'dask', 'serial'"),
+    (["--jobs", "0"], "0 is not in the range x>=1"),
+    (["--axes", "aircraft.mas"], "--axes: ['aircraft.mas'] not among the study's axes"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "needs backend 'dask', not 'loky'"),
+])
+def test_bad_options_exit_2_nothing_written(cli, tmp_path, args, message):
+    path = _cases.write_study(tmp_path)
+    result = cli.invoke(main, ["run", str(path), "--no-report", *args])
+    assert result.exit_code == 2
+    assert message in result.stderr
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_run_writes_results_and_prints_summary(cli, tmp_path, fake_pipeline):
+    path = _cases.write_study(tmp_path, masses=(9200, 9300))
+    result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report"])
+    assert result.exit_code == 0, result.output + result.stderr
+    out = Path("results") / "quick"
+    assert f"results: {out}" in result.output
+    assert "runs by status: completed 8" in result.output
+    assert "pandas.read_parquet('results/quick/runs.parquet')" in result.output
+    assert "quick: 4/4 cases (100 %)" in result.stderr  # progress lines without a terminal
+    assert len(pd.read_parquet(out / "runs.parquet")) == 8
+    # again: everything is resumed, nothing recomputed
+    again = cli.invoke(main, ["-q", "run", str(path), "--backend", "serial", "--no-report"])
+    assert again.exit_code == 0
+    assert "(4 cases resumed)" in again.output
+    assert again.stderr == ""  # -q: no progress
+
+
+def test_failed_runs_exit_1(cli, tmp_path, fake_pipeline):
+    path = _cases.write_study(tmp_path)  # mass 9400 diverges in the fake
+    result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report",
+                               "--out", "elsewhere"])
+    assert result.exit_code == 1
+    assert "runs by status: completed 10, diverged 2" in result.output
+    assert json.loads((tmp_path / "elsewhere" / "manifest.json").read_text())["counts"][
+        "diverged"] == 2
+
+
+def test_other_study_in_out_dir_exit_2_unchanged(cli, tmp_path, fake_pipeline):
+    first = _cases.write_study(tmp_path, masses=(9200,))
+    assert cli.invoke(main, ["run", str(first), "--backend", "serial", "--no-report"]).exit_code == 0
+    manifest = (tmp_path / "results" / "quick" / "manifest.json").read_text()
+    (tmp_path / "b").mkdir()
+    second = _cases.write_study(tmp_path / "b", masses=(9250,))
+    result = cli.invoke(main, ["run", str(second), "--backend", "serial", "--no-report"])
+    assert result.exit_code == 2
+    assert "results/quick was made by a different study" in result.stderr
+    assert "use --force to start over or --out to write elsewhere" in result.stderr
+    assert (tmp_path / "results" / "quick" / "manifest.json").read_text() == manifest
+    forced = cli.invoke(main, ["run", str(second), "--backend", "serial", "--no-report", "--force"])
+    assert forced.exit_code == 0
+
+
+def test_report_of_a_missing_results_dir_exit_2(cli):
+    result = cli.invoke(main, ["report", "results/none"])
+    assert result.exit_code == 2
+    assert "results/none: no such results directory" in result.stderr
+
+
+def test_run_end_to_end_with_the_report(cli, tmp_path):
+    path = _cases.write_study(tmp_path, "real", masses=(9300,), thrusts=(45200, 44000))
+    result = cli.invoke(main, ["run", str(path), "--jobs", "2"])
+    assert result.exit_code == 0, result.output + result.stderr
+    assert "  report: results/real/report/report.pdf" in result.output.splitlines()
+    assert (tmp_path / "results" / "real" / "report" / "report.pdf").stat().st_size > 0
+    bad = cli.invoke(main, ["report", "results/real", "--axes", "aircraft.mas"])
+    assert bad.exit_code == 2
+    assert "aircraft.mas" in bad.stderr
+
+
+def test_run_with_the_real_pipeline(cli, tmp_path):
+    path = _cases.write_study(tmp_path, "real", masses=(9300,), thrusts=(45200, 44000))
+    result = cli.invoke(main, ["run", str(path), "--jobs", "2", "--no-report"])
+    assert result.exit_code == 0, result.output + result.stderr
+    assert "runs by status: completed 4" in result.output
+    runs = pd.read_parquet(tmp_path / "results" / "real" / "runs.parquet")
+    assert runs["status"].tolist() == ["completed"] * 4
+
+
+def test_run_refuses_a_case_without_trim_exit_2(cli, tmp_path):
+    path = _cases.write_study(tmp_path, "weak", masses=(9300,), thrusts=(1000,))
+    result = cli.invoke(main, ["run", str(path), "--no-report"])
+    assert result.exit_code == 2
+    assert "initial.dP: trim has no solution" in result.stderr
+    assert list(tmp_path.iterdir()) == [path]

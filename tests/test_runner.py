@@ -1,0 +1,301 @@
+"""Study execution: backends agree bit for bit, resume after SIGKILL, refusals, failure isolation."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from pandas.testing import assert_frame_equal
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+import _cases  # noqa: E402
+
+from clfstudy import store  # noqa: E402
+from clfstudy.runner import (RunOptionError, default_batch_size, plan_batches,  # noqa: E402
+                             run_study)
+from clfstudy.study import load_study  # noqa: E402
+
+ROOT = HERE.parent
+SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(HERE)])}
+
+
+def _assert_same_results(a: Path, b: Path) -> None:
+    for x, y in zip(_cases.tables(a), _cases.tables(b)):
+        if x is None:
+            assert y is None
+        else:
+            assert_frame_equal(x, y, check_exact=True)
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    return load_study(_cases.write_study(tmp_path_factory.mktemp("study")))
+
+
+@pytest.fixture(scope="module")
+def reference(quick, tmp_path_factory):
+    """The uninterrupted serial run that every other run must reproduce."""
+    out = tmp_path_factory.mktemp("ref") / "quick"
+    summary = run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    return out, summary
+
+
+def test_default_batch_size():
+    assert default_batch_size(1000, 2) == 32
+    assert default_batch_size(100, 2) == 6
+    assert default_batch_size(5, 4) == 1
+
+
+def test_plan_batches_on_a_fixed_grid_split_at_finished_cases():
+    class C:
+        def __init__(self, i):
+            self.case_id = f"c{i}"
+
+    cases = [C(i) for i in range(10)]
+    batches = plan_batches(cases, {"c1", "c5", "c6"}, 4)
+    assert [[pos for pos, _ in b] for b in batches] == [[0], [2, 3], [4], [7], [8, 9]]
+    assert [[pos for pos, _ in b] for b in plan_batches(cases, set(), 4)] == [
+        [0, 1, 2, 3], [4, 5, 6, 7], [8, 9]]
+
+
+def test_summary_counts_and_exit_code(reference, quick):
+    out, summary = reference
+    assert summary.n_cases == 6 and summary.n_runs == 12 and summary.n_skipped == 0
+    assert summary.counts == {"completed": 10, "diverged": 2, "solver_failed": 0, "error": 0}
+    assert summary.exit_code == 1  # diverged counts as failed
+    assert summary.n_failed == 2
+    assert "runs by status: completed 10, diverged 2" in summary.format()
+
+
+def test_all_completed_exit_code_zero(tmp_path):
+    study = load_study(_cases.write_study(tmp_path, "light", masses=(9200, 9300)))
+    summary = run_study(study, tmp_path / "out", backend="serial", case_fn=_cases.fake_case,
+                        progress=False)
+    assert summary.exit_code == 0
+    assert summary.counts["completed"] == 8
+
+
+def test_serial_loky_dask_are_bit_identical(reference, quick, tmp_path):
+    ref, _ = reference
+    loky = run_study(quick, tmp_path / "loky", backend="loky", jobs=2, batch_size=2,
+                     case_fn=_cases.fake_case, progress=False)
+    dask = run_study(quick, tmp_path / "dask", backend="dask", jobs=2,
+                     case_fn=_cases.fake_case, progress=False)
+    assert loky.counts == dask.counts
+    _assert_same_results(ref, tmp_path / "loky")
+    _assert_same_results(ref, tmp_path / "dask")
+    # the stored order is the case order too, not the order in which batches finished
+    runs = pd.read_parquet(tmp_path / "loky" / "runs.parquet")
+    assert runs["case_id"].tolist()[::2] == [c.case_id for c in quick.cases]
+
+
+def test_real_pipeline_serial_loky_dask_are_bit_identical(tmp_path):
+    study = load_study(_cases.write_study(tmp_path, "real", masses=(9300,), thrusts=(45200, 44000)))
+    a = run_study(study, tmp_path / "a", backend="serial", progress=False)
+    b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1, progress=False)
+    c = run_study(study, tmp_path / "c", backend="dask", jobs=2, progress=False)
+    assert a.counts == b.counts == c.counts
+    assert a.counts["completed"] == 4
+    _assert_same_results(tmp_path / "a", tmp_path / "b")
+    _assert_same_results(tmp_path / "a", tmp_path / "c")
+    res = store.load(tmp_path / "a")
+    assert len(res.pairs) == 2 and {"B1", "adequate", "reason"} <= set(res.pairs.columns)
+    assert len(res.trajectories(model="full")) == 2 * 41
+
+
+def test_unresolvable_trim_is_refused_before_anything_is_written(tmp_path):
+    from clfstudy.study import StudyError
+
+    study = load_study(_cases.write_study(tmp_path, "weak", masses=(9300,), thrusts=(1000,)))
+    with pytest.raises(StudyError, match=r"weak.yaml: case 0 \(\w+\): initial.dP: trim has no solution"):
+        run_study(study, tmp_path / "never", backend="serial", progress=False)
+    assert not (tmp_path / "never").exists()
+
+
+def test_exception_in_a_case_becomes_error_rows(quick, tmp_path):
+    summary = run_study(quick, tmp_path / "x", backend="loky", jobs=2,
+                        case_fn=_cases.flaky_case, progress=False)
+    assert summary.exit_code == 1
+    assert summary.counts == {"completed": 8, "diverged": 2, "solver_failed": 0, "error": 2}
+    res = store.load(tmp_path / "x")
+    err = res.runs[res.runs["status"] == "error"]
+    assert sorted(err["model"]) == ["full", "simplified"]
+    assert set(err["message"]) == {"RuntimeError: boom in the case function"}
+    assert set(err["aircraft.mass"]) == {_cases.FAIL_MASS}
+    assert len(res.pairs) == 6
+    bad = res.pairs[res.pairs["status_full"] == "error"]
+    assert len(bad) == 1 and not bad["adequate"].iloc[0]
+    # the study went on: every other case has its trajectories
+    assert len(res.trajectories()) == 5 * 2 * 41
+
+
+def test_resume_recomputes_only_unfinished_batches(reference, quick, tmp_path):
+    out = tmp_path / "r"
+    run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case,
+              progress=False)
+    # a crash after batch 2's trajectory parts, before its runs part (the done marker)
+    (out / "parts" / "runs-00000002.parquet").unlink()
+    (out / "runs.parquet").unlink()
+    again = run_study(quick, out, backend="serial", batch_size=3, case_fn=_cases.fake_case,
+                      progress=False)
+    assert again.n_skipped == 4
+    assert again.n_orphans == 3
+    _assert_same_results(reference[0], out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert len(manifest["sessions"]) == 2
+    # everything done: a third run computes nothing
+    third = run_study(quick, out, backend="serial", case_fn=_cases.flaky_case, progress=False)
+    assert third.n_skipped == 6 and third.counts == again.counts
+
+
+def test_resume_after_sigkill_gives_the_uninterrupted_results(tmp_path):
+    path = _cases.write_study(tmp_path, "kill", masses=list(range(9200, 9400, 25)),
+                              thrusts=(45000, 45100, 45200, 45300, 45400))
+    study = load_study(path)
+    out = tmp_path / "kill"
+    code = ("import sys; from clfstudy.study import load_study; from clfstudy.runner import "
+            "run_study; import _cases; "
+            f"run_study(load_study({str(path)!r}), {str(out)!r}, backend='loky', jobs=2, "
+            "batch_size=2, case_fn=_cases.slow_case, progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", code], env={**SUBPROCESS_ENV,
+                            _cases.SLEEP_ENV: "0.05"}, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list((out / "parts").glob("runs-*.parquet"))) < 3:
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        n_done = len(list((out / "parts").glob("runs-*.parquet")))
+        assert 3 <= n_done < 20
+        assert not (out / "runs.parquet").exists()
+        # again, at once: the killed run's workers may still be busy
+        summary = run_study(study, out, backend="loky", jobs=2, batch_size=2,
+                            case_fn=_cases.fake_case, progress=False)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the killed run's leftover workers
+        except ProcessLookupError:
+            pass
+    assert summary.n_skipped >= 2 * 3
+    assert summary.n_cases == 40
+    ref = tmp_path / "ref"
+    run_study(study, ref, backend="serial", case_fn=_cases.fake_case, progress=False)
+    _assert_same_results(ref, out)
+    traj = pd.read_parquet(out / "trajectories")
+    assert not traj.duplicated(["case_id", "model", "t"]).any()
+    assert len(traj) == 40 * 2 * 41
+
+
+def test_interrupt_keeps_finished_batches(reference, quick, tmp_path):
+    calls = []
+
+    def interrupted_case(case, **kw):
+        calls.append(case.case_id)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return _cases.fake_case(case, **kw)
+
+    out = tmp_path / "i"
+    summary = run_study(quick, out, backend="serial", batch_size=2, case_fn=interrupted_case,
+                        progress=False)
+    assert summary.interrupted and summary.exit_code == 130
+    assert summary.counts["completed"] == 4  # the first batch of two cases
+    assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
+    again = run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    assert again.n_skipped == 2 and not again.interrupted
+    _assert_same_results(reference[0], out)
+
+
+def test_other_study_is_refused_and_force_starts_over(reference, tmp_path):
+    out = tmp_path / "quick"
+    first = load_study(_cases.write_study(tmp_path, "quick"))
+    run_study(first, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    before = (out / "manifest.json").read_text()
+    (tmp_path / "b").mkdir()
+    other = load_study(_cases.write_study(tmp_path / "b", "quick", masses=(9250,)))
+    with pytest.raises(store.ResultsError,
+                       match=rf"{re.escape(str(out))} was made by a different study \(hash {first.study_hash}"
+                             r".*use --force to start over or --out to write elsewhere"):
+        run_study(other, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    assert (out / "manifest.json").read_text() == before
+    summary = run_study(other, out, backend="serial", force=True, case_fn=_cases.fake_case,
+                        progress=False)
+    assert summary.n_cases == 2 and summary.n_skipped == 0
+    assert json.loads((out / "manifest.json").read_text())["study_hash"] == other.study_hash
+    assert len(pd.read_parquet(out / "runs.parquet")) == 4
+    assert len(pd.read_parquet(out / "trajectories")) == 4 * 41
+
+
+def test_not_a_results_dir_is_refused(quick, tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(store.ResultsError, match="exists and is not a clfstudy results directory"):
+        run_study(quick, tmp_path, backend="serial", case_fn=_cases.fake_case, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_lock_refuses_a_concurrent_run_and_dies_with_its_holder(quick, tmp_path):
+    out = tmp_path / "busy"
+    code = (f"from clfstudy.store import RunLock; import sys, time; RunLock({str(out)!r}).acquire(); "
+            "print('locked', flush=True); time.sleep(60)")
+    holder = subprocess.Popen([sys.executable, "-c", code], env=SUBPROCESS_ENV,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        busy = rf"{re.escape(str(out))} is in use by another clfstudy run \(pid {holder.pid}\)"
+        with pytest.raises(store.ResultsError, match=busy):
+            run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    finally:
+        holder.kill()
+        holder.wait()
+    summary = run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    assert summary.n_cases == 6
+    assert not (out / ".lock").exists()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"backend": "threads"}, r"backend 'threads' is unknown; expected one of \['loky', 'dask', 'serial'\]"),
+    ({"jobs": 0}, r"jobs must be a positive integer or None \(all cores\), got 0"),
+    ({"scheduler": "tcp://127.0.0.1:8786"}, r"needs backend 'dask', not 'loky'"),
+    ({"batch_size": -1}, r"batch_size must be a positive integer or None, got -1"),
+    ({"case_fn": 3}, r"case_fn must be callable, got int"),
+])
+def test_bad_options_are_refused_before_anything_is_written(quick, tmp_path, kwargs, message):
+    with pytest.raises(RunOptionError, match=message):
+        run_study(quick, tmp_path / "never", progress=False, **kwargs)
+    assert not (tmp_path / "never").exists()
+
+
+def test_progress_lines_without_a_terminal(quick, tmp_path, capsys):
+    run_study(quick, tmp_path / "p", backend="serial", batch_size=3, case_fn=_cases.fake_case,
+              progress=None)
+    err = capsys.readouterr().err
+    assert "quick: 3/6 cases (50 %), 0 failed runs" in err
+    assert "quick: 6/6 cases (100 %), 2 failed runs" in err
+
+
+def test_dask_with_a_scheduler_address(reference, quick, tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        summary = run_study(quick, tmp_path / "remote", backend="dask",
+                            scheduler=cluster.scheduler_address, case_fn=_cases.fake_case,
+                            progress=False)
+    assert summary.jobs == 2  # the cluster's threads
+    _assert_same_results(reference[0], tmp_path / "remote")
+
+
+def test_progress_bar(quick, tmp_path, capsys):
+    run_study(quick, tmp_path / "bar", backend="serial", case_fn=_cases.fake_case, progress=True)
+    err = capsys.readouterr().err
+    assert "quick: 100%" in err and "6/6" in err and "failed=2" in err
