@@ -4,28 +4,27 @@ Usage::
 
     python bench/study.py [--n-cases 1000] [--jobs 2] [--quick]
 
-Measures, on ``--jobs`` cores (default 2):
+Measures, on ``--jobs`` cores (default 2), in one run:
 
-1. the study: a grid over mass x thrust x rho_scale near nominal (10 x 10 x 10
-   for 1000 cases), validated, simulated on both models, adequacy computed and
-   written (``clfstudy.runner.run_study``, loky, no report): runs/s;
-2. the same cases through the SciPy reference path
-   (``clfstudy.reference.simulate_reference``), a serial loop timed on a sample
-   (>= 5 runs per model) and scaled by the number of cores: runs/s, and the
-   ratio study / reference;
-3. the engine's own rate on a sample of >= 100 cases, both models, with no I/O
-   and no adequacy (joblib over ``clfstudy.engine.simulate``): the limit, and
-   the fraction of it the study achieves; likewise ``pipeline.run_case`` alone
-   (simulation + T3/T4 figures + adequacy, no I/O), which separates the cost of
-   the adequacy metrics from the runner's own overhead;
-4. peak RSS (parent + children) of the full study and of a quarter-size study:
-   memory should stay flat.
+1. the study without the adequacy metrics: a grid over mass x thrust x rho_scale
+   near nominal (10 x 10 x 10 for 1000 cases), validated, simulated on both models
+   and written (``clfstudy.runner.run_study``, loky, no report): runs/s and peak RSS
+   (parent + children), also for a quarter-size study (memory should stay flat);
+2. the same study with the adequacy metrics (T3 Jacobians, T4 variational matrix,
+   B1-B4, T1-T5), as ``clfstudy run`` does: runs/s and the adequacy cost per pair;
+3. the same cases through the SciPy reference path (``solve_ivp``, RK45, the same
+   Dormand-Prince pair at the same tolerances), a serial loop timed on >= 5 runs
+   per model and scaled by the number of cores: runs/s, and the study's ratio to it;
+4. the engine's own rate on >= 100 of the cases, both models, no I/O (joblib over
+   ``clfstudy.engine.simulate`` on warm workers): the limit, and the fraction of it
+   the study (1) achieves.
 
 Prints measured numbers only; nothing is asserted.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import statistics
 import sys
 import tempfile
@@ -95,7 +94,8 @@ def fresh_workers():
     get_reusable_executor().shutdown(wait=True)
 
 
-def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path) -> dict:
+def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path, *, adequacy: bool) -> dict:
+    from clfstudy.pipeline import run_case
     from clfstudy.runner import run_study
     from clfstudy.study import load_study
 
@@ -105,7 +105,8 @@ def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path) -> dict:
     with PeakRSS() as rss:
         start = time.perf_counter()
         study = load_study(path)
-        summary = run_study(study, workdir / name, jobs=jobs, backend="loky", progress=False)
+        summary = run_study(study, workdir / name, jobs=jobs, backend="loky", progress=False,
+                            case_fn=functools.partial(run_case, adequacy=adequacy))
         wall = time.perf_counter() - start
     return {"study": study, "summary": summary, "wall": wall, "rss": rss.peak,
             "rate": summary.n_runs / wall}
@@ -121,7 +122,7 @@ def reference_rate(cases, models, per_model: int, jobs: int) -> tuple[float, int
         for case in picks:
             sim = case.tree["simulation"]
             start = time.perf_counter()
-            simulate_reference(case.tree, model, rtol=sim["rtol"], atol=sim["atol"])
+            simulate_reference(case.tree, model, rtol=sim["rtol"], atol=sim["atol"], method="RK45")
             times.append(time.perf_counter() - start)
     return jobs / statistics.mean(times), len(times)
 
@@ -133,14 +134,6 @@ def _engine_runs(trees, models):
         for model in models:
             simulate(tree, model)
     return len(trees) * len(models)
-
-
-def _pipeline_runs(cases, models, tolerances, channels):
-    from clfstudy.pipeline import run_case
-
-    for case in cases:
-        run_case(case, models=models, tolerances=tolerances, channels=channels)
-    return len(cases) * len(models)
 
 
 def parallel_rate(fn, items, extra: tuple, jobs: int) -> tuple[float, int]:
@@ -164,14 +157,6 @@ def engine_limit(cases, models, n_sample: int, jobs: int) -> tuple[float, int]:
     return parallel_rate(_engine_runs, picks, (models,), jobs)
 
 
-def pipeline_limit(study, n_sample: int, jobs: int) -> tuple[float, int]:
-    """Runs/s of ``pipeline.run_case`` (simulation + adequacy) alone: the study without I/O."""
-    cases = study.cases
-    picks = [cases[i] for i in np.linspace(0, len(cases) - 1, n_sample).round().astype(int)]
-    return parallel_rate(_pipeline_runs, picks,
-                         (tuple(study.models), dict(study.tolerances), tuple(study.channels)), jobs)
-
-
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n-cases", type=int, default=1000)
@@ -188,30 +173,31 @@ def main(argv=None) -> None:
     print(f"numba warm-up (compile or load the cache): {warm_up():.2f} s")
     with tempfile.TemporaryDirectory(prefix="clfstudy-bench-") as tmp:
         work = Path(tmp)
-        big = run_whole_study("bench_full", n_cases, jobs, work)
-        small = run_whole_study("bench_quarter", max(1, n_cases // 4), jobs, work)
-    study, s = big["study"], big["summary"]
+        runs_only = run_whole_study("bench_runs", n_cases, jobs, work, adequacy=False)
+        quarter = run_whole_study("bench_quarter", max(1, n_cases // 4), jobs, work, adequacy=False)
+        full = run_whole_study("bench_full", n_cases, jobs, work, adequacy=True)
+    study, s = runs_only["study"], runs_only["summary"]
     models = tuple(study.models)
-    print(f"study: {s.n_cases} cases ({' x '.join(map(str, grid_shape(n_cases)))}), {s.n_runs} runs, "
-          f"{jobs} jobs, batch size {s.batch_size}: {big['wall']:.2f} s end to end "
-          f"-> {big['rate']:.1f} runs/s  {s.counts}")
+    print(f"study (validate, simulate, write): {s.n_cases} cases "
+          f"({' x '.join(map(str, grid_shape(n_cases)))}), {s.n_runs} runs, {jobs} jobs, batch size "
+          f"{s.batch_size}: {runs_only['wall']:.2f} s -> {runs_only['rate']:.1f} runs/s  {s.counts}")
+    f = full["summary"]
+    per_pair = (full["wall"] - runs_only["wall"]) * jobs / f.n_cases
+    print(f"study with adequacy (as `clfstudy run`, no report): {full['wall']:.2f} s -> "
+          f"{full['rate']:.1f} runs/s; adequacy cost {per_pair * 1e3:.1f} ms CPU per pair "
+          f"(T3/T4 extra simulations + metrics)")
     ref, n_ref = reference_rate(study.cases, models, 5, jobs)
-    print(f"SciPy reference (solve_ivp): {ref:.2f} runs/s on {jobs} cores "
+    print(f"SciPy reference (solve_ivp RK45): {ref:.2f} runs/s on {jobs} cores "
           f"(estimated from {n_ref} serial runs)")
-    print(f"  study / reference = {big['rate'] / ref:.1f} x")
+    print(f"  study / reference = {runs_only['rate'] / ref:.0f} x "
+          f"(with adequacy: {full['rate'] / ref:.0f} x)")
     limit, n_lim = engine_limit(study.cases, models, n_engine, jobs)
-    print(f"engine limit (simulate only, no I/O, no adequacy): {limit:.1f} runs/s "
-          f"({n_lim} runs on {jobs} cores)")
-    print(f"  study achieves {100 * big['rate'] / limit:.0f} % of the engine limit")
-    plimit, n_pl = pipeline_limit(study, n_engine, jobs)
-    print(f"pipeline (run_case: simulation + T3/T4 + adequacy, no I/O): {plimit:.1f} runs/s "
-          f"({n_pl} runs on {jobs} cores)")
-    print(f"  study achieves {100 * big['rate'] / plimit:.0f} % of the pipeline rate "
-          f"(the rest: worker start-up, writing, consolidation)")
-    ss = small["summary"]
-    print(f"peak RSS (parent + children): {big['rss'] / 2**20:.0f} MiB for {s.n_cases} cases, "
-          f"{small['rss'] / 2**20:.0f} MiB for {ss.n_cases} cases "
-          f"(ratio {big['rss'] / small['rss']:.2f}; {ss.n_runs / small['wall']:.1f} runs/s)")
+    print(f"engine limit (simulate only, no I/O): {limit:.1f} runs/s ({n_lim} runs on {jobs} cores)")
+    print(f"  study achieves {100 * runs_only['rate'] / limit:.0f} % of the engine limit")
+    q = quarter["summary"]
+    print(f"peak RSS (parent + children): {runs_only['rss'] / 2**20:.0f} MiB for {s.n_cases} cases, "
+          f"{quarter['rss'] / 2**20:.0f} MiB for {q.n_cases} cases "
+          f"(ratio {runs_only['rss'] / quarter['rss']:.2f}); with adequacy {full['rss'] / 2**20:.0f} MiB")
 
 
 if __name__ == "__main__":

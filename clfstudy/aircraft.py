@@ -150,6 +150,18 @@ def _angle(value: Any) -> float | None:
     return None if isinstance(value, str) else math.radians(float(value))
 
 
+def _overlay(case: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    # merge_case without the copies: resolve only reads, and it runs once per simulation.
+    out = {group: dict(values) for group, values in NOMINAL_CASE.items()}
+    for group, values in case.items():
+        if group not in out:
+            raise KeyError(f"unknown case group {group!r}; expected one of {sorted(out)}")
+        if group == "engine" and any(key in values for key in ENGINE_ALTERNATIVES):
+            out[group] = {}
+        out[group].update(values)
+    return out
+
+
 def resolve(case: Mapping[str, Any]) -> CaseParams:
     """Turn a full (or partial) case tree into a :class:`CaseParams`.
 
@@ -158,7 +170,7 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
     case : mapping
         A case tree; missing entries take the nominal values.
     """
-    c = merge_case(case)
+    c = _overlay(case)
     ac, eng, lim, man, gains, ini, sim = (
         c["aircraft"], c["engine"], c["limits"], c["maneuver"], c["gains"], c["initial"], c["simulation"])
     if "schedule" in eng:

@@ -38,9 +38,9 @@ ROOT_XTOL = 1e-15
 ROOT_MAXITER = 100
 """Iteration cap of the safeguarded Newton solvers."""
 NEWTON_FAST_ITER = 8
-"""Iterations of the unbracketed Newton fast path for phi before the bracketed solver takes over."""
+"""Iterations of the unbracketed fast path for phi before the bracketed solver takes over."""
 NEWTON_FAST_STEP = 1e-10
-"""A Newton step this small [rad] ends the fast path: the next one would be below 1e-18 rad."""
+"""A step this small [rad] ends the fast path: the remaining error is below 1e-20 rad."""
 FDP_MIN = 1e-9
 """Smallest |F_dP| used as a divisor in law (10) [1/s per rad]."""
 QSL_MIN = 1e-6
@@ -102,8 +102,8 @@ def fold_angle(c1, c2, dP):
 def solve_phi(c0, c1, c2, dP, guess):
     """Solve (5), ``c1 sin(a + dP) + c2 sin(2a) + c0 = 0``, on the front-side branch.
 
-    Fast path: plain Newton from ``guess`` (the current alpha, close to phi on the
-    attracting manifold).  A root it converges to with ``dF/da > 0`` inside
+    Fast path: Halley's method (Newton with the curvature term) from ``guess`` (the
+    current alpha, close to phi on the attracting manifold).  A root it converges to with ``dF/da > 0`` inside
     ``[-pi/4, min(pi/2, pi/2 - dP)]`` lies left of the fold (dF/da decreases right of
     pi/4), so it is the branch's unique root and a_star is not needed.  Otherwise the
     bracketed solver on ``[-pi/4, a_star]`` decides, and clamps when there is no root.
@@ -117,12 +117,22 @@ def solve_phi(c0, c1, c2, dP, guess):
     """
     right = min(0.5 * math.pi, 0.5 * math.pi - dP)
     a = min(max(guess, ALPHA_BRANCH_MIN), right)
+    s_dP, c_dP = math.sin(dP), math.cos(dP)
     for _ in range(NEWTON_FAST_ITER):
-        f = c1 * math.sin(a + dP) + c2 * math.sin(2.0 * a) + c0
-        df = _f_alpha(a, c1, c2, dP)
+        # sin/cos of a + dP and 2a from sin a, cos a: two transcendental calls an iteration
+        s_a, c_a = math.sin(a), math.cos(a)
+        s_ad = s_a * c_dP + c_a * s_dP
+        c_ad = c_a * c_dP - s_a * s_dP
+        s_2a = 2.0 * s_a * c_a
+        c_2a = (c_a - s_a) * (c_a + s_a)
+        f = c1 * s_ad + c2 * s_2a + c0
+        df = c1 * c_ad + 2.0 * c2 * c_2a
         if not df > 0.0:
             break
-        step = f / df
+        d2f = -c1 * s_ad - 4.0 * c2 * s_2a
+        # Halley's step (cubic convergence), Newton's when the correction term misbehaves
+        denom = 2.0 * df * df - f * d2f
+        step = 2.0 * f * df / denom if denom > df * df else f / df
         a -= step
         if abs(step) <= NEWTON_FAST_STEP:
             if ALPHA_BRANCH_MIN <= a <= right:
@@ -195,12 +205,15 @@ def phi_terms(t, y, p, rho, drho):
     c2 = 0.5 * rho * v * p[S] * p[CY_A] / m
     c0 = -G * math.cos(theta) / vs - th_r1 - a1 * (theta - th_r)
     phi, infeasible = solve_phi(c0, c1, c2, dP, alpha)
-    s2p = math.sin(2.0 * phi)
-    F_a = _f_alpha(phi, c1, c2, dP)
+    s_p, c_p, s_dP, c_dP = math.sin(phi), math.cos(phi), math.sin(dP), math.cos(dP)
+    s_pd = s_p * c_dP + c_p * s_dP  # sin(phi + dP)
+    c_pd = c_p * c_dP - s_p * s_dP  # cos(phi + dP)
+    s2p = 2.0 * s_p * c_p
+    F_a = c1 * c_pd + 2.0 * c2 * (c_p - s_p) * (c_p + s_p)
     F_t = -th_r2 + a1 * th_r1
     F_theta = G * math.sin(theta) / vs - a1
-    F_dP = c1 * math.cos(phi + dP)
-    F_v = -P * math.sin(phi + dP) / (m * vs * vs) + 0.5 * rho * p[S] * p[CY_A] * s2p / m \
+    F_dP = c1 * c_pd
+    F_v = -P * s_pd / (m * vs * vs) + 0.5 * rho * p[S] * p[CY_A] * s2p / m \
         + G * math.cos(theta) / (vs * vs)
     F_h = 0.5 * drho * v * p[S] * p[CY_A] * s2p / m
     return phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h

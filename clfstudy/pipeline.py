@@ -123,9 +123,14 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     """
     runs: dict[str, RunResult] = {}
     figures: dict[str, tuple] = {}
+    try:
+        params = resolve(case.tree)
+    except Exception as error:  # noqa: BLE001 - re-raised inside each model's run below
+        params = error
     for model in models:
         try:
-            params = resolve(case.tree)
+            if isinstance(params, Exception):
+                raise params
             run = simulate(params, model)
             figures[model] = topology_figures(params, run) if adequacy else (None, math.nan)
         except Exception as error:  # failure isolation: the error becomes data
