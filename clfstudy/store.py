@@ -119,7 +119,7 @@ _PATTERN_UNITS: tuple[tuple[re.Pattern, str], ...] = tuple((re.compile(p), u) fo
     (r"^(bounded|equivalent|adequate)$", "bool"),
     (r"^B1(_|$)", "1"),                       # tolerance units
     (r"^B3_", "1"),
-    (r"^T2_V_", "rad^2"),
+    (r"^T2_V_", "1"),                         # V in tolerance units
     (r"^T2_decay_", "1/s"),
     (r"^T4_ftle_", "1/s"),
     (r"^T5_overshoots_", "1"),
@@ -142,7 +142,7 @@ def unit_of(column: str) -> str | None:
     if column in _EXACT_UNITS:
         return _EXACT_UNITS[column]
     if column.startswith("gains."):
-        return "1"
+        return "1/s"  # the gains a1..a4 are the rates of the error dynamics
     for pattern, unit in _PATTERN_UNITS:
         if pattern.search(column):
             return unit

@@ -785,6 +785,9 @@ def load_study(path, *, overrides: dict | None = None) -> Study:
         if not isinstance(overrides, Mapping):
             raise StudyError(f"{source}: overrides must be a mapping, got {_describe(overrides)}")
         data = _deep_merge(data, overrides, (), overridden)
+        # the stored study must be the one that ran: the file text, then what overrode it
+        text = text.rstrip("\n") + "\n# overrides applied by the caller:\n# " + \
+            yaml.safe_dump(overrides, default_flow_style=True, sort_keys=False).strip() + "\n"
     return _build(data, _Context(source, lines, overridden), source_text=text, path=source)
 
 
