@@ -298,6 +298,51 @@ class TrimError(ValueError):
     """The ``dP: trim`` initial condition has no solution in the nozzle range."""
 
 
+@njit(cache=True, error_model="numpy")
+def trim_nozzle(y, p, target, lo, hi):
+    """The dP in [lo, hi] with ``A2s(y with dP) = target``, by safeguarded Newton.
+
+    A2s increases with dP while alpha + dP stays below 90 deg (its slope is
+    P cos(alpha + dP) / (m v)), so the root is unique when the ends bracket it.
+
+    Returns
+    -------
+    dP : float
+        The root (NaN when [lo, hi] does not bracket one).
+    r_lo, r_hi : float
+        Residuals at the ends [rad/s], for the error message.
+    """
+    x = y.copy()
+    x[5] = lo
+    r_lo = simplified_rates(x, p)[1] - target
+    x[5] = hi
+    r_hi = simplified_rates(x, p)[1] - target
+    if r_lo * r_hi > 0.0:
+        return math.nan, r_lo, r_hi
+    if r_lo == 0.0:
+        return lo, r_lo, r_hi
+    if r_hi == 0.0:
+        return hi, r_lo, r_hi
+    rising = r_hi > r_lo
+    d = 0.5 * (lo + hi)
+    slope_scale = p[THRUST] / (p[MASS] * max(x[0], V_GUARD))
+    for _ in range(ROOT_MAXITER):
+        x[5] = d
+        r = simplified_rates(x, p)[1] - target
+        if (r < 0.0) == rising:
+            lo = d
+        else:
+            hi = d
+        slope = slope_scale * math.cos(x[2] + d)
+        d_new = d - r / slope if slope != 0.0 else 0.5 * (lo + hi)
+        if not (lo <= d_new <= hi):
+            d_new = 0.5 * (lo + hi)
+        if abs(d_new - d) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
+            return d_new, r_lo, r_hi
+        d = d_new
+    return d, r_lo, r_hi
+
+
 def initial_state(params: CaseParams) -> np.ndarray:
     """Initial state (6,) of a case, resolving ``ref`` and ``trim`` entries.
 
@@ -306,8 +351,6 @@ def initial_state(params: CaseParams) -> np.ndarray:
     ``A2s(alpha0, dP) = theta_r'(0) + a1 (theta0 - theta_r(0))``, so that
     phi(0) = alpha0.  Raises :class:`TrimError` when there is no such dP.
     """
-    from scipy.optimize import brentq
-
     theta_r0 = params.theta_m
     theta_r1 = params.theta_m * params.omega
     theta0 = theta_r0 if params.theta0 is None else params.theta0
@@ -318,17 +361,12 @@ def initial_state(params: CaseParams) -> np.ndarray:
         return y
     p = param_vector(params, "simplified")
     target = theta_r1 + params.a1 * (theta0 - theta_r0)
-
-    def residual(dP: float) -> float:
-        y[5] = dP
-        return simplified_rates(y, p)[1] - target
-
-    lo, hi = -params.dP_max, params.dP_max
-    r_lo, r_hi = residual(lo), residual(hi)
-    if r_lo * r_hi > 0.0:
+    dP, r_lo, r_hi = trim_nozzle(y, p, target, -params.dP_max, params.dP_max)
+    if not math.isfinite(dP):
+        limit = math.degrees(params.dP_max)
         raise TrimError(
-            f"initial.dP: trim has no solution in [-{math.degrees(hi):g}, {math.degrees(hi):g}] deg "
+            f"initial.dP: trim has no solution in [-{limit:g}, {limit:g}] deg "
             f"(theta_dot error {math.degrees(r_lo):.4g}..{math.degrees(r_hi):.4g} deg/s at the ends); "
             "give initial.dP as a number (rad) or change the initial state or thrust")
-    y[5] = brentq(residual, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    y[5] = dP
     return y

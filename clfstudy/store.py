@@ -46,7 +46,6 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from .trajectory import BOOL_COLUMNS, MODELS, STATUSES, TRAJECTORY_COLUMNS
@@ -182,14 +181,28 @@ the hive partition key (``trajectories/model=<m>/``) and comes back on reading."
 
 def trajectory_table(case_id: str, result: Any) -> pa.Table:
     """One run's trajectory (a :class:`~clfstudy.trajectory.RunResult`) as a part-file table."""
-    cols = result.columns
-    n = len(cols["t"]) if "t" in cols else 0
-    arrays = [pa.repeat(pa.scalar(case_id, pa.string()), n)]
+    return trajectories_table([(case_id, result)])
+
+
+def trajectories_table(runs: Sequence[tuple[str, Any]]) -> pa.Table:
+    """Several runs' trajectories, ``(case_id, RunResult)`` each, as one part-file table.
+
+    Built column by column from the concatenated samples (one Arrow array per column,
+    not per run: the per-run arrays cost as much as the simulation's output stage).
+    """
+    lengths = [len(result.columns["t"]) if "t" in result.columns else 0 for _, result in runs]
+    n = sum(lengths)
+    codes = np.repeat(np.arange(len(runs), dtype=np.int32), lengths)
+    ids = pa.array([case_id for case_id, _ in runs], pa.string())
+    arrays = [pa.DictionaryArray.from_arrays(pa.array(codes), ids).dictionary_decode()
+              if runs else pa.array([], pa.string())]
     for f in TRAJECTORY_SCHEMA:
         if f.name == "case_id":
             continue
-        values = np.asarray(cols[f.name]) if f.name in cols else np.full(n, np.nan)
-        arrays.append(pa.array(values.astype(bool if f.type == pa.bool_() else np.float64, copy=False)))
+        kind = bool if f.type == pa.bool_() else np.float64
+        parts = [np.asarray(result.columns[f.name], dtype=kind) if f.name in result.columns
+                 else np.full(length, np.nan) for (_, result), length in zip(runs, lengths)]
+        arrays.append(pa.array(np.concatenate(parts) if parts else np.empty(n, dtype=kind)))
     return pa.Table.from_arrays(arrays, schema=TRAJECTORY_SCHEMA)
 
 
@@ -687,7 +700,7 @@ class BatchWriter:
         self.bid = bid
         self.session = session
         self.input_types = dict(input_types or {})
-        self._trajectories: dict[str, list[pa.Table]] = {}
+        self._trajectories: dict[str, list[tuple[str, Any]]] = {}
         self.runs: list[dict] = []
         self.pairs: list[dict] = []
 
@@ -695,9 +708,8 @@ class BatchWriter:
             trajectories: Mapping[str, Any]) -> None:
         """One case: its runs rows, its pair row (or None) and model -> RunResult."""
         for model, result in trajectories.items():
-            table = trajectory_table(case_id, result)
-            if table.num_rows:
-                self._trajectories.setdefault(model, []).append(table)
+            if len(result.columns.get("t", ())):
+                self._trajectories.setdefault(model, []).append((case_id, result))
         self.runs.extend(dict(r) for r in runs)
         if pair is not None:
             self.pairs.append(dict(pair))
@@ -714,7 +726,7 @@ class BatchWriter:
             for model in sorted(self._trajectories):
                 final = self.dir.trajectory_part(model, self.bid)
                 final.parent.mkdir(parents=True, exist_ok=True)
-                table = pa.concat_tables(self._trajectories[model])
+                table = trajectories_table(self._trajectories[model])
                 staged.append((self._stage(table, final), final))
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
@@ -821,8 +833,10 @@ class Results:
             raise ResultsError(f"{self.path}: no runs stored yet")
         return table.to_pandas()
 
-    def dataset(self) -> ds.Dataset:
+    def dataset(self) -> "pyarrow.dataset.Dataset":
         """The trajectories as a :class:`pyarrow.dataset.Dataset` (``model`` from the partitioning)."""
+        import pyarrow.dataset as ds  # readers only: workers never pay for the import
+
         return ds.dataset(self.dir.trajectories, format="parquet", partitioning="hive")
 
     def _case_batches(self) -> dict[str, str]:
@@ -867,6 +881,8 @@ class Results:
             Columns ``case_id, model, t, ...`` in SI units with angles in radians;
             rows in part-file order (model, then case order).
         """
+        import pyarrow.dataset as ds
+
         names = list(TRAJECTORY_COLUMNS) if columns is None else list(columns)
         bad = [c for c in names if c not in TRAJECTORY_COLUMNS and c not in ("case_id", "model")]
         if bad:
