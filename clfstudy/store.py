@@ -291,30 +291,42 @@ def _dictionary(table: pa.Table) -> list[str]:
     return [name for name in DICTIONARY_COLUMNS if name in table.column_names]
 
 
-def _write_parquet_atomic(table: pa.Table, final: Path) -> None:
+def _write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
+    """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path."""
     tmp = _tmp_path(final)
     try:
-        with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary(table))
+        with open(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
+    tmp = _write_tmp(final, write, text=text)
+    try:
         os.replace(tmp, final)
     finally:
         tmp.unlink(missing_ok=True)
     _fsync_dir(final.parent)
+
+
+def _parquet_writer(table: pa.Table):
+    def write(fh) -> None:
+        pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary(table),
+                       row_group_size=max(1, table.num_rows))
+    return write
+
+
+def _write_parquet_atomic(table: pa.Table, final: Path) -> None:
+    _write_atomic(final, _parquet_writer(table))
 
 
 def _write_text_atomic(text: str, final: Path) -> None:
-    tmp = _tmp_path(final)
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, final)
-    finally:
-        tmp.unlink(missing_ok=True)
-    _fsync_dir(final.parent)
+    _write_atomic(final, lambda fh: fh.write(text), text=True)
 
 
 def _now() -> str:
@@ -742,17 +754,7 @@ class BatchWriter:
             self.abort()
 
     def _stage(self, table: pa.Table, final: Path) -> Path:
-        tmp = _tmp_path(final)
-        try:
-            with open(tmp, "wb") as fh:
-                pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary(table),
-                               row_group_size=max(1, table.num_rows))
-                fh.flush()
-                os.fsync(fh.fileno())
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        return tmp
+        return _write_tmp(final, _parquet_writer(table))
 
     def _replace_all(self, staged: list[tuple[Path, Path]]) -> bool:
         try:
