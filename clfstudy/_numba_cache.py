@@ -11,7 +11,9 @@ the parent directory.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import numba
@@ -29,6 +31,21 @@ def _writable(path: Path) -> bool:
         return False
 
 
+STALE_AFTER_S = 86_400
+"""A kernel cache of another code version unused for this long is deleted (package cache only)."""
+
+
+def _prune(target: Path) -> None:
+    # Each edit of the simulation code makes a new directory; drop the old ones that
+    # nobody has touched for a day (a running process of an old version keeps its own).
+    for sibling in target.parent.glob("clfstudy-numba-*"):
+        try:
+            if sibling != target and time.time() - sibling.stat().st_mtime > STALE_AFTER_S:
+                shutil.rmtree(sibling, ignore_errors=True)
+        except OSError:
+            pass
+
+
 def configure() -> str:
     """Point numba's cache at the directory for this code version; returns it."""
     candidates = [os.environ.get("NUMBA_CACHE_DIR"), str(Path(__file__).parent / "__pycache__"),
@@ -37,6 +54,8 @@ def configure() -> str:
         target = Path(parent) / f"clfstudy-numba-{code_hash()}"
         if _writable(target):
             numba.config.CACHE_DIR = str(target)
+            if parent == candidates[1]:
+                _prune(target)
             return str(target)
     return ""
 

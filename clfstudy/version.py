@@ -13,7 +13,8 @@ __version__ = "0.1.0"
 
 # The modules whose source defines what a run computes.
 SIMULATION_MODULES = ("aircraft.py", "model.py", "control.py", "engine.py", "diagnostics.py", "pipeline.py",
-                      "adequacy.py")
+                      "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
+                      "adequacy/topology.py")
 
 
 @lru_cache(maxsize=1)

@@ -1,0 +1,225 @@
+"""Registries, tuning constants, option validation and trajectory access of the adequacy metrics."""
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from clfstudy.trajectory import MODELS, STATUSES
+
+# --------------------------------------------------------------------------- #
+# Registries and tuning constants
+# --------------------------------------------------------------------------- #
+DEFAULT_TOLERANCES: dict[str, float] = {
+    "theta_deg": 1.5,
+    "pitch_deg": 1.5,
+    "alpha_deg": 1.5,
+    "v": 1.54,
+    "q_deg_s": 2.0,
+    "h": 30.0,
+    "dm_deg": 1.0,
+    "dP_deg": 1.0,
+}
+"""Default tolerances in user units (deg, m/s, deg/s, m), after FAA 14 CFR Part 60."""
+
+ALL_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h", "dm", "dP")
+"""Every channel that gets B1/B3 figures; each is a trajectory column of the same name."""
+
+DEFAULT_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h")
+"""Channels entering the B1/B2/B3 verdicts unless the study lists others."""
+
+CHECKS = ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
+"""Registry of checks, in report order; each has a ``<check>_pass`` column."""
+
+CHECK_DESCRIPTIONS: dict[str, str] = {
+    "B1": "tolerance box: max_t |Delta_i| / tol_i <= 1 per verdict channel",
+    "B2": "tolerance-weighted RMS of Delta over verdict channels <= 0.5",
+    "B3": "Theil inequality coefficient U <= 0.25 per verdict channel",
+    "B4": "discrete Frechet distance in the scaled (theta, pitch) plane <= 1",
+    "T1": "same outcome class (tracking or not) and same run status",
+    "T2": "same ultimate bound of V = e_theta^2 + e_pitch^2 (tolerance units)",
+    "T3": "same eigenvalue sign counts of the closed-loop Jacobian at matching times",
+    "T4": "same sign of the largest finite-time Lyapunov exponent",
+    "T5": "same number of significant overshoots of e_theta and e_pitch, within one",
+}
+
+# channel -> (tolerance key, factor from user unit to SI)
+_DEG = math.pi / 180.0
+_TOLERANCE_KEYS: dict[str, tuple[str, float]] = {
+    "theta": ("theta_deg", _DEG),
+    "pitch": ("pitch_deg", _DEG),
+    "alpha": ("alpha_deg", _DEG),
+    "v": ("v", 1.0),
+    "q": ("q_deg_s", _DEG),
+    "h": ("h", 1.0),
+    "dm": ("dm_deg", _DEG),
+    "dP": ("dP_deg", _DEG),
+}
+
+REDUCED_STATE = ("v", "theta", "alpha", "q", "dP")
+"""Order of the reduced state on which the engine's Jacobians are taken."""
+
+MIN_SAMPLES = 2
+"""Fewest samples (per run and in common) for which any metric is defined."""
+
+B1_LIMIT = 1.0
+"""B1 passes when every verdict ratio max|Delta|/tol is at most this [-]."""
+B2_LIMIT = 0.5
+"""B2 passes when the weighted RMS is at most this [-]."""
+B3_LIMIT = 0.25
+"""B3 passes when every verdict Theil U is at most this [-]."""
+B4_LIMIT = 1.0
+"""B4 passes when the scaled Frechet distance is at most this [-]."""
+
+TRACKING_SETTLE_FRACTION = 0.1
+"""T1 ignores the first this fraction of the planned horizon (the initial transient)."""
+FINAL_WINDOW_FRACTION = 0.1
+"""T2 final window: the last this fraction of a run's samples (rounded up, at least 1)."""
+V_BOUND = 1.0
+"""T2 ultimate bound of the tolerance-scaled V [-]."""
+V_FLOOR = 1e-12
+"""Added to the scaled V before the logarithm of the T2 decay fit, so V = 0 is finite [-]."""
+
+ETA = 1e-3
+"""T3 dead band of the real parts separating stable / centre / unstable [1/s]."""
+JACOBIAN_TIMES = 12
+"""Default number of evenly spaced times at which the engine evaluates Jacobians for T3."""
+MIN_JACOBIAN_TIMES = 10
+"""The spec's minimum number of Jacobian times."""
+JACOBIAN_SPAN = (0.05, 0.95)
+"""First and last Jacobian time as fractions of the horizon (interior of the run)."""
+
+OVERSHOOT_FRACTION = 0.05
+"""T5: an overshoot is significant when its extreme |e| exceeds this fraction of the reference."""
+OVERSHOOT_REFERENCE_FLOOR = 1e-3
+"""T5: the reference is at least this fraction of the channel's tolerance, so that a zero
+initial error does not make every numerical wiggle significant [-]."""
+OVERSHOOT_SLACK = 1
+"""T5 passes when the per-channel counts of S and F differ by at most this."""
+
+_GRID_RTOL = 1e-9
+_GRID_ATOL = 1e-9  # [s]; the two runs of a pair come from the same t_k = k * dt_out
+
+_B3_SUFFIXES = ("", "_bias", "_variance", "_covariance")
+
+PAIR_COLUMNS: tuple[str, ...] = (
+    ("status_simplified", "status_full", "reason")
+    + tuple(f"B1_{ch}" for ch in ALL_CHANNELS)
+    + ("B1", "B2")
+    + tuple(f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in _B3_SUFFIXES)
+    + ("B4",)
+    + ("T1_outcome_simplified", "T1_outcome_full")
+    + ("T2_V_final_simplified", "T2_V_final_full", "T2_decay_simplified", "T2_decay_full")
+    + ("T3_signature_simplified", "T3_signature_full", "T3_compared", "T3_mismatches")
+    + ("T4_ftle_simplified", "T4_ftle_full")
+    + ("T5_overshoots_simplified", "T5_overshoots_full")
+    + tuple(f"{check}_pass" for check in CHECKS)
+    + ("bounded", "equivalent", "adequate")
+)
+"""The keys of :func:`compare_pair`'s row, in column order."""
+
+TRACKING = "tracking"
+NOT_TRACKING = "not_tracking"
+
+
+# --------------------------------------------------------------------------- #
+# Validation of the options
+# --------------------------------------------------------------------------- #
+def _unknown(kind: str, name: Any, valid: Sequence[str]) -> ValueError:
+    close = difflib.get_close_matches(str(name), list(valid), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return ValueError(f"unknown {kind} {name!r}{hint} (allowed: {', '.join(valid)})")
+
+
+def si_tolerances(tolerances: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Tolerances per channel in SI units, angles in radians.
+
+    Parameters
+    ----------
+    tolerances : mapping of str to float, optional
+        Overrides of :data:`DEFAULT_TOLERANCES` in user units (``theta_deg`` [deg],
+        ``v`` [m/s], ``q_deg_s`` [deg/s], ``h`` [m], ...).  Missing keys keep the
+        defaults.
+
+    Returns
+    -------
+    dict of str to float
+        Channel name (:data:`ALL_CHANNELS`) to tolerance [rad, m/s, rad/s, m].
+
+    Raises
+    ------
+    ValueError
+        For an unknown key (the nearest valid one is named) or a value that is not
+        a finite positive number.
+    """
+    merged = dict(DEFAULT_TOLERANCES)
+    for key, value in (tolerances or {}).items():
+        if key not in DEFAULT_TOLERANCES:
+            raise _unknown("tolerance", key, tuple(DEFAULT_TOLERANCES))
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+            raise ValueError(f"tolerance {key!r} must be a positive number, got {value!r}")
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"tolerance {key!r} must be finite and > 0, got {value!r}")
+        merged[key] = float(value)
+    return {ch: merged[key] * factor for ch, (key, factor) in _TOLERANCE_KEYS.items()}
+
+
+def _verdict_channels(channels: Sequence[str] | None) -> tuple[str, ...]:
+    if channels is None:
+        return DEFAULT_CHANNELS
+    if isinstance(channels, str):
+        raise ValueError(f"channels must be a list of names, got the string {channels!r}")
+    chosen = tuple(channels)
+    if not chosen:
+        raise ValueError(f"channels must not be empty (allowed: {', '.join(ALL_CHANNELS)})")
+    for ch in chosen:
+        if ch not in ALL_CHANNELS:
+            raise _unknown("channel", ch, ALL_CHANNELS)
+    return tuple(dict.fromkeys(chosen))
+
+
+def _check_status(status: str, model: str) -> None:
+    if status not in STATUSES:
+        raise _unknown(f"status of the {model} run", status, STATUSES)
+
+
+# --------------------------------------------------------------------------- #
+# Access to the trajectories
+# --------------------------------------------------------------------------- #
+def _columns(traj: Any, names: Sequence[str], model: str) -> dict[str, np.ndarray]:
+    """The named columns (and ``t``) of one run as float arrays of equal length."""
+    out = {}
+    for name in ("t", *names):
+        try:
+            raw = traj[name]
+        except KeyError:
+            raise KeyError(f"the {model} trajectory has no column {name!r}") from None
+        out[name] = np.asarray(raw, dtype=float).reshape(-1)
+    n = len(out["t"])
+    for name, values in out.items():
+        if len(values) != n:
+            raise ValueError(
+                f"column {name!r} of the {model} trajectory has {len(values)} samples "
+                f"but 't' has {n}; every column must be on the output grid"
+            )
+    return out
+
+
+def _common_prefix(traj_s: Any, traj_f: Any, names: Sequence[str]):
+    """Columns of both runs cut to their common prefix, after checking the shared grid."""
+    cols_s = _columns(traj_s, names, MODELS[0])
+    cols_f = _columns(traj_f, names, MODELS[1])
+    n = min(len(cols_s["t"]), len(cols_f["t"]))
+    if not np.allclose(cols_s["t"][:n], cols_f["t"][:n], rtol=_GRID_RTOL, atol=_GRID_ATOL):
+        raise ValueError(
+            "the simplified and full runs are not on a common output grid "
+            "(their 't' columns differ on the common prefix); pass both runs of one case"
+        )
+    return {name: cols_s[name][:n] for name in cols_s}, {name: cols_f[name][:n] for name in cols_f}, n
+
+
+def _ok(value: float, limit: float) -> bool:
+    """``value <= limit``; False for NaN."""
+    return bool(value <= limit)

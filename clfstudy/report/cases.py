@@ -1,0 +1,249 @@
+"""The ``case_<role>`` pages: S against F over time for the case of one role (:func:`fig_case`).
+
+Twelve panels per case: the tracked and other states, the actuators with their limits
+shaded, the tracking errors and the Lyapunov function on log scales, two phase plots, and
+a block of the runs' statuses and the pair's metrics and verdict.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from .. import adequacy
+from ..trajectory import MODELS
+from .context import ReportContext
+from .roles import ROLES
+from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, REFERENCE_STYLE, _clip, _figure, _note,
+                    _text_block, _text_page, _wrap)
+from .values import (_FLAT_NOMINAL, _b3_max, _column, _hashable, _is_number, _num, _truthy,
+                     _verdict_text, _worst_channel)
+
+
+LOG_PANEL_DECADES = 8
+"""Log-scale trajectory panels show at most this many decades below their maximum."""
+
+_DEG = 180.0 / math.pi
+
+_CASE_MOSAIC = [["theta", "pitch", "alpha", "v", "h"],
+                ["dm", "dP", "e_theta", "e_pitch", "V"],
+                ["phase_e", "phase_aq", "info", "info", "info"]]
+
+
+def _model_frames(traj: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    out = {}
+    for model in MODELS:
+        g = traj[traj["model"].astype(object) == model] if "model" in traj else traj.iloc[0:0]
+        if len(g):
+            g = g.copy()
+            num = g.select_dtypes(include="number").columns
+            g[num] = g[num].replace([np.inf, -np.inf], np.nan)
+            out[model] = g
+    return out
+
+
+def _plot_models(ax, frames: Mapping[str, pd.DataFrame], x: str, y: str, *, xs: float = 1.0,
+                 ys: float = 1.0, absolute: bool = False, start: bool = False) -> None:
+    for model, g in frames.items():
+        if x not in g or y not in g:
+            continue
+        yv = g[y].to_numpy(dtype=float) * ys
+        if absolute:
+            yv = np.abs(yv)
+        xv = g[x].to_numpy(dtype=float) * xs
+        ax.plot(xv, yv, color=MODEL_COLORS.get(model, "k"), **MODEL_STYLES.get(model, {}))
+        if start and len(xv):
+            ax.plot(xv[:1], yv[:1], "o", color=MODEL_COLORS.get(model, "k"), ms=6, mfc="w", mew=1.5)
+
+
+def _min_span(ax, which: str, span: float) -> None:
+    """Widen a linear axis to at least ``span`` around its centre; no offset notation."""
+    lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
+    if np.isfinite(span) and span > 0 and hi - lo < span:
+        mid = 0.5 * (lo + hi)
+        (ax.set_ylim if which == "y" else ax.set_xlim)(mid - span / 2.0, mid + span / 2.0)
+    ax.ticklabel_format(axis=which, useOffset=False, style="plain")
+
+
+def _shade_limits(ax, limit: float, data_lo: float, data_hi: float) -> None:
+    lo = min(-1.12 * limit, data_lo) if math.isfinite(data_lo) else -1.12 * limit
+    hi = max(1.12 * limit, data_hi) if math.isfinite(data_hi) else 1.12 * limit
+    ax.axhspan(limit, hi, color="#f3c9c9", lw=0, zorder=0)
+    ax.axhspan(lo, -limit, color="#f3c9c9", lw=0, zorder=0)
+    for s in (1, -1):
+        ax.axhline(s * limit, color="#b22222", lw=1.0, ls="-.")
+    ax.set_ylim(lo, hi)
+
+
+def _log_panel(ax, frames: Mapping[str, pd.DataFrame], column: str, scale: float, *,
+               tolerance: float | None = None) -> None:
+    """|column| * scale of every model on a log scale, with an optional tolerance line.
+
+    The range spans the largest value (and the tolerance) down at most
+    :data:`LOG_PANEL_DECADES` decades; a model entirely below is named in a note.
+    """
+    peaks, floors = [], []
+    for g in frames.values():
+        if column in g:
+            v = np.abs(g[column].to_numpy(dtype=float)) * scale
+            v = v[np.isfinite(v)]
+            if v.size:
+                peaks.append(v.max())
+                pos = v[v > 0]
+                if pos.size:
+                    floors.append(pos.min())
+    top = max(peaks + ([tolerance] if tolerance else []), default=0.0)
+    if not top > 0:
+        _note(ax, "identically 0 (nothing on a log scale)")
+        return
+    _plot_models(ax, frames, "t", column, ys=scale, absolute=True)
+    ax.set_yscale("log")
+    bottom = max(min(floors, default=top), top * 10.0 ** -LOG_PANEL_DECADES)
+    ax.set_ylim(bottom / 2.0, top * 3.0)
+    if tolerance:
+        ax.axhline(tolerance, color="0.3", ls="--", lw=1.0)
+        ax.text(0.98, tolerance / 1.3, f"tolerance {_num(tolerance)} deg", transform=ax.get_yaxis_transform(),
+                ha="right", va="top", fontsize=9, color="0.3", in_layout=False)
+    hidden = [m for m, g in frames.items() if column in g
+              and not np.any(np.abs(g[column].to_numpy(dtype=float)) * scale >= bottom)]
+    if hidden:
+        ax.text(0.02, 0.03, f"all below {bottom:.0e}, not shown:\n{', '.join(hidden)}", transform=ax.transAxes,
+                fontsize=9, color="0.3", in_layout=False)
+
+
+def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
+    runs = ctx.runs[ctx.runs["case_id"] == case_id]
+    pair = ctx.pair_row(case_id)
+    width = 104  # characters across the three-panel info block
+    lines = []
+    also = [r for r, c in ctx.roles.items() if c == case_id and r != role]
+    if also:
+        lines.append("also: " + ", ".join(f"case_{r}" for r in also))
+    for rec in runs.to_dict("records"):
+        model, status = rec.get("model"), rec.get("status")
+        t_final = _hashable(rec.get("t_final"))
+        text = f"{model}: {status}" + (f", t_final {_num(t_final, 4)} s" if _is_number(t_final) else "")
+        frac = rec.get("frac_dP_limited")
+        if _is_number(_hashable(frac)):
+            text += f", dP limited {100 * float(frac):.0f} %"
+        frac = rec.get("frac_dm_limited")
+        if _is_number(_hashable(frac)):
+            text += f", dm limited {100 * float(frac):.0f} % of the time"
+        lines += _wrap(text, width)
+        message = str(rec.get("message") or "").strip()
+        if message:
+            lines += _wrap(message, width, indent="    ")
+    if pair:
+        b3 = _b3_max(pd.DataFrame([pair]), ctx.channels)[0]
+        worst = _worst_channel(pair, ctx.channels)
+        lines.append(f"B1 {_num(pair.get('B1'), 3)}" + (f" (worst channel {worst})" if worst else "")
+                     + f", B2 {_num(pair.get('B2'), 3)}, B3 {_num(b3, 3)} (max over verdict "
+                     f"channels), B4 {_num(pair.get('B4'), 3)}")
+        passed = [c for c in adequacy.CHECKS if _truthy(pair.get(f"{c}_pass"))]
+        failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and c not in passed]
+        lines.append(f"passes: {', '.join(passed) or '-'};  fails: {', '.join(failed) or '-'}")
+        lines.append(f"verdict: {_verdict_text(pair)}")
+        reason = str(pair.get("reason") or "").strip()
+        if reason:
+            lines += _wrap(f"reason: {reason}", width)
+    elif ctx.has_pairs:
+        lines.append("no pair row for this case")
+    return _clip(lines, n=12, width=width)
+
+
+def fig_case(ctx: ReportContext, role: str) -> Figure | None:
+    """S against F over time for the case of ``role`` (:data:`ROLES`); None if no such case."""
+    case_id = ctx.roles.get(role)
+    if case_id is None:
+        return None
+    row = ctx.case_row(case_id)
+    frames = _model_frames(ctx.trajectories(case_id))
+    title = f"case_{role}: {ROLES[role]}"
+    if role == "nominal" and not ctx.nominal_exact:
+        title += " (no case has all-nominal inputs: the first case)"
+    title = f"{title} — case {case_id}\n" + "\n".join(_wrap(ctx.inputs_text(case_id, sep="; "), 160))
+    if not frames:
+        return _text_page(title, [("no trajectory stored for this case: runs and metrics",
+                                   _case_info(ctx, case_id, role))])
+    fig = _figure(CASE_PAGE_SIZE)
+    axd = fig.subplot_mosaic(_CASE_MOSAIC)
+    fig.suptitle(title)
+    _text_block(axd["info"], _case_info(ctx, case_id, role), "runs and metrics")
+
+    t_end = _column(pd.DataFrame([row]), "simulation.t_end")[0] if row else np.nan
+    ref = max(frames.values(), key=len)  # the longer run carries the reference further
+    tol = adequacy.si_tolerances(ctx.tolerances)
+    # A channel the controller holds (pitch, q) is round-off around a constant: the
+    # axes span at least two tolerances so that noise does not look like a signal.
+    span = {"theta": tol["theta"] * _DEG, "pitch": tol["pitch"] * _DEG, "alpha": tol["alpha"] * _DEG,
+            "v": tol["v"], "h": tol["h"], "q": tol["q"] * _DEG}
+    series = [("theta", "θ [deg]", _DEG), ("pitch", "pitch angle [deg]", _DEG),
+              ("alpha", "α [deg]", _DEG), ("v", "v [m/s]", 1.0), ("h", "h [m]", 1.0)]
+    if "theta_ref" in ref:
+        axd["theta"].plot(ref["t"], ref["theta_ref"] * _DEG, **REFERENCE_STYLE)
+    pitch_ref = row.get("maneuver.pitch_ref_deg")
+    if _is_number(_hashable(pitch_ref)):
+        axd["pitch"].axhline(float(pitch_ref), **REFERENCE_STYLE)
+    for col, label, scale in series:
+        ax = axd[col]
+        _plot_models(ax, frames, "t", col, ys=scale)
+        ax.set_ylabel(label)
+        ax.set_title(label.split(" [")[0])
+        _min_span(ax, "y", 2.0 * span[col])
+    # The limits are shaded so that saturation is visible at a glance.
+    for col, key in (("dm", "limits.dm_max_deg"), ("dP", "limits.dP_max_deg")):
+        ax = axd[col]
+        _plot_models(ax, frames, "t", col, ys=_DEG)
+        limit = row.get(key, _FLAT_NOMINAL[key])
+        values = np.concatenate([g[col].to_numpy(dtype=float) * _DEG for g in frames.values()
+                                 if col in g] or [np.array([np.nan])])
+        finite = values[np.isfinite(values)]
+        what = "stabilizer dm" if col == "dm" else "nozzle dP"
+        if _is_number(_hashable(limit)):
+            _shade_limits(ax, float(limit), finite.min() if finite.size else np.nan,
+                          finite.max() if finite.size else np.nan)
+            what += f" (limit ±{_num(limit)} deg)"
+        ax.set_ylabel(f"{col} [deg]")
+        ax.set_title(what)
+    for col, ch in (("e_theta", "theta"), ("e_pitch", "pitch")):
+        ax = axd[col]
+        _log_panel(ax, frames, col, _DEG, tolerance=tol[ch] * _DEG)
+        ax.set_ylabel(f"|{col}| [deg]")
+        ax.set_title(f"|{col}| (log)")
+    _log_panel(axd["V"], frames, "V", 1.0)
+    axd["V"].set_ylabel("V = e_θ² + e_pitch² [rad²]")
+    axd["V"].set_title("Lyapunov function V (log)")
+    for name in ("theta", "pitch", "alpha", "v", "h", "dm", "dP", "e_theta", "e_pitch", "V"):
+        axd[name].set_xlabel("t [s]")
+        if np.isfinite(t_end):
+            axd[name].set_xlim(0.0, float(t_end))
+    ax = axd["phase_e"]
+    _plot_models(ax, frames, "e_theta", "e_pitch", xs=_DEG, ys=_DEG, start=True)
+    ax.plot([0], [0], "+", color="k", ms=12, mew=2)
+    _min_span(ax, "x", 2.0 * span["theta"])
+    _min_span(ax, "y", 2.0 * span["pitch"])
+    ax.set_xlabel("e_θ [deg]")
+    ax.set_ylabel("e_pitch [deg]")
+    ax.set_title("phase: (e_θ, e_pitch)")
+    ax = axd["phase_aq"]
+    _plot_models(ax, frames, "alpha", "q", xs=_DEG, ys=_DEG, start=True)
+    _min_span(ax, "x", 2.0 * span["alpha"])
+    _min_span(ax, "y", 2.0 * span["q"])
+    ax.set_xlabel("α [deg]")
+    ax.set_ylabel("q [deg/s]")
+    ax.set_title("phase: (α, q)")
+    handles = [Line2D([], [], color=MODEL_COLORS[m], label=f"{m} model", **MODEL_STYLES[m])
+               for m in MODELS if m in frames]
+    handles += [Line2D([], [], label="reference (θ_ref, pitch_ref)", **REFERENCE_STYLE),
+                Line2D([], [], ls="", marker="o", mfc="w", mec="0.3", label="start (phase plots)"),
+                Patch(fc="#f3c9c9", label="beyond the actuator limit")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
+    return fig
+
+
+# --------------------------------------------------------------------------- distributions

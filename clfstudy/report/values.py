@@ -1,0 +1,154 @@
+"""Values of the stored tables as text and numbers: formatting, units, metric columns, verdicts.
+
+No drawing here: helpers that turn cells of runs / pairs into keys, compact numbers and
+labels with units (:func:`_num`, :func:`_unit`, :func:`_value_text`), numeric columns
+(:func:`_column`, :func:`_b3_max`), flags (:func:`_flag`, :func:`_truthy`) and the text of
+a pair's verdict.
+"""
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import warnings
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .. import adequacy, store
+from ..aircraft import NOMINAL_CASE
+
+
+LIMITS = {"B1": adequacy.B1_LIMIT, "B2": adequacy.B2_LIMIT, "B3": adequacy.B3_LIMIT,
+          "B4": adequacy.B4_LIMIT}
+"""Pass limits of the bounded-difference metrics [-]."""
+
+_FLAT_NOMINAL = {f"{g}.{k}": v for g, sub in NOMINAL_CASE.items() for k, v in sub.items()}
+
+
+# --------------------------------------------------------------------------- #
+# Values and labels
+# --------------------------------------------------------------------------- #
+def _hashable(value: Any) -> Any:
+    """A value usable as a dict key: NaN / NA -> None, numpy scalars -> Python."""
+    if value is None or value is pd.NA:
+        return None
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, (list, dict)):
+        return json.dumps(value, sort_keys=True)
+    return value
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _num(x: Any, digits: int = 4) -> str:
+    """A compact number: ``45200``, ``0.3``, ``1.11``, ``1e-07``, ``n/a`` for NaN."""
+    if x is None:
+        return "n/a"
+    if not _is_number(x):
+        return str(x)
+    x = float(x)
+    if not math.isfinite(x):
+        return "n/a" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if x == int(x) and abs(x) < 1e7:
+        return str(int(x))
+    return f"{x:.{digits}g}"
+
+
+def _unit(column: str) -> str:
+    """The unit of an input or pair column for a label (``-`` for dimensionless)."""
+    if column.startswith("gains."):
+        return "1/s"  # the error dynamics e' = a e: a rate (the store says "1")
+    if column == "engine.schedule":
+        return "kN, step time s"
+    unit = store.unit_of(column)
+    return "-" if unit in (None, "1") else unit
+
+
+def _schedule_text(text: str) -> str:
+    """``[[0, 45200], [5, 33900]]`` -> ``45.2→33.9 kN @5 s``."""
+    try:
+        steps = json.loads(text)
+        thrust = [f"{float(p) / 1e3:.4g}" for _, p in steps]
+        times = [f"{float(t):.4g}" for t, _ in steps]
+    except (TypeError, ValueError):
+        return str(text)
+    if len(steps) == 1:
+        return f"{thrust[0]} kN"
+    parts = [thrust[0]] + [f"{p}@{t}" for p, t in zip(thrust[1:], times[1:])]
+    if len(steps) == 2:
+        return f"{thrust[0]}→{thrust[1]} kN @{times[1]} s"
+    return "→".join(parts) + " kN@s"
+
+
+def _value_text(column: str, value: Any) -> str:
+    value = _hashable(value)
+    if value is None:
+        return "n/a"
+    if column == "engine.schedule" and isinstance(value, str):
+        return _schedule_text(value)
+    return _num(value)
+
+
+# --------------------------------------------------------------------------- #
+# Numeric columns and flags
+# --------------------------------------------------------------------------- #
+def _finite(values: Any) -> np.ndarray:
+    arr = pd.to_numeric(pd.Series(values), errors="coerce").to_numpy(dtype=float)
+    return arr[np.isfinite(arr)]
+
+
+def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
+    """A numeric column as float (NaN where missing or not a number)."""
+    if name not in frame:
+        return np.full(len(frame), np.nan)
+    return pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)
+
+
+def _b3_max(pairs: pd.DataFrame, channels: Sequence[str]) -> np.ndarray:
+    cols = [f"B3_{ch}" for ch in channels if f"B3_{ch}" in pairs]
+    if not cols:
+        return np.full(len(pairs), np.nan)
+    block = np.column_stack([_column(pairs, c) for c in cols])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmax(block, axis=1)
+
+
+def _flag(frame: pd.DataFrame, column: str) -> pd.Series:
+    if column not in frame:
+        return pd.Series(False, index=frame.index)
+    return frame[column].map(lambda v: bool(v) if _hashable(v) is not None else False).astype(bool)
+
+
+# --------------------------------------------------------------------------- #
+# Verdicts
+# --------------------------------------------------------------------------- #
+def _verdict_text(pair: Mapping) -> str:
+    if not pair:
+        return "no pair"
+    failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and not _truthy(pair[f"{c}_pass"])]
+    if _truthy(pair.get("adequate")):
+        return "adequate" + (f" (fails {', '.join(failed)}, outside the verdict)" if failed else "")
+    return "not adequate" + (f" (fails {', '.join(failed)})" if failed else "")
+
+
+def _truthy(value: Any) -> bool:
+    value = _hashable(value)
+    return bool(value) if value is not None else False
+
+
+def _worst_channel(pair: Mapping, channels: Sequence[str]) -> str:
+    best, name = -np.inf, ""
+    for ch in channels:
+        v = pair.get(f"B1_{ch}")
+        v = float(v) if _is_number(_hashable(v)) else np.nan
+        if np.isfinite(v) and v > max(best, 0.0):  # no worst channel when all are 0
+            best, name = v, ch
+    return name

@@ -1,0 +1,82 @@
+"""Durable atomic file writes and the Parquet write options.
+
+A file is written to a hidden temp name in its final directory (ending
+in ``_TMP_SUFFIX``), flushed, fsynced and renamed over its final name; the
+directory is fsynced after the rename.  A crash leaves either the old file or
+the new one, plus at most a temp file that the next run removes.
+
+The helpers are package-internal (used by :mod:`clfstudy.store.resultsdir` and
+:mod:`clfstudy.store.writer`).
+"""
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+
+COMPRESSION = "lz4"
+"""Parquet codec: trajectories are float samples that no codec shrinks much (zstd: -8 %
+against lz4), so the faster one wins (lz4 writes in about half zstd's time)."""
+DICTIONARY_COLUMNS = ["case_id", "model", "status", "message"]
+"""Columns worth dictionary encoding (few distinct values); for the float columns of a
+trajectory it would cost more than half of the write time and make the files larger."""
+_TMP_SUFFIX = ".tmp"
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _tmp_path(final: Path) -> Path:
+    return final.with_name(f".{final.name}.{os.getpid()}-{secrets.token_hex(4)}{_TMP_SUFFIX}")
+
+
+def _dictionary(table: pa.Table) -> list[str]:
+    return [name for name in DICTIONARY_COLUMNS if name in table.column_names]
+
+
+def _write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
+    """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path."""
+    tmp = _tmp_path(final)
+    try:
+        with open(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
+    tmp = _write_tmp(final, write, text=text)
+    try:
+        os.replace(tmp, final)
+    finally:
+        tmp.unlink(missing_ok=True)
+    _fsync_dir(final.parent)
+
+
+def _parquet_writer(table: pa.Table):
+    def write(fh) -> None:
+        pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary(table),
+                       row_group_size=max(1, table.num_rows))
+    return write
+
+
+def _write_parquet_atomic(table: pa.Table, final: Path) -> None:
+    _write_atomic(final, _parquet_writer(table))
+
+
+def _write_text_atomic(text: str, final: Path) -> None:
+    _write_atomic(final, lambda fh: fh.write(text), text=True)
