@@ -229,3 +229,18 @@ def test_to_pandas_columns(nominal):
     assert list(df.columns)[:3] == ["t", "v", "theta"]
     assert df.shape == (629, 21)
     assert df["dP_limited"].dtype == bool
+
+
+def test_step_budget_ends_as_solver_failed_with_partial_trajectory():
+    run = simulate(None, "full", max_steps=40)
+    assert run.status == "solver_failed"
+    assert run.message.startswith("step budget of 40 steps spent at t = ")
+    assert run.n_steps + run.n_rejected == 40
+    assert 0.0 < run.t_final < 31.4
+    assert 1 < len(run) < 629 and run["t"][-1] <= run.t_final
+    assert np.all(np.isfinite(run["v"]))
+
+
+def test_unknown_model_is_refused():
+    with pytest.raises(ValueError, match=r"unknown model 'ful'; expected one of \['full', 'simplified'\]"):
+        simulate(None, "ful")
