@@ -58,7 +58,7 @@ def test_theta_bar_equation(offset_run):
     run = offset_run
     pr = resolve(OFFSET_CASE)
     p = param_vector(pr, "simplified")
-    t, dt = run["t"], run["t"][1] - run["t"][0]
+    dt = run["t"][1] - run["t"][0]
     Y = states(run)
     a2s_alpha = np.array([simplified_rates(y, p)[1] for y in Y])
     Yphi = Y.copy()

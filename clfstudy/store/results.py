@@ -8,9 +8,12 @@ from __future__ import annotations
 import bisect
 import os
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import pyarrow.parquet as pq
+
+if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
+    import pyarrow.dataset
 
 from .resultsdir import MANIFEST_FILE, ResultsDir, ResultsError, batch_id
 from .schema import TRAJECTORY_SCHEMA
@@ -72,7 +75,7 @@ class Results:
             raise ResultsError(f"{self.path}: no runs stored yet")
         return table.to_pandas()
 
-    def dataset(self) -> "pyarrow.dataset.Dataset":
+    def dataset(self) -> pyarrow.dataset.Dataset:
         """The trajectories as a :class:`pyarrow.dataset.Dataset` (``model`` from the partitioning)."""
         import pyarrow.dataset as ds  # readers only: workers never pay for the import
 
