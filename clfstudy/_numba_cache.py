@@ -61,3 +61,8 @@ def configure() -> str:
 
 
 CACHE_DIR = configure()
+
+KERNEL_OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
+"""Options of every compiled kernel: cached on disk; numpy's error model (a division by
+zero gives inf/nan, which the guards keep out of the state, instead of raising); the GIL
+released, so that kernels may run in threads."""

@@ -24,6 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import G, CaseParams
 from .model import (A1, A2, A3, A4, CHORD, CM_A, CM_DM, CM_Q, CX0, CY_A, DM_MAX, DP_MAX, DP_RATE_MAX,
                     IZZ, K, MASS, OMEGA, PITCH_REF, RHO_SCALE, S, THETA_M, THRUST, V_GUARD, XP, YP,
@@ -51,7 +52,7 @@ QSL_MIN = 1e-6
 N_CONTROL = 8
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def reference(t, p):
     """theta_r(t) and its first two derivatives [rad, rad/s, rad/s^2]."""
     w, tm = p[OMEGA], p[THETA_M]
@@ -59,13 +60,13 @@ def reference(t, p):
     return tm * (1.0 + s), tm * w * c, -tm * w * w * s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _f_alpha(a, c1, c2, dP):
     # dF/da with F(a) = c1 sin(a + dP) + c2 sin(2a) + c0.
     return c1 * math.cos(a + dP) + 2.0 * c2 * math.cos(2.0 * a)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def fold_angle(c1, c2, dP):
     """a_star: the zero of dF/da in [pi/4, min(pi/2, pi/2 - dP)], or the right end.
 
@@ -98,7 +99,7 @@ def fold_angle(c1, c2, dP):
     return a
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def solve_phi(c0, c1, c2, dP, guess):
     """Solve (5), ``c1 sin(a + dP) + c2 sin(2a) + c0 = 0``, on the front-side branch.
 
@@ -143,7 +144,7 @@ def solve_phi(c0, c1, c2, dP, guess):
     return solve_phi_bracketed(c0, c1, c2, dP, guess)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def solve_phi_bracketed(c0, c1, c2, dP, guess):
     """(5) on ``[-pi/4, a_star]`` by safeguarded Newton; clamps and flags when there is no root."""
     a_star = fold_angle(c1, c2, dP)
@@ -171,13 +172,13 @@ def solve_phi_bracketed(c0, c1, c2, dP, guess):
     return a, False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def simplified_rates(y, p):
     """A1s and A2s, the simplified model's dv/dt and dtheta/dt at the current state."""
     return _simplified_rates(y, p, density(y[4], p[RHO_SCALE]))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _simplified_rates(y, p, rho):
     v, theta, alpha, dP = y[0], y[1], y[2], y[5]
     vs = max(v, V_GUARD)
@@ -189,7 +190,7 @@ def _simplified_rates(y, p, rho):
     return A1s, A2s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def phi_terms(t, y, p, rho, drho):
     """phi and the partial derivatives of F at (t, state, phi).
 
@@ -219,7 +220,7 @@ def phi_terms(t, y, p, rho, drho):
     return phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def control_law(t, y, p, out):
     """Laws (10) and (12) with the limits; writes the record ``out`` (N_CONTROL,).
 
@@ -228,7 +229,7 @@ def control_law(t, y, p, out):
     _control_law(t, y, p, rho, drho, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _control_law(t, y, p, rho, drho, out):
     """Laws (10) and (12) with the limits, given the density and its slope.
 
@@ -276,7 +277,7 @@ def _control_law(t, y, p, rho, drho, out):
     out[C_DP_LIMITED] = 1.0 if dP_limited else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def closed_loop_rhs(t, y, p, dy, work):
     """The closed loop f(t, y, p): controller then plant; writes ``dy`` (6,).
 
@@ -298,7 +299,7 @@ class TrimError(ValueError):
     """The ``dP: trim`` initial condition has no solution in the nozzle range."""
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def trim_nozzle(y, p, target, lo, hi):
     """The dP in [lo, hi] with ``A2s(y with dP) = target``, by safeguarded Newton.
 

@@ -11,6 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import CaseParams
 from .control import N_CONTROL, closed_loop_rhs
 from .engine import MAX_STEP, MAX_STEPS, OK, _schedule_arrays, flow
@@ -26,7 +27,7 @@ enough that the integration error (rtol <= 1e-7) is small against it, small enou
 that the flow is linear over it."""
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _jacobians(p0, seg_t, seg_P, t, Y, idx, rel_step, J):
     p = p0.copy()
     n = idx.shape[0]

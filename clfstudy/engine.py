@@ -21,6 +21,7 @@ from typing import Mapping
 import numpy as np
 from numba import njit
 
+from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import CaseParams, resolve
 from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
                       N_CONTROL, closed_loop_rhs, control_law, initial_state)
@@ -79,7 +80,7 @@ ENVELOPE_MESSAGES = {
 }
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def envelope_code(y):
     """Which envelope limit the state violates (INSIDE when none)."""
     for i in range(y.shape[0]):
@@ -96,7 +97,7 @@ def envelope_code(y):
     return INSIDE
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _rms_scaled(x, scale):
     s = 0.0
     for i in range(x.shape[0]):
@@ -105,7 +106,7 @@ def _rms_scaled(x, scale):
     return math.sqrt(s / x.shape[0])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _dense(y_old, K, h, x, out):
     # y(t_old + x h) = y_old + h * K^T P [x, x^2, x^3, x^4]
     x2 = x * x
@@ -120,7 +121,7 @@ def _dense(y_old, K, h, x, out):
         out[i] = y_old[i] + h * acc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def _initial_step(t, y, f, p, rtol, atol, work, tmp_y, tmp_f):
     # Hairer, Norsett & Wanner, II.4 (as scipy's select_initial_step).
     n = y.shape[0]
@@ -143,7 +144,7 @@ def _initial_step(t, y, f, p, rtol, atol, work, tmp_y, tmp_f):
     return min(100.0 * h0, h1)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y):
     """Integrate the closed loop over ``[0, t_out[-1]]`` and sample it at ``t_out``.
 
@@ -310,7 +311,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     return OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def controller_outputs(p0, seg_t, seg_P, t_out, Y, n_filled, A):
     """The controller record at each output sample (thrust right-continuous in t)."""
     p = p0.copy()

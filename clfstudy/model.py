@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import _numba_cache  # noqa: F401  (keys the kernel cache by code version; before any @njit)
+from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
 from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams
 
 STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
@@ -74,14 +74,14 @@ def param_vector(params: CaseParams, model: str, *, thrust: float | None = None)
     return p
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def density(h, rho_scale):
     """Air density rho(h) [kg/m^3]."""
     base = max(1.0 - RHO_LAPSE * h, 0.0)
     return rho_scale * RHO0 * base ** RHO_EXPONENT
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def density_and_slope(h, rho_scale):
     """rho(h) [kg/m^3] and d rho / d h [kg/m^4], with one power evaluation."""
     base = max(1.0 - RHO_LAPSE * h, 0.0)
@@ -89,7 +89,7 @@ def density_and_slope(h, rho_scale):
     return rho_over_base * base, -RHO_EXPONENT * RHO_LAPSE * rho_over_base
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL_OPTIONS)
 def plant_rhs(y, p, rho, dm, dP_rate, dy):
     """Right-hand side of the plant (1) for given controls; writes ``dy`` (6,).
 

@@ -7,7 +7,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from numba import njit
 
-from clfstudy import _numba_cache  # noqa: F401  (kernel cache keyed by code version; before any @njit)
+from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 
 from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, MIN_SAMPLES, _B3_SUFFIXES,
                      _common_prefix, _ok, _verdict_channels, si_tolerances)
@@ -164,7 +164,7 @@ def b3_theil(
     return out
 
 
-@njit(cache=True)
+@njit(**KERNEL_OPTIONS)
 def _frechet_rows(p, q):
     # c[i, j] = max(d(p_i, q_j), min(c[i-1, j], c[i-1, j-1], c[i, j-1])), one row at a time.
     n, m, dim = p.shape[0], q.shape[0], p.shape[1]
