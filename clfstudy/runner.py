@@ -38,8 +38,9 @@ FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
 """Run statuses that make the exit code 1."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
-MAX_BATCH_SIZE = 32
-"""Upper bound of the default batch size [cases]."""
+MAX_BATCH_SIZE = 64
+"""Upper bound of the default batch size [cases] (a batch of 64 cases is well under a second
+of work, so little is lost to an interruption, and each batch costs a few fsyncs)."""
 BATCHES_PER_WORKER = 8
 """Default batches per worker: enough for load balance, few enough that dispatch is cheap."""
 THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",

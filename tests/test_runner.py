@@ -49,7 +49,8 @@ def reference(quick, tmp_path_factory):
 
 
 def test_default_batch_size():
-    assert default_batch_size(1000, 2) == 32
+    assert default_batch_size(1000, 2) == 62
+    assert default_batch_size(10_000, 2) == 64
     assert default_batch_size(100, 2) == 6
     assert default_batch_size(5, 4) == 1
 

@@ -25,6 +25,9 @@ against lz4), so the faster one wins (lz4 writes in about half zstd's time)."""
 DICTIONARY_COLUMNS = ["case_id", "model", "status", "message"]
 """Columns worth dictionary encoding (few distinct values); for the float columns of a
 trajectory it would cost more than half of the write time and make the files larger."""
+STATISTICS_COLUMNS = ["case_id", "model", "t", "status"]
+"""Columns whose row-group statistics are written (the readers' filters prune by case id);
+statistics of every float column of a trajectory would cost a third of the write time."""
 _TMP_SUFFIX = ".tmp"
 
 
@@ -70,6 +73,7 @@ def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
 def _parquet_writer(table: pa.Table):
     def write(fh) -> None:
         pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary(table),
+                       write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names],
                        row_group_size=max(1, table.num_rows))
     return write
 
