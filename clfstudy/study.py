@@ -196,15 +196,18 @@ class _Context:
 
 
 # ---------------------------------------------------------------- primitives
+def _map_leaves(value: Any, leaf: Any) -> Any:
+    """A copy of a tree (mappings to dicts, tuples to lists) with ``leaf`` applied to every leaf."""
+    if isinstance(value, Mapping):
+        return {k: _map_leaves(v, leaf) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_map_leaves(v, leaf) for v in value]
+    return leaf(value)
+
+
 def _plain(value: Any) -> Any:
     """Mappings to dicts, tuples to lists, numpy scalars to Python numbers."""
-    if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+    return _map_leaves(value, lambda x: x.item() if isinstance(x, np.generic) else x)
 
 
 def _canonical(obj: Any) -> str:
@@ -602,13 +605,7 @@ def _check_case(ctx: _Context, index: int, tree: dict, origins: dict) -> None:
 
 def _floatify(value: Any) -> Any:
     """Integers to floats throughout a tree, so 9300 and 9300.0 hash alike."""
-    if isinstance(value, dict):
-        return {k: _floatify(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_floatify(v) for v in value]
-    if _is_real(value):
-        return float(value)
-    return value
+    return _map_leaves(value, lambda x: float(x) if _is_real(x) else x)
 
 
 def _flatten(tree: dict) -> dict:
