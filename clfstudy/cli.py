@@ -80,7 +80,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Results directory [default: results/<name>/].")
-@click.option("--jobs", "-j", type=click.IntRange(min=1), help="Worker processes [default: all cores].")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), help="Processes that run cases (loky: this one and N-1 workers) [default: all cores].")
 @click.option("--backend", type=click.Choice(["loky", "dask", "serial"]), default="loky",
               show_default=True)
 @click.option("--scheduler", metavar="ADDRESS", help="A running dask scheduler (with --backend dask).")

@@ -15,10 +15,14 @@ run the same command again to resume).
 """
 from __future__ import annotations
 
+import collections
+import dataclasses
 import logging
 import math
 import os
+import queue as _queue
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -173,12 +177,86 @@ def _serial(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Ite
 
 
 def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
+    """``jobs`` processes: ``jobs - 1`` loky workers take batches from the front of the queue,
+    the parent itself takes them from the back.
+
+    The parent has its kernels loaded already (it checked every case's trim), so it computes
+    from the first moment, while each worker spends about a second starting (Python, numba,
+    pyarrow, the cached kernels).  Who runs a batch does not change its parts (they are
+    named by batch), so the results are the same as with any other backend.
+    """
+    queue = collections.deque(tasks)
+    if jobs <= 1:
+        while queue:
+            yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
+        return
+    reports: _queue.Queue = _queue.Queue()
+    stop = threading.Event()
+    worker_thread = threading.Thread(target=_loky_workers, args=(queue, jobs - 1, reports, stop),
+                                     name="clfstudy-loky", daemon=True)
+    worker_thread.start()
+    workers_done = False
+    try:
+        while queue:
+            try:
+                task = queue.pop()
+            except IndexError:  # the workers took the last one
+                break
+            yield run_batch(dataclasses.replace(task, limit_threads=False))
+            while not workers_done and not reports.empty():
+                workers_done = (yield from _forward(reports.get()))
+        while not workers_done:
+            workers_done = (yield from _forward(reports.get()))
+    finally:
+        if not workers_done:  # interrupted or failed: stop feeding, stop the workers
+            stop.set()
+            queue.clear()
+            _kill_loky_workers()
+
+
+_WORKERS_DONE = object()
+
+
+def _forward(item: Any) -> Iterator[BatchReport]:
+    """Yield a worker's report; re-raise a worker's error; True when the workers are done."""
+    if item is _WORKERS_DONE:
+        return True
+    if isinstance(item, BaseException):
+        raise item
+    yield item
+    return False
+
+
+def _loky_workers(queue: collections.deque, n_workers: int, reports: _queue.Queue,
+                  stop: threading.Event) -> None:
+    """Feed batches from the front of ``queue`` to ``n_workers`` loky processes (a thread)."""
     import joblib
 
-    # inner_max_num_threads sets the OMP/OPENBLAS/MKL/NUMBA_NUM_THREADS of the workers.
-    with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
-        parallel = joblib.Parallel(n_jobs=jobs, batch_size=1, return_as="generator_unordered")
-        yield from parallel(joblib.delayed(run_batch)(t) for t in tasks)
+    def feed() -> Iterator:
+        while not stop.is_set():
+            try:
+                task = queue.popleft()
+            except IndexError:
+                return
+            yield joblib.delayed(run_batch)(task)
+
+    try:
+        # inner_max_num_threads sets the OMP/OPENBLAS/MKL/NUMBA_NUM_THREADS of the workers.
+        with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
+            parallel = joblib.Parallel(n_jobs=n_workers, batch_size=1, pre_dispatch="n_jobs",
+                                       return_as="generator_unordered")
+            for report in parallel(feed()):
+                reports.put(report)
+    except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+        reports.put(exc)
+    finally:
+        reports.put(_WORKERS_DONE)
+
+
+def _kill_loky_workers() -> None:
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor().shutdown(wait=False, kill_workers=True)
 
 
 def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
@@ -377,7 +455,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         The results directory (created).  If it holds results of the same study,
         finished cases are kept and skipped (resume).
     jobs : int, optional
-        Worker processes; default all cores (``serial``: 1; ``dask`` with a
+        Processes that run cases; default all cores (``loky``: this process and
+        ``jobs - 1`` loky workers; ``serial``: 1; ``dask`` with a
         scheduler: the cluster's threads).
     backend : {"loky", "dask", "serial"}
     scheduler : str, optional
