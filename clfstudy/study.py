@@ -880,6 +880,10 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
         ctx.fail((), _top_level_message(data))
     for key in data:
         if key not in TOP_LEVEL_KEYS:
+            if key in NOMINAL_CASE:  # a case group at the top level: it belongs under base
+                ctx.fail((key,), f"{key!r} is a case group, not a study key; put it under base "
+                                 f"(base: {{{key}: {{...}}}}) or vary it in grid (grid: {{{key}.<key>: "
+                                 f"[...]}}). Study keys: {', '.join(TOP_LEVEL_KEYS)}")
             ctx.unknown((key,), key, TOP_LEVEL_KEYS)
     name = _check_name(ctx, data)
     description = data.get("description")

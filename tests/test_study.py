@@ -452,3 +452,9 @@ def test_shipped_study_contents():
     assert {c.tree["gains"]["a4"] for c in gains.cases} == {-1.0}
     offsets = load_study(STUDIES / "initial_offsets.yaml")
     assert offsets.cases[0].tree["initial"]["theta_deg"] == 4.5
+
+
+def test_a_case_group_at_the_top_level_points_to_base():
+    with pytest.raises(StudyError, match=r"gains \(line 2\): 'gains' is a case group, not a study key; "
+                                         r"put it under base \(base: \{gains: \{\.\.\.\}\}\)"):
+        parse_study("name: a\ngains: {a1: -2}\n", source="s.yaml")
