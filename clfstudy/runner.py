@@ -229,24 +229,31 @@ def _forward(item: Any) -> Iterator[BatchReport]:
 
 def _loky_workers(queue: collections.deque, n_workers: int, reports: _queue.Queue,
                   stop: threading.Event) -> None:
-    """Feed batches from the front of ``queue`` to ``n_workers`` loky processes (a thread)."""
-    import joblib
+    """Feed batches from the front of ``queue`` to ``n_workers`` loky processes (a thread).
 
-    def feed() -> Iterator:
-        while not stop.is_set():
-            try:
-                task = queue.popleft()
-            except IndexError:
-                return
-            yield joblib.delayed(run_batch)(task)
+    joblib's reusable loky executor is used directly rather than through ``joblib.Parallel``,
+    which runs ``n_jobs=1`` in the calling thread instead of a process.  One batch is in
+    flight per worker, so that the parent can still take any batch not yet started.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from joblib.externals.loky import get_reusable_executor
 
     try:
-        # inner_max_num_threads sets the OMP/OPENBLAS/MKL/NUMBA_NUM_THREADS of the workers.
-        with joblib.parallel_config(backend="loky", inner_max_num_threads=1):
-            parallel = joblib.Parallel(n_jobs=n_workers, batch_size=1, pre_dispatch="n_jobs",
-                                       return_as="generator_unordered")
-            for report in parallel(feed()):
-                reports.put(report)
+        executor = get_reusable_executor(max_workers=n_workers, env=dict(THREAD_ENV))
+        pending: set = set()
+        while True:
+            while not stop.is_set() and len(pending) < n_workers:
+                try:
+                    task = queue.popleft()
+                except IndexError:
+                    break
+                pending.add(executor.submit(run_batch, task))
+            if not pending:
+                return
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                reports.put(future.result())
     except BaseException as exc:  # noqa: BLE001 - handed to the main thread
         reports.put(exc)
     finally:
@@ -254,9 +261,13 @@ def _loky_workers(queue: collections.deque, n_workers: int, reports: _queue.Queu
 
 
 def _kill_loky_workers() -> None:
-    from joblib.externals.loky import get_reusable_executor
+    """Stop joblib's reusable loky executor, if one is running (batches in flight are lost:
+    they were not committed, and the next run recomputes them)."""
+    from joblib.externals.loky import reusable_executor
 
-    get_reusable_executor().shutdown(wait=False, kill_workers=True)
+    executor = reusable_executor._executor  # None when no executor was started
+    if executor is not None:
+        executor.shutdown(wait=False, kill_workers=True)
 
 
 def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:

@@ -75,6 +75,23 @@ def slow_case(case, *, models, tolerances, channels) -> Outcome:
     return fake_case(case, models=models, tolerances=tolerances, channels=channels)
 
 
+PARENT_ENV = "CLFSTUDY_TEST_PARENT_PID"
+MARKER_ENV = "CLFSTUDY_TEST_MARKER"
+
+
+def parent_interrupting_case(case, *, models, tolerances, channels) -> Outcome:
+    """:func:`slow_case`; in a worker it also touches the file ``$CLFSTUDY_TEST_MARKER``, and in
+    the process whose pid is ``$CLFSTUDY_TEST_PARENT_PID`` (the parent, which runs batches
+    itself with loky) it raises KeyboardInterrupt (Ctrl-C) once that file exists."""
+    marker = os.environ[MARKER_ENV]
+    if str(os.getpid()) == os.environ.get(PARENT_ENV):
+        if os.path.exists(marker):
+            raise KeyboardInterrupt
+    else:
+        open(marker, "a").close()
+    return slow_case(case, models=models, tolerances=tolerances, channels=channels)
+
+
 def flaky_case(case, *, models, tolerances, channels) -> Outcome:
     """:func:`fake_case`, but raises for one (mass, thrust) combination."""
     if case.inputs["aircraft.mass"] == FAIL_MASS and case.inputs["engine.thrust"] == FAIL_THRUST:

@@ -217,6 +217,34 @@ def test_interrupt_keeps_finished_batches(reference, quick, tmp_path):
     _assert_same_results(reference[0], out)
 
 
+def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monkeypatch):
+    """With loky the parent runs batches too; a Ctrl-C in the parent stops the worker as well,
+    keeps what was committed, and the resumed study equals the uninterrupted one."""
+    from joblib.externals.loky import get_reusable_executor, reusable_executor
+
+    get_reusable_executor().shutdown(wait=True)  # fresh workers: they must see this test's env
+    monkeypatch.setenv(_cases.PARENT_ENV, str(os.getpid()))
+    monkeypatch.setenv(_cases.MARKER_ENV, str(tmp_path / "worker-ran"))
+    monkeypatch.setenv(_cases.SLEEP_ENV, "0.2")
+    study = load_study(_cases.write_study(tmp_path, "pw", masses=list(range(9200, 9400, 25)),
+                                          thrusts=(45000, 45200)))  # 16 cases, >= 3 s for one process
+    out = tmp_path / "p"
+    summary = run_study(study, out, backend="loky", jobs=2, batch_size=1,
+                        case_fn=_cases.parent_interrupting_case, progress=False)
+    assert (tmp_path / "worker-ran").exists()  # the worker was busy when the parent stopped
+    assert summary.interrupted and summary.exit_code == 130
+    assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
+    assert reusable_executor._executor._flags.shutdown  # the worker was stopped too
+    monkeypatch.delenv(_cases.PARENT_ENV)
+    monkeypatch.setenv(_cases.SLEEP_ENV, "0")
+    again = run_study(study, out, backend="loky", jobs=2, batch_size=1, case_fn=_cases.slow_case,
+                      progress=False)
+    assert not again.interrupted and again.n_skipped >= 1 and again.n_cases == 16
+    ref = tmp_path / "ref"
+    run_study(study, ref, backend="serial", case_fn=_cases.fake_case, progress=False)
+    _assert_same_results(ref, out)
+
+
 def test_other_study_is_refused_and_force_starts_over(reference, tmp_path):
     out = tmp_path / "quick"
     first = load_study(_cases.write_study(tmp_path, "quick"))
