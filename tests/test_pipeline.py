@@ -86,7 +86,7 @@ def test_run_case_turns_an_error_into_rows():
                        channels=study.channels)
     assert [r["status"] for r in outcome.runs] == ["error", "error"]
     assert "trim has no solution" in outcome.runs[0]["message"]
-    assert outcome.pair["adequate"] is False or outcome.pair["adequate"] == False  # noqa: E712
+    assert not outcome.pair["adequate"] and not outcome.pair["bounded"]
     assert "simplified: error" in outcome.pair["reason"]
     assert math.isnan(outcome.runs[0]["ftle"])
 
