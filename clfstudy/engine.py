@@ -387,14 +387,12 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     params = as_params(case)
     rtol = params.rtol if rtol is None else float(rtol)
     atol = params.atol if atol is None else float(atol)
-    y0 = initial_state(params)
     t_out = output_times(params.t_end, params.dt_out)
-    p = param_vector(params, model)
-    seg_t, seg_P = _schedule_arrays(params)
-    Y = np.full((len(t_out), N_STATE), np.nan)
+    y0 = initial_state(params)
     start = time.perf_counter()
-    code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h_last = integrate(
-        p, seg_t, seg_P, y0, t_out, rtol, atol, float(h_max), int(max_steps), float(first_step), Y)
+    Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h_last = flow(
+        params, model, y0, t_out, rtol=rtol, atol=atol, h_max=h_max,
+        max_steps=max_steps, first_step=first_step)
     wall = time.perf_counter() - start
     if code == OK:
         status, message = "completed", ""
