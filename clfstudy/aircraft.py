@@ -67,26 +67,30 @@ def nominal_case() -> dict[str, dict[str, Any]]:
 
 
 def merge_case(overrides: Mapping[str, Any] | None = None, base: Mapping | None = None) -> dict:
-    """Merge a partial case tree over ``base`` (default: the nominal case).
+    """Merge a partial case tree over ``base`` (default: the nominal case); a deep copy.
 
     A mapping value merges key by key; any other value replaces.  Within
     ``engine``, setting ``thrust`` removes ``schedule`` and vice versa.
     Keys are not validated here (that is :mod:`clfstudy.study`'s job); an
     unknown top-level group raises ``KeyError``.
     """
-    out = copy.deepcopy(dict(base)) if base is not None else nominal_case()
-    for group, value in (overrides or {}).items():
+    return copy.deepcopy(_merge_groups(overrides or {}, NOMINAL_CASE if base is None else base))
+
+
+def _merge_groups(overrides: Mapping[str, Any], base: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    # The merge itself, sharing the leaves of both trees (resolve only reads them).
+    out = {group: dict(values) for group, values in base.items()}
+    for group, value in overrides.items():
         if group not in out:
             raise KeyError(f"unknown case group {group!r}; expected one of {sorted(out)}")
         if not isinstance(value, Mapping):
             raise TypeError(f"case group {group!r} must be a mapping, got {type(value).__name__}")
-        sub = dict(out[group])
+        sub = out[group]
         for key, item in value.items():
             if group == "engine" and key in ENGINE_ALTERNATIVES:
                 for other in ENGINE_ALTERNATIVES:
                     sub.pop(other, None)
-            sub[key] = copy.deepcopy(item)
-        out[group] = sub
+            sub[key] = item
     return out
 
 
@@ -150,18 +154,6 @@ def _angle(value: Any) -> float | None:
     return None if isinstance(value, str) else math.radians(float(value))
 
 
-def _overlay(case: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    # merge_case without the copies: resolve only reads, and it runs once per simulation.
-    out = {group: dict(values) for group, values in NOMINAL_CASE.items()}
-    for group, values in case.items():
-        if group not in out:
-            raise KeyError(f"unknown case group {group!r}; expected one of {sorted(out)}")
-        if group == "engine" and any(key in values for key in ENGINE_ALTERNATIVES):
-            out[group] = {}
-        out[group].update(values)
-    return out
-
-
 def resolve(case: Mapping[str, Any]) -> CaseParams:
     """Turn a full (or partial) case tree into a :class:`CaseParams`.
 
@@ -170,7 +162,7 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
     case : mapping
         A case tree; missing entries take the nominal values.
     """
-    c = _overlay(case)
+    c = _merge_groups(case, NOMINAL_CASE)
     ac, eng, lim, man, gains, ini, sim = (
         c["aircraft"], c["engine"], c["limits"], c["maneuver"], c["gains"], c["initial"], c["simulation"])
     if "schedule" in eng:
