@@ -428,7 +428,7 @@ def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndar
         "pitch": pitch, "dP": dP, "dm": A[:, C_DM].copy(), "dm_cmd": A[:, C_DM_CMD].copy(),
         "dP_rate": A[:, C_DP_RATE].copy(), "theta_ref": theta_ref, "phi": phi,
         "e_theta": e_theta, "e_alpha": alpha - phi, "e_pitch": e_pitch,
-        "e_q": q - params.a4 * e_pitch, "V": e_theta ** 2 + e_pitch ** 2,
+        "e_q": q - params.a4 * e_pitch, "V_clf": e_theta ** 2 + e_pitch ** 2,
         "infeasible": A[:, C_INFEASIBLE] > 0.5, "dm_limited": A[:, C_DM_LIMITED] > 0.5,
         "dP_limited": A[:, C_DP_LIMITED] > 0.5,
     }

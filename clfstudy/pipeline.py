@@ -18,6 +18,7 @@ from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
 from .diagnostics import closed_loop_jacobians, ftle
 from .engine import MAX_STEP, MAX_STEPS, simulate
+from .inputs import resolve_initial
 from .trajectory import MODELS, TRAJECTORY_COLUMNS, RunResult
 
 STATE_COLUMNS = ("v", "theta", "alpha", "q", "h", "dP")
@@ -123,8 +124,11 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     """
     runs: dict[str, RunResult] = {}
     figures: dict[str, tuple] = {}
+    inputs = dict(case.inputs)
     try:
         params = resolve(case.tree)
+        # the initial values given as words (ref, trim) are stored as the numbers used
+        inputs = resolve_initial(inputs, initial_state(params))
     except Exception as error:  # noqa: BLE001 - re-raised inside each model's run below
         params = error
     for model in models:
@@ -140,7 +144,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
 
     rows = []
     for model, run in runs.items():
-        row = {"case_id": case.case_id, "model": model, **case.inputs, **run_summary(run),
+        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
                "ftle": figures[model][1]}
         rows.append(row)
     pair = None
@@ -151,7 +155,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
             message_f=f.message, jacobians_s=figures[MODELS[0]][0], jacobians_f=figures[MODELS[1]][0],
             ftle_s=figures[MODELS[0]][1], ftle_f=figures[MODELS[1]][1],
             tolerances=tolerances, channels=channels)
-        pair = {"case_id": case.case_id, **case.inputs, **row}
+        pair = {"case_id": case.case_id, **inputs, **row}
     return CaseOutcome(case_id=case.case_id, runs=rows, pair=pair, trajectories=runs)
 
 

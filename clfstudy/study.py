@@ -111,6 +111,10 @@ _CASE_SCHEMA: dict[str, dict[str, _Leaf]] = {
     "simulation": {"t_end": _Leaf("positive", "s"), "dt_out": _Leaf("positive", "s"),
                    "rtol": _Leaf("unit_open"), "atol": _Leaf("positive")},
 }
+LEAVES = _CASE_SCHEMA
+"""The leaf table: group -> key -> what the leaf accepts (its rule, unit and words).  The
+input columns of runs and pairs (:mod:`clfstudy.inputs`) and the study file's JSON Schema
+(:mod:`clfstudy.jsonschema`) are generated from it."""
 assert all(set(NOMINAL_CASE[g]) <= set(_CASE_SCHEMA[g]) for g in NOMINAL_CASE)
 assert set(_CASE_SCHEMA) == set(NOMINAL_CASE)
 
@@ -609,11 +613,9 @@ def _floatify(value: Any) -> Any:
 
 
 def _flatten(tree: dict) -> dict:
-    flat = {}
-    for group, sub in tree.items():
-        for key, value in sub.items():
-            flat[f"{group}.{key}"] = json.dumps(value) if isinstance(value, list) else value
-    return flat
+    from clfstudy.inputs import flatten
+
+    return flatten(tree, _CASE_SCHEMA)
 
 
 # ---------------------------------------------------------------- public API
@@ -632,8 +634,11 @@ class Case:
         The full case tree (nominal <- base <- simulation <- axis values), numbers
         as float; the engine group holds exactly one of ``thrust``, ``schedule``.
     inputs : dict
-        ``{"group.key": value}`` for every leaf of ``tree``; a list value (thrust
-        schedule) as its JSON text.
+        ``{"group.key": value}`` for every leaf of the leaf table, the same keys for
+        every study (:func:`clfstudy.inputs.flatten`): numbers as float, a leaf given as
+        a word (``ref``, ``trim``) as None plus ``<key>_mode`` (the word, or ``given``),
+        the thrust schedule as a list of ``[t, P]`` (None when constant) and
+        ``engine.thrust`` the initial thrust.
     """
 
     case_id: str

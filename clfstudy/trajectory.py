@@ -36,7 +36,7 @@ TRAJECTORY_COLUMNS: dict[str, str] = {
     "e_alpha": "rad",
     "e_pitch": "rad",
     "e_q": "rad/s",
-    "V": "rad^2",
+    "V_clf": "rad^2",
     "infeasible": "bool",
     "dm_limited": "bool",
     "dP_limited": "bool",

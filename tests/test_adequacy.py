@@ -35,7 +35,7 @@ def make_traj(n=None, *, e_theta=None, e_pitch=None):
         "dm": -0.03 + 0.01 * np.sin(0.4 * t),
         "e_theta": e_th,
         "e_pitch": e_pi,
-        "V": e_th**2 + e_pi**2,
+        "V_clf": e_th**2 + e_pi**2,
     }
 
 

@@ -47,7 +47,7 @@ def test_closed_form_cascade(offset_run):
     assert np.max(np.abs(run["e_pitch"] - pitch_bar)) <= 1e-8
     assert np.max(np.abs(run["e_alpha"] - alpha_bar)) <= 1e-8
     # The canonical Lyapunov function decays: after its peak it falls monotonically, to < 1 % of V(0).
-    V = run["V"]
+    V = run["V_clf"]
     peak = int(np.argmax(V))
     assert np.all(np.diff(V[peak:]) < 0)
     assert V[-1] < 1e-2 * V[0]

@@ -37,7 +37,7 @@ def done(tmp_path_factory):
 def test_unit_of_known_columns():
     assert store.unit_of("theta") == "rad"
     assert store.unit_of("q") == "rad/s"
-    assert store.unit_of("V") == "rad^2"
+    assert store.unit_of("V_clf") == "rad^2"
     assert store.unit_of("t_final") == "s"
     assert store.unit_of("wall_s") == "s"
     assert store.unit_of("aircraft.mass") == "kg"
@@ -54,9 +54,10 @@ def test_unit_of_known_columns():
 
 def test_trajectory_schema_has_every_column_with_its_unit():
     schema = store.TRAJECTORY_SCHEMA
-    assert schema.names == ["case_id"] + list(TRAJECTORY_COLUMNS)
-    assert "model" not in schema.names  # it is the hive partition key
+    assert schema.names == ["case_id", "model"] + list(TRAJECTORY_COLUMNS)
+    assert schema.field("model").type == pa.string()  # a plain string, as in runs and pairs
     assert store.units(schema) == TRAJECTORY_COLUMNS
+    assert json.loads(schema.metadata[b"units"]) == TRAJECTORY_COLUMNS
     assert schema.field("infeasible").type == pa.bool_()
     assert schema.field("theta").type == pa.float64()
 
@@ -67,7 +68,7 @@ def test_layout_of_results_dir(done):
         "manifest.json", "pairs.parquet", "parts", "runs.parquet", "study.yaml", "trajectories"]
     # batches of 4 cases on the grid: cases 0-3 and 4-5
     for model in MODELS:
-        assert sorted(p.name for p in (out / "trajectories" / f"model={model}").iterdir()) == [
+        assert sorted(p.name for p in (out / "trajectories" / model).iterdir()) == [
             "part-00000000.parquet", "part-00000004.parquet"]
     assert sorted(p.name for p in (out / "parts").glob("*.parquet")) == [
         "pairs-00000000.parquet", "pairs-00000004.parquet",
@@ -88,7 +89,7 @@ def test_layout_of_results_dir(done):
 
 def test_units_round_trip_through_parquet(done):
     _, out, _ = done
-    traj_schema = pq.read_schema(out / "trajectories" / "model=full" / "part-00000000.parquet")
+    traj_schema = pq.read_schema(out / "trajectories" / "full" / "part-00000000.parquet")
     assert store.units(traj_schema) == TRAJECTORY_COLUMNS
     runs_units = store.units(pq.read_schema(out / "runs.parquet"))
     assert runs_units["t_final"] == "s"
@@ -155,9 +156,8 @@ def test_load_unfinished_results_reads_the_parts(done, tmp_path):
     cid = study.cases[5].case_id  # in the second batch
     one = res.trajectories(case_id=cid, columns=["t"])
     assert len(one) == 2 * N_SAMPLES and set(one["case_id"]) == {cid}
-    none = res.trajectories(case_id="0123456789abcdef")
-    assert len(none) == 0
-    assert list(none.columns) == ["case_id", "model"] + list(TRAJECTORY_COLUMNS)
+    with pytest.raises(ValueError, match=r"unknown case id\(s\) \['0123456789abcdef'\]"):
+        res.trajectories(case_id="0123456789abcdef")
 
 
 def test_load_rejects_bad_arguments(done, tmp_path):
@@ -181,6 +181,18 @@ def test_rows_to_table_unions_keys_and_keeps_mixed_values():
     assert table.column("t_final").to_pylist() == [2.0, None, None]
     assert table.column("b").to_pylist() == [None, "x", "4.5"]
     assert store.units(table.schema) == {"t_final": "s"}
+    assert json.loads(table.schema.metadata[b"units"]) == {"t_final": "s"}
+
+
+def test_rows_to_table_stores_nulls_not_nan_or_empty_text():
+    table = store.rows_to_table([{"t_final": float("nan"), "message": "", "x": None},
+                                 {"t_final": 1.0, "message": "left", "x": None}])
+    assert table.column("t_final").to_pylist() == [None, 1.0]
+    assert table.column("message").to_pylist() == [None, "left"]
+    assert table.column("t_final").null_count == 1
+    # a column null throughout still has a type that concatenates with other studies'
+    assert table.column("x").type == pa.float64()
+    assert table.column("message").type == pa.string()
 
 
 def test_input_types_are_fixed_per_study():
@@ -190,7 +202,13 @@ def test_input_types_are_fixed_per_study():
 
     types = store.input_types([C({"m": 1, "x": 1.5, "w": "ref", "b": True}),
                                C({"m": 2, "x": 2, "w": 5.0, "b": False})])
-    assert types == {"m": pa.int64(), "x": pa.float64(), "w": pa.string(), "b": pa.bool_()}
+    extra = {k: v for k, v in types.items() if "." not in k}
+    assert extra == {"m": pa.int64(), "x": pa.float64(), "w": pa.string(), "b": pa.bool_()}
+    # the leaf table's inputs have one type whatever the cases
+    assert types["initial.theta_deg"] == pa.float64()
+    assert types["initial.theta_deg_mode"] == pa.string()
+    assert types["engine.thrust"] == pa.float64()
+    assert types["engine.schedule"] == pa.list_(pa.list_(pa.float64()))
 
 
 def test_scan_removes_orphans_and_temp_files(done, tmp_path):
@@ -200,12 +218,12 @@ def test_scan_removes_orphans_and_temp_files(done, tmp_path):
     rd = store.ResultsDir(copy)
     # a crash after the trajectory parts of batch 4 were renamed, before its runs part
     (copy / "parts" / "runs-00000004.parquet").unlink()
-    tmp_file = copy / "trajectories" / "model=full" / ".part-00000008.parquet.123-ab.tmp"
+    tmp_file = copy / "trajectories" / "full" / ".part-00000008.parquet.123-ab.tmp"
     tmp_file.write_bytes(b"half a file")
     done_ids, n_orphans = rd.scan()
     assert n_orphans == 3  # two trajectory parts and one pairs part
     assert not tmp_file.exists()
-    assert not (copy / "trajectories" / "model=full" / "part-00000004.parquet").exists()
+    assert not (copy / "trajectories" / "full" / "part-00000004.parquet").exists()
     assert not (copy / "parts" / "pairs-00000004.parquet").exists()
     assert len(done_ids) == 4
 
@@ -242,5 +260,5 @@ def test_single_model_study_has_no_pairs(tmp_path):
     res = store.load(out)
     assert res.pairs is None
     assert set(res.runs["model"]) == {"full"}
-    assert sorted(p.name for p in (out / "trajectories").iterdir()) == ["model=full"]
+    assert sorted(p.name for p in (out / "trajectories").iterdir()) == ["full"]
     assert len(pd.read_parquet(out / "trajectories")) == 6 * N_SAMPLES

@@ -137,13 +137,16 @@ def test_group_value_replaces_the_subtree_merged_over_nominal():
     assert s.axes["gains"] == [{"a1": -2.0}, {"a1": -0.5, "a2": -1.0, "a3": -2.0, "a4": -0.5}]
 
 
-def test_schedule_replaces_thrust_and_is_a_json_input():
+def test_schedule_replaces_thrust_and_is_a_list_input_with_the_initial_thrust():
     s = parse_study("name: f\nbase: {engine: {thrust: 45000}}\n"
                     "grid: {engine.schedule: [[[0, 45200], [10, 22600]]]}\n")
     (case,) = s.cases
     assert case.tree["engine"] == {"schedule": [[0.0, 45200.0], [10.0, 22600.0]]}
-    assert "engine.thrust" not in case.inputs
-    assert json.loads(case.inputs["engine.schedule"]) == [[0.0, 45200.0], [10.0, 22600.0]]
+    assert case.inputs["engine.thrust"] == 45200.0  # the initial thrust, always present
+    assert case.inputs["engine.schedule"] == [[0.0, 45200.0], [10.0, 22600.0]]
+    (constant,) = parse_study("name: f\nbase: {engine: {schedule: [[0, 44000]]}}\n").cases
+    assert constant.inputs["engine.schedule"] is None  # a constant thrust has no schedule
+    assert constant.inputs["engine.thrust"] == 44000.0
 
 
 def test_thrust_replaces_a_base_schedule():
@@ -160,12 +163,18 @@ def test_simulation_section_applies_over_base_and_under_the_axes():
         {"t_end": 20.0, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-9}]
 
 
-def test_inputs_hold_every_leaf_with_strings_kept():
+def test_inputs_hold_every_leaf_with_the_words_in_mode_columns():
     (case,) = parse_study("name: i\n").cases
-    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) == 35
+    (given,) = parse_study("name: i\nbase: {initial: {theta_deg: 4.0}}\n").cases
+    assert list(case.inputs) == list(given.inputs)  # one set of columns for every study
+    # every leaf, the engine's alternatives both, and a mode column per word-accepting leaf
+    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 39
     assert case.inputs["aircraft.mass"] == 9300.0
-    assert case.inputs["initial.theta_deg"] == "ref"
-    assert case.inputs["initial.dP"] == "trim"
+    assert case.inputs["initial.theta_deg"] is None  # resolved by the run (inputs.resolve_initial)
+    assert case.inputs["initial.theta_deg_mode"] == "ref"
+    assert case.inputs["initial.dP_mode"] == "trim"
+    assert given.inputs["initial.theta_deg"] == 4.0
+    assert given.inputs["initial.theta_deg_mode"] == "given"
 
 
 def test_exponent_without_dot_reads_as_a_number():

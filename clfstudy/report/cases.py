@@ -31,7 +31,7 @@ LOG_PANEL_DECADES = 8
 _DEG = 180.0 / math.pi
 
 _CASE_MOSAIC = [["theta", "pitch", "alpha", "v", "h"],
-                ["dm", "dP", "e_theta", "e_pitch", "V"],
+                ["dm", "dP", "e_theta", "e_pitch", "V_clf"],
                 ["phase_e", "phase_aq", "info", "info", "info"]]
 
 
@@ -215,10 +215,10 @@ def fig_case(ctx: ReportContext, role: str) -> Figure | None:
         _log_panel(ax, frames, col, _DEG, tolerance=tol[ch] * _DEG)
         ax.set_ylabel(f"|{col}| [deg]")
         ax.set_title(f"|{col}| (log)")
-    _log_panel(axd["V"], frames, "V", 1.0)
-    axd["V"].set_ylabel("V = e_θ² + e_pitch² [rad²]")
-    axd["V"].set_title("Lyapunov function V (log)")
-    for name in ("theta", "pitch", "alpha", "v", "h", "dm", "dP", "e_theta", "e_pitch", "V"):
+    _log_panel(axd["V_clf"], frames, "V_clf", 1.0)
+    axd["V_clf"].set_ylabel("V = e_θ² + e_pitch² [rad²]")
+    axd["V_clf"].set_title("Lyapunov function V (log)")
+    for name in ("theta", "pitch", "alpha", "v", "h", "dm", "dP", "e_theta", "e_pitch", "V_clf"):
         axd[name].set_xlabel("t [s]")
         if np.isfinite(t_end):
             axd[name].set_xlim(0.0, float(t_end))

@@ -30,8 +30,19 @@ _FLAT_NOMINAL = {f"{g}.{k}": v for g, sub in NOMINAL_CASE.items() for k, v in su
 # --------------------------------------------------------------------------- #
 # Values and labels
 # --------------------------------------------------------------------------- #
+def _plain(value: Any) -> Any:
+    """Arrays (a list column read by pandas: arrays of arrays) -> nested Python lists."""
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()] if value.dtype == object else value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _hashable(value: Any) -> Any:
-    """A value usable as a dict key: NaN / NA -> None, numpy scalars -> Python."""
+    """A value usable as a dict key: NaN / NA -> None, numpy scalars -> Python, lists -> JSON."""
+    if isinstance(value, (np.ndarray, list, tuple)):
+        return json.dumps(_plain(value), sort_keys=True)
     if value is None or value is pd.NA:
         return None
     if isinstance(value, np.generic):

@@ -6,7 +6,9 @@ Layout of a results directory (the contract of study-and-results.md)::
     manifest.json     versions, hashes, times, counts by status
     runs.parquet      one row per simulation (case x model), consolidated at the end
     pairs.parquet     one row per case (when the study has both models)
-    trajectories/     hive-partitioned by model: model=<m>/part-<batch>.parquet
+    units.json        column -> unit of runs, pairs and trajectories
+    trajectories/     one directory per model: <model>/part-<batch>.parquet (compacted
+                      to <model>/data-<k>.parquet when the study completes)
     parts/            per-batch runs-<batch>.parquet and pairs-<batch>.parquet
 
 A *batch* is a contiguous range of cases (in case order) written by one worker.
@@ -50,7 +52,7 @@ from .manifest import finish_manifest, new_manifest, versions
 from .results import Results, load
 from .resultsdir import (BATCH_ID_WIDTH, HASH_COMMENT, LOCK_FILE, MANIFEST_FILE, OWNED_ENTRIES,
                          PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SESSION_FILE, STUDY_FILE,
-                         TRAJECTORIES_DIR, ResultsDir, ResultsError, ResumeState, batch_id)
+                         TRAJECTORIES_DIR, UNITS_FILE, ResultsDir, ResultsError, ResumeState, batch_id)
 from .schema import (TRAJECTORY_SCHEMA, input_types, rows_to_table, trajectories_table,
                      trajectory_table, unit_of, units, with_units)
 from .writer import BatchWriter

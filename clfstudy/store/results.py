@@ -6,6 +6,7 @@ when a table or trajectories are asked for (the workers never pay for them).
 from __future__ import annotations
 
 import bisect
+import difflib
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
@@ -16,7 +17,7 @@ if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
 
 from .resultsdir import MANIFEST_FILE, ResultsDir, ResultsError, batch_id
-from .schema import TRAJECTORY_SCHEMA
+from .schema import TRAJECTORY_SCHEMA, units
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 
 __all__ = ["Results", "load"]
@@ -67,19 +68,23 @@ class Results:
 
     def _table(self, path: Path, kind: str):
         if path.exists() and self.complete:
-            return pq.read_table(path).to_pandas()
+            return _frame(pq.read_table(path))
         table = self.dir._read_parts(kind) if self.dir.parts.is_dir() else None
         if table is None:
             if kind == "pairs":
                 return None
             raise ResultsError(f"{self.path}: no runs stored yet")
-        return table.to_pandas()
+        return _frame(table)
 
     def dataset(self) -> pyarrow.dataset.Dataset:
-        """The trajectories as a :class:`pyarrow.dataset.Dataset` (``model`` from the partitioning)."""
+        """The trajectories as a :class:`pyarrow.dataset.Dataset` (every file of ``trajectories/``)."""
         import pyarrow.dataset as ds  # readers only: workers never pay for the import
 
-        return ds.dataset(self.dir.trajectories, format="parquet", partitioning="hive")
+        return ds.dataset(self.dir.trajectories, format="parquet", schema=TRAJECTORY_SCHEMA)
+
+    def case_ids(self) -> list[str]:
+        """The ids of the cases stored so far, in case order."""
+        return list(dict.fromkeys(self.runs["case_id"].tolist()))
 
     def _case_batches(self) -> dict[str, str]:
         """case_id -> id of the batch (part files) that holds it."""
@@ -111,17 +116,24 @@ class Results:
         Parameters
         ----------
         case_id, model : str or sequence of str, optional
-            Filters; ``None`` keeps all.  Only the part files that hold the asked
-            cases and models are opened (the batch of each case is known from the
-            runs; the model is the partition directory).
+            Filters; ``None`` keeps all.  Only the files that hold the asked cases
+            and models are opened (the batch of each case is known from the runs,
+            the model from the directory; in compacted files, the row groups are
+            chosen by their case_id statistics).
         columns : sequence of str, optional
             Trajectory columns to read (``case_id`` and ``model`` always lead).
 
         Returns
         -------
         pandas.DataFrame
-            Columns ``case_id, model, t, ...`` in SI units with angles in radians;
-            rows in part-file order (model, then case order).
+            Columns ``case_id, model, t, ...`` in SI units with angles in radians,
+            ``attrs["units"]`` the unit of every column; rows by model (registry
+            order), then case (case order), then t.
+
+        Raises
+        ------
+        ValueError
+            An unknown column or model, or a case id that is not stored here.
         """
         import pyarrow.dataset as ds
 
@@ -138,32 +150,47 @@ class Results:
             if bad:
                 raise ValueError(f"unknown model(s) {bad}; expected some of {list(MODELS)}")
         filt = None if models is None else ds.field("model").isin(models)
+        dirs = [self.dir.model_dir(m) for m in (models or MODELS)]
         if case_id is None:
-            dataset = self.dataset()
+            files = [str(p) for d in dirs if d.is_dir() for p in sorted(d.glob("*.parquet"))]
         else:
             ids = [case_id] if isinstance(case_id, str) else list(case_id)
+            known = set(self.case_ids())
+            unknown = [c for c in ids if c not in known]
+            if unknown:
+                near = difflib.get_close_matches(str(unknown[0]), sorted(known), n=1)
+                hint = f"; did you mean {near[0]!r}?" if near else ""
+                raise ValueError(f"unknown case id(s) {unknown[:3]}{hint} ({len(known)} cases are "
+                                 f"stored in {self.path}; see .runs.case_id)")
             filt = ds.field("case_id").isin(ids) if filt is None else filt & ds.field(
                 "case_id").isin(ids)
             batches = self._case_batches()
             bids = sorted({batches[c] for c in ids if c in batches})
-            files = [str(p) for m in (models or MODELS) for b in bids
-                     if (p := self.dir.trajectory_part(m, b)).exists()]
-            if not files:
-                import pandas as pd
-
-                empty = TRAJECTORY_SCHEMA.empty_table().to_pandas()
-                empty.insert(1, "model", pd.Series([], dtype=str))
-                return empty[names]
-            dataset = ds.dataset(files, format="parquet", partitioning="hive",
-                                 partition_base_dir=str(self.dir.trajectories))
-        frame = dataset.to_table(columns=names, filter=filt).to_pandas()
-        frame["model"] = frame["model"].astype(str)
+            files = [str(p) for d in dirs for b in bids
+                     if (p := d / self.dir.trajectory_part("_", b).name).exists()]
+            files += [str(p) for d in dirs if d.is_dir() for p in sorted(d.glob("*.parquet"))
+                      if not p.name.startswith("part-")]  # compacted files
+        table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
+            columns=names, filter=filt)
+        frame = _frame(table)
+        if len(frame):
+            rank = {"model": {m: i for i, m in enumerate(MODELS)},
+                    "case_id": {c: i for i, c in enumerate(self.case_ids())}}
+            frame = frame.sort_values(["model", "case_id", "t"], kind="stable", ignore_index=True,
+                                      key=lambda s: s.map(rank[s.name]) if s.name in rank else s)
         return frame
 
     def __repr__(self) -> str:
         m = self.manifest
         return (f"<Results {m.get('study')!r} at {self.path}: {m.get('n_cases')} cases, "
                 f"status {m.get('status')}, counts {m.get('counts')}>")
+
+
+def _frame(table):
+    """A pandas frame of an Arrow table, with ``attrs["units"]`` (column -> unit)."""
+    frame = table.to_pandas()
+    frame.attrs["units"] = units(table.schema)
+    return frame
 
 
 def load(path: str | os.PathLike) -> Results:

@@ -23,7 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .atomic import _TMP_SUFFIX, _write_parquet_atomic, _write_text_atomic
-from .schema import with_units
+from .schema import TRAJECTORY_SCHEMA, units, with_units
 from ..trajectory import MODELS, STATUSES
 
 __all__ = ["ResultsError", "ResultsDir", "ResumeState", "batch_id"]
@@ -41,10 +41,11 @@ PAIRS_FILE = "pairs.parquet"
 TRAJECTORIES_DIR = "trajectories"
 PARTS_DIR = "parts"
 REPORT_DIR = "report"
+UNITS_FILE = "units.json"
 LOCK_FILE = ".lock"
 SESSION_FILE = ".session"
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
-                 REPORT_DIR)
+                 REPORT_DIR, UNITS_FILE)
 """What a results directory consists of; ``force`` removes these and nothing else."""
 
 HASH_COMMENT = "# clfstudy study_hash:"
@@ -78,13 +79,14 @@ class ResultsDir:
     study_yaml = property(lambda self: self.root / STUDY_FILE)
     manifest_path = property(lambda self: self.root / MANIFEST_FILE)
     runs_path = property(lambda self: self.root / RUNS_FILE)
+    units_path = property(lambda self: self.root / UNITS_FILE)
     pairs_path = property(lambda self: self.root / PAIRS_FILE)
     trajectories = property(lambda self: self.root / TRAJECTORIES_DIR)
     parts = property(lambda self: self.root / PARTS_DIR)
     session_path = property(lambda self: self.root / PARTS_DIR / SESSION_FILE)
 
     def model_dir(self, model: str) -> Path:
-        return self.trajectories / f"model={model}"
+        return self.trajectories / model
 
     def runs_part(self, bid: str) -> Path:
         return self.parts / f"runs-{bid}.parquet"
@@ -271,12 +273,16 @@ class ResultsDir:
         counts = {s: 0 for s in STATUSES}
         if runs is None:
             return counts
-        runs = _sorted(runs, rank, mrank, self.root, ("case_id", "model"))
-        _write_parquet_atomic(with_units(runs), self.runs_path)
+        runs = with_units(_sorted(runs, rank, mrank, self.root, ("case_id", "model")))
+        _write_parquet_atomic(runs, self.runs_path)
         pairs = self._read_parts("pairs")
+        table_units = {"runs": units(runs.schema)}
         if pairs is not None:
-            pairs = _sorted(pairs, rank, mrank, self.root, ("case_id",))
-            _write_parquet_atomic(with_units(pairs), self.pairs_path)
+            pairs = with_units(_sorted(pairs, rank, mrank, self.root, ("case_id",)))
+            _write_parquet_atomic(pairs, self.pairs_path)
+            table_units["pairs"] = units(pairs.schema)
+        table_units["trajectories"] = units(TRAJECTORY_SCHEMA)
+        _write_text_atomic(json.dumps(table_units, indent=1) + "\n", self.units_path)
         for status in runs.column("status").to_pylist():
             counts[status] = counts.get(status, 0) + 1
         return counts

@@ -1,15 +1,20 @@
 """Column units and the Arrow tables of the part files.
 
-Every trajectory column carries its unit as Arrow field metadata
-(``{"unit": ...}``), and so do the runs and pairs columns whose unit is known
-(:func:`unit_of`).  Columns are SI with angles in radians.
+Every column of known unit carries it twice: as Arrow field metadata
+(``{"unit": ...}``) and in one plain JSON map, column -> unit, under the key
+``units`` of the schema metadata (which Parquet stores as a key-value entry that
+DuckDB's ``parquet_kv_metadata`` and polars' ``read_parquet_metadata`` show).
+Columns are SI with angles in radians.
 
-This module turns what a worker computed (rows of figures, trajectories) into
-Arrow tables; it neither reads nor writes files.
+The input columns have one type in every study (:mod:`clfstudy.inputs`, from the leaf
+table); a missing value is a null, never NaN or an empty string.  This module turns what
+a worker computed (rows of figures, trajectories) into Arrow tables; it neither reads nor
+writes files.
 """
 from __future__ import annotations
 
 import json
+import math
 import re
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -20,25 +25,17 @@ from ..trajectory import BOOL_COLUMNS, TRAJECTORY_COLUMNS
 
 __all__ = [
     "unit_of", "with_units", "units", "TRAJECTORY_SCHEMA", "trajectory_table",
-    "trajectories_table", "input_types", "rows_to_table",
+    "trajectories_table", "input_types", "rows_to_table", "UNITS_KEY", "column_type",
 ]
+
+UNITS_KEY = b"units"
+"""Schema (Parquet key-value) metadata key of the JSON map column -> unit."""
 
 
 # --------------------------------------------------------------------------- units
 # Inputs (dotted case-tree names) and run/pair figures whose unit is fixed.
+# (The inputs' units come from the leaf table: :func:`clfstudy.inputs.input_units`.)
 _EXACT_UNITS: dict[str, str] = {
-    "aircraft.mass": "kg", "aircraft.wing_area": "m^2", "aircraft.chord": "m",
-    "aircraft.Izz": "kg m^2", "aircraft.x_P": "m", "aircraft.y_P": "m",
-    "aircraft.CY_alpha": "1", "aircraft.CY_dm": "1", "aircraft.CX0": "1", "aircraft.k": "1",
-    "aircraft.Cm_alpha": "1", "aircraft.Cm_dm": "1", "aircraft.Cm_q": "1",
-    "engine.thrust": "N", "engine.schedule": "[[s, N], ...] (JSON)",
-    "atmosphere.rho_scale": "1",
-    "limits.dm_max_deg": "deg", "limits.dP_max_deg": "deg", "limits.dP_rate_max_deg_s": "deg/s",
-    "maneuver.theta_m_deg": "deg", "maneuver.omega": "rad/s", "maneuver.pitch_ref_deg": "deg",
-    "initial.v": "m/s", "initial.h": "m", "initial.theta_deg": "deg", "initial.alpha_deg": "deg",
-    "initial.q": "rad/s", "initial.dP": "rad",
-    "simulation.t_end": "s", "simulation.dt_out": "s", "simulation.rtol": "1",
-    "simulation.atol": "1",
     "t_final": "s", "wall_s": "s", "ftle": "1/s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1",
     "B2": "1", "B4": "1",
 }
@@ -68,6 +65,9 @@ def unit_of(column: str) -> str | None:
     """
     if column in TRAJECTORY_COLUMNS:
         return TRAJECTORY_COLUMNS[column]
+    inputs = _input_units()
+    if column in inputs:
+        return inputs[column]
     if column in _EXACT_UNITS:
         return _EXACT_UNITS[column]
     if column.startswith("gains."):
@@ -78,16 +78,32 @@ def unit_of(column: str) -> str | None:
     return None
 
 
+_INPUT_UNITS: dict[str, str] | None = None
+
+
+def _input_units() -> dict[str, str]:
+    global _INPUT_UNITS
+    if _INPUT_UNITS is None:
+        from ..inputs import input_units
+
+        _INPUT_UNITS = input_units()
+    return _INPUT_UNITS
+
+
 def with_units(table: pa.Table) -> pa.Table:
-    """``table`` with ``{"unit": ...}`` field metadata on every column of known unit."""
-    fields = []
+    """``table`` with its units: ``{"unit": ...}`` field metadata on every column of known
+    unit, and the JSON map column -> unit under :data:`UNITS_KEY` of the schema metadata."""
+    fields, found = [], {}
     for f in table.schema:
         unit = unit_of(f.name)
         meta = dict(f.metadata or {})
         if unit is not None:
             meta[b"unit"] = unit.encode()
+            found[f.name] = unit
         fields.append(f.with_metadata(meta) if meta else f)
-    return table.cast(pa.schema(fields, metadata=table.schema.metadata))
+    meta = dict(table.schema.metadata or {})
+    meta[UNITS_KEY] = json.dumps(found).encode()
+    return table.cast(pa.schema(fields, metadata=meta))
 
 
 def units(schema: pa.Schema) -> dict[str, str]:
@@ -97,56 +113,82 @@ def units(schema: pa.Schema) -> dict[str, str]:
 
 
 def _trajectory_schema() -> pa.Schema:
-    fields = [pa.field("case_id", pa.string(), nullable=False)]
+    fields = [pa.field("case_id", pa.string(), nullable=False),
+              pa.field("model", pa.string(), nullable=False)]
     for name, unit in TRAJECTORY_COLUMNS.items():
         kind = pa.bool_() if name in BOOL_COLUMNS else pa.float64()
         fields.append(pa.field(name, kind, metadata={"unit": unit}))
-    return pa.schema(fields)
+    meta = {UNITS_KEY: json.dumps(dict(TRAJECTORY_COLUMNS)).encode()}
+    return pa.schema(fields, metadata=meta)
 
 
 TRAJECTORY_SCHEMA = _trajectory_schema()
-"""Schema of a trajectory part file.  ``model`` is not stored in the files: it is
-the hive partition key (``trajectories/model=<m>/``) and comes back on reading."""
+"""Schema of a trajectory file: ``case_id``, ``model`` (a plain string, as in runs and
+pairs), then :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`."""
 
 
-def trajectory_table(case_id: str, result: Any) -> pa.Table:
+def trajectory_table(case_id: str, result: Any, model: str | None = None) -> pa.Table:
     """One run's trajectory (a :class:`~clfstudy.trajectory.RunResult`) as a part-file table."""
-    return trajectories_table([(case_id, result)])
+    return trajectories_table([(case_id, result)], model=model)
 
 
-def trajectories_table(runs: Sequence[tuple[str, Any]]) -> pa.Table:
+def trajectories_table(runs: Sequence[tuple[str, Any]], model: str | None = None) -> pa.Table:
     """Several runs' trajectories, ``(case_id, RunResult)`` each, as one part-file table.
 
     Built column by column from the concatenated samples (one Arrow array per column,
     not per run: the per-run arrays cost as much as the simulation's output stage).
+    ``model`` defaults to each result's own ``model``.  A sample the run does not have
+    (a column it does not compute) is null; so is a NaN.
     """
     lengths = [len(result.columns["t"]) if "t" in result.columns else 0 for _, result in runs]
     n = sum(lengths)
-    codes = np.repeat(np.arange(len(runs), dtype=np.int32), lengths)
-    ids = pa.array([case_id for case_id, _ in runs], pa.string())
-    arrays = [pa.DictionaryArray.from_arrays(pa.array(codes), ids).dictionary_decode()
-              if runs else pa.array([], pa.string())]
+    codes = pa.array(np.repeat(np.arange(len(runs), dtype=np.int32), lengths))
+
+    def repeated(values: list[str]) -> pa.Array:
+        if not runs:
+            return pa.array([], pa.string())
+        return pa.DictionaryArray.from_arrays(codes, pa.array(values, pa.string())).dictionary_decode()
+
+    arrays = [repeated([case_id for case_id, _ in runs]),
+              repeated([model or getattr(result, "model") for _, result in runs])]
     for f in TRAJECTORY_SCHEMA:
-        if f.name == "case_id":
+        if f.name in ("case_id", "model"):
             continue
-        kind = bool if f.type == pa.bool_() else np.float64
-        parts = [np.asarray(result.columns[f.name], dtype=kind) if f.name in result.columns
+        if f.type == pa.bool_():
+            parts = [np.asarray(result.columns[f.name], dtype=bool) for _, result in runs
+                     if f.name in result.columns]
+            if len(parts) == len(runs):
+                arrays.append(pa.array(np.concatenate(parts) if parts else np.empty(0, bool)))
+                continue
+            arrays.append(pa.array([v for (_, result), length in zip(runs, lengths)
+                                    for v in (result.columns[f.name].tolist()
+                                              if f.name in result.columns else [None] * length)],
+                                   pa.bool_()))
+            continue
+        parts = [np.asarray(result.columns[f.name], dtype=np.float64) if f.name in result.columns
                  else np.full(length, np.nan) for (_, result), length in zip(runs, lengths)]
-        arrays.append(pa.array(np.concatenate(parts) if parts else np.empty(n, dtype=kind)))
+        values = np.concatenate(parts) if parts else np.empty(n, dtype=np.float64)
+        arrays.append(pa.array(values, pa.float64(), from_pandas=True))  # NaN -> null
     return pa.Table.from_arrays(arrays, schema=TRAJECTORY_SCHEMA)
 
 
 # --------------------------------------------------------------------------- rows
-def input_types(cases: Iterable[Any]) -> dict[str, pa.DataType]:
-    """One Arrow type per flat input over all ``cases`` (``Case.inputs``).
+def input_types(cases: Iterable[Any] = ()) -> dict[str, pa.DataType]:
+    """One Arrow type per flat input column, the same for every study.
 
-    Fixed before the first job so that every part file of a study types its input
-    columns alike: all bool -> bool, all int -> int64, all numbers -> float64,
-    anything else -> string.
+    The input columns of the leaf table (:func:`clfstudy.inputs.input_arrow_types`)
+    have fixed types; a key of ``Case.inputs`` that is not a leaf of the table (a
+    custom case function's input) is typed over all ``cases``: all bool -> bool, all
+    int -> int64, all numbers -> float64, anything else -> string.
     """
+    from ..inputs import input_arrow_types
+
+    fixed = input_arrow_types()
     kinds: dict[str, set] = {}
     for case in cases:
         for key, value in case.inputs.items():
+            if key in fixed:
+                continue
             if value is None:
                 kind = "null"
             elif isinstance(value, (bool, np.bool_)):
@@ -171,10 +213,20 @@ def input_types(cases: Iterable[Any]) -> dict[str, pa.DataType]:
             out[key] = pa.float64()
         else:
             out[key] = pa.string()
-    return out
+    return {**fixed, **out}
+
+
+def _missing(value: Any) -> Any:
+    """None for a missing value (NaN, an empty string), else the value."""
+    if isinstance(value, (float, np.floating)) and math.isnan(value):
+        return None
+    if isinstance(value, str) and not value:
+        return None
+    return value
 
 
 def _column(values: list, kind: pa.DataType | None) -> pa.Array:
+    values = [_missing(v) for v in values]
     if kind is not None:
         if pa.types.is_string(kind):
             values = [None if v is None else (v if isinstance(v, str) else json.dumps(v)
@@ -188,17 +240,51 @@ def _column(values: list, kind: pa.DataType | None) -> pa.Array:
         return pa.array([None if v is None else str(v) for v in values], pa.string())
 
 
+# Types of the run and pair columns that must not depend on the values of one study
+# (an all-null column would otherwise be typed null, and a text column of one study
+# could not be concatenated with another's).  Exact names, then patterns; a column of
+# none of these that is null throughout is float64.
+_EXACT_TYPES: dict[str, pa.DataType] = {
+    "case_id": pa.string(), "model": pa.string(), "status": pa.string(), "message": pa.string(),
+    "reason": pa.string(), "t_final": pa.float64(), "wall_s": pa.float64(),
+    "n_rhs": pa.int64(), "n_steps": pa.int64(), "n_rejected": pa.int64(),
+}
+_PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
+    (re.compile(p), t) for p, t in (
+        (r"^(status|message|reason)_", pa.string()),
+        (r"^T1_outcome", pa.string()),
+        (r"_pass$", pa.bool_()),
+        (r"^(bounded|equivalent|adequate)$", pa.bool_()),
+    ))
+
+
+def column_type(column: str) -> pa.DataType | None:
+    """The fixed type of a run / pair column, or None when its values decide."""
+    if column in _EXACT_TYPES:
+        return _EXACT_TYPES[column]
+    for pattern, kind in _PATTERN_TYPES:
+        if pattern.search(column):
+            return kind
+    return None
+
+
 def rows_to_table(rows: Sequence[Mapping[str, Any]], *,
                   types: Mapping[str, pa.DataType] | None = None) -> pa.Table:
     """Rows (dicts) -> an Arrow table with units.
 
     Columns are the union of the rows' keys in order of first appearance (a key
-    missing from a row is null).  ``types`` fixes the type of some columns.
+    missing from a row is null, and so are NaN and empty strings).  ``types`` fixes
+    the type of some columns.
     """
     names: dict[str, None] = {}
     for row in rows:
         for key in row:
             names.setdefault(key, None)
     types = types or {}
-    arrays = [_column([row.get(name) for row in rows], types.get(name)) for name in names]
+    arrays = []
+    for name in names:
+        array = _column([row.get(name) for row in rows], types.get(name) or column_type(name))
+        if pa.types.is_null(array.type):
+            array = array.cast(pa.float64())
+        arrays.append(array)
     return with_units(pa.Table.from_arrays(arrays, names=list(names)))

@@ -60,7 +60,7 @@ class BatchWriter:
             for model in sorted(self._trajectories):
                 final = self.dir.trajectory_part(model, self.bid)
                 final.parent.mkdir(parents=True, exist_ok=True)
-                table = trajectories_table(self._trajectories[model])
+                table = trajectories_table(self._trajectories[model], model=model)
                 staged.append((self._stage(table, final), final))
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
