@@ -4,23 +4,189 @@ A study runs every case twice, on the simplified model (1)-(3) and on the full
 model (1)-(2), under the same control laws (10) and (12), and measures whether
 the simplified model is adequate.
 
-``clfstudy.simulate(case, model)`` runs one closed loop; ``clfstudy.load(DIR)``
-opens stored results (``.runs``, ``.pairs``, ``.trajectories(...)``).
+The library in four calls (each validates its input with the rules and messages of
+the study file, and is the function the command line calls):
+
+* :func:`simulate` — one closed loop of a (partial) case tree -> a :class:`RunResult`;
+* :func:`load_study` — a study file -> a validated, expanded :class:`Study`;
+* :func:`run_study` — every case of a study, stored in a results directory;
+* :func:`load` — a results directory -> :class:`Results` (``.runs``, ``.pairs``,
+  ``.trajectories(...)``, pandas frames with ``attrs["units"]``).
+
+Example
+-------
+>>> import clfstudy
+>>> run = clfstudy.simulate({"aircraft": {"CY_dm": 0.3}}, model="full")
+>>> run.status
+'completed'
 """
+from __future__ import annotations
+
+import difflib
+import os
+from typing import TYPE_CHECKING, Any, Mapping
+
 from .version import __version__
 
-__all__ = ["__version__", "simulate", "load"]
+if TYPE_CHECKING:  # the heavy modules load when a function is called, not on import
+    from .aircraft import CaseParams
+    from .runner import StudySummary
+    from .store import Results
+    from .study import Study
+    from .trajectory import RunResult
+
+__all__ = ["__version__", "simulate", "load_study", "run_study", "load"]
 
 
-def simulate(case=None, model="full", **options):
-    """Simulate one closed loop; see :func:`clfstudy.engine.simulate`."""
-    from .engine import simulate as _simulate
+def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
+             rtol: float | None = None, atol: float | None = None, max_steps: int | None = None
+             ) -> RunResult:
+    """Simulate one closed loop on the case's output grid ``t_k = k dt_out``.
 
-    return _simulate(case, model, **options)
+    Parameters
+    ----------
+    case : mapping, CaseParams or None
+        A partial case tree over the nominal data set, with the groups and keys of a
+        study file's ``base`` (e.g. ``{"aircraft": {"CY_dm": 0.3}, "engine": {"thrust":
+        44000}}``), validated with the study file's rules: an unknown key gets the
+        nearest valid name.  None: the nominal case.  A resolved
+        :class:`clfstudy.aircraft.CaseParams` is used as it is.
+    model : {"simplified", "full"}
+        The plant; the controller is the same for both.
+    rtol, atol : float, optional
+        Override the case's ``simulation.rtol`` / ``simulation.atol`` [-].
+    max_steps : int, optional
+        Step budget of the run (accepted plus rejected steps); default
+        :data:`clfstudy.engine.MAX_STEPS`.
+
+    Returns
+    -------
+    RunResult
+        ``status`` (completed | diverged | solver_failed), ``message``, ``n_rhs``, ...,
+        the trajectory columns (SI, radians; :meth:`RunResult.to_pandas`).
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid case tree (the message names the key, what came and the fix).
+    ValueError
+        An unknown model, or a tolerance that is not a positive number.
+    """
+    from . import engine
+    from .aircraft import CaseParams as _CaseParams
+    from .study import check_case
+    from .trajectory import MODELS
+
+    if model not in MODELS:
+        near = difflib.get_close_matches(str(model), MODELS, n=1)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise ValueError(f"model: unknown model {model!r}; {hint}Allowed: {', '.join(MODELS)}")
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                  or not value > 0):
+            raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
+                                  or max_steps < 1):
+        raise ValueError(f"max_steps: expected a positive whole number, got {max_steps!r}")
+    tree = case if isinstance(case, _CaseParams) else check_case(case)
+    return engine.simulate(tree, model, rtol=rtol, atol=atol,
+                           max_steps=engine.MAX_STEPS if max_steps is None else max_steps)
 
 
-def load(path):
-    """Open a results directory; see :func:`clfstudy.store.load`."""
+def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None = None) -> Study:
+    """Read, validate and expand a study file (YAML).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The study file.
+    overrides : mapping, optional
+        Merged over the file's top level before validation (a mapping merges key by
+        key), e.g. ``{"simulation": {"t_end": 10.0}}``.
+
+    Returns
+    -------
+    Study
+        ``.cases`` (each with ``case_id``, ``tree``, ``inputs``), ``.axes``, ``.models``.
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        Naming the YAML path (and line), what came, what is allowed and the fix.
+    """
+    from .study import load_study as _load_study
+
+    return _load_study(path, overrides=overrides)
+
+
+def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | None = None, *,
+              jobs: int | None = None, backend: str = "loky", scheduler: str | None = None,
+              force: bool = False, progress: bool | None = False) -> StudySummary:
+    """Run every case of a study and store the results (resuming finished cases).
+
+    Parameters
+    ----------
+    study : Study, str or os.PathLike
+        A study (:func:`load_study`) or the path of a study file.
+    out_dir : str or os.PathLike, optional
+        The results directory; default ``results/<name>``.
+    jobs : int, optional
+        Processes that run cases; default all cores.
+    backend : {"loky", "dask", "serial"}
+        How cases run in parallel (:data:`clfstudy.runner.BACKENDS`).
+    scheduler : str, optional
+        The address of a running dask scheduler (``backend="dask"``).
+    force : bool
+        Delete the results of another study found in ``out_dir`` and start over.
+    progress : bool or None
+        False (default): silent; True: a progress bar; None: a bar on a terminal,
+        log lines otherwise.
+
+    Returns
+    -------
+    StudySummary
+        ``counts`` by status, ``exit_code`` (0 all completed, 1 some not), ``out_dir``.
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid study file or a case whose initial state has no solution.
+    clfstudy.runner.RunOptionError
+        An invalid option.
+    clfstudy.store.ResultsError
+        ``out_dir`` holds another study's results (without ``force``) or is busy.
+    """
+    from pathlib import Path
+
+    from .runner import run_study as _run_study
+
+    if isinstance(study, (str, os.PathLike)):
+        study = load_study(study)
+    out = Path("results") / study.name if out_dir is None else Path(out_dir)
+    return _run_study(study, out, jobs=jobs, backend=backend, scheduler=scheduler, force=force,
+                      progress=progress)
+
+
+def load(path: str | os.PathLike) -> Results:
+    """Open a results directory.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A results directory written by :func:`run_study` (or ``clfstudy run``).
+
+    Returns
+    -------
+    Results
+        ``.runs`` (one row per run), ``.pairs`` (one row per case, or None for a
+        single-model study), ``.manifest``, ``.trajectories(case_id=..., model=...,
+        columns=...)``; every frame has ``attrs["units"]`` (column -> unit).
+
+    Raises
+    ------
+    clfstudy.store.ResultsError
+        ``path`` is not a results directory.
+    """
     from .store import load as _load
 
     return _load(path)

@@ -42,7 +42,8 @@ from clfstudy.trajectory import MODELS
 
 __all__ = [
     "CHANNELS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "SAMPLE_METHODS",
-    "Case", "Study", "StudyError", "load_study", "parse_study", "study_from_mapping",
+    "Case", "Study", "StudyError", "load_study", "parse_study", "study_from_mapping", "check_case",
+    "LEAVES",
 ]
 
 # Adequacy tolerances (keys carry their unit), the channels that may enter the
@@ -719,6 +720,36 @@ def study_from_mapping(data: dict, *, source: str = "<mapping>", source_text: st
         On the first problem found; nothing is returned unless every case is valid.
     """
     return _build(data, _Context(source), source_text=source_text, path=None)
+
+
+def check_case(case: Mapping[str, Any] | None, *, source: str = "case") -> dict:
+    """Validate a partial case tree with the rules of the study file; return the full tree.
+
+    Parameters
+    ----------
+    case : mapping or None
+        ``{group: {key: value}}`` over the nominal case (the ``base`` of a study file),
+        e.g. ``{"aircraft": {"CY_dm": 0.3}}``; None is the nominal case.
+    source : str, optional
+        Prefix of error messages.
+
+    Returns
+    -------
+    dict
+        The full case tree (nominal merged with ``case``), numbers as float.
+
+    Raises
+    ------
+    StudyError
+        With the same message as the study file would get, e.g. ``case: aircraft.CY_dmm:
+        unknown key 'CY_dmm'; did you mean 'CY_dm'? ...``.
+    """
+    ctx = _Context(source)
+    given = _check_tree(ctx, (), {} if case is None else case)
+    tree = _floatify(merge_case(given))
+    origins = {f"{g}.{k}": (g, k) for g, sub in given.items() for k in sub}
+    _check_case(ctx, 0, tree, origins)
+    return tree
 
 
 def parse_study(text: str, *, source: str = "<string>") -> Study:
