@@ -2,14 +2,23 @@
 
 Exit status: 0 success, 1 when some run did not complete (diverged,
 solver_failed or error), 2 on bad input (study file, results directory,
-options; nothing is written), 130 when interrupted (run the same command again
-to resume).
+options; nothing is written), 3 when the environment failed (no dask worker),
+130 when interrupted (run the same command again to resume).
+
+The global options ``-v`` / ``-q`` are accepted before and after the subcommand;
+``--json`` makes ``validate`` and ``run`` print one JSON object on stdout (and
+nothing else there).  Shell completion: ``eval "$(_CLFSTUDY_COMPLETE=bash_source
+clfstudy)"`` (``zsh_source`` for zsh; ``_CLFSTUDY_COMPLETE=fish_source clfstudy |
+source`` for fish).
 """
 from __future__ import annotations
 
+import functools
+import json
 import logging
 import shlex
 import sys
+import time
 from pathlib import Path
 
 import click
@@ -17,6 +26,7 @@ import click
 from .version import __version__
 
 EXIT_BAD_INPUT = 2
+EXIT_ENVIRONMENT = 3
 AXES_SHOWN = 10
 """``validate`` lists at most this many values per axis."""
 
@@ -25,6 +35,32 @@ class BadInput(click.ClickException):
     """One clear message on stderr, exit status 2."""
 
     exit_code = EXIT_BAD_INPUT
+
+
+class EnvironmentFailure(click.ClickException):
+    """The environment failed (no dask worker): one message on stderr, exit status 3."""
+
+    exit_code = EXIT_ENVIRONMENT
+
+
+def _global_options(command):
+    """``-v`` / ``-q`` on a subcommand too (``clfstudy run STUDY -q``), adding to the group's."""
+    @click.option("-v", "--verbose", "sub_verbose", count=True, help="More detail (a line per batch).")
+    @click.option("-q", "--quiet", "sub_quiet", is_flag=True, help="Only errors and the summary; no progress.")
+    @functools.wraps(command)
+    def wrapper(*args, sub_verbose: int = 0, sub_quiet: bool = False, **kwargs):
+        ctx = click.get_current_context()
+        obj = ctx.ensure_object(dict)
+        obj["verbose"] = obj.get("verbose", 0) + sub_verbose
+        obj["quiet"] = obj.get("quiet", False) or sub_quiet
+        if sub_verbose or sub_quiet:
+            _setup_logging(obj["verbose"], obj["quiet"])
+        return command(*args, **kwargs)
+    return wrapper
+
+
+def _echo_json(payload: dict) -> None:
+    click.echo(json.dumps(payload, indent=2, default=str))
 
 
 def _setup_logging(verbose: int, quiet: bool) -> None:
@@ -87,11 +123,18 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 @click.option("--force", is_flag=True, help="Delete results of another study in --out and start over.")
 @click.option("--no-report", is_flag=True, help="Do not draw the report.")
 @click.option("--axes", multiple=True, metavar="A,B", help="Axes of the report's figures.")
+@click.option("--worker-timeout", type=click.FloatRange(min=0, min_open=True), default=60.0,
+              show_default=True, metavar="SECONDS",
+              help="With dask: give up (exit 3) when the cluster has no worker this long.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (counts, paths, timings, verdicts) on stdout.")
+@_global_options
 @click.pass_obj
 def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
-        scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...]) -> None:
+        scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
+        worker_timeout: float, as_json: bool) -> None:
     """Run every case of STUDY (resuming finished ones), store the results, draw the report."""
-    from .runner import BACKENDS, RunOptionError, run_study
+    from .runner import BACKENDS, RunOptionError, WorkersUnavailable, run_study
     from .store import ResultsError
     from .study import StudyError
 
@@ -105,26 +148,93 @@ def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
     try:
         summary = run_study(the_study, out, jobs=jobs, backend=backend, scheduler=scheduler,
                             force=force, progress=False if obj["quiet"] else None,
-                            verbose=bool(obj["verbose"]))
+                            verbose=bool(obj["verbose"]), worker_timeout=worker_timeout)
     except (StudyError, ResultsError, RunOptionError) as exc:
         raise BadInput(str(exc)) from None
-    click.echo(summary.format())
+    except WorkersUnavailable as exc:
+        raise EnvironmentFailure(str(exc)) from None
+    if not as_json:
+        click.echo(summary.format())
     if summary.interrupted:
-        click.echo(f"interrupted: the finished batches are kept in {out}; resume with the same "
-                   f"command (clfstudy run {shlex.quote(study)} ...)", err=True)
+        again = ["clfstudy", "run", study, "--out", str(out)]
+        for flag, value in (("--jobs", jobs), ("--backend", backend if backend != "loky" else None),
+                            ("--scheduler", scheduler)):
+            if value is not None:
+                again += [flag, str(value)]
+        again += ["--no-report"] * no_report + [a for v in axes for a in ("--axes", v)]
+        click.echo(f"interrupted: the finished batches are kept in {out}; resume with: "
+                   f"{shlex.join(again)}", err=True)
+        if as_json:
+            _echo_json(_run_json(summary, [], 0.0, resume=shlex.join(again)))
         sys.exit(summary.exit_code)
+    paths: list[Path] = []
+    report_s = 0.0
     if not no_report:
         from .report import build_report
 
-        for path in build_report(out, axes=axes_list):
-            click.echo(f"  report: {path}")
+        start = time.perf_counter()
+        paths = build_report(out, axes=axes_list)
+        report_s = time.perf_counter() - start
+        if not as_json:
+            for path in paths:
+                click.echo(f"  report: {path}")
+    if as_json:
+        _echo_json(_run_json(summary, paths, report_s))
     sys.exit(summary.exit_code)
+
+
+def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | None = None) -> dict:
+    """What ``run --json`` prints: counts, paths, timings and the verdict summary."""
+    from . import store
+
+    root = Path(summary.out_dir)
+    verdicts = None
+    pairs = root / store.PAIRS_FILE
+    if pairs.exists() and not summary.interrupted:
+        import pyarrow.parquet as pq
+
+        names = [n for n in ("bounded", "equivalent", "adequate")
+                 if n in pq.read_schema(pairs).names]
+        table = pq.read_table(pairs, columns=names)
+        verdicts = {"pairs": table.num_rows,
+                    **{n: sum(bool(v) for v in table.column(n).to_pylist()) for n in names}}
+    files = {"study": root / store.STUDY_FILE, "manifest": root / store.MANIFEST_FILE,
+             "runs": root / store.RUNS_FILE, "pairs": pairs, "units": root / store.UNITS_FILE,
+             "trajectories": root / store.TRAJECTORIES_DIR}
+    return {
+        "study": summary.name, "status": "interrupted" if summary.interrupted else "complete",
+        "exit_code": summary.exit_code, "out_dir": str(root),
+        "n_cases": summary.n_cases, "n_runs": summary.n_runs, "n_cases_resumed": summary.n_skipped,
+        "counts": dict(summary.counts), "n_failed": summary.n_failed, "verdicts": verdicts,
+        "files": {k: str(v) for k, v in files.items() if v.exists()},
+        "report": [str(p) for p in report_paths],
+        "timings": {"run_s": round(summary.wall_s, 3), "report_s": round(report_s, 3)},
+        "backend": summary.backend, "jobs": summary.jobs, "batch_size": summary.batch_size,
+        **({"resume": resume} if resume else {}),
+    }
 
 
 @main.command()
 @click.argument("study", type=click.Path(dir_okay=False))
-def validate(study: str) -> None:
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (name, counts, hash, axes) on stdout.")
+@_global_options
+def validate(study: str, as_json: bool) -> None:
     """Check and expand STUDY; print its cases, runs and axes."""
+    from .study import StudyError, load_study
+
+    if as_json:
+        try:
+            s = load_study(study)
+        except StudyError as exc:  # still one JSON object on stdout, and the message on stderr
+            _echo_json({"path": study, "valid": False, "error": str(exc)})
+            raise BadInput(str(exc)) from None
+        _echo_json({"study": s.name, "description": s.description, "path": study, "valid": True,
+                    "n_cases": len(s.cases), "models": list(s.models),
+                    "n_runs": len(s.cases) * len(s.models), "study_hash": s.study_hash,
+                    "axes": {name: {"n_values": len(list(v)), "values": list(v)}
+                             for name, v in s.axes.items()}})
+        return
     s = _load_study(study)
     click.echo(f"study: {s.name}" + (f" - {s.description}" if s.description else ""))
     click.echo(f"cases: {len(s.cases)}")
@@ -142,6 +252,7 @@ def validate(study: str) -> None:
 @main.command()
 @click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--axes", multiple=True, metavar="A,B", help="Axes of the report's figures.")
+@_global_options
 def report(results_dir: Path, axes: tuple[str, ...]) -> None:
     """(Re)draw the report of RESULTS_DIR from the stored results."""
     from .report import build_report

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import logging
 import math
 import os
@@ -31,7 +32,8 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 from . import store
 from .trajectory import MODELS, STATUSES
 
-__all__ = ["run_study", "StudySummary", "RunOptionError", "BACKENDS", "default_batch_size",
+__all__ = ["run_study", "StudySummary", "RunOptionError", "WorkersUnavailable", "BACKENDS",
+           "default_batch_size",
            "plan_batches", "run_batch", "BatchTask", "BatchReport"]
 
 log = logging.getLogger("clfstudy")
@@ -270,8 +272,29 @@ def _kill_loky_workers() -> None:
         executor.shutdown(wait=False, kill_workers=True)
 
 
-def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
-    from distributed import Client, LocalCluster, as_completed
+WORKER_TIMEOUT = 60.0
+"""Default seconds a dask run waits while the cluster has no worker (at the start, or after
+losing them all) before it stops with :class:`WorkersUnavailable`."""
+WORKER_POLL = 2.0
+"""Seconds between two looks at the dask cluster's workers while waiting."""
+
+
+class WorkersUnavailable(RuntimeError):
+    """The dask cluster had no worker for longer than the timeout (an environment failure)."""
+
+
+def _worker_count(client: Any) -> int:
+    try:
+        return len(client.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - an unreachable scheduler has no workers for us
+        return 0
+
+
+def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None, *,
+          worker_timeout: float = WORKER_TIMEOUT) -> Iterator[BatchReport]:
+    """Batches on a dask cluster; stops with :class:`WorkersUnavailable` when the cluster
+    has no worker for ``worker_timeout`` seconds (a line on the log meanwhile)."""
+    from distributed import Client, LocalCluster, wait
 
     cluster = None
     if scheduler is None:
@@ -284,9 +307,30 @@ def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Itera
     try:
         futures = [client.submit(run_batch, t, key=f"clfstudy-batch-{t.session}-{t.bid}",
                                  pure=False) for t in tasks]
-        for future in as_completed(futures):
-            yield future.result()
-            future.release()
+        pending = set(futures)
+        idle_since: float | None = None
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished within the poll
+                done = set()
+            for future in done:
+                yield future.result()
+                future.release()
+            if done or _worker_count(client):
+                idle_since = None
+                continue
+            now = time.perf_counter()
+            idle_since = now if idle_since is None else idle_since
+            waited = now - idle_since
+            if waited >= worker_timeout:
+                raise WorkersUnavailable(
+                    f"the dask cluster {scheduler or '(local)'} has had no worker for "
+                    f"{waited:.0f} s ({len(pending)} batches not run); start workers "
+                    f"(dask worker {scheduler or 'ADDRESS'}) or raise --worker-timeout, and "
+                    f"run the same command again to resume")
+            log.warning("waiting for dask workers: none connected to %s for %.0f s (giving up "
+                        "after %.0f s)", scheduler or "the local cluster", waited, worker_timeout)
     finally:
         if futures:
             client.cancel(futures)
@@ -455,7 +499,8 @@ def _cluster_size(scheduler: str) -> int:
 def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None,
               backend: str = "loky", scheduler: str | None = None, force: bool = False,
               progress: bool | None = None, case_fn: Callable | None = None,
-              batch_size: int | None = None, verbose: bool = False) -> StudySummary:
+              batch_size: int | None = None, verbose: bool = False,
+              worker_timeout: float = WORKER_TIMEOUT) -> StudySummary:
     """Run every case of ``study`` and store the results in ``out_dir``.
 
     Parameters
@@ -487,6 +532,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         Cases per task; default :func:`default_batch_size`.
     verbose : bool
         A progress line per batch (without a terminal) and more log detail.
+    worker_timeout : float
+        ``dask``: seconds without any worker (at the start or after losing them all)
+        before the run stops with :class:`WorkersUnavailable` [s].
 
     Returns
     -------
@@ -502,7 +550,13 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     clfstudy.store.ResultsError
         ``out_dir`` holds another study's results (without ``force``), is not a
         results directory, or is in use by another run.
+    WorkersUnavailable
+        ``dask``: no worker for ``worker_timeout`` seconds (finished batches are kept).
     """
+    if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) \
+            or not worker_timeout > 0:
+        raise RunOptionError(f"worker_timeout must be a positive number of seconds, got "
+                             f"{worker_timeout!r}")
     jobs = _check_options(study, jobs, backend, scheduler, case_fn, batch_size)
     if case_fn is None:
         _check_cases(study)
@@ -538,7 +592,10 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         interrupted = False
         try:
             if tasks:
-                for report in _EXECUTORS[backend](tasks, workers, scheduler):
+                executor = _EXECUTORS[backend]
+                if backend == "dask":
+                    executor = functools.partial(executor, worker_timeout=worker_timeout)
+                for report in executor(tasks, workers, scheduler):
                     if not report.committed:
                         raise store.ResultsError(
                             f"{results.root}: batch {report.bid} was refused (another run took "
