@@ -267,5 +267,21 @@ def report(results_dir: Path, axes: tuple[str, ...]) -> None:
         click.echo(str(path))
 
 
+@main.command()
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the schema to this file instead of stdout.")
+@_global_options
+def schema(out: Path | None) -> None:
+    """Print the JSON Schema of a study file (for editors: validation and completion)."""
+    from .docgen import schema_text
+
+    text = schema_text()
+    if out is None:
+        click.echo(text, nl=False)
+    else:
+        out.write_text(text, encoding="utf-8")
+        click.echo(str(out))
+
+
 if __name__ == "__main__":
     main()

@@ -1,0 +1,213 @@
+"""The generated parts of ``docs/``: the study-file reference and the results schema.
+
+The tables are built from the code's own tables (the leaf table, the input columns,
+:data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`, the run figures), between the markers
+``<!-- generated: NAME -->`` and ``<!-- end generated -->`` of a page; the tests check
+that the pages are current.  ``python -m clfstudy.docgen`` rewrites them.
+"""
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+__all__ = ["BLOCKS", "study_keys_table", "case_tree_table", "trajectory_table", "runs_table",
+           "render", "update"]
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+TRAJECTORY_MEANINGS = {
+    "t": "output time, `t_k = k dt_out`",
+    "v": "airspeed (state)", "theta": "flight-path angle (state)", "alpha": "angle of attack (state)",
+    "q": "pitch rate (state)", "h": "altitude (state)", "dP": "nozzle deflection (state)",
+    "pitch": "pitch attitude `theta + alpha`",
+    "dm": "stabilizer deflection applied (law (12), limited)",
+    "dm_cmd": "stabilizer deflection commanded by law (12) before the limit",
+    "dP_rate": "nozzle rate applied (law (10) after the rate and position limits)",
+    "theta_ref": "the reference `theta_m (1 + sin(omega t))`",
+    "phi": "the solution of (5) for alpha on the front-side branch",
+    "e_theta": "`theta - theta_ref`", "e_alpha": "`alpha - phi`",
+    "e_pitch": "`pitch - pitch_ref`", "e_q": "`q - a4 e_pitch`",
+    "V_clf": "canonical Lyapunov function `e_theta^2 + e_pitch^2`",
+    "infeasible": "(5) had no root on the branch (phi clamped)",
+    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active",
+}
+
+RUN_MEANINGS = {
+    "status": "completed, diverged, solver_failed or error",
+    "message": "why a run did not complete (null when it did)",
+    "t_final": "time the integration reached (the envelope crossing for diverged)",
+    "n_rhs": "right-hand-side evaluations", "n_steps": "accepted steps",
+    "n_rejected": "rejected steps", "wall_s": "wall-clock time of the integration",
+    "max_abs_e_theta": "max over the samples of |e_theta|",
+    "final_abs_e_theta": "|e_theta| at the last sample",
+    "max_abs_e_pitch": "max over the samples of |e_pitch|",
+    "final_abs_e_pitch": "|e_pitch| at the last sample",
+    "frac_dm_limited": "fraction of the samples with dm limited",
+    "frac_dP_limited": "fraction of the samples with dP limited",
+    "frac_infeasible": "fraction of the samples with phi infeasible",
+}
+
+
+def _row(*cells: Any) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def _value(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float) and v == int(v) and abs(v) < 1e7:
+        return f"`{int(v)}`" if abs(v) >= 1 or v == 0 else f"`{v!r}`"
+    return f"`{v}`"
+
+
+def study_keys_table() -> str:
+    """The top-level keys of a study file."""
+    from . import study
+
+    what = {
+        "name": ("required", "names `results/<name>/`; letters, digits, `_` and `-`"),
+        "description": ("empty", "free text, shown in the report"),
+        "base": ("nominal case", "a partial case tree (the groups below) over the nominal case"),
+        "grid": ("none", "dotted path (or a whole group) -> non-empty list of values; the "
+                         "cartesian product, the first axis slowest"),
+        "zip": ("none", "dotted paths -> equal-length lists, varied together (one axis)"),
+        "sample": ("none", f"`method` ({', '.join(study.SAMPLE_METHODS)}), `n` (1..{study.MAX_CASES}), "
+                           f"`seed` (>= 0), `ranges` (dotted path of a number -> [low, high])"),
+        "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
+        "simulation": ("nominal", "the simulation group for every case (under the axes)"),
+        "adequacy": ("defaults", "`tolerances` (positive numbers) and `channels` of the verdict; "
+                                 "see the adequacy page"),
+    }
+    lines = [_row("key", "default", "what"), _row("---", "---", "---")]
+    for key in study.TOP_LEVEL_KEYS:
+        default, text = what.get(key, ("", "see the issue that added it"))
+        lines.append(_row(f"`{key}`", default, text))
+    return "\n".join(lines)
+
+
+def case_tree_table() -> str:
+    """Every leaf of the case tree: unit, default, allowed values, columns in the results."""
+    from . import study
+    from .inputs import MODE_SUFFIX, leaves
+    from .studyschema import _nominal
+
+    lines = [_row("key", "unit", "default", "allowed", "results column(s)"),
+             _row("---", "---", "---", "---", "---")]
+    for path, leaf in leaves(study.LEAVES):
+        name = ".".join(path)
+        rule = getattr(leaf, "rule", "")
+        if rule == "schedule":
+            allowed = "non-empty list of `[t s, P N]`, t from 0 strictly increasing, P > 0"
+        else:
+            allowed = study._RULES.get(rule, (None, rule))[1]
+        words = getattr(leaf, "words", ())
+        if words:
+            allowed += " or " + " or ".join(f"`{w}`" for w in words)
+        columns = f"`{name}`" + (f", `{name}{MODE_SUFFIX}`" if words else "")
+        unit = getattr(leaf, "unit", "") or ("s, N" if rule == "schedule" else "-")
+        lines.append(_row(f"`{name}`", unit, _value(_nominal(path)), allowed, columns))
+    return "\n".join(lines)
+
+
+def trajectory_table() -> str:
+    """The trajectory columns: unit, Arrow type, meaning."""
+    from .store.schema import TRAJECTORY_SCHEMA
+
+    lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
+    for f in TRAJECTORY_SCHEMA:
+        unit = (f.metadata or {}).get(b"unit", b"").decode() or "-"
+        meaning = {"case_id": "the case (16 hex digits)", "model": "simplified or full"}.get(
+            f.name, TRAJECTORY_MEANINGS.get(f.name, ""))
+        lines.append(_row(f"`{f.name}`", unit, str(f.type), meaning))
+    return "\n".join(lines)
+
+
+def runs_table() -> str:
+    """The columns of runs.parquet: the inputs (one schema for every study), then the figures."""
+    from .inputs import MODE_SUFFIX, input_arrow_types, input_columns
+    from .pipeline import RUN_FIGURES
+    from .store.schema import column_type
+
+    types = input_arrow_types()
+    lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---"),
+             _row("`case_id`", "-", "string", "the case (16 hex digits)"),
+             _row("`model`", "-", "string", "simplified or full")]
+    for name, kind, unit in input_columns():
+        if kind == "mode":
+            meaning = (f"how `{name[:-len(MODE_SUFFIX)]}` was given: the word (`ref`, `trim`) "
+                       f"or `given`")
+        elif kind == "schedule":
+            meaning = "the thrust steps; null when the thrust is constant"
+        elif name == "engine.thrust":
+            meaning = "the initial thrust (also with a schedule)"
+        else:
+            meaning = "input (resolved number)" if f"{name}{MODE_SUFFIX}" in types else "input"
+        lines.append(_row(f"`{name}`", unit or "-", str(types[name]), meaning))
+    for name in ("status", "message", *RUN_FIGURES):
+        unit = RUN_FIGURES.get(name, "-")
+        kind = column_type(name)
+        lines.append(_row(f"`{name}`", unit, str(kind) if kind is not None else "double",
+                          RUN_MEANINGS.get(name, "")))
+    return "\n".join(lines)
+
+
+BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
+    "study-keys": ("study-file.md", study_keys_table),
+    "case-tree": ("study-file.md", case_tree_table),
+    "trajectories": ("results.md", trajectory_table),
+    "runs": ("results.md", runs_table),
+}
+"""Generated block name -> (page in docs/, generator)."""
+
+
+def _pattern(name: str) -> re.Pattern:
+    return re.compile(rf"(<!-- generated: {re.escape(name)} -->\n)(.*?)(<!-- end generated -->)", re.S)
+
+
+def render(text: str, name: str) -> str:
+    """``text`` with the block ``name`` regenerated."""
+    _, make = BLOCKS[name]
+    body = make() + "\n"
+    pattern = _pattern(name)
+    if not pattern.search(text):
+        raise ValueError(f"no block '<!-- generated: {name} -->' in the page")
+    return pattern.sub(lambda m: m.group(1) + body + m.group(3), text)
+
+
+SCHEMA_FILE = "study.schema.json"
+"""The JSON Schema of a study file, shipped in docs/ for editors (``clfstudy schema`` prints it)."""
+
+
+def schema_text() -> str:
+    import json
+
+    from .studyschema import study_schema
+
+    return json.dumps(study_schema(), indent=2) + "\n"
+
+
+def update(docs: Path = DOCS) -> list[Path]:
+    """Rewrite every generated block of ``docs`` and the schema file; return the files changed."""
+    changed = []
+    schema = docs / SCHEMA_FILE
+    if not schema.exists() or schema.read_text(encoding="utf-8") != schema_text():
+        schema.write_text(schema_text(), encoding="utf-8")
+        changed.append(schema)
+    for page in sorted({p for p, _ in BLOCKS.values()}):
+        path = docs / page
+        text = path.read_text(encoding="utf-8")
+        new = text
+        for name, (p, _) in BLOCKS.items():
+            if p == page:
+                new = render(new, name)
+        if new != text:
+            path.write_text(new, encoding="utf-8")
+            changed.append(path)
+    return changed
+
+
+if __name__ == "__main__":
+    for p in update():
+        print(f"updated {p}", file=sys.stderr)

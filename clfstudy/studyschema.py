@@ -1,0 +1,142 @@
+"""The JSON Schema of a study file, generated from the leaf table (``clfstudy schema``).
+
+Editors that speak JSON Schema (e.g. through ``# yaml-language-server: $schema=...``)
+validate and complete study files with it.  It is built from the same tables as the
+validator (:data:`clfstudy.study.LEAVES`, the top-level and section keys, the
+registries of models, sampling methods, tolerances and channels), so the two cannot
+drift apart; the validator stays the authority (the schema cannot say, for instance,
+that ``t_end`` must be a whole number of ``dt_out``).  A section this module does not
+describe (a key added to the study file later) is accepted as anything.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+__all__ = ["study_schema", "leaf_schema", "SCHEMA_ID", "DIALECT"]
+
+DIALECT = "https://json-schema.org/draft/2020-12/schema"
+SCHEMA_ID = "https://clfstudy.invalid/study.schema.json"
+"""The schema's ``$id`` (an identifier, not a download location)."""
+
+_RULE_BOUNDS = {  # rule -> JSON Schema keywords of the number
+    "real": {},
+    "positive": {"exclusiveMinimum": 0},
+    "negative": {"exclusiveMaximum": 0},
+    "nonnegative": {"minimum": 0},
+    "nonzero": {"not": {"const": 0}},
+    "unit_open": {"exclusiveMinimum": 0, "exclusiveMaximum": 1},
+}
+
+
+def _nominal(path: tuple) -> Any:
+    from .aircraft import NOMINAL_CASE
+
+    node: Any = NOMINAL_CASE
+    for part in path:
+        if not isinstance(node, Mapping) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def leaf_schema(path: tuple, leaf: Any) -> dict:
+    """The schema of one leaf (its rule, unit, words and nominal default)."""
+    rule = getattr(leaf, "rule", "")
+    unit = getattr(leaf, "unit", "")
+    where = ".".join(path)
+    if rule == "schedule":
+        step = {"type": "array", "prefixItems": [{"type": "number", "minimum": 0},
+                                                 {"type": "number", "exclusiveMinimum": 0}],
+                "minItems": 2, "maxItems": 2}
+        out: dict = {"type": "array", "items": step, "minItems": 1,
+                     "description": f"{where}: thrust steps [[time s, thrust N], ...], the first at "
+                                    f"t = 0, times increasing; replaces engine.thrust"}
+    elif rule in _RULE_BOUNDS:
+        number = {"type": "number", **_RULE_BOUNDS[rule]}
+        words = tuple(getattr(leaf, "words", ()))
+        out = {"anyOf": [number] + [{"const": w} for w in words]} if words else dict(number)
+        also = "".join(f" or {w!r}" for w in words)
+        out["description"] = f"{where} [{unit or '-'}]: a {rule} number{also}"
+    else:
+        return {"description": f"{where}"}
+    default = _nominal(path)
+    if default is not None:
+        out["default"] = default
+    return out
+
+
+def _tree_schema(table: Mapping, prefix: tuple = ()) -> dict:
+    """An object schema of a (partial) case tree or group: every key optional, none other."""
+    props = {}
+    for key, item in table.items():
+        path = prefix + (key,)
+        props[key] = _tree_schema(item, path) if isinstance(item, Mapping) else leaf_schema(path, item)
+    out: dict = {"type": "object", "properties": props, "additionalProperties": False}
+    if prefix == ("engine",) and {"thrust", "schedule"} <= set(props):
+        out["not"] = {"required": ["thrust", "schedule"]}  # alternatives
+    return out
+
+
+def _axis_schemas(table: Mapping) -> tuple[dict, dict]:
+    """(grid / zip value schemas by dotted path, sample range schemas by dotted path)."""
+    from .inputs import leaves
+
+    values, ranges = {}, {}
+    for group, sub in table.items():
+        if isinstance(sub, Mapping):
+            values[group] = {"type": "array", "minItems": 1,
+                             "items": _tree_schema(sub, (group,))}
+    for path, leaf in leaves(table):
+        name = ".".join(path)
+        one = leaf_schema(path, leaf)
+        values[name] = {"type": "array", "minItems": 1, "items": one}
+        if getattr(leaf, "rule", "") in _RULE_BOUNDS:
+            ranges[name] = {"type": "array", "minItems": 2, "maxItems": 2,
+                            "items": {"type": "number"},
+                            "description": f"{name}: [low, high], low < high"}
+    return values, ranges
+
+
+def study_schema() -> dict:
+    """The JSON Schema (draft 2020-12) of a study file, as a dict."""
+    from . import study
+    from .adequacy import ALL_CHANNELS, DEFAULT_TOLERANCES
+    from .trajectory import MODELS
+
+    table = study.LEAVES
+    values, ranges = _axis_schemas(table)
+    axes = {"type": "object", "properties": values, "additionalProperties": False}
+    known: dict[str, dict] = {
+        "name": {"type": "string", "pattern": f"^{study.NAME_PATTERN.pattern}$",
+                 "description": "names results/<name>/; letters, digits, '_' and '-'"},
+        "description": {"type": "string"},
+        "base": {**_tree_schema(table), "description": "a partial case tree over the nominal case"},
+        "grid": {**axes, "description": "cartesian product: dotted path -> list of values"},
+        "zip": {**axes, "description": "equal-length lists varied together (one axis)"},
+        "sample": {"type": "object", "additionalProperties": False,
+                   "required": list(study.SAMPLE_KEYS),
+                   "properties": {
+                       "method": {"enum": list(study.SAMPLE_METHODS)},
+                       "n": {"type": "integer", "minimum": 1, "maximum": study.MAX_CASES},
+                       "seed": {"type": "integer", "minimum": 0},
+                       "ranges": {"type": "object", "minProperties": 1, "properties": ranges,
+                                  "additionalProperties": False}}},
+        "models": {"type": "array", "minItems": 1, "uniqueItems": True,
+                   "items": {"enum": list(MODELS)}, "default": list(MODELS)},
+        "simulation": _tree_schema(table["simulation"], ("simulation",)),
+        "adequacy": {"type": "object",
+                     "properties": {
+                         "tolerances": {"type": "object", "additionalProperties": False,
+                                        "properties": {k: {"type": "number", "exclusiveMinimum": 0,
+                                                           "default": v}
+                                                       for k, v in DEFAULT_TOLERANCES.items()}},
+                         "channels": {"type": "array", "minItems": 1, "uniqueItems": True,
+                                      "items": {"enum": list(ALL_CHANNELS)}}}},
+    }
+    adequacy_keys = getattr(study, "ADEQUACY_KEYS", ("tolerances", "channels"))
+    known["adequacy"]["additionalProperties"] = not set(adequacy_keys) <= {"tolerances", "channels"}
+    props = {key: known.get(key, {"description": f"{key} (see the study-file reference)"})
+             for key in study.TOP_LEVEL_KEYS}
+    return {"$schema": DIALECT, "$id": SCHEMA_ID, "title": "clfstudy study file",
+            "type": "object", "required": ["name"], "properties": props,
+            "additionalProperties": False}
