@@ -39,8 +39,8 @@ __all__ = ["__version__", "simulate", "load_study", "run_study", "load"]
 
 
 def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
-             rtol: float | None = None, atol: float | None = None, max_steps: int | None = None
-             ) -> RunResult:
+             rtol: float | None = None, atol: float | None = None, max_steps: int | None = None,
+             h_max: float | None = None, first_step: float = 0.0) -> RunResult:
     """Simulate one closed loop on the case's output grid ``t_k = k dt_out``.
 
     Parameters
@@ -58,6 +58,10 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
     max_steps : int, optional
         Step budget of the run (accepted plus rejected steps); default
         :data:`clfstudy.engine.MAX_STEPS`.
+    h_max : float, optional
+        Largest step [s]; default :data:`clfstudy.engine.MAX_STEP`.
+    first_step : float
+        First step of each thrust segment [s]; 0 chooses it automatically.
 
     Returns
     -------
@@ -81,16 +85,20 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
         near = difflib.get_close_matches(str(model), MODELS, n=1)
         hint = f"did you mean {near[0]!r}? " if near else ""
         raise ValueError(f"model: unknown model {model!r}; {hint}Allowed: {', '.join(MODELS)}")
-    for name, value in (("rtol", rtol), ("atol", atol)):
+    for name, value in (("rtol", rtol), ("atol", atol), ("h_max", h_max)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
                                   or not value > 0):
             raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    if isinstance(first_step, bool) or not isinstance(first_step, (int, float)) or first_step < 0:
+        raise ValueError(f"first_step: expected a number >= 0, got {first_step!r}")
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
                                   or max_steps < 1):
         raise ValueError(f"max_steps: expected a positive whole number, got {max_steps!r}")
     tree = case if isinstance(case, _CaseParams) else check_case(case)
     return engine.simulate(tree, model, rtol=rtol, atol=atol,
-                           max_steps=engine.MAX_STEPS if max_steps is None else max_steps)
+                           max_steps=engine.MAX_STEPS if max_steps is None else max_steps,
+                           h_max=engine.MAX_STEP if h_max is None else h_max,
+                           first_step=first_step)
 
 
 def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None = None) -> Study:

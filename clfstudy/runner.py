@@ -572,6 +572,17 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             log.info("removing the old results in %s (--force)", results.root)
             results.wipe()
         previous = results.read_manifest() if mode == "resume" else None
+        store.recover(results)  # an interrupted compaction, before anything reads the parts
+        if previous and previous.get("status") == "complete" and results.runs_path.exists() \
+                and store.is_compacted(results):
+            # a completed study run again: nothing to do, nothing written
+            counts = dict(previous.get("counts") or {})
+            failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
+            return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
+                                n_runs=len(cases) * len(study.models), n_skipped=len(cases),
+                                counts=counts, wall_s=time.perf_counter() - t0,
+                                exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
+                                jobs=jobs)
         manifest = store.new_manifest(study, previous=previous)
         state = results.begin(study, manifest)
         size = batch_size or default_batch_size(len(cases), jobs)
@@ -625,6 +636,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             counts = results.consolidate([c.case_id for c in cases], model_order=MODELS)
             results.write_manifest(store.finish_manifest(manifest, status="complete",
                                                          counts=counts, **session))
+            store.compact(results)  # a separate step: the complete tables are durable already
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
             exit_code = EXIT_FAILED if failed else EXIT_OK
     return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),

@@ -242,5 +242,9 @@ def test_step_budget_ends_as_solver_failed_with_partial_trajectory():
 
 
 def test_unknown_model_is_refused():
-    with pytest.raises(ValueError, match=r"unknown model 'ful'; expected one of \['full', 'simplified'\]"):
+    with pytest.raises(ValueError, match=r"unknown model 'ful'; did you mean 'full'\? Allowed: simplified, full"):
         simulate(None, "ful")
+    from clfstudy.engine import simulate as engine_simulate
+
+    with pytest.raises(ValueError, match=r"unknown model 'ful'; expected one of \['full', 'simplified'\]"):
+        engine_simulate(None, "ful")

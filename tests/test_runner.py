@@ -140,8 +140,10 @@ def test_exception_in_a_case_becomes_error_rows(quick, tmp_path):
 
 def test_resume_recomputes_only_unfinished_batches(reference, quick, tmp_path):
     out = tmp_path / "r"
-    run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case,
-              progress=False)
+    with pytest.MonkeyPatch.context() as mp:  # the parts as they are before the compaction
+        mp.setattr(store, "compact", lambda results: {})
+        run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case,
+                  progress=False)
     # a crash after batch 2's trajectory parts, before its runs part (the done marker)
     (out / "parts" / "runs-00000002.parquet").unlink()
     (out / "runs.parquet").unlink()

@@ -34,6 +34,19 @@ def done(tmp_path_factory):
     return study, out, summary
 
 
+@pytest.fixture(scope="module")
+def parts_state(tmp_path_factory):
+    """The same study, left as it is just before compaction (runs.parquet, parts/, part files)."""
+    tmp = tmp_path_factory.mktemp("parts")
+    study = load_study(_cases.write_study(tmp))
+    out = tmp / "results" / "quick"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(store, "compact", lambda results: {})
+        summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+                            batch_size=4)
+    return study, out, summary
+
+
 def test_unit_of_known_columns():
     assert store.unit_of("theta") == "rad"
     assert store.unit_of("q") == "rad/s"
@@ -62,10 +75,8 @@ def test_trajectory_schema_has_every_column_with_its_unit():
     assert schema.field("theta").type == pa.float64()
 
 
-def test_layout_of_results_dir(done):
-    study, out, summary = done
-    assert sorted(p.name for p in out.iterdir()) == [
-        "manifest.json", "pairs.parquet", "parts", "runs.parquet", "study.yaml", "trajectories"]
+def test_layout_before_compaction(parts_state):
+    _, out, _ = parts_state
     # batches of 4 cases on the grid: cases 0-3 and 4-5
     for model in MODELS:
         assert sorted(p.name for p in (out / "trajectories" / model).iterdir()) == [
@@ -73,6 +84,15 @@ def test_layout_of_results_dir(done):
     assert sorted(p.name for p in (out / "parts").glob("*.parquet")) == [
         "pairs-00000000.parquet", "pairs-00000004.parquet",
         "runs-00000000.parquet", "runs-00000004.parquet"]
+
+
+def test_layout_of_results_dir(done):
+    study, out, summary = done
+    assert sorted(p.name for p in out.iterdir()) == [
+        "manifest.json", "pairs.parquet", "runs.parquet", "study.yaml", "trajectories", "units.json"]
+    for model in MODELS:  # compacted: one file per model, parts/ removed
+        assert sorted(p.name for p in (out / "trajectories" / model).iterdir()) == [
+            "data-0000.parquet"]
     text = (out / "study.yaml").read_text()
     assert text.startswith(study.source_text.rstrip("\n"))
     assert text.rstrip().endswith(f"# clfstudy study_hash: {study.study_hash}")
@@ -89,7 +109,7 @@ def test_layout_of_results_dir(done):
 
 def test_units_round_trip_through_parquet(done):
     _, out, _ = done
-    traj_schema = pq.read_schema(out / "trajectories" / "full" / "part-00000000.parquet")
+    traj_schema = pq.read_schema(out / "trajectories" / "full" / "data-0000.parquet")
     assert store.units(traj_schema) == TRAJECTORY_COLUMNS
     runs_units = store.units(pq.read_schema(out / "runs.parquet"))
     assert runs_units["t_final"] == "s"
@@ -142,8 +162,8 @@ def test_load_tables_and_filters(done):
     assert len(res.trajectories()) == 12 * N_SAMPLES
 
 
-def test_load_unfinished_results_reads_the_parts(done, tmp_path):
-    study, out, _ = done
+def test_load_unfinished_results_reads_the_parts(parts_state, tmp_path):
+    study, out, _ = parts_state
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     (copy / "runs.parquet").unlink()
@@ -211,8 +231,8 @@ def test_input_types_are_fixed_per_study():
     assert types["engine.schedule"] == pa.list_(pa.list_(pa.float64()))
 
 
-def test_scan_removes_orphans_and_temp_files(done, tmp_path):
-    _, out, _ = done
+def test_scan_removes_orphans_and_temp_files(parts_state, tmp_path):
+    _, out, _ = parts_state
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     rd = store.ResultsDir(copy)
@@ -228,8 +248,8 @@ def test_scan_removes_orphans_and_temp_files(done, tmp_path):
     assert len(done_ids) == 4
 
 
-def test_stale_session_cannot_commit(done, tmp_path):
-    study, out, _ = done
+def test_stale_session_cannot_commit(parts_state, tmp_path):
+    study, out, _ = parts_state
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     (copy / "parts" / ".session").write_text("a-newer-session")

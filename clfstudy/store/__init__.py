@@ -38,6 +38,7 @@ The store is a package split by job; this module re-exports the public names of
 :mod:`clfstudy.store.manifest`    the content of ``manifest.json``
 :mod:`clfstudy.store.writer`      :class:`BatchWriter`, the worker side
 :mod:`clfstudy.store.results`     :func:`load` and :class:`Results`, the reader side
+:mod:`clfstudy.store.compact`     :func:`compact`: a few trajectory files per model at the end
 ================================  ================================================================
 
 so that ``clfstudy.store.X`` keeps working.  Imports run one way: each of those
@@ -56,9 +57,10 @@ from .resultsdir import (BATCH_ID_WIDTH, HASH_COMMENT, LOCK_FILE, MANIFEST_FILE,
 from .schema import (TRAJECTORY_SCHEMA, input_types, rows_to_table, trajectories_table,
                      trajectory_table, unit_of, units, with_units)
 from .writer import BatchWriter
+from .compact import compact, is_compacted, recover
 
 __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
-    "input_types", "versions", "batch_id",
+    "input_types", "versions", "batch_id", "compact", "is_compacted", "recover",
 ]

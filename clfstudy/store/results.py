@@ -17,6 +17,7 @@ if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
 
 from .resultsdir import MANIFEST_FILE, ResultsDir, ResultsError, batch_id
+from .compact import DATA_PREFIX
 from .schema import TRAJECTORY_SCHEMA, units
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 
@@ -164,12 +165,14 @@ class Results:
                                  f"stored in {self.path}; see .runs.case_id)")
             filt = ds.field("case_id").isin(ids) if filt is None else filt & ds.field(
                 "case_id").isin(ids)
-            batches = self._case_batches()
-            bids = sorted({batches[c] for c in ids if c in batches})
-            files = [str(p) for d in dirs for b in bids
-                     if (p := d / self.dir.trajectory_part("_", b).name).exists()]
-            files += [str(p) for d in dirs if d.is_dir() for p in sorted(d.glob("*.parquet"))
-                      if not p.name.startswith("part-")]  # compacted files
+            # compacted files: the row groups are pruned by their case_id statistics
+            files = [str(p) for d in dirs if d.is_dir()
+                     for p in sorted(d.glob(f"{DATA_PREFIX}*.parquet"))]
+            if not files:  # part files: only those of the batches that hold the cases
+                batches = self._case_batches()
+                bids = sorted({batches[c] for c in ids if c in batches})
+                files = [str(p) for d in dirs for b in bids
+                         if (p := d / self.dir.trajectory_part("_", b).name).exists()]
         table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
             columns=names, filter=filt)
         frame = _frame(table)

@@ -45,7 +45,7 @@ UNITS_FILE = "units.json"
 LOCK_FILE = ".lock"
 SESSION_FILE = ".session"
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
-                 REPORT_DIR, UNITS_FILE)
+                 REPORT_DIR, UNITS_FILE, ".trajectories-compact", ".trajectories-old", ".parts-old")
 """What a results directory consists of; ``force`` removes these and nothing else."""
 
 HASH_COMMENT = "# clfstudy study_hash:"

@@ -1,0 +1,172 @@
+"""Compaction of a completed study: a few trajectory files per model, and no ``parts/``.
+
+While a study runs, every batch writes one trajectory part per model (the resume state
+is in those files).  Once the study is complete (``runs.parquet`` and ``pairs.parquet``
+written, the manifest says ``complete``), :func:`compact` rewrites the trajectories as
+``trajectories/<model>/data-<k>.parquet``: in each file the rows are sorted by
+``case_id`` (then ``t``), every row group holds whole cases and carries ``case_id``
+statistics, so a reader filtering on ``case_id`` opens one row group.  It is one
+separate step and atomic as seen from the directory:
+
+1. the compacted files are written and fsynced under ``.trajectories-compact/``;
+2. ``trajectories/`` is renamed to ``.trajectories-old/`` and the staging directory to
+   ``trajectories/`` (the swap), then the old one is removed;
+3. ``parts/`` is renamed to ``.parts-old/`` and removed.
+
+:func:`recover` (called before compacting, and by the runner before a run) finishes
+or undoes an interrupted compaction: a staging directory beside an intact
+``trajectories/`` is dropped, a swap cut between its two renames is completed, and the
+``.old`` directories are removed.  A completed, compacted directory
+(:func:`is_compacted`) is left as it is by a new run of the same study.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+from typing import Sequence
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from .atomic import COMPRESSION, STATISTICS_COLUMNS, _dictionary, _fsync_dir
+from ..trajectory import MODELS
+from .resultsdir import ResultsDir
+from .schema import TRAJECTORY_SCHEMA
+
+__all__ = ["compact", "recover", "is_compacted", "ROW_GROUP_BYTES", "FILE_BYTES",
+           "STAGING_DIR", "OLD_TRAJECTORIES_DIR", "OLD_PARTS_DIR", "DATA_PREFIX"]
+
+ROW_GROUP_BYTES = 8 << 20
+"""Target uncompressed size of a row group [bytes] (whole cases; about 70 nominal runs): small
+enough that a filtered read of one case decodes little, large enough for scans."""
+FILE_BYTES = 256 << 20
+"""Target uncompressed size of a compacted file [bytes]: a study of a few thousand cases
+has a few files per model."""
+STAGING_DIR = ".trajectories-compact"
+OLD_TRAJECTORIES_DIR = ".trajectories-old"
+OLD_PARTS_DIR = ".parts-old"
+DATA_PREFIX = "data-"
+"""Compacted files are ``<model>/data-<k>.parquet`` (part files are ``part-<batch>``)."""
+
+
+def _row_bytes() -> int:
+    return sum(8 if pa.types.is_floating(f.type) else 1 if pa.types.is_boolean(f.type) else 24
+               for f in TRAJECTORY_SCHEMA)
+
+
+def _part_paths(rd: ResultsDir, model: str) -> list[Path]:
+    d = rd.model_dir(model)
+    return sorted(d.glob("part-*.parquet")) if d.is_dir() else []
+
+
+def is_compacted(rd: ResultsDir) -> bool:
+    """Whether the trajectories are compacted and ``parts/`` is gone (a finished directory)."""
+    if rd.parts.exists() or (rd.root / STAGING_DIR).exists():
+        return False
+    return not any(_part_paths(rd, m) for m in _models(rd))
+
+
+def _models(rd: ResultsDir) -> list[str]:
+    found = [p.name for p in rd.trajectories.iterdir() if p.is_dir()] if rd.trajectories.is_dir() else []
+    return [m for m in MODELS if m in found] + sorted(m for m in found if m not in MODELS)
+
+
+def _rmtree(path: Path) -> None:
+    if path.exists():
+        shutil.rmtree(path)
+
+
+def recover(rd: ResultsDir) -> None:
+    """Finish or undo an interrupted compaction (see the module docstring)."""
+    staging, old = rd.root / STAGING_DIR, rd.root / OLD_TRAJECTORIES_DIR
+    if staging.exists() and not rd.trajectories.exists() and old.exists():
+        os.replace(staging, rd.trajectories)  # the swap was cut between its two renames
+        _fsync_dir(rd.root)
+    _rmtree(staging)
+    _rmtree(old)
+    _rmtree(rd.root / OLD_PARTS_DIR)
+
+
+def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
+    """Compacted files of one model from its parts (in case order); returns the files written."""
+    row_bytes = _row_bytes()
+    rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes)
+    rows_per_file = max(rows_per_group, FILE_BYTES // row_bytes)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n_files, chunk, n_chunk = 0, [], 0
+
+    def flush() -> None:
+        nonlocal n_files, chunk, n_chunk
+        if not chunk:
+            return
+        table = pa.concat_tables(chunk)
+        table = table.take(pc.sort_indices(table, [("case_id", "ascending"), ("t", "ascending")]))
+        path = out_dir / f"{DATA_PREFIX}{n_files:04d}.parquet"
+        ids = table.column("case_id").to_numpy(zero_copy_only=False)
+        with open(path, "wb") as fh:
+            with pq.ParquetWriter(fh, table.schema, compression=COMPRESSION,
+                                  use_dictionary=_dictionary(table),
+                                  write_statistics=[c for c in STATISTICS_COLUMNS
+                                                    if c in table.column_names]) as writer:
+                start = 0
+                while start < table.num_rows:
+                    stop = min(table.num_rows, start + rows_per_group)
+                    while stop < table.num_rows and ids[stop] == ids[stop - 1]:
+                        stop += 1  # a case never spans two row groups
+                    writer.write_table(table.slice(start, stop - start), row_group_size=stop - start)
+                    start = stop
+            fh.flush()
+            os.fsync(fh.fileno())
+        n_files += 1
+        chunk, n_chunk = [], 0
+
+    for part in parts:
+        table = pq.read_table(part, schema=TRAJECTORY_SCHEMA)
+        chunk.append(table)
+        n_chunk += table.num_rows
+        if n_chunk >= rows_per_file:
+            flush()
+    flush()
+    _fsync_dir(out_dir)
+    return n_files
+
+
+def compact(rd: ResultsDir) -> dict[str, int]:
+    """Compact the trajectories of a completed study and remove ``parts/``.
+
+    Call it only once ``runs.parquet`` / ``pairs.parquet`` and the ``complete`` manifest
+    are written: afterwards the part files (the resume state) are gone.
+
+    Returns
+    -------
+    dict of str to int
+        Model -> number of compacted files (empty when there was nothing to compact).
+    """
+    recover(rd)
+    staging = rd.root / STAGING_DIR
+    counts: dict[str, int] = {}
+    models = _models(rd)
+    if any(_part_paths(rd, m) for m in models):
+        staging.mkdir()
+        for model in models:
+            parts = _part_paths(rd, model)
+            done = [p for p in sorted(rd.model_dir(model).glob(f"{DATA_PREFIX}*.parquet"))]
+            if parts and done:  # pragma: no cover - a directory compacted and then run again
+                raise RuntimeError(f"{rd.model_dir(model)} holds parts and compacted files")
+            if parts:
+                counts[model] = _write_model(parts, staging / model)
+            else:
+                shutil.copytree(rd.model_dir(model), staging / model)
+        _fsync_dir(staging)
+        old = rd.root / OLD_TRAJECTORIES_DIR
+        os.replace(rd.trajectories, old)
+        os.replace(staging, rd.trajectories)
+        _fsync_dir(rd.root)
+        _rmtree(old)
+    if rd.parts.exists():
+        os.replace(rd.parts, rd.root / OLD_PARTS_DIR)
+        _fsync_dir(rd.root)
+        _rmtree(rd.root / OLD_PARTS_DIR)
+    return counts
