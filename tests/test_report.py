@@ -69,8 +69,8 @@ def test_quick_report_files_pages_and_names(quick):
     mine.write_text("keep me")
 
     paths = build_report(quick, strict=True)
-    pdf, pngs = paths[0], paths[1:]
-    assert pdf == out / "report.pdf"
+    pdf, pngs = paths[0], [p for p in paths if p.suffix == ".png"]
+    assert pdf == out / "report.pdf" and paths[-1] == out / "index.html"
     names = [p.stem for p in pngs]
     assert names == expected_names(quick, applicable={
         "summary", "adequacy_map", "outcome_map", "distributions", "topology", "provenance"})
@@ -83,7 +83,8 @@ def test_quick_report_files_pages_and_names(quick):
         assert png.stat().st_size > 20_000, png.name  # drawn, not blank
     assert not stale.exists()  # a registry figure not drawn this time is removed
     assert mine.read_text() == "keep me"  # anything else is left alone
-    assert not [p for p in out.iterdir() if p.name.startswith(".")], "temp files left behind"
+    hidden = [p.name for p in out.iterdir() if p.name.startswith(".")]
+    assert hidden == [report.KEY_FILE], "temp files left behind"
 
 
 def test_axes_option(quick):
@@ -103,7 +104,7 @@ def test_one_case_study(tmp_path):
     out = _run(study_from_mapping({"name": "one", "simulation": {"t_end": 3.0, "dt_out": 0.05}}),
                tmp_path / "one")
     paths = build_report(out, strict=True)
-    names = [p.stem for p in paths[1:]]
+    names = [p.stem for p in paths if p.suffix == ".png"]
     # No axis: no maps; the single case is the nominal one.
     assert "adequacy_map" not in names and "outcome_map" not in names
     assert names[0] == "summary" and names[-1] == "provenance" and "case_nominal" in names

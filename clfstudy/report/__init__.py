@@ -36,10 +36,13 @@ The modules, each importing only those above it:
 * :mod:`.layout` — the grid of the maps and the cell drawing;
 * :mod:`.adequacy_map`, :mod:`.outcome_map`, :mod:`.cases`, :mod:`.statistics`,
   :mod:`.pages` — the figures;
+* :mod:`.render` — drawing the figures to PNG in parallel, the PDF of the same pages;
+* :mod:`.html` — ``report/index.html``, a static page of the tables and figures;
 * this package — the registry :data:`FIGURES` and :func:`build_report`.
 """
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -48,8 +51,6 @@ from functools import partial
 from pathlib import Path
 from typing import Callable, Sequence
 
-import matplotlib
-from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
 # Besides the names the registry and the entry point use, every public name of the former
@@ -76,8 +77,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-FORMATS = ("pdf", "png")
-"""Output formats of :func:`build_report`."""
+FORMATS = ("pdf", "png", "html")
+"""Output formats of :func:`build_report` (``html``: ``report/index.html``)."""
 
 
 FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
@@ -93,6 +94,10 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
 applicable).  The name is the PNG's (``report/<name>.png``)."""
 
 PDF_NAME = "report.pdf"
+HTML_NAME = "index.html"
+KEY_FILE = ".report-key"
+"""Hidden file of the report directory: what the report was drawn from.  A report whose key
+matches (same results, axes, formats and report code) is not drawn again."""
 
 
 def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
@@ -105,16 +110,34 @@ def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
     return out
 
 
-def _error_page(name: str, exc: Exception) -> Figure:
-    fig = _figure(PAGE_SIZE)
-    ax = fig.add_subplot()
-    ax.set_axis_off()
-    _note(ax, f"figure {name!r} could not be drawn:\n{type(exc).__name__}: {exc}", color="#b22222")
-    return fig
+def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence[str]) -> str:
+    from .render import source_hash
+
+    parts: dict = {"version": __version__, "code": source_hash(), "axes": list(axes or []),
+                   "formats": list(formats)}
+    for name in (store.MANIFEST_FILE, store.RUNS_FILE, store.PAIRS_FILE):
+        path = results_dir / name
+        if path.exists():
+            st = path.stat()
+            parts[name] = [st.st_size, st.st_mtime_ns]
+    return json.dumps(parts, sort_keys=True)
+
+
+def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
+    """The files of a report drawn from the same key, if they are all there."""
+    try:
+        stored = json.loads((out_dir / KEY_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if stored.get("key") != key:
+        return None
+    paths = [out_dir / f for f in stored.get("files", [])]
+    return paths if paths and all(p.exists() for p in paths) else None
 
 
 def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None = None,
-                 formats: Sequence[str] = FORMATS, strict: bool = False) -> list[Path]:
+                 formats: Sequence[str] = FORMATS, strict: bool = False,
+                 jobs: int | None = None, force: bool = False) -> list[Path]:
     """Draw the report of a results directory.
 
     Parameters
@@ -124,18 +147,24 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     axes : sequence of str, optional
         The axes of the maps: x, then y and facets (one to three names of the study's
         axes, e.g. ``["aircraft.mass", "engine.thrust"]``); default the first two.
-    formats : sequence of {"pdf", "png"}
-        What to write.
+    formats : sequence of {"pdf", "png", "html"}
+        What to write (the PDF's pages and the HTML page's images are the PNG drawings).
     strict : bool
         Raise when a figure fails instead of drawing a page that says so.
+    jobs : int, optional
+        Processes that draw (this one and forked children); default
+        :data:`.render.MAX_JOBS`.
+    force : bool
+        Draw even when the report was drawn from the same results, axes and formats
+        already (otherwise those files are returned as they are).
 
     Returns
     -------
     list of Path
-        ``report/report.pdf`` (one page per drawn figure, in :data:`FIGURES` order), then
-        ``report/<name>.png`` per drawn figure.  Files are written into a temporary
-        directory and moved into place one by one (each replace is atomic); PNGs of
-        registry figures not drawn this time are removed.
+        ``report/report.pdf`` (one page per drawn figure, in :data:`FIGURES` order),
+        ``report/<name>.png`` per drawn figure, then ``report/index.html``.  Files are
+        written into a temporary directory and moved into place one by one (each
+        replace is atomic); PNGs of registry figures not drawn this time are removed.
 
     Raises
     ------
@@ -144,46 +173,41 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     clfstudy.store.ResultsError
         ``results_dir`` is not a results directory or holds no runs.
     """
+    from .html import write_index
+    from .render import draw_pngs, pdf_from_pngs
+
     formats = _check_formats(formats)
     results = store.load(results_dir)
-    ctx = make_context(results, axes=axes)
     out_dir = Path(results.path) / store.REPORT_DIR
+    key = _report_key(Path(results.path), axes, formats)
+    ctx = make_context(results, axes=axes)  # validates axes even when nothing is redrawn
+    if not force and (same := _unchanged(out_dir, key)) is not None:
+        log.info("report of %s unchanged: not redrawn", results.path)
+        return same
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / KEY_FILE).unlink(missing_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
-    drawn: list[str] = []
     try:
-        with matplotlib.rc_context(RC):
-            pdf = (PdfPages(tmp / PDF_NAME, metadata={"Title": f"clfstudy report: {ctx.name}",
-                                                      "Creator": f"clfstudy {__version__}"})
-                   if "pdf" in formats else None)
-            try:
-                for name, draw in FIGURES.items():
-                    try:
-                        fig = draw(ctx)
-                    except Exception as exc:  # noqa: BLE001 - one broken figure keeps the others
-                        if strict:
-                            raise
-                        log.exception("figure %s failed", name)
-                        fig = _error_page(name, exc)
-                    if fig is None:
-                        continue
-                    if "png" in formats:
-                        fig.savefig(tmp / f"{name}.png", dpi=PNG_DPI)
-                        fig.set_layout_engine("none")  # laid out once: the PDF page is the same
-                    if pdf is not None:
-                        pdf.savefig(fig)
-                    drawn.append(name)
-            finally:
-                if pdf is not None:
-                    pdf.close()
-        produced = ([PDF_NAME] if "pdf" in formats else []) + (
-            [f"{n}.png" for n in drawn] if "png" in formats else [])
+        drawn = draw_pngs(ctx, FIGURES, tmp, strict=strict, jobs=jobs)
+        pngs = [tmp / f"{n}.png" for n in drawn]
+        produced: list[str] = []
+        if "pdf" in formats:
+            pdf_from_pngs(pngs, tmp / PDF_NAME, metadata={
+                "Title": f"clfstudy report: {ctx.name}", "Creator": f"clfstudy {__version__}"})
+            produced.append(PDF_NAME)
+        if "png" in formats:
+            produced += [p.name for p in pngs]
+        if "html" in formats:
+            write_index(ctx, pngs, tmp / HTML_NAME)
+            produced.append(HTML_NAME)
         for fname in produced:
             os.replace(tmp / fname, out_dir / fname)
         if "png" in formats:
             for name in FIGURES:
                 if name not in drawn:
                     (out_dir / f"{name}.png").unlink(missing_ok=True)
+        (out_dir / KEY_FILE).write_text(json.dumps({"key": key, "files": produced}),
+                                        encoding="utf-8")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return [out_dir / f for f in produced]

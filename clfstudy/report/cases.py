@@ -19,8 +19,8 @@ from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
 from .roles import ROLES
-from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, REFERENCE_STYLE, _clip, _figure, _note,
-                    _text_block, _text_page, _wrap)
+from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, REFERENCE_STYLE, _clip, _fixed_figure,
+                    _note, _text_block, _text_page, _wrap)
 from .values import (_FLAT_NOMINAL, _b3_max, _column, _hashable, _is_number, _num, _truthy,
                      _verdict_text, _worst_channel)
 
@@ -135,7 +135,7 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
         if _is_number(_hashable(frac)):
             text += f", dm limited {100 * float(frac):.0f} % of the time"
         lines += _wrap(text, width)
-        message = str(rec.get("message") or "").strip()
+        message = str(_hashable(rec.get("message")) or "").strip()  # null: no message
         if message:
             lines += _wrap(message, width, indent="    ")
     if pair:
@@ -148,7 +148,7 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
         failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and c not in passed]
         lines.append(f"passes: {', '.join(passed) or '-'};  fails: {', '.join(failed) or '-'}")
         lines.append(f"verdict: {_verdict_text(pair)}")
-        reason = str(pair.get("reason") or "").strip()
+        reason = str(_hashable(pair.get("reason")) or "").strip()
         if reason:
             lines += _wrap(f"reason: {reason}", width)
     elif ctx.has_pairs:
@@ -170,9 +170,10 @@ def fig_case(ctx: ReportContext, role: str) -> Figure | None:
     if not frames:
         return _text_page(title, [("no trajectory stored for this case: runs and metrics",
                                    _case_info(ctx, case_id, role))])
-    fig = _figure(CASE_PAGE_SIZE)
+    fig = _fixed_figure(CASE_PAGE_SIZE, title_lines=title.count("\n") + 1, legend=True,
+                        left=0.05, wspace=0.42, hspace=0.5)
     axd = fig.subplot_mosaic(_CASE_MOSAIC)
-    fig.suptitle(title)
+    fig.suptitle(title, y=1.0 - 0.12 / CASE_PAGE_SIZE[1], va="top")
     _text_block(axd["info"], _case_info(ctx, case_id, role), "runs and metrics")
 
     t_end = _column(pd.DataFrame([row]), "simulation.t_end")[0] if row else np.nan
@@ -242,7 +243,8 @@ def fig_case(ctx: ReportContext, role: str) -> Figure | None:
     handles += [Line2D([], [], label="reference (θ_ref, pitch_ref)", **REFERENCE_STYLE),
                 Line2D([], [], ls="", marker="o", mfc="w", mec="0.3", label="start (phase plots)"),
                 Patch(fc="#f3c9c9", label="beyond the actuator limit")]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
+               bbox_to_anchor=(0.5, 0.0))
     return fig
 
 

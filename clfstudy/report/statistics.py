@@ -20,7 +20,7 @@ from matplotlib.ticker import LogFormatter, MaxNLocator
 from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
-from .style import MISSING_COLOR, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, _figure, _note
+from .style import MISSING_COLOR, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, _figure, _fixed_figure, _note
 from .values import LIMITS, _b3_max, _column, _finite, _flag, _hashable, _num
 
 
@@ -48,7 +48,7 @@ def fig_distributions(ctx: ReportContext) -> Figure | None:
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
-    fig = _figure(PAGE_SIZE)
+    fig = _fixed_figure(PAGE_SIZE, title_lines=1, left=0.06, wspace=0.2, hspace=0.3, bottom_in=0.6)
     axs = fig.subplots(2, 2)
     for ax, (name, label) in zip(axs.flat, _DISTRIBUTIONS):
         values = _b3_max(p, ctx.channels) if name == "B3" else _column(p, name)
@@ -83,7 +83,7 @@ def fig_distributions(ctx: ReportContext) -> Figure | None:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(name)
     fig.suptitle(f"Distributions of the bounded-difference metrics over {len(p)} pair{'s' * (len(p) != 1)} "
-                 f"(verdict channels: {', '.join(ctx.channels)})")
+                 f"(verdict channels: {', '.join(ctx.channels)})", y=1.0 - 0.12 / PAGE_SIZE[1], va="top")
     return fig
 
 

@@ -84,6 +84,28 @@ def _figure(size: tuple[float, float] = PAGE_SIZE) -> Figure:
     return Figure(figsize=size, layout="constrained")
 
 
+_TITLE_LINE_IN = 0.24
+"""Height of a line of a figure's suptitle [in] (12 pt with spacing)."""
+
+
+def _fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: bool = False,
+                  left: float = 0.06, right: float = 0.985, wspace: float = 0.35,
+                  hspace: float = 0.45, bottom_in: float = 0.55) -> Figure:
+    """A page laid out by fixed margins, not by a layout engine.
+
+    Constrained layout measures every tick label of every panel several times; on a
+    twelve-panel page that is most of the drawing time.  The margins here leave room for
+    ``title_lines`` lines of suptitle and, with ``legend``, a legend row at the bottom
+    (place it with ``loc="lower center"``).
+    """
+    fig = Figure(figsize=size)
+    height = size[1]
+    top = 1.0 - (0.2 + _TITLE_LINE_IN * title_lines) / height
+    bottom = (bottom_in + (0.4 if legend else 0.0)) / height
+    fig.subplots_adjust(left=left, right=right, top=top, bottom=bottom, wspace=wspace, hspace=hspace)
+    return fig
+
+
 def _note(ax, text: str, **kw) -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, wrap=True,
             fontsize=kw.pop("fontsize", 10.5), color=kw.pop("color", "0.3"), in_layout=False, **kw)
