@@ -252,15 +252,16 @@ def validate(study: str, as_json: bool) -> None:
 @main.command()
 @click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--axes", multiple=True, metavar="A,B", help="Axes of the report's figures.")
+@click.option("--force", is_flag=True, help="Redraw even if the results and options are unchanged.")
 @_global_options
-def report(results_dir: Path, axes: tuple[str, ...]) -> None:
+def report(results_dir: Path, axes: tuple[str, ...], force: bool) -> None:
     """(Re)draw the report of RESULTS_DIR from the stored results."""
     from .report import build_report
     from .store import ResultsError, load
 
     try:
         load(results_dir)
-        paths = build_report(results_dir, axes=_split_axes(axes))
+        paths = build_report(results_dir, axes=_split_axes(axes), force=force)
     except (ResultsError, ValueError) as exc:
         raise BadInput(str(exc)) from None
     for path in paths:

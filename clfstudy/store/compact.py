@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import os
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .atomic import COMPRESSION, STATISTICS_COLUMNS, _dictionary, _fsync_dir
@@ -101,8 +102,17 @@ def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
         nonlocal n_files, chunk, n_chunk
         if not chunk:
             return
-        table = pa.concat_tables(chunk)
-        table = table.take(pc.sort_indices(table, [("case_id", "ascending"), ("t", "ascending")]))
+        table = pa.concat_tables(chunk, promote_options="permissive").cast(TRAJECTORY_SCHEMA)
+        # each case's rows are contiguous and in time order: sort the cases, not the rows
+        ids = table.column("case_id").combine_chunks().dictionary_encode()
+        codes = ids.indices.to_numpy()
+        starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+        ends = np.r_[starts[1:], len(codes)]
+        names = np.asarray(ids.dictionary.to_pylist(), dtype=object)[codes[starts]]
+        order = np.argsort(names, kind="stable")
+        index = np.concatenate([np.arange(starts[i], ends[i]) for i in order]) if len(order) else \
+            np.empty(0, dtype=np.int64)
+        table = table.take(pa.array(index))
         path = out_dir / f"{DATA_PREFIX}{n_files:04d}.parquet"
         ids = table.column("case_id").to_numpy(zero_copy_only=False)
         with open(path, "wb") as fh:
@@ -123,7 +133,7 @@ def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
         chunk, n_chunk = [], 0
 
     for part in parts:
-        table = pq.read_table(part, schema=TRAJECTORY_SCHEMA)
+        table = pq.read_table(part)
         chunk.append(table)
         n_chunk += table.num_rows
         if n_chunk >= rows_per_file:
@@ -150,15 +160,17 @@ def compact(rd: ResultsDir) -> dict[str, int]:
     models = _models(rd)
     if any(_part_paths(rd, m) for m in models):
         staging.mkdir()
-        for model in models:
+
+        def one(model: str) -> None:
             parts = _part_paths(rd, model)
-            done = [p for p in sorted(rd.model_dir(model).glob(f"{DATA_PREFIX}*.parquet"))]
-            if parts and done:  # pragma: no cover - a directory compacted and then run again
-                raise RuntimeError(f"{rd.model_dir(model)} holds parts and compacted files")
             if parts:
                 counts[model] = _write_model(parts, staging / model)
             else:
                 shutil.copytree(rd.model_dir(model), staging / model)
+
+        # one thread per model: Arrow and Parquet release the GIL, and the workers are idle now
+        with ThreadPoolExecutor(max_workers=max(1, len(models))) as pool:
+            list(pool.map(one, models))
         _fsync_dir(staging)
         old = rd.root / OLD_TRAJECTORIES_DIR
         os.replace(rd.trajectories, old)
