@@ -126,3 +126,28 @@ def test_a_crash_during_compaction_recovers_on_the_next_run(study, uncompacted, 
     assert store.is_compacted(store.ResultsDir(out))
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".") and p.is_dir()) == []
     _equal_tables(uncompacted, out)
+
+
+def test_chunked_compaction_bounds_memory_and_still_prunes(compacted, monkeypatch, study):
+    row = compaction._row_bytes()
+    n = len(_cases._result(study.cases[0], "full")["t"])
+    monkeypatch.setattr(compaction, "ROW_GROUP_BYTES", 2 * n * row)  # two cases per row group
+    monkeypatch.setattr(compaction, "CHUNK_BYTES", 4 * n * row)      # four cases sorted together
+    copy = compacted.parent / "chunked"
+    shutil.copytree(compacted, copy)
+    for model in MODELS:
+        d = copy / "trajectories" / model
+        (d / "data-0000.parquet").rename(d / "part-00000000.parquet")
+    store.compact(store.ResultsDir(copy))
+    path = copy / "trajectories" / "full" / "data-0000.parquet"
+    assert pq.ParquetFile(path).metadata.num_row_groups == len(study.cases) // 2
+    ids = pq.read_table(path, columns=["case_id"]).column("case_id").to_pylist()
+    cases = list(dict.fromkeys(ids))
+    for k in range(0, len(cases), 4):  # sorted within each chunk of four cases
+        assert cases[k:k + 4] == sorted(cases[k:k + 4])
+    n_chunks = -(-len(cases) // 4)
+    fragment = next(iter(ds.dataset(path).get_fragments()))
+    for case in study.cases:
+        groups = fragment.split_by_row_group(ds.field("case_id") == case.case_id)
+        assert 1 <= len(groups) <= n_chunks
+    _equal_tables(compacted, copy)

@@ -3,9 +3,10 @@
 While a study runs, every batch writes one trajectory part per model (the resume state
 is in those files).  Once the study is complete (``runs.parquet`` and ``pairs.parquet``
 written, the manifest says ``complete``), :func:`compact` rewrites the trajectories as
-``trajectories/<model>/data-<k>.parquet``: in each file the rows are sorted by
-``case_id`` (then ``t``), every row group holds whole cases and carries ``case_id``
-statistics, so a reader filtering on ``case_id`` opens one row group.  It is one
+``trajectories/<model>/data-<k>.parquet``: the cases are sorted by ``case_id`` in chunks
+of the file (each case's rows in ``t`` order), every row group holds whole cases and
+carries ``case_id`` statistics, so a reader filtering on ``case_id`` opens one row group
+per chunk.  It is one
 separate step and atomic as seen from the directory:
 
 1. the compacted files are written and fsynced under ``.trajectories-compact/``;
@@ -36,15 +37,17 @@ from ..trajectory import MODELS
 from .resultsdir import ResultsDir
 from .schema import TRAJECTORY_SCHEMA
 
-__all__ = ["compact", "recover", "is_compacted", "ROW_GROUP_BYTES", "FILE_BYTES",
+__all__ = ["compact", "recover", "is_compacted", "ROW_GROUP_BYTES", "CHUNK_BYTES", "FILE_BYTES",
            "STAGING_DIR", "OLD_TRAJECTORIES_DIR", "OLD_PARTS_DIR", "DATA_PREFIX"]
 
-ROW_GROUP_BYTES = 8 << 20
-"""Target uncompressed size of a row group [bytes] (whole cases; about 70 nominal runs): small
+ROW_GROUP_BYTES = 4 << 20
+"""Target uncompressed size of a row group [bytes] (whole cases; about 35 nominal runs): small
 enough that a filtered read of one case decodes little, large enough for scans."""
-FILE_BYTES = 256 << 20
-"""Target uncompressed size of a compacted file [bytes]: a study of a few thousand cases
-has a few files per model."""
+CHUNK_BYTES = 64 << 20
+"""Uncompressed bytes of trajectories sorted together (the memory compaction needs per model)."""
+FILE_BYTES = 1 << 30
+"""Target uncompressed size of a compacted file [bytes] (about 9000 nominal runs): a study of
+tens of thousands of cases has a few files per model."""
 STAGING_DIR = ".trajectories-compact"
 OLD_TRAJECTORIES_DIR = ".trajectories-old"
 OLD_PARTS_DIR = ".parts-old"
@@ -90,57 +93,83 @@ def recover(rd: ResultsDir) -> None:
     _rmtree(rd.root / OLD_PARTS_DIR)
 
 
+def _sorted_by_case(chunk: list[pa.Table]) -> pa.Table:
+    """The rows of ``chunk`` with the cases in case_id order (each case's rows stay in t order)."""
+    table = pa.concat_tables(chunk, promote_options="permissive").cast(TRAJECTORY_SCHEMA)
+    ids = table.column("case_id").combine_chunks().dictionary_encode()
+    codes = ids.indices.to_numpy()
+    if not len(codes):
+        return table
+    # each case's rows are contiguous and in time order: sort the cases, not the rows
+    starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+    ends = np.r_[starts[1:], len(codes)]
+    names = np.asarray(ids.dictionary.to_pylist(), dtype=object)[codes[starts]]
+    order = np.argsort(names, kind="stable")
+    return table.take(pa.array(np.concatenate([np.arange(starts[i], ends[i]) for i in order])))
+
+
 def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
-    """Compacted files of one model from its parts (in case order); returns the files written."""
+    """Compacted files of one model from its parts (in case order); returns the files written.
+
+    The parts are read in chunks of about :data:`CHUNK_BYTES`; a chunk's cases are sorted
+    by id and cut into row groups of whole cases, so memory stays bounded and a row group's
+    ``case_id`` range is a narrow slice of the id space (a filter opens one row group per
+    chunk).  A file takes chunks up to about :data:`FILE_BYTES`.
+    """
     row_bytes = _row_bytes()
     rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes)
-    rows_per_file = max(rows_per_group, FILE_BYTES // row_bytes)
+    rows_per_chunk = max(rows_per_group, CHUNK_BYTES // row_bytes)
+    rows_per_file = max(rows_per_chunk, FILE_BYTES // row_bytes)
     out_dir.mkdir(parents=True, exist_ok=True)
-    n_files, chunk, n_chunk = 0, [], 0
+    state = {"files": 0, "rows": 0, "writer": None, "fh": None}
 
-    def flush() -> None:
-        nonlocal n_files, chunk, n_chunk
-        if not chunk:
-            return
-        table = pa.concat_tables(chunk, promote_options="permissive").cast(TRAJECTORY_SCHEMA)
-        # each case's rows are contiguous and in time order: sort the cases, not the rows
-        ids = table.column("case_id").combine_chunks().dictionary_encode()
-        codes = ids.indices.to_numpy()
-        starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
-        ends = np.r_[starts[1:], len(codes)]
-        names = np.asarray(ids.dictionary.to_pylist(), dtype=object)[codes[starts]]
-        order = np.argsort(names, kind="stable")
-        index = np.concatenate([np.arange(starts[i], ends[i]) for i in order]) if len(order) else \
-            np.empty(0, dtype=np.int64)
-        table = table.take(pa.array(index))
-        path = out_dir / f"{DATA_PREFIX}{n_files:04d}.parquet"
+    def close_file() -> None:
+        if state["writer"] is not None:
+            state["writer"].close()
+            state["fh"].flush()
+            os.fsync(state["fh"].fileno())
+            state["fh"].close()
+            state["writer"], state["fh"], state["rows"] = None, None, 0
+            state["files"] += 1
+
+    def write(chunk: list[pa.Table]) -> None:
+        table = _sorted_by_case(chunk)
+        if state["writer"] is None:
+            state["fh"] = open(out_dir / f"{DATA_PREFIX}{state['files']:04d}.parquet", "wb")
+            state["writer"] = pq.ParquetWriter(
+                state["fh"], TRAJECTORY_SCHEMA, compression=COMPRESSION,
+                use_dictionary=_dictionary(table),
+                write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names])
         ids = table.column("case_id").to_numpy(zero_copy_only=False)
-        with open(path, "wb") as fh:
-            with pq.ParquetWriter(fh, table.schema, compression=COMPRESSION,
-                                  use_dictionary=_dictionary(table),
-                                  write_statistics=[c for c in STATISTICS_COLUMNS
-                                                    if c in table.column_names]) as writer:
-                start = 0
-                while start < table.num_rows:
-                    stop = min(table.num_rows, start + rows_per_group)
-                    while stop < table.num_rows and ids[stop] == ids[stop - 1]:
-                        stop += 1  # a case never spans two row groups
-                    writer.write_table(table.slice(start, stop - start), row_group_size=stop - start)
-                    start = stop
-            fh.flush()
-            os.fsync(fh.fileno())
-        n_files += 1
-        chunk, n_chunk = [], 0
+        start = 0
+        while start < table.num_rows:
+            stop = min(table.num_rows, start + rows_per_group)
+            while stop < table.num_rows and ids[stop] == ids[stop - 1]:
+                stop += 1  # a case never spans two row groups
+            state["writer"].write_table(table.slice(start, stop - start), row_group_size=stop - start)
+            start = stop
+        state["rows"] += table.num_rows
+        if state["rows"] >= rows_per_file:
+            close_file()
 
-    for part in parts:
-        table = pq.read_table(part)
-        chunk.append(table)
-        n_chunk += table.num_rows
-        if n_chunk >= rows_per_file:
-            flush()
-    flush()
+    chunk: list[pa.Table] = []
+    n_chunk = 0
+    try:
+        for part in parts:
+            table = pq.read_table(part)
+            chunk.append(table)
+            n_chunk += table.num_rows
+            if n_chunk >= rows_per_chunk:
+                write(chunk)
+                chunk, n_chunk = [], 0
+        if chunk:
+            write(chunk)
+        close_file()
+    finally:
+        if state["fh"] is not None:
+            state["fh"].close()
     _fsync_dir(out_dir)
-    return n_files
+    return state["files"]
 
 
 def compact(rd: ResultsDir) -> dict[str, int]:
