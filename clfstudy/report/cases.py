@@ -14,6 +14,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from .. import adequacy
 from ..trajectory import MODELS
@@ -103,6 +104,10 @@ def _log_panel(ax, frames: Mapping[str, pd.DataFrame], column: str, scale: float
         return
     _plot_models(ax, frames, "t", column, ys=scale, absolute=True)
     ax.set_yscale("log")
+    # plain labels (1e-06): the default's mathtext costs more than the rest of the panel
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0e}" if v < 0.01 or v >= 1e3
+                                               else f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     bottom = max(min(floors, default=top), top * 10.0 ** -LOG_PANEL_DECADES)
     ax.set_ylim(bottom / 2.0, top * 3.0)
     if tolerance:

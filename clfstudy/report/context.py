@@ -87,6 +87,7 @@ class ReportContext:
         if case_id not in self._trajectories:
             try:
                 frame = self.results.trajectories(case_id=case_id)
+                frame.attrs = {}
             except Exception as exc:  # noqa: BLE001 - a missing dataset is a note, not a crash
                 log.warning("no trajectories for case %s: %s", case_id, exc)
                 frame = pd.DataFrame(columns=["case_id", "model", "t"])
@@ -134,8 +135,14 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None) -> ReportCo
     clfstudy.store.ResultsError
         When no runs are stored.
     """
-    runs = results.runs
+    # the figures work on views without attrs: pandas deep-copies attrs (the units) into
+    # every derived frame, which costs more than the operations themselves
+    runs = results.runs.copy(deep=False)
+    runs.attrs = {}
     pairs = results.pairs
+    if pairs is not None:
+        pairs = pairs.copy(deep=False)
+        pairs.attrs = {}
     manifest = dict(results.manifest or {})
     study_path = Path(results.path) / store.STUDY_FILE
     text = study_path.read_text(encoding="utf-8") if study_path.exists() else ""

@@ -68,8 +68,9 @@ def _draw_share(ctx: Any, figures: Mapping[str, Callable], names: Sequence[str],
     return status
 
 
-PNG_COMPRESS_LEVEL = 3
-"""zlib level of the PNGs: a third of the default level's encoding time, files ~10 % larger."""
+PNG_COMPRESS_LEVEL = 1
+"""zlib level of the PNGs: a fraction of the default level's encoding time; the plots are
+mostly flat colour, so the files grow little."""
 
 
 def _save_png(fig: Figure, path: Path) -> None:

@@ -176,11 +176,15 @@ class Results:
         table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
             columns=names, filter=filt)
         frame = _frame(table)
-        if len(frame):
-            rank = {"model": {m: i for i, m in enumerate(MODELS)},
-                    "case_id": {c: i for i, c in enumerate(self.case_ids())}}
-            frame = frame.sort_values(["model", "case_id", "t"], kind="stable", ignore_index=True,
-                                      key=lambda s: s.map(rank[s.name]) if s.name in rank else s)
+        if len(frame) > 1 and not isinstance(case_id, str):  # one case's rows are in order already
+            import numpy as np
+            import pandas as pd
+
+            models = pd.Categorical(frame["model"], categories=list(MODELS)).codes
+            cases = pd.Categorical(frame["case_id"], categories=self.case_ids()).codes
+            t = frame["t"].to_numpy() if "t" in frame else np.zeros(len(frame))
+            frame = frame.iloc[np.lexsort((t, cases, models))].reset_index(drop=True)
+            frame.attrs["units"] = units(table.schema)
         return frame
 
     def __repr__(self) -> str:
