@@ -180,10 +180,11 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     results = store.load(results_dir)
     out_dir = Path(results.path) / store.REPORT_DIR
     key = _report_key(Path(results.path), axes, formats)
-    ctx = make_context(results, axes=axes)  # validates axes even when nothing is redrawn
     if not force and (same := _unchanged(out_dir, key)) is not None:
+        # the same results, axes and formats were drawn (and the axes validated) already
         log.info("report of %s unchanged: not redrawn", results.path)
         return same
+    ctx = make_context(results, axes=axes)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / KEY_FILE).unlink(missing_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
