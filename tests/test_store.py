@@ -213,6 +213,9 @@ def test_rows_to_table_stores_nulls_not_nan_or_empty_text():
     # a column null throughout still has a type that concatenates with other studies'
     assert table.column("x").type == pa.float64()
     assert table.column("message").type == pa.string()
+    nested = store.rows_to_table([{"sig": [[1.0, float("nan")], [2.0, 3.0]]}, {"sig": None}])
+    assert nested.column("sig").type == pa.list_(pa.list_(pa.float64()))  # a native nested list
+    assert nested.column("sig").to_pylist() == [[[1.0, None], [2.0, 3.0]], None]
 
 
 def test_input_types_are_fixed_per_study():

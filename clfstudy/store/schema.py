@@ -217,11 +217,15 @@ def input_types(cases: Iterable[Any] = ()) -> dict[str, pa.DataType]:
 
 
 def _missing(value: Any) -> Any:
-    """None for a missing value (NaN, an empty string), else the value."""
+    """None for a missing value (NaN, an empty string), also inside lists; else the value."""
     if isinstance(value, (float, np.floating)) and math.isnan(value):
         return None
     if isinstance(value, str) and not value:
         return None
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_missing(v) for v in value]
     return value
 
 
