@@ -20,13 +20,16 @@ case (so ``base`` settings of that group do not apply to it).  Setting
 from __future__ import annotations
 
 import copy
+import datetime as _dt
 import difflib
 import hashlib
 import itertools
 import json
 import math
 import numbers
+import os
 import re
+import stat
 import reprlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +46,7 @@ from clfstudy.trajectory import MODELS
 __all__ = [
     "CHANNELS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "SAMPLE_METHODS",
     "Case", "Study", "StudyError", "load_study", "parse_study", "study_from_mapping", "check_case",
-    "LEAVES",
+    "LEAVES", "format_bytes", "output_bytes", "samples_per_run",
 ]
 
 # Adequacy tolerances (keys carry their unit), the channels that may enter the
@@ -58,6 +61,22 @@ ADEQUACY_KEYS = ("tolerances", "channels")
 
 MAX_CASES = 1_000_000
 """Largest number of cases a study may expand to (a guard against typos in ``n``)."""
+MAX_STUDY_BYTES = 10 * 1024 * 1024
+"""Largest study file read [bytes]; a larger one is refused before it is parsed."""
+MAX_DEPTH = 32
+"""Deepest nesting of YAML collections accepted (a study needs about 6 levels)."""
+MAX_INTEGER_DIGITS = 30
+"""Longest plain whole number accepted [digits] (a larger one is a typo, not an input)."""
+MAX_NAME_LENGTH = 100
+"""Longest study name [characters]: it names a directory, at most 255 bytes on most file systems."""
+MAX_SAMPLES_PER_RUN = 20_001
+"""Most output samples per run, round(t_end / dt_out) + 1: the discrete Frechet distance (B4)
+costs the square of it, and a run's trajectory holds that many rows in memory."""
+MAX_OUTPUT_BYTES = 50 * 1024 ** 3
+"""Largest estimated size of a study's trajectories [bytes] (the limit stated in the README)."""
+BYTES_PER_SAMPLE = 8 * 32
+"""Estimated bytes per output sample of one run on disk: at most 32 columns of 8 bytes (float
+samples barely compress, so the uncompressed size is the estimate)."""
 ID_HEX_DIGITS = 16
 """Length of case ids and study hashes (hex digits of a SHA-256)."""
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
@@ -159,8 +178,13 @@ def _describe(value: Any) -> str:
         return f"a boolean ({str(bool(value)).lower()})"
     if isinstance(value, str):
         return f"the string {value!r}"
+    if isinstance(value, numbers.Integral) and abs(int(value)) >= 10 ** MAX_INTEGER_DIGITS:
+        return f"a whole number of {len(str(abs(int(value))))} digits"
     if isinstance(value, numbers.Real):
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:
+            return "a number too large for a float"
         if math.isnan(x):
             return ".nan"
         if math.isinf(x):
@@ -528,6 +552,15 @@ def _check_name(ctx: _Context, data: Mapping) -> str:
     if "name" not in data:
         ctx.fail((), "missing required key 'name'; add e.g. name: my_study (it names results/<name>/)")
     name = data["name"]
+    if isinstance(name, (numbers.Real, _dt.date)) and not isinstance(name, bool):
+        text = str(name)
+        quoted = text if NAME_PATTERN.fullmatch(text) else re.sub(r"[^A-Za-z0-9_-]+", "_", text)
+        ctx.fail(("name",), f"expected text, got {_describe(name)} (YAML reads an unquoted {text} as a "
+                            f"{'date' if isinstance(name, _dt.date) else 'number'}); quote it: "
+                            f"name: \"{quoted}\"")
+    if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
+        ctx.fail(("name",), f"the name has {len(name)} characters, more than {MAX_NAME_LENGTH} (it names "
+                            f"the results directory); write a shorter name")
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         safe = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_") if isinstance(name, str) else ""
         shown = repr(name) if isinstance(name, str) else _describe(name)
@@ -600,6 +633,11 @@ def _check_case(ctx: _Context, index: int, tree: dict, origins: dict) -> None:
         ctx.fail(where, f"case {index}: simulation.dt_out = {dt_out!r} is larger than simulation.t_end = "
                         f"{t_end!r}; make dt_out <= t_end")
     ratio = t_end / dt_out
+    if round(ratio) + 1 > MAX_SAMPLES_PER_RUN:
+        ctx.fail(where, f"case {index}: t_end / dt_out = {t_end!r} / {dt_out!r} gives {round(ratio) + 1} "
+                        f"output samples per run, more than {MAX_SAMPLES_PER_RUN} (a run's memory and the "
+                        f"Frechet check B4 grow with them); make dt_out at least "
+                        f"{t_end / (MAX_SAMPLES_PER_RUN - 1):.3g} s or t_end shorter")
     if abs(ratio - round(ratio)) > WHOLE_RATIO_RTOL * max(1.0, ratio):
         ctx.fail(where, f"case {index}: simulation.t_end = {t_end!r} is not a whole number of "
                         f"dt_out = {dt_out!r} (ratio {ratio:.6g}); t_end must be an output time: "
@@ -798,18 +836,7 @@ def load_study(path, *, overrides: dict | None = None) -> Study:
         When the file is missing or unreadable, is not UTF-8 YAML, or the study is invalid.
     """
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise StudyError(f"{source}: cannot read the study file: no such file; check the path") from None
-    except IsADirectoryError:
-        raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file") from None
-    except UnicodeDecodeError as exc:
-        raise StudyError(f"{source}: cannot read the study file: not UTF-8 text (byte {exc.start}); "
-                         f"save it as UTF-8") from None
-    except OSError as exc:
-        raise StudyError(f"{source}: cannot read the study file: {exc.strerror or exc}; "
-                         f"check the path and its permissions") from None
+    text = _read_study_file(path, source)
     data, lines = _load_yaml(text, source)
     overridden: set = set()
     if overrides:
@@ -825,7 +852,64 @@ def load_study(path, *, overrides: dict | None = None) -> Study:
 
 
 # ---------------------------------------------------------------- loading
-class _StudyLoader(yaml.SafeLoader):
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def _read_study_file(path, source: str) -> str:
+    """The text of a study file: a regular file of at most :data:`MAX_STUDY_BYTES`, UTF-8.
+
+    Opened without blocking (a FIFO does not wait for a writer) and checked with
+    ``fstat`` before anything is read, so a device or a pipe is refused at once.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise StudyError(f"{source}: cannot read the study file: no such file; check the path") from None
+    except IsADirectoryError:
+        raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file") from None
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read the study file: {exc.strerror or exc}; "
+                         f"check the path and its permissions") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = next((what for test, what in _FILE_KINDS if test(info.st_mode)), "not a regular file")
+            if kind == "a directory":
+                raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file")
+            raise StudyError(f"{source}: is {kind}, not a regular file; give the path of a .yaml file")
+        if info.st_size > MAX_STUDY_BYTES:
+            raise StudyError(f"{source}: the file has {info.st_size / 1e6:.1f} MB, more than the "
+                             f"{MAX_STUDY_BYTES / 1e6:.1f} MB a study file may have; describe the cases "
+                             f"with fewer values (grid axes multiply; sample: draws n points)")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while size <= MAX_STUDY_BYTES:  # the size may grow while we read
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > MAX_STUDY_BYTES:
+            raise StudyError(f"{source}: the file grew past {MAX_STUDY_BYTES / 1e6:.1f} MB while it was "
+                             f"read; a study file may have at most that")
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read the study file: {exc.strerror or exc}; "
+                         f"check the path and its permissions") from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"{source}: cannot read the study file: not UTF-8 text (byte {exc.start}); "
+                         f"save it as UTF-8") from None
+
+
+_BaseLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: faster, not recursive
+
+
+class _StudyLoader(_BaseLoader):
     """The safe loader, also reading ``1e-7`` (no dot) as a float, as YAML 1.2 does."""
 
 
@@ -835,26 +919,127 @@ _StudyLoader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"))
 
+_LONG_INTEGER = re.compile(r"[-+]?[0-9_]{%d,}" % (MAX_INTEGER_DIGITS + 1))
+_OPEN_EVENTS = (yaml.MappingStartEvent, yaml.SequenceStartEvent)
+_CLOSE_EVENTS = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
+
+
+def _yaml_failure(exc: yaml.YAMLError, source: str) -> StudyError:
+    """The study's own error for an error of the YAML library."""
+    if isinstance(exc, yaml.constructor.ConstructorError):
+        if "unhashable" in (exc.problem or ""):
+            return StudyError(f"{source}: unsupported YAML{_mark(exc)}: a key is a list or a mapping; "
+                              f"keys must be plain words such as aircraft.mass")
+        return StudyError(f"{source}: unsupported YAML{_mark(exc)}: {_problem(exc)}; "
+                          f"use plain YAML (no tags such as !!python/...)")
+    if isinstance(exc, yaml.MarkedYAMLError):
+        return StudyError(f"{source}: YAML syntax error{_mark(exc)}: {_problem(exc)}; "
+                          f"fix the YAML there")
+    return StudyError(f"{source}: YAML error: {exc}; fix the YAML")
+
+
+class _Frame:
+    """An open collection of the event stream: what its next node is."""
+
+    __slots__ = ("is_map", "expect_key", "key", "items", "axis")
+
+    def __init__(self, is_map: bool, axis: bool = False):
+        self.is_map, self.expect_key, self.key, self.items, self.axis = is_map, True, None, 0, axis
+
+
+def _check_shape(text: str, source: str) -> None:
+    """Refuse, from the event stream (no tree is built), YAML nested deeper than
+    :data:`MAX_DEPTH`, plain integers longer than :data:`MAX_INTEGER_DIGITS` digits and a
+    study of more than :data:`MAX_CASES` cases.
+
+    The cases are counted as the lists of ``grid``, ``zip`` (its first list) and
+    ``sample.n`` go by, and the stream stops as soon as their product is too large:
+    no value is built or checked first.  Lists given by an alias are counted later,
+    by :func:`_count_cases`.
+    """
+    loader = _StudyLoader(text)
+    stack: list[_Frame] = []
+    done = 1          # product of the finished axes
+    first_zip = [True]
+
+    def too_many(n: int, line: int) -> None:
+        raise StudyError(f"{source}: line {line}: the study expands to more than {MAX_CASES} cases "
+                         f"(counted {n} so far); reduce the axes or sample.n")
+
+    try:
+        while loader.check_event():
+            event = loader.get_event()
+            if type(event) is yaml.ScalarEvent and stack and not stack[-1].is_map:
+                # the hot path: an item of a list (most of a large study)
+                parent = stack[-1]
+                parent.items += 1
+                if parent.axis and done * parent.items > MAX_CASES:
+                    too_many(done * parent.items, event.start_mark.line + 1)
+                if not (event.implicit[0] and _LONG_INTEGER.fullmatch(event.value)):
+                    continue
+                parent.items -= 1  # counted again below, where the long number is refused
+            line = event.start_mark.line + 1
+            if isinstance(event, _CLOSE_EVENTS):
+                frame = stack.pop()
+                if frame.axis:
+                    done *= max(1, frame.items)
+                continue
+            if not isinstance(event, (*_OPEN_EVENTS, yaml.ScalarEvent, yaml.AliasEvent)):
+                continue
+            is_key = False
+            path = tuple(f.key for f in stack)  # the keys above this node
+            if stack:
+                parent = stack[-1]
+                if parent.is_map:
+                    is_key = parent.expect_key
+                    parent.expect_key = not parent.expect_key
+                else:
+                    parent.items += 1
+                    if parent.axis and done * parent.items > MAX_CASES:
+                        too_many(done * parent.items, line)
+            if isinstance(event, yaml.ScalarEvent):
+                if event.implicit[0] and _LONG_INTEGER.fullmatch(event.value):
+                    digits = sum(ch.isdigit() for ch in event.value)
+                    raise StudyError(f"{source}: line {line}: a whole number of {digits} digits; numbers "
+                                     f"have at most {MAX_INTEGER_DIGITS} digits: write it with an exponent "
+                                     f"(e.g. 1.5e+20) or check the value")
+                if is_key:
+                    stack[-1].key = event.value
+                elif path == ("sample", "n") and event.implicit[0] and event.value.isdigit():
+                    if done * int(event.value) > MAX_CASES:
+                        too_many(done * int(event.value), line)
+                    done *= max(1, int(event.value))
+            elif isinstance(event, _OPEN_EVENTS):
+                if len(stack) >= MAX_DEPTH:
+                    raise StudyError(f"{source}: line {line}: the YAML is nested more than {MAX_DEPTH} "
+                                     f"levels deep; a study needs fewer than 10")
+                axis = (isinstance(event, yaml.SequenceStartEvent) and len(path) == 2 and not is_key
+                        and (path[0] == "grid" or (path[0] == "zip" and first_zip[0])))
+                if axis and path[0] == "zip":
+                    first_zip[0] = False
+                stack.append(_Frame(isinstance(event, yaml.MappingStartEvent), axis=axis))
+    except yaml.YAMLError as exc:
+        raise _yaml_failure(exc, source) from None
+    finally:
+        loader.dispose()
+
 
 def _load_yaml(text: str, source: str) -> tuple[Any, dict]:
     """Parse one YAML document; return the data and ``{path tuple: line}``."""
     if not isinstance(text, str):
         raise StudyError(f"{source}: expected YAML text (str), got {_describe(text)}")
+    _check_shape(text, source)
     loader = _StudyLoader(text)
     try:
         node = loader.get_single_node()
-        data = loader.construct_document(node) if node is not None else None
         lines: dict = {}
         if node is not None:
+            # Before construction: constructing a mapping flattens its merge keys (<<: *x)
+            # into it, which would make an override of a merged key look like a duplicate.
             _line_map(loader, node, (), lines, source, set())
-    except yaml.constructor.ConstructorError as exc:
-        raise StudyError(f"{source}: unsupported YAML{_mark(exc)}: {_problem(exc)}; "
-                         f"use plain YAML (no tags such as !!python/...)") from None
-    except yaml.MarkedYAMLError as exc:
-        raise StudyError(f"{source}: YAML syntax error{_mark(exc)}: {_problem(exc)}; "
-                         f"fix the YAML there") from None
+        data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
-        raise StudyError(f"{source}: YAML error: {exc}; fix the YAML") from None
+        raise _yaml_failure(exc, source) from None
     finally:
         loader.dispose()
     return data, lines
@@ -940,6 +1125,7 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
         base_tree = merge_case({"simulation": sim}, base=base_tree)
         origins.update({f"simulation.{k}": ("simulation", k) for k in sim})
 
+    _count_cases(ctx, data)  # before any value of an axis is validated or expanded
     claimed: list = []
     axes: list[_Axis] = []
     shown: dict = {}
@@ -968,6 +1154,12 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
         cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=_flatten(tree)), assignments))
 
     case_list = tuple(case for case, _ in cases)
+    size = output_bytes(case_list, models)
+    if size > MAX_OUTPUT_BYTES:
+        ctx.fail((), f"the study would write about {format_bytes(size)} of trajectories "
+                     f"({len(case_list)} cases x {len(models)} models x their output samples x "
+                     f"{BYTES_PER_SAMPLE} bytes), more than the {format_bytes(MAX_OUTPUT_BYTES)} limit; "
+                     f"use fewer cases or a larger simulation.dt_out")
     study_hash = _hash({"case_ids": [c.case_id for c in case_list], "models": list(models),
                         "tolerances": tolerances, "channels": list(channels)})
     if not source_text:
@@ -975,6 +1167,52 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
     return Study(name=name, description=description, source_text=source_text, path=path,
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
                  channels=channels, study_hash=study_hash)
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes as text with a decimal unit (``"3.2 MB"``)."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if abs(n) < 1000:
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} TB"
+
+
+def samples_per_run(case: Case) -> int:
+    """Output samples of one run of ``case``: round(t_end / dt_out) + 1."""
+    sim = case.tree["simulation"]
+    return int(round(sim["t_end"] / sim["dt_out"])) + 1
+
+
+def output_bytes(cases, models) -> int:
+    """Estimated size of the trajectories of ``cases`` x ``models`` on disk [bytes]
+    (:data:`BYTES_PER_SAMPLE` per output sample, an upper estimate)."""
+    return sum(samples_per_run(c) for c in cases) * len(models) * BYTES_PER_SAMPLE
+
+
+def _count_cases(ctx: _Context, data: Mapping) -> int:
+    """The number of cases, from the lengths of the axis lists alone (values unchecked).
+
+    Refuses a study of more than :data:`MAX_CASES` cases in time linear in the number
+    of axes, however long the lists are.  Malformed sections count as one case here;
+    their own checks explain them afterwards.
+    """
+    factors: list[int] = []
+    grid, zipped, sample = data.get("grid"), data.get("zip"), data.get("sample")
+    if isinstance(grid, Mapping):
+        factors += [len(v) for v in grid.values() if isinstance(v, (list, tuple))]
+    if isinstance(zipped, Mapping):
+        factors += [len(v) for v in zipped.values() if isinstance(v, (list, tuple))][:1]
+    if isinstance(sample, Mapping) and _is_int(sample.get("n")) and sample["n"] > 0:
+        if sample["n"] > MAX_CASES:
+            ctx.fail(("sample", "n"), f"{_describe(sample['n'])} points is more than the {MAX_CASES} "
+                                      f"cases a study may have; reduce n")
+        factors.append(int(sample["n"]))
+    n_cases = math.prod(f for f in factors if f > 0)
+    if n_cases > MAX_CASES:
+        ctx.fail((), f"the study expands to {n_cases} cases, more than {MAX_CASES}; "
+                     f"reduce the axes or sample.n")
+    return n_cases
 
 
 def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, dict]:

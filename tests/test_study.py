@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -285,7 +286,24 @@ BAD = [
     ("name: a\ngrid: {gains: [-1]}\n", r"grid\.gains\[0\] .*expected a mapping of gains keys"),
     ("name: my study\n", r"name \(line 1\): unsafe name 'my study'.*e\.g\. name: my_study"),
     ("name: ../etc\n", r"unsafe name '\.\./etc'"),
-    ("name: 12\n", r"unsafe name 12"),
+    ("name: 12\n", r"name \(line 1\): expected text, got 12 \(YAML reads an unquoted 12 as a number\); "
+                    r"quote it: name: \"12\""),
+    ("name: 123\n", r"quote it: name: \"123\""),
+    ("name: 2024-01-01\n", r"as a date\); quote it: name: \"2024-01-01\""),
+    ("name: " + "a" * 300 + "\n", r"name \(line 1\): the name has 300 characters, more than 100"),
+    ("name: a\n? [1, 2]\n: x\n", r"unsupported YAML \(line 2, column 3\): a key is a list or a mapping; keys "
+                                 r"must be plain words such as aircraft\.mass$"),
+    ("name: a\nbase: {aircraft: {mass: " + "9" * 400 + "}}\n",
+     r"line 2: a whole number of 400 digits; numbers have at most 30 digits"),
+    ("name: a\nsample: {method: lhs, n: 3, seed: " + "7" * 40 + ", ranges: {aircraft.mass: [1, 2]}}\n",
+     r"line 2: a whole number of 40 digits"),
+    ("name: a\nbase: " + "[" * 600 + "]" * 600 + "\n", r"line 2: the YAML is nested more than 32 levels deep"),
+    ("name: a\nbase:\n" + "".join("  " * i + f"k{i}:\n" for i in range(1, 700)) + "  " * 700 + "x: 1\n",
+     r"the YAML is nested more than 32 levels deep"),
+    ("name: a\nsimulation: {t_end: 1.0, dt_out: 1.0e-9}\n",
+     r"simulation\.dt_out \(line 2\): case 0: t_end / dt_out = 1\.0 / 1e-09 gives 1000000001 output samples "
+     r"per run, more than 20001 .*make dt_out at least 5e-05 s"),
+    ("name: a\nsimulation: {t_end: 31.4, dt_out: 1.0e-6}\n", r"gives 31400001 output samples per run"),
     ("description: x\n", r"missing required key 'name'"),
     ("name: a\ndescription: [1]\n", r"description .*expected text"),
     ("name: a\ngrid: {aircraft.mass: [1, 2}\n", r"YAML syntax error \(line 2, column \d+\)"),
@@ -383,6 +401,58 @@ def test_too_many_cases_are_refused_before_expansion():
     with pytest.raises(StudyError, match=r"sample\.n: 2000000 points is more than the 1000000 cases"):
         study_from_mapping({"name": "big", "sample": {"method": "lhs", "n": 2_000_000, "seed": 0,
                                                       "ranges": {"aircraft.mass": [9200, 9400]}}})
+
+
+def test_case_count_comes_before_any_value_is_checked():
+    # every value is wrong, but the count (10^7) is refused first: no value was looked at
+    axes = {f"aircraft.{k}": ["bad"] * 10 for k in ("mass", "chord", "Izz", "k", "x_P", "y_P", "CX0")}
+    with pytest.raises(StudyError, match=r"the study expands to 10000000 cases, more than 1000000"):
+        study_from_mapping({"name": "big", "grid": axes})
+    with pytest.raises(StudyError, match=r"the study expands to 2000000 cases"):
+        study_from_mapping({"name": "big", "grid": {"aircraft.mass": ["x"] * 2000},
+                            "zip": {"engine.thrust": [0] * 1000},
+                            "sample": {"method": "?", "n": 1}})
+
+
+def test_a_study_file_over_the_size_cap_is_refused_before_parsing(tmp_path):
+    path = tmp_path / "huge.yaml"
+    values = ", ".join(str(9000 + i % 1000 + i / 1e6) for i in range(950_000))  # about 12 MB
+    path.write_text(f"name: huge\ngrid:\n  aircraft.mass: [{values}]\n")
+    assert path.stat().st_size > 12e6
+    with pytest.raises(StudyError, match=r"huge\.yaml: the file has 1\d\.\d MB, more than the 10\.5 MB a "
+                                         r"study file may have"):
+        load_study(path)
+
+
+def test_output_budget_is_checked_before_running(monkeypatch):
+    monkeypatch.setattr(study_mod, "MAX_OUTPUT_BYTES", 10_000_000)
+    with pytest.raises(StudyError, match=r"the study would write about 32\.2 MB of trajectories \(100 cases x "
+                                         r"2 models x their output samples x 256 bytes\), more than the 10\.0 MB"):
+        parse_study("name: a\nsimulation: {t_end: 31.4, dt_out: 0.05}\n"
+                    "grid: {aircraft.mass: [" + ", ".join(str(9000 + i) for i in range(100)) + "]}\n")
+    s = parse_study("name: a\nsimulation: {t_end: 1.0, dt_out: 0.05}\n")
+    assert study_mod.samples_per_run(s.cases[0]) == 21
+    assert study_mod.output_bytes(s.cases, s.models) == 21 * 2 * 256
+
+
+def test_yaml_merge_override_is_accepted_and_duplicates_still_refused():
+    s = parse_study("name: a\nbase:\n  aircraft: &b {mass: 9300, chord: 2.0}\ngrid:\n  aircraft:\n"
+                    "    - <<: *b\n      mass: 9400\n    - {mass: 9500}\n")
+    assert [c.tree["aircraft"]["mass"] for c in s.cases] == [9400.0, 9500.0]
+    assert s.cases[0].tree["aircraft"]["chord"] == 2.0
+    with pytest.raises(StudyError, match=r"grid\.aircraft\[0\]\.mass \(line 8\): duplicate key 'mass' "
+                                         r"\(first at line 7\)"):
+        parse_study("name: a\nbase:\n  aircraft: &b {mass: 9300}\ngrid:\n  aircraft:\n"
+                    "    - <<: *b\n      mass: 9400\n      mass: 9500\n")
+
+
+def test_special_files_are_refused_at_once(tmp_path):
+    with pytest.raises(StudyError, match=r"^/dev/zero: is a character device, not a regular file"):
+        load_study("/dev/zero")
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)  # no writer: reading it would block forever
+    with pytest.raises(StudyError, match=r"pipe\.yaml: is a FIFO \(named pipe\), not a regular file"):
+        load_study(fifo)
 
 
 def test_recursive_alias_is_refused_not_looped():
