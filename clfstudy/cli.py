@@ -1,9 +1,12 @@
 """The ``clfstudy`` command line: click commands, each a thin adapter over one library call.
 
-Exit status: 0 success, 1 when some run did not complete (diverged,
-solver_failed or error), 2 on bad input (study file, results directory,
-options; nothing is written), 3 when the environment failed (no dask worker),
-130 when interrupted (run the same command again to resume).
+Exit status, one meaning each: 0 success, 1 when some run did not complete
+(diverged, solver_failed or error), 2 on bad input (study file, options,
+results directory; nothing is written), 3 when the environment failed (disk
+full, read-only, permission denied, a worker process died, no dask worker, out
+of memory: one line saying what and where), 130 when interrupted (Ctrl-C or
+SIGTERM; run the same command again to resume).  No traceback reaches the
+user; ``-v`` adds it.
 
 The global options ``-v`` / ``-q`` are accepted before and after the subcommand;
 ``--json`` makes ``validate`` and ``run`` print one JSON object on stdout (and
@@ -13,12 +16,16 @@ source`` for fish).
 """
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import logging
 import shlex
+import signal
 import sys
 import time
+import traceback
+import unicodedata
 from pathlib import Path
 
 import click
@@ -27,6 +34,17 @@ from .version import __version__
 
 EXIT_BAD_INPUT = 2
 EXIT_ENVIRONMENT = 3
+EXIT_INTERRUPTED = 130
+_ENVIRONMENT_ERRNOS = {
+    errno.ENOSPC: "no space left on the device (disk full)",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+    errno.EIO: "input/output error",
+}
+_BAD_PATH_ERRNOS = {errno.ENAMETOOLONG, errno.ENOTDIR, errno.EEXIST, errno.ELOOP, errno.EISDIR}
+"""Errors of a path the user gave (exit 2), not of the machine."""
 AXES_SHOWN = 10
 """``validate`` lists at most this many values per axis."""
 
@@ -62,6 +80,63 @@ def _global_options(command):
 def _echo_json(payload: dict) -> None:
     click.echo(json.dumps(payload, indent=2, default=str))
 
+
+def _printable(text: str) -> str:
+    """``text`` with control characters (terminal escape sequences, line breaks...) escaped."""
+    return "".join(ch.encode("unicode_escape").decode("ascii")
+                   if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp") else ch for ch in str(text))
+
+
+def _classify(exc: BaseException) -> tuple[int, str]:
+    """(exit status, one line) for an exception that escaped a command."""
+    from .runner import EnvironmentFailure as RunnerFailure
+
+    if isinstance(exc, OSError):
+        where = exc.filename if exc.filename is not None else ""
+        what = _ENVIRONMENT_ERRNOS.get(exc.errno) or exc.strerror or str(exc)
+        if exc.errno in _BAD_PATH_ERRNOS:
+            return EXIT_BAD_INPUT, f"{where}: {what}; choose another path (--out)"
+        return EXIT_ENVIRONMENT, (f"{where}: {what}" if where else what) + \
+            "; fix it and run the same command again (a run resumes where it stopped)"
+    if isinstance(exc, RunnerFailure):
+        return EXIT_ENVIRONMENT, str(exc)
+    if isinstance(exc, MemoryError):
+        return EXIT_ENVIRONMENT, "out of memory; use fewer --jobs or a smaller study"
+    if isinstance(exc, RecursionError):
+        return EXIT_BAD_INPUT, "the input is nested too deeply"
+    return EXIT_ENVIRONMENT, (f"internal error ({type(exc).__name__}: {exc}); rerun with -v for the "
+                              f"traceback and please report it")
+
+
+class _Main(click.Group):
+    """The command group: maps what escapes a command to one line and an exit status."""
+
+    def invoke(self, ctx: click.Context):
+        previous = signal.getsignal(signal.SIGTERM)
+        try:
+            signal.signal(signal.SIGTERM, _terminate)  # as Ctrl-C: keep what is finished
+        except ValueError:  # not the main thread
+            previous = None
+        try:
+            return super().invoke(ctx)
+        except (click.exceptions.Exit, click.ClickException, click.Abort):
+            raise
+        except KeyboardInterrupt:
+            click.echo("clfstudy: interrupted", err=True)
+            ctx.exit(EXIT_INTERRUPTED)
+        except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
+            code, message = _classify(exc)
+            if (ctx.obj or {}).get("verbose"):
+                traceback.print_exc(file=sys.stderr)
+            click.echo(f"Error: {_printable(' '.join(message.split()))}", err=True)
+            ctx.exit(code)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt
 
 def _setup_logging(verbose: int, quiet: bool) -> None:
     logger = logging.getLogger("clfstudy")
@@ -101,7 +176,7 @@ def _split_axes(values: tuple[str, ...]) -> list[str] | None:
     return out or None
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="clfstudy")
 @click.option("-v", "--verbose", count=True, help="More detail (a line per batch).")
 @click.option("-q", "--quiet", is_flag=True, help="Only errors and the summary; no progress.")
@@ -171,10 +246,12 @@ def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
     report_s = 0.0
     if not no_report:
         from .report import build_report
+        from .store import ResultsDir
 
         start = time.perf_counter()
         paths = build_report(out, axes=axes_list)
         report_s = time.perf_counter() - start
+        ResultsDir(out).record_report(paths)
         if not as_json:
             for path in paths:
                 click.echo(f"  report: {path}")
@@ -220,12 +297,14 @@ def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | 
               help="Print one JSON object (name, counts, hash, axes) on stdout.")
 @_global_options
 def validate(study: str, as_json: bool) -> None:
-    """Check and expand STUDY; print its cases, runs and axes."""
+    """Check and expand STUDY (every case's trim too, as run does); print its cases, runs and axes."""
+    from .runner import check_study
     from .study import StudyError, load_study
 
     if as_json:
         try:
             s = load_study(study)
+            check_study(s)
         except StudyError as exc:  # still one JSON object on stdout, and the message on stderr
             _echo_json({"path": study, "valid": False, "error": str(exc)})
             raise BadInput(str(exc)) from None
@@ -236,7 +315,11 @@ def validate(study: str, as_json: bool) -> None:
                              for name, v in s.axes.items()}})
         return
     s = _load_study(study)
-    click.echo(f"study: {s.name}" + (f" - {s.description}" if s.description else ""))
+    try:
+        check_study(s)
+    except StudyError as exc:
+        raise BadInput(str(exc)) from None
+    click.echo(f"study: {s.name}" + (f" - {_printable(s.description)}" if s.description else ""))
     click.echo(f"cases: {len(s.cases)}")
     click.echo(f"models: {', '.join(s.models)}")
     click.echo(f"runs: {len(s.cases) * len(s.models)}")
@@ -244,7 +327,7 @@ def validate(study: str, as_json: bool) -> None:
     click.echo(f"axes: {len(s.axes)}" + ("" if s.axes else " (the base case only)"))
     for name, values in s.axes.items():
         values = list(values)
-        shown = ", ".join(str(v) for v in values[:AXES_SHOWN])
+        shown = _printable(", ".join(str(v) for v in values[:AXES_SHOWN]))
         more = f", ... ({len(values) - AXES_SHOWN} more)" if len(values) > AXES_SHOWN else ""
         click.echo(f"  {name} ({len(values)}): {shown}{more}")
 
@@ -257,13 +340,15 @@ def validate(study: str, as_json: bool) -> None:
 def report(results_dir: Path, axes: tuple[str, ...], force: bool) -> None:
     """(Re)draw the report of RESULTS_DIR from the stored results."""
     from .report import build_report
-    from .store import ResultsError, load
+    from .store import ResultsDir, ResultsError, load
 
     try:
         load(results_dir)
+        ResultsDir(results_dir).check_entries()  # the report is never written through a link
         paths = build_report(results_dir, axes=_split_axes(axes), force=force)
     except (ResultsError, ValueError) as exc:
         raise BadInput(str(exc)) from None
+    ResultsDir(results_dir).record_report(paths)
     for path in paths:
         click.echo(str(path))
 

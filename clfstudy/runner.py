@@ -33,8 +33,8 @@ from . import store
 from .trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "RunOptionError", "WorkersUnavailable", "BACKENDS",
-           "default_batch_size",
-           "plan_batches", "run_batch", "BatchTask", "BatchReport"]
+           "default_batch_size", "plan_batches", "run_batch", "BatchTask", "BatchReport",
+           "EnvironmentFailure", "check_study", "check_disk_space"]
 
 log = logging.getLogger("clfstudy")
 
@@ -416,6 +416,7 @@ class StudySummary:
     jobs: int = 1
     batch_size: int = 1
     n_orphans: int = 0
+    n_damaged: int = 0
 
     @property
     def n_failed(self) -> int:
@@ -496,6 +497,111 @@ def _cluster_size(scheduler: str) -> int:
                              f"--scheduler or drop it for a local cluster") from None
 
 
+REPAIR_ROUNDS = 2
+"""Times a run recomputes batches whose parts it finds damaged after writing them."""
+DISK_MARGIN = 1.1
+"""Free space asked for, relative to the estimated size of the trajectories still to write."""
+
+
+class EnvironmentFailure(RuntimeError):
+    """The machine failed the run (a worker process died, parts keep getting damaged); not the
+    study's fault.  Finished batches are kept: run the same command again to resume."""
+
+
+def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str]) -> None:
+    """Refuse (:class:`clfstudy.store.ResultsError`) when the trajectories of ``cases`` would not
+    fit in the free space of the file system of ``root`` (its nearest existing ancestor)."""
+    import shutil
+
+    from .study import format_bytes, output_bytes
+
+    need = output_bytes(cases, models) * DISK_MARGIN
+    where = Path(root)
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    try:
+        free = shutil.disk_usage(where).free
+    except OSError:
+        return  # cannot tell: the writes will say so
+    if need > free:
+        raise store.ResultsError(
+            f"{root}: the study needs about {format_bytes(need)} for its trajectories "
+            f"({len(cases)} cases to run, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free "
+            f"on that file system; free some space or choose another --out")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}".splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _write_final(results: Any, manifest: dict, status: str, session: dict, *,
+                 counts: dict | None = None, reason: str | None = None) -> None:
+    """Record how the run ended; a failure to write (the disk that failed) is logged, not raised:
+    the next run tells a stale "running" from the lock."""
+    try:
+        if counts is None:
+            counts = results.part_counts()
+        extra = {"reason": reason} if reason else {}
+        results.write_manifest(store.finish_manifest(manifest, status=status, counts=counts,
+                                                     **session, **extra))
+    except Exception as exc:  # noqa: BLE001 - the original error is the one to report
+        log.debug("could not record the end of the run in the manifest: %s", exc)
+
+
+def _previous_manifest(results: Any) -> dict | None:
+    """The manifest of the results being resumed; a damaged one is replaced (with a warning),
+    and a run that ended without a word (still "running", while we hold the lock) is noted."""
+    try:
+        previous = results.read_manifest()
+    except store.ResultsError as exc:
+        log.warning("%s; a new manifest is written", exc)
+        return None
+    if previous and previous.get("status") == "running":
+        last = (previous.get("sessions") or [{}])[-1]
+        log.warning("the previous run of %s (pid %s, started %s) ended without recording its end "
+                    "(killed?); its finished batches are kept", results.root, last.get("pid", "?"),
+                    last.get("started", "?"))
+        if previous.get("sessions"):
+            previous["sessions"][-1] = {**last, "ended": store.STATUS_KILLED}
+        previous["status"] = store.STATUS_KILLED
+    return previous
+
+
+_WORKER_DEATHS = ("TerminatedWorkerError", "BrokenProcessPool", "KilledWorker")
+
+
+def _execute(tasks: Sequence[BatchTask], backend: str, workers: int, scheduler: str | None,
+             results: Any, bar: Any, worker_timeout: float = WORKER_TIMEOUT) -> None:
+    """Run ``tasks`` on ``backend``; a dead worker process becomes :class:`EnvironmentFailure`."""
+    executor = _EXECUTORS[backend]
+    if backend == "dask":
+        executor = functools.partial(executor, worker_timeout=worker_timeout)
+    try:
+        for report in executor(tasks, workers, scheduler):
+            if not report.committed:
+                raise store.ResultsError(
+                    f"{results.root}: batch {report.bid} was refused (another run took "
+                    f"over the directory)")
+            failed = sum(s in FAILED_STATUSES for _, _, s in report.statuses)
+            log.debug("batch %s: %d runs, %d failed, %.2f s", report.bid,
+                      len(report.statuses), failed, report.wall_s)
+            bar.update(len({c for c, _, _ in report.statuses}), failed)
+    except Exception as exc:
+        if type(exc).__name__ in _WORKER_DEATHS:
+            raise EnvironmentFailure(
+                f"a worker process died ({type(exc).__name__}: killed, or out of memory); the "
+                f"finished batches are kept in {results.root}: run the same command again to "
+                f"resume") from exc
+        raise
+
+
+def check_study(study: Any) -> None:
+    """What the pipeline can check before the first job (every trim has a solution);
+    :class:`clfstudy.study.StudyError` naming the first case that fails."""
+    _check_cases(study)
+
+
 def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None,
               backend: str = "loky", scheduler: str | None = None, force: bool = False,
               progress: bool | None = None, case_fn: Callable | None = None,
@@ -564,83 +670,111 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
         jobs = _cluster_size(scheduler)
     results = store.ResultsDir(out_dir)
-    results.check(study.study_hash, force=force)  # refuse before writing anything
+    mode = results.check(study.study_hash, force=force)  # refuse before writing anything
     cases = tuple(study.cases)
+    case_order = [c.case_id for c in cases]
+    if mode != "resume":
+        check_disk_space(results.root, cases, study.models)  # before anything is written
     with store.RunLock(results.root):
         mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock
+        previous = _previous_manifest(results) if mode == "resume" else None
         if mode == "overwrite":
             log.info("removing the old results in %s (--force)", results.root)
             results.wipe()
-        previous = results.read_manifest() if mode == "resume" else None
         store.recover(results)  # an interrupted compaction, before anything reads the parts
-        if previous and previous.get("status") == "complete" and results.runs_path.exists() \
-                and store.is_compacted(results):
-            # a completed study run again: nothing to do, nothing written
-            counts = dict(previous.get("counts") or {})
-            failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
-            return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
-                                n_runs=len(cases) * len(study.models), n_skipped=len(cases),
-                                counts=counts, wall_s=time.perf_counter() - t0,
-                                exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
-                                jobs=jobs)
+        if previous and previous.get("status") == "complete" and store.is_compacted(results):
+            problem = results.verify_complete(case_order, study.models, previous)
+            if problem is None:
+                # a completed study run again: nothing to do, nothing written
+                counts = dict(previous.get("counts") or {})
+                failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
+                return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
+                                    n_runs=len(cases) * len(study.models), n_skipped=len(cases),
+                                    counts=counts, wall_s=time.perf_counter() - t0,
+                                    exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
+                                    jobs=jobs)
+            # A completed study keeps no batches to re-run one by one: it runs again whole.
+            log.warning("%s; the study runs again from its first case", problem)
+            results.wipe()
         manifest = store.new_manifest(study, previous=previous)
-        state = results.begin(study, manifest)
-        size = batch_size or default_batch_size(len(cases), jobs)
-        batches = plan_batches(cases, state.done_case_ids, size)
-        n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
-        if n_skipped or state.n_orphans:
-            log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
-                     results.root, n_skipped, len(cases), state.n_orphans)
-        types = store.input_types(cases)
-        tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
-                           session=state.session, cases=tuple(c for _, c in b),
-                           models=tuple(study.models), tolerances=dict(study.tolerances),
-                           channels=tuple(study.channels), case_fn=case_fn, input_types=types,
-                           limit_threads=backend != "serial")
-                 for b in batches]
-        workers = max(1, min(jobs, len(tasks)) if tasks else jobs)
-        bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
-        interrupted = False
+        claimed = results.claim(manifest)  # a new directory is marked as ours first
+        started = claimed
+        size = batch_size or (default_batch_size(len(cases), jobs))
+        session = {"backend": backend, "jobs": jobs, "batch_size": size, "n_cases_resumed": 0}
+        bar = None
+        state = store.ResumeState(done_case_ids=frozenset(), n_orphans=0, session="")
+        n_skipped = 0
         try:
-            if tasks:
-                executor = _EXECUTORS[backend]
-                if backend == "dask":
-                    executor = functools.partial(executor, worker_timeout=worker_timeout)
-                for report in executor(tasks, workers, scheduler):
-                    if not report.committed:
-                        raise store.ResultsError(
-                            f"{results.root}: batch {report.bid} was refused (another run took "
-                            f"over the directory)")
-                    failed = sum(s in FAILED_STATUSES for _, _, s in report.statuses)
-                    log.debug("batch %s: %d runs, %d failed, %.2f s", report.bid,
-                              len(report.statuses), failed, report.wall_s)
-                    bar.update(len({c for c, _, _ in report.statuses}), failed)
+            state = results.begin(study, case_order, study.models)
+            n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
+            session["n_cases_resumed"] = n_skipped
+            if n_skipped or state.n_orphans:
+                log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
+                         results.root, n_skipped, len(cases), state.n_orphans)
+            pending = [c for c in cases if c.case_id not in state.done_case_ids]
+            check_disk_space(results.root, pending, study.models)
+            results.write_manifest(manifest)
+            started = True
+            types = store.input_types(cases)
+            bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
+            done = set(state.done_case_ids)
+            workers = jobs
+            interrupted = False
+            for attempt in range(REPAIR_ROUNDS + 1):
+                batches = plan_batches(cases, done, size)
+                tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
+                                   session=state.session, cases=tuple(c for _, c in b),
+                                   models=tuple(study.models), tolerances=dict(study.tolerances),
+                                   channels=tuple(study.channels), case_fn=case_fn,
+                                   input_types=types, limit_threads=backend != "serial")
+                         for b in batches]
+                if not tasks:
+                    break
+                if attempt:
+                    log.warning("running %d batch(es) again whose parts were damaged during the run",
+                                len(tasks))
+                workers = max(1, min(jobs, len(tasks)))
+                session["jobs"] = workers
+                try:
+                    _execute(tasks, backend, workers, scheduler, results, bar, worker_timeout)
+                except KeyboardInterrupt:
+                    interrupted = True
+                    break
+                done, damaged = results.rescan(case_order, study.models)
+            else:
+                raise EnvironmentFailure(
+                    f"{results.root}: parts written by this run were damaged again after "
+                    f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
         except KeyboardInterrupt:
             interrupted = True
-        except BaseException:
-            # A worker died (e.g. killed), the disk is full...: keep what is finished.
-            results.write_manifest(store.finish_manifest(
-                manifest, status="failed", counts=results.part_counts(), backend=backend,
-                jobs=workers, batch_size=size, n_cases_resumed=n_skipped))
+        except BaseException as exc:
+            # A worker died (e.g. killed), the disk is full...: keep what is finished, and
+            # leave a manifest that says what happened (if it can still be written).
+            if started:
+                _write_final(results, manifest, "failed", session, reason=_one_line(exc))
             raise
         finally:
-            bar.close()
-        session = {"backend": backend, "jobs": workers, "batch_size": size,
-                   "n_cases_resumed": n_skipped}
+            if bar is not None:
+                bar.close()
         if interrupted:
             counts = results.part_counts()
-            results.write_manifest(store.finish_manifest(manifest, status="interrupted",
-                                                         counts=counts, **session))
+            _write_final(results, manifest, "interrupted", session, counts=counts)
             exit_code = EXIT_INTERRUPTED
         else:
-            counts = results.consolidate([c.case_id for c in cases], model_order=MODELS)
-            results.write_manifest(store.finish_manifest(manifest, status="complete",
-                                                         counts=counts, **session))
+            try:
+                counts = results.consolidate(case_order, model_order=MODELS)
+            except BaseException as exc:
+                _write_final(results, manifest, "failed", session, reason=_one_line(exc))
+                raise
+            final = store.finish_manifest(manifest, status="complete", counts=counts, **session)
+            final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+            results.write_manifest(final)
             store.compact(results)  # a separate step: the complete tables are durable already
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
             exit_code = EXIT_FAILED if failed else EXIT_OK
+    workers = session["jobs"]
     return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
                         n_runs=len(cases) * len(study.models), n_skipped=n_skipped,
                         counts=counts, wall_s=time.perf_counter() - t0, exit_code=exit_code,
                         interrupted=interrupted, backend=backend, jobs=workers, batch_size=size,
-                        n_orphans=state.n_orphans)
+                        n_orphans=state.n_orphans, n_damaged=len(state.damaged))

@@ -269,8 +269,11 @@ def test_other_study_is_refused_and_force_starts_over(reference, tmp_path):
 
 def test_not_a_results_dir_is_refused(quick, tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
-    with pytest.raises(store.ResultsError, match="exists and is not a clfstudy results directory"):
-        run_study(quick, tmp_path, backend="serial", case_fn=_cases.fake_case, progress=False)
+    for force in (False, True):  # --force never makes a foreign directory ours
+        with pytest.raises(store.ResultsError, match=r"is not empty and is not a clfstudy results "
+                                                     r"directory \(it holds notes\.txt\); .*choose another --out$"):
+            run_study(quick, tmp_path, backend="serial", case_fn=_cases.fake_case, progress=False,
+                      force=force)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
 

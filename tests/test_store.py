@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -243,7 +244,8 @@ def test_scan_removes_orphans_and_temp_files(parts_state, tmp_path):
     (copy / "parts" / "runs-00000004.parquet").unlink()
     tmp_file = copy / "trajectories" / "full" / ".part-00000008.parquet.123-ab.tmp"
     tmp_file.write_bytes(b"half a file")
-    done_ids, n_orphans = rd.scan()
+    done_ids, n_orphans, damaged = rd.scan()
+    assert damaged == []
     assert n_orphans == 3  # two trajectory parts and one pairs part
     assert not tmp_file.exists()
     assert not (copy / "trajectories" / "full" / "part-00000004.parquet").exists()
@@ -266,7 +268,7 @@ def test_stale_session_cannot_commit(parts_state, tmp_path):
 
 def test_lock_refuses_a_second_holder_and_is_removed(tmp_path):
     with store.RunLock(tmp_path):
-        assert (tmp_path / ".lock").read_text().strip().isdigit()
+        assert re.fullmatch(r"clfstudy run lock, pid \d+\n", (tmp_path / ".lock").read_text())
         with pytest.raises(store.ResultsError, match=r"in use by another clfstudy run \(pid \d+\)"):
             store.RunLock(tmp_path).acquire()
     assert not (tmp_path / ".lock").exists()

@@ -13,7 +13,8 @@ Layout of a results directory (the contract of study-and-results.md)::
 
 A *batch* is a contiguous range of cases (in case order) written by one worker.
 Its id is the index of its first case, zero-padded, so that file names sort in
-case order.  Every file is written to a hidden temp name in its final directory,
+case order.  Every file is written to a hidden temp name in its final directory
+(opened with ``O_EXCL | O_NOFOLLOW``: never an existing file, never through a link),
 fsynced and renamed.  A batch commits its trajectory parts first, then its pairs
 part and, last, its runs part: the runs part is the batch's *done marker*.  A
 trajectory or pairs part without a runs part is an orphan of a crash; the next
@@ -33,6 +34,7 @@ The store is a package split by job; this module re-exports the public names of
 ================================  ================================================================
 :mod:`clfstudy.store.schema`      column units and the Arrow tables of the part files
 :mod:`clfstudy.store.atomic`      durable atomic file writes, the Parquet write options
+:mod:`clfstudy.store.verify`      checks of a part file or an entry before it is trusted
 :mod:`clfstudy.store.resultsdir`  file names, :class:`ResultsDir` (resume, orphans, consolidation)
 :mod:`clfstudy.store.lock`        :class:`RunLock`, one run at a time per directory
 :mod:`clfstudy.store.manifest`    the content of ``manifest.json``
@@ -52,8 +54,10 @@ from .lock import RunLock
 from .manifest import finish_manifest, new_manifest, versions
 from .results import Results, load
 from .resultsdir import (BATCH_ID_WIDTH, HASH_COMMENT, LOCK_FILE, MANIFEST_FILE, OWNED_ENTRIES,
-                         PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SESSION_FILE, STUDY_FILE,
-                         TRAJECTORIES_DIR, UNITS_FILE, ResultsDir, ResultsError, ResumeState, batch_id)
+                         PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SESSION_FILE, STATUS_KILLED,
+                         STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, ResultsDir, ResultsError, ResumeState,
+                         batch_id)
+from .verify import entry_problem, verify_part
 from .schema import (TRAJECTORY_SCHEMA, input_types, rows_to_table, trajectories_table,
                      trajectory_table, unit_of, units, with_units)
 from .writer import BatchWriter
@@ -62,5 +66,6 @@ from .compact import compact, is_compacted, recover
 __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
-    "input_types", "versions", "batch_id", "compact", "is_compacted", "recover",
+    "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
+    "entry_problem",
 ]

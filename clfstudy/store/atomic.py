@@ -32,7 +32,7 @@ _TMP_SUFFIX = ".tmp"
 
 
 def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
+    fd = os.open(path, os.O_RDONLY | NOFOLLOW)
     try:
         os.fsync(fd)
     finally:
@@ -47,11 +47,23 @@ def _dictionary(table: pa.Table) -> list[str]:
     return [name for name in DICTIONARY_COLUMNS if name in table.column_names]
 
 
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+"""Flag of every ``os.open`` of the store: a symbolic link in place of one of its files is
+an error (ELOOP), never followed."""
+
+
+def _open_new(path: Path, mode: str, **kwargs: Any):
+    """Open a file that must not exist yet (``O_EXCL``: never an existing file or a link)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
+                 0o644)
+    return os.fdopen(fd, mode, **kwargs)
+
+
 def _write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
     """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path."""
     tmp = _tmp_path(final)
     try:
-        with open(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
+        with _open_new(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())

@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
 
-from .resultsdir import MANIFEST_FILE, ResultsDir, ResultsError, batch_id
+from .resultsdir import MANIFEST_FILE, STATUS_KILLED, ResultsDir, ResultsError, batch_id
 from .compact import DATA_PREFIX
 from .schema import TRAJECTORY_SCHEMA, units
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
@@ -45,6 +45,10 @@ class Results:
         manifest = self.dir.read_manifest()
         if manifest is None:
             raise ResultsError(f"{self.path} is not a clfstudy results directory (no {MANIFEST_FILE})")
+        if manifest.get("status") == "running" and not _lock_held(self.path):
+            # No process holds the run lock: the run that wrote "running" ended without a
+            # word (SIGKILL, a crash, a power cut).  Say so instead of repeating "running".
+            manifest = {**manifest, "status": STATUS_KILLED}
         self.manifest = manifest
         self._runs = None
         self._pairs: Any = ...
@@ -198,6 +202,12 @@ def _frame(table):
     frame = table.to_pandas()
     frame.attrs["units"] = units(table.schema)
     return frame
+
+
+def _lock_held(root: Path) -> bool:
+    from .lock import RunLock
+
+    return RunLock.held(root)
 
 
 def load(path: str | os.PathLike) -> Results:

@@ -8,12 +8,14 @@ session token, orphan removal) and, at the end, merges the part files into
 """
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
+import logging
 import os
 import re
 import secrets
-import shutil
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -22,11 +24,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .atomic import _TMP_SUFFIX, _write_parquet_atomic, _write_text_atomic
+from .atomic import NOFOLLOW, _TMP_SUFFIX, _write_parquet_atomic, _write_text_atomic
 from .schema import TRAJECTORY_SCHEMA, units, with_units
+from .verify import entry_problem, read_checked, verify_part
 from ..trajectory import MODELS, STATUSES
 
-__all__ = ["ResultsError", "ResultsDir", "ResumeState", "batch_id"]
+__all__ = ["ResultsError", "ResultsDir", "ResumeState", "batch_id", "BATCH_METADATA_KEY"]
+
+log = logging.getLogger("clfstudy")
 
 
 class ResultsError(ValueError):
@@ -46,13 +51,31 @@ LOCK_FILE = ".lock"
 SESSION_FILE = ".session"
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
                  REPORT_DIR, UNITS_FILE, ".trajectories-compact", ".trajectories-old", ".parts-old")
-"""What a results directory consists of; ``force`` removes these and nothing else."""
+"""What a results directory consists of.  ``force`` removes, inside these, only files the
+store wrote (known by name: see :meth:`ResultsDir.wipe`), and nothing else."""
+_DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, ".trajectories-compact", ".trajectories-old",
+                ".parts-old")
+_FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, ".lock")
+LOCK_TEXT = "clfstudy run lock, pid {pid}\n"
+"""Content of ``.lock``: a lock file with other content is not ours and is never touched."""
+_LOCK_RE = re.compile(r"^clfstudy run lock, pid \d+\n$")
+STATUS_KILLED = "killed"
+"""Manifest status of a run that ended without recording its end (SIGKILL, crash, power cut):
+written by the next run, and shown by :func:`clfstudy.store.load` while no run holds the lock."""
+BATCH_METADATA_KEY = b"clfstudy.batch"
+"""Schema metadata key of a runs part: JSON ``{"pairs": rows, "trajectories": {model: rows}}``,
+what the batch's other parts hold (checked on resume)."""
+_OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json)"
+                         r"\.\d+-[0-9a-f]+" + re.escape(_TMP_SUFFIX) + "$")
 
 HASH_COMMENT = "# clfstudy study_hash:"
 """Prefix of the trailing comment of ``study.yaml`` that records the study hash."""
 BATCH_ID_WIDTH = 8
 """Digits of a batch id (the first case's index): file names sort in case order."""
 _PART_RE = re.compile(r"^(runs|pairs|part)-(\d+)\.parquet$")
+_DATA_RE = re.compile(r"^data-\d+\.parquet$")
+"""Compacted trajectory files (:mod:`clfstudy.store.compact`)."""
+_STAGING, _OLD_TRAJECTORIES, _OLD_PARTS = ".trajectories-compact", ".trajectories-old", ".parts-old"
 
 
 def batch_id(first_index: int) -> str:
@@ -68,6 +91,7 @@ class ResumeState:
     done_case_ids: frozenset
     n_orphans: int
     session: str
+    damaged: tuple = ()
 
 
 class ResultsDir:
@@ -99,55 +123,161 @@ class ResultsDir:
 
     # ---------------------------------------------------------------- reading state
     def read_manifest(self) -> dict | None:
+        """The manifest, ``None`` when there is none.
+
+        Raises
+        ------
+        ResultsError
+            When ``manifest.json`` is a link, not a file, or not a JSON object.
+        """
         try:
-            return json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            text = _read_text(self.manifest_path)
         except FileNotFoundError:
             return None
         except (OSError, ValueError) as exc:
             raise ResultsError(f"{self.manifest_path}: unreadable manifest ({exc})") from None
-
-    def stored_hash(self) -> str | None:
-        """The study hash recorded in the manifest (or in study.yaml's trailing comment)."""
-        manifest = self.read_manifest()
-        if manifest and manifest.get("study_hash"):
-            return str(manifest["study_hash"])
         try:
-            text = self.study_yaml.read_text(encoding="utf-8")
-        except FileNotFoundError:
+            manifest = json.loads(text)
+        except ValueError as exc:
+            raise ResultsError(f"{self.manifest_path}: damaged manifest (not JSON: {exc})") from None
+        if not isinstance(manifest, dict):
+            raise ResultsError(f"{self.manifest_path}: damaged manifest (not a JSON object)")
+        return manifest
+
+    def _yaml_hash(self) -> str | None:
+        try:
+            text = _read_text(self.study_yaml)
+        except (OSError, ValueError):
             return None
         for line in reversed(text.splitlines()):
             if line.startswith(HASH_COMMENT):
-                return line[len(HASH_COMMENT):].strip()
+                return line[len(HASH_COMMENT):].strip() or None
         return None
+
+    def stored_hash(self) -> str | None:
+        """The study hash recorded in the manifest (or in study.yaml's trailing comment)."""
+        try:
+            manifest = self.read_manifest()
+        except ResultsError:
+            manifest = None
+        if manifest and manifest.get("study_hash"):
+            return str(manifest["study_hash"])
+        return self._yaml_hash()
+
+    def owned(self) -> bool:
+        """Whether this is a clfstudy results directory: a readable manifest, or a
+        ``study.yaml`` carrying the hash comment (when the manifest was damaged)."""
+        if entry_problem(self.manifest_path) is None and self.manifest_path.exists():
+            try:
+                manifest = self.read_manifest()
+            except ResultsError:
+                manifest = None
+            if isinstance(manifest, dict) and manifest.get("study_hash") and \
+                    isinstance(manifest.get("versions"), dict) and "clfstudy" in manifest["versions"]:
+                return True
+        return entry_problem(self.study_yaml) is None and self._yaml_hash() is not None
+
+    def _leftovers_only(self, names: list[str]) -> bool:
+        """Whether ``names`` are only what a run leaves before its manifest exists: its lock
+        file (recognised by its content) and temp files of its own."""
+        for name in names:
+            if _OUR_TMP_RE.match(name):
+                continue
+            if name == LOCK_FILE and entry_problem(self.root / LOCK_FILE) is None:
+                try:
+                    with open(self.root / LOCK_FILE, "rb") as fh:
+                        if _LOCK_RE.match(fh.read(64).decode(errors="replace")):
+                            continue
+                except OSError:
+                    pass
+            return False
+        return True
+
+    def _bad_entries(self) -> list[str]:
+        """Entries with a name the store owns that hold something else (a link, a directory
+        in place of a file...): ``"path problem"`` each."""
+        found = []
+        for name in _FILES:
+            problem = entry_problem(self.root / name)
+            if problem:
+                found.append(f"{self.root / name} {problem}")
+        for name in _DIRECTORIES:
+            problem = entry_problem(self.root / name, directory=True)
+            if problem:
+                found.append(f"{self.root / name} {problem}")
+        if not found:
+            for path, is_dir in self._owned_inner():
+                problem = entry_problem(path, directory=is_dir)
+                if problem:
+                    found.append(f"{path} {problem}")
+        return found
+
+    def _model_dirs(self, base: Path) -> list[Path]:
+        """The model directories (named in :data:`clfstudy.trajectory.MODELS`) under ``base``."""
+        return [base / m for m in MODELS if os.path.lexists(base / m)]
+
+    def _owned_inner(self) -> Iterable[tuple[Path, bool]]:
+        """(path, is a directory) of the store's entries inside parts/ and trajectories/
+        (and the staging directories of compaction)."""
+        for parts in (self.parts, self.root / _OLD_PARTS):
+            if parts.is_dir() and not parts.is_symlink():
+                for entry in os.scandir(parts):
+                    if _PART_RE.match(entry.name) or entry.name == SESSION_FILE:
+                        yield Path(entry.path), False
+        for base in (self.trajectories, self.root / _STAGING, self.root / _OLD_TRAJECTORIES):
+            if not base.is_dir() or base.is_symlink():
+                continue
+            for model_dir in self._model_dirs(base):
+                yield model_dir, True
+                if model_dir.is_dir() and not model_dir.is_symlink():
+                    for sub in os.scandir(model_dir):
+                        if _PART_RE.match(sub.name) or _DATA_RE.match(sub.name):
+                            yield Path(sub.path), False
 
     def check(self, study_hash: str, *, force: bool = False) -> str:
         """Decide, without writing, what a run of the study ``study_hash`` does here.
 
         Returns ``"new"`` (absent or empty directory), ``"resume"`` (same study) or
-        ``"overwrite"`` (``force`` on a directory holding other results).
+        ``"overwrite"`` (``force`` on a clfstudy results directory, of this study or another).
 
         Raises
         ------
         ResultsError
-            The directory holds results of a different study, or is not a results
-            directory, and ``force`` is false; or the path is not a directory.
+            The path is not a directory (or lies under a file); the directory is not
+            empty and not a clfstudy results directory (``force`` does not change that);
+            it holds another study's results and ``force`` is false; or one of the names
+            the store owns holds a symbolic link or the wrong kind of entry.
         """
         root = self.root
-        if root.exists() and not root.is_dir():
-            raise ResultsError(f"{root} exists and is not a directory; choose another --out")
-        if not root.exists() or not [p for p in root.iterdir() if not p.name.startswith(".")]:
+        if not root.exists():
+            parent = root.parent
+            while not parent.exists() and parent != parent.parent:
+                parent = parent.parent
+            if not parent.is_dir():
+                raise ResultsError(f"{root}: {parent} is not a directory; choose another --out")
             return "new"
+        if not root.is_dir():
+            raise ResultsError(f"{root} exists and is not a directory; choose another --out")
+        names = sorted(os.listdir(root))
+        if not names or self._leftovers_only(names):
+            return "new"
+        if not self.owned():
+            shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+            raise ResultsError(
+                f"{root} is not empty and is not a clfstudy results directory (it holds {shown}); "
+                f"clfstudy writes only into a new or empty directory or its own results: "
+                f"choose another --out")
+        self.check_entries()
+        if force:
+            return "overwrite"
         stored = self.stored_hash()
         if stored == study_hash:
             return "resume"
-        if force:
-            return "overwrite"
-        if stored is None:
-            raise ResultsError(
-                f"{root} exists and is not a clfstudy results directory; use --force to write "
-                f"into it anyway or --out to write elsewhere")
         detail = ""
-        manifest = self.read_manifest() or {}
+        try:
+            manifest = self.read_manifest() or {}
+        except ResultsError:
+            manifest = {}
         from ..version import code_hash
 
         if manifest.get("code_hash") and manifest["code_hash"] != code_hash():
@@ -158,77 +288,308 @@ class ResultsDir:
 
     # ---------------------------------------------------------------- preparing a run
     def wipe(self) -> None:
-        """Remove the results (only the entries a results directory consists of)."""
-        for name in OWNED_ENTRIES:
-            path = self.root / name
-            if path.is_dir() and not path.is_symlink():
-                for _ in range(3):  # a file may appear while a stray worker writes
-                    try:
-                        shutil.rmtree(path)
-                        break
-                    except FileNotFoundError:
-                        break
-                    except OSError:
-                        continue
-            else:
-                path.unlink(missing_ok=True)
+        """Remove the results, only files the store wrote, known by name.
 
-    def begin(self, study: Any, manifest: Mapping[str, Any]) -> ResumeState:
-        """Start (or resume) a run here; the caller holds the :class:`RunLock`.
-
-        Writes ``study.yaml`` (when absent) and ``manifest.json``, installs a new
-        session token (fencing off workers of earlier runs), removes temp files and
-        orphan parts and returns the ids of the finished cases.
+        The top-level files (``study.yaml``, ``runs.parquet``, ``pairs.parquet``,
+        ``units.json``, ``manifest.json`` last); in ``parts/`` and ``trajectories/<model>/``
+        (and the staging directories of compaction) the part and data files, the session
+        marker and temp files; in ``report/`` the files the manifest lists
+        (``report_files``).  A directory is removed only when that leaves it empty;
+        anything else stays.
         """
-        for d in (self.root, self.parts, self.trajectories):
-            d.mkdir(parents=True, exist_ok=True)
-        if not self.study_yaml.exists():
-            _write_text_atomic(_study_yaml_text(study), self.study_yaml)
-        self.write_manifest(manifest)
-        session = secrets.token_hex(8)
-        fd = os.open(self.session_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)  # waits for commits in flight of stray workers
+            manifest = self.read_manifest() or {}
+        except ResultsError:
+            manifest = {}
+        report_files = [n for n in manifest.get("report_files", []) if isinstance(n, str)
+                        and "/" not in n and n not in ("", ".", "..")]
+        plan: list[Path] = [self.root / n for n in (RUNS_FILE, PAIRS_FILE, UNITS_FILE, STUDY_FILE)]
+        plan += [self.report / n for n in report_files]
+        bases = [self.trajectories, self.root / _STAGING, self.root / _OLD_TRAJECTORIES]
+        dirs = [d for base in bases if base.is_dir() and not base.is_symlink()
+                for d in self._model_dirs(base)]
+        dirs += [self.parts, self.root / _OLD_PARTS]
+        for d in dirs:
+            if d.is_dir() and not d.is_symlink():
+                plan += [p for p in d.iterdir() if _PART_RE.match(p.name) or _DATA_RE.match(p.name)
+                         or p.name == SESSION_FILE
+                         or (p.name.startswith(".") and p.name.endswith(_TMP_SUFFIX))]
+        for path in plan:
+            if entry_problem(path) is None:  # a regular file (never a link, never a directory)
+                path.unlink(missing_ok=True)
+        kept = []
+        for d in dirs + bases + [self.report]:
+            try:
+                os.rmdir(d)
+            except (FileNotFoundError, NotADirectoryError):
+                pass
+            except OSError:
+                kept.append(d)
+        if kept:
+            log.warning("kept %s: they hold files clfstudy did not write", ", ".join(map(str, kept)))
+        self.manifest_path.unlink(missing_ok=True)
+
+    report = property(lambda self: self.root / REPORT_DIR)
+
+    def check_entries(self) -> None:
+        """Refuse a directory where a name the store owns holds a link or the wrong kind of entry.
+
+        Raises
+        ------
+        ResultsError
+        """
+        bad = self._bad_entries()
+        if bad:
+            raise ResultsError(f"{bad[0]}; remove it or choose another --out"
+                               + (f" ({len(bad) - 1} more such entries)" if len(bad) > 1 else ""))
+
+    def record_report(self, paths: Iterable[os.PathLike | str]) -> None:
+        """List the report's files in the manifest (so that ``--force`` knows them as ours)."""
+        manifest = self.read_manifest()
+        if manifest is None:
+            return
+        names = [Path(p).name for p in paths if Path(p).parent.resolve() == self.report.resolve()]
+        known = [n for n in manifest.get("report_files", []) if isinstance(n, str)]
+        manifest["report_files"] = sorted(set(known) | set(names))
+        self.write_manifest(manifest)
+
+    def claim(self, manifest: Mapping[str, Any]) -> bool:
+        """Write ``manifest.json`` if there is none (it marks the directory as ours before
+        anything else is made in it); whether it was written."""
+        if os.path.lexists(self.manifest_path):
+            return False
+        self.write_manifest(manifest)
+        return True
+
+    def _mkdir(self, path: Path) -> None:
+        try:
+            os.mkdir(path)
+        except FileExistsError:
+            problem = entry_problem(path, directory=True)
+            if problem:
+                raise ResultsError(f"{path} {problem}; remove it or choose another --out") from None
+
+    def begin(self, study: Any, case_order: Sequence[str] | None = None,
+              models: Sequence[str] | None = None) -> ResumeState:
+        """Start (or resume) a run here; the caller holds the :class:`RunLock` and has
+        claimed the directory (:meth:`claim`).
+
+        Writes ``study.yaml`` (when absent), installs a new session token (fencing off
+        workers of earlier runs), removes temp files, orphan parts and damaged batches
+        (:meth:`scan`) and returns the ids of the finished cases.
+        """
+        for d in (self.parts, self.trajectories):
+            self._mkdir(d)
+        if not os.path.lexists(self.study_yaml):
+            _write_text_atomic(_study_yaml_text(study), self.study_yaml)
+        session = secrets.token_hex(8)
+        with self._session_lock() as fd:  # waits for commits in flight of stray workers
             os.ftruncate(fd, 0)
             os.write(fd, session.encode())
             os.fsync(fd)
-            done, n_orphans = self.scan()
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
-            os.close(fd)
-        return ResumeState(done_case_ids=frozenset(done), n_orphans=n_orphans, session=session)
+            done, n_orphans, damaged = self.scan(case_order, models, report=True)
+        return ResumeState(done_case_ids=frozenset(done), n_orphans=n_orphans, session=session,
+                           damaged=tuple(damaged))
+
+    def rescan(self, case_order: Sequence[str], models: Sequence[str]) -> tuple[set[str], list[str]]:
+        """:meth:`scan` again at the end of a run (under the session lock): finished case ids
+        and the damaged files removed."""
+        with self._session_lock():
+            done, _, damaged = self.scan(case_order, models, report=True)
+        return done, damaged
+
+    class _SessionLock:
+        def __init__(self, path: Path):
+            self.path, self.fd = path, -1
+
+        def __enter__(self) -> int:
+            try:
+                self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT | NOFOLLOW, 0o644)
+            except OSError as exc:
+                if exc.errno == errno.ELOOP:
+                    raise ResultsError(f"{self.path} is a symbolic link (clfstudy never follows links "
+                                       f"in a results directory); remove it") from None
+                raise
+            if not stat.S_ISREG(os.fstat(self.fd).st_mode):
+                os.close(self.fd)
+                raise ResultsError(f"{self.path} is not a regular file; remove it")
+            fcntl.flock(self.fd, fcntl.LOCK_EX)
+            return self.fd
+
+        def __exit__(self, *exc) -> None:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+
+    def _session_lock(self) -> "ResultsDir._SessionLock":
+        return ResultsDir._SessionLock(self.session_path)
+
+    def _part_dirs(self) -> list[Path]:
+        return [self.parts] + ([d for d in self._model_dirs(self.trajectories)
+                                if d.is_dir() and not d.is_symlink()]
+                               if self.trajectories.is_dir() else [])
 
     def _part_files(self) -> Iterable[tuple[str, str, Path]]:
         """(kind, batch id, path) of every part file; kind runs | pairs | part."""
-        dirs = [self.parts] + ([p for p in self.trajectories.iterdir() if p.is_dir()]
-                               if self.trajectories.is_dir() else [])
-        for d in dirs:
+        for d in self._part_dirs():
             for path in sorted(d.iterdir()):
                 m = _PART_RE.match(path.name)
                 if m:
                     yield m.group(1), m.group(2), path
 
-    def scan(self) -> tuple[set[str], int]:
-        """Remove temp files and orphan parts; return (finished case ids, orphans removed)."""
-        dirs = [self.parts] + ([p for p in self.trajectories.iterdir() if p.is_dir()]
-                               if self.trajectories.is_dir() else [])
-        for d in dirs:
+    def scan(self, case_order: Sequence[str] | None = None, models: Sequence[str] | None = None, *,
+             report: bool = False) -> tuple[set[str], int, list[str]]:
+        """Remove temp files, orphan parts and damaged batches; return (finished case ids,
+        orphans removed, damaged files).
+
+        A batch is finished when its runs part (the done marker) is sound and holds,
+        in case order from the batch's first case, one row per model for each of its
+        cases; and each part its runs part announces (:data:`BATCH_METADATA_KEY`) is sound,
+        with the announced rows and only the batch's cases (:func:`verify_part`).
+        Without ``case_order`` only the files themselves are checked.  A batch that
+        fails is removed, so that it runs again; ``report`` logs one warning line per
+        damaged file.
+        """
+        for d in self._part_dirs():
             for path in d.iterdir():
-                if path.name.startswith(".") and path.name.endswith(_TMP_SUFFIX):
+                if path.name.startswith(".") and path.name.endswith(_TMP_SUFFIX) and \
+                        entry_problem(path) is None:
                     path.unlink(missing_ok=True)
         files = list(self._part_files())
-        done_batches = {bid for kind, bid, _ in files if kind == "runs"}
-        n_orphans = 0
+        by_batch: dict[str, dict[str, Path]] = {}
         for kind, bid, path in files:
-            if kind != "runs" and bid not in done_batches:
-                path.unlink()
-                n_orphans += 1
+            key = kind if kind != "part" else f"part:{path.parent.name}"
+            by_batch.setdefault(bid, {})[key] = path
         done: set[str] = set()
-        for kind, bid, path in files:
-            if kind == "runs":
-                ids = pq.read_table(path, columns=["case_id"]).column("case_id").to_pylist()
+        damaged: list[str] = []
+        n_orphans = 0
+        covered = -1  # the last case position held by a batch already accepted
+        for bid in sorted(by_batch, key=int):
+            paths = by_batch[bid]
+            if "runs" not in paths:
+                for path in paths.values():
+                    path.unlink(missing_ok=True)
+                    n_orphans += 1
+                continue
+            problem, ids = self._check_batch(int(bid), paths, case_order, models, covered)
+            if problem is None:
                 done.update(ids)
-        return done, n_orphans
+                covered = int(bid) + len(ids) - 1
+                continue
+            bad, reason = problem
+            span = f"cases {int(bid)}-{int(bid) + max(1, len(ids)) - 1}" if ids else f"batch {bid}"
+            damaged.append(str(bad))
+            if report:
+                log.warning("%s is damaged (%s); its batch (%s) runs again", bad, reason, span)
+            paths["runs"].unlink(missing_ok=True)  # the done marker first
+            for key, path in paths.items():
+                if key != "runs" and entry_problem(path) is None:
+                    path.unlink(missing_ok=True)
+        return done, n_orphans, damaged
+
+    def _check_batch(self, first: int, paths: Mapping[str, Path], case_order: Sequence[str] | None,
+                     models: Sequence[str] | None, covered: int):
+        """``(None, case ids)`` for a sound batch, else ``((file, reason), case ids)``."""
+        runs = paths["runs"]
+        problem = verify_part(runs)
+        if problem:
+            return (runs, problem), []
+        try:
+            table = pq.read_table(runs, columns=["case_id", "model"])
+            meta = pq.read_schema(runs).metadata or {}
+        except (pa.ArrowException, OSError) as exc:
+            return (runs, f"unreadable ({str(exc).splitlines()[0][:120]})"), []
+        rows = list(zip(table.column("case_id").to_pylist(), table.column("model").to_pylist()))
+        ids = list(dict.fromkeys(c for c, _ in rows))
+        if case_order is not None:
+            expected = list(case_order[first:first + len(ids)])
+            if first <= covered:
+                return (runs, f"overlaps the batch before it (case {first} is already done)"), ids
+            if ids != expected:
+                return (runs, "holds cases that are not the study's cases at its position"), ids
+            if models is not None and sorted(rows) != sorted((c, m) for c in ids for m in models):
+                return (runs, f"does not hold one row per model ({', '.join(models)}) of each case"), ids
+        announced = None
+        if BATCH_METADATA_KEY in meta:
+            try:
+                announced = json.loads(meta[BATCH_METADATA_KEY])
+            except ValueError:
+                return (runs, "unreadable batch metadata"), ids
+        expected_parts: dict[str, int | None] = {}
+        if announced is not None:
+            if announced.get("pairs"):
+                expected_parts["pairs"] = int(announced["pairs"])
+            for model, n in (announced.get("trajectories") or {}).items():
+                if n:
+                    expected_parts[f"part:{model}"] = int(n)
+        else:  # an older runs part: check the files that are there
+            expected_parts = {k: None for k in paths if k != "runs"}
+        for key, n_rows in expected_parts.items():
+            path = paths.get(key)
+            if path is None:
+                kind, _, model = key.partition(":")
+                path = self.trajectory_part(model, batch_id(first)) if model else self.pairs_part(
+                    batch_id(first))
+            problem = verify_part(path, ids, rows=n_rows)
+            if problem:
+                return (path, problem), ids
+        return None, ids
+
+    def trajectory_rows(self) -> dict[str, int]:
+        """Rows of the trajectories per model, from the file footers (parts or compacted files)."""
+        rows: dict[str, int] = {}
+        for model_dir in self._model_dirs(self.trajectories):
+            files = [p for p in sorted(model_dir.iterdir())
+                     if _PART_RE.match(p.name) or _DATA_RE.match(p.name)]
+            rows[model_dir.name] = sum(pq.ParquetFile(p).metadata.num_rows for p in files)
+        return rows
+
+    def verify_complete(self, case_order: Sequence[str], models: Sequence[str],
+                        manifest: Mapping[str, Any]) -> str | None:
+        """What is wrong with a completed, compacted directory (``"path: reason"``), or ``None``.
+
+        ``runs.parquet`` must hold one row per (case, model) in case then model order,
+        ``pairs.parquet`` one row per case (two models), and the compacted trajectory
+        files of each model only the study's cases, as many rows as the manifest recorded
+        (``trajectory_rows``).  A damaged ``units.json`` is rewritten from the tables.
+        """
+        order = [m for m in MODELS if m in models]
+        problem = verify_part(self.runs_path, case_order, rows=len(case_order) * len(order))
+        if problem is None:
+            table = pq.read_table(self.runs_path, columns=["case_id", "model"])
+            got = list(zip(table.column("case_id").to_pylist(), table.column("model").to_pylist()))
+            if got != [(c, m) for c in case_order for m in order]:
+                problem = "does not hold one row per case and model, in case order"
+        if problem:
+            return f"{self.runs_path} {problem}"
+        if set(MODELS) <= set(models):
+            problem = verify_part(self.pairs_path, case_order, rows=len(case_order))
+            if problem:
+                return f"{self.pairs_path} {problem}"
+        expected = manifest.get("trajectory_rows") or {}
+        for model in order:
+            model_dir = self.model_dir(model)
+            files = sorted(p for p in model_dir.iterdir() if _DATA_RE.match(p.name)) \
+                if model_dir.is_dir() else []
+            total = 0
+            for path in files:
+                problem = verify_part(path, case_order)
+                if problem:
+                    return f"{path} {problem}"
+                total += pq.ParquetFile(path).metadata.num_rows
+            if model in expected and total != int(expected[model]):
+                what = "missing" if not files else f"holds {total} rows, expected {expected[model]}"
+                return f"{model_dir} {what} (trajectories of model {model})"
+        try:
+            json.loads(_read_text(self.units_path))
+        except (OSError, ValueError):
+            runs = pq.read_schema(self.runs_path)
+            table_units = {"runs": units(runs)}
+            if self.pairs_path.exists():
+                table_units["pairs"] = units(pq.read_schema(self.pairs_path))
+            table_units["trajectories"] = units(TRAJECTORY_SCHEMA)
+            log.warning("%s was damaged; rewritten from the tables", self.units_path)
+            _write_text_atomic(json.dumps(table_units, indent=1) + "\n", self.units_path)
+        return None
 
     def write_manifest(self, manifest: Mapping[str, Any]) -> None:
         _write_text_atomic(json.dumps(manifest, indent=2, sort_keys=False) + "\n",
@@ -236,16 +597,31 @@ class ResultsDir:
 
     # ---------------------------------------------------------------- the end of a run
     def part_counts(self) -> dict[str, int]:
-        """Runs by status over the finished batches (without consolidating)."""
+        """Runs by status over the finished batches (without consolidating; a part that
+        cannot be read is left out)."""
         counts = {s: 0 for s in STATUSES}
         for kind, _, path in self._part_files():
             if kind == "runs":
-                for status in pq.read_table(path, columns=["status"]).column("status").to_pylist():
+                try:
+                    statuses = read_checked(path, ["status"]).column("status").to_pylist()
+                except ValueError:
+                    continue
+                for status in statuses:
                     counts[status] = counts.get(status, 0) + 1
         return counts
 
     def _read_parts(self, kind: str) -> pa.Table | None:
-        tables = [pq.read_table(path) for k, _, path in self._part_files() if k == kind]
+        """The parts of one kind concatenated.
+
+        Raises
+        ------
+        ResultsError
+            When a part cannot be read (damaged after the run verified it), naming it.
+        """
+        try:
+            tables = [read_checked(path) for k, _, path in self._part_files() if k == kind]
+        except ValueError as exc:
+            raise ResultsError(f"{exc}; run the same command again: its batch is recomputed") from None
         if not tables:
             return None
         names: dict[str, None] = {}
@@ -253,7 +629,8 @@ class ResultsDir:
             for n in t.column_names:
                 names.setdefault(n, None)
         table = pa.concat_tables(tables, promote_options="permissive")
-        return table.select(list(names))
+        meta = {k: v for k, v in (table.schema.metadata or {}).items() if k != BATCH_METADATA_KEY}
+        return table.select(list(names)).replace_schema_metadata(meta or None)
 
     def consolidate(self, case_order: Sequence[str], *,
                     model_order: Sequence[str] = MODELS) -> dict[str, int]:
@@ -307,6 +684,23 @@ def _sorted(table: pa.Table, rank: Mapping[str, int], mrank: Mapping[str, int], 
     if len(pairs) != table.num_rows:
         raise ResultsError(f"{root}: duplicate rows in the parts; use --force to start over")
     return table.take(pa.array(order))
+
+
+def _read_text(path: Path, limit: int = 16 * 1024 * 1024) -> str:
+    """A small text file the store wrote, opened without following a link (ELOOP -> ValueError)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | NOFOLLOW | os.O_NONBLOCK)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ValueError("it is a symbolic link") from None
+        raise
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise ValueError("not a regular file")
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"larger than {limit} bytes")
+    return data.decode("utf-8")
 
 
 def _study_yaml_text(study: Any) -> str:

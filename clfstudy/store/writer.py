@@ -6,14 +6,15 @@ batch's done marker, under the session lock) is described in :mod:`clfstudy.stor
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import pyarrow as pa
 
-from .atomic import _fsync_dir, _parquet_writer, _write_tmp
-from .resultsdir import ResultsDir
+from .atomic import NOFOLLOW, _fsync_dir, _parquet_writer, _write_tmp
+from .resultsdir import BATCH_METADATA_KEY, ResultsDir
 from .schema import rows_to_table, trajectories_table
 
 __all__ = ["BatchWriter"]
@@ -56,19 +57,24 @@ class BatchWriter:
     def commit(self) -> bool:
         """Make the batch visible; ``False`` (and nothing written) if a newer run took over."""
         staged: list[tuple[Path, Path]] = []
+        announced: dict = {"pairs": len(self.pairs), "trajectories": {}}
         try:
             for model in sorted(self._trajectories):
                 final = self.dir.trajectory_part(model, self.bid)
-                final.parent.mkdir(parents=True, exist_ok=True)
+                self.dir._mkdir(final.parent)  # never through a link
                 table = trajectories_table(self._trajectories[model], model=model)
+                announced["trajectories"][model] = table.num_rows
                 staged.append((self._stage(table, final), final))
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
                 staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
                                            final), final))
             final = self.dir.runs_part(self.bid)
-            staged.append((self._stage(rows_to_table(self.runs, types=self.input_types), final),
-                           final))
+            runs = rows_to_table(self.runs, types=self.input_types)
+            # The done marker says what the batch's other parts hold, for the checks on resume.
+            runs = runs.replace_schema_metadata({**(runs.schema.metadata or {}),
+                                                 BATCH_METADATA_KEY: json.dumps(announced).encode()})
+            staged.append((self._stage(runs, final), final))
             return self._replace_all(staged)
         finally:
             for tmp, _ in staged:
@@ -80,8 +86,8 @@ class BatchWriter:
 
     def _replace_all(self, staged: list[tuple[Path, Path]]) -> bool:
         try:
-            fd = os.open(self.dir.session_path, os.O_RDONLY)
-        except FileNotFoundError:
+            fd = os.open(self.dir.session_path, os.O_RDONLY | NOFOLLOW)
+        except (FileNotFoundError, OSError):  # gone, or a link in its place: not our session
             return False
         try:
             fcntl.flock(fd, fcntl.LOCK_SH)
