@@ -750,6 +750,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         except BaseException as exc:
             # A worker died (e.g. killed), the disk is full...: keep what is finished, and
             # leave a manifest that says what happened (if it can still be written).
+            if isinstance(exc, OSError) and exc.filename is None:
+                exc.filename = str(results.root)  # say where, when the system did not
             if started:
                 _write_final(results, manifest, "failed", session, reason=_one_line(exc))
             raise

@@ -380,7 +380,7 @@ class ResultsDir:
         """
         for d in (self.parts, self.trajectories):
             self._mkdir(d)
-        if not os.path.lexists(self.study_yaml):
+        if self._yaml_hash() != study.study_hash:  # absent, or damaged: it is ours to rewrite
             _write_text_atomic(_study_yaml_text(study), self.study_yaml)
         session = secrets.token_hex(8)
         with self._session_lock() as fd:  # waits for commits in flight of stray workers
@@ -466,6 +466,10 @@ class ResultsDir:
         for bid in sorted(by_batch, key=int):
             paths = by_batch[bid]
             if "runs" not in paths:
+                # A crash between a batch's commits, or a deleted done marker: the batch reruns.
+                if report:
+                    log.warning("%s is missing (the batch's other parts are there); its batch (from "
+                                "case %d) runs again", self.runs_part(bid), int(bid))
                 for path in paths.values():
                     path.unlink(missing_ok=True)
                     n_orphans += 1
@@ -476,7 +480,9 @@ class ResultsDir:
                 covered = int(bid) + len(ids) - 1
                 continue
             bad, reason = problem
-            span = f"cases {int(bid)}-{int(bid) + max(1, len(ids)) - 1}" if ids else f"batch {bid}"
+            span = (f"case {int(bid)}" if len(ids) == 1 else
+                    f"cases {int(bid)}-{int(bid) + len(ids) - 1}" if ids else
+                    f"from case {int(bid)}")
             damaged.append(str(bad))
             if report:
                 log.warning("%s is damaged (%s); its batch (%s) runs again", bad, reason, span)
@@ -592,8 +598,22 @@ class ResultsDir:
         return None
 
     def write_manifest(self, manifest: Mapping[str, Any]) -> None:
-        _write_text_atomic(json.dumps(manifest, indent=2, sort_keys=False) + "\n",
-                           self.manifest_path)
+        """Write ``manifest.json`` atomically; on a full disk, in place (the blocks of the old
+        file are reused), so that the manifest still says how the run ended."""
+        text = json.dumps(manifest, indent=2, sort_keys=False) + "\n"
+        try:
+            _write_text_atomic(text, self.manifest_path)
+        except OSError as exc:
+            if exc.errno not in (errno.ENOSPC, errno.EDQUOT) or not os.path.lexists(self.manifest_path):
+                raise
+            fd = os.open(self.manifest_path, os.O_WRONLY | NOFOLLOW)
+            try:
+                data = text.encode()
+                os.write(fd, data)
+                os.ftruncate(fd, len(data))
+                os.fsync(fd)
+            finally:
+                os.close(fd)
 
     # ---------------------------------------------------------------- the end of a run
     def part_counts(self) -> dict[str, int]:

@@ -68,8 +68,8 @@ def verify_part(path: Path, expected_case_ids: Collection[str] | None = None, *,
             return f"holds {meta.num_rows} rows, expected {rows}"
         ids = pq.read_table(path, columns=["case_id"]).column("case_id")
     except (pa.ArrowException, OSError, ValueError, KeyError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return f"truncated or not a Parquet file ({reason[:120]})"
+        reason = (str(exc).splitlines() or [type(exc).__name__])[0].split(". ")[0]
+        return f"truncated or not a Parquet file: {reason[:100]}"
     if expected_case_ids is not None:
         unknown = set(ids.to_pylist()) - set(expected_case_ids)
         if unknown:

@@ -1,0 +1,40 @@
+"""Case functions that kill a process at a chosen point (for tests/test_faults.py).
+
+Importable by subprocesses and loky workers (the tests put this directory on the path).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import _cases
+
+KILL_AT_ENV = "CLFSTUDY_TEST_KILL_AT"
+""":func:`killing_case` SIGKILLs its own process when it reaches the case of this index."""
+KILL_WORKER_ENV = "CLFSTUDY_TEST_KILL_WORKER"
+"""Marker file: :func:`worker_killing_case` SIGKILLs the first worker that runs a case, once."""
+WAIT_S = 60.0
+"""How long the parent waits for a worker to take a batch [s]."""
+
+
+def killing_case(case, **kw):
+    """:func:`_cases.fake_case`, but the process dies (SIGKILL) at case ``$CLFSTUDY_TEST_KILL_AT``."""
+    if case.index == int(os.environ[KILL_AT_ENV]):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _cases.fake_case(case, **kw)
+
+
+def worker_killing_case(case, **kw):
+    """:func:`_cases.fake_case`; the first loky worker to run a case dies (SIGKILL), and the
+    parent (``$CLFSTUDY_TEST_PARENT_PID``) waits for that before its first case, so that a
+    worker surely takes a batch."""
+    marker = os.environ[KILL_WORKER_ENV]
+    if str(os.getpid()) == os.environ.get(_cases.PARENT_ENV):
+        deadline = time.monotonic() + WAIT_S
+        while not os.path.exists(marker) and time.monotonic() < deadline:
+            time.sleep(0.02)
+    elif not os.path.exists(marker):
+        open(marker, "w").close()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _cases.fake_case(case, **kw)
