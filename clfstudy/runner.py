@@ -11,7 +11,16 @@ backend and every number of jobs gives the same tables.
 
 Exit codes: 0 when every run completed, 1 when any run is ``diverged``,
 ``solver_failed`` or ``error``, 130 when interrupted (finished batches are kept;
-run the same command again to resume).
+run the same command again to resume).  A run that cannot be carried out raises
+instead: :class:`clfstudy.store.ResultsError` / :class:`RunOptionError` for bad
+input (exit 2 in the CLI), ``OSError`` or :class:`EnvironmentFailure` when the
+machine failed (exit 3).
+
+Resume is verified: every finished batch's parts are checked before they are
+trusted, and again before consolidation (:meth:`clfstudy.store.ResultsDir.scan`);
+a damaged batch runs again.  The manifest always says how the run ended
+(complete, interrupted, failed; a run killed without a word is recorded as
+killed by the next one).
 """
 from __future__ import annotations
 

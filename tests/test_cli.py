@@ -161,3 +161,72 @@ def test_run_refuses_a_case_without_trim_exit_2(cli, tmp_path):
     assert result.exit_code == 2
     assert "initial.dP: trim has no solution" in result.stderr
     assert list(tmp_path.iterdir()) == [path]
+
+
+def test_validate_checks_the_trim_of_every_case_as_run_does(cli, tmp_path):
+    path = _cases.write_study(tmp_path, "weak", masses=(9300,), thrusts=(45200, 1000))
+    result = cli.invoke(main, ["validate", str(path)])
+    assert result.exit_code == 2
+    assert "case 1 (" in result.stderr and "initial.dP: trim has no solution" in result.stderr
+
+
+@pytest.mark.parametrize("text, message", [
+    ("name: a\nbase: " + "[" * 600 + "]" * 600 + "\n", "nested more than 32 levels deep"),
+    ("name: a\nbase: {aircraft: {mass: " + "9" * 400 + "}}\n", "a whole number of 400 digits"),
+    ("name: a\nsimulation: {t_end: 1.0, dt_out: 1.0e-9}\n", "gives 1000000001 output samples per run"),
+    ("name: " + "n" * 300 + "\n", "the name has 300 characters, more than 100"),
+])
+def test_hostile_studies_exit_2_without_a_traceback(cli, tmp_path, text, message):
+    path = tmp_path / "hostile.yaml"
+    path.write_text(text)
+    for command in ("validate", "run"):
+        result = cli.invoke(main, [command, str(path), "--no-report"][: 2 if command == "validate" else 3])
+        assert result.exit_code == 2, result.output + result.stderr
+        assert message in result.stderr
+        assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hostile.yaml"]
+
+
+def test_special_files_exit_2_at_once(cli, tmp_path):
+    result = cli.invoke(main, ["validate", "/dev/zero"])
+    assert result.exit_code == 2
+    assert result.stderr == "Error: /dev/zero: is a character device, not a regular file; give the path of a .yaml file\n"
+
+
+def test_terminal_escapes_in_the_description_are_not_echoed_raw(cli, tmp_path):
+    path = tmp_path / "esc.yaml"
+    path.write_text('name: esc\ndescription: "red \\e[31m alert \\a\\u202e done"\n')
+    result = cli.invoke(main, ["validate", str(path)])
+    assert result.exit_code == 0, result.stderr
+    first = result.output.splitlines()[0]
+    assert first == "study: esc - red \\x1b[31m alert \\x07\\u202e done"
+    assert "\x1b" not in result.output and "\x07" not in result.output
+
+
+def test_sigterm_is_an_interrupt_exit_130(tmp_path):
+    """SIGTERM is handled as Ctrl-C: the finished batches are kept, the manifest says
+    interrupted, exit 130 (run in a subprocess: a real signal)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    path = _cases.write_study(tmp_path, "term", masses=list(range(9200, 9400, 25)))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[1]),
+                                                        str(Path(__file__).parent)]),
+           _cases.SLEEP_ENV: "0.1"}
+    code = ("import sys, types, _cases; m = types.ModuleType('clfstudy.pipeline'); "
+            "m.run_case = _cases.slow_case; m.check_initial_states = lambda cases: None; "
+            "sys.modules['clfstudy.pipeline'] = m; from clfstudy.cli import main; "
+            f"main(['run', {str(path)!r}, '--out', {str(tmp_path / 'o')!r}, '--backend', 'serial', "
+            "'--no-report'])")
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list((tmp_path / "o" / "parts").glob("runs-*.parquet")):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted: the finished batches are kept" in err
+    assert json.loads((tmp_path / "o" / "manifest.json").read_text())["status"] == "interrupted"
