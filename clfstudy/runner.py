@@ -682,7 +682,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     mode = results.check(study.study_hash, force=force)  # refuse before writing anything
     cases = tuple(study.cases)
     case_order = [c.case_id for c in cases]
-    if mode != "resume":
+    if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
         check_disk_space(results.root, cases, study.models)  # before anything is written
     with store.RunLock(results.root):
         mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock

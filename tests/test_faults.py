@@ -420,3 +420,27 @@ def test_an_internal_error_has_no_traceback_unless_verbose(study, tmp_path, monk
                              "and please report it\n")
     verbose = cli.invoke(main, ["-v", "run", study.path, "--out", str(tmp_path / "o"), "--no-report"])
     assert verbose.exit_code == 3 and "Traceback (most recent call last)" in verbose.stderr
+
+
+def test_a_file_in_place_of_an_owned_directory_is_refused(study, finished):
+    shutil.rmtree(finished / "trajectories")
+    (finished / "trajectories").write_text("not a directory\n")
+    with pytest.raises(store.ResultsError, match=r"trajectories is not a directory \(clfstudy writes a "
+                                                 r"directory there\); remove it or choose another --out"):
+        _run(study, finished)
+    assert (finished / "trajectories").read_text() == "not a directory\n"
+
+
+def test_a_dead_worker_is_exit_3_in_the_cli(study, tmp_path, monkeypatch):
+    import clfstudy.runner as runner
+
+    def dies(*a, **k):
+        raise EnvironmentFailure("a worker process died (TerminatedWorkerError: killed, or out of "
+                                 "memory); the finished batches are kept in o: run the same command "
+                                 "again to resume")
+
+    monkeypatch.setattr(runner, "run_study", dies)
+    result = CliRunner().invoke(main, ["run", study.path, "--out", str(tmp_path / "o"), "--no-report"])
+    assert result.exit_code == 3
+    assert result.stderr.startswith("Error: a worker process died (TerminatedWorkerError")
+    assert result.stderr.count("\n") == 1
