@@ -712,7 +712,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         session = {"backend": backend, "jobs": jobs, "batch_size": size, "n_cases_resumed": 0}
         bar = None
         state = store.ResumeState(done_case_ids=frozenset(), n_orphans=0, session="")
-        n_skipped = 0
+        n_skipped, interrupted = 0, False
         try:
             state = results.begin(study, case_order, study.models)
             n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
@@ -727,8 +727,6 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             types = store.input_types(cases)
             bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
             done = set(state.done_case_ids)
-            workers = jobs
-            interrupted = False
             for attempt in range(REPAIR_ROUNDS + 1):
                 batches = plan_batches(cases, done, size)
                 tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
@@ -750,10 +748,11 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                     interrupted = True
                     break
                 done, damaged = results.rescan(case_order, study.models)
-            else:
-                raise EnvironmentFailure(
-                    f"{results.root}: parts written by this run were damaged again after "
-                    f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
+            else:  # every round had work: unless the last one completed the study, give up
+                if plan_batches(cases, done, size):
+                    raise EnvironmentFailure(
+                        f"{results.root}: parts written by this run were damaged again after "
+                        f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
         except KeyboardInterrupt:
             interrupted = True
         except BaseException as exc:

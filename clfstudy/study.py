@@ -32,7 +32,6 @@ import re
 import stat
 import reprlib
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Mapping, NoReturn
 
 import numpy as np
