@@ -444,3 +444,23 @@ def test_a_dead_worker_is_exit_3_in_the_cli(study, tmp_path, monkeypatch):
     assert result.exit_code == 3
     assert result.stderr.startswith("Error: a worker process died (TerminatedWorkerError")
     assert result.stderr.count("\n") == 1
+
+
+def test_parts_damaged_again_and_again_end_in_exit_3_not_a_loop(study, tmp_path, monkeypatch, caplog):
+    """A disk that damages every write of one batch: the run repairs twice, then gives up with
+    EnvironmentFailure (exit 3) naming the file, and the manifest says failed."""
+    commit = store.BatchWriter.commit
+
+    def commit_then_damage(self):
+        ok = commit(self)
+        if self.bid == "00000002":
+            self.dir.pairs_part(self.bid).write_bytes(b"damaged")
+        return ok
+
+    monkeypatch.setattr(store.BatchWriter, "commit", commit_then_damage)
+    out = tmp_path / "bad-disk"
+    with pytest.raises(EnvironmentFailure, match=r"parts written by this run were damaged again after 2 "
+                                                 r"repairs \(.*pairs-00000002\.parquet\); check the disk"):
+        _run(study, out)
+    assert json.loads((out / "manifest.json").read_text())["status"] == "failed"
+    assert sum("running 1 batch(es) again" in r.getMessage() for r in caplog.records) == 2
