@@ -691,10 +691,14 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             log.info("removing the old results in %s (--force)", results.root)
             results.wipe()
         store.recover(results)  # an interrupted compaction, before anything reads the parts
-        if previous and previous.get("status") == "complete" and store.is_compacted(results):
+        complete = bool(previous) and previous.get("status") == "complete"
+        if complete and results.parts.exists() and results.compacted_files():
+            store.compact(results)  # cut after the swap: finish it (the parts are not needed)
+        if complete and store.is_compacted(results):
             problem = results.verify_complete(case_order, study.models, previous)
             if problem is None:
-                # a completed study run again: nothing to do, nothing written
+                # a completed study run again: nothing to do, nothing written (unless damaged)
+                results.ensure_study_yaml(study)
                 counts = dict(previous.get("counts") or {})
                 failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
                 return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),

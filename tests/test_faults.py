@@ -76,23 +76,53 @@ def caplog(caplog):
 
 @pytest.fixture
 def finished(reference, tmp_path):
-    """A copy of the finished reference results."""
+    """A copy of the finished reference results (compacted: no parts/ any more)."""
     out = tmp_path / "out"
     shutil.copytree(reference, out, symlinks=True)
     return out
 
 
+@pytest.fixture(scope="module")
+def interrupted_ref(study, tmp_path_factory):
+    """Results interrupted (Ctrl-C) at case 4: batches 00000000 and 00000002 are committed."""
+    out = tmp_path_factory.mktemp("interrupted") / "quick"
+
+    def stop_at_4(case, **kw):
+        if case.index == 4:
+            raise KeyboardInterrupt
+        return _cases.fake_case(case, **kw)
+
+    summary = run_study(study, out, backend="serial", batch_size=BATCH, case_fn=stop_at_4,
+                        progress=False)
+    assert summary.interrupted
+    return out
+
+
+@pytest.fixture
+def interrupted(interrupted_ref, tmp_path):
+    """A copy of the interrupted results (parts of two batches, no tables yet)."""
+    out = tmp_path / "interrupted"
+    shutil.copytree(interrupted_ref, out, symlinks=True)
+    return out
+
+
 # --------------------------------------------------------------------------- damaged files
-FILES = {
+PART_FILES = {  # in an interrupted directory (the resume state)
     "runs part": "parts/runs-00000002.parquet",
     "pairs part": "parts/pairs-00000002.parquet",
-    "trajectory part": "trajectories/model=full/part-00000002.parquet",
+    "trajectory part": "trajectories/full/part-00000002.parquet",
+    "session marker": "parts/.session",
+    "manifest (interrupted)": "manifest.json",
+    "lock (interrupted)": ".lock",
+}
+DONE_FILES = {  # in a completed, compacted directory
     "runs table": "runs.parquet",
     "pairs table": "pairs.parquet",
+    "trajectory file": "trajectories/full/data-0000.parquet",
+    "units": "units.json",
     "manifest": "manifest.json",
     "study file": "study.yaml",
     "lock": ".lock",
-    "session marker": "parts/.session",
 }
 CONTENT_FAULTS = ("truncated", "zero bytes", "garbage", "deleted")
 KIND_FAULTS = ("symlink", "directory")
@@ -118,43 +148,68 @@ def _damage(path: Path, fault: str, victim: Path) -> None:
         (path / "inside").write_text("not clfstudy's")
 
 
-@pytest.mark.parametrize("fault", CONTENT_FAULTS)
-@pytest.mark.parametrize("kind", list(FILES))
-def test_damaged_content_is_repaired_to_the_uninterrupted_results(study, reference, finished, kind,
-                                                                  fault, caplog):
-    _damage(finished / FILES[kind], fault, victim=Path("/nonexistent"))
-    with caplog.at_level(logging.WARNING, logger="clfstudy"):
-        summary = _run(study, finished)
-    assert summary.exit_code == 1 and summary.n_cases == 6  # the fake diverges two runs
-    _same(reference, finished)
-    manifest = json.loads((finished / "manifest.json").read_text())
+def _check_complete(study, reference, out) -> None:
+    _same(reference, out)
+    manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete"
     assert manifest["study_hash"] == study.study_hash
-    assert (finished / "study.yaml").read_text().endswith(f"study_hash: {study.study_hash}\n")
+    assert (out / "study.yaml").read_text().endswith(f"study_hash: {study.study_hash}\n")
+    assert json.loads((out / "units.json").read_text()) == json.loads(
+        (reference / "units.json").read_text())
+    assert store.is_compacted(store.ResultsDir(out))
+
+
+@pytest.mark.parametrize("fault", CONTENT_FAULTS)
+@pytest.mark.parametrize("kind", list(PART_FILES))
+def test_a_damaged_resume_state_is_repaired_to_the_uninterrupted_results(
+        study, reference, interrupted, kind, fault, caplog):
+    _damage(interrupted / PART_FILES[kind], fault, victim=Path("/nonexistent"))
+    summary = _run(study, interrupted)
+    assert summary.exit_code == 1 and summary.n_cases == 6  # the fake diverges two runs
+    _check_complete(study, reference, interrupted)
+    lines = [r.getMessage() for r in caplog.records if "runs again" in r.getMessage()]
     if kind in PARTS:
         # one warning line naming the file; that batch (and only it) ran again
-        lines = [r.getMessage() for r in caplog.records if "runs again" in r.getMessage()]
-        assert len(lines) == 1 and lines[0].startswith(str(finished / FILES[kind]))
+        assert len(lines) == 1 and lines[0].startswith(str(interrupted / PART_FILES[kind]))
         assert re.search(r" (is damaged \(.*\)|is missing \(.*\)); its batch \((cases 2-3|from case 2)\) "
                          r"runs again$", lines[0])
-        assert summary.n_skipped == 4
+        assert summary.n_skipped == 2
+    else:
+        assert lines == [] and summary.n_skipped == 4
+
+
+@pytest.mark.parametrize("fault", CONTENT_FAULTS)
+@pytest.mark.parametrize("kind", list(DONE_FILES))
+def test_a_damaged_completed_directory_is_repaired_to_the_uninterrupted_results(
+        study, reference, finished, kind, fault, caplog):
+    _damage(finished / DONE_FILES[kind], fault, victim=Path("/nonexistent"))
+    summary = _run(study, finished)
+    assert summary.exit_code == 1 and summary.n_cases == 6
+    _check_complete(study, reference, finished)
+    if kind in ("runs table", "pairs table", "trajectory file"):
+        # nothing to trust batch by batch in a compacted directory: the study runs again
+        lines = [r.getMessage() for r in caplog.records if "runs again" in r.getMessage()]
+        assert len(lines) == 1 and lines[0].startswith(str(finished / DONE_FILES[kind]).rsplit("/", 1)[0])
+        assert lines[0].endswith("; the study runs again from its first case")
+        assert summary.n_skipped == 0
 
 
 @pytest.mark.parametrize("fault", KIND_FAULTS)
-@pytest.mark.parametrize("kind", list(FILES))
+@pytest.mark.parametrize("kind", list(PART_FILES) + list(DONE_FILES))
 def test_a_link_or_directory_in_place_of_a_file_is_refused_and_nothing_followed(
-        study, finished, tmp_path, kind, fault):
+        study, finished, interrupted, tmp_path, kind, fault):
+    out, name = (interrupted, PART_FILES[kind]) if kind in PART_FILES else (finished, DONE_FILES[kind])
     victim = tmp_path / "victim.txt"
     victim.write_text("someone else's file\n")
-    _damage(finished / FILES[kind], fault, victim)
-    before = {p: p.read_bytes() for p in finished.rglob("*") if p.is_file() and not p.is_symlink()}
+    _damage(out / name, fault, victim)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and not p.is_symlink()}
     what = "is a symbolic link" if fault == "symlink" else r"is (a directory|not a regular file)"
-    with pytest.raises(store.ResultsError, match=rf"{FILES[kind].split('/')[-1]} {what}.*remove it"):
-        _run(study, finished)
+    with pytest.raises(store.ResultsError, match=rf"{name.split('/')[-1]} {what}.*remove it"):
+        _run(study, out)
     with pytest.raises(store.ResultsError, match=what):
-        _run(study, finished, force=True)  # --force does not delete or follow it either
+        _run(study, out, force=True)  # --force does not delete or follow it either
     assert victim.read_text() == "someone else's file\n"
-    after = {p: p.read_bytes() for p in finished.rglob("*") if p.is_file() and not p.is_symlink()}
+    after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and not p.is_symlink()}
     assert after == before
 
 
@@ -192,8 +247,10 @@ def test_a_damaged_part_found_at_the_end_of_the_run_is_repaired(study, reference
     assert any("running 1 batch(es) again" in m for m in messages)
 
 
-def test_overlapping_and_foreign_parts_are_dropped_not_duplicated(study, reference, finished, caplog):
-    # a copy of batch 0's parts under another batch's name, and a part of another study
+def test_overlapping_and_foreign_parts_are_dropped_not_duplicated(study, reference, interrupted,
+                                                                  caplog):
+    # a copy of batch 0's parts under another batch's name, and at a position past the study
+    finished = interrupted
     parts = finished / "parts"
     shutil.copy(parts / "runs-00000000.parquet", parts / "runs-00000001.parquet")
     shutil.copy(parts / "runs-00000000.parquet", parts / "runs-00000006.parquet")
@@ -238,14 +295,21 @@ def test_force_on_results_keeps_foreign_files_and_restarts_the_same_study(study,
     (finished / "report").mkdir()
     (finished / "report" / "thesis.txt").write_text("draft\n")
     (finished / "notes.txt").write_text("mine\n")
-    (finished / "parts" / "mine.csv").write_text("1,2\n")
+    (finished / "trajectories" / "mine.csv").write_text("1,2\n")
+    (finished / "trajectories" / "full" / "notes.txt").write_text("mine\n")
     summary = _run(study, finished, force=True)
     assert summary.n_skipped == 0  # --force on the same study restarts it
-    _same(reference, finished)
     assert (finished / "report" / "thesis.txt").read_text() == "draft\n"
     assert (finished / "notes.txt").read_text() == "mine\n"
-    assert (finished / "parts" / "mine.csv").read_text() == "1,2\n"
+    # compaction swaps trajectories/ and removes the old one: what is not ours stays in place
+    kept = [p.relative_to(finished).as_posix() for p in finished.rglob("*")
+            if p.name in ("mine.csv", "notes.txt")]
+    assert sorted(kept) == ["notes.txt", "trajectories/full/notes.txt", "trajectories/mine.csv"]
+    assert not (finished / ".trajectories-old").exists()
     assert len(json.loads((finished / "manifest.json").read_text())["sessions"]) == 1
+    for name in ("trajectories/mine.csv", "trajectories/full/notes.txt"):  # pandas would read them
+        (finished / name).unlink()
+    _same(reference, finished)
 
 
 def test_force_deletes_only_the_report_files_the_manifest_lists(study, finished):

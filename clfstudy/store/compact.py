@@ -78,8 +78,9 @@ def _models(rd: ResultsDir) -> list[str]:
 
 
 def _rmtree(path: Path) -> None:
-    if path.exists():
-        shutil.rmtree(path)
+    """Remove a directory of the store: only the files it wrote, known by name (a file
+    that is not one of them, and its directory, stay, with a warning)."""
+    ResultsDir.remove_owned_tree(path)
 
 
 def recover(rd: ResultsDir) -> None:
@@ -205,6 +206,7 @@ def compact(rd: ResultsDir) -> dict[str, int]:
         os.replace(rd.trajectories, old)
         os.replace(staging, rd.trajectories)
         _fsync_dir(rd.root)
+        ResultsDir.move_foreign(old, rd.trajectories)  # the user's files stay where they were
         _rmtree(old)
     if rd.parts.exists():
         os.replace(rd.parts, rd.root / OLD_PARTS_DIR)

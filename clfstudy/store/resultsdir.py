@@ -369,6 +369,11 @@ class ResultsDir:
             if problem:
                 raise ResultsError(f"{path} {problem}; remove it or choose another --out") from None
 
+    def ensure_study_yaml(self, study: Any) -> None:
+        """Write ``study.yaml`` when it is absent or does not carry this study's hash (damaged)."""
+        if self._yaml_hash() != study.study_hash:
+            _write_text_atomic(_study_yaml_text(study), self.study_yaml)
+
     def begin(self, study: Any, case_order: Sequence[str] | None = None,
               models: Sequence[str] | None = None) -> ResumeState:
         """Start (or resume) a run here; the caller holds the :class:`RunLock` and has
@@ -380,8 +385,7 @@ class ResultsDir:
         """
         for d in (self.parts, self.trajectories):
             self._mkdir(d)
-        if self._yaml_hash() != study.study_hash:  # absent, or damaged: it is ours to rewrite
-            _write_text_atomic(_study_yaml_text(study), self.study_yaml)
+        self.ensure_study_yaml(study)  # absent, or damaged: it is ours to rewrite
         session = secrets.token_hex(8)
         with self._session_lock() as fd:  # waits for commits in flight of stray workers
             os.ftruncate(fd, 0)
@@ -539,6 +543,61 @@ class ResultsDir:
             if problem:
                 return (path, problem), ids
         return None, ids
+
+    @staticmethod
+    def remove_owned_tree(path: Path) -> bool:
+        """Remove the directory ``path`` of the store (a compaction staging or old directory):
+        its part, data, session and temp files, then every directory left empty.  Links and
+        files of other names are left, and so is their directory (a warning names it).
+
+        Returns
+        -------
+        bool
+            Whether ``path`` is gone.
+        """
+        if not os.path.lexists(path) or entry_problem(path, directory=True):
+            return not os.path.lexists(path)
+
+        def walk(d: Path) -> bool:
+            empty = True
+            for entry in os.scandir(d):
+                if entry.is_dir(follow_symlinks=False):
+                    empty = walk(Path(entry.path)) and empty
+                elif entry.is_file(follow_symlinks=False) and (
+                        _PART_RE.match(entry.name) or _DATA_RE.match(entry.name)
+                        or entry.name == SESSION_FILE or entry.name.endswith(_TMP_SUFFIX)):
+                    os.unlink(entry.path)
+                else:
+                    empty = False
+            if empty:
+                os.rmdir(d)
+            return empty
+
+        gone = walk(Path(path))
+        if not gone:
+            log.warning("kept %s: it holds files clfstudy did not write", path)
+        return gone
+
+    @staticmethod
+    def move_foreign(old: Path, new: Path) -> None:
+        """Move what the store did not write from the directory ``old`` to the same place under
+        ``new`` (when that place is free): a swap of ``trajectories/`` keeps the user's files."""
+        for entry in sorted(os.scandir(old), key=lambda e: e.name):
+            target = new / entry.name
+            if entry.is_dir(follow_symlinks=False):
+                if os.path.lexists(target):
+                    if entry_problem(target, directory=True) is None:
+                        ResultsDir.move_foreign(Path(entry.path), target)
+                    continue
+                os.rename(entry.path, target)  # a directory of the user's, whole
+            elif not (entry.is_file(follow_symlinks=False) and (
+                    _PART_RE.match(entry.name) or _DATA_RE.match(entry.name)
+                    or entry.name.endswith(_TMP_SUFFIX))) and not os.path.lexists(target):
+                os.rename(entry.path, target)
+
+    def compacted_files(self) -> list[Path]:
+        """The compacted trajectory files (``trajectories/<model>/data-<k>.parquet``)."""
+        return [p for d in self._part_dirs()[1:] for p in sorted(d.iterdir()) if _DATA_RE.match(p.name)]
 
     def trajectory_rows(self) -> dict[str, int]:
         """Rows of the trajectories per model, from the file footers (parts or compacted files)."""
