@@ -249,7 +249,7 @@ def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
         from .store import ResultsDir
 
         start = time.perf_counter()
-        paths = build_report(out, axes=axes_list)
+        paths = build_report(out, axes=axes_list, study=the_study)
         report_s = time.perf_counter() - start
         ResultsDir(out).record_report(paths)
         if not as_json:

@@ -49,7 +49,7 @@ import shutil
 import tempfile
 from functools import partial
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from matplotlib.figure import Figure
 
@@ -137,7 +137,7 @@ def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
 
 def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None = None,
                  formats: Sequence[str] = FORMATS, strict: bool = False,
-                 jobs: int | None = None, force: bool = False) -> list[Path]:
+                 jobs: int | None = None, force: bool = False, study: Any = None) -> list[Path]:
     """Draw the report of a results directory.
 
     Parameters
@@ -157,6 +157,9 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     force : bool
         Draw even when the report was drawn from the same results, axes and formats
         already (otherwise those files are returned as they are).
+    study : clfstudy.study.Study, optional
+        The study of the results, when the caller has it (spares parsing ``study.yaml``
+        again); ignored unless its hash is the one of the results.
 
     Returns
     -------
@@ -184,7 +187,7 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
         # the same results, axes and formats were drawn (and the axes validated) already
         log.info("report of %s unchanged: not redrawn", results.path)
         return same
-    ctx = make_context(results, axes=axes)
+    ctx = make_context(results, axes=axes, study=study)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / KEY_FILE).unlink(missing_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))

@@ -125,8 +125,12 @@ def _choose_axes(axes: dict, wanted: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(chosen)
 
 
-def make_context(results: Any, *, axes: Sequence[str] | None = None) -> ReportContext:
+def make_context(results: Any, *, axes: Sequence[str] | None = None,
+                 study: Any = None) -> ReportContext:
     """Load what the figures need from a :class:`clfstudy.store.Results`.
+
+    ``study`` is the :class:`clfstudy.study.Study` of the results when the caller has it
+    (``clfstudy run``); otherwise ``study.yaml`` is parsed again (expanding every case).
 
     Raises
     ------
@@ -146,7 +150,8 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None) -> ReportCo
     manifest = dict(results.manifest or {})
     study_path = Path(results.path) / store.STUDY_FILE
     text = study_path.read_text(encoding="utf-8") if study_path.exists() else ""
-    study = _parse_stored_study(text)
+    if study is None or getattr(study, "study_hash", None) != manifest.get("study_hash"):
+        study = _parse_stored_study(text)
     cases = _case_table(runs, pairs)
     found = find_axes(cases, list(study.axes) if study is not None else None)
     plot_axes = _choose_axes(found, axes)
