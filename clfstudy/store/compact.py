@@ -43,7 +43,7 @@ __all__ = ["compact", "recover", "is_compacted", "ROW_GROUP_BYTES", "CHUNK_BYTES
 ROW_GROUP_BYTES = 4 << 20
 """Target uncompressed size of a row group [bytes] (whole cases; about 35 nominal runs): small
 enough that a filtered read of one case decodes little, large enough for scans."""
-CHUNK_BYTES = 64 << 20
+CHUNK_BYTES = 32 << 20
 """Uncompressed bytes of trajectories sorted together (the memory compaction needs per model)."""
 FILE_BYTES = 1 << 30
 """Target uncompressed size of a compacted file [bytes] (about 9000 nominal runs): a study of
@@ -94,19 +94,23 @@ def recover(rd: ResultsDir) -> None:
     _rmtree(rd.root / OLD_PARTS_DIR)
 
 
-def _sorted_by_case(chunk: list[pa.Table]) -> pa.Table:
-    """The rows of ``chunk`` with the cases in case_id order (each case's rows stay in t order)."""
-    table = pa.concat_tables(chunk, promote_options="permissive").cast(TRAJECTORY_SCHEMA)
+def _sorted_by_case(chunk: list[pa.Table]) -> tuple[pa.Table, np.ndarray]:
+    """The rows of ``chunk`` with the cases in case_id order (each case's rows stay in t
+    order), and the row index where each case ends."""
+    table = pa.concat_tables(chunk, promote_options="permissive")
+    if table.schema != TRAJECTORY_SCHEMA:
+        table = table.cast(TRAJECTORY_SCHEMA)
     ids = table.column("case_id").combine_chunks().dictionary_encode()
     codes = ids.indices.to_numpy()
     if not len(codes):
-        return table
+        return table, np.empty(0, dtype=np.int64)
     # each case's rows are contiguous and in time order: sort the cases, not the rows
     starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
     ends = np.r_[starts[1:], len(codes)]
     names = np.asarray(ids.dictionary.to_pylist(), dtype=object)[codes[starts]]
     order = np.argsort(names, kind="stable")
-    return table.take(pa.array(np.concatenate([np.arange(starts[i], ends[i]) for i in order])))
+    index = np.concatenate([np.arange(starts[i], ends[i]) for i in order])
+    return table.take(pa.array(index)), np.cumsum((ends - starts)[order])
 
 
 def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
@@ -134,19 +138,18 @@ def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
             state["files"] += 1
 
     def write(chunk: list[pa.Table]) -> None:
-        table = _sorted_by_case(chunk)
+        table, case_ends = _sorted_by_case(chunk)
         if state["writer"] is None:
             state["fh"] = open(out_dir / f"{DATA_PREFIX}{state['files']:04d}.parquet", "wb")
             state["writer"] = pq.ParquetWriter(
                 state["fh"], TRAJECTORY_SCHEMA, compression=COMPRESSION,
                 use_dictionary=_dictionary(table),
                 write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names])
-        ids = table.column("case_id").to_numpy(zero_copy_only=False)
         start = 0
         while start < table.num_rows:
-            stop = min(table.num_rows, start + rows_per_group)
-            while stop < table.num_rows and ids[stop] == ids[stop - 1]:
-                stop += 1  # a case never spans two row groups
+            # the first case end at or after the target size: a case never spans two row groups
+            k = int(np.searchsorted(case_ends, min(table.num_rows, start + rows_per_group)))
+            stop = int(case_ends[min(k, len(case_ends) - 1)])
             state["writer"].write_table(table.slice(start, stop - start), row_group_size=stop - start)
             start = stop
         state["rows"] += table.num_rows
@@ -201,6 +204,7 @@ def compact(rd: ResultsDir) -> dict[str, int]:
         # one thread per model: Arrow and Parquet release the GIL, and the workers are idle now
         with ThreadPoolExecutor(max_workers=max(1, len(models))) as pool:
             list(pool.map(one, models))
+        pa.default_memory_pool().release_unused()  # the chunks' memory back to the system
         _fsync_dir(staging)
         old = rd.root / OLD_TRAJECTORIES_DIR
         os.replace(rd.trajectories, old)
