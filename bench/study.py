@@ -6,12 +6,18 @@ Usage::
 
 Measures, on ``--jobs`` cores (default 2), in one run:
 
-1. the study without the adequacy metrics: a grid over mass x thrust x rho_scale
-   near nominal (10 x 10 x 10 for 1000 cases), validated, simulated on both models
-   and written (``clfstudy.runner.run_study``, loky, no report): runs/s and peak RSS
-   (parent + children), also for a quarter-size study (memory should stay flat);
-2. the same study with the adequacy metrics (T3 Jacobians, T4 variational matrix,
-   B1-B4, T1-T5), as ``clfstudy run`` does: runs/s and the adequacy cost per pair;
+1. the study without the adequacy metrics (``adequacy: {enabled: false}`` in the study
+   file): a grid over mass x thrust x rho_scale near nominal (10 x 10 x 10 for 1000
+   cases), validated, simulated on both models and written
+   (``clfstudy.runner.run_study``, loky, no report): runs/s and peak RSS (parent +
+   children), also for a quarter-size study (memory should stay flat);
+2. the same study with the adequacy metrics (canonical spectra of both runs, B1-B4,
+   T1-T5, the pairs table), as ``clfstudy run`` does: runs/s, the adequacy cost per
+   pair, and the ratio of the two wall times and of the two CPU times (parent and
+   reaped workers; less sensitive to other load on the machine); the target is at
+   most 1.5.  The two studies run alternately, ``--repeats`` times each (default 2),
+   and the best run of each is used, so that a change of the machine's load affects
+   both sides;
 3. the same cases through the SciPy reference path (``solve_ivp``, RK45, the same
    Dormand-Prince pair at the same tolerances), a serial loop timed on >= 5 runs
    per model and scaled by the number of cores: runs/s, and the study's ratio to it;
@@ -24,7 +30,7 @@ Prints measured numbers only; nothing is asserted.
 from __future__ import annotations
 
 import argparse
-import functools
+import resource
 import statistics
 import sys
 import tempfile
@@ -50,11 +56,13 @@ def grid_shape(n_cases: int) -> tuple[int, int, int]:
     return k, k, max(1, round(n_cases / (k * k)))
 
 
-def study_text(name: str, n_cases: int) -> str:
+def study_text(name: str, n_cases: int, *, adequacy: bool = True) -> str:
     lines = [f"name: {name}", "description: benchmark grid near the nominal case", "grid:"]
     for (key, nominal), n in zip(NOMINAL.items(), grid_shape(n_cases)):
         values = np.linspace(nominal * (1 - SPREAD), nominal * (1 + SPREAD), n) if n > 1 else [nominal]
         lines.append(f"  {key}: [{', '.join(repr(round(float(v), 6)) for v in values)}]")
+    if not adequacy:
+        lines.append("adequacy: {enabled: false}")
     return "\n".join(lines) + "\n"
 
 
@@ -94,22 +102,30 @@ def fresh_workers():
     get_reusable_executor().shutdown(wait=True)
 
 
-def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path, *, adequacy: bool) -> dict:
-    from clfstudy.pipeline import run_case
+def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path, *, adequacy: bool,
+                    out: str | None = None) -> dict:
     from clfstudy.runner import run_study
     from clfstudy.study import load_study
 
     path = workdir / f"{name}.yaml"
-    path.write_text(study_text(name, n_cases))
+    path.write_text(study_text(name, n_cases, adequacy=adequacy))
     fresh_workers()
+    cpu0 = cpu_seconds()
     with PeakRSS() as rss:
         start = time.perf_counter()
         study = load_study(path)
-        summary = run_study(study, workdir / name, jobs=jobs, backend="loky", progress=False,
-                            case_fn=functools.partial(run_case, adequacy=adequacy))
+        summary = run_study(study, workdir / (out or name), jobs=jobs, backend="loky",
+                            progress=False)
         wall = time.perf_counter() - start
+    fresh_workers()  # the workers exit and are reaped: their CPU time is counted
     return {"study": study, "summary": summary, "wall": wall, "rss": rss.peak,
-            "rate": summary.n_runs / wall}
+            "rate": summary.n_runs / wall, "cpu": cpu_seconds() - cpu0}
+
+
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and of its reaped children [s]."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def reference_rate(cases, models, per_model: int, jobs: int) -> tuple[float, int]:
@@ -161,6 +177,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n-cases", type=int, default=1000)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=2,
+                        help="runs of each of the two 1000-case studies (with / without adequacy)")
     parser.add_argument("--quick", action="store_true",
                         help="64 cases, 5 reference runs per model, 20 engine cases")
     args = parser.parse_args(argv)
@@ -173,19 +191,34 @@ def main(argv=None) -> None:
     print(f"numba warm-up (compile or load the cache): {warm_up():.2f} s")
     with tempfile.TemporaryDirectory(prefix="clfstudy-bench-") as tmp:
         work = Path(tmp)
-        runs_only = run_whole_study("bench_runs", n_cases, jobs, work, adequacy=False)
+        without, with_ = [], []
+        for i in range(max(1, args.repeats)):  # alternately, so that load drifts hit both
+            without.append(run_whole_study("bench_runs", n_cases, jobs, work, adequacy=False,
+                                           out=f"bench_runs_{i}"))
+            with_.append(run_whole_study("bench_full", n_cases, jobs, work, adequacy=True,
+                                         out=f"bench_full_{i}"))
         quarter = run_whole_study("bench_quarter", max(1, n_cases // 4), jobs, work, adequacy=False)
-        full = run_whole_study("bench_full", n_cases, jobs, work, adequacy=True)
+    runs_only = min(without, key=lambda r: r["wall"])
+    full = min(with_, key=lambda r: r["wall"])
+    wall_without, wall_with = runs_only["wall"], full["wall"]
+    cpu_without = min(r["cpu"] for r in without)
+    cpu_with = min(r["cpu"] for r in with_)
     study, s = runs_only["study"], runs_only["summary"]
     models = tuple(study.models)
     print(f"study (validate, simulate, write): {s.n_cases} cases "
           f"({' x '.join(map(str, grid_shape(n_cases)))}), {s.n_runs} runs, {jobs} jobs, batch size "
           f"{s.batch_size}: {runs_only['wall']:.2f} s -> {runs_only['rate']:.1f} runs/s  {s.counts}")
     f = full["summary"]
-    per_pair = (full["wall"] - runs_only["wall"]) * jobs / f.n_cases
+    per_pair = (cpu_with - cpu_without) / f.n_cases
     print(f"study with adequacy (as `clfstudy run`, no report): {full['wall']:.2f} s -> "
-          f"{full['rate']:.1f} runs/s; adequacy cost {per_pair * 1e3:.1f} ms CPU per pair "
-          f"(T3/T4 extra simulations + metrics)")
+          f"{full['rate']:.1f} runs/s; adequacy cost {per_pair * 1e3:.2f} ms CPU per pair "
+          f"(canonical spectra, B1-B4, T1-T5, pairs table)")
+    print(f"  with / without adequacy = {wall_with / wall_without:.2f} in wall time, "
+          f"{cpu_with / cpu_without:.2f} in CPU time (best of {len(with_)} alternate runs each: "
+          f"{wall_with:.2f} s / {wall_without:.2f} s wall, {cpu_with:.2f} s / {cpu_without:.2f} s "
+          f"CPU; target <= 1.5)")
+    print("  every run [wall s, CPU s]: without " + ", ".join(f"{r['wall']:.2f}/{r['cpu']:.2f}" for r in without)
+          + "; with " + ", ".join(f"{r['wall']:.2f}/{r['cpu']:.2f}" for r in with_))
     ref, n_ref = reference_rate(study.cases, models, 5, jobs)
     print(f"SciPy reference (solve_ivp RK45): {ref:.2f} runs/s on {jobs} cores "
           f"(estimated from {n_ref} serial runs)")

@@ -13,6 +13,9 @@ the study file, and is the function the command line calls):
 * :func:`load` — a results directory -> :class:`Results` (``.runs``, ``.pairs``,
   ``.trajectories(...)``, pandas frames with ``attrs["units"]``).
 
+and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
+along a simulated run (the figures of the adequacy checks T3 and T4).
+
 Example
 -------
 >>> import clfstudy
@@ -35,7 +38,7 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .study import Study
     from .trajectory import RunResult
 
-__all__ = ["__version__", "simulate", "load_study", "run_study", "load"]
+__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum"]
 
 
 def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
@@ -198,3 +201,29 @@ def load(path: str | os.PathLike) -> Results:
     from .store import load as _load
 
     return _load(path)
+
+
+def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str, times) -> Any:
+    """Eigenvalues of the canonical Jacobian J_e of one closed loop at ``times``.
+
+    Parameters
+    ----------
+    case : mapping, CaseParams or None
+        As :func:`simulate` takes it (a partial case tree over the nominal, validated).
+    model : {"simplified", "full"}
+    times : sequence of float
+        Times [s] within ``[0, t_end]`` of the case.
+
+    Returns
+    -------
+    numpy.ndarray of complex, shape (len(times), 4)
+        Sorted by real part [1/s]; a row of NaN where the time is not valid (a limit
+        active or phi infeasible) or not reached.  See
+        :func:`clfstudy.canonical.canonical_spectrum`.
+    """
+    from .aircraft import CaseParams as _CaseParams
+    from .canonical import canonical_spectrum as _canonical_spectrum
+    from .study import check_case
+
+    tree = case if isinstance(case, _CaseParams) else check_case(case)
+    return _canonical_spectrum(tree, model, times)

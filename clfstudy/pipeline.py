@@ -1,4 +1,4 @@
-"""One case, end to end and in memory: both runs, the T3/T4 figures, the adequacy row.
+"""One case, end to end and in memory: both runs, their canonical spectra, the adequacy row.
 
 :func:`run_case` is what a worker executes for every case of a study.  It never
 raises: a failure inside a run becomes a row with status ``error`` and its message.
@@ -16,8 +16,8 @@ import numpy as np
 from . import adequacy as metrics
 from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
-from .diagnostics import closed_loop_jacobians, ftle
-from .engine import MAX_STEP, MAX_STEPS, simulate
+from .canonical import spectra_at
+from .engine import simulate
 from .inputs import resolve_initial
 from .trajectory import MODELS, TRAJECTORY_COLUMNS, RunResult
 
@@ -28,7 +28,6 @@ RUN_FIGURES = {
     "max_abs_e_theta": "rad", "final_abs_e_theta": "rad",
     "max_abs_e_pitch": "rad", "final_abs_e_pitch": "rad",
     "frac_dm_limited": "1", "frac_dP_limited": "1", "frac_infeasible": "1",
-    "ftle": "1/s",
 }
 
 
@@ -64,26 +63,50 @@ def _failed_run(model: str, error: BaseException) -> RunResult:
                      n_steps=0, n_rejected=0, wall_s=0.0, columns=columns)
 
 
-def _states(run: RunResult) -> np.ndarray:
-    return np.column_stack([run[name] for name in STATE_COLUMNS])
+def limit_onsets(run: RunResult) -> np.ndarray:
+    """Output samples just before the laws stop being in force: the last valid sample before
+    each onset of a limit (dm, dP position or rate) or of phi's infeasibility.
+
+    At most :data:`clfstudy.adequacy.ONSET_TIMES`, the first ones.  Where a run's cascade
+    turns repelling, it is there, right before the nozzle saturates; evenly spaced times alone
+    can miss it (the limit is active at the next one).
+    """
+    if len(run) < 2:
+        return np.empty(0, dtype=int)
+    bad = run["infeasible"] | run["dm_limited"] | run["dP_limited"]
+    return np.flatnonzero(~bad[:-1] & bad[1:])[:metrics.ONSET_TIMES]
 
 
-def topology_figures(params: CaseParams, run: RunResult, *, h_max: float = MAX_STEP,
-                     max_steps: int = MAX_STEPS) -> tuple[np.ndarray | None, float]:
-    """Jacobians at the T3 times that the run reached, and the FTLE (NaN unless completed)."""
+def spectrum_index(params: CaseParams, runs: Sequence[RunResult]) -> np.ndarray:
+    """Output samples of a pair's canonical spectra: the planned times
+    (:func:`clfstudy.adequacy.canonical_times`, each at the nearest sample) and the limit
+    onsets of every run (:func:`limit_onsets`), sorted, without repeats."""
+    planned = np.rint(metrics.canonical_times(params.t_end) / params.dt_out).astype(int)
+    return np.unique(np.concatenate([planned, *(limit_onsets(r) for r in runs)]))
+
+
+def run_spectrum(params: CaseParams, run: RunResult,
+                 index: np.ndarray | None = None) -> metrics.RunSpectrum | None:
+    """The run's canonical spectrum at the output samples ``index`` (default: the planned times).
+
+    The spectrum is evaluated on the states the run already computed; a sample the run did
+    not reach is not valid.  None for a run without samples (an ``error`` run).
+    """
     if len(run) == 0:
-        return None, math.nan
-    t = run["t"]
-    wanted = metrics.jacobian_times(params.t_end)
-    wanted = wanted[wanted <= t[-1]]
-    index = np.clip(np.rint(wanted / params.dt_out).astype(int), 0, len(t) - 1)
-    Y = _states(run)
-    jac = closed_loop_jacobians(params, run.model, t[index], Y[index])
-    if run.status != "completed":
-        return jac, math.nan
-    exponent = ftle(params, run.model, Y[0], Y[-1], float(t[-1]), rtol=params.rtol, atol=params.atol,
-                    h_max=h_max, max_steps=max_steps)
-    return jac, exponent
+        return None
+    if index is None:
+        index = spectrum_index(params, ())
+    times = index * params.dt_out
+    reached = index < len(run)
+    eig = np.full((len(index), 4), np.nan + 0j, dtype=complex)
+    internal = np.full(len(index), np.nan)
+    valid = np.zeros(len(index), dtype=bool)
+    if reached.any():
+        k = index[reached]
+        states = np.column_stack([run[name][k] for name in STATE_COLUMNS])
+        eig[reached], internal[reached], valid[reached] = spectra_at(params, run.model, run["t"][k],
+                                                                     states)
+    return metrics.RunSpectrum(times=times, eigenvalues=eig, internal_max_re=internal, valid=valid)
 
 
 def run_summary(run: RunResult) -> dict:
@@ -119,11 +142,11 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     tolerances, channels
         Adequacy settings (see :func:`clfstudy.adequacy.compare_pair`).
     adequacy : bool
-        False skips the T3/T4 figures and the pair row (runs only; used to measure the
-        cost of the metrics).
+        False skips the canonical spectra and the pair row (the study's
+        ``adequacy: {enabled: false}``; also used to measure the cost of the metrics).
     """
     runs: dict[str, RunResult] = {}
-    figures: dict[str, tuple] = {}
+    spectra: dict[str, metrics.RunSpectrum | None] = {}
     inputs = dict(case.inputs)
     try:
         params = resolve(case.tree)
@@ -136,24 +159,28 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
             if isinstance(params, Exception):
                 raise params
             run = simulate(params, model)
-            figures[model] = topology_figures(params, run) if adequacy else (None, math.nan)
         except Exception as error:  # failure isolation: the error becomes data
             run = _failed_run(model, error)
-            figures[model] = (None, math.nan)
         runs[model] = run
+    if adequacy and not isinstance(params, Exception):
+        index = spectrum_index(params, list(runs.values()))
+        for model, run in runs.items():
+            try:
+                spectra[model] = run_spectrum(params, run, index)
+            except Exception as error:  # noqa: BLE001 - as a failed simulation
+                runs[model] = _failed_run(model, error)
+                spectra[model] = None
 
     rows = []
     for model, run in runs.items():
-        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
-               "ftle": figures[model][1]}
+        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run)}
         rows.append(row)
     pair = None
     if adequacy and all(m in runs for m in MODELS):
         s, f = runs[MODELS[0]], runs[MODELS[1]]
         row = metrics.compare_pair(
             s.columns, f.columns, status_s=s.status, status_f=f.status, message_s=s.message,
-            message_f=f.message, jacobians_s=figures[MODELS[0]][0], jacobians_f=figures[MODELS[1]][0],
-            ftle_s=figures[MODELS[0]][1], ftle_f=figures[MODELS[1]][1],
+            message_f=f.message, spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
             tolerances=tolerances, channels=channels)
         pair = {"case_id": case.case_id, **inputs, **row}
     return CaseOutcome(case_id=case.case_id, runs=rows, pair=pair, trajectories=runs)

@@ -110,6 +110,7 @@ class BatchTask:
     case_fn: Callable | None
     input_types: dict
     limit_threads: bool = True
+    adequacy: bool = True
 
 
 @dataclass(frozen=True)
@@ -128,13 +129,13 @@ def _limit_threads() -> None:
         os.environ.setdefault(key, value)
 
 
-def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: float):
+def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: float, adequacy: bool):
     message = f"{type(exc).__name__}: {exc}"
     runs = [{"case_id": case.case_id, "model": m, **case.inputs, "status": "error",
              "message": message, "t_final": math.nan, "n_rhs": 0, "n_steps": 0,
              "wall_s": wall} for m in models]
     pair = None
-    if set(MODELS) <= set(models):
+    if adequacy and set(MODELS) <= set(models):
         pair = {"case_id": case.case_id, **case.inputs,
                 **{f"status_{m}": "error" for m in MODELS}, "reason": message,
                 "bounded": False, "equivalent": False, "adequate": False}
@@ -144,19 +145,22 @@ def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: f
 def _run_case(case_fn: Callable, case: Any, task: BatchTask):
     start = time.perf_counter()
     try:
+        # adequacy: {enabled: false} is passed on; a case function without the keyword
+        # keeps working for studies that leave the metrics on
+        extra = {} if task.adequacy else {"adequacy": False}
         outcome = case_fn(case, models=task.models, tolerances=task.tolerances,
-                          channels=task.channels)
+                          channels=task.channels, **extra)
         runs = [dict(r) for r in outcome.runs]
         for r in runs:
             r.setdefault("case_id", case.case_id)
-        pair = None if outcome.pair is None else dict(outcome.pair)
+        pair = None if outcome.pair is None or not task.adequacy else dict(outcome.pair)
         trajectories = dict(outcome.trajectories or {})
         if {r.get("model") for r in runs} != set(task.models):
             raise ValueError(f"the case function returned runs for {[r.get('model') for r in runs]}, "
                              f"expected one per model of {list(task.models)}")
         return runs, pair, trajectories
     except Exception as exc:  # noqa: BLE001 - a failed case is data (style rule 5)
-        return _error_outcome(case, task.models, exc, time.perf_counter() - start)
+        return _error_outcome(case, task.models, exc, time.perf_counter() - start, task.adequacy)
 
 
 def run_batch(task: BatchTask) -> BatchReport:
@@ -641,7 +645,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         ``False``: silent.
     case_fn : callable, optional
         ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
-        default :func:`clfstudy.pipeline.run_case`.  Must be importable by the
+        default :func:`clfstudy.pipeline.run_case`.  A study with ``adequacy: {enabled:
+        false}`` also passes ``adequacy=False`` (and no pair is stored).  Must be importable by the
         workers (a module-level function).
     batch_size : int, optional
         Cases per task; default :func:`default_batch_size`.
@@ -695,7 +700,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         if complete and results.parts.exists() and results.compacted_files():
             store.compact(results)  # cut after the swap: finish it (the parts are not needed)
         if complete and store.is_compacted(results):
-            problem = results.verify_complete(case_order, study.models, previous)
+            problem = results.verify_complete(case_order, study.models, previous,
+                                              pairs=bool(getattr(study, "adequacy", True)))
             if problem is None:
                 # a completed study run again: nothing to do, nothing written (unless damaged)
                 results.ensure_study_yaml(study)
@@ -737,7 +743,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                                    session=state.session, cases=tuple(c for _, c in b),
                                    models=tuple(study.models), tolerances=dict(study.tolerances),
                                    channels=tuple(study.channels), case_fn=case_fn,
-                                   input_types=types, limit_threads=backend != "serial")
+                                   input_types=types, limit_threads=backend != "serial",
+                                   adequacy=bool(getattr(study, "adequacy", True)))
                          for b in batches]
                 if not tasks:
                     break

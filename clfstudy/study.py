@@ -56,7 +56,7 @@ SAMPLE_METHODS = ("uniform", "lhs")
 TOP_LEVEL_KEYS = ("name", "description", "base", "grid", "zip", "sample", "models",
                   "simulation", "adequacy")
 SAMPLE_KEYS = ("method", "n", "seed", "ranges")
-ADEQUACY_KEYS = ("tolerances", "channels")
+ADEQUACY_KEYS = ("enabled", "tolerances", "channels")
 
 MAX_CASES = 1_000_000
 """Largest number of cases a study may expand to (a guard against typos in ``n``)."""
@@ -584,10 +584,10 @@ def _check_models(ctx: _Context, value: Any) -> tuple[str, ...]:
     return tuple(m for m in MODELS if m in seen)
 
 
-def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...]]:
+def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...], bool]:
     tolerances = dict(DEFAULT_TOLERANCES)
     if value is None:
-        return tolerances, DEFAULT_CHANNELS
+        return tolerances, DEFAULT_CHANNELS, True
     ypath = ("adequacy",)
     if not isinstance(value, Mapping):
         ctx.fail(ypath, f"expected a mapping with {', '.join(ADEQUACY_KEYS)}, got {_describe(value)}; "
@@ -595,6 +595,12 @@ def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...]]:
     for key in value:
         if key not in ADEQUACY_KEYS:
             ctx.unknown(ypath + (key,), key, ADEQUACY_KEYS)
+    enabled = value.get("enabled", True)
+    if not isinstance(enabled, (bool, np.bool_)):
+        ctx.fail(ypath + ("enabled",), f"expected true or false, got {_describe(enabled)}; write "
+                                       f"adequacy: {{enabled: false}} to run the models without the "
+                                       f"adequacy metrics")
+    enabled = bool(enabled)
     given = value.get("tolerances")
     if given is not None:
         if not isinstance(given, Mapping):
@@ -610,7 +616,7 @@ def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...]]:
             tolerances[key] = x
     channels = value.get("channels")
     if channels is None:
-        return tolerances, DEFAULT_CHANNELS
+        return tolerances, DEFAULT_CHANNELS, enabled
     cpath = ypath + ("channels",)
     items = _check_list(ctx, cpath, channels, "adequacy.channels")
     for i, item in enumerate(items):
@@ -620,7 +626,7 @@ def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...]]:
             ctx.fail(cpath + (i,), f"expected a channel name ({', '.join(CHANNELS)}), got {_describe(item)}")
         if item in items[:i]:
             ctx.fail(cpath + (i,), f"channel {item!r} is listed twice; list each channel once")
-    return tolerances, tuple(items)
+    return tolerances, tuple(items), enabled
 
 
 def _check_case(ctx: _Context, index: int, tree: dict, origins: dict) -> None:
@@ -715,7 +721,10 @@ class Study:
     channels : tuple of str
         Adequacy verdict channels.
     study_hash : str
-        16 hex digits over the case ids, models, tolerances and channels.
+        16 hex digits over the case ids, models, tolerances, channels and ``adequacy``.
+    adequacy : bool
+        ``adequacy.enabled``: False runs the models without the adequacy metrics (no
+        ``pairs.parquet``).
     """
 
     name: str
@@ -728,6 +737,7 @@ class Study:
     tolerances: dict
     channels: tuple[str, ...]
     study_hash: str
+    adequacy: bool = True
 
     def __hash__(self) -> int:
         return hash(self.study_hash)
@@ -1113,7 +1123,7 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
         ctx.fail(("description",), f"expected text, got {_describe(description)}; write e.g. "
                                    f"description: \"mass robustness\"")
     models = _check_models(ctx, data.get("models"))
-    tolerances, channels = _check_adequacy(ctx, data.get("adequacy"))
+    tolerances, channels, adequacy = _check_adequacy(ctx, data.get("adequacy"))
 
     base = _check_tree(ctx, ("base",), data.get("base") or {})
     base_tree = merge_case(base)
@@ -1160,12 +1170,12 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
                      f"{BYTES_PER_SAMPLE} bytes), more than the {format_bytes(MAX_OUTPUT_BYTES)} limit; "
                      f"use fewer cases or a larger simulation.dt_out")
     study_hash = _hash({"case_ids": [c.case_id for c in case_list], "models": list(models),
-                        "tolerances": tolerances, "channels": list(channels)})
+                        "tolerances": tolerances, "channels": list(channels), "adequacy": adequacy})
     if not source_text:
         source_text = yaml.safe_dump(_plain(data), sort_keys=False)
     return Study(name=name, description=description, source_text=source_text, path=path,
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
-                 channels=channels, study_hash=study_hash)
+                 channels=channels, study_hash=study_hash, adequacy=adequacy)
 
 
 def format_bytes(n: float) -> str:

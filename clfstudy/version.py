@@ -12,7 +12,7 @@ from pathlib import Path
 __version__ = "0.1.0"
 
 # The modules whose source defines what a run computes.
-SIMULATION_MODULES = ("aircraft.py", "model.py", "control.py", "engine.py", "diagnostics.py", "pipeline.py",
+SIMULATION_MODULES = ("aircraft.py", "model.py", "control.py", "engine.py", "canonical.py", "pipeline.py",
                       "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
                       "adequacy/topology.py")
 

@@ -45,30 +45,20 @@ def shifted(traj, channel, delta):
     return out
 
 
-def stable_jacobians(eigs, n=ad.JACOBIAN_TIMES, seed=0):
-    """n copies of a non-normal real 5x5 matrix with the given eigenvalues."""
-    rng = np.random.default_rng(seed)
-    blocks = np.zeros((5, 5))
-    k = 0
-    for lam in eigs:
-        if isinstance(lam, complex):
-            blocks[k : k + 2, k : k + 2] = [[lam.real, lam.imag], [-lam.imag, lam.real]]
-            k += 2
-        else:
-            blocks[k, k] = lam
-            k += 1
-    s = np.eye(5) + 0.3 * rng.standard_normal((5, 5))
-    a = s @ blocks @ np.linalg.inv(s)
-    return np.repeat(a[None], n, axis=0)
+def spectrum(eigs, n=ad.CANONICAL_TIMES, valid=None, internal=1e-3):
+    """A RunSpectrum with the same eigenvalues (sorted by real part) at n times."""
+    lam = np.sort_complex(np.asarray(eigs, dtype=complex))
+    ok = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    eig = np.where(ok[:, None], lam[None, :], np.nan + 0j)
+    return ad.RunSpectrum(times=ad.canonical_times(T_END, n=max(n, ad.CANONICAL_TIMES))[:n],
+                          eigenvalues=eig, internal_max_re=np.where(ok, internal, np.nan), valid=ok)
 
 
 def pair(traj_s, traj_f, **kw):
     kw.setdefault("status_s", "completed")
     kw.setdefault("status_f", "completed")
-    kw.setdefault("jacobians_s", stable_jacobians([complex(-1, 2), -3.0, -0.5, -2.0]))
-    kw.setdefault("jacobians_f", stable_jacobians([complex(-1, 2), -3.0, -0.5, -2.0], seed=1))
-    kw.setdefault("ftle_s", -0.4)
-    kw.setdefault("ftle_f", -0.5)
+    kw.setdefault("spectrum_s", spectrum([-4.0, -2.0, -1.0, -1.0]))
+    kw.setdefault("spectrum_f", spectrum([-4.0, -2.1, -1.0, -0.7]))
     return ad.compare_pair(traj_s, traj_f, **kw)
 
 
@@ -115,23 +105,43 @@ def test_identical_runs_are_adequate_with_zero_b_metrics():
     assert row["B1"] == row["B2"] == row["B4"] == 0.0
     assert all(row[f"{c}_pass"] for c in ad.CHECKS)
     assert row["T1_outcome_simplified"] == row["T1_outcome_full"] == "tracking"
-    assert row["T3_signature_simplified"] == ";".join(["5,0,0"] * ad.JACOBIAN_TIMES)
+    assert row["T3_n_times"] == ad.CANONICAL_TIMES and row["T3_excluded"] == 0
+    assert row["T3_eig_re_full"][0] == [-4.0, -2.1, -1.0, -0.7]
+    assert row["T3_shift"] == pytest.approx(0.3) and row["T3_margin_full"] == pytest.approx(0.7)
     assert row["bounded"] and row["equivalent"] and row["adequate"]
     assert row["reason"] == ""
-    for value in row.values():
-        assert type(value) in (float, int, bool, str)
+    for key, value in row.items():
+        if key in ad.T3_LIST_COLUMNS:
+            assert type(value) is list
+        else:
+            assert type(value) in (float, int, bool, str), key
 
 
 def test_constant_offset_gives_exact_b1_b2_and_zero_theil():
     traj = make_traj()
-    c = 0.77
-    row = pair(traj, shifted(traj, "v", c))
-    assert row["B1_v"] == pytest.approx(c / 1.54, rel=1e-12)
-    assert row["B1"] == row["B1_v"]
-    assert row["B2"] == pytest.approx(math.sqrt((c / 1.54) ** 2 / 6), rel=1e-12)
+    c = 0.77 * DEG
+    row = pair(traj, shifted(traj, "alpha", c))
+    assert row["B1_alpha"] == pytest.approx(c / TOL["alpha"], rel=1e-12)
+    assert row["B1"] == row["B1_alpha"]
+    # the mean runs over the four default verdict channels
+    assert row["B2"] == pytest.approx(math.sqrt((c / TOL["alpha"]) ** 2 / 4), rel=1e-12)
     # deviations from the initial value remove a constant offset
-    assert row["B3_v"] == pytest.approx(0.0, abs=1e-12)
+    assert row["B3_alpha"] == pytest.approx(0.0, abs=1e-12)
     assert row["B1_pass"] and row["B2_pass"]
+
+
+def test_internal_channels_have_flags_but_enter_the_verdict_only_when_listed():
+    assert ad.DEFAULT_CHANNELS == ("theta", "pitch", "alpha", "q")
+    assert ad.INTERNAL_CHANNELS == ("v", "h")
+    traj = make_traj()
+    other = shifted(traj, "v", 2.0 * TOL["v"])
+    row = pair(traj, other)
+    assert row["B1_v"] == pytest.approx(2.0, rel=1e-12)
+    assert not row["B1_v_pass"] and row["B1_h_pass"] and row["B3_v_pass"]
+    assert row["B1"] == 0.0 and row["adequate"]
+    listed = pair(traj, other, channels=ad.DEFAULT_CHANNELS + ad.INTERNAL_CHANNELS)
+    assert listed["B1"] == pytest.approx(2.0, rel=1e-12)
+    assert not listed["B1_pass"] and not listed["adequate"]
 
 
 def test_b2_over_listed_channels_and_controls_only_when_listed():
@@ -144,8 +154,8 @@ def test_b2_over_listed_channels_and_controls_only_when_listed():
     listed = ad.b1_tolerance_box(traj, other, channels=ad.ALL_CHANNELS)
     assert listed["B1"] == pytest.approx(0.5, rel=1e-12)
     j = ad.b2_weighted_rms(traj, other, channels=ad.DEFAULT_CHANNELS + ("dm",))["B2"]
-    assert j == pytest.approx(math.sqrt(0.25 / 7), rel=1e-12)
-    assert not ad.b1_tolerance_box(traj, shifted(traj, "h", 31.0))["B1_pass"]
+    assert j == pytest.approx(math.sqrt(0.25 / 5), rel=1e-12)
+    assert not ad.b1_tolerance_box(traj, shifted(traj, "h", 31.0), channels=("h",))["B1_pass"]
 
 
 def test_theil_pure_scaling_closed_form():
@@ -235,16 +245,32 @@ def test_frechet_matches_brute_force():
         assert ad.discrete_frechet(p, q) == pytest.approx(frechet_brute(p, q), rel=1e-14)
 
 
-def test_b4_scaled_offset_and_speed():
-    import time
+def test_frechet_of_curves_that_double_back():
+    """Random walks with repeats and reversals: the pruned recursion equals the textbook one."""
+    rng = np.random.default_rng(11)
+    from clfstudy.adequacy.bounded import _frechet
 
+    for n, m in [(40, 40), (35, 50), (60, 20)]:
+        p = np.cumsum(rng.standard_normal((n, 2)), axis=0)
+        q = p[np.sort(rng.integers(0, n, m))] + 0.3 * rng.standard_normal((m, 2))
+        exact = frechet_brute(p, q)
+        assert ad.discrete_frechet(p, q) == pytest.approx(exact, rel=1e-14)
+        # the pruned recursion alone, and the full one it falls back to, agree
+        pruned, visited = _frechet(p, q, 8, 1.0)
+        full, _ = _frechet(p, q, 8, 0.0)
+        assert visited <= 2 * n * m and pruned == pytest.approx(exact, rel=1e-14)
+        assert full == pytest.approx(exact, rel=1e-14)
+    p = rng.standard_normal((8, 2))
+    p[3, 1] = np.nan
+    assert math.isnan(ad.discrete_frechet(p, p))
+
+
+def test_b4_scaled_offset():
     traj = make_traj()
     row = ad.b4_frechet(traj, shifted(traj, "theta", 0.6 * TOL["theta"]))
     assert row["B4"] == pytest.approx(0.6, rel=1e-12)  # >= endpoint distance, = diagonal coupling
     assert row["B4_pass"]
-    start = time.perf_counter()
-    ad.b4_frechet(traj, shifted(traj, "pitch", 2 * TOL["pitch"]))
-    assert time.perf_counter() - start < 1.0
+    assert not ad.b4_frechet(traj, shifted(traj, "pitch", 2 * TOL["pitch"]))["B4_pass"]
 
 
 # --------------------------------------------------------------------------- #
@@ -275,44 +301,75 @@ def test_t2_bound_and_decay_closed_form():
     assert ad.t2_attractor(s, s)["T2_pass"]
 
 
-def test_t3_signature_from_known_eigenvalues():
-    a = stable_jacobians([complex(-1, 2), -3.0, 0.0, 0.5])
-    b = stable_jacobians([complex(-1, 2), -3.0, -0.5, 0.5])
-    same = ad.t3_stability(a, a[:7])
-    assert same["T3_signature_simplified"] == ";".join(["3,1,1"] * 12)
-    assert same["T3_signature_full"] == ";".join(["3,1,1"] * 7)
-    assert (same["T3_compared"], same["T3_mismatches"], same["T3_pass"]) == (7, 0, True)
-    diff = ad.t3_stability(a, b)
-    assert diff["T3_signature_full"].split(";")[0] == "4,0,1"
-    assert (diff["T3_compared"], diff["T3_mismatches"], diff["T3_pass"]) == (12, 12, False)
-    none = ad.t3_stability(a, None)
-    assert none["T3_signature_full"] == "" and not none["T3_pass"]
+def test_t3_signature_shift_and_margin_from_known_eigenvalues():
+    s = spectrum([-4.0, -2.0, complex(-1.0, 0.5), complex(-1.0, -0.5)])
+    f = spectrum([-4.0, -2.0, complex(-0.4, 0.5), complex(-0.4, -0.5)])
+    row = ad.t3_signature(s, f)
+    assert row["T3_pass"] and row["T3_n_times"] == ad.CANONICAL_TIMES
+    assert row["T3_eig_im_simplified"][0] == [0.0, 0.0, -0.5, 0.5]  # sorted by Re, then Im
+    assert row["T3_shift"] == pytest.approx(0.6, rel=1e-12)
+    assert row["T3_margin_simplified"] == pytest.approx(1.0) and row["T3_margin_full"] == pytest.approx(0.4)
+    unstable = ad.t3_signature(s, spectrum([-4.0, -2.0, -1.0, 0.01]))
+    assert not unstable["T3_pass"] and unstable["T3_margin_full"] == pytest.approx(0.01)
+
+
+def test_t3_compares_only_times_valid_in_both_runs():
+    n = ad.CANONICAL_TIMES
+    valid_f = np.arange(n) < 10  # e.g. the nozzle at its limit after the tenth time
+    s = spectrum([-4.0, -2.0, -1.0, -1.0])
+    f = spectrum([-4.0, -2.0, -1.0, -0.5], valid=valid_f)
+    row = ad.t3_signature(s, f)
+    assert (row["T3_n_times"], row["T3_excluded"], row["T3_pass"]) == (10, n - 10, True)
+    assert row["T3_times"] == pytest.approx(list(s.times[:10]))
+    assert len(row["T3_eig_re_full"]) == 10
+    none = ad.t3_signature(s, spectrum([-1.0] * 4, valid=np.zeros(n)))
+    assert (none["T3_n_times"], none["T3_excluded"], none["T3_pass"]) == (0, n, False)
+    assert math.isnan(none["T3_shift"]) and none["T3_times"] == []
+    traj = make_traj()
+    row = pair(traj, traj, spectrum_f=spectrum([-1.0] * 4, valid=np.zeros(n)))
+    assert row["reason"] == ad.NO_VALID_TIME and not row["equivalent"]
+    assert not ad.t3_signature(s, None)["T3_pass"]
+    with pytest.raises(ValueError, match="not at the same times"):
+        ad.t3_signature(s, spectrum([-1.0] * 4, n=n - 1))
 
 
 def test_t3_dead_band():
-    jac = np.diag([-1.0, 0.5 * ad.ETA, -0.5 * ad.ETA, 2 * ad.ETA, -2 * ad.ETA])[None]
-    assert ad.stability_counts(jac).tolist() == [[2, 2, 1]]
-    bad = np.full((1, 5, 5), np.nan)
-    assert ad.stability_counts(bad).tolist() == [[-1, -1, -1]]
-    assert ad.t3_stability(bad, bad)["T3_mismatches"] == 1
+    lam = np.array([[-1.0, 0.5 * ad.ETA, -0.5 * ad.ETA, 2 * ad.ETA, -2 * ad.ETA]], dtype=complex)
+    assert ad.signature_counts(lam).tolist() == [[2, 2, 1]]
+    assert ad.signature_counts(np.full((1, 4), np.nan + 0j)).tolist() == [[-1, -1, -1]]
     with pytest.raises(ValueError, match="shape"):
-        ad.stability_counts(np.zeros((5, 5)))
+        ad.signature_counts(np.zeros(4))
 
 
-def test_jacobian_times():
-    times = ad.jacobian_times(31.4)
-    assert times.shape == (ad.JACOBIAN_TIMES,) and ad.JACOBIAN_TIMES >= 10
+def test_canonical_times():
+    times = ad.canonical_times(31.4)
+    assert times.shape == (ad.CANONICAL_TIMES,) and ad.CANONICAL_TIMES >= 24
     assert times[0] == pytest.approx(0.05 * 31.4) and times[-1] == pytest.approx(0.95 * 31.4)
     assert np.allclose(np.diff(times), np.diff(times)[0])
-    with pytest.raises(ValueError, match=">= 10"):
-        ad.jacobian_times(31.4, n=5)
+    with pytest.raises(ValueError, match=">= 24"):
+        ad.canonical_times(31.4, n=5)
 
 
-def test_t4_signs():
-    assert ad.t4_ftle(-0.1, -0.2)["T4_pass"]
-    assert ad.t4_ftle(0.1, 0.3)["T4_pass"]
-    assert not ad.t4_ftle(-0.1, 0.2)["T4_pass"]
-    assert not ad.t4_ftle(-0.1, math.nan)["T4_pass"]
+def test_t4_attractivity_and_internal_dynamics():
+    s = spectrum([-4.0, -2.0, -1.0, -1.0], internal=2e-3)
+    half = np.arange(ad.CANONICAL_TIMES) < 12
+    # F's weakest eigenvalue crosses 0 at a time that is not valid: it does not count
+    f = ad.RunSpectrum(times=s.times, eigenvalues=np.where(half[:, None], s.eigenvalues, 0.5 + 0j),
+                       internal_max_re=np.full(ad.CANONICAL_TIMES, 3e-3), valid=half)
+    row = ad.t4_attractivity(s, f)
+    assert row["T4_max_re_simplified"] == -1.0 and row["T4_max_re_full"] == -1.0 and row["T4_pass"]
+    assert row["internal_max_re_simplified"] == 2e-3 and row["internal_max_re_full"] == 3e-3
+    both = dict(valid=np.ones(ad.CANONICAL_TIMES, dtype=bool), times=s.times,
+                internal_max_re=s.internal_max_re)
+    f_all = ad.RunSpectrum(eigenvalues=np.where(half[:, None], s.eigenvalues, 0.5 + 0j), **both)
+    assert ad.t4_attractivity(s, f_all)["T4_max_re_full"] == 0.5
+    assert not ad.t4_attractivity(s, f_all)["T4_pass"]
+    assert ad.t4_attractivity(f_all, f_all)["T4_pass"]  # unstable in both: same attractivity
+    none = ad.t4_attractivity(s, None)
+    assert math.isnan(none["T4_max_re_full"]) and not none["T4_pass"]
+    with pytest.raises(ValueError, match="eigenvalues must have shape"):
+        ad.RunSpectrum(times=s.times, eigenvalues=np.zeros((3, 4)), internal_max_re=s.internal_max_re,
+                       valid=s.valid)
 
 
 def test_t5_damped_oscillation_count_closed_form():
@@ -349,8 +406,8 @@ def test_t5_monotone_decay_has_no_overshoot():
 def test_failed_full_run_is_reported_not_raised():
     s = make_traj()
     f = {k: v[:250] for k, v in s.items()}
-    row = pair(s, f, status_f="diverged", message_f="v < 10 m/s at t=12.45 s", ftle_f=math.nan,
-               jacobians_f=None)
+    row = pair(s, f, status_f="diverged", message_f="v < 10 m/s at t=12.45 s",
+               spectrum_f=spectrum([-4.0, -2.0, -1.0, -1.0], valid=np.arange(ad.CANONICAL_TIMES) < 9))
     assert row["reason"] == "full: diverged (v < 10 m/s at t=12.45 s)"
     assert row["status_full"] == "diverged"
     assert row["B1"] == 0.0 and row["B2"] == 0.0  # common prefix is identical
@@ -369,14 +426,14 @@ def test_failed_full_run_is_reported_not_raised():
 @pytest.mark.parametrize("n", [0, 1])
 def test_short_trajectories_give_nan_and_false(n):
     s = make_traj(n)
-    row = pair(s, s, status_s="error", status_f="error", jacobians_s=None, jacobians_f=None,
-               ftle_s=math.nan, ftle_f=math.nan)
+    row = pair(s, s, status_s="error", status_f="error", spectrum_s=None, spectrum_f=None)
     for key in ("B1", "B2", "B4", "B1_theta", "B3_theta", "T2_V_final_full", "T2_decay_full"):
         assert math.isnan(row[key])
     assert not any(row[f"{c}_pass"] for c in ad.CHECKS)
-    assert not row["adequate"]
+    assert not any(row[f"B1_{ch}_pass"] or row[f"B3_{ch}_pass"] for ch in ad.ALL_CHANNELS)
+    assert not row["adequate"] and ad.NO_VALID_TIME in row["reason"]
     assert tuple(row) == ad.PAIR_COLUMNS
-    completed = pair(s, make_traj(), jacobians_s=None)
+    completed = pair(s, make_traj(), spectrum_s=None)
     assert math.isnan(completed["B1"]) and not completed["adequate"]
 
 

@@ -73,7 +73,8 @@ def test_quick_report_files_pages_and_names(quick):
     assert pdf == out / "report.pdf" and paths[-1] == out / "index.html"
     names = [p.stem for p in pngs]
     assert names == expected_names(quick, applicable={
-        "summary", "adequacy_map", "outcome_map", "distributions", "topology", "provenance"})
+        "summary", "adequacy_map", "outcome_map", "distributions", "topology", "along_axis_1",
+        "along_axis_2", "provenance"})
     assert "case_nominal" in names
     assert pdf_pages(pdf) == len(pngs)
     for png in pngs:
@@ -137,6 +138,33 @@ def test_all_runs_failed_and_single_model(tmp_path):
                   tmp_path / "single")
     assert store.load(single).pairs is None
     names = [p.stem for p in build_report(single, formats=("png",), strict=True)]
+    assert names == ["summary", "outcome_map", "case_nominal", "provenance"]
+
+
+def test_along_axis_flags_checks_that_did_not_discriminate(quick):
+    ctx = report.make_context(store.load(quick))
+    quiet = report.values.non_discriminating(ctx.pairs)
+    assert quiet == [c for c in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
+                     if ctx.pairs[f"{c}_pass"].all()]
+    assert quiet, "quick on 5 s: some check passes in every pair"
+    fig = report.fig_along_axis(ctx, index=0)
+    labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+    assert len(labels) == 11  # nine checks and the two internal channels
+    for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
+        label = next(lab for lab in labels if lab.startswith(check + ":"))
+        assert ("did not discriminate here" in label) == (check in quiet), label
+    assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [-]"
+    assert report.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
+
+
+def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):
+    study = study_from_mapping({"name": "off", "grid": {"aircraft.CY_dm": [0.0, 0.3]},
+                                "adequacy": {"enabled": False},
+                                "simulation": {"t_end": 3.0, "dt_out": 0.05}})
+    out = _run(study, tmp_path / "off")
+    assert store.load(out).pairs is None
+    assert not (out / "pairs.parquet").exists()
+    names = [p.stem for p in build_report(out, formats=("png",), strict=True)]
     assert names == ["summary", "outcome_map", "case_nominal", "provenance"]
 
 

@@ -61,7 +61,8 @@ def test_unit_of_known_columns():
     assert store.unit_of("e_q_max") == "rad/s"
     assert store.unit_of("frac_dm_limited") == "1"
     assert store.unit_of("B1_theta") == "1"
-    assert store.unit_of("T4_ftle_full") == "1/s"
+    assert store.unit_of("T4_max_re_full") == "1/s"
+    assert store.unit_of("T3_eig_re_simplified") == "1/s" and store.unit_of("T3_times") == "s"
     assert store.unit_of("adequate") == "bool"
     assert store.unit_of("status") is None
 

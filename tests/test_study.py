@@ -41,7 +41,8 @@ def test_no_axes_gives_the_base_case_only():
     assert s.axes == {}
     assert s.models == ("simplified", "full")
     assert s.tolerances == DEFAULT_TOLERANCES
-    assert s.channels == ("theta", "pitch", "alpha", "v", "q", "h")
+    assert s.channels == ("theta", "pitch", "alpha", "q")
+    assert s.adequacy is True
     assert s.description == ""
     assert s.path is None
 
@@ -229,8 +230,8 @@ def test_ids_depend_on_the_code_hash(monkeypatch):
 def test_study_hash_covers_models_tolerances_and_channels():
     hashes = {parse_study(text).study_hash for text in (
         "name: h\n", "name: h\nmodels: [full]\n", "name: h\nadequacy: {tolerances: {h: 31}}\n",
-        "name: h\nadequacy: {channels: [theta, dm]}\n")}
-    assert len(hashes) == 4
+        "name: h\nadequacy: {channels: [theta, dm]}\n", "name: h\nadequacy: {enabled: false}\n")}
+    assert len(hashes) == 5
     assert parse_study("name: h\n").study_hash == parse_study("name: other\n").study_hash
 
 
@@ -240,6 +241,9 @@ def test_models_adequacy_are_normalised():
     assert s.models == ("simplified", "full")
     assert s.tolerances == {**DEFAULT_TOLERANCES, "theta_deg": 2.0}
     assert s.channels == ("theta", "dm", "dP")
+    assert s.adequacy is True
+    off = parse_study("name: m\nadequacy: {enabled: false}\n")
+    assert off.adequacy is False and off.channels == ("theta", "pitch", "alpha", "q")
 
 
 def test_mapping_entry_point_round_trips_through_its_source_text():
@@ -368,6 +372,8 @@ BAD = [
     ("name: a\nadequacy: {tolerances: {h: -1}}\n", r"adequacy\.tolerances\.h .*expected a positive number"),
     ("name: a\nadequacy: {channels: [theta, speed]}\n", r"adequacy\.channels\[1\] .*unknown channel 'speed'"),
     ("name: a\nadequacy: {tolerance: {h: 1}}\n", r"adequacy\.tolerance .*did you mean 'tolerances'"),
+    ("name: a\nadequacy: {enabled: no_thanks}\n", r"adequacy\.enabled .*expected true or false, got the string"),
+    ("name: a\nadequacy: {enable: false}\n", r"adequacy\.enable .*did you mean 'enabled'"),
 ]
 
 

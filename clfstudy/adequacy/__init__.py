@@ -2,9 +2,9 @@
 
 Every function here is pure: it takes trajectories (mappings of column name to a
 1-D array on the common output grid ``t_k = k * dt_out``, the ``columns`` of a
-:class:`clfstudy.trajectory.RunResult`), run statuses, and the closed-loop
-Jacobians and finite-time Lyapunov exponents computed by the engine, and returns
-flat dicts of plain scalars.  :func:`compare_pair` joins all checks into one row
+:class:`clfstudy.trajectory.RunResult`), run statuses, and each run's canonical
+spectrum (:class:`RunSpectrum`, computed by :mod:`clfstudy.canonical`), and returns
+flat dicts of plain scalars (and, for T3, lists).  :func:`compare_pair` joins all checks into one row
 of ``pairs.parquet`` (keys :data:`PAIR_COLUMNS`).
 
 Conventions (see ``spec/adequacy.md``):
@@ -24,47 +24,50 @@ registries, tolerances and option validation in :mod:`.common`.
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from clfstudy.trajectory import MODELS
 
-from .bounded import (b1_tolerance_box, b2_weighted_rms, b3_theil, b4_frechet, discrete_frechet,
-                      theil_decomposition)
-from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, CHECK_DESCRIPTIONS, CHECKS,
-                     DEFAULT_CHANNELS, DEFAULT_TOLERANCES, ETA, FINAL_WINDOW_FRACTION, JACOBIAN_SPAN,
-                     JACOBIAN_TIMES, MIN_JACOBIAN_TIMES, MIN_SAMPLES, NOT_TRACKING, OVERSHOOT_FRACTION,
-                     OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK, PAIR_COLUMNS, REDUCED_STATE, TRACKING,
-                     TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR, _check_status, _verdict_channels,
-                     si_tolerances)
-from .topology import (jacobian_times, lyapunov_figures, significant_overshoots, stability_counts,
-                       t1_outcome, t2_attractor, t3_stability, t4_ftle, t5_overshoots, tracking_outcome)
+from .bounded import (b1_tolerance_box, b2_weighted_rms, b3_theil, b4_frechet, bounded_figures,
+                      channel_figures, discrete_frechet, theil_decomposition)
+from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, CANONICAL_SPAN,
+                     CANONICAL_TIMES, CHECK_DESCRIPTIONS, CHECKS, DEFAULT_CHANNELS, DEFAULT_TOLERANCES,
+                     ETA, FINAL_WINDOW_FRACTION, INTERNAL_CHANNELS, MIN_SAMPLES, NO_VALID_TIME,
+                     NOT_TRACKING, ONSET_TIMES, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK,
+                     PAIR_COLUMNS, T3_LIST_COLUMNS, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR,
+                     _check_status, _columns, _verdict_channels, si_tolerances)
+from .topology import (RunSpectrum, canonical_times, lyapunov_figures, signature_counts,
+                       significant_overshoots, t1_outcome, t2_attractor, t3_signature, t4_attractivity,
+                       t5_overshoots, tracking_outcome)
 
 __all__ = [
-    "ALL_CHANNELS", "B1_LIMIT", "B2_LIMIT", "B3_LIMIT", "B4_LIMIT", "CHECK_DESCRIPTIONS", "CHECKS",
-    "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "ETA", "FINAL_WINDOW_FRACTION", "JACOBIAN_SPAN",
-    "JACOBIAN_TIMES", "MIN_JACOBIAN_TIMES", "MIN_SAMPLES", "NOT_TRACKING", "OVERSHOOT_FRACTION",
-    "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS", "REDUCED_STATE", "TRACKING",
-    "TRACKING_SETTLE_FRACTION", "V_BOUND", "V_FLOOR", "b1_tolerance_box", "b2_weighted_rms",
-    "b3_theil", "b4_frechet", "compare_pair", "discrete_frechet", "jacobian_times",
-    "lyapunov_figures", "si_tolerances", "significant_overshoots", "stability_counts",
-    "t1_outcome", "t2_attractor", "t3_stability", "t4_ftle", "t5_overshoots",
-    "theil_decomposition", "tracking_outcome",
+    "ALL_CHANNELS", "B1_LIMIT", "B2_LIMIT", "B3_LIMIT", "B4_LIMIT", "CANONICAL_SPAN", "CANONICAL_TIMES",
+    "CHECK_DESCRIPTIONS", "CHECKS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "ETA",
+    "FINAL_WINDOW_FRACTION", "INTERNAL_CHANNELS", "MIN_SAMPLES", "NO_VALID_TIME", "NOT_TRACKING", "ONSET_TIMES",
+    "OVERSHOOT_FRACTION", "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS",
+    "RunSpectrum", "T3_LIST_COLUMNS", "TRACKING", "TRACKING_SETTLE_FRACTION", "V_BOUND", "V_FLOOR",
+    "b1_tolerance_box", "b2_weighted_rms", "b3_theil", "b4_frechet", "bounded_figures",
+    "canonical_times", "channel_figures", "compare_pair", "discrete_frechet", "lyapunov_figures",
+    "si_tolerances", "signature_counts", "significant_overshoots", "t1_outcome", "t2_attractor",
+    "t3_signature", "t4_attractivity", "t5_overshoots", "theil_decomposition", "tracking_outcome",
 ]
 
 
 # --------------------------------------------------------------------------- #
 # The pair
 # --------------------------------------------------------------------------- #
-def _reason(status_s: str, status_f: str, message_s: str, message_f: str, n_common: int) -> str:
+def _reason(status_s: str, status_f: str, message_s: str, message_f: str, n_common: int,
+            t3_compared: int) -> str:
     parts = []
     for model, status, message in ((MODELS[0], status_s, message_s), (MODELS[1], status_f, message_f)):
         if status != "completed":
             parts.append(f"{model}: {status}" + (f" ({message.strip()})" if message.strip() else ""))
     if not parts and n_common < MIN_SAMPLES:
         parts.append(f"fewer than {MIN_SAMPLES} common samples")
+    if not t3_compared:
+        parts.append(NO_VALID_TIME)
     return "; ".join(parts)
 
 
@@ -76,10 +79,8 @@ def compare_pair(
     status_f: str,
     message_s: str = "",
     message_f: str = "",
-    jacobians_s: np.ndarray | None = None,
-    jacobians_f: np.ndarray | None = None,
-    ftle_s: float = math.nan,
-    ftle_f: float = math.nan,
+    spectrum_s: RunSpectrum | None = None,
+    spectrum_f: RunSpectrum | None = None,
     tolerances: Mapping[str, float] | None = None,
     channels: Sequence[str] | None = None,
 ) -> dict[str, Any]:
@@ -94,10 +95,9 @@ def compare_pair(
         Run statuses (:data:`clfstudy.trajectory.STATUSES`).
     message_s, message_f : str, optional
         The runs' messages, quoted in ``reason``.
-    jacobians_s, jacobians_f : ndarray, shape (n_times, 5, 5), optional
-        Closed-loop Jacobians at :func:`jacobian_times` (T3; None fails T3).
-    ftle_s, ftle_f : float, optional
-        Largest finite-time Lyapunov exponents [1/s] (T4; NaN fails T4).
+    spectrum_s, spectrum_f : RunSpectrum, optional
+        Each run's canonical spectrum at the same planned times (T3, T4, internal
+        dynamics; None fails T3 and T4).
     tolerances : mapping, optional
         Overrides of :data:`DEFAULT_TOLERANCES` (user units).
     channels : sequence of str, optional
@@ -106,39 +106,42 @@ def compare_pair(
     Returns
     -------
     dict
-        Keys :data:`PAIR_COLUMNS`, values plain ``float``, ``int``, ``bool`` or ``str``.
-        ``reason`` is empty when both runs completed, otherwise e.g.
-        ``"full: diverged (v < 10 m/s at t=12.3 s)"``.  The B-metrics are computed on the
+        Keys :data:`PAIR_COLUMNS`, values plain ``float``, ``int``, ``bool`` or ``str``, and
+        lists of floats for :data:`T3_LIST_COLUMNS`.  ``reason`` is empty when both runs
+        completed and T3 compared a time, otherwise e.g.
+        ``"full: diverged (v < 10 m/s at t=12.3 s)"`` or ``"T3: no valid time"``.  The B-metrics are computed on the
         common prefix even for failed runs (they stay informative), but
         ``bounded = B1 and B2 and B3``, ``equivalent = T1 and ... and T5`` and
         ``adequate = bounded and equivalent`` are False unless both runs completed.
         With fewer than :data:`MIN_SAMPLES` samples in either run every pass flag is False.
-        B4 is reported with its flag but does not enter ``bounded``.
+        B4 is reported with its flag but does not enter ``bounded``; nor do the per-channel
+        flags ``B1_<ch>_pass``, ``B3_<ch>_pass`` of channels outside the verdict channels.
     """
     _check_status(status_s, MODELS[0])
     _check_status(status_f, MODELS[1])
     verdict = _verdict_channels(channels)
     si_tolerances(tolerances)  # validate once, before any work
 
+    # each check reads its columns from these float arrays (converted and checked once)
+    needed = ALL_CHANNELS + ("e_theta", "e_pitch")
+    traj_s, traj_f = _columns(traj_s, needed, MODELS[0]), _columns(traj_f, needed, MODELS[1])
     row: dict[str, Any] = {}
-    row.update(b1_tolerance_box(traj_s, traj_f, tolerances=tolerances, channels=verdict))
-    row.update(b2_weighted_rms(traj_s, traj_f, tolerances=tolerances, channels=verdict))
-    row.update(b3_theil(traj_s, traj_f, tolerances=tolerances, channels=verdict))
+    row.update(bounded_figures(traj_s, traj_f, tolerances=tolerances, channels=verdict))
     row.update(b4_frechet(traj_s, traj_f, tolerances=tolerances))
     row.update(t1_outcome(traj_s, traj_f, status_s=status_s, status_f=status_f, tolerances=tolerances))
     row.update(t2_attractor(traj_s, traj_f, tolerances=tolerances))
-    row.update(t3_stability(jacobians_s, jacobians_f))
-    row.update(t4_ftle(ftle_s, ftle_f))
+    row.update(t3_signature(spectrum_s, spectrum_f))
+    row.update(t4_attractivity(spectrum_s, spectrum_f))
     row.update(t5_overshoots(traj_s, traj_f, tolerances=tolerances))
 
     n_s, n_f = len(np.asarray(traj_s["t"])), len(np.asarray(traj_f["t"]))
     enough = min(n_s, n_f) >= MIN_SAMPLES
-    for check in CHECKS:
-        row[f"{check}_pass"] = bool(row[f"{check}_pass"] and enough)
+    for flag in [f"{c}_pass" for c in CHECKS] + [f"B{k}_{ch}_pass" for k in (1, 3) for ch in ALL_CHANNELS]:
+        row[flag] = bool(row[flag] and enough)
     both_completed = status_s == "completed" and status_f == "completed"
     row["status_simplified"] = status_s
     row["status_full"] = status_f
-    row["reason"] = _reason(status_s, status_f, message_s, message_f, min(n_s, n_f))
+    row["reason"] = _reason(status_s, status_f, message_s, message_f, min(n_s, n_f), row["T3_n_times"])
     row["bounded"] = bool(both_completed and row["B1_pass"] and row["B2_pass"] and row["B3_pass"])
     row["equivalent"] = bool(both_completed and all(row[f"T{k}_pass"] for k in range(1, 6)))
     row["adequate"] = bool(row["bounded"] and row["equivalent"])

@@ -1,4 +1,9 @@
-"""Bounded differences B1-B4: the tolerance box, weighted RMS, Theil's U, the Frechet distance."""
+"""Bounded differences B1-B4: the tolerance box, weighted RMS, Theil's U, the Frechet distance.
+
+B1, B2 and B3 of every channel come from one compiled pass over the two runs
+(:func:`channel_figures`); B4 from an exact discrete Frechet distance that visits only
+the cells a coupling no worse than a known one can use (:func:`discrete_frechet`).
+"""
 from __future__ import annotations
 
 import math
@@ -11,6 +16,118 @@ from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code v
 
 from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, MIN_SAMPLES, _B3_SUFFIXES,
                      _common_prefix, _ok, _verdict_channels, si_tolerances)
+
+
+@njit(**KERNEL_OPTIONS)
+def _channel_stats(S, F, tol, floor, out):
+    # Per channel c: out[c] = (max|D|/tol, mean (D/tol)^2, U, bias, variance, covariance)
+    # with D = F - S; Theil's figures on the deviations from the initial values.
+    n_ch, n = S.shape
+    for c in range(n_ch):
+        s0, f0 = S[c, 0], F[c, 0]
+        big = 0.0
+        sq = 0.0
+        nan = False
+        sum_s = sum_f = sum_ss = sum_ff = sum_sf = sum_dd = 0.0
+        for k in range(n):
+            d = F[c, k] - S[c, k]
+            if math.isnan(d):
+                nan = True
+            big = max(big, abs(d))
+            sq += d * d
+            ds = S[c, k] - s0
+            df = F[c, k] - f0
+            sum_s += ds
+            sum_f += df
+            sum_ss += ds * ds
+            sum_ff += df * df
+            sum_sf += ds * df
+            dd = df - ds
+            sum_dd += dd * dd
+        if nan:
+            for i in range(6):
+                out[c, i] = math.nan
+            continue
+        out[c, 0] = big / tol[c]
+        out[c, 1] = sq / n / (tol[c] * tol[c])
+        mse = sum_dd / n
+        if mse == 0.0:
+            out[c, 2] = out[c, 3] = out[c, 4] = out[c, 5] = 0.0
+            continue
+        m_s, m_f = sum_s / n, sum_f / n
+        var_s = max(sum_ss / n - m_s * m_s, 0.0)
+        var_f = max(sum_ff / n - m_f * m_f, 0.0)
+        sd_s, sd_f = math.sqrt(var_s), math.sqrt(var_f)
+        cov = sum_sf / n - m_s * m_f
+        out[c, 2] = math.sqrt(mse) / max(math.sqrt(sum_ss / n) + math.sqrt(sum_ff / n), floor[c])
+        out[c, 3] = (m_f - m_s) ** 2 / mse
+        out[c, 4] = (sd_f - sd_s) ** 2 / mse
+        out[c, 5] = 2.0 * (sd_f * sd_s - cov) / mse
+
+
+def channel_figures(traj_s: Mapping[str, np.ndarray], traj_f: Mapping[str, np.ndarray], *,
+                    tolerances: Mapping[str, float] | None = None) -> tuple[dict, int]:
+    """B1 ratio, mean squared scaled difference and Theil's figures of every channel, in one pass.
+
+    Parameters
+    ----------
+    traj_s, traj_f : mapping of str to ndarray
+        With ``t`` and every channel of :data:`ALL_CHANNELS` (SI, radians); compared on the
+        common prefix.
+    tolerances : mapping, optional
+        Overrides of :data:`DEFAULT_TOLERANCES` (user units).
+
+    Returns
+    -------
+    figures : dict of str to ndarray (6,)
+        Channel -> ``(B1, mean (Delta/tol)^2, U, bias, variance, covariance)``; NaN where the
+        channel has a NaN sample or there are fewer than :data:`MIN_SAMPLES` samples.
+    n : int
+        Number of common samples.
+    """
+    tol = si_tolerances(tolerances)
+    cs, cf, n = _common_prefix(traj_s, traj_f, ALL_CHANNELS)
+    if n < MIN_SAMPLES:
+        return {ch: np.full(6, math.nan) for ch in ALL_CHANNELS}, n
+    S = np.stack([cs[ch] for ch in ALL_CHANNELS])
+    F = np.stack([cf[ch] for ch in ALL_CHANNELS])
+    scale = np.array([tol[ch] for ch in ALL_CHANNELS])
+    out = np.empty((len(ALL_CHANNELS), 6))
+    _channel_stats(S, F, scale, scale, out)
+    return {ch: out[i] for i, ch in enumerate(ALL_CHANNELS)}, n
+
+
+def bounded_figures(traj_s: Mapping[str, np.ndarray], traj_f: Mapping[str, np.ndarray], *,
+                    tolerances: Mapping[str, float] | None = None,
+                    channels: Sequence[str] | None = None) -> dict[str, float | bool]:
+    """B1, B2 and B3 with their pass flags, and each channel's own flags, from one pass.
+
+    Returns
+    -------
+    dict
+        The keys of :func:`b1_tolerance_box`, :func:`b2_weighted_rms` and :func:`b3_theil`,
+        plus ``B1_<ch>_pass`` (``B1_<ch> <= 1``) and ``B3_<ch>_pass`` (``B3_<ch> <= 0.25``)
+        for every channel of :data:`ALL_CHANNELS`.
+    """
+    verdict = _verdict_channels(channels)
+    figs, n = channel_figures(traj_s, traj_f, tolerances=tolerances)
+    out: dict[str, float | bool] = {}
+    for ch in ALL_CHANNELS:
+        out[f"B1_{ch}"] = float(figs[ch][0])
+    out["B1"] = float(np.max([out[f"B1_{ch}"] for ch in verdict]))  # NaN propagates
+    out["B1_pass"] = _ok(out["B1"], B1_LIMIT)
+    j = math.sqrt(float(np.mean([figs[ch][1] for ch in verdict])))
+    out["B2"] = j
+    out["B2_pass"] = _ok(j, B2_LIMIT)
+    for ch in ALL_CHANNELS:
+        for suffix, value in zip(_B3_SUFFIXES, figs[ch][2:]):
+            out[f"B3_{ch}{suffix}"] = float(value)
+    out["B3_pass"] = all(_ok(out[f"B3_{ch}"], B3_LIMIT) for ch in verdict)
+    for ch in ALL_CHANNELS:
+        out[f"B1_{ch}_pass"] = _ok(out[f"B1_{ch}"], B1_LIMIT)
+        out[f"B3_{ch}_pass"] = _ok(out[f"B3_{ch}"], B3_LIMIT)
+    return out
+
 
 def b1_tolerance_box(
     traj_s: Mapping[str, np.ndarray],
@@ -38,17 +155,8 @@ def b1_tolerance_box(
         ratio over the verdict channels; ``B1_pass``, ``B1 <= 1``.  NaN / False for
         fewer than :data:`MIN_SAMPLES` common samples.
     """
-    tol = si_tolerances(tolerances)
-    verdict = _verdict_channels(channels)
-    cs, cf, n = _common_prefix(traj_s, traj_f, ALL_CHANNELS)
-    out: dict[str, float | bool] = {}
-    for ch in ALL_CHANNELS:
-        out[f"B1_{ch}"] = (
-            float(np.max(np.abs(cf[ch] - cs[ch])) / tol[ch]) if n >= MIN_SAMPLES else math.nan
-        )
-    out["B1"] = float(np.max([out[f"B1_{ch}"] for ch in verdict]))  # NaN propagates
-    out["B1_pass"] = _ok(out["B1"], B1_LIMIT)
-    return out
+    row = bounded_figures(traj_s, traj_f, tolerances=tolerances, channels=channels)
+    return {k: row[k] for k in (*(f"B1_{ch}" for ch in ALL_CHANNELS), "B1", "B1_pass")}
 
 
 def b2_weighted_rms(
@@ -68,15 +176,8 @@ def b2_weighted_rms(
     dict
         ``B2`` [-] and ``B2_pass`` (``J <= 0.5``); NaN / False for too few samples.
     """
-    tol = si_tolerances(tolerances)
-    verdict = _verdict_channels(channels)
-    cs, cf, n = _common_prefix(traj_s, traj_f, verdict)
-    if n < MIN_SAMPLES:
-        j = math.nan
-    else:
-        scaled = np.stack([(cf[ch] - cs[ch]) / tol[ch] for ch in verdict])  # (n_channels, n)
-        j = float(np.sqrt(np.mean(scaled**2)))
-    return {"B2": j, "B2_pass": _ok(j, B2_LIMIT)}
+    row = bounded_figures(traj_s, traj_f, tolerances=tolerances, channels=channels)
+    return {"B2": row["B2"], "B2_pass": row["B2_pass"]}
 
 
 def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray, *,
@@ -99,6 +200,9 @@ def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray, *,
     (pitch, whose deviations are round-off) is not judged by noise over noise: there U
     measures the difference in tolerance units instead, as B1 does.
 
+    Computed in the same compiled pass as B1 and B2 (:func:`channel_figures`), from the
+    sums of the deviations and their products.
+
     Parameters
     ----------
     y_s, y_f : ndarray, shape (n,)
@@ -112,16 +216,11 @@ def theil_decomposition(y_s: np.ndarray, y_f: np.ndarray, *,
         In [0, 1].  When the deviation series are identical (``MSE = 0``, the 0/0 case)
         all four are defined as 0: there is no difference to apportion.
     """
-    d_s = y_s - y_s[0]
-    d_f = y_f - y_f[0]
-    mse = float(np.mean((d_f - d_s) ** 2))
-    if mse == 0.0:
-        return 0.0, 0.0, 0.0, 0.0
-    u = math.sqrt(mse) / max(math.sqrt(np.mean(d_s**2)) + math.sqrt(np.mean(d_f**2)), floor)
-    m_s, m_f = float(np.mean(d_s)), float(np.mean(d_f))
-    s_s, s_f = float(np.std(d_s)), float(np.std(d_f))
-    cov = float(np.mean((d_s - m_s) * (d_f - m_f)))
-    return u, (m_f - m_s) ** 2 / mse, (s_f - s_s) ** 2 / mse, 2.0 * (s_f * s_s - cov) / mse
+    S = np.ascontiguousarray(y_s, dtype=float).reshape(1, -1)
+    F = np.ascontiguousarray(y_f, dtype=float).reshape(1, -1)
+    out = np.empty((1, 6))
+    _channel_stats(S, F, np.ones(1), np.array([float(floor)]), out)
+    return float(out[0, 2]), float(out[0, 3]), float(out[0, 4]), float(out[0, 5])
 
 
 def b3_theil(
@@ -151,54 +250,142 @@ def b3_theil(
         for every channel of :data:`ALL_CHANNELS`; ``B3_pass`` when ``U <= 0.25`` on
         every verdict channel.  NaN / False for too few samples.
     """
-    verdict = _verdict_channels(channels)
-    tol = si_tolerances(tolerances)
-    cs, cf, n = _common_prefix(traj_s, traj_f, ALL_CHANNELS)
-    out: dict[str, float | bool] = {}
-    for ch in ALL_CHANNELS:
-        values = (theil_decomposition(cs[ch], cf[ch], floor=tol[ch]) if n >= MIN_SAMPLES
-                  else (math.nan,) * 4)
-        for suffix, value in zip(_B3_SUFFIXES, values):
-            out[f"B3_{ch}{suffix}"] = float(value)
-    out["B3_pass"] = all(_ok(out[f"B3_{ch}"], B3_LIMIT) for ch in verdict)
-    return out
+    row = bounded_figures(traj_s, traj_f, tolerances=tolerances, channels=channels)
+    keys = [f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in _B3_SUFFIXES]
+    return {**{k: row[k] for k in keys}, "B3_pass": row["B3_pass"]}
 
 
 @njit(**KERNEL_OPTIONS)
-def _frechet_rows(p, q):
-    # c[i, j] = max(d(p_i, q_j), min(c[i-1, j], c[i-1, j-1], c[i, j-1])), one row at a time.
-    n, m, dim = p.shape[0], q.shape[0], p.shape[1]
+def _dist2(p, q, i, j):
+    # squared distance: the recursion only compares and takes max / min, so it runs on
+    # squares and takes one square root at the end
+    acc = 0.0
+    for k in range(p.shape[1]):
+        diff = p[i, k] - q[j, k]
+        acc += diff * diff
+    return acc
+
+
+FRECHET_BAND = 8
+"""Half-width [samples] of the band around the diagonal in which a first, cheap pass of the
+Frechet recursion finds a coupling; its value bounds the exact pass (:func:`discrete_frechet`)."""
+FRECHET_PRUNED_FRACTION = 0.3
+"""The pruned pass gives up after visiting this fraction of the cells and the full recursion
+runs instead (its tight loop costs about 0.6 of the pruned one's per cell)."""
+
+
+@njit(**KERNEL_OPTIONS)
+def _diagonal_coupling(p, q):
+    # The value of the monotone coupling (floor(k (n-1)/(L-1)), floor(k (m-1)/(L-1))), k < L.
+    n, m = p.shape[0], q.shape[0]
+    L = max(n, m)
+    value = 0.0
+    for k in range(L):
+        i = (k * (n - 1)) // (L - 1) if L > 1 else 0
+        j = (k * (m - 1)) // (L - 1) if L > 1 else 0
+        value = max(value, _dist2(p, q, i, j))
+    return value
+
+
+@njit(**KERNEL_OPTIONS)
+def _frechet_full(p, q):
+    """The recursion over every cell (squared distances), in a tight loop without bookkeeping."""
+    n, m = p.shape[0], q.shape[0]
     prev = np.empty(m)
     cur = np.empty(m)
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for k in range(dim):
-                diff = p[i, k] - q[j, k]
-                acc += diff * diff
-            d = math.sqrt(acc)
-            if i == 0 and j == 0:
-                best = 0.0
-            elif i == 0:
-                best = cur[j - 1]
-            elif j == 0:
-                best = prev[0]
-            else:
-                best = min(prev[j], prev[j - 1], cur[j - 1])
-            if math.isnan(d) or math.isnan(best):
-                cur[j] = math.nan
-            else:
-                cur[j] = max(d, best)
+    acc = 0.0
+    for j in range(m):
+        acc = max(acc, _dist2(p, q, 0, j))
+        prev[j] = acc
+    for i in range(1, n):
+        cur[0] = max(prev[0], _dist2(p, q, i, 0))
+        for j in range(1, m):
+            d = _dist2(p, q, i, j)
+            b = min(prev[j], prev[j - 1], cur[j - 1])
+            cur[j] = d if d > b else b
         prev, cur = cur, prev
     return prev[m - 1]
+
+
+@njit(**KERNEL_OPTIONS)
+def _frechet_pruned(p, q, bound, band, max_visited):
+    """The Frechet recursion over the cells with ``d <= bound`` (and within ``band``, if >= 0).
+
+    ``c[i, j] = max(d_ij, min(c[i-1, j], c[i-1, j-1], c[i, j-1]))`` runs row by row over the
+    kept cells reachable from (0, 0) only: those of row i start at the first reachable cell
+    of row i-1 and end at the last cell reachable from it.  With ``band < 0`` and ``bound``
+    at least the distance, the result is exact (an optimal coupling has no cell above dF);
+    with a band it is the best coupling inside the band, an upper bound of dF.  Returns
+    ``(value, cells visited)``; the value is inf when (n-1, m-1) is not reachable, NaN when
+    more than ``max_visited`` cells would be visited (then the full recursion is cheaper).
+    """
+    n, m = p.shape[0], q.shape[0]
+    span = max(n, m) - 1
+    inf = math.inf
+    prev = np.full(m, inf)
+    cur = np.full(m, inf)
+    visited = 0
+    lo_prev, hi_prev = 0, -1
+    for i in range(n):
+        lo, hi = -1, -1
+        start = 0 if i == 0 else lo_prev
+        for j in range(start, m):
+            if j > hi_prev + 1 and (j == start or cur[j - 1] == inf):
+                break  # nothing further right is reachable in this row
+            visited += 1
+            if visited > max_visited:
+                return math.nan, visited
+            d = _dist2(p, q, i, j)
+            best = inf
+            if i == 0 and j == 0:
+                best = 0.0
+            else:
+                if i > 0 and lo_prev <= j <= hi_prev:
+                    best = min(best, prev[j])
+                if i > 0 and j > 0 and lo_prev <= j - 1 <= hi_prev:
+                    best = min(best, prev[j - 1])
+                if j > start:
+                    best = min(best, cur[j - 1])
+            kept = d <= bound and (band < 0 or abs(i * (m - 1) - j * (n - 1)) <= band * span)
+            value = max(d, best) if kept else inf
+            cur[j] = value
+            if value < inf:
+                if lo < 0:
+                    lo = j
+                hi = j
+        if lo < 0:
+            return inf, visited
+        for j in range(start, hi + 1):
+            prev[j] = cur[j]
+        lo_prev, hi_prev = lo, hi
+    return (prev[m - 1] if hi_prev == m - 1 else inf), visited
+
+
+@njit(**KERNEL_OPTIONS)
+def _frechet(p, q, band, max_fraction):
+    bound = _diagonal_coupling(p, q)
+    cells = p.shape[0] * q.shape[0]
+    banded, visited = _frechet_pruned(p, q, bound, band, cells)
+    bound = min(bound, banded)
+    value, pruned = _frechet_pruned(p, q, bound, -1, max_fraction * cells)
+    if math.isnan(value):  # most cells are within the bound: no pruning pays
+        return math.sqrt(_frechet_full(p, q)), visited + pruned + cells
+    return math.sqrt(value), visited + pruned
 
 
 def discrete_frechet(p: np.ndarray, q: np.ndarray) -> float:
     """Discrete Frechet distance between two polylines (Eiter and Mannila, 1994).
 
-    The coupling recursion ``c[i, j] = max(d(p_i, q_j), min(c[i-1, j], c[i-1, j-1], c[i, j-1]))``
-    is evaluated row by row in a compiled loop: O(n m) work, O(m) memory (about 1 ms for
-    two 629-point runs).
+    Exact.  The coupling recursion ``c[i, j] = max(d(p_i, q_j), min(c[i-1, j], c[i-1, j-1],
+    c[i, j-1]))`` is evaluated in a compiled loop over the cells that can lie on an optimal
+    coupling only.  The value ``U`` of any coupling bounds the distance (``dF <= U``), and
+    every cell of an optimal coupling has ``d(p_i, q_j) <= dF <= U``; so the cells with
+    ``d > U`` are dropped without changing the result, and the recursion visits only the
+    kept cells reachable from ``(0, 0)``.  ``U`` is the better of the diagonal coupling and
+    the best coupling within :data:`FRECHET_BAND` samples of the diagonal (a first, cheap
+    pass).  For two runs that stay close this is a few percent of the ``n m`` cells (the
+    nominal pair at CY_dm = 0.3: 6 %); for runs far apart most cells are within ``U``, and
+    past :data:`FRECHET_PRUNED_FRACTION` of them the plain recursion over all cells runs.
 
     Parameters
     ----------
@@ -213,9 +400,9 @@ def discrete_frechet(p: np.ndarray, q: np.ndarray) -> float:
     """
     p = np.ascontiguousarray(p, dtype=float)
     q = np.ascontiguousarray(q, dtype=float)
-    if len(p) == 0 or len(q) == 0:
+    if len(p) == 0 or len(q) == 0 or not (np.isfinite(p).all() and np.isfinite(q).all()):
         return math.nan
-    return float(_frechet_rows(p, q))
+    return float(_frechet(p, q, FRECHET_BAND, FRECHET_PRUNED_FRACTION)[0])
 
 
 def b4_frechet(

@@ -25,10 +25,15 @@ DEFAULT_TOLERANCES: dict[str, float] = {
 """Default tolerances in user units (deg, m/s, deg/s, m), after FAA 14 CFR Part 60."""
 
 ALL_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h", "dm", "dP")
-"""Every channel that gets B1/B3 figures; each is a trajectory column of the same name."""
+"""Every channel that gets B1/B3 figures and pass flags; each is a trajectory column of the same name."""
 
-DEFAULT_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h")
-"""Channels entering the B1/B2/B3 verdicts unless the study lists others."""
+DEFAULT_CHANNELS = ("theta", "pitch", "alpha", "q")
+"""The controlled channels (the coordinates of the cascade): the B1/B2/B3 verdict channels
+unless the study lists others."""
+
+INTERNAL_CHANNELS = ("v", "h")
+"""The channels the design does not control (the internal dynamics): figures and pass flags
+always, verdict only when listed."""
 
 CHECKS = ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
 """Registry of checks, in report order; each has a ``<check>_pass`` column."""
@@ -40,8 +45,9 @@ CHECK_DESCRIPTIONS: dict[str, str] = {
     "B4": "discrete Frechet distance in the scaled (theta, pitch) plane <= 1",
     "T1": "same outcome class (tracking or not) and same run status",
     "T2": "same ultimate bound of V = e_theta^2 + e_pitch^2 (tolerance units)",
-    "T3": "same eigenvalue sign counts of the closed-loop Jacobian at matching times",
-    "T4": "same sign of the largest finite-time Lyapunov exponent",
+    "T3": "same canonical signature: eigenvalue counts of J_e by sign of Re (dead band eta) "
+          "at every time valid in both runs",
+    "T4": "same attractivity: the largest Re of J_e over the valid times is < 0 in both or in neither",
     "T5": "same number of significant overshoots of e_theta and e_pitch, within one",
 }
 
@@ -57,9 +63,6 @@ _TOLERANCE_KEYS: dict[str, tuple[str, float]] = {
     "dm": ("dm_deg", _DEG),
     "dP": ("dP_deg", _DEG),
 }
-
-REDUCED_STATE = ("v", "theta", "alpha", "q", "dP")
-"""Order of the reduced state on which the engine's Jacobians are taken."""
 
 MIN_SAMPLES = 2
 """Fewest samples (per run and in common) for which any metric is defined."""
@@ -84,12 +87,15 @@ V_FLOOR = 1e-12
 
 ETA = 1e-3
 """T3 dead band of the real parts separating stable / centre / unstable [1/s]."""
-JACOBIAN_TIMES = 12
-"""Default number of evenly spaced times at which the engine evaluates Jacobians for T3."""
-MIN_JACOBIAN_TIMES = 10
-"""The spec's minimum number of Jacobian times."""
-JACOBIAN_SPAN = (0.05, 0.95)
-"""First and last Jacobian time as fractions of the horizon (interior of the run)."""
+CANONICAL_TIMES = 24
+"""Number of evenly spaced times at which the canonical spectrum is evaluated for T3/T4."""
+CANONICAL_SPAN = (0.05, 0.95)
+"""First and last canonical time as fractions of the horizon (interior of the run)."""
+ONSET_TIMES = 24
+"""At most this many limit onsets per run (the last valid sample before a limit becomes
+active) join the canonical times of a pair."""
+NO_VALID_TIME = "T3: no valid time"
+"""Added to a pair's ``reason`` when no time is valid in both runs (T3 then fails)."""
 
 OVERSHOOT_FRACTION = 0.05
 """T5: an overshoot is significant when its extreme |e| exceeds this fraction of the reference."""
@@ -104,6 +110,11 @@ _GRID_ATOL = 1e-9  # [s]; the two runs of a pair come from the same t_k = k * dt
 
 _B3_SUFFIXES = ("", "_bias", "_variance", "_covariance")
 
+T3_LIST_COLUMNS = ("T3_times", "T3_eig_re_simplified", "T3_eig_im_simplified",
+                   "T3_eig_re_full", "T3_eig_im_full")
+"""The T3 columns that hold lists (Arrow ``list<double>`` for the times, ``list<list<double>>``
+for the eigenvalues: one list of four per compared time)."""
+
 PAIR_COLUMNS: tuple[str, ...] = (
     ("status_simplified", "status_full", "reason")
     + tuple(f"B1_{ch}" for ch in ALL_CHANNELS)
@@ -112,13 +123,19 @@ PAIR_COLUMNS: tuple[str, ...] = (
     + ("B4",)
     + ("T1_outcome_simplified", "T1_outcome_full")
     + ("T2_V_final_simplified", "T2_V_final_full", "T2_decay_simplified", "T2_decay_full")
-    + ("T3_signature_simplified", "T3_signature_full", "T3_compared", "T3_mismatches")
-    + ("T4_ftle_simplified", "T4_ftle_full")
+    + T3_LIST_COLUMNS
+    + ("T3_shift", "T3_margin_simplified", "T3_margin_full", "T3_n_times", "T3_excluded")
+    + ("T4_max_re_simplified", "T4_max_re_full")
     + ("T5_overshoots_simplified", "T5_overshoots_full")
+    + ("internal_max_re_simplified", "internal_max_re_full")
     + tuple(f"{check}_pass" for check in CHECKS)
+    + tuple(f"B1_{ch}_pass" for ch in ALL_CHANNELS)
+    + tuple(f"B3_{ch}_pass" for ch in ALL_CHANNELS)
     + ("bounded", "equivalent", "adequate")
 )
-"""The keys of :func:`compare_pair`'s row, in column order."""
+"""The keys of :func:`compare_pair`'s row, in column order.  ``B1_<ch>_pass`` and
+``B3_<ch>_pass`` are each channel's own flags (internal and control channels included),
+whether or not it is a verdict channel."""
 
 TRACKING = "tracking"
 NOT_TRACKING = "not_tracking"

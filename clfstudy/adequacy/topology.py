@@ -1,17 +1,20 @@
-"""Topological equivalence T1-T5: outcome class, attractor, local stability, FTLE sign, overshoots."""
+"""Topological equivalence T1-T5: outcome class, attractor, canonical signature, attractivity, overshoots."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
+from numba import njit
 
+from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 from clfstudy.trajectory import MODELS
 
-from .common import (ETA, FINAL_WINDOW_FRACTION, JACOBIAN_SPAN, JACOBIAN_TIMES, MIN_JACOBIAN_TIMES,
-                     MIN_SAMPLES, NOT_TRACKING, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR,
-                     OVERSHOOT_SLACK, REDUCED_STATE, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND,
-                     V_FLOOR, _check_status, _columns, _ok, si_tolerances)
+from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, FINAL_WINDOW_FRACTION, MIN_SAMPLES,
+                     NOT_TRACKING, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK,
+                     TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR, _check_status, _columns,
+                     _ok, si_tolerances)
 
 def tracking_outcome(
     cols: Mapping[str, np.ndarray],
@@ -167,36 +170,68 @@ def t2_attractor(
     }
 
 
-def jacobian_times(t_end: float, *, n: int = JACOBIAN_TIMES) -> np.ndarray:
-    """Times at which the engine evaluates the closed-loop Jacobians for T3.
+def canonical_times(t_end: float, *, n: int = CANONICAL_TIMES) -> np.ndarray:
+    """The planned times of the canonical spectrum (T3, T4, internal dynamics).
 
     Parameters
     ----------
     t_end : float
         Planned horizon [s], > 0.
     n : int, optional
-        Number of times, at least :data:`MIN_JACOBIAN_TIMES`.
+        Number of times, at least :data:`CANONICAL_TIMES` (the spec's minimum).
 
     Returns
     -------
     ndarray, shape (n,)
-        Evenly spaced over ``[0.05 t_end, 0.95 t_end]`` (:data:`JACOBIAN_SPAN`) [s],
-        away from the initial transient and the end of the grid.
+        Evenly spaced over ``[0.05 t_end, 0.95 t_end]`` (:data:`CANONICAL_SPAN`) [s], away
+        from the initial transient and the end of the run.  The pipeline takes the output
+        sample nearest to each.
     """
     if not (isinstance(t_end, (int, float, np.number)) and math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end must be a finite positive time in s, got {t_end!r}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < MIN_JACOBIAN_TIMES:
-        raise ValueError(f"n must be an integer >= {MIN_JACOBIAN_TIMES} (spec: T3), got {n!r}")
-    return np.linspace(JACOBIAN_SPAN[0] * t_end, JACOBIAN_SPAN[1] * t_end, int(n))
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < CANONICAL_TIMES:
+        raise ValueError(f"n must be an integer >= {CANONICAL_TIMES} (spec: T3), got {n!r}")
+    return np.linspace(CANONICAL_SPAN[0] * t_end, CANONICAL_SPAN[1] * t_end, int(n))
 
 
-def stability_counts(jacobians: np.ndarray, *, eta: float = ETA) -> np.ndarray:
+@dataclass(frozen=True)
+class RunSpectrum:
+    """One run's canonical spectrum at the planned times (:func:`canonical_times`).
+
+    Attributes
+    ----------
+    times : ndarray (n,)
+        The times [s] (output samples); the same for both runs of a pair.
+    eigenvalues : ndarray of complex (n, 4)
+        Eigenvalues of J_e [1/s] sorted by real part; NaN rows where not valid.
+    internal_max_re : ndarray (n,)
+        Largest real part of the (v, h) Jacobian's eigenvalues [1/s]; NaN where not valid.
+    valid : ndarray of bool (n,)
+        Reached by the run, phi feasible and no limit active.
+    """
+
+    times: np.ndarray
+    eigenvalues: np.ndarray
+    internal_max_re: np.ndarray
+    valid: np.ndarray
+
+    def __post_init__(self):
+        n = len(self.times)
+        shapes = {"eigenvalues": (np.shape(self.eigenvalues), (n, 4)),
+                  "internal_max_re": (np.shape(self.internal_max_re), (n,)),
+                  "valid": (np.shape(self.valid), (n,))}
+        for name, (got, want) in shapes.items():
+            if got != want:
+                raise ValueError(f"RunSpectrum.{name} must have shape {want} for {n} times, got {got}")
+
+
+def signature_counts(eigenvalues: np.ndarray, *, eta: float = ETA) -> np.ndarray:
     """Counts of eigenvalues by the sign of their real part, per time.
 
     Parameters
     ----------
-    jacobians : ndarray, shape (n_times, k, k)
-        Closed-loop Jacobians [1/s] (k = 5 on :data:`REDUCED_STATE`).
+    eigenvalues : ndarray of complex (n_times, k)
+        Spectra [1/s].
     eta : float, optional
         Dead band [1/s].
 
@@ -204,83 +239,97 @@ def stability_counts(jacobians: np.ndarray, *, eta: float = ETA) -> np.ndarray:
     -------
     ndarray of int, shape (n_times, 3)
         ``(n_stable, n_centre, n_unstable)`` with ``Re < -eta``, ``|Re| <= eta``,
-        ``Re > eta``; a row of -1 where the Jacobian is not finite.
+        ``Re > eta``; a row of -1 where a spectrum is not finite.
     """
-    jac = np.asarray(jacobians, dtype=float)
-    if jac.ndim != 3 or jac.shape[1] != jac.shape[2]:
-        raise ValueError(
-            f"jacobians must have shape (n_times, {len(REDUCED_STATE)}, {len(REDUCED_STATE)}), "
-            f"got {jac.shape}"
-        )
-    counts = np.full((len(jac), 3), -1, dtype=int)
-    finite = np.isfinite(jac).all(axis=(1, 2))
-    if finite.any():
-        re = np.linalg.eigvals(jac[finite]).real  # (n_finite, k)
-        counts[finite] = np.stack(
-            [(re < -eta).sum(axis=1), (np.abs(re) <= eta).sum(axis=1), (re > eta).sum(axis=1)],
-            axis=1,
-        )
+    lam = np.asarray(eigenvalues)
+    if lam.ndim != 2:
+        raise ValueError(f"eigenvalues must have shape (n_times, k), got {lam.shape}")
+    re = lam.real
+    counts = np.stack([(re < -eta).sum(axis=1), (np.abs(re) <= eta).sum(axis=1),
+                       (re > eta).sum(axis=1)], axis=1)
+    counts[~np.isfinite(lam).all(axis=1)] = -1
     return counts
 
 
-def _signature(counts: np.ndarray) -> str:
-    return ";".join("nan" if row[0] < 0 else ",".join(str(int(c)) for c in row) for row in counts)
-
-
-def t3_stability(
-    jacobians_s: np.ndarray | None,
-    jacobians_f: np.ndarray | None,
-    *,
-    eta: float = ETA,
-) -> dict[str, str | int | bool]:
-    """T3, the same local stability structure at matching times.
-
-    Both arrays are taken at the same times (:func:`jacobian_times`); a run that stopped
-    early has fewer, so the first ``min(n_s, n_f)`` times are compared.
+def t3_signature(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None, *,
+                 eta: float = ETA) -> dict:
+    """T3, the same canonical signature at every time valid in both runs.
 
     Parameters
     ----------
-    jacobians_s, jacobians_f : ndarray, shape (n_times, 5, 5), or None
-        Closed-loop Jacobians of each run on :data:`REDUCED_STATE` [1/s]; None when the
-        engine did not provide them.
+    spectrum_s, spectrum_f : RunSpectrum or None
+        The two runs' spectra at the same planned times; None when a run produced none
+        (an ``error`` run): then nothing is compared.
     eta : float, optional
-        Dead band of :func:`stability_counts` [1/s].
+        Dead band of :func:`signature_counts` [1/s].
 
     Returns
     -------
     dict
-        ``T3_signature_simplified``, ``T3_signature_full``: the per-time count triples
-        ``"n_stable,n_centre,n_unstable"`` joined by ``";"`` (``"nan"`` for a non-finite
-        Jacobian; ``""`` when None); ``T3_compared`` (int), the number of matching times;
-        ``T3_mismatches`` (int), those whose triples differ (a non-finite one always
-        differs); ``T3_pass``, at least one time compared and no mismatch.
+        ``T3_times`` (list of the compared times [s]); ``T3_eig_re_simplified``,
+        ``T3_eig_im_simplified``, ``T3_eig_re_full``, ``T3_eig_im_full`` (per compared time
+        a list of the four eigenvalues' real or imaginary parts, sorted by real part
+        [1/s]); ``T3_shift`` (max over compared times of ``max_i |lambda_F,i - lambda_S,i|``
+        [1/s]); ``T3_margin_simplified``, ``T3_margin_full`` (min over compared times of
+        ``min_i |Re lambda_i|`` [1/s]); ``T3_n_times`` (compared), ``T3_excluded`` (planned
+        times not valid in one of the runs); ``T3_pass``: at least one compared time and
+        equal counts at each.  The figures are NaN without a compared time.
     """
-    cs = None if jacobians_s is None else stability_counts(jacobians_s, eta=eta)
-    cf = None if jacobians_f is None else stability_counts(jacobians_f, eta=eta)
-    if cs is None or cf is None:
-        compared = mismatches = 0
+    if spectrum_s is not None and spectrum_f is not None:
+        if not np.array_equal(spectrum_s.times, spectrum_f.times):
+            raise ValueError("the two spectra are not at the same times; evaluate both runs at "
+                             "canonical_times(t_end) of the case")
+        both = spectrum_s.valid & spectrum_f.valid
+        planned = len(spectrum_s.times)
     else:
-        compared = min(len(cs), len(cf))
-        a, b = cs[:compared], cf[:compared]
-        mismatches = int(np.sum(np.any(a != b, axis=1) | (a[:, 0] < 0) | (b[:, 0] < 0)))
-    return {
-        "T3_signature_simplified": "" if cs is None else _signature(cs),
-        "T3_signature_full": "" if cf is None else _signature(cf),
-        "T3_compared": int(compared),
-        "T3_mismatches": int(mismatches),
-        "T3_pass": bool(compared > 0 and mismatches == 0),
-    }
+        both = np.zeros(0, dtype=bool)
+        planned = len((spectrum_s or spectrum_f).times) if (spectrum_s or spectrum_f) else 0
+    out: dict = {"T3_times": [], "T3_eig_re_simplified": [], "T3_eig_im_simplified": [],
+                 "T3_eig_re_full": [], "T3_eig_im_full": [], "T3_shift": math.nan,
+                 "T3_margin_simplified": math.nan, "T3_margin_full": math.nan}
+    n = int(both.sum())
+    ok = False
+    if n:
+        ls, lf = spectrum_s.eigenvalues[both], spectrum_f.eigenvalues[both]
+        out["T3_times"] = spectrum_s.times[both].tolist()
+        for model, lam in ((MODELS[0], ls), (MODELS[1], lf)):
+            out[f"T3_eig_re_{model}"] = lam.real.tolist()
+            out[f"T3_eig_im_{model}"] = lam.imag.tolist()
+            out[f"T3_margin_{model}"] = float(np.min(np.abs(lam.real)))
+        out["T3_shift"] = float(np.max(np.abs(lf - ls)))
+        ok = bool(np.array_equal(signature_counts(ls, eta=eta), signature_counts(lf, eta=eta)))
+    out["T3_n_times"] = n
+    out["T3_excluded"] = int(planned - n)
+    out["T3_pass"] = ok
+    return out
 
 
-def t4_ftle(ftle_s: float, ftle_f: float) -> dict[str, float | bool]:
-    """T4, the same sign of the largest finite-time Lyapunov exponents [1/s].
+def _max_over_valid(values: np.ndarray, valid: np.ndarray) -> float:
+    return float(np.max(values[valid])) if valid.any() else math.nan
 
-    Passes when both are finite and ``sign(ftle_s) == sign(ftle_f)`` (both contracting,
-    both expanding, or both exactly 0).  NaN (a failed run) never passes.
+
+def t4_attractivity(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None) -> dict:
+    """T4, the same attractivity of the cascade, and the internal dynamics of each run.
+
+    Returns
+    -------
+    dict
+        ``T4_max_re_simplified``, ``T4_max_re_full``: the largest real part of J_e's
+        eigenvalues over the valid times of that run [1/s] (NaN without a valid time);
+        ``T4_pass`` when both are finite and both < 0 or both >= 0.
+        ``internal_max_re_simplified``, ``internal_max_re_full``: the largest real part of
+        the (v, h) Jacobian's eigenvalues over the same times [1/s] (reported, not judged).
     """
-    s, f = float(ftle_s), float(ftle_f)
-    ok = math.isfinite(s) and math.isfinite(f) and np.sign(s) == np.sign(f)
-    return {"T4_ftle_simplified": s, "T4_ftle_full": f, "T4_pass": bool(ok)}
+    out: dict = {}
+    for model, spec in ((MODELS[0], spectrum_s), (MODELS[1], spectrum_f)):
+        if spec is None:
+            out[f"T4_max_re_{model}"] = out[f"internal_max_re_{model}"] = math.nan
+            continue
+        out[f"T4_max_re_{model}"] = _max_over_valid(spec.eigenvalues.real.max(axis=1), spec.valid)
+        out[f"internal_max_re_{model}"] = _max_over_valid(spec.internal_max_re, spec.valid)
+    s, f = out[f"T4_max_re_{MODELS[0]}"], out[f"T4_max_re_{MODELS[1]}"]
+    out["T4_pass"] = bool(math.isfinite(s) and math.isfinite(f) and (s < 0.0) == (f < 0.0))
+    return out
 
 
 def significant_overshoots(e: np.ndarray, *, tolerance: float) -> int:
@@ -313,13 +362,32 @@ def significant_overshoots(e: np.ndarray, *, tolerance: float) -> int:
     if len(e) < MIN_SAMPLES:
         return 0
     threshold = OVERSHOOT_FRACTION * max(abs(e[0]), OVERSHOOT_REFERENCE_FLOOR * tolerance)
-    nonzero = np.flatnonzero(e != 0.0)
-    sign = np.sign(e[nonzero])
-    starts = nonzero[1:][sign[1:] != sign[:-1]]  # first sample of each new sign
-    if len(starts) == 0:
-        return 0
-    extremes = np.maximum.reduceat(np.abs(e), starts)  # segment k: [starts[k], starts[k+1])
-    return int(np.sum(extremes > threshold))
+    return int(_count_overshoots(np.ascontiguousarray(e), threshold))
+
+
+@njit(**KERNEL_OPTIONS)
+def _count_overshoots(e, threshold):
+    # A segment starts at the first sample of each new sign (zeros keep the previous sign) and
+    # runs to the next start; its extreme |e| over all its samples is the overshoot.
+    count = 0
+    sign = 0
+    started = False
+    extreme = 0.0
+    for k in range(e.shape[0]):
+        x = e[k]
+        if x != 0.0:
+            s = 1 if x > 0.0 else -1
+            if sign != 0 and s != sign:
+                if started and extreme > threshold:
+                    count += 1
+                started = True
+                extreme = 0.0
+            sign = s
+        if started:
+            extreme = max(extreme, abs(x))
+    if started and extreme > threshold:
+        count += 1
+    return count
 
 
 def t5_overshoots(

@@ -17,7 +17,10 @@ The figures, in page order:
 * ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
   inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`);
 * ``distributions`` — histograms of B1..B4 with their pass limits;
-* ``topology`` — T4 exponents of S against F, T3 agreement per case and Jacobian time;
+* ``topology`` — T4 (largest Re of the canonical spectrum) of S against F, T3 margins and
+  spectral shift, the internal (v, h) dynamics;
+* ``along_axis_<k>`` — for each numeric axis (at most four): each check's pass fraction
+  along it, and the canonical eigenvalues of S and F against it;
 * ``provenance`` — the study file, versions, hashes, times.
 
 Figures are plain ``Figure`` objects rendered by Agg: no pyplot, no global backend; the
@@ -35,7 +38,7 @@ The modules, each importing only those above it:
 * :mod:`.context` — :class:`ReportContext`, :func:`make_context`;
 * :mod:`.layout` — the grid of the maps and the cell drawing;
 * :mod:`.adequacy_map`, :mod:`.outcome_map`, :mod:`.cases`, :mod:`.statistics`,
-  :mod:`.pages` — the figures;
+  :mod:`.along_axis`, :mod:`.pages` — the figures;
 * :mod:`.render` — drawing the figures to PNG in parallel, the PDF of the same pages;
 * :mod:`.html` — ``report/index.html``, a static page of the tables and figures;
 * this package — the registry :data:`FIGURES` and :func:`build_report`.
@@ -58,6 +61,7 @@ from matplotlib.figure import Figure
 from .. import store
 from ..version import __version__
 from .adequacy_map import B1_FLOOR, fig_adequacy_map
+from .along_axis import MAX_AXIS_PAGES, fig_along_axis
 from .axes import MAX_CATEGORIES, Axis, find_axes
 from .cases import LOG_PANEL_DECADES, fig_case
 from .context import ReportContext, make_context
@@ -88,6 +92,7 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
     **{f"case_{role}": partial(fig_case, role=role) for role in ROLES},
     "distributions": fig_distributions,
     "topology": fig_topology,
+    **{f"along_axis_{k + 1}": partial(fig_along_axis, index=k) for k in range(MAX_AXIS_PAGES)},
     "provenance": fig_provenance,
 }
 """Registry of figures, in page order: name -> function(ctx) -> Figure or None (not

@@ -13,7 +13,7 @@ from ..trajectory import STATUSES
 from ..version import __version__
 from .context import ReportContext
 from .style import _FULL_CHARS, _HALF_CHARS, TEXT_WIDTH, _clip, _text_page, _wrap
-from .values import _b3_max, _column, _flag, _num, _verdict_text, _worst_channel
+from .values import _b3_max, _column, _flag, _num, _verdict_text, _worst_channel, non_discriminating
 
 
 SUMMARY_WORST = 8
@@ -46,6 +46,9 @@ def _summary_study(ctx: ReportContext) -> list[str]:
         lines.append(f"verdicts of {len(p)} pairs: " + ", ".join(
             f"{v} {int(_flag(p, v).sum())}" for v in ("bounded", "equivalent", "adequate")))
         lines.append("  bounded = B1, B2, B3; equivalent = T1..T5; adequate = both")
+        lines += _wrap(f"  verdict channels: {', '.join(ctx.channels)}", TEXT_WIDTH)
+    elif len(ctx.models) > 1 and not getattr(ctx.study, "adequacy", True):
+        lines.append("adequacy: {enabled: false}: no pairs, no adequacy verdicts")
     else:
         lines.append("single-model study: no pairs, no adequacy verdicts")
     lines.append("")
@@ -63,12 +66,23 @@ def _summary_checks(ctx: ReportContext) -> list[str]:
     lines: list[str] = []
     if ctx.has_pairs:
         p = ctx.pairs
+        quiet = set(non_discriminating(p))
         lines.append(f"{'check':<6}{'passes':>10}   what")
         for check in adequacy.CHECKS:
             k = int(_flag(p, f"{check}_pass").sum())
-            body = _wrap(adequacy.CHECK_DESCRIPTIONS.get(check, ""), TEXT_WIDTH - 19)
+            text = adequacy.CHECK_DESCRIPTIONS.get(check, "")
+            if check in quiet:
+                text = "[did not discriminate here: passes in every pair] " + text
+            body = _wrap(text, TEXT_WIDTH - 19)
             lines.append(f"{check:<6}{f'{k}/{len(p)}':>10}   {body[0]}")
             lines.extend(" " * 19 + ln for ln in body[1:])
+        internal = [ch for ch in adequacy.INTERNAL_CHANNELS if ch not in ctx.channels]
+        if internal:
+            lines.append("internal dynamics (not in the verdict unless listed):")
+            for ch in internal:
+                k1 = int(_flag(p, f"B1_{ch}_pass").sum())
+                k3 = int(_flag(p, f"B3_{ch}_pass").sum())
+                lines.append(f"  B1_{ch:<3}{f'{k1}/{len(p)}':>9}   B3_{ch} {k3}/{len(p)}")
         lines.append("")
     if ctx.roles:
         if ctx.has_pairs:

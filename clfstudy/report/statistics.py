@@ -1,27 +1,24 @@
 """Study-wide figures: ``distributions`` (histograms of B1..B4) and ``topology`` (T3, T4).
 
-Both need pairs (None in a single-model study).  The histograms are on log scales with
-the pass limits; the topology page plots the T4 exponents of S against F, and the T3
-agreement of the eigenvalue sign counts per case and Jacobian time.
+Both need pairs (None in a single-model study or with the adequacy metrics off).  The
+histograms are on log scales with the pass limits; the topology page plots the largest
+real part of the canonical spectrum of S against F (T4), the distance of each run's
+spectrum from a bifurcation and the spectral shift (T3), and the internal (v, h) dynamics.
 """
 from __future__ import annotations
 
 import math
-import warnings
-from typing import Any
 
 import numpy as np
-import pandas as pd
-from matplotlib import colors as mcolors
 from matplotlib.figure import Figure
-from matplotlib.patches import Patch, Rectangle
+from matplotlib.patches import Rectangle
 from matplotlib.ticker import LogFormatter, MaxNLocator
 
 from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
-from .style import MISSING_COLOR, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, _figure, _fixed_figure, _note
-from .values import LIMITS, _b3_max, _column, _finite, _flag, _hashable, _num
+from .style import MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, _figure, _fixed_figure, _note
+from .values import LIMITS, _b3_max, _column, _flag, _num
 
 
 HIST_FLOOR = 1e-6
@@ -88,123 +85,126 @@ def fig_distributions(ctx: ReportContext) -> Figure | None:
 
 
 # --------------------------------------------------------------------------- topology
-def _signature(text: Any) -> np.ndarray:
-    """``"4,0,1;nan;..."`` -> array (n_times, 3) of (stable, centre, unstable), NaN rows."""
-    text = _hashable(text)
-    if not isinstance(text, str) or not text.strip():
-        return np.empty((0, 3))
-    rows = []
-    for part in text.split(";"):
-        try:
-            vals = [float(v) for v in part.split(",")]
-            rows.append(vals if len(vals) == 3 else [np.nan] * 3)
-        except ValueError:
-            rows.append([np.nan] * 3)
-    return np.asarray(rows, dtype=float)
+SYMLOG_LINTHRESH = 0.1
+"""Linear range of the symmetric-log axes of the spectrum figures [1/s]."""
+SHIFT_FLOOR = 1e-9
+"""Spectral shifts below this (S = F) are drawn at it on the log axis [1/s]."""
+
+
+def _sign_quadrants(ax, lim: float) -> None:
+    for (x0, y0), same in (((0, 0), True), ((-lim, -lim), True), ((-lim, 0), False), ((0, -lim), False)):
+        ax.add_patch(Rectangle((x0, y0), lim, lim, color="#4daf4a" if same else "#d62728",
+                               alpha=0.12, lw=0, zorder=0))
+    ax.axhline(0, color="0.3", lw=0.8)
+    ax.axvline(0, color="0.3", lw=0.8)
+    ax.plot([-lim, lim], [-lim, lim], color="0.5", ls=":", lw=1)
+    ax.set_xscale("symlog", linthresh=SYMLOG_LINTHRESH)
+    ax.set_yscale("symlog", linthresh=SYMLOG_LINTHRESH)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+
+
+def _scatter_pass(ax, xs, ys, passed, check: str) -> None:
+    ax.scatter(xs[passed], ys[passed], s=26, color="k", label=f"{check} passes")
+    ax.scatter(xs[~passed], ys[~passed], s=36, marker="X", color="#d62728", label=f"{check} fails")
 
 
 def fig_topology(ctx: ReportContext) -> Figure | None:
-    """T4 FTLE of S against F (sign quadrants), T3 agreement per case and time, unstable counts."""
+    """T4 attractivity of S against F, T3 margins and spectral shift, the internal dynamics."""
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
     fig = _figure(PAGE_SIZE)
-    gs = fig.add_gridspec(2, 2, height_ratios=[1.25, 1.0])
-    ax4, axb, axh = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, :])
+    (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
 
-    # T4
-    fs, ff = _column(p, "T4_ftle_simplified"), _column(p, "T4_ftle_full")
-    ok = np.isfinite(fs) & np.isfinite(ff)
-    ax4.set_xlabel("largest FTLE, simplified model [1/s]")
-    ax4.set_ylabel("largest FTLE, full model [1/s]")
-    ax4.set_title(f"T4: same sign of the FTLE — {int(_flag(p, 'T4_pass').sum())} of {len(p)} pass")
+    # T4: the largest Re of J_e over each run's valid times, S against F
+    s4, f4 = _column(p, "T4_max_re_simplified"), _column(p, "T4_max_re_full")
+    ok = np.isfinite(s4) & np.isfinite(f4)
+    passed = _flag(p, "T4_pass").to_numpy()
+    ax4.set_xlabel("T4: max Re λ of J_e, simplified model [1/s]")
+    ax4.set_ylabel("T4: max Re λ of J_e, full model [1/s]")
+    ax4.set_title(f"T4: the cascade attracts in both or in neither — {int(passed.sum())} of {len(p)} pass")
     if ok.any():
-        lim = 1.15 * max(np.abs(fs[ok]).max(), np.abs(ff[ok]).max(), 1e-6)
-        for (x0, y0), same in (((0, 0), True), ((-lim, -lim), True), ((-lim, 0), False), ((0, -lim), False)):
-            ax4.add_patch(Rectangle((x0, y0), lim, lim, color="#4daf4a" if same else "#d62728",
-                                    alpha=0.12, lw=0, zorder=0))
-        ax4.axhline(0, color="0.3", lw=0.8)
-        ax4.axvline(0, color="0.3", lw=0.8)
-        ax4.plot([-lim, lim], [-lim, lim], color="0.5", ls=":", lw=1)
-        passed = _flag(p, "T4_pass").to_numpy()
-        ax4.scatter(fs[ok & passed], ff[ok & passed], s=30, color="k", label="T4 passes")
-        ax4.scatter(fs[ok & ~passed], ff[ok & ~passed], s=40, marker="X", color="#d62728",
-                    label="T4 fails")
-        ax4.set_xlim(-lim, lim)
-        ax4.set_ylim(-lim, lim)
-        ax4.set_aspect("equal", adjustable="box")
+        lim = 1.5 * max(np.abs(s4[ok]).max(), np.abs(f4[ok]).max(), 1.0)
+        _sign_quadrants(ax4, lim)
+        _scatter_pass(ax4, s4[ok], f4[ok], passed[ok], "T4")
         if (~ok).any():
-            ax4.plot([], [], " ", label=f"{int((~ok).sum())} pairs without FTLE (run failed)")
-        ax4.text(0.03, 0.03, "same sign", transform=ax4.transAxes, ha="left", va="bottom",
-                 fontsize=9, color="#2e7d32")
-        ax4.text(0.03, 0.97, "opposite sign", transform=ax4.transAxes, ha="left", va="top",
-                 fontsize=9, color="#b22222")
+            ax4.plot([], [], " ", label=f"{int((~ok).sum())} pairs without a valid time in a run")
+        ax4.text(0.03, 0.03, "both attract", transform=ax4.transAxes, fontsize=9, color="#2e7d32")
+        ax4.text(0.03, 0.97, "one repels", transform=ax4.transAxes, va="top", fontsize=9, color="#b22222")
         ax4.legend(loc="lower right")
     else:
-        _note(ax4, "no pair with finite FTLEs")
+        _note(ax4, "no pair with a valid time in both runs")
 
-    # T3
-    sig = {m: [_signature(v) for v in p.get(f"T3_signature_{m}", pd.Series([""] * len(p)))]
-           for m in MODELS}
-    n_times = max([len(s) for m in MODELS for s in sig[m]] or [0])
-    t_ends = _finite(p.get("simulation.t_end", pd.Series(dtype=float)))
-    if n_times and t_ends.size and np.allclose(t_ends, t_ends[0]) and n_times >= adequacy.MIN_JACOBIAN_TIMES:
-        times = adequacy.jacobian_times(float(t_ends[0]), n=n_times)
-        tick = [f"{t:.3g}" for t in times]
-        tlabel = "Jacobian time [s]"
+    # T3: how far each run's spectrum is from a bifurcation at the compared times
+    ms, mf = _column(p, "T3_margin_simplified"), _column(p, "T3_margin_full")
+    ok3 = np.isfinite(ms) & np.isfinite(mf)
+    passed3 = _flag(p, "T3_pass").to_numpy()
+    ax3.set_xlabel("T3 margin, simplified: min |Re λ| over compared times [1/s]")
+    ax3.set_ylabel("T3 margin, full [1/s]")
+    ax3.set_title(f"T3: same signature at every compared time — {int(passed3.sum())} of {len(p)} pass")
+    if ok3.any():
+        floor = adequacy.ETA / 10
+        xs, ys = np.maximum(ms[ok3], floor), np.maximum(mf[ok3], floor)
+        _scatter_pass(ax3, xs, ys, passed3[ok3], "T3")
+        ax3.set_xscale("log")
+        ax3.set_yscale("log")
+        for line in (ax3.axvline, ax3.axhline):
+            line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
+        ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
+        none = int((_column(p, "T3_n_times") == 0).sum())
+        if none:
+            ax3.plot([], [], " ", label=f"{none} pairs without a compared time (fail)")
+        ax3.legend(loc="lower right")
     else:
-        tick = [str(k) for k in range(n_times)]
-        tlabel = "Jacobian sample k [-] (times differ between cases)"
-    if not n_times:
-        _note(axb, "no T3 signatures stored")
-        _note(axh, "no T3 signatures stored")
-        axb.set_axis_off()
-        axh.set_axis_off()
+        _note(ax3, "no pair with a time valid in both runs")
+
+    # T3: the shift of the spectrum and how many times were compared
+    shift = _column(p, "T3_shift")
+    n_t, n_x = _column(p, "T3_n_times"), _column(p, "T3_excluded")
+    fin = shift[np.isfinite(shift)]
+    axs.set_xlabel("T3_shift: max |λ_F − λ_S| over compared times [1/s]")
+    axs.set_ylabel("pairs [count]")
+    axs.set_title("T3: shift of the canonical spectrum from S to F")
+    if fin.size:
+        zero = int((fin < SHIFT_FLOOR).sum())
+        shown = np.maximum(fin, SHIFT_FLOOR)
+        bins = np.logspace(np.log10(shown.min()) - 0.1, np.log10(shown.max()) + 0.1, HIST_BINS + 1)
+        axs.hist(shown, bins=bins, color=NEUTRAL_COLOR, edgecolor="w", linewidth=0.5)
+        axs.set_xscale("log")
+        axs.xaxis.set_major_formatter(_PlainLogFormatter())
+        axs.plot([], [], " ", label=f"compared times per pair: median {_num(np.nanmedian(n_t))}, "
+                                    f"excluded median {_num(np.nanmedian(n_x))}")
+        if zero:
+            axs.plot([], [], " ", label=f"{zero} below {SHIFT_FLOOR:g} 1/s (S = F) drawn at it")
+        axs.legend(loc="upper left")
+        axs.yaxis.set_major_locator(MaxNLocator(integer=True))
     else:
-        agree = np.full((n_times, len(p)), 2.0)  # 0 agree, 1 differ, 2 missing
-        unstable = {m: np.full((len(p), n_times), np.nan) for m in MODELS}
-        for j in range(len(p)):
-            a, b = sig[MODELS[0]][j], sig[MODELS[1]][j]
-            for m, s in ((MODELS[0], a), (MODELS[1], b)):
-                unstable[m][j, : len(s)] = s[:, 2]
-            k = min(len(a), len(b))
-            for i in range(k):
-                if np.isfinite(a[i]).all() and np.isfinite(b[i]).all():
-                    agree[i, j] = 0.0 if np.array_equal(a[i], b[i]) else 1.0
-        cmap = mcolors.ListedColormap(["#4daf4a", "#d62728", MISSING_COLOR])
-        axh.imshow(agree, aspect="auto", cmap=cmap, vmin=-0.5, vmax=2.5, interpolation="nearest",
-                   origin="lower")
-        axh.grid(False)
-        axh.set_yticks(range(n_times))
-        axh.set_yticklabels(tick)
-        axh.set_ylabel(tlabel)
-        ids = p["case_id"].astype(str).tolist()
-        if len(ids) <= 30:
-            axh.set_xticks(range(len(ids)))
-            axh.set_xticklabels([i[:8] for i in ids], rotation=45, ha="right")
-            axh.set_xlabel("case (id, first 8 digits; case order)")
-        else:
-            axh.set_xlabel("case number [-] (case order)")
-        n3 = int(_flag(p, "T3_pass").sum())
-        axh.set_title(f"T3: eigenvalue sign counts of S and F agree at each Jacobian time — "
-                      f"{n3} of {len(p)} pairs pass")
-        axh.legend(handles=[Patch(fc="#4daf4a", label="same counts"),
-                            Patch(fc="#d62728", label="different counts"),
-                            Patch(fc=MISSING_COLOR, label="no value (run stopped / non-finite)")],
-                   loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
-        width = 0.4
-        x = np.arange(n_times)
-        for off, m in ((-width / 2, MODELS[0]), (width / 2, MODELS[1])):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                mean = np.nanmean(unstable[m], axis=0)
-            axb.bar(x + off, np.nan_to_num(mean), width=width, color=MODEL_COLORS[m], label=f"{m} model")
-        axb.set_xticks(x)
-        axb.set_xticklabels(tick, rotation=45 if n_times > 8 else 0)
-        axb.set_xlabel(tlabel)
-        axb.set_ylabel(f"eigenvalues with Re > {adequacy.ETA:g} 1/s [count]")
-        axb.set_title("T3: unstable eigenvalues, mean over the pairs")
-        axb.legend(loc="upper right")
-    fig.suptitle("Topological equivalence: finite-time Lyapunov exponents (T4) and local "
-                 "stability structure (T3)")
+        _note(axs, "no compared time in any pair")
+
+    # the internal dynamics: the (v, h) Jacobian, not part of the verdict
+    si, fi = _column(p, "internal_max_re_simplified"), _column(p, "internal_max_re_full")
+    oki = np.isfinite(si) & np.isfinite(fi)
+    axi.set_xlabel("internal (v, h): max Re λ, simplified [1/s]")
+    axi.set_ylabel("internal (v, h): max Re λ, full [1/s]")
+    flags = ", ".join(f"B1_{ch} {int(_flag(p, f'B1_{ch}_pass').sum())}/{len(p)}"
+                      for ch in adequacy.INTERNAL_CHANNELS)
+    listed = [ch for ch in adequacy.INTERNAL_CHANNELS if ch in ctx.channels]
+    axi.set_title("internal dynamics " + ("(in the verdict: " + ", ".join(listed) + ")" if listed
+                                          else "(not in the verdict)") + f" — pass {flags}")
+    if oki.any():
+        axi.scatter(si[oki], fi[oki], s=22, color=MODEL_COLORS[MODELS[1]])
+        lo = min(si[oki].min(), fi[oki].min())
+        hi = max(si[oki].max(), fi[oki].max())
+        pad = 0.05 * max(hi - lo, 1e-6)
+        axi.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.5", ls=":", lw=1)
+        axi.axhline(0, color="0.3", lw=0.8)
+        axi.axvline(0, color="0.3", lw=0.8)
+        axi.ticklabel_format(style="sci", scilimits=(-2, 3), useMathText=False)
+        axi.plot([], [], " ", label="the speed mode the design leaves uncontrolled (near 0)")
+        axi.legend(loc="upper left")
+    else:
+        _note(axi, "no valid time")
+    fig.suptitle("Topological equivalence on the canonical spectrum: attractivity (T4), "
+                 "signature (T3), internal dynamics")
     return fig

@@ -53,7 +53,7 @@ REFERENCE_STYLE = {"color": "k", "ls": ":", "lw": 1.5, "zorder": 4}
 NEUTRAL_COLOR = "#5a6b7b"
 """Colour of study-wide histograms (neither model's colour)."""
 MISSING_COLOR = "#d9d9d9"
-"""Cells and T3 times without data."""
+"""Cells without data."""
 
 
 # --------------------------------------------------------------------------- #

@@ -49,8 +49,10 @@ def _hashable(value: Any) -> Any:
         value = value.item()
     if isinstance(value, float) and math.isnan(value):
         return None
+    if isinstance(value, np.ndarray):  # a list column read back through pandas
+        value = value.tolist()
     if isinstance(value, (list, dict)):
-        return json.dumps(value, sort_keys=True)
+        return json.dumps(value, sort_keys=True, default=lambda v: v.tolist())
     return value
 
 
@@ -136,6 +138,13 @@ def _flag(frame: pd.DataFrame, column: str) -> pd.Series:
     if column not in frame:
         return pd.Series(False, index=frame.index)
     return frame[column].map(lambda v: bool(v) if _hashable(v) is not None else False).astype(bool)
+
+
+def non_discriminating(pairs: pd.DataFrame) -> list[str]:
+    """The checks that pass in every pair: in this study they did not discriminate."""
+    if pairs is None or not len(pairs):
+        return []
+    return [c for c in adequacy.CHECKS if f"{c}_pass" in pairs and bool(_flag(pairs, f"{c}_pass").all())]
 
 
 # --------------------------------------------------------------------------- #

@@ -609,11 +609,12 @@ class ResultsDir:
         return rows
 
     def verify_complete(self, case_order: Sequence[str], models: Sequence[str],
-                        manifest: Mapping[str, Any]) -> str | None:
+                        manifest: Mapping[str, Any], *, pairs: bool = True) -> str | None:
         """What is wrong with a completed, compacted directory (``"path: reason"``), or ``None``.
 
         ``runs.parquet`` must hold one row per (case, model) in case then model order,
-        ``pairs.parquet`` one row per case (two models), and the compacted trajectory
+        ``pairs.parquet`` one row per case (two models and ``pairs``: the adequacy metrics
+        on), and the compacted trajectory
         files of each model only the study's cases, as many rows as the manifest recorded
         (``trajectory_rows``).  A damaged ``units.json`` is rewritten from the tables.
         """
@@ -626,7 +627,7 @@ class ResultsDir:
                 problem = "does not hold one row per case and model, in case order"
         if problem:
             return f"{self.runs_path} {problem}"
-        if set(MODELS) <= set(models):
+        if pairs and set(MODELS) <= set(models):
             problem = verify_part(self.pairs_path, case_order, rows=len(case_order))
             if problem:
                 return f"{self.pairs_path} {problem}"

@@ -36,8 +36,9 @@ UNITS_KEY = b"units"
 # Inputs (dotted case-tree names) and run/pair figures whose unit is fixed.
 # (The inputs' units come from the leaf table: :func:`clfstudy.inputs.input_units`.)
 _EXACT_UNITS: dict[str, str] = {
-    "t_final": "s", "wall_s": "s", "ftle": "1/s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1",
+    "t_final": "s", "wall_s": "s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1",
     "B2": "1", "B4": "1",
+    "T3_times": "s", "T3_shift": "1/s", "T3_n_times": "1", "T3_excluded": "1",
 }
 # (pattern, unit), first match wins; for figures whose exact name the pipeline chooses.
 _PATTERN_UNITS: tuple[tuple[re.Pattern, str], ...] = tuple((re.compile(p), u) for p, u in (
@@ -47,9 +48,9 @@ _PATTERN_UNITS: tuple[tuple[re.Pattern, str], ...] = tuple((re.compile(p), u) fo
     (r"^B3_", "1"),
     (r"^T2_V_", "1"),                         # V in tolerance units
     (r"^T2_decay_", "1/s"),
-    (r"^T4_ftle_", "1/s"),
+    (r"^T3_(eig_(re|im)|margin)_", "1/s"),  # canonical eigenvalues and their distance to 0
+    (r"^(T4|internal)_max_re_", "1/s"),
     (r"^T5_overshoots_", "1"),
-    (r"^T3_(compared|mismatches)$", "1"),
     (r"(^|_)(frac|fraction)(_|$)", "1"),
     (r"(^|_)wall(_s)?(_|$)", "s"),
     (r"(^|_)e_q(_|$)", "rad/s"),
@@ -252,6 +253,11 @@ _EXACT_TYPES: dict[str, pa.DataType] = {
     "case_id": pa.string(), "model": pa.string(), "status": pa.string(), "message": pa.string(),
     "reason": pa.string(), "t_final": pa.float64(), "wall_s": pa.float64(),
     "n_rhs": pa.int64(), "n_steps": pa.int64(), "n_rejected": pa.int64(),
+    # T3's lists (native nested Arrow lists: per compared time the four eigenvalues)
+    "T3_times": pa.list_(pa.float64()),
+    **{f"T3_eig_{part}_{model}": pa.list_(pa.list_(pa.float64())) for part in ("re", "im")
+       for model in ("simplified", "full")},
+    "T3_n_times": pa.int64(), "T3_excluded": pa.int64(),
 }
 _PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
     (re.compile(p), t) for p, t in (
