@@ -27,11 +27,13 @@ from __future__ import annotations
 
 import difflib
 import os
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 from .version import __version__
 
 if TYPE_CHECKING:  # the heavy modules load when a function is called, not on import
+    import numpy as np
+
     from .aircraft import CaseParams
     from .runner import StudySummary
     from .store import Results
@@ -203,7 +205,8 @@ def load(path: str | os.PathLike) -> Results:
     return _load(path)
 
 
-def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str, times) -> Any:
+def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,
+                       times: Sequence[float] | np.ndarray) -> np.ndarray:
     """Eigenvalues of the canonical Jacobian J_e of one closed loop at ``times``.
 
     Parameters

@@ -77,8 +77,9 @@ def study_keys_table() -> str:
                            f"`seed` (>= 0), `ranges` (dotted path of a number -> [low, high])"),
         "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
         "simulation": ("nominal", "the simulation group for every case (under the axes)"),
-        "adequacy": ("defaults", "`tolerances` (positive numbers) and `channels` of the verdict; "
-                                 "see the adequacy page"),
+        "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
+                                 "(default theta, pitch, alpha, q) and `enabled` (default true; "
+                                 "false: no metrics, no pairs); see the adequacy page"),
     }
     lines = [_row("key", "default", "what"), _row("---", "---", "---")]
     for key in study.TOP_LEVEL_KEYS:

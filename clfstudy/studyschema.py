@@ -126,6 +126,7 @@ def study_schema() -> dict:
         "simulation": _tree_schema(table["simulation"], ("simulation",)),
         "adequacy": {"type": "object",
                      "properties": {
+                         "enabled": {"type": "boolean", "default": True},
                          "tolerances": {"type": "object", "additionalProperties": False,
                                         "properties": {k: {"type": "number", "exclusiveMinimum": 0,
                                                            "default": v}
@@ -133,8 +134,8 @@ def study_schema() -> dict:
                          "channels": {"type": "array", "minItems": 1, "uniqueItems": True,
                                       "items": {"enum": list(ALL_CHANNELS)}}}},
     }
-    adequacy_keys = getattr(study, "ADEQUACY_KEYS", ("tolerances", "channels"))
-    known["adequacy"]["additionalProperties"] = not set(adequacy_keys) <= {"tolerances", "channels"}
+    known["adequacy"]["additionalProperties"] = not set(study.ADEQUACY_KEYS) <= set(
+        known["adequacy"]["properties"])
     props = {key: known.get(key, {"description": f"{key} (see the study-file reference)"})
              for key in study.TOP_LEVEL_KEYS}
     return {"$schema": DIALECT, "$id": SCHEMA_ID, "title": "clfstudy study file",

@@ -78,23 +78,25 @@ def test_missing_values_are_nulls_not_nan_or_empty_text(results):
         assert pl.read_parquet(d / "runs.parquet")["message"].null_count() == n
 
 
-def test_a_failed_runs_missing_figures_are_null_in_every_tool(tmp_path):
-    # a thrust drop: both runs leave the envelope, t_final is known, the T4 FTLE is not
+def test_missing_figures_are_null_in_every_tool(tmp_path):
+    # the nozzle starts at its limit and stays there: no sample has the laws in force, so the
+    # canonical spectrum (T3, T4, internal dynamics) has no value in either run
     study = clfstudy.study.study_from_mapping({
-        "name": "drop", "base": {"engine": {"schedule": [[0, 45200], [2.0, 1000]]}},
+        "name": "held", "base": {"initial": {"dP": -0.349}},
         "simulation": {"t_end": 12.0, "dt_out": 0.1}})
-    run_study(study, tmp_path / "drop", backend="serial", progress=False)
-    runs = pq.read_table(tmp_path / "drop" / "runs.parquet")
-    assert runs.column("status").to_pylist() == ["diverged", "diverged"]
-    nullable = [f.name for f in runs.schema if pa.types.is_floating(f.type)
-                and runs.column(f.name).null_count]
-    assert nullable, "a diverged run has figures without a value"
+    run_study(study, tmp_path / "held", backend="serial", progress=False)
+    pairs = pq.read_table(tmp_path / "held" / "pairs.parquet")
+    assert pairs.column("T3_n_times").to_pylist() == [0]
+    assert pairs.column("reason").to_pylist() == ["T3: no valid time"]
+    nullable = [f.name for f in pairs.schema if pa.types.is_floating(f.type)
+                and pairs.column(f.name).null_count]
+    assert {"T3_shift", "T4_max_re_full", "internal_max_re_full"} <= set(nullable)
     for name in nullable:
         (n_null, avg), = _sql(f'SELECT count(*) FILTER (WHERE "{name}" IS NULL), avg("{name}") '
-                              f"FROM read_parquet('{tmp_path}/drop/runs.parquet')")
-        assert n_null == runs.column(name).null_count
+                              f"FROM read_parquet('{tmp_path}/held/pairs.parquet')")
+        assert n_null == pairs.column(name).null_count
         assert avg is None or math.isfinite(avg)  # NaN would poison the average
-        assert not math.isnan(pl.read_parquet(tmp_path / "drop" / "runs.parquet")[name].mean() or 0.0)
+        assert not math.isnan(pl.read_parquet(tmp_path / "held" / "pairs.parquet")[name].mean() or 0.0)
 
 
 def test_one_schema_for_every_study(results):

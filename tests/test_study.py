@@ -504,7 +504,8 @@ def test_load_study_with_overrides(tmp_path):
 
 
 # ---------------------------------------------------------------- shipped studies
-SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "initial_offsets": 45, "gains": 27}
+SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "initial_offsets": 45, "gains": 27,
+           "calibration": 31}
 
 
 def test_every_shipped_study_is_known():
