@@ -269,9 +269,10 @@ def _dist2(p, q, i, j):
 FRECHET_BAND = 8
 """Half-width [samples] of the band around the diagonal in which a first, cheap pass of the
 Frechet recursion finds a coupling; its value bounds the exact pass (:func:`discrete_frechet`)."""
-FRECHET_PRUNED_FRACTION = 0.3
+FRECHET_PRUNED_FRACTION = 0.6
 """The pruned pass gives up after visiting this fraction of the cells and the full recursion
-runs instead (its tight loop costs about 0.6 of the pruned one's per cell)."""
+runs instead: its tight loop costs about 0.6 of the pruned one's per cell, so past this
+fraction the full recursion is the cheaper (the worst case costs 1.6 full recursions)."""
 
 
 @njit(**KERNEL_OPTIONS)
@@ -322,43 +323,43 @@ def _frechet_pruned(p, q, bound, band, max_visited):
     n, m = p.shape[0], q.shape[0]
     span = max(n, m) - 1
     inf = math.inf
-    prev = np.full(m, inf)
-    cur = np.full(m, inf)
+    # rows shifted by one (index j + 1 holds column j; index 0 is a left border at inf);
+    # outside the cells a row computed, a row holds inf
+    prev = np.full(m + 1, inf)
+    cur = np.full(m + 1, inf)
+    prev[0] = 0.0  # row 0: the cell (0, 0) starts the coupling
     visited = 0
-    lo_prev, hi_prev = 0, -1
+    lo_prev, hi_prev, end_prev = 0, -1, 0  # row -1 "reaches" column 0 only (prev[0])
+    cur_lo, cur_hi = 1, 0  # the span of cur holding values (from two rows ago): none
     for i in range(n):
+        for j in range(cur_lo, cur_hi + 1):  # clear what row i-2 left in this array
+            cur[j + 1] = inf
+        start = lo_prev
         lo, hi = -1, -1
-        start = 0 if i == 0 else lo_prev
-        for j in range(start, m):
-            if j > hi_prev + 1 and (j == start or cur[j - 1] == inf):
-                break  # nothing further right is reachable in this row
+        j = start
+        while j < m and (j <= hi_prev + 1 or cur[j] < inf):
             visited += 1
             if visited > max_visited:
                 return math.nan, visited
+            best = min(prev[j + 1], prev[j], cur[j])
             d = _dist2(p, q, i, j)
-            best = inf
-            if i == 0 and j == 0:
-                best = 0.0
-            else:
-                if i > 0 and lo_prev <= j <= hi_prev:
-                    best = min(best, prev[j])
-                if i > 0 and j > 0 and lo_prev <= j - 1 <= hi_prev:
-                    best = min(best, prev[j - 1])
-                if j > start:
-                    best = min(best, cur[j - 1])
-            kept = d <= bound and (band < 0 or abs(i * (m - 1) - j * (n - 1)) <= band * span)
-            value = max(d, best) if kept else inf
-            cur[j] = value
+            value = d if d > best else best
+            if d > bound or (band >= 0 and abs(i * (m - 1) - j * (n - 1)) > band * span):
+                value = inf
+            cur[j + 1] = value
             if value < inf:
                 if lo < 0:
                     lo = j
                 hi = j
+            j += 1
         if lo < 0:
             return inf, visited
-        for j in range(start, hi + 1):
-            prev[j] = cur[j]
-        lo_prev, hi_prev = lo, hi
-    return (prev[m - 1] if hi_prev == m - 1 else inf), visited
+        if i == 0:
+            prev[0] = inf
+        prev, cur = cur, prev
+        cur_lo, cur_hi = lo_prev, end_prev if i > 0 else -1
+        lo_prev, hi_prev, end_prev = lo, hi, j - 1
+    return prev[m], visited
 
 
 @njit(**KERNEL_OPTIONS)
