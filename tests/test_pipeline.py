@@ -89,3 +89,25 @@ def test_check_initial_states_names_the_case():
     study = _study({"atmosphere.rho_scale": [1.0, 0.5]})
     with pytest.raises(ValueError, match=r"case 1 \([0-9a-f]{16}\): initial\.dP: trim has no solution"):
         check_initial_states(study.cases)
+
+
+def test_calibration_study_every_check_flips_once_along_cy_dm():
+    """studies/calibration.yaml: all pass at CY_dm = 0, each flag non-increasing in CY_dm, and
+    every check (the T-checks included) fails somewhere on the axis."""
+    from pathlib import Path
+
+    from clfstudy.study import load_study
+
+    study = load_study(Path(__file__).resolve().parents[1] / "studies" / "calibration.yaml")
+    pairs = [run_case(c, models=study.models, tolerances=study.tolerances,
+                      channels=study.channels).pair for c in study.cases]
+    cy = [p["aircraft.CY_dm"] for p in pairs]
+    assert cy == sorted(cy) and cy[0] == 0.0 and cy[-1] >= 2.5
+    for check in adequacy.CHECKS:
+        flags = [p[f"{check}_pass"] for p in pairs]
+        assert flags[0], check
+        assert all(a >= b for a, b in zip(flags, flags[1:])), (check, flags)
+        assert not flags[-1], check
+    # the theta attractor of F weakens along the axis (median over the compared times)
+    weakest = [np.median(np.array(p["T3_eig_re_full"])[:, -1]) for p in pairs[:8]]
+    assert all(a > b for a, b in zip(weakest[1:], weakest)), weakest
