@@ -217,8 +217,9 @@ def main(argv=None) -> None:
           f"{cpu_with / cpu_without:.2f} in CPU time (best of {len(with_)} alternate runs each: "
           f"{wall_with:.2f} s / {wall_without:.2f} s wall, {cpu_with:.2f} s / {cpu_without:.2f} s "
           f"CPU; target <= 1.5)")
-    print("  every run [wall s, CPU s]: without " + ", ".join(f"{r['wall']:.2f}/{r['cpu']:.2f}" for r in without)
-          + "; with " + ", ".join(f"{r['wall']:.2f}/{r['cpu']:.2f}" for r in with_))
+    runs_text = {label: ", ".join(f"{r['wall']:.2f}/{r['cpu']:.2f}" for r in rs)
+                 for label, rs in (("without", without), ("with", with_))}
+    print(f"  every run [wall s / CPU s]: without {runs_text['without']}; with {runs_text['with']}")
     ref, n_ref = reference_rate(study.cases, models, 5, jobs)
     print(f"SciPy reference (solve_ivp RK45): {ref:.2f} runs/s on {jobs} cores "
           f"(estimated from {n_ref} serial runs)")

@@ -34,7 +34,8 @@ from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
 from .aircraft import CaseParams
-from .control import C_DM_LIMITED, C_DP_LIMITED, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, phi_terms, reference
+from .control import (C_DM_LIMITED, C_DP_LIMITED, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, phi_terms,
+                      reference)
 from .model import (A4, MODEL_CY_DM, N_STATE, PITCH_REF, RHO_SCALE, THRUST, density_and_slope,
                     param_vector)
 

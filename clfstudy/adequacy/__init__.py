@@ -35,8 +35,8 @@ from .bounded import (b1_tolerance_box, b2_weighted_rms, b3_theil, b4_frechet, b
 from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, CANONICAL_SPAN,
                      CANONICAL_TIMES, CHECK_DESCRIPTIONS, CHECKS, DEFAULT_CHANNELS, DEFAULT_TOLERANCES,
                      ETA, FINAL_WINDOW_FRACTION, INTERNAL_CHANNELS, MIN_SAMPLES, NO_VALID_TIME,
-                     NOT_TRACKING, ONSET_TIMES, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK,
-                     PAIR_COLUMNS, T3_LIST_COLUMNS, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR,
+                     NOT_TRACKING, ONSET_TIMES, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR,
+                     OVERSHOOT_SLACK, PAIR_COLUMNS, T3_LIST_COLUMNS, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR,
                      _check_status, _columns, _verdict_channels, si_tolerances)
 from .topology import (RunSpectrum, canonical_times, lyapunov_figures, signature_counts,
                        significant_overshoots, t1_outcome, t2_attractor, t3_signature, t4_attractivity,
@@ -45,8 +45,8 @@ from .topology import (RunSpectrum, canonical_times, lyapunov_figures, signature
 __all__ = [
     "ALL_CHANNELS", "B1_LIMIT", "B2_LIMIT", "B3_LIMIT", "B4_LIMIT", "CANONICAL_SPAN", "CANONICAL_TIMES",
     "CHECK_DESCRIPTIONS", "CHECKS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "ETA",
-    "FINAL_WINDOW_FRACTION", "INTERNAL_CHANNELS", "MIN_SAMPLES", "NO_VALID_TIME", "NOT_TRACKING", "ONSET_TIMES",
-    "OVERSHOOT_FRACTION", "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS",
+    "FINAL_WINDOW_FRACTION", "INTERNAL_CHANNELS", "MIN_SAMPLES", "NO_VALID_TIME", "NOT_TRACKING",
+    "ONSET_TIMES", "OVERSHOOT_FRACTION", "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS",
     "RunSpectrum", "T3_LIST_COLUMNS", "TRACKING", "TRACKING_SETTLE_FRACTION", "V_BOUND", "V_FLOOR",
     "b1_tolerance_box", "b2_weighted_rms", "b3_theil", "b4_frechet", "bounded_figures",
     "canonical_times", "channel_figures", "compare_pair", "discrete_frechet", "lyapunov_figures",
@@ -109,8 +109,9 @@ def compare_pair(
         Keys :data:`PAIR_COLUMNS`, values plain ``float``, ``int``, ``bool`` or ``str``, and
         lists of floats for :data:`T3_LIST_COLUMNS`.  ``reason`` is empty when both runs
         completed and T3 compared a time, otherwise e.g.
-        ``"full: diverged (v < 10 m/s at t=12.3 s)"`` or ``"T3: no valid time"``.  The B-metrics are computed on the
-        common prefix even for failed runs (they stay informative), but
+        ``"full: diverged (v < 10 m/s at t=12.3 s)"`` or ``"T3: no valid time"``.  The
+        B-metrics are computed on the common prefix even for failed runs (they stay
+        informative), but
         ``bounded = B1 and B2 and B3``, ``equivalent = T1 and ... and T5`` and
         ``adequate = bounded and equivalent`` are False unless both runs completed.
         With fewer than :data:`MIN_SAMPLES` samples in either run every pass flag is False.
