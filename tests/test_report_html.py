@@ -103,6 +103,7 @@ def test_pdf_pages_are_the_png_drawings(drawn):
 def test_an_unchanged_report_is_not_redrawn(drawn, monkeypatch):
     out, paths = drawn
     before = {p: p.stat().st_mtime_ns for p in paths}
+    store.ResultsDir(out).record_report(paths)  # the CLI lists the files in the manifest
     monkeypatch.setattr(report, "FIGURES", {})  # drawing anything now would drop every page
     assert build_report(out) == paths
     assert {p: p.stat().st_mtime_ns for p in paths} == before

@@ -120,12 +120,18 @@ def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence
 
     parts: dict = {"version": __version__, "code": source_hash(), "axes": list(axes or []),
                    "formats": list(formats)}
-    for name in (store.MANIFEST_FILE, store.RUNS_FILE, store.PAIRS_FILE):
+    try:  # what the results are; not the manifest's other entries (e.g. the report's files)
+        manifest = json.loads((results_dir / store.MANIFEST_FILE).read_text(encoding="utf-8"))
+        parts["results"] = {k: manifest.get(k) for k in
+                            ("study_hash", "code_hash", "status", "finished", "counts", "sessions")}
+    except (OSError, ValueError):
+        parts["results"] = None
+    for name in (store.RUNS_FILE, store.PAIRS_FILE, store.STUDY_FILE):
         path = results_dir / name
         if path.exists():
             st = path.stat()
             parts[name] = [st.st_size, st.st_mtime_ns]
-    return json.dumps(parts, sort_keys=True)
+    return json.dumps(parts, sort_keys=True, default=str)
 
 
 def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
