@@ -166,3 +166,20 @@ def test_units_in_field_metadata_key_value_metadata_units_json_and_attrs(results
     assert res.pairs.attrs["units"] == units["pairs"]
     one = res.trajectories(case_id=res.runs["case_id"][0], columns=["t", "theta"])
     assert one.attrs["units"] == {"t": "s", "theta": "rad"}
+
+
+def test_no_values_packed_into_text(results):
+    """Lists are native Arrow lists: no string column holds JSON, or numbers joined by ';' or ','."""
+    import re
+
+    packed = re.compile(r"^\s*[\[{]|^-?[\d.]+([,;]-?[\d.]+)+")
+    for d in results.values():
+        for name in TABLES:
+            table = pq.read_table(d / name)
+            for field in table.schema:
+                if pa.types.is_string(field.type):
+                    bad = [v for v in table.column(field.name).to_pylist()
+                           if isinstance(v, str) and packed.search(v)]
+                    assert not bad, (name, field.name, bad[:2])
+    pairs = pq.read_schema(results["engine_failure"] / "pairs.parquet")
+    assert any(pa.types.is_list(f.type) for f in pairs if f.name != "engine.schedule")
