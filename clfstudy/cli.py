@@ -209,6 +209,19 @@ def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
         scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
         worker_timeout: float, as_json: bool) -> None:
     """Run every case of STUDY (resuming finished ones), store the results, draw the report."""
+    try:
+        _run(obj, study, out, jobs, backend, scheduler, force, no_report, axes, worker_timeout,
+             as_json)
+    except click.ClickException as exc:
+        if as_json:  # still one JSON object on stdout (the message goes to stderr too)
+            _echo_json({"study_file": study, "status": "failed", "exit_code": exc.exit_code,
+                        "error": exc.format_message()})
+        raise
+
+
+def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
+         scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
+         worker_timeout: float, as_json: bool) -> None:
     from .runner import BACKENDS, RunOptionError, WorkersUnavailable, run_study
     from .store import ResultsError
     from .study import StudyError

@@ -71,6 +71,10 @@ def test_run_json_has_counts_paths_timings_and_verdicts(cli, tmp_path, monkeypat
     for key in ("runs", "pairs", "manifest", "units", "trajectories"):
         assert Path(data["files"][key]).exists(), key
     assert data["timings"]["run_s"] > 0 and data["report"] == []
+    bad = cli.invoke(main, ["run", "missing.yaml", "--json"])
+    assert bad.exit_code == 2
+    failed = json.loads(bad.stdout)
+    assert failed["status"] == "failed" and failed["exit_code"] == 2 and "missing.yaml" in failed["error"]
 
 
 def _interrupting_case(case, *, models, tolerances, channels):
