@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .study import Study
     from .trajectory import RunResult
 
-__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum"]
+__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum", "dryden"]
 
 
 def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
@@ -230,3 +230,12 @@ def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,
 
     tree = case if isinstance(case, _CaseParams) else check_case(case)
     return _canonical_spectrum(tree, model, times)
+
+
+def dryden(t, *, V, h, sigma_u=None, sigma_w=None, intensity=None, L_u=None, L_w=None, seed):
+    """Dryden turbulence (u_g, w_g) [m/s] on the times t [s]: the series a case with these
+    settings uses; see :func:`clfstudy.wind.dryden`."""
+    from .wind import dryden as _dryden
+
+    return _dryden(t, V=V, h=h, sigma_u=sigma_u, sigma_w=sigma_w, intensity=intensity, L_u=L_u,
+                   L_w=L_w, seed=seed)

@@ -42,7 +42,23 @@ NOMINAL_CASE: dict[str, dict[str, Any]] = {
         "y_P": 0.0,
     },
     "engine": {"thrust": 45200.0},
-    "atmosphere": {"rho_scale": 1.0},
+    "atmosphere": {
+        "rho_scale": 1.0,
+        # discrete 1 - cos gust (zero amplitude: none)
+        "gust.w_max": 0.0, "gust.u_max": 0.0, "gust.t_start": 5.0, "gust.duration": 2.0,
+        # Dryden turbulence: a preset intensity, or sigma_u / sigma_w; None = from the preset
+        "turbulence.intensity": "none", "turbulence.sigma_u": None, "turbulence.sigma_w": None,
+        "turbulence.L_u": None, "turbulence.L_w": None, "turbulence.seed": 0,
+    },
+    # What the controller assumes; None = the plant's value (the case's aircraft, engine,
+    # atmosphere).  A None engine.thrust belief follows the plant's thrust schedule.
+    "controller": {
+        **{f"aircraft.{key}": None for key in (
+            "mass", "wing_area", "chord", "Izz", "CY_alpha", "CX0", "k", "Cm_alpha", "Cm_dm", "Cm_q",
+            "x_P", "y_P")},
+        "engine.thrust": None,
+        "atmosphere.rho_scale": None,
+    },
     "limits": {"dm_max_deg": 30.0, "dP_max_deg": 20.0, "dP_rate_max_deg_s": 60.0},
     "maneuver": {"theta_m_deg": 5.0, "omega": 0.2, "pitch_ref_deg": 50.0},
     "gains": {"a1": -1.0, "a2": -2.0, "a3": -4.0, "a4": -1.0},
@@ -59,6 +75,30 @@ NOMINAL_CASE: dict[str, dict[str, Any]] = {
 
 ENGINE_ALTERNATIVES = ("thrust", "schedule")
 """An engine is given by exactly one of these keys; setting one drops the other."""
+
+SUBGROUPS = {"atmosphere": ("gust", "turbulence"), "controller": ("aircraft", "engine", "atmosphere")}
+"""Groups whose keys are themselves grouped: ``atmosphere: {gust: {w_max: 3}}`` is the leaf
+``atmosphere.gust.w_max``.  Inside the case tree such a leaf is the key ``"gust.w_max"`` of
+its group (so every leaf of a tree is ``tree[group][key]``); :func:`flat_group` turns the
+nested form a user writes into that one."""
+
+
+def flat_group(group: str, value: Mapping[str, Any]) -> dict[str, Any]:
+    """A group mapping with its sub-group mappings flattened to dotted keys.
+
+    ``flat_group("controller", {"aircraft": {"mass": 9000}})`` is
+    ``{"aircraft.mass": 9000}``; other keys, and groups without sub-groups, pass unchanged.
+    """
+    subs = SUBGROUPS.get(group)
+    if not subs or not any(key in subs and isinstance(item, Mapping) for key, item in value.items()):
+        return value if isinstance(value, dict) else dict(value)
+    out: dict[str, Any] = {}
+    for key, item in value.items():
+        if key in subs and isinstance(item, Mapping):
+            out.update({f"{key}.{k}": v for k, v in item.items()})
+        else:
+            out[key] = item
+    return out
 
 
 def nominal_case() -> dict[str, dict[str, Any]]:
@@ -86,12 +126,67 @@ def _merge_groups(overrides: Mapping[str, Any], base: Mapping[str, Any]) -> dict
         if not isinstance(value, Mapping):
             raise TypeError(f"case group {group!r} must be a mapping, got {type(value).__name__}")
         sub = out[group]
-        for key, item in value.items():
+        for key, item in flat_group(group, value).items():
             if group == "engine" and key in ENGINE_ALTERNATIVES:
                 for other in ENGINE_ALTERNATIVES:
                     sub.pop(other, None)
             sub[key] = item
     return out
+
+
+BELIEF_KEYS = ("mass", "wing_area", "chord", "Izz", "CY_alpha", "CX0", "k", "Cm_alpha", "Cm_dm", "Cm_q",
+               "x_P", "y_P")
+"""The aircraft parameters the controller holds a belief of (all but CY_dm, which the design takes as 0)."""
+
+
+@dataclass(frozen=True)
+class Beliefs:
+    """What the controller assumes (phi, laws (10) and (12), the dP trim).
+
+    Attributes are the aircraft parameters of :data:`BELIEF_KEYS` [SI], ``rho_scale`` [-]
+    and ``thrust`` [N]: a constant belief, or None when the controller knows the
+    plant's actual (scheduled) thrust.
+    """
+
+    mass: float
+    wing_area: float
+    chord: float
+    Izz: float
+    CY_alpha: float
+    CX0: float
+    k: float
+    Cm_alpha: float
+    Cm_dm: float
+    Cm_q: float
+    x_P: float
+    y_P: float
+    rho_scale: float
+    thrust: float | None = None
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A discrete 1 - cos gust: peaks ``w_max`` (up) and ``u_max`` (headwind) [m/s] at mid-gust,
+    starting at ``t_start`` [s], lasting ``duration`` [s]."""
+
+    w_max: float = 0.0
+    u_max: float = 0.0
+    t_start: float = 5.0
+    duration: float = 2.0
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    """Dryden turbulence as given: a preset ``intensity`` (``none``, ``light``, ``moderate``,
+    ``severe``) or ``sigma_u`` / ``sigma_w`` [m/s]; scale lengths ``L_u`` / ``L_w`` [m]
+    (None: the presets' 533.4 m); the noise ``seed``.  :mod:`clfstudy.wind` resolves it."""
+
+    intensity: str = "none"
+    sigma_u: float | None = None
+    sigma_w: float | None = None
+    L_u: float | None = None
+    L_w: float | None = None
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -140,6 +235,10 @@ class CaseParams:
     dt_out: float
     rtol: float
     atol: float
+    controller: Beliefs | None = None
+    """The controller's beliefs; None: the plant's values throughout."""
+    gust: Gust = Gust()
+    turbulence: Turbulence = Turbulence()
 
     def thrust_at(self, t: float) -> float:
         """Thrust in force at time ``t`` [N] (steps are right-continuous)."""
@@ -148,6 +247,16 @@ class CaseParams:
             if t >= t_start:
                 value = thrust
         return value
+
+
+STILL_GUST = Gust()
+NO_TURBULENCE = Turbulence()
+NOMINAL_ATMOSPHERE = NOMINAL_CASE["atmosphere"]
+_WIND_KEYS = tuple(k for k in NOMINAL_ATMOSPHERE if k.startswith(("gust.", "turbulence.")))
+
+
+def _optional(value: Any) -> float | None:
+    return None if value is None else float(value)
 
 
 def _angle(value: Any) -> float | None:
@@ -170,6 +279,24 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
     else:
         schedule = ((0.0, float(eng["thrust"])),)
     dP0 = ini["dP"]
+    atm = c["atmosphere"]
+    belief = c["controller"]
+    controller = None  # no belief given: the plant's values (param_vector copies them)
+    if any(value is not None for value in belief.values()):
+        controller = Beliefs(
+            **{key: float(ac[key]) if belief[f"aircraft.{key}"] is None else float(belief[f"aircraft.{key}"])
+               for key in BELIEF_KEYS},
+            rho_scale=float(atm["rho_scale"] if belief["atmosphere.rho_scale"] is None
+                            else belief["atmosphere.rho_scale"]),
+            thrust=None if belief["engine.thrust"] is None else float(belief["engine.thrust"]))
+    gust = turbulence = None
+    if any(atm[k] != NOMINAL_ATMOSPHERE[k] for k in _WIND_KEYS):
+        gust = Gust(w_max=float(atm["gust.w_max"]), u_max=float(atm["gust.u_max"]),
+                    t_start=float(atm["gust.t_start"]), duration=float(atm["gust.duration"]))
+        turbulence = Turbulence(
+            intensity=str(atm["turbulence.intensity"]), sigma_u=_optional(atm["turbulence.sigma_u"]),
+            sigma_w=_optional(atm["turbulence.sigma_w"]), L_u=_optional(atm["turbulence.L_u"]),
+            L_w=_optional(atm["turbulence.L_w"]), seed=int(atm["turbulence.seed"]))
     return CaseParams(
         mass=float(ac["mass"]), wing_area=float(ac["wing_area"]), chord=float(ac["chord"]),
         Izz=float(ac["Izz"]), CY_alpha=float(ac["CY_alpha"]), CY_dm=float(ac["CY_dm"]),
@@ -189,4 +316,5 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
         dP0=None if isinstance(dP0, str) else float(dP0),
         t_end=float(sim["t_end"]), dt_out=float(sim["dt_out"]),
         rtol=float(sim["rtol"]), atol=float(sim["atol"]),
+        controller=controller, gust=gust or STILL_GUST, turbulence=turbulence or NO_TURBULENCE,
     )

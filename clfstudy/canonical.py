@@ -36,8 +36,8 @@ from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code versio
 from .aircraft import CaseParams
 from .control import (C_DM_LIMITED, C_DP_LIMITED, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, phi_terms,
                       reference)
-from .model import (A4, MODEL_CY_DM, N_STATE, PITCH_REF, RHO_SCALE, THRUST, density_and_slope,
-                    param_vector)
+from .model import (A4, B_RHO_SCALE, MODEL_CY_DM, N_STATE, PITCH_REF, density_and_slope, param_vector,
+                    set_thrust)
 
 CONTROLLED_INDEX = np.array([1, 2, 3, 5])
 """Positions of x_c = (theta, alpha, q, dP) in the state (v, theta, alpha, q, h, dP)."""
@@ -63,7 +63,7 @@ def canonical_error(t, y, p, e, e_dot, dy, work):
     controller record.  Returns ``F_alpha`` at phi (> 0 where phi is feasible).
     """
     closed_loop_rhs(t, y, p, dy, work)
-    rho, drho = density_and_slope(y[4], p[RHO_SCALE])
+    rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])  # phi is the controller's: its density
     phi, _, F_a, F_t, F_theta, F_dP, F_v, F_h = phi_terms(t, y, p, rho, drho)
     th_r, th_r1, _ = reference(t, p)
     a4 = p[A4]
@@ -154,7 +154,7 @@ def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, val
         for s in range(seg_t.shape[0]):
             if t[k] >= seg_t[s]:
                 thrust = seg_P[s]
-        p[THRUST] = thrust
+        set_thrust(p, thrust)  # the controller's thrust too, when it follows the schedule
         for i in range(N_STATE):
             y[i] = Y[k, i]
         closed_loop_rhs(t[k], y, p, dy2, work)  # the base point: its record and rates

@@ -1,7 +1,9 @@
 """The controller: phi (the solution of (5)), its derivatives, laws (10) and (12), the limits.
 
 The controller always uses the simplified model (CY_dm = 0) and never reads the
-plant's CY_dm entry of the parameter vector.
+plant's CY_dm entry of the parameter vector.  It reads the *beliefs* of the parameter
+vector (``B_*`` entries, :mod:`clfstudy.model`), never the plant's aircraft, thrust or
+density entries, and it does not see the wind.
 
 Numerical guards (also in README, "Numerical guards"):
 
@@ -26,9 +28,11 @@ from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import G, CaseParams
-from .model import (A1, A2, A3, A4, CHORD, CM_A, CM_DM, CM_Q, CX0, CY_A, DM_MAX, DP_MAX, DP_RATE_MAX,
-                    IZZ, K, MASS, OMEGA, PITCH_REF, RHO_SCALE, S, THETA_M, THRUST, V_GUARD, XP, YP,
-                    density, density_and_slope, param_vector, plant_rhs)
+from .model import (A1, A2, A3, A4, B_CHORD, B_CM_A, B_CM_DM, B_CM_Q, B_CX0, B_CY_A, B_IZZ, B_K, B_MASS,
+                    B_RHO_SCALE, B_S, B_THRUST, B_XP, B_YP, DM_MAX, DP_MAX, DP_RATE_MAX, OMEGA, PITCH_REF,
+                    RHO_SCALE, THETA_M, V_GUARD, density, density_and_slope, param_vector, plant_rhs,
+                    plant_rhs_wind)
+from .wind import wind_at
 
 ALPHA_BRANCH_MIN = -math.pi / 4
 """Left end of the front-side branch of (5) [rad]."""
@@ -175,18 +179,18 @@ def solve_phi_bracketed(c0, c1, c2, dP, guess):
 @njit(**KERNEL_OPTIONS)
 def simplified_rates(y, p):
     """A1s and A2s, the simplified model's dv/dt and dtheta/dt at the current state."""
-    return _simplified_rates(y, p, density(y[4], p[RHO_SCALE]))
+    return _simplified_rates(y, p, density(y[4], p[B_RHO_SCALE]))
 
 
 @njit(**KERNEL_OPTIONS)
 def _simplified_rates(y, p, rho):
     v, theta, alpha, dP = y[0], y[1], y[2], y[5]
     vs = max(v, V_GUARD)
-    m, P = p[MASS], p[THRUST]
-    CY = p[CY_A] * math.sin(2.0 * alpha)
-    A1s = P / m * math.cos(alpha + dP) - 0.5 * rho * v * v * p[S] * (p[CX0] + p[K] * CY * CY) / m \
+    m, P = p[B_MASS], p[B_THRUST]
+    CY = p[B_CY_A] * math.sin(2.0 * alpha)
+    A1s = P / m * math.cos(alpha + dP) - 0.5 * rho * v * v * p[B_S] * (p[B_CX0] + p[B_K] * CY * CY) / m \
         - G * math.sin(theta)
-    A2s = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * p[S] * CY / m - G * math.cos(theta) / vs
+    A2s = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * p[B_S] * CY / m - G * math.cos(theta) / vs
     return A1s, A2s
 
 
@@ -199,11 +203,11 @@ def phi_terms(t, y, p, rho, drho):
     """
     v, theta, alpha, dP = y[0], y[1], y[2], y[5]
     vs = max(v, V_GUARD)
-    m, P = p[MASS], p[THRUST]
+    m, P = p[B_MASS], p[B_THRUST]
     th_r, th_r1, th_r2 = reference(t, p)
     a1 = p[A1]
     c1 = P / (m * vs)
-    c2 = 0.5 * rho * v * p[S] * p[CY_A] / m
+    c2 = 0.5 * rho * v * p[B_S] * p[B_CY_A] / m
     c0 = -G * math.cos(theta) / vs - th_r1 - a1 * (theta - th_r)
     phi, infeasible = solve_phi(c0, c1, c2, dP, alpha)
     s_p, c_p, s_dP, c_dP = math.sin(phi), math.cos(phi), math.sin(dP), math.cos(dP)
@@ -214,9 +218,9 @@ def phi_terms(t, y, p, rho, drho):
     F_t = -th_r2 + a1 * th_r1
     F_theta = G * math.sin(theta) / vs - a1
     F_dP = c1 * c_pd
-    F_v = -P * s_pd / (m * vs * vs) + 0.5 * rho * p[S] * p[CY_A] * s2p / m \
+    F_v = -P * s_pd / (m * vs * vs) + 0.5 * rho * p[B_S] * p[B_CY_A] * s2p / m \
         + G * math.cos(theta) / (vs * vs)
-    F_h = 0.5 * drho * v * p[S] * p[CY_A] * s2p / m
+    F_h = 0.5 * drho * v * p[B_S] * p[B_CY_A] * s2p / m
     return phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h
 
 
@@ -225,7 +229,7 @@ def control_law(t, y, p, out):
     """Laws (10) and (12) with the limits; writes the record ``out`` (N_CONTROL,).
 
     See :func:`_control_law`."""
-    rho, drho = density_and_slope(y[4], p[RHO_SCALE])
+    rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])
     _control_law(t, y, p, rho, drho, out)
 
 
@@ -240,7 +244,7 @@ def _control_law(t, y, p, rho, drho, out):
     """
     v, theta, alpha, q, dP = y[0], y[1], y[2], y[3], y[5]
     vs = max(v, V_GUARD)
-    P = p[THRUST]
+    P = p[B_THRUST]
     A1s, A2s = _simplified_rates(y, p, rho)
     phi, infeasible, F_a, F_t, F_theta, F_dP, F_v, F_h = phi_terms(t, y, p, rho, drho)
     pitch_bar = theta + alpha - p[PITCH_REF]
@@ -260,10 +264,10 @@ def _control_law(t, y, p, rho, drho, out):
         dP_limited = True
 
     # Law (12) with W2 = a3 (q - a4 pitch_bar), W3 = a4 q (the exact reduction).
-    qsl = max(0.5 * rho * v * v * p[S] * p[CHORD], QSL_MIN)
+    qsl = max(0.5 * rho * v * v * p[B_S] * p[B_CHORD], QSL_MIN)
     w23 = a3 * (q - a4 * pitch_bar) + a4 * q
-    dm_cmd = ((p[IZZ] * w23 - P * (p[YP] + p[XP] * math.sin(dP))) / qsl
-              - p[CM_A] * math.sin(2.0 * alpha) - p[CM_Q] * p[CHORD] * q / vs) / p[CM_DM]
+    dm_cmd = ((p[B_IZZ] * w23 - P * (p[B_YP] + p[B_XP] * math.sin(dP))) / qsl
+              - p[B_CM_A] * math.sin(2.0 * alpha) - p[B_CM_Q] * p[B_CHORD] * q / vs) / p[B_CM_DM]
     dm_max = p[DM_MAX]
     dm = min(max(dm_cmd, -dm_max), dm_max)
 
@@ -279,13 +283,31 @@ def _control_law(t, y, p, rho, drho, out):
 
 @njit(**KERNEL_OPTIONS)
 def closed_loop_rhs(t, y, p, dy, work):
-    """The closed loop f(t, y, p): controller then plant; writes ``dy`` (6,).
+    """The closed loop f(t, y, p) in still air: controller then plant; writes ``dy`` (6,).
 
-    ``work`` (N_CONTROL,) receives the controller record.
+    ``work`` (N_CONTROL,) receives the controller record.  The controller gets the density
+    of its belief ``rho_scale`` (and the state only), the plant the true density.
     """
-    rho, drho = density_and_slope(y[4], p[RHO_SCALE])
+    rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])
     _control_law(t, y, p, rho, drho, work)
+    if p[RHO_SCALE] != p[B_RHO_SCALE]:
+        rho = density_and_slope(y[4], p[RHO_SCALE])[0]
     plant_rhs(y, p, rho, work[C_DM], work[C_DP_RATE], dy)
+
+
+@njit(**KERNEL_OPTIONS)
+def closed_loop_rhs_wind(t, y, p, wind, dy, work):
+    """The closed loop in the wind of the table ``wind`` (:func:`clfstudy.wind.wind_table`).
+
+    The controller does not see the wind.  An empty ``wind`` is still air, with the
+    still-air arithmetic (:func:`clfstudy.model.plant_rhs_wind` takes it for zero wind).
+    """
+    rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])
+    _control_law(t, y, p, rho, drho, work)
+    if p[RHO_SCALE] != p[B_RHO_SCALE]:
+        rho = density_and_slope(y[4], p[RHO_SCALE])[0]
+    u_g, w_g = wind_at(t, wind)
+    plant_rhs_wind(y, p, rho, work[C_DM], work[C_DP_RATE], dy, u_g, w_g)
 
 
 def closed_loop(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -326,7 +348,7 @@ def trim_nozzle(y, p, target, lo, hi):
         return hi, r_lo, r_hi
     rising = r_hi > r_lo
     d = 0.5 * (lo + hi)
-    slope_scale = p[THRUST] / (p[MASS] * max(x[0], V_GUARD))
+    slope_scale = p[B_THRUST] / (p[B_MASS] * max(x[0], V_GUARD))
     for _ in range(ROOT_MAXITER):
         x[5] = d
         r = simplified_rates(x, p)[1] - target

@@ -106,6 +106,8 @@ def case_tree_table() -> str:
         words = getattr(leaf, "words", ())
         if words:
             allowed += " or " + " or ".join(f"`{w}`" for w in words)
+        if getattr(leaf, "choices", ()):
+            allowed = "one of " + ", ".join(f"`{w}`" for w in leaf.choices)
         columns = f"`{name}`" + (f", `{name}{MODE_SUFFIX}`" if words else "")
         unit = getattr(leaf, "unit", "") or ("s, N" if rule == "schedule" else "-")
         lines.append(_row(f"`{name}`", unit, _value(_nominal(path)), allowed, columns))

@@ -24,9 +24,10 @@ from numba import njit
 from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import CaseParams, resolve
 from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
-                      N_CONTROL, closed_loop_rhs, control_law, initial_state)
-from .model import MODEL_CY_DM, N_STATE, THRUST, param_vector
+                      N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind, control_law, initial_state)
+from .model import MODEL_CY_DM, N_STATE, param_vector, set_thrust
 from .trajectory import RunResult
+from .wind import wind_series, wind_table
 
 # Dormand-Prince 5(4) tableau.
 DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -122,7 +123,7 @@ def _dense(y_old, K, h, x, out):
 
 
 @njit(**KERNEL_OPTIONS)
-def _initial_step(t, y, f, p, rtol, atol, work, tmp_y, tmp_f):
+def _initial_step(t, y, f, p, wind, rtol, atol, work, tmp_y, tmp_f):
     # Hairer, Norsett & Wanner, II.4 (as scipy's select_initial_step).
     n = y.shape[0]
     scale = np.empty(n)
@@ -133,7 +134,10 @@ def _initial_step(t, y, f, p, rtol, atol, work, tmp_y, tmp_f):
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     for i in range(n):
         tmp_y[i] = y[i] + h0 * f[i]
-    closed_loop_rhs(t + h0, tmp_y, p, tmp_f, work)
+    if wind is None:
+        closed_loop_rhs(t + h0, tmp_y, p, tmp_f, work)
+    else:
+        closed_loop_rhs_wind(t + h0, tmp_y, p, wind, tmp_f, work)
     for i in range(n):
         tmp_y[i] = tmp_f[i] - f[i]
     d2 = _rms_scaled(tmp_y, scale) / h0
@@ -145,7 +149,7 @@ def _initial_step(t, y, f, p, rtol, atol, work, tmp_y, tmp_f):
 
 
 @njit(**KERNEL_OPTIONS)
-def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y):
+def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y, wind=None):
     """Integrate the closed loop over ``[0, t_out[-1]]`` and sample it at ``t_out``.
 
     Parameters
@@ -168,6 +172,11 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
         First step of each thrust segment [s]; 0 selects it automatically (Hairer's rule).
     Y : ndarray (n_out, 6)
         Output: states at the output times (filled up to the returned count).
+    wind : ndarray or None, optional
+        Wind table (:func:`clfstudy.wind.wind_table`); None (default) is still air.  Every
+        right-hand side call branches on ``wind is None``, which numba decides when it
+        compiles: the still-air specialisation is the still-air closed loop alone (a wrapper
+        function around the two calls cost 20 % per run, measured).
 
     Returns
     -------
@@ -208,13 +217,16 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
             t_seg_end = t_end
         if t_seg_end <= t:
             continue
-        p[THRUST] = seg_P[seg]
-        closed_loop_rhs(t, y, p, f, work)
+        set_thrust(p, seg_P[seg])
+        if wind is None:
+            closed_loop_rhs(t, y, p, f, work)
+        else:
+            closed_loop_rhs_wind(t, y, p, wind, f, work)
         n_rhs += 1
         if first_step > 0.0:
             h = first_step
         else:
-            h = _initial_step(t, y, f, p, rtol, atol, work, tmp, f_new)
+            h = _initial_step(t, y, f, p, wind, rtol, atol, work, tmp, f_new)
             n_rhs += 1
         while t < t_seg_end:
             min_step = 10.0 * (np.nextafter(abs(t), np.inf) - abs(t))
@@ -237,7 +249,10 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                         for j in range(s):
                             acc += DP_A[s, j] * K[j, i]
                         y_stage[i] = y[i] + h * acc
-                    closed_loop_rhs(t + DP_C[s] * h, y_stage, p, tmp, work)
+                    if wind is None:
+                        closed_loop_rhs(t + DP_C[s] * h, y_stage, p, tmp, work)
+                    else:
+                        closed_loop_rhs_wind(t + DP_C[s] * h, y_stage, p, wind, tmp, work)
                     for i in range(n):
                         K[s, i] = tmp[i]
                 for i in range(n):
@@ -246,7 +261,10 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                         acc += DP_B[j] * K[j, i]
                     y_new[i] = y[i] + h * acc
                 t_new = t_seg_end if last else t + h
-                closed_loop_rhs(t_new, y_new, p, f_new, work)
+                if wind is None:
+                    closed_loop_rhs(t_new, y_new, p, f_new, work)
+                else:
+                    closed_loop_rhs_wind(t_new, y_new, p, wind, f_new, work)
                 n_rhs += 6
                 for i in range(n):
                     K[6, i] = f_new[i]
@@ -320,7 +338,7 @@ def controller_outputs(p0, seg_t, seg_P, t_out, Y, n_filled, A):
         for s in range(seg_t.shape[0]):
             if t_out[k] >= seg_t[s]:
                 thrust = seg_P[s]
-        p[THRUST] = thrust
+        set_thrust(p, thrust)
         control_law(t_out[k], Y[k], p, A[k])
 
 
@@ -344,19 +362,25 @@ def as_params(case: Mapping | CaseParams | None) -> CaseParams:
 
 def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
          rtol: float, atol: float, h_max: float = MAX_STEP, max_steps: int = MAX_STEPS,
-         first_step: float = 0.0):
-    """Integrate from ``y0`` and return ``(Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h)``."""
+         first_step: float = 0.0, wind: np.ndarray | None = None):
+    """Integrate from ``y0`` and return ``(Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h)``.
+
+    ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``).
+    """
     p = param_vector(params, model)
     seg_t, seg_P = _schedule_arrays(params)
+    wind = wind_table(params) if wind is None else wind
     Y = np.full((len(t_out), N_STATE), np.nan)
     out = integrate(p, seg_t, seg_P, np.asarray(y0, dtype=float), np.asarray(t_out, dtype=float),
-                    float(rtol), float(atol), float(h_max), int(max_steps), float(first_step), Y)
+                    float(rtol), float(atol), float(h_max), int(max_steps), float(first_step), Y,
+                    wind if wind.shape[0] else None)
     return (Y,) + tuple(out)
 
 
 def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
              rtol: float | None = None, atol: float | None = None,
-             h_max: float = MAX_STEP, max_steps: int = MAX_STEPS, first_step: float = 0.0) -> RunResult:
+             h_max: float = MAX_STEP, max_steps: int = MAX_STEPS, first_step: float = 0.0,
+             wind: np.ndarray | None = None) -> RunResult:
     """Simulate one closed loop on the case's output grid.
 
     Parameters
@@ -374,6 +398,9 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
         Step budget.
     first_step : float
         First step of each thrust segment [s]; 0 (default) chooses it automatically.
+    wind : ndarray, optional
+        The case's wind table (:func:`clfstudy.wind.wind_table`), to share one series
+        between the two models of a case; default: built from the case.
 
     Returns
     -------
@@ -390,9 +417,10 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     t_out = output_times(params.t_end, params.dt_out)
     y0 = initial_state(params)
     start = time.perf_counter()
+    wind = wind_table(params) if wind is None else wind
     Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h_last = flow(
         params, model, y0, t_out, rtol=rtol, atol=atol, h_max=h_max,
-        max_steps=max_steps, first_step=first_step)
+        max_steps=max_steps, first_step=first_step, wind=wind)
     wall = time.perf_counter() - start
     if code == OK:
         status, message = "completed", ""
@@ -405,19 +433,31 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     else:
         status = "solver_failed"
         message = f"step budget of {max_steps} steps spent at t = {t_final:.4f} s"
-    columns = trajectory_columns(params, model, t_out[:n_filled], Y[:n_filled])
+    columns = trajectory_columns(params, model, t_out[:n_filled], Y[:n_filled], wind=wind)
     return RunResult(model=model, status=status, message=message, t_final=float(t_final),
                      n_rhs=int(n_rhs), n_steps=int(n_steps), n_rejected=int(n_rej), wall_s=wall,
                      columns=columns)
 
 
-def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndarray) -> dict:
-    """All trajectory columns from the sampled states (controller re-evaluated per sample)."""
+def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndarray, *,
+                       wind: np.ndarray | None = None) -> dict:
+    """All trajectory columns from the sampled states (controller re-evaluated per sample).
+
+    ``wind``: the case's wind table (default: built from ``params``).
+    """
     p = param_vector(params, model)
     seg_t, seg_P = _schedule_arrays(params)
     A = np.empty((len(t), N_CONTROL))
     controller_outputs(p, seg_t, seg_P, np.ascontiguousarray(t), np.ascontiguousarray(Y), len(t), A)
     v, theta, alpha, q, h, dP = (Y[:, i].copy() for i in range(N_STATE))
+    wind = wind_table(params) if wind is None else wind
+    if wind.shape[0] == 0:  # still air: the air-relative values are the state's, exactly
+        u_g, w_g, alpha_a, v_a = np.zeros(len(t)), np.zeros(len(t)), alpha.copy(), v.copy()
+    else:
+        W = np.empty((len(t), 2))
+        wind_series(np.ascontiguousarray(t, dtype=float), wind, W)
+        u_g, w_g = W[:, 0].copy(), W[:, 1].copy()
+        alpha_a, v_a = _air_relative_columns(v, alpha, u_g, w_g)
     theta_ref = params.theta_m * (1.0 + np.sin(params.omega * t))
     pitch = theta + alpha
     e_theta = theta - theta_ref
@@ -431,12 +471,20 @@ def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndar
         "e_q": q - params.a4 * e_pitch, "V_clf": e_theta ** 2 + e_pitch ** 2,
         "infeasible": A[:, C_INFEASIBLE] > 0.5, "dm_limited": A[:, C_DM_LIMITED] > 0.5,
         "dP_limited": A[:, C_DP_LIMITED] > 0.5,
+        "u_g": u_g, "w_g": w_g, "alpha_a": alpha_a, "v_a": v_a,
     }
+
+
+def _air_relative_columns(v, alpha, u_g, w_g):
+    # as model.air_relative, vectorised; zero wind gives alpha + 0.0 and sqrt(v^2): alpha and v exactly
+    vx = v + u_g
+    return alpha + np.arctan2(w_g, vx), np.sqrt(vx * vx + w_g * w_g)
 
 
 def warm_up() -> float:
     """Compile (or load from the on-disk cache) every kernel; returns the seconds it took."""
     start = time.perf_counter()
     simulate({"simulation": {"t_end": 0.1, "dt_out": 0.05}}, "full")
+    simulate({"simulation": {"t_end": 0.1, "dt_out": 0.05},
+              "atmosphere": {"turbulence": {"sigma_u": 1.0, "sigma_w": 1.0}}}, "full")
     return time.perf_counter() - start
-

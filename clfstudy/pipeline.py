@@ -20,6 +20,7 @@ from .canonical import spectra_at
 from .engine import simulate
 from .inputs import resolve_initial
 from .trajectory import MODELS, TRAJECTORY_COLUMNS, RunResult
+from .wind import wind_table
 
 STATE_COLUMNS = ("v", "theta", "alpha", "q", "h", "dP")
 RUN_FIGURES = {
@@ -150,6 +151,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     inputs = dict(case.inputs)
     try:
         params = resolve(case.tree)
+        wind = wind_table(params)  # one series per case: both models fly through the same air
         # the initial values given as words (ref, trim) are stored as the numbers used
         inputs = resolve_initial(inputs, initial_state(params))
     except Exception as error:  # noqa: BLE001 - re-raised inside each model's run below
@@ -158,7 +160,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         try:
             if isinstance(params, Exception):
                 raise params
-            run = simulate(params, model)
+            run = simulate(params, model, wind=wind)
         except Exception as error:  # failure isolation: the error becomes data
             run = _failed_run(model, error)
         runs[model] = run

@@ -6,19 +6,27 @@ on the front-side branch (a_star with ``brentq`` too), law (10) is evaluated in 
 paper's quotient form with the implicit-function derivatives ``phi_x = -F_x / F_a``,
 and each thrust segment is one ``solve_ivp`` call with dense output and a terminal
 envelope event.
+
+The controller's beliefs enter as a second record (the case with the believed values
+substituted, :func:`controller_params`); the wind as a function of time: the gust's
+formula written out here, the turbulence from the case's series
+(:func:`clfstudy.wind.evaluate`).  The plant in wind is written in vector form (the
+air-relative velocity, drag along it, lift normal to it), not with the angle eps.
 """
 from __future__ import annotations
 
 import math
 import time
-from typing import Mapping
+from dataclasses import replace
+from typing import Callable, Mapping
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams, resolve
+from .aircraft import BELIEF_KEYS, G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams, Gust, resolve
 from .control import initial_state
+from .wind import evaluate, wind_table
 
 FA_FLOOR = 1e-12
 """Smallest dF/dalpha used as a divisor in the implicit-function derivatives [1/s]."""
@@ -92,22 +100,63 @@ def reference_control(t: float, y: np.ndarray, pr: CaseParams, thrust: float) ->
             "infeasible": infeasible, "a_star": a_star, "A1s": A1s, "A2s": A2s(alpha)}
 
 
-def reference_rhs(t: float, y: np.ndarray, pr: CaseParams, thrust: float, model: str) -> np.ndarray:
-    """The closed-loop derivative, plain Python."""
+def controller_params(pr: CaseParams) -> CaseParams:
+    """The case as the controller believes it: the believed values substituted."""
+    b = pr.controller
+    if b is None:
+        return pr
+    return replace(pr, rho_scale=b.rho_scale, **{key: getattr(b, key) for key in BELIEF_KEYS})
+
+
+def reference_wind(pr: CaseParams) -> Callable[[float], tuple[float, float]]:
+    """``t -> (u_g, w_g)`` [m/s]: the 1 - cos gust by its formula plus the case's turbulence."""
+    g = pr.gust
+    turbulence = wind_table(replace(pr, gust=Gust(w_max=0.0, u_max=0.0)))
+
+    def wind(t: float) -> tuple[float, float]:
+        u = w = 0.0
+        if g.t_start <= t <= g.t_start + g.duration:
+            shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - g.t_start) / g.duration))
+            u, w = g.u_max * shape, g.w_max * shape
+        if turbulence.size:
+            tu, tw = evaluate(turbulence, np.array([t]))
+            u, w = u + float(tu[0]), w + float(tw[0])
+        return u, w
+
+    return wind
+
+
+def reference_rhs(t: float, y: np.ndarray, pr: CaseParams, thrust: float, model: str,
+                  pc: CaseParams | None = None, thrust_c: float | None = None,
+                  wind: Callable[[float], tuple[float, float]] | None = None) -> np.ndarray:
+    """The closed-loop derivative, plain Python.
+
+    ``pc``, ``thrust_c``: what the controller believes (default the plant's values);
+    ``wind``: ``t -> (u_g, w_g)`` (default still air).
+    """
     v, theta, alpha, q, h, dP = (float(x) for x in y)
-    u = reference_control(t, y, pr, thrust)
+    u = reference_control(t, y, pr if pc is None else pc, thrust if thrust_c is None else thrust_c)
     dm = u["dm"]
     rho, _ = _rho(pr, h)
     m, S = pr.mass, pr.wing_area
-    CY = pr.CY_alpha * math.sin(2 * alpha) + (pr.CY_dm * dm if model == "full" else 0.0)
+    u_g, w_g = (0.0, 0.0) if wind is None else wind(t)
+    # air-relative velocity in the flight-path axes (x along the path, y up)
+    ax, ay = v + u_g, -w_g
+    v_a = math.hypot(ax, ay)
+    alpha_a = alpha + math.atan(w_g / ax)
+    CY = pr.CY_alpha * math.sin(2 * alpha_a) + (pr.CY_dm * dm if model == "full" else 0.0)
     CX = pr.CX0 + pr.k * CY * CY
-    Cm = pr.Cm_alpha * math.sin(2 * alpha) + pr.Cm_dm * dm + pr.Cm_q * pr.chord / v * q
-    dtheta = thrust / (m * v) * math.sin(alpha + dP) + 0.5 * rho * v * S * CY / m - G * math.cos(theta) / v
+    Cm = pr.Cm_alpha * math.sin(2 * alpha_a) + pr.Cm_dm * dm + pr.Cm_q * pr.chord / v_a * q
+    qS = 0.5 * rho * v_a * v_a * S
+    drag = (-qS * CX * ax / v_a, -qS * CX * ay / v_a)     # along -v_air
+    lift = (qS * CY * -ay / v_a, qS * CY * ax / v_a)      # v_air turned +90 deg
+    fx, fy = drag[0] + lift[0], drag[1] + lift[1]
+    dtheta = thrust / (m * v) * math.sin(alpha + dP) + fy / (m * v) - G * math.cos(theta) / v
     return np.array([
-        thrust / m * math.cos(alpha + dP) - 0.5 * rho * v * v * S * CX / m - G * math.sin(theta),
+        thrust / m * math.cos(alpha + dP) + fx / m - G * math.sin(theta),
         dtheta,
         q - dtheta,
-        (0.5 * rho * v * v * S * pr.chord * Cm + thrust * (pr.y_P + pr.x_P * math.sin(dP))) / pr.Izz,
+        (qS * pr.chord * Cm + thrust * (pr.y_P + pr.x_P * math.sin(dP))) / pr.Izz,
         v * math.sin(theta),
         u["dP_rate"],
     ])
@@ -149,6 +198,8 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
     t_out = np.arange(int(round(pr.t_end / pr.dt_out)) + 1) * pr.dt_out
     t_end = t_out[-1]
     y = initial_state(pr)
+    pc = controller_params(pr)
+    wind = reference_wind(pr)
     starts = [t for t, _ in pr.schedule] + [t_end]
     ts, ys, nfev, status = [], [], 0, "completed"
     start = time.perf_counter()
@@ -156,8 +207,10 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
         t1 = min(t1, t_end)
         if t1 <= t0:
             continue
+        thrust_c = thrust if pr.controller is None or pr.controller.thrust is None else pr.controller.thrust
         sol = solve_ivp(reference_rhs, (t0, t1), y, method=method, rtol=rtol, atol=atol,
-                        dense_output=True, events=_envelope_events(), args=(pr, thrust, model))
+                        dense_output=True, events=_envelope_events(),
+                        args=(pr, thrust, model, pc, thrust_c, wind))
         nfev += sol.nfev
         after_start = (t_out > t0) if ts else (t_out >= t0)
         mask = after_start & (t_out <= sol.t[-1])

@@ -2,7 +2,10 @@
 
 A study file (see ``study-and-results.md``) names a set of cases: a ``base``
 partial case tree merged over :data:`clfstudy.aircraft.NOMINAL_CASE`, and the
-inputs that vary along ``grid`` axes, one ``zip`` axis and ``sample`` points.
+inputs that vary along ``grid`` axes, one ``zip`` axis, ``sample`` points and
+turbulence ``seeds``.  Leaves of sub-groups (``controller.aircraft.mass``,
+``atmosphere.gust.w_max``) are the keys ``"aircraft.mass"`` / ``"gust.w_max"`` of their
+group (:data:`clfstudy.aircraft.SUBGROUPS`).
 This module is where every input is validated: :func:`load_study`,
 :func:`parse_study` and :func:`study_from_mapping` check the whole batch and
 either return a :class:`Study` or raise one :class:`StudyError` whose message
@@ -39,8 +42,9 @@ import yaml
 
 from clfstudy import version
 from clfstudy.adequacy import ALL_CHANNELS, DEFAULT_CHANNELS, DEFAULT_TOLERANCES
-from clfstudy.aircraft import ENGINE_ALTERNATIVES, NOMINAL_CASE, merge_case
+from clfstudy.aircraft import BELIEF_KEYS, ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat_group, merge_case
 from clfstudy.trajectory import MODELS
+from clfstudy.wind import WindError, turbulence_settings
 
 __all__ = [
     "CHANNELS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "SAMPLE_METHODS",
@@ -53,8 +57,11 @@ __all__ = [
 CHANNELS = ALL_CHANNELS
 SAMPLE_METHODS = ("uniform", "lhs")
 """Sampling methods of the ``sample`` section."""
-TOP_LEVEL_KEYS = ("name", "description", "base", "grid", "zip", "sample", "models",
+TOP_LEVEL_KEYS = ("name", "description", "base", "grid", "zip", "sample", "seeds", "models",
                   "simulation", "adequacy")
+SEEDS_KEYS = ("n", "first")
+SEED_LEAF = ("atmosphere", "turbulence.seed")
+"""The leaf the ``seeds`` section varies."""
 SAMPLE_KEYS = ("method", "n", "seed", "ranges")
 ADEQUACY_KEYS = ("enabled", "tolerances", "channels")
 
@@ -93,9 +100,10 @@ class StudyError(ValueError):
 class _Leaf:
     """What one leaf of the case tree accepts."""
 
-    rule: str                   # key of _RULES, or "schedule"
+    rule: str                   # key of _RULES, "schedule" or "choice"
     unit: str = ""
     words: tuple[str, ...] = ()  # strings accepted besides numbers
+    choices: tuple[str, ...] = ()  # the strings a "choice" leaf takes (no numbers)
 
 
 _RULES = {  # rule -> (test, what it says)
@@ -105,7 +113,12 @@ _RULES = {  # rule -> (test, what it says)
     "nonnegative": (lambda x: x >= 0, "a number >= 0"),
     "nonzero": (lambda x: x != 0, "a non-zero number"),
     "unit_open": (lambda x: 0 < x < 1, "a number between 0 and 1 (both excluded)"),
+    "count": (lambda x: x >= 0 and x == int(x), "a whole number >= 0"),
 }
+# Leaves that take one of their words only (no numbers).
+_CHOICE_RULE = "choice"
+# Leaves kept as int in the case tree (every other number is a float).
+_INTEGER_RULE = "count"
 
 _CASE_SCHEMA: dict[str, dict[str, _Leaf]] = {
     "aircraft": {
@@ -116,7 +129,15 @@ _CASE_SCHEMA: dict[str, dict[str, _Leaf]] = {
         "Cm_q": _Leaf("real"), "x_P": _Leaf("real", "m"), "y_P": _Leaf("real", "m"),
     },
     "engine": {"thrust": _Leaf("positive", "N"), "schedule": _Leaf("schedule")},
-    "atmosphere": {"rho_scale": _Leaf("positive")},
+    "atmosphere": {
+        "rho_scale": _Leaf("positive"),
+        "gust.w_max": _Leaf("real", "m/s"), "gust.u_max": _Leaf("real", "m/s"),
+        "gust.t_start": _Leaf("nonnegative", "s"), "gust.duration": _Leaf("positive", "s"),
+        "turbulence.intensity": _Leaf(_CHOICE_RULE, choices=("none", "light", "moderate", "severe")),
+        "turbulence.sigma_u": _Leaf("nonnegative", "m/s"), "turbulence.sigma_w": _Leaf("nonnegative", "m/s"),
+        "turbulence.L_u": _Leaf("positive", "m"), "turbulence.L_w": _Leaf("positive", "m"),
+        "turbulence.seed": _Leaf(_INTEGER_RULE),
+    },
     "limits": {"dm_max_deg": _Leaf("positive", "deg"), "dP_max_deg": _Leaf("positive", "deg"),
                "dP_rate_max_deg_s": _Leaf("positive", "deg/s")},
     "maneuver": {"theta_m_deg": _Leaf("real", "deg"), "omega": _Leaf("nonnegative", "rad/s"),
@@ -130,10 +151,36 @@ _CASE_SCHEMA: dict[str, dict[str, _Leaf]] = {
     "simulation": {"t_end": _Leaf("positive", "s"), "dt_out": _Leaf("positive", "s"),
                    "rtol": _Leaf("unit_open"), "atol": _Leaf("positive")},
 }
-LEAVES = _CASE_SCHEMA
-"""The leaf table: group -> key -> what the leaf accepts (its rule, unit and words).  The
-input columns of runs and pairs (:mod:`clfstudy.inputs`) and the study file's JSON Schema
-(:mod:`clfstudy.jsonschema`) are generated from it."""
+# The controller's beliefs take the rules of the plant's leaves they stand for.
+_CASE_SCHEMA["controller"] = {
+    **{f"aircraft.{k}": _CASE_SCHEMA["aircraft"][k] for k in BELIEF_KEYS},
+    "engine.thrust": _CASE_SCHEMA["engine"]["thrust"],
+    "atmosphere.rho_scale": _CASE_SCHEMA["atmosphere"]["rho_scale"],
+}
+_CASE_SCHEMA = {g: _CASE_SCHEMA[g] for g in NOMINAL_CASE}  # the tree's group order
+
+
+def _nested(table: Mapping) -> dict:
+    """The leaf table with sub-group keys (``"aircraft.mass"``) as nested mappings."""
+    out: dict = {}
+    for group, sub in table.items():
+        node = out.setdefault(group, {})
+        for key, leaf in sub.items():
+            *parents, last = key.split(".")
+            target = node
+            for part in parents:
+                target = target.setdefault(part, {})
+            target[last] = leaf
+    return out
+
+
+LEAVES = _nested(_CASE_SCHEMA)
+"""The leaf table: group -> key -> what the leaf accepts (its rule, unit and words), with the
+sub-groups of :data:`clfstudy.aircraft.SUBGROUPS` nested (``controller -> aircraft -> mass``,
+as a study file writes them).  The input columns of runs and pairs (:mod:`clfstudy.inputs`)
+and the study file's JSON Schema (:mod:`clfstudy.jsonschema`) are generated from it; the
+validator and the case tree use the flat form (``_CASE_SCHEMA["controller"]["aircraft.mass"]``),
+which gives the same dotted column names."""
 assert all(set(NOMINAL_CASE[g]) <= set(_CASE_SCHEMA[g]) for g in NOMINAL_CASE)
 assert set(_CASE_SCHEMA) == set(NOMINAL_CASE)
 
@@ -142,6 +189,9 @@ _SCHEDULE_EXAMPLE = "[[0, 45200], [10.0, 22600]]"
 
 # Numbers shown in messages for the leaves whose nominal value is a word.
 _NUMERIC_EXAMPLES = {"theta_deg": "5.0", "alpha_deg": "45.0", "dP": "-0.08"}
+# Examples of the leaves whose nominal value is None (from the presets / the plant).
+_NONE_EXAMPLES = {"turbulence.sigma_u": "1.5", "turbulence.sigma_w": "1.5", "turbulence.L_u": "533.4",
+                  "turbulence.L_w": "533.4"}
 
 
 def _example(group: str, key: str, *, numbers_only: bool = False) -> str:
@@ -149,6 +199,16 @@ def _example(group: str, key: str, *, numbers_only: bool = False) -> str:
     value = NOMINAL_CASE[group].get(key)
     if key == "schedule":
         return _SCHEDULE_EXAMPLE
+    leaf = _CASE_SCHEMA[group][key]
+    if leaf.rule == _CHOICE_RULE:
+        return " or ".join(leaf.choices)
+    if leaf.rule == _INTEGER_RULE:
+        return str(int(value))
+    if value is None:
+        if group == "controller":  # a belief: the plant's nominal value
+            plant_group, plant_key = key.split(".", 1)
+            return repr(float(NOMINAL_CASE[plant_group][plant_key]))
+        return _NONE_EXAMPLES[key]
     if isinstance(value, str):
         number = _NUMERIC_EXAMPLES[key]
         return number if numbers_only else f"{number} or {value}"
@@ -283,6 +343,12 @@ def _check_leaf(ctx: _Context, path: tuple, group: str, key: str, value: Any, *,
     leaf = _CASE_SCHEMA[group][key]
     if leaf.rule == "schedule":
         return _check_schedule(ctx, path, value)
+    if leaf.rule == _CHOICE_RULE:
+        if isinstance(value, str) and value in leaf.choices:
+            return value
+        if isinstance(value, str):
+            ctx.unknown(path, value, leaf.choices, what="value")
+        ctx.fail(path, f"expected one of {', '.join(leaf.choices)}, got {_describe(value)}")
     test, says = _RULES[leaf.rule]
     expected = says + (f" [{leaf.unit}]" if leaf.unit else "")
     words = () if numbers_only else leaf.words
@@ -293,7 +359,7 @@ def _check_leaf(ctx: _Context, path: tuple, group: str, key: str, value: Any, *,
     if not test(x):
         ctx.fail(path, f"got {_describe(value)}; expected {expected}{''.join(f' or {w!r}' for w in words)}"
                        f", e.g. {example}")
-    return x
+    return int(x) if leaf.rule == _INTEGER_RULE else x
 
 
 def _check_schedule(ctx: _Context, path: tuple, value: Any) -> list[list[float]]:
@@ -325,13 +391,25 @@ def _check_group(ctx: _Context, path: tuple, group: str, value: Any) -> dict:
                        f"write e.g. {{{first}: {_example(group, first)}}}")
     allowed = tuple(_CASE_SCHEMA[group])
     out = {}
-    for key, item in value.items():
+    for key, item in flat_group(group, value).items():
+        where = path + tuple(str(key).split("."))
+        if key in SUBGROUPS.get(group, ()):
+            first = next(k for k in allowed if k.startswith(f"{key}."))
+            ctx.fail(where, f"{group}.{key} is a group of keys, got {_describe(item)}; write e.g. "
+                            f"{key}: {{{first.split('.', 1)[1]}: {_example(group, first)}}}")
         if key not in _CASE_SCHEMA[group]:
-            ctx.unknown(path + (key,), key, allowed)
-        out[key] = _check_leaf(ctx, path + (key,), group, key, item)
+            _not_a_belief(ctx, where, group, key)
+            ctx.unknown(where, key, allowed)
+        out[key] = _check_leaf(ctx, where, group, key, item)
     if group == "engine" and all(k in out for k in ENGINE_ALTERNATIVES):
         ctx.fail(path, "give either engine.thrust or engine.schedule, not both; remove one of them")
     return out
+
+
+def _not_a_belief(ctx: _Context, path: tuple, group: str, key: str) -> None:
+    if group == "controller" and key == "aircraft.CY_dm":
+        ctx.fail(path, "controller.aircraft.CY_dm is not a belief: the design takes CY_dm as 0 (the "
+                       "simplified model); vary aircraft.CY_dm, the plant's, instead")
 
 
 def _check_tree(ctx: _Context, path: tuple, value: Any) -> dict:
@@ -352,7 +430,7 @@ def _check_path(ctx: _Context, ypath: tuple, key: Any, *, leaf_only: bool = Fals
     all_leaves = [f"{g}.{k}" for g in _CASE_SCHEMA for k in _CASE_SCHEMA[g]]
     if not isinstance(key, str):
         ctx.fail(ypath, f"expected a dotted path such as 'aircraft.mass', got {_describe(key)}")
-    parts = key.split(".")
+    parts = key.split(".", 1)
     group = parts[0]
     if group not in _CASE_SCHEMA:
         near = difflib.get_close_matches(group, list(_CASE_SCHEMA), n=1)
@@ -360,14 +438,20 @@ def _check_path(ctx: _Context, ypath: tuple, key: Any, *, leaf_only: bool = Fals
             near = [p for p in all_leaves if p.split(".")[1] == group][:1]
         hint = f"did you mean {near[0]!r}? " if near else ""
         ctx.fail(ypath, f"unknown group {group!r}; {hint}Allowed groups: {', '.join(_CASE_SCHEMA)}")
-    if len(parts) > 2:
-        ctx.fail(ypath, f"a path has at most two parts, group.key; got {key!r}; write e.g. "
-                        f"'{group}.{next(iter(_CASE_SCHEMA[group]))}'")
     sub = parts[1] if len(parts) == 2 else None
     if sub is not None and sub not in _CASE_SCHEMA[group]:
+        if sub in SUBGROUPS.get(group, ()):
+            leaves = [f"{group}.{k}" for k in _CASE_SCHEMA[group] if k.startswith(sub + ".")]
+            ctx.fail(ypath, f"{key!r} is a group of keys, not an axis; vary its leaves, e.g. "
+                            f"{', '.join(leaves[:3])}")
+        _not_a_belief(ctx, ypath, group, sub)
         ctx.unknown(ypath, sub, tuple(_CASE_SCHEMA[group]))
-    if leaf_only and (sub is None or _CASE_SCHEMA[group][sub].rule == "schedule"):
-        numeric = [p for p in all_leaves if p.startswith(group + ".") and p != "engine.schedule"]
+    if leaf_only and sub is not None and (group, sub) == SEED_LEAF:
+        ctx.fail(ypath, f"{key!r} is a whole-number seed and cannot be sampled from a range; "
+                        f"use seeds: {{n: 50, first: 1}} (or a grid of seeds) instead")
+    if leaf_only and (sub is None or _CASE_SCHEMA[group][sub].rule in ("schedule", _CHOICE_RULE)):
+        numeric = [p for p in all_leaves if p.startswith(group + ".") and p != "engine.schedule"
+                   and _CASE_SCHEMA[group][p.split(".", 1)[1]].rule not in (_CHOICE_RULE, _INTEGER_RULE)]
         ctx.fail(ypath, f"{key!r} is not a numeric leaf; sample ranges need group.key of a number, "
                         f"e.g. {', '.join(numeric[:3])}")
     return group, sub
@@ -546,6 +630,33 @@ def _sample_axis(ctx: _Context, sample: Any, claimed: list) -> tuple[list[_Axis]
     return [_Axis(rows)], shown
 
 
+def _seeds_axis(ctx: _Context, seeds: Any, claimed: list) -> tuple[list[_Axis], dict]:
+    """``seeds: N`` or ``seeds: {n: N, first: F}``: the turbulence seeds F .. F + N - 1 (fastest axis)."""
+    if seeds is None:
+        return [], {}
+    ypath = ("seeds",)
+    example = "seeds: {n: 50, first: 1}"
+    if _is_int(seeds):
+        seeds = {"n": seeds}
+    if not isinstance(seeds, Mapping):
+        ctx.fail(ypath, f"expected a number of seeds or a mapping with n (and first), got {_describe(seeds)}; "
+                        f"write e.g. {example}")
+    for key in seeds:
+        if key not in SEEDS_KEYS:
+            ctx.unknown(ypath + (key,), key, SEEDS_KEYS)
+    n, first = seeds.get("n"), seeds.get("first", 1)
+    if not _is_int(n) or n <= 0:
+        ctx.fail(ypath + ("n",), f"expected a positive whole number of seeds, got {_describe(n)}; write e.g. {example}")
+    if n > MAX_CASES:
+        ctx.fail(ypath + ("n",), f"{n} seeds is more than the {MAX_CASES} cases a study may have; reduce n")
+    if not _is_int(first) or first < 0:
+        ctx.fail(ypath + ("first",), f"expected a whole number >= 0, got {_describe(first)}; write e.g. {example}")
+    _claim(ctx, ypath, SEED_LEAF, claimed)
+    values = [int(first) + i for i in range(int(n))]
+    key = ".".join(SEED_LEAF)
+    return [_Axis([[(SEED_LEAF, v, ypath)] for v in values])], {key: values}
+
+
 # ---------------------------------------------------------------- sections
 def _check_name(ctx: _Context, data: Mapping) -> str:
     if "name" not in data:
@@ -647,13 +758,29 @@ def _check_case(ctx: _Context, index: int, tree: dict, origins: dict) -> None:
         ctx.fail(where, f"case {index}: simulation.t_end = {t_end!r} is not a whole number of "
                         f"dt_out = {dt_out!r} (ratio {ratio:.6g}); t_end must be an output time: "
                         f"choose dt_out = t_end / N for a whole N, e.g. {t_end / max(1, round(ratio)):.6g}")
+    atm = tree["atmosphere"]
+    try:
+        turbulence_settings(h=tree["initial"]["h"], sigma_u=atm["turbulence.sigma_u"],
+                            sigma_w=atm["turbulence.sigma_w"], intensity=atm["turbulence.intensity"],
+                            L_u=atm["turbulence.L_u"], L_w=atm["turbulence.L_w"])
+    except WindError as exc:
+        keys = ("turbulence.intensity", "turbulence.sigma_u", "turbulence.sigma_w", "turbulence.L_u",
+                "turbulence.L_w")
+        origin = next((origins[f"atmosphere.{k}"] for k in keys if f"atmosphere.{k}" in origins),
+                      origins.get("initial.h", ()))
+        ctx.fail(origin, f"case {index}: {exc}")
     if sum(k in tree["engine"] for k in ENGINE_ALTERNATIVES) != 1:  # pragma: no cover - merge_case keeps one
         ctx.fail(where, f"case {index}: the engine needs exactly one of thrust, schedule")
 
 
 def _floatify(value: Any) -> Any:
-    """Integers to floats throughout a tree, so 9300 and 9300.0 hash alike."""
-    return _map_leaves(value, lambda x: float(x) if _is_real(x) else x)
+    """Integers to floats throughout a tree, so 9300 and 9300.0 hash alike (whole-number leaves stay int)."""
+    tree = _map_leaves(value, lambda x: float(x) if _is_real(x) else x)
+    for group, sub in tree.items():
+        for key, item in sub.items():
+            if _is_real(item) and _CASE_SCHEMA.get(group, {}).get(key, _Leaf("real")).rule == _INTEGER_RULE:
+                sub[key] = int(item)
+    return tree
 
 
 def _flatten(tree: dict) -> dict:
@@ -708,12 +835,14 @@ class Study:
         The file it came from, if any.
     cases : tuple of Case
         In expansion order: grid axes in given order (the first slowest), then
-        the zip axis, then the sample points (fastest).
+        the zip axis, then the sample points, then the ``seeds`` (fastest).
     axes : dict
         What varies, in order: ``{"group.key": [values]}`` per grid axis (for
         a group-level axis ``{"group": [mappings as given]}``), one
         ``{"zip(p1, p2)": [(v1, v2), ...]}`` for the zip axis, and
-        ``{"group.key": [n sampled values]}`` per sampled range.  Numbers as float.
+        ``{"group.key": [n sampled values]}`` per sampled range, then
+        ``{"atmosphere.turbulence.seed": [seeds]}`` for ``seeds``.  Numbers as float
+        (seeds as int).
     models : tuple of str
         Models run per case, in registry order (:data:`clfstudy.trajectory.MODELS`).
     tolerances : dict
@@ -1139,7 +1268,7 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
     axes: list[_Axis] = []
     shown: dict = {}
     for section in (_grid_axes(ctx, data.get("grid"), claimed), _zip_axis(ctx, data.get("zip"), claimed),
-                    _sample_axis(ctx, data.get("sample"), claimed)):
+                    _sample_axis(ctx, data.get("sample"), claimed), _seeds_axis(ctx, data.get("seeds"), claimed)):
         axes.extend(section[0])
         shown.update(section[1])
 

@@ -25,6 +25,7 @@ _RULE_BOUNDS = {  # rule -> JSON Schema keywords of the number
     "nonnegative": {"minimum": 0},
     "nonzero": {"not": {"const": 0}},
     "unit_open": {"exclusiveMinimum": 0, "exclusiveMaximum": 1},
+    "count": {"type": "integer", "minimum": 0},
 }
 
 
@@ -32,10 +33,16 @@ def _nominal(path: tuple) -> Any:
     from .aircraft import NOMINAL_CASE
 
     node: Any = NOMINAL_CASE
-    for part in path:
-        if not isinstance(node, Mapping) or part not in node:
+    parts = list(path)
+    while parts:
+        if not isinstance(node, Mapping):
             return None
-        node = node[part]
+        if parts[0] in node:
+            node = node[parts.pop(0)]
+        elif ".".join(parts) in node:  # a sub-group leaf: a dotted key of its group
+            return node[".".join(parts)]
+        else:
+            return None
     return node
 
 
@@ -57,6 +64,8 @@ def leaf_schema(path: tuple, leaf: Any) -> dict:
         out = {"anyOf": [number] + [{"const": w} for w in words]} if words else dict(number)
         also = "".join(f" or {w!r}" for w in words)
         out["description"] = f"{where} [{unit or '-'}]: a {rule} number{also}"
+    elif rule == "choice":
+        out = {"enum": list(getattr(leaf, "choices", ())), "description": f"{where}: one of these words"}
     else:
         return {"description": f"{where}"}
     default = _nominal(path)

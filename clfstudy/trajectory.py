@@ -40,6 +40,10 @@ TRAJECTORY_COLUMNS: dict[str, str] = {
     "infeasible": "bool",
     "dm_limited": "bool",
     "dP_limited": "bool",
+    "u_g": "m/s",
+    "w_g": "m/s",
+    "alpha_a": "rad",
+    "v_a": "m/s",
 }
 BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited")
 

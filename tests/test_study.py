@@ -169,8 +169,9 @@ def test_inputs_hold_every_leaf_with_the_words_in_mode_columns():
     (case,) = parse_study("name: i\n").cases
     (given,) = parse_study("name: i\nbase: {initial: {theta_deg: 4.0}}\n").cases
     assert list(case.inputs) == list(given.inputs)  # one set of columns for every study
-    # every leaf, the engine's alternatives both, and a mode column per word-accepting leaf
-    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 39
+    # every leaf (35 of the plant and the run, 10 of wind, 14 controller beliefs), the engine's
+    # alternatives both, and a mode column per word-accepting leaf
+    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 63
     assert case.inputs["aircraft.mass"] == 9300.0
     assert case.inputs["initial.theta_deg"] is None  # resolved by the run (inputs.resolve_initial)
     assert case.inputs["initial.theta_deg_mode"] == "ref"
@@ -271,7 +272,7 @@ BAD = [
     ("name: a\nbase:\n  aircraft:\n    mas: 9300\n", r"base\.aircraft\.mas \(line 4\): unknown key 'mas'; did you mean 'mass'"),
     ("name: a\nbase: {aircaft: {mass: 1}}\n", r"base\.aircaft \(line 2\): unknown group 'aircaft'; did you mean 'aircraft'"),
     ("name: a\ngrid: {mass: [9300]}\n", r"grid\.mass \(line 2\): unknown group 'mass'; did you mean 'aircraft\.mass'"),
-    ("name: a\ngrid: {aircraft.mass.x: [1]}\n", r"grid\.aircraft\.mass\.x .*at most two parts"),
+    ("name: a\ngrid: {aircraft.mass.x: [1]}\n", r"grid\.aircraft\.mass\.x .*unknown key 'mass\.x'; did you mean 'mass'"),
     ("name: a\ngrid: {aircraft.mass: [9300, heavy]}\n",
      r"grid\.aircraft\.mass\[1\] \(line 2\): expected a positive number \[kg\], got the string 'heavy'; write e\.g\. 9300\.0"),
     ("name: a\nbase: {aircraft: {mass: '9300'}}\n", r"base\.aircraft\.mass .*got the string '9300'.*remove the quotes"),
@@ -505,7 +506,7 @@ def test_load_study_with_overrides(tmp_path):
 
 # ---------------------------------------------------------------- shipped studies
 SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "initial_offsets": 45, "gains": 27,
-           "calibration": 31}
+           "calibration": 31, "mismatch": 225, "turbulence": 800}
 
 
 def test_every_shipped_study_is_known():

@@ -21,6 +21,8 @@ The figures, in page order:
   spectral shift, the internal (v, h) dynamics;
 * ``along_axis_<k>`` — for each numeric axis (at most four): each check's pass fraction
   along it, and the canonical eigenvalues of S and F against it;
+* ``seed_envelopes``, ``seed_pass`` — Monte Carlo over turbulence seeds: per model the
+  5/50/95 % envelopes over time, and tracking / adequacy fractions with Wilson intervals;
 * ``provenance`` — the study file, versions, hashes, times.
 
 Figures are plain ``Figure`` objects rendered by Agg: no pyplot, no global backend; the
@@ -69,6 +71,7 @@ from .layout import LONG_TICK, MAX_ANNOTATED_CELLS, MAX_FACETS
 from .outcome_map import OUTCOME_COLORS, OUTCOME_LABELS, OUTCOMES, fig_outcome_map, run_outcomes
 from .pages import SUMMARY_WORST, fig_provenance, fig_summary
 from .roles import ROLES, nominal_case, select_cases
+from .seeds import fig_seed_envelopes, fig_seed_pass
 from .statistics import HIST_BINS, HIST_FLOOR, fig_distributions, fig_topology
 from .style import (CASE_PAGE_SIZE, MISSING_COLOR, MODEL_COLORS, MODEL_STYLES, NEUTRAL_COLOR, PAGE_SIZE,
                     PNG_DPI, RC, REFERENCE_STYLE, TEXT_LINES, TEXT_SIZE, TEXT_WIDTH, _figure, _note)
@@ -93,6 +96,8 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
     "distributions": fig_distributions,
     "topology": fig_topology,
     **{f"along_axis_{k + 1}": partial(fig_along_axis, index=k) for k in range(MAX_AXIS_PAGES)},
+    "seed_envelopes": fig_seed_envelopes,
+    "seed_pass": fig_seed_pass,
     "provenance": fig_provenance,
 }
 """Registry of figures, in page order: name -> function(ctx) -> Figure or None (not

@@ -21,7 +21,7 @@ from matplotlib.patches import Patch
 from .context import ReportContext
 from .layout import (MAX_ANNOTATED_CELLS, _aggregation_note, _cell_size, _draw_cells, _facets,
                      _frame_map_axes, _layout, _map_figure_size, _set_ticks)
-from .style import MISSING_COLOR, _figure
+from .style import MISSING_COLOR, _figure, _fit_title
 from .values import LIMITS, _column, _flag, _num
 
 
@@ -139,7 +139,7 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
     what = ("cells: max B1 and adequate / cases" if not continuous else "one point per case")
     note = _aggregation_note(lay, what) if not continuous else (
         "one point per case" + (f"; other axes not shown: {', '.join(lay.others)}" if lay.others else ""))
-    over = lay.x.name + (f" × {lay.y.name}" if lay.y is not None else "")
-    fig.suptitle(f"Adequacy map over {over}" + (f", by {lay.facet.name}" if lay.facet else "")
-                 + f"\n{note}")
+    over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
+    fig.suptitle(_fit_title(fig, f"Adequacy map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
+                            + f"\n{note}"))
     return fig

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .values import _hashable, _is_number, _unit, _value_text
+from .values import _hashable, _is_number, _label, _unit, _value_text
 
 log = logging.getLogger(__name__)
 
@@ -51,12 +51,17 @@ class Axis:
     continuous: bool = False
 
     @property
+    def label(self) -> str:
+        """The axis name for titles (a controller belief reads ``belief: <key>``)."""
+        return _label(self.name)
+
+    @property
     def title(self) -> str:
         """The axis label with its unit(s)."""
         if len(self.columns) == 1:
-            return f"{self.columns[0]} [{_unit(self.columns[0])}]"
+            return f"{_label(self.columns[0])} [{_unit(self.columns[0])}]"
         if self.name.startswith("zip("):
-            return "zip(" + ", ".join(f"{c} [{_unit(c)}]" for c in self.columns) + ")"
+            return "zip(" + ", ".join(f"{_label(c)} [{_unit(c)}]" for c in self.columns) + ")"
         units = sorted({_unit(c) for c in self.columns})
         subs = ", ".join(c.split(".", 1)[-1] for c in self.columns)
         return f"{self.name} ({subs}) [{', '.join(units)}]"
@@ -69,9 +74,10 @@ class Axis:
     def describe(self, key: Any) -> str:
         """``name = value unit`` of one key, for titles and tables."""
         label = self.labels[self.keys.index(key)] if key in self.keys else "n/a"
+        name = _label(self.name)
         if len(self.columns) == 1 and _unit(self.columns[0]) not in ("-", "kN, step time s"):
-            return f"{self.name} = {label} {_unit(self.columns[0])}"
-        return f"{self.name} = {label}"
+            return f"{name} = {label} {_unit(self.columns[0])}"
+        return f"{name} = {label}"
 
 
 def _axis_columns(name: str, inputs: Sequence[str]) -> tuple[str, ...]:

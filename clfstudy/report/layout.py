@@ -20,6 +20,7 @@ from matplotlib.patches import Rectangle
 from .axes import MAX_CATEGORIES, Axis
 from .context import ReportContext
 from .style import _text_color
+from .values import _label
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +101,7 @@ def _position(axis: Axis | None, row: Mapping) -> float:
 def _aggregation_note(lay: _MapLayout, what: str) -> str:
     if not lay.others:
         return "one case per cell"
-    return f"{what} over the other axes ({', '.join(lay.others)})"
+    return f"{what} over the other axes ({', '.join(_label(o) for o in lay.others)})"
 
 
 def _cell_size(lay: _MapLayout) -> tuple[int, int]:

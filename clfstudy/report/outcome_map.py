@@ -18,7 +18,7 @@ from ..trajectory import MODELS, STATUSES
 from .context import ReportContext
 from .layout import (MAX_ANNOTATED_CELLS, _aggregation_note, _cell_size, _draw_cells, _facets,
                      _frame_map_axes, _layout, _map_figure_size, _set_ticks)
-from .style import MODEL_COLORS, _figure
+from .style import MODEL_COLORS, _figure, _fit_title
 from .values import _column
 
 log = logging.getLogger(__name__)
@@ -153,10 +153,10 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
     handles = [Patch(fc=OUTCOME_COLORS[o], ec="0.25", label=OUTCOME_LABELS[o])
                for o in OUTCOMES if o in present or o in ("tracking", "not_tracking", "diverged")]
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
-    over = lay.x.name + (f" × {lay.y.name}" if lay.y is not None else "")
+    over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
     what = "cells: the worst outcome (and cases tracking / cases)"
     note = _aggregation_note(lay, what) if not continuous else "one point per run"
     source = "T1 classification (|e_theta|, |e_pitch| within tolerance after the first 10 %)"
-    fig.suptitle(f"Outcome map over {over}" + (f", by {lay.facet.name}" if lay.facet else "")
-                 + f"\n{note}; tracking = {source}")
+    fig.suptitle(_fit_title(fig, f"Outcome map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
+                            + f"\n{note}; tracking = {source}"))
     return fig

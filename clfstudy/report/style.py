@@ -106,6 +106,12 @@ def _fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: bo
     return fig
 
 
+def _fit_title(fig: Figure, text: str) -> str:
+    """``text`` with each line wrapped to the figure's width (a narrow map page cuts no title)."""
+    chars = max(40, int(fig.get_figwidth() * 72 / (0.56 * RC["figure.titlesize"])))
+    return "\n".join("\n".join(textwrap.wrap(line, chars) or [""]) for line in text.split("\n"))
+
+
 def _note(ax, text: str, **kw) -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, wrap=True,
             fontsize=kw.pop("fontsize", 10.5), color=kw.pop("color", "0.3"), in_layout=False, **kw)

@@ -84,6 +84,17 @@ def _unit(column: str) -> str:
     return "-" if unit in (None, "1") else unit
 
 
+BELIEF_PREFIX = "controller."
+"""Inputs under this prefix are the controller's beliefs, not the plant's values."""
+
+
+def _label(column: str) -> str:
+    """The name of an input in labels: ``belief: mass`` for ``controller.aircraft.mass``."""
+    if column.startswith(BELIEF_PREFIX):
+        return "belief: " + column[len(BELIEF_PREFIX):].split(".", 1)[-1]
+    return column
+
+
 def _schedule_text(text: str) -> str:
     """``[[0, 45200], [5, 33900]]`` -> ``45.2→33.9 kN @5 s``."""
     try:
