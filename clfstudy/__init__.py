@@ -232,9 +232,35 @@ def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,
     return _canonical_spectrum(tree, model, times)
 
 
-def dryden(t, *, V, h, sigma_u=None, sigma_w=None, intensity=None, L_u=None, L_w=None, seed):
-    """Dryden turbulence (u_g, w_g) [m/s] on the times t [s]: the series a case with these
-    settings uses; see :func:`clfstudy.wind.dryden`."""
+def dryden(t: Sequence[float] | np.ndarray, *, V: float, h: float, sigma_u: float | None = None,
+           sigma_w: float | None = None, intensity: str | None = None, L_u: float | None = None,
+           L_w: float | None = None, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Dryden turbulence on the times ``t``: the exact series a case with these settings uses.
+
+    Parameters
+    ----------
+    t : sequence of float
+        Times [s], >= 0.
+    V : float
+        Airspeed at which the frozen field is passed [m/s] (a case's ``initial.v``).
+    h : float
+        Altitude of the presets [m] (a case's ``initial.h``).
+    sigma_u, sigma_w : float, optional
+        rms intensities [m/s]; or give ``intensity``.
+    intensity : {"none", "light", "moderate", "severe"}, optional
+        A MIL-HDBK-1797 medium/high-altitude preset (probability of exceedance 1e-2, 1e-3,
+        1e-5), defined above 2000 ft.
+    L_u, L_w : float, optional
+        Scale lengths [m]; default 533.4 m.
+    seed : int
+        Seed of the white noise (``numpy.random.default_rng``).
+
+    Returns
+    -------
+    u_g, w_g : numpy.ndarray
+        Headwind and upward components [m/s] in the flight-path axes.  See
+        :func:`clfstudy.wind.dryden` for the algorithm.
+    """
     from .wind import dryden as _dryden
 
     return _dryden(t, V=V, h=h, sigma_u=sigma_u, sigma_w=sigma_w, intensity=intensity, L_u=L_u,

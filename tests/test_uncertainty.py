@@ -288,7 +288,8 @@ def test_belief_and_wind_leaves_are_reachable_from_grid_zip_sample_and_seeds():
     assert case.tree["controller"]["aircraft.Cm_dm"] == -1.1
     assert case.inputs["controller.aircraft.mass"] == 9250.0
     assert case.inputs["controller.aircraft.x_P"] is None  # absent: the plant's value
-    assert case.inputs["atmosphere.turbulence.seed"] == 7 and isinstance(case.inputs["atmosphere.turbulence.seed"], int)
+    assert case.inputs["atmosphere.turbulence.seed"] == 7.0  # a float64 column like every number
+    assert case.tree["atmosphere"]["turbulence.seed"] == 7 and isinstance(case.tree["atmosphere"]["turbulence.seed"], int)
     pr = resolve(case.tree)
     assert (pr.controller.mass, pr.controller.Cm_dm, pr.controller.thrust) == (9250.0, -1.1, 45000.0)
     assert pr.controller.x_P == pr.x_P and pr.mass == 9300.0  # the plant keeps the case's values
