@@ -75,6 +75,9 @@ def study_keys_table() -> str:
         "zip": ("none", "dotted paths -> equal-length lists, varied together (one axis)"),
         "sample": ("none", f"`method` ({', '.join(study.SAMPLE_METHODS)}), `n` (1..{study.MAX_CASES}), "
                            f"`seed` (>= 0), `ranges` (dotted path of a number -> [low, high])"),
+        "seeds": ("none", "`n` (>= 1) or `{n, first}` (first >= 0, default 1): an axis over "
+                          "`atmosphere.turbulence.seed` with the seeds first .. first + n - 1, the "
+                          "fastest axis (Monte Carlo over turbulence)"),
         "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
         "simulation": ("nominal", "the simulation group for every case (under the axes)"),
         "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
@@ -86,6 +89,13 @@ def study_keys_table() -> str:
         default, text = what.get(key, ("", "see the issue that added it"))
         lines.append(_row(f"`{key}`", default, text))
     return "\n".join(lines)
+
+
+# What an absent leaf (nominal None) means, for the reference table.
+_NONE_DEFAULTS = {"atmosphere.turbulence.sigma_u": "from the intensity",
+                  "atmosphere.turbulence.sigma_w": "from the intensity",
+                  "atmosphere.turbulence.L_u": "533.4 (above 2000 ft)",
+                  "atmosphere.turbulence.L_w": "533.4 (above 2000 ft)"}
 
 
 def case_tree_table() -> str:
@@ -110,7 +120,10 @@ def case_tree_table() -> str:
             allowed = "one of " + ", ".join(f"`{w}`" for w in leaf.choices)
         columns = f"`{name}`" + (f", `{name}{MODE_SUFFIX}`" if words else "")
         unit = getattr(leaf, "unit", "") or ("s, N" if rule == "schedule" else "-")
-        lines.append(_row(f"`{name}`", unit, _value(_nominal(path)), allowed, columns))
+        default = _nominal(path)
+        shown = _value(default) if default is not None else _NONE_DEFAULTS.get(
+            name, "the plant's value" if name.startswith("controller.") else "")
+        lines.append(_row(f"`{name}`", unit, shown, allowed, columns))
     return "\n".join(lines)
 
 

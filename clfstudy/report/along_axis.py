@@ -19,7 +19,7 @@ from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
 from .style import MODEL_COLORS, PAGE_SIZE, _figure, _note
-from .values import _flag, _hashable, _is_number, _num, _unit, non_discriminating
+from .values import _flag, _hashable, _is_number, _label, _num, _unit, non_discriminating
 
 MAX_AXIS_PAGES = 4
 """Pages of this figure at most (numeric axes beyond are not drawn)."""
@@ -114,7 +114,7 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     x = p[col].map(_hashable).to_numpy(dtype=object)
     x = np.array([float(v) if _is_number(v) else np.nan for v in x])
     values = np.array(sorted({v for v in x if np.isfinite(v)}))
-    label = f"{col} [{_unit(col)}]"
+    label = f"{_label(col)} [{_unit(col)}]"
     quiet = set(non_discriminating(p))
 
     fig = _figure(PAGE_SIZE)
@@ -158,6 +158,6 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     bar.set_label("pairs passing [fraction]")
     for row, model in enumerate(MODELS):
         _eigen_panel(fig.add_subplot(gs[row, 1]), p, x, values, model, label)
-    fig.suptitle(f"Adequacy along {axis.name}: where each check flips (verdict channels: "
+    fig.suptitle(f"Adequacy along {axis.label}: where each check flips (verdict channels: "
                  f"{', '.join(ctx.channels)}), and the canonical spectra")
     return fig
