@@ -33,6 +33,10 @@ RC = {
     "axes.grid": True,
     "grid.alpha": 0.3,
     "hatch.linewidth": 0.8,
+    # Glyphs unhinted at their own resolution: the default renders every glyph at 8 times the
+    # horizontal resolution and autohints it, a third of the time of a text page.
+    "text.hinting": "none",
+    "text.hinting_factor": 1,
 }
 """Matplotlib settings of every figure (nothing smaller than 9 pt)."""
 TEXT_SIZE = 9.5
@@ -100,7 +104,7 @@ def _fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: bo
     """
     fig = Figure(figsize=size)
     height = size[1]
-    top = 1.0 - (0.2 + _TITLE_LINE_IN * title_lines) / height
+    top = 1.0 - (0.45 + _TITLE_LINE_IN * title_lines) / height  # and the panels' own titles
     bottom = (bottom_in + (0.4 if legend else 0.0)) / height
     fig.subplots_adjust(left=left, right=right, top=top, bottom=bottom, wspace=wspace, hspace=hspace)
     return fig
