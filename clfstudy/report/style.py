@@ -33,10 +33,8 @@ RC = {
     "axes.grid": True,
     "grid.alpha": 0.3,
     "hatch.linewidth": 0.8,
-    # Glyphs unhinted at their own resolution: the default renders every glyph at 8 times the
-    # horizontal resolution and autohints it, a third of the time of a text page.
+    # Unhinted glyphs: the default autohints every glyph, a third of the time of a text page.
     "text.hinting": "none",
-    "text.hinting_factor": 1,
 }
 """Matplotlib settings of every figure (nothing smaller than 9 pt)."""
 TEXT_SIZE = 9.5
