@@ -20,6 +20,7 @@ from .canonical import spectra_at
 from .engine import simulate
 from .inputs import resolve_initial
 from .trajectory import MODELS, TRAJECTORY_COLUMNS, RunResult
+from .version import kernel_hash, metric_hash
 from .wind import wind_table
 
 STATE_COLUMNS = ("v", "theta", "alpha", "q", "h", "dP")
@@ -174,8 +175,9 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
                 spectra[model] = None
 
     rows = []
+    code = {"kernel_hash": kernel_hash(), "metric_hash": metric_hash()}  # the code that ran here
     for model, run in runs.items():
-        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run)}
+        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run), **code}
         rows.append(row)
     pair = None
     if adequacy and all(m in runs for m in MODELS):

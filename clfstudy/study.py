@@ -40,7 +40,6 @@ from typing import Any, Mapping, NoReturn
 import numpy as np
 import yaml
 
-from clfstudy import version
 from clfstudy.adequacy import ALL_CHANNELS, DEFAULT_CHANNELS, DEFAULT_TOLERANCES
 from clfstudy.aircraft import BELIEF_KEYS, ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat_group, merge_case
 from clfstudy.trajectory import MODELS
@@ -797,8 +796,10 @@ class Case:
     Attributes
     ----------
     case_id : str
-        16 hex digits: SHA-256 of the canonical JSON of ``tree`` (sorted keys,
-        numbers as float repr) and :func:`clfstudy.version.code_hash`.
+        16 hex digits: SHA-256 of the canonical JSON of ``{"tree": tree}`` (sorted
+        keys, numbers as float repr): the same case has the same id in every version
+        of the code (what code computed a run is recorded beside it:
+        :mod:`clfstudy.version`).
     index : int
         Position in the expansion order, from 0.
     tree : dict
@@ -1276,7 +1277,6 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
     if n_cases > MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {MAX_CASES}; "
                      f"reduce the axes or sample.n")
-    code = version.code_hash()
     cases, seen = [], {}
     for index, combo in enumerate(itertools.product(*(axis.values for axis in axes))):
         assignments = [a for value in combo for a in value]
@@ -1288,7 +1288,7 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
                          f"({_differences(cases[seen[text]][1], assignments)}); "
                          f"remove the values that repeat the other case")
         seen[text] = index
-        case_id = _hash({"tree": tree, "code_hash": code})
+        case_id = _hash({"tree": tree})  # the case alone: the same id in every code version
         cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=_flatten(tree)), assignments))
 
     case_list = tuple(case for case, _ in cases)

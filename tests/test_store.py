@@ -101,9 +101,9 @@ def test_layout_of_results_dir(done):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["study_hash"] == study.study_hash
     assert set(manifest["versions"]) >= {"clfstudy", "numpy", "scipy", "numba", "pyarrow", "python"}
-    from clfstudy.version import code_hash
+    from clfstudy.version import code_record
 
-    assert manifest["code_hash"] == code_hash()
+    assert manifest["code"] == code_record()
     assert manifest["status"] == "complete"
     assert manifest["counts"] == {"completed": 10, "diverged": 2, "solver_failed": 0, "error": 0}
     assert manifest["started"] and manifest["finished"]

@@ -198,8 +198,7 @@ def test_ids_are_stable_and_independent_of_number_spelling():
 
 def test_id_is_the_documented_hash():
     (case,) = parse_study("name: h\n").cases
-    text = json.dumps({"code_hash": version.code_hash(), "tree": case.tree},
-                      sort_keys=True, separators=(",", ":"))
+    text = json.dumps({"tree": case.tree}, sort_keys=True, separators=(",", ":"))
     assert case.case_id == hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -222,10 +221,15 @@ def test_ids_differ_when_any_value_differs(base):
     assert changed != nominal
 
 
-def test_ids_depend_on_the_code_hash(monkeypatch):
+def test_ids_do_not_depend_on_the_code_version(monkeypatch):
+    """The same case has the same id whatever code computes it (issue 12; it used to hash
+    the simulation code too)."""
     before = parse_study("name: c\n").cases[0].case_id
-    monkeypatch.setattr(study_mod.version, "code_hash", lambda: "0" * 16)
-    assert parse_study("name: c\n").cases[0].case_id != before
+    hashes = version.kernel_hash(), version.metric_hash()
+    monkeypatch.setattr(version, "KERNEL_MODULES", version.KERNEL_MODULES + ("cli.py",))
+    monkeypatch.setattr(version, "METRIC_MODULES", version.METRIC_MODULES + ("report/pages.py",))
+    assert (version.kernel_hash(), version.metric_hash()) != hashes  # other code ...
+    assert parse_study("name: c\n").cases[0].case_id == before  # ... the same case id
 
 
 def test_study_hash_covers_models_tolerances_and_channels():

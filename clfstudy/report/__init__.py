@@ -128,7 +128,7 @@ def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence
     try:  # what the results are; not the manifest's other entries (e.g. the report's files)
         manifest = json.loads((results_dir / store.MANIFEST_FILE).read_text(encoding="utf-8"))
         parts["results"] = {k: manifest.get(k) for k in
-                            ("study_hash", "code_hash", "status", "finished", "counts", "sessions")}
+                            ("study_hash", "code", "status", "finished", "counts", "sessions")}
     except (OSError, ValueError):
         parts["results"] = None
     for name in (store.RUNS_FILE, store.PAIRS_FILE, store.STUDY_FILE):

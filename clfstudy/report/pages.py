@@ -129,18 +129,19 @@ def fig_summary(ctx: ReportContext) -> Figure:
 # --------------------------------------------------------------------------- #
 def fig_provenance(ctx: ReportContext) -> Figure:
     """The study file, versions, hashes, times and counts."""
-    from ..version import code_hash
+    from ..store.resultsdir import other_code
 
     m = ctx.manifest
     study_lines = ctx.study_text.splitlines() or ["(study.yaml is missing)"]
+    code = m.get("code") if isinstance(m.get("code"), dict) else {}
     right = [f"results: {ctx.results.path}", f"study: {m.get('study', ctx.name)}",
              f"status: {m.get('status', 'unknown')}", "",
-             f"study hash: {m.get('study_hash', 'n/a')}",
-             f"code hash:  {m.get('code_hash', 'n/a')}"]
-    now = code_hash()
-    if m.get("code_hash") and m.get("code_hash") != now:
-        right.append(f"  (this installation's code hash is {now}: the results were")
-        right.append("   computed by other simulation code)")
+             f"study hash:  {m.get('study_hash', 'n/a')}"]
+    right += [f"{group} hash: {(code.get(group) or {}).get('hash', 'n/a')}" for group in ("kernel", "metric")]
+    changed = other_code(m) if code else ""
+    if changed:
+        right.append("  (computed by other code than this installation's:")
+        right.append(f"   {changed})")
     right += ["", f"started:  {m.get('started', 'n/a')}", f"finished: {m.get('finished', 'n/a')}",
               f"cases {m.get('n_cases', 'n/a')}, runs {m.get('n_runs', 'n/a')}, "
               f"models {', '.join(m.get('models', ctx.models))}"]

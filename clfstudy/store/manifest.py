@@ -35,13 +35,14 @@ def versions() -> dict[str, str]:
 
 def new_manifest(study: Any, *, previous: Mapping[str, Any] | None = None) -> dict:
     """The manifest of a run that starts now (keeping the first start time on resume)."""
-    from ..version import code_hash
+    from ..version import code_record
 
     previous = dict(previous or {})
     return {
         "study": study.name,
         "study_hash": study.study_hash,
-        "code_hash": code_hash(),
+        # the kernel and metric code that computed the results, one digest per module
+        "code": code_record(),
         "versions": versions(),
         "models": list(study.models),
         "n_cases": len(study.cases),

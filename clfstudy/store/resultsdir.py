@@ -94,6 +94,21 @@ class ResumeState:
     damaged: tuple = ()
 
 
+def other_code(manifest: Mapping[str, Any] | None) -> str:
+    """What of the code differs from the one that made ``manifest`` ("" when nothing does).
+
+    E.g. ``"metric code (changed: adequacy/common.py)"``.  A directory without a manifest
+    (interrupted before the first was written) holds nothing yet to compare.
+    """
+    from ..version import changed_modules
+
+    if not isinstance(manifest, Mapping):
+        return ""
+    changed = changed_modules(manifest.get("code"))
+    return " and ".join(f"{group} code (changed: {', '.join(modules)})"
+                        for group, modules in changed.items())
+
+
 class ResultsDir:
     """Paths and whole-directory operations of one results directory."""
 
@@ -271,19 +286,20 @@ class ResultsDir:
         if force:
             return "overwrite"
         stored = self.stored_hash()
-        if stored == study_hash:
-            return "resume"
-        detail = ""
         try:
-            manifest = self.read_manifest() or {}
+            manifest = self.read_manifest()
         except ResultsError:
-            manifest = {}
-        from ..version import code_hash
-
-        if manifest.get("code_hash") and manifest["code_hash"] != code_hash():
-            detail = f"; the simulation code changed too (code hash {manifest['code_hash']} -> {code_hash()})"
+            manifest = None
+        if stored == study_hash:
+            changed = other_code(manifest)
+            if changed:
+                raise ResultsError(
+                    f"{root} holds this study's results computed by other {changed}; resuming would "
+                    f"mix them with results of this code: use --force to compute them again or --out "
+                    f"to write elsewhere")
+            return "resume"
         raise ResultsError(
-            f"{root} was made by a different study (hash {stored}, this study {study_hash}){detail}; "
+            f"{root} was made by a different study (hash {stored}, this study {study_hash}); "
             f"use --force to start over or --out to write elsewhere")
 
     # ---------------------------------------------------------------- preparing a run
