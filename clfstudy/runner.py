@@ -394,6 +394,13 @@ class _Progress:
                   f"({100 * self.done / max(1, self.total):.0f} %), {self.failed} failed runs, "
                   f"{rate:.1f} cases/s, ETA {eta:.0f} s", file=self.stream, flush=True)
 
+    def grow(self, n_cases: int) -> None:
+        """``n_cases`` more to do (a round of boundary refinement)."""
+        self.total += n_cases
+        if self.bar is not None:
+            self.bar.total = self.total
+            self.bar.refresh()
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -609,6 +616,115 @@ def _execute(tasks: Sequence[BatchTask], backend: str, workers: int, scheduler: 
         raise
 
 
+def _run_pending(cases, done, size, study, state, results, case_fn, types, backend, jobs,
+                 scheduler, bar, worker_timeout, session, case_order) -> tuple[bool, set]:
+    """Run the cases not in ``done`` (rerunning batches found damaged, up to
+    :data:`REPAIR_ROUNDS` times); return (interrupted, the finished case ids)."""
+    damaged: list = []
+    for attempt in range(REPAIR_ROUNDS + 1):
+        batches = plan_batches(cases, done, size)
+        tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
+                           session=state.session, cases=tuple(c for _, c in b),
+                           models=tuple(study.models), tolerances=dict(study.tolerances),
+                           channels=tuple(study.channels), case_fn=case_fn,
+                           input_types=types, limit_threads=backend != "serial",
+                           adequacy=bool(getattr(study, "adequacy", True)))
+                 for b in batches]
+        if not tasks:
+            return False, done
+        if attempt:
+            log.warning("running %d batch(es) again whose parts were damaged during the run",
+                        len(tasks))
+        workers = max(1, min(jobs, len(tasks)))
+        session["jobs"] = max(session.get("jobs") or 0, workers) if attempt else workers
+        try:
+            _execute(tasks, backend, workers, scheduler, results, bar, worker_timeout)
+        except KeyboardInterrupt:
+            return True, done
+        done, damaged = results.rescan(case_order, study.models)
+    # every round had work: unless the last one completed the study, give up
+    if plan_batches(cases, done, size):
+        raise EnvironmentFailure(
+            f"{results.root}: parts written by this run were damaged again after "
+            f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
+    return False, done
+
+
+# the columns the refine targets read (clfstudy.refine.TARGETS)
+_TARGET_RUNS_COLUMNS = ("case_id", "model", "status")
+_TARGET_PAIRS_COLUMNS = ("case_id", "T1_outcome_simplified", "T1_outcome_full", "bounded",
+                         "equivalent", "adequate")
+
+
+def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
+                    one_round: bool = False) -> tuple:
+    """``cases`` followed by the rounds of boundary refinement that the finished cases
+    determine (:func:`clfstudy.refine.next_round`): a round is added while every case
+    before it is finished (all of them, or one round with ``one_round``).  A function of
+    the finished cases only, so a resumed run finds the same rounds again."""
+    from .refine import next_round, target_values
+    from .study import REFINE_ROUND, make_case
+
+    runs, pairs = results.read_finished(_TARGET_RUNS_COLUMNS, _TARGET_PAIRS_COLUMNS)
+    cases = list(cases)
+    if runs is None or len(runs) == 0:
+        return tuple(cases)
+    try:
+        targets = target_values(study.refine, runs, pairs)
+    except (KeyError, TypeError):  # a table without the target's columns: nothing finished
+        return tuple(cases)
+    last = max(c.inputs.get(REFINE_ROUND, 0) for c in cases)
+    while all(c.case_id in targets for c in cases):
+        trees = next_round(cases, targets, study.refine)
+        if not trees:
+            break
+        last += 1
+        start = len(cases)
+        cases += [make_case(tree, start + i, extra={REFINE_ROUND: last}) for i, tree in enumerate(trees)]
+        if one_round:
+            break
+    return tuple(cases)
+
+
+def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
+    """``boundary.parquet`` (a study with ``refine``) and ``sensitivity.parquet`` (with
+    ``sensitivity``) from the consolidated tables."""
+    if study.refine is None and study.sensitivity is None:
+        return
+    import pandas as pd
+
+    runs = pd.read_parquet(results.runs_path)
+    pairs = pd.read_parquet(results.pairs_path) if results.pairs_path.exists() else None
+    if study.refine is not None:
+        from .refine import boundary_rows, target_values
+
+        rows = boundary_rows(cases, target_values(study.refine, runs, pairs), study.refine)
+        results.write_table(store.BOUNDARY_FILE, boundary_table(rows))
+    if study.sensitivity is not None:
+        from .sensitivity import analyze_tables
+
+        frame = analyze_tables(study, runs, pairs)
+        results.write_table(store.SENSITIVITY_FILE, store.rows_to_table(frame.to_dict("records")))
+
+
+def boundary_table(rows: Sequence[dict]) -> Any:
+    """The rows of :func:`clfstudy.refine.boundary_rows` as an Arrow table (the input columns
+    with their fixed types; the same columns when no crossing was found)."""
+    import pyarrow as pa
+
+    from .refine import BOUNDARY_COLUMNS
+
+    types = {**store.input_types(), "axis": pa.string(), "axis_unit": pa.string(), "lo": pa.float64(),
+             "hi": pa.float64(), "width": pa.float64(), "tolerance": pa.float64(),
+             "converged": pa.bool_(), "target": pa.string(), "target_lo": pa.bool_(),
+             "target_hi": pa.bool_(), "case_id_lo": pa.string(), "case_id_hi": pa.string(),
+             "n_cases_line": pa.int64()}
+    if not rows:
+        names = list(BOUNDARY_COLUMNS) + [k for k in store.input_types() if k not in BOUNDARY_COLUMNS]
+        return store.with_units(pa.table({n: pa.array([], type=types[n]) for n in names}))
+    return store.rows_to_table(rows, types=types)
+
+
 def check_study(study: Any) -> None:
     """What the pipeline can check before the first job (every trim has a solution);
     :class:`clfstudy.study.StudyError` naming the first case that fails."""
@@ -696,6 +812,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             log.info("removing the old results in %s (--force)", results.root)
             results.wipe()
         store.recover(results)  # an interrupted compaction, before anything reads the parts
+        if study.refine is not None:  # the refinement rounds already run (a resumed study)
+            cases = grow_refinement(study, results, cases)
+            case_order = [c.case_id for c in cases]
         complete = bool(previous) and previous.get("status") == "complete"
         if complete and results.parts.exists() and results.compacted_files():
             store.compact(results)  # cut after the swap: finish it (the parts are not needed)
@@ -737,33 +856,21 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             types = store.input_types(cases)
             bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
             done = set(state.done_case_ids)
-            for attempt in range(REPAIR_ROUNDS + 1):
-                batches = plan_batches(cases, done, size)
-                tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
-                                   session=state.session, cases=tuple(c for _, c in b),
-                                   models=tuple(study.models), tolerances=dict(study.tolerances),
-                                   channels=tuple(study.channels), case_fn=case_fn,
-                                   input_types=types, limit_threads=backend != "serial",
-                                   adequacy=bool(getattr(study, "adequacy", True)))
-                         for b in batches]
-                if not tasks:
+            while True:  # the grid, then each round of boundary refinement (study.refine)
+                interrupted, done = _run_pending(cases, done, size, study, state, results, case_fn,
+                                                 types, backend, jobs, scheduler, bar, worker_timeout,
+                                                 session, case_order)
+                if interrupted or study.refine is None:
                     break
-                if attempt:
-                    log.warning("running %d batch(es) again whose parts were damaged during the run",
-                                len(tasks))
-                workers = max(1, min(jobs, len(tasks)))
-                session["jobs"] = workers
-                try:
-                    _execute(tasks, backend, workers, scheduler, results, bar, worker_timeout)
-                except KeyboardInterrupt:
-                    interrupted = True
+                grown = grow_refinement(study, results, cases, one_round=True)
+                if len(grown) == len(cases):
                     break
-                done, damaged = results.rescan(case_order, study.models)
-            else:  # every round had work: unless the last one completed the study, give up
-                if plan_batches(cases, done, size):
-                    raise EnvironmentFailure(
-                        f"{results.root}: parts written by this run were damaged again after "
-                        f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
+                log.info("boundary refinement: round %d, %d cases",
+                         grown[-1].inputs["refine_round"], len(grown) - len(cases))
+                bar.grow(len(grown) - len(cases))
+                size = batch_size or default_batch_size(len(grown) - len(cases), jobs)
+                cases = grown
+                case_order[:] = [c.case_id for c in cases]
         except KeyboardInterrupt:
             interrupted = True
         except BaseException as exc:
@@ -784,6 +891,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         else:
             try:
                 counts = results.consolidate(case_order, model_order=MODELS)
+                write_derived(study, results, cases)
             except BaseException as exc:
                 _write_final(results, manifest, "failed", session, reason=_one_line(exc))
                 raise

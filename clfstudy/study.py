@@ -48,16 +48,17 @@ from clfstudy.wind import WindError, turbulence_settings
 __all__ = [
     "CHANNELS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "SAMPLE_METHODS",
     "Case", "Study", "StudyError", "load_study", "parse_study", "study_from_mapping", "check_case",
-    "LEAVES", "format_bytes", "output_bytes", "samples_per_run",
+    "LEAVES", "REFINE_ROUND", "make_case", "format_bytes", "output_bytes", "samples_per_run",
 ]
 
 # Adequacy tolerances (keys carry their unit), the channels that may enter the
 # verdict and the default verdict channels are defined once, in adequacy.py.
 CHANNELS = ALL_CHANNELS
-SAMPLE_METHODS = ("uniform", "lhs")
-"""Sampling methods of the ``sample`` section."""
+SAMPLE_METHODS = ("uniform", "lhs", "sobol", "morris")
+"""Sampling methods of the ``sample`` section (``sobol`` and ``morris``: the designs of
+:mod:`clfstudy.sensitivity`, built by SALib)."""
 TOP_LEVEL_KEYS = ("name", "description", "base", "grid", "zip", "sample", "seeds", "models",
-                  "simulation", "adequacy")
+                  "simulation", "adequacy", "refine", "sensitivity")
 SEEDS_KEYS = ("n", "first")
 SEED_LEAF = ("atmosphere", "turbulence.seed")
 """The leaf the ``seeds`` section varies."""
@@ -82,6 +83,9 @@ MAX_OUTPUT_BYTES = 50 * 1024 ** 3
 BYTES_PER_SAMPLE = 8 * 32
 """Estimated bytes per output sample of one run on disk: at most 32 columns of 8 bytes (float
 samples barely compress, so the uncompressed size is the estimate)."""
+REFINE_ROUND = "refine_round"
+"""Input column of a study with a ``refine`` block: 0 for a grid case, k for a case of the
+k-th round of boundary refinement."""
 ID_HEX_DIGITS = 16
 """Length of case ids and study hashes (hex digits of a SHA-256)."""
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
@@ -621,10 +625,20 @@ def _sample_axis(ctx: _Context, sample: Any, claimed: list) -> tuple[list[_Axis]
         targets.append((key, target))
         lows.append(lo)
         highs.append(hi)
-    unit = _sample_unit(method, int(n), len(targets), int(seed))
-    points = np.asarray(lows) + unit * (np.asarray(highs) - np.asarray(lows))
+    if method in ("sobol", "morris"):
+        from .sensitivity import check_design_size, design
+
+        problem = check_design_size(method, int(n), len(targets))
+        if problem:
+            ctx.fail(ypath + ("n",), problem)
+        points = design(method, int(n), int(seed), [(lo, hi) for lo, hi in zip(lows, highs)])
+        # a point two Morris trajectories share is one case (the analysis maps rows to cases)
+        points = points[np.sort(np.unique(points, axis=0, return_index=True)[1])]
+    else:
+        unit = _sample_unit(method, int(n), len(targets), int(seed))
+        points = np.asarray(lows) + unit * (np.asarray(highs) - np.asarray(lows))
     rows = [[(t, float(points[i, j]), rpath + (key,)) for j, (key, t) in enumerate(targets)]
-            for i in range(int(n))]
+            for i in range(len(points))]
     shown = {key: [float(x) for x in points[:, j]] for j, (key, _) in enumerate(targets)}
     return [_Axis(rows)], shown
 
@@ -851,7 +865,12 @@ class Study:
     channels : tuple of str
         Adequacy verdict channels.
     study_hash : str
-        16 hex digits over the case ids, models, tolerances, channels and ``adequacy``.
+        16 hex digits over the case ids, models, tolerances, channels and ``adequacy`` (and the
+        ``refine`` and ``sensitivity`` blocks when given).
+    refine : clfstudy.refine.RefineSpec or None
+        The ``refine`` block: boundary refinement after the grid.
+    sensitivity : clfstudy.sensitivity.SensitivitySpec or None
+        The ``sensitivity`` block: indices of the ``sample`` design.
     adequacy : bool
         ``adequacy.enabled``: False runs the models without the adequacy metrics (no
         ``pairs.parquet``).
@@ -868,6 +887,8 @@ class Study:
     channels: tuple[str, ...]
     study_hash: str
     adequacy: bool = True
+    refine: Any = None
+    sensitivity: Any = None
 
     def __hash__(self) -> int:
         return hash(self.study_hash)
@@ -1273,6 +1294,18 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
         axes.extend(section[0])
         shown.update(section[1])
 
+    refine_spec = sensitivity_spec = None
+    if data.get("refine") is not None:
+        from .refine import check_refine
+
+        refine_spec = check_refine(ctx, data["refine"], grid=data.get("grid"), shown=shown,
+                                   models=models, pairs=adequacy)
+    if data.get("sensitivity") is not None:
+        from .sensitivity import check_sensitivity
+
+        sensitivity_spec = check_sensitivity(ctx, data["sensitivity"], sample=data.get("sample"),
+                                             others=bool(data.get("grid") or data.get("zip")),
+                                             models=models, pairs=adequacy)
     n_cases = math.prod(len(axis.values) for axis in axes)
     if n_cases > MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {MAX_CASES}; "
@@ -1289,7 +1322,10 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
                          f"remove the values that repeat the other case")
         seen[text] = index
         case_id = _hash({"tree": tree})  # the case alone: the same id in every code version
-        cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=_flatten(tree)), assignments))
+        inputs = _flatten(tree)
+        if refine_spec is not None:
+            inputs[REFINE_ROUND] = 0  # a grid case
+        cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=inputs), assignments))
 
     case_list = tuple(case for case, _ in cases)
     size = output_bytes(case_list, models)
@@ -1298,13 +1334,38 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
                      f"({len(case_list)} cases x {len(models)} models x their output samples x "
                      f"{BYTES_PER_SAMPLE} bytes), more than the {format_bytes(MAX_OUTPUT_BYTES)} limit; "
                      f"use fewer cases or a larger simulation.dt_out")
-    study_hash = _hash({"case_ids": [c.case_id for c in case_list], "models": list(models),
-                        "tolerances": tolerances, "channels": list(channels), "adequacy": adequacy})
+    identity = {"case_ids": [c.case_id for c in case_list], "models": list(models),
+                "tolerances": tolerances, "channels": list(channels), "adequacy": adequacy}
+    if refine_spec is not None:  # (absent otherwise: the hashes of other studies are unchanged)
+        identity["refine"] = refine_spec.as_dict()
+    if sensitivity_spec is not None:
+        identity["sensitivity"] = sensitivity_spec.as_dict()
+    study_hash = _hash(identity)
     if not source_text:
         source_text = yaml.safe_dump(_plain(data), sort_keys=False)
     return Study(name=name, description=description, source_text=source_text, path=path,
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
-                 channels=channels, study_hash=study_hash, adequacy=adequacy)
+                 channels=channels, study_hash=study_hash, adequacy=adequacy,
+                 refine=refine_spec,
+                 sensitivity=sensitivity_spec)
+
+
+def make_case(tree: Mapping[str, Any], index: int, *, extra: Mapping[str, Any] | None = None) -> Case:
+    """A case built from a full case tree with the study's id rule (what the grid's cases get).
+
+    Parameters
+    ----------
+    tree : mapping
+        A full, validated case tree (e.g. a grid case's tree with one leaf changed).
+    index : int
+        Its position in the study.
+    extra : mapping, optional
+        Inputs beside the leaves (e.g. ``refine_round``), added to ``Case.inputs``.
+    """
+    tree = _floatify(_plain(tree))
+    inputs = _flatten(tree)
+    inputs.update(extra or {})
+    return Case(case_id=_hash({"tree": tree}), index=index, tree=tree, inputs=inputs)
 
 
 def format_bytes(n: float) -> str:

@@ -53,7 +53,7 @@ from .atomic import COMPRESSION, DICTIONARY_COLUMNS
 from .lock import RunLock
 from .manifest import finish_manifest, new_manifest, versions
 from .results import Results, load
-from .resultsdir import (BATCH_ID_WIDTH, HASH_COMMENT, LOCK_FILE, MANIFEST_FILE, OWNED_ENTRIES,
+from .resultsdir import (BATCH_ID_WIDTH, BOUNDARY_FILE, SENSITIVITY_FILE, HASH_COMMENT, LOCK_FILE, MANIFEST_FILE, OWNED_ENTRIES,
                          PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SESSION_FILE, STATUS_KILLED,
                          STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, ResultsDir, ResultsError, ResumeState,
                          batch_id)

@@ -47,15 +47,20 @@ TRAJECTORIES_DIR = "trajectories"
 PARTS_DIR = "parts"
 REPORT_DIR = "report"
 UNITS_FILE = "units.json"
+BOUNDARY_FILE = "boundary.parquet"
+"""The located crossings of a study with a ``refine`` block (:mod:`clfstudy.refine`)."""
+SENSITIVITY_FILE = "sensitivity.parquet"
+"""The sensitivity indices of a study with a ``sensitivity`` block (:mod:`clfstudy.sensitivity`)."""
 LOCK_FILE = ".lock"
 SESSION_FILE = ".session"
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
-                 REPORT_DIR, UNITS_FILE, ".trajectories-compact", ".trajectories-old", ".parts-old")
+                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, ".trajectories-compact", ".trajectories-old", ".parts-old")
 """What a results directory consists of.  ``force`` removes, inside these, only files the
 store wrote (known by name: see :meth:`ResultsDir.wipe`), and nothing else."""
 _DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, ".trajectories-compact", ".trajectories-old",
                 ".parts-old")
-_FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, ".lock")
+_FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE,
+          ".lock")
 LOCK_TEXT = "clfstudy run lock, pid {pid}\n"
 """Content of ``.lock``: a lock file with other content is not ours and is never touched."""
 _LOCK_RE = re.compile(r"^clfstudy run lock, pid \d+\n$")
@@ -727,6 +732,41 @@ class ResultsDir:
         table = pa.concat_tables(tables, promote_options="permissive")
         meta = {k: v for k, v in (table.schema.metadata or {}).items() if k != BATCH_METADATA_KEY}
         return table.select(list(names)).replace_schema_metadata(meta or None)
+
+    def read_finished(self, runs_columns: Sequence[str], pairs_columns: Sequence[str]) -> tuple:
+        """``(runs, pairs)`` DataFrames of the cases finished so far, with those of the columns
+        that exist: from the part files while a study runs, else from ``runs.parquet`` and
+        ``pairs.parquet``.  A part that cannot be read is left out (its batch will be found
+        damaged and run again); ``pairs`` is None when there are none."""
+        def read(paths: list[Path], columns: Sequence[str]):
+            frames = []
+            for path in paths:
+                try:
+                    names = pq.read_schema(path).names
+                    frames.append(pq.read_table(path, columns=[c for c in columns if c in names]))
+                except (pa.ArrowException, OSError, ValueError):
+                    continue
+            if not frames:
+                return None
+            return pa.concat_tables(frames, promote_options="permissive").to_pandas()
+
+        files = list(self._part_files()) if self.parts.is_dir() else []
+        runs_parts = [p for kind, _, p in files if kind == "runs"]
+        if runs_parts:
+            pairs_parts = [p for kind, _, p in files if kind == "pairs"]
+            return read(runs_parts, runs_columns), read(pairs_parts, pairs_columns)
+        runs = read([self.runs_path], runs_columns) if self.runs_path.exists() else None
+        pairs = read([self.pairs_path], pairs_columns) if self.pairs_path.exists() else None
+        return runs, pairs
+
+    def write_table(self, name: str, table: pa.Table) -> Path:
+        """Write a table the store derives from the results (``boundary.parquet``,
+        ``sensitivity.parquet``) atomically, with its units."""
+        if name not in (BOUNDARY_FILE, SENSITIVITY_FILE):
+            raise ValueError(f"{name!r} is not a derived table of a results directory")
+        path = self.root / name
+        _write_parquet_atomic(with_units(table), path)
+        return path
 
     def consolidate(self, case_order: Sequence[str], *,
                     model_order: Sequence[str] = MODELS) -> dict[str, int]:

@@ -39,6 +39,8 @@ _EXACT_UNITS: dict[str, str] = {
     "t_final": "s", "wall_s": "s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1",
     "B2": "1", "B4": "1",
     "T3_times": "s", "T3_shift": "1/s", "T3_n_times": "1", "T3_excluded": "1",
+    # boundary refinement and sensitivity (lo, hi, width, tolerance: the unit in `axis_unit`)
+    "refine_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
 }
 # (pattern, unit), first match wins; for figures whose exact name the pipeline chooses.
 _PATTERN_UNITS: tuple[tuple[re.Pattern, str], ...] = tuple((re.compile(p), u) for p, u in (
