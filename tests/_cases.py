@@ -138,3 +138,33 @@ def tables(results_dir):
     traj["model"] = traj["model"].astype(str)
     traj = traj.sort_values(["case_id", "model", "t"], kind="stable").reset_index(drop=True)
     return runs, pairs, traj
+
+
+# ---------------------------------------------------------------- boundary refinement
+def threshold_thrust(mass: float) -> float:
+    """Where :func:`threshold_case` changes verdict along the thrust at ``mass`` [N]."""
+    return 45000.0 + 3.7 * (mass - 9300.0)
+
+
+def threshold_case(case, *, models, tolerances, channels) -> Outcome:
+    """:func:`fake_case` whose pair is ``adequate`` exactly when the thrust is above
+    :func:`threshold_thrust` of the mass (a known boundary in mass x thrust)."""
+    out = fake_case(case, models=models, tolerances=tolerances, channels=channels)
+    if out.pair is not None:
+        inp = case.inputs
+        out.pair["adequate"] = bool(inp["engine.thrust"] > threshold_thrust(inp["aircraft.mass"]))
+    return out
+
+
+def slow_threshold_case(case, *, models, tolerances, channels) -> Outcome:
+    """:func:`threshold_case` after sleeping ``$CLFSTUDY_TEST_SLEEP`` seconds."""
+    time.sleep(float(os.environ.get(SLEEP_ENV, "0.05")))
+    return threshold_case(case, models=models, tolerances=tolerances, channels=channels)
+
+
+def refine_study_yaml(name: str = "edge", masses=(9200, 9300, 9400), thrusts=(44000, 45000, 46000),
+                      tolerance: float = 10.0, max_cases: int = 1000, target: str = "adequate") -> str:
+    """A small grid study with a refine block along the thrust."""
+    return (study_yaml(name, masses=masses, thrusts=thrusts, t_end=1.0)
+            + f"refine: {{target: {target}, axes: [engine.thrust], "
+              f"tolerance: {{engine.thrust: {tolerance}}}, max_cases: {max_cases}}}\n")

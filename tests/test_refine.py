@@ -1,0 +1,211 @@
+"""Boundary refinement: a known threshold located within tolerance in few cases, the same
+tables from every backend, resume after SIGKILL in the middle of refinement, validation."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from pandas.testing import assert_frame_equal
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+import _cases  # noqa: E402
+
+import clfstudy  # noqa: E402
+from clfstudy.adequacy import tracking_outcome  # noqa: E402
+from clfstudy.adequacy.common import DEFAULT_TOLERANCES, si_tolerances  # noqa: E402
+from clfstudy.refine import TARGETS, max_cases_per_crossing  # noqa: E402
+from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.study import StudyError, load_study, parse_study  # noqa: E402
+
+ROOT = HERE.parent
+SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(HERE)])}
+KNOWN_T_END = 10.0
+"""Horizon of the known-answer study [s]: the simplified model stops tracking between 42 and
+44 kN on the nominal case over it (a few milliseconds per run)."""
+KNOWN_RANGE = (42000.0, 44000.0)
+KNOWN_TOL = 5.0
+
+
+def _tables(d: Path):
+    runs, pairs, traj = _cases.tables(d)
+    return runs, pairs, traj, pd.read_parquet(d / "boundary.parquet")
+
+
+def _assert_same(a: Path, b: Path) -> None:
+    for x, y in zip(_tables(a), _tables(b)):
+        if x is None:
+            assert y is None
+        else:
+            assert_frame_equal(x, y, check_exact=True)
+
+
+def _tracks_simplified(thrust: float) -> bool:
+    """The simplified model tracks (T1's class) on the nominal case at ``thrust``: straight
+    from :func:`clfstudy.simulate`, not through a study."""
+    run = clfstudy.simulate({"engine": {"thrust": thrust}, "simulation": {"t_end": KNOWN_T_END}},
+                            model="simplified")
+    tol = si_tolerances(DEFAULT_TOLERANCES)
+    return tracking_outcome(run.columns, status=run.status, t_start=0.0, t_end=KNOWN_T_END,
+                            tol_theta=tol["theta"], tol_pitch=tol["pitch"]) == "tracking"
+
+
+def test_refinement_brackets_the_threshold_found_by_dense_bisection(tmp_path):
+    lo, hi = KNOWN_RANGE
+    assert not _tracks_simplified(lo) and _tracks_simplified(hi)
+    a, b = lo, hi  # the threshold to 0.05 N, independently of the study machinery
+    while b - a > 0.05:
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if not _tracks_simplified(mid) else (a, mid)
+    threshold = 0.5 * (a + b)
+    text = (f"name: known\ngrid: {{engine.thrust: [{lo}, {hi}]}}\nsimulation: {{t_end: {KNOWN_T_END}}}\n"
+            f"refine: {{target: tracking_simplified, axes: [engine.thrust], "
+            f"tolerance: {{engine.thrust: {KNOWN_TOL}}}, max_cases: 200}}\n")
+    study = parse_study(text)
+    summary = run_study(study, tmp_path / "known", backend="serial", progress=False)
+    assert summary.exit_code == 0
+    boundary = pd.read_parquet(tmp_path / "known" / "boundary.parquet")
+    assert len(boundary) == 1
+    row = boundary.iloc[0]
+    assert row["axis"] == "engine.thrust" and row["axis_unit"] == "N"
+    assert row["lo"] <= threshold <= row["hi"], (row["lo"], threshold, row["hi"])
+    assert row["hi"] - row["lo"] <= KNOWN_TOL and row["converged"]
+    assert not row["target_lo"] and row["target_hi"]
+    runs = pd.read_parquet(tmp_path / "known" / "runs.parquet")
+    n_refined = runs.loc[runs["refine_round"] > 0, "case_id"].nunique()
+    assert n_refined <= math.log2((hi - lo) / KNOWN_TOL) + 1
+    assert n_refined == max_cases_per_crossing(hi - lo, KNOWN_TOL)
+    # each round holds one new case, numbered 1, 2, ...
+    rounds = runs.drop_duplicates("case_id")["refine_round"].tolist()
+    assert rounds == [0, 0] + list(range(1, n_refined + 1))
+
+
+@pytest.fixture(scope="module")
+def edge(tmp_path_factory):
+    d = tmp_path_factory.mktemp("edge")
+    path = d / "edge.yaml"
+    path.write_text(_cases.refine_study_yaml())
+    return load_study(path)
+
+
+@pytest.fixture(scope="module")
+def edge_reference(edge, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "edge"
+    run_study(edge, out, backend="serial", case_fn=_cases.threshold_case, progress=False)
+    return out
+
+
+def test_every_crossing_of_a_known_boundary_is_located(edge_reference):
+    boundary = pd.read_parquet(edge_reference / "boundary.parquet")
+    assert sorted(boundary["aircraft.mass"]) == [9200.0, 9300.0, 9400.0]
+    for _, row in boundary.iterrows():
+        edge_at = _cases.threshold_thrust(row["aircraft.mass"])
+        assert row["lo"] <= edge_at <= row["hi"] and row["width"] <= 10.0
+        assert row["converged"] and not row["target_lo"] and row["target_hi"]
+        assert pd.isna(row["engine.thrust"])  # the axis itself is given by lo and hi
+    runs = pd.read_parquet(edge_reference / "runs.parquet")
+    # 1000 N brackets to 10 N: 7 bisections per crossing
+    assert runs.loc[runs["refine_round"] > 0, "case_id"].nunique() == 3 * 7
+    assert runs["refine_round"].max() == 7
+
+
+def test_refinement_is_identical_across_serial_loky_dask(edge, edge_reference, tmp_path):
+    run_study(edge, tmp_path / "loky", backend="loky", jobs=2, batch_size=1,
+              case_fn=_cases.threshold_case, progress=False)
+    run_study(edge, tmp_path / "dask", backend="dask", jobs=2, case_fn=_cases.threshold_case,
+              progress=False)
+    _assert_same(edge_reference, tmp_path / "loky")
+    _assert_same(edge_reference, tmp_path / "dask")
+
+
+def test_the_budget_stops_refinement(tmp_path):
+    study = parse_study(_cases.refine_study_yaml(max_cases=5))
+    run_study(study, tmp_path / "b", backend="serial", case_fn=_cases.threshold_case, progress=False)
+    runs = pd.read_parquet(tmp_path / "b" / "runs.parquet")
+    assert runs.loc[runs["refine_round"] > 0, "case_id"].nunique() == 5
+    boundary = pd.read_parquet(tmp_path / "b" / "boundary.parquet")
+    assert len(boundary) == 3 and not boundary["converged"].all()
+
+
+@pytest.mark.parametrize("after_parts", [11, 16])
+def test_sigkill_in_the_middle_of_refinement_then_resume(edge, edge_reference, tmp_path, after_parts):
+    """Killed inside round 1 (after 11 runs parts: the 9 grid cases and 2 of round 1's 3) or
+    in a later round, then run again: the tables of the uninterrupted run."""
+    out = tmp_path / "edge"
+    code = ("import _cases; from clfstudy.study import load_study; from clfstudy.runner import "
+            f"run_study; run_study(load_study({str(edge.path)!r}), {str(out)!r}, backend='loky', "
+            "jobs=2, batch_size=1, case_fn=_cases.slow_threshold_case, progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", code], env={**SUBPROCESS_ENV,
+                            _cases.SLEEP_ENV: "0.03"}, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list((out / "parts").glob("runs-*.parquet"))) < after_parts:
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        n_done = len(list((out / "parts").glob("runs-*.parquet")))
+        assert after_parts <= n_done < 9 + 21
+        assert not (out / "runs.parquet").exists()
+        summary = run_study(edge, out, backend="loky", jobs=2, batch_size=1,
+                            case_fn=_cases.threshold_case, progress=False)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert summary.n_skipped >= after_parts - 2  # (a part in flight may be the last one)
+    assert summary.n_cases == 9 + 21
+    _assert_same(edge_reference, out)
+
+
+def test_a_completed_refined_study_is_a_no_op(edge, edge_reference):
+    before = (edge_reference / "runs.parquet").stat().st_mtime_ns
+    again = run_study(edge, edge_reference, backend="serial", case_fn=_cases.threshold_case,
+                      progress=False)
+    assert again.n_skipped == again.n_cases == 30
+    assert (edge_reference / "runs.parquet").stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize("refine, match", [
+    ("{target: trackin_full, axes: [engine.thrust], tolerance: {engine.thrust: 2}, max_cases: 10}",
+     r"refine\.target.*unknown target 'trackin_full'; did you mean 'tracking_full'"),
+    ("{target: adequate, axes: [engine.thrus], tolerance: {engine.thrust: 2}, max_cases: 10}",
+     r"refine\.axes\[0\].*not a numeric axis of the grid; did you mean 'engine.thrust'"),
+    ("{target: adequate, axes: [atmosphere.rho_scale], tolerance: {atmosphere.rho_scale: 2}, "
+     "max_cases: 10}", r"refine\.axes\[0\].*aircraft\.mass, engine\.thrust"),
+    ("{target: adequate, axes: [engine.thrust], tolerance: {engine.thrust: 0}, max_cases: 10}",
+     r"refine\.tolerance\.engine\.thrust.*positive bracket width"),
+    ("{target: adequate, axes: [engine.thrust], tolerance: {aircraft.mass: 1}, max_cases: 10}",
+     r"refine\.tolerance\.aircraft\.mass.*unknown axis"),
+    ("{target: adequate, axes: [engine.thrust], tolerance: {engine.thrust: 1}, max_cases: 0}",
+     r"refine\.max_cases.*positive whole number"),
+    ("{target: adequate, axes: [engine.thrust], tolerance: {engine.thrust: 1}, max_case: 9}",
+     r"refine\.max_case.*did you mean 'max_cases'"),
+])
+def test_bad_refine_blocks_are_refused_with_the_yaml_path(refine, match):
+    text = _cases.study_yaml("bad", t_end=1.0) + f"refine: {refine}\n"
+    with pytest.raises(StudyError, match=match):
+        parse_study(text)
+
+
+def test_a_target_needs_its_models():
+    text = _cases.study_yaml("bad", models=["full"], t_end=1.0) + (
+        "refine: {target: tracking_simplified, axes: [engine.thrust], "
+        "tolerance: {engine.thrust: 1}, max_cases: 9}\n")
+    with pytest.raises(StudyError, match=r"needs the model\(s\) simplified"):
+        parse_study(text)
+
+
+def test_the_targets_are_documented():
+    text = (ROOT / "docs" / "study-file.md").read_text()
+    for name in TARGETS:
+        assert f"`{name}`" in text
