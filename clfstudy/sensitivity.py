@@ -190,7 +190,8 @@ def indices(method: str, names: Sequence[str], bounds: Sequence[tuple[float, flo
     pandas.DataFrame
         One row per (output, input): ``sobol``: ``S1, S1_conf, ST, ST_conf`` (the
         half-widths of the :data:`CONF_LEVEL` intervals); ``morris``: ``mu, mu_star,
-        mu_star_conf, sigma`` (in the output's unit per unit of the scaled input range).
+        mu_star_conf, sigma`` (elementary effects: the output's change per whole range of the
+        input, in the output's unit; a linear output's ``mu_star`` is slope x range).
         ``n_rows``, ``n_missing`` (rows whose output is not finite: the indices are then
         null, since the scheme needs every row).
     """
