@@ -367,6 +367,61 @@ def report(results_dir: Path, axes: tuple[str, ...], force: bool) -> None:
 
 
 @main.command()
+@click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("case_id")
+@click.option("--dt-out", type=click.FloatRange(min=0, min_open=True), metavar="S",
+              help="Output step of the rerun [s] (t_end must stay a whole number of it).")
+@click.option("--rtol", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True), metavar="R",
+              help="Relative tolerance of the rerun (atol scaled alike).")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
+              help="A new results directory for the rerun [default: in memory, a summary only].")
+@_global_options
+def rerun(results_dir: Path, case_id: str, dt_out: float | None, rtol: float | None,
+          out: Path | None) -> None:
+    """Run case CASE_ID of RESULTS_DIR again (e.g. at a finer --dt-out or a tighter --rtol)."""
+    from .casework import CaseNotFound, rerun_case
+    from .store import ResultsError
+    from .study import StudyError
+
+    try:
+        outcome = rerun_case(results_dir, case_id, dt_out=dt_out, rtol=rtol, out=out)
+    except (CaseNotFound, ResultsError, StudyError) as exc:
+        raise BadInput(str(exc)) from None
+    if out is not None:
+        click.echo(outcome.format())
+        sys.exit(outcome.exit_code)
+    for row in outcome.runs:
+        click.echo(f"{row['model']}: {row['status']}, t_final {row['t_final']:.4g} s, "
+                   f"max |e_theta| {row['max_abs_e_theta']:.4g} rad, {len(outcome.trajectories[row['model']])} "
+                   f"samples")
+    if outcome.pair is not None:
+        click.echo("pair: " + ", ".join(f"{k} {outcome.pair.get(k)}" for k in ("bounded", "equivalent",
+                                                                              "adequate")))
+
+
+@main.command()
+@click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("case_id")
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
+              help="The PNG file [default: RESULTS_DIR/report/case-CASE_ID.png].")
+@_global_options
+def show(results_dir: Path, case_id: str, out: Path | None) -> None:
+    """Draw the case page of CASE_ID of RESULTS_DIR to a PNG file (prints where)."""
+    from .casework import CaseNotFound, show_case
+    from .store import ResultsDir, ResultsError
+
+    try:
+        if out is None:
+            ResultsDir(results_dir).check_entries()  # never written through a link
+        path = show_case(results_dir, case_id, out=out)
+    except (CaseNotFound, ResultsError) as exc:
+        raise BadInput(str(exc)) from None
+    if out is None:
+        ResultsDir(results_dir).record_report([path])
+    click.echo(str(path))
+
+
+@main.command()
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the schema to this file instead of stdout.")
 @_global_options

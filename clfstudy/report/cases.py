@@ -161,14 +161,15 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
     return _clip(lines, n=12, width=width)
 
 
-def fig_case(ctx: ReportContext, role: str) -> Figure | None:
-    """S against F over time for the case of ``role`` (:data:`ROLES`); None if no such case."""
-    case_id = ctx.roles.get(role)
+def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figure | None:
+    """S against F over time for the case of ``role`` (:data:`ROLES`), or of ``case_id``
+    (``clfstudy show``); None if no such case."""
+    case_id = case_id or ctx.roles.get(role)
     if case_id is None:
         return None
     row = ctx.case_row(case_id)
     frames = _model_frames(ctx.trajectories(case_id))
-    title = f"case_{role}: {ROLES[role]}"
+    title = f"case_{role}: {ROLES.get(role, 'the case asked for')}"
     if role == "nominal" and not ctx.nominal_exact:
         title += " (no case has all-nominal inputs: the first case)"
     title = f"{title} — case {case_id}\n" + "\n".join(_wrap(ctx.inputs_text(case_id, sep="; "), 160))

@@ -1,0 +1,145 @@
+"""One stored case of a study, looked at closely: find it, run it again, draw its page.
+
+:func:`study_cases` gives every case of a results directory (the grid's, and the rounds
+of boundary refinement found again from the stored tables); :func:`rerun_case` runs one
+of them again, e.g. at a finer output step or a tighter tolerance, in memory or into a
+new results directory of its own; :func:`show_case` draws its case page (the report's
+page for one case) to a PNG file.  The CLI's ``rerun`` and ``show`` call these.
+"""
+from __future__ import annotations
+
+import difflib
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["study_cases", "find_case", "rerun_case", "show_case", "CaseNotFound"]
+
+
+class CaseNotFound(ValueError):
+    """A case id that the results directory does not hold."""
+
+
+def _stored_study(results_dir: Path) -> Any:
+    from .store import STUDY_FILE, ResultsError, load
+    from .study import StudyError, parse_study
+
+    load(results_dir)  # a results directory, or ResultsError
+    path = Path(results_dir) / STUDY_FILE
+    try:
+        return parse_study(path.read_text(encoding="utf-8"), source=str(path))
+    except (OSError, StudyError) as exc:
+        raise ResultsError(f"{path}: cannot rebuild the study's cases ({exc})") from None
+
+
+def study_cases(results_dir: str | os.PathLike) -> tuple:
+    """Every case of the study stored in ``results_dir`` (:class:`clfstudy.study.Case`)."""
+    from .runner import grow_refinement
+    from .store import ResultsDir
+
+    study = _stored_study(Path(results_dir))
+    cases = tuple(study.cases)
+    if study.refine is not None:
+        cases = grow_refinement(study, ResultsDir(results_dir), cases)
+    return study, cases
+
+
+def find_case(results_dir: str | os.PathLike, case_id: str) -> tuple:
+    """``(study, case)`` of ``case_id``; :class:`CaseNotFound` (with the nearest ids) if absent."""
+    study, cases = study_cases(results_dir)
+    for case in cases:
+        if case.case_id == case_id:
+            return study, case
+    ids = [c.case_id for c in cases]
+    near = difflib.get_close_matches(str(case_id), ids, n=1, cutoff=0.5)
+    hint = f"did you mean {near[0]!r}? " if near else ""
+    raise CaseNotFound(f"{results_dir}: no case {case_id!r}; {hint}the study has {len(ids)} cases "
+                       f"(their ids are the case_id column of runs.parquet)")
+
+
+def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | None = None,
+               rtol: float | None = None, out: str | os.PathLike | None = None) -> Any:
+    """Run one stored case again.
+
+    Parameters
+    ----------
+    results_dir : path
+        A results directory.
+    case_id : str
+        A case of it (``runs.parquet``'s ``case_id``).
+    dt_out : float, optional
+        Output step of the rerun [s] (``t_end`` must stay a whole number of it).
+    rtol : float, optional
+        Relative tolerance of the integrator (``atol`` is scaled by the same factor).
+    out : path, optional
+        A new results directory for the rerun (a one-case study, with its report tables);
+        None runs it in memory.
+
+    Returns
+    -------
+    clfstudy.pipeline.CaseOutcome or clfstudy.runner.StudySummary
+        In memory: the runs, the pair and the trajectories; with ``out``: the summary.
+
+    Raises
+    ------
+    CaseNotFound
+        ``case_id`` is not a case of ``results_dir``.
+    clfstudy.study.StudyError
+        ``dt_out`` or ``rtol`` not accepted (the study file's rules).
+    """
+    from .pipeline import run_case
+    from .study import check_case, make_case, study_from_mapping
+
+    study, case = find_case(results_dir, case_id)
+    sim = dict(case.tree["simulation"])
+    if dt_out is not None:
+        sim["dt_out"] = dt_out
+    if rtol is not None:
+        sim["atol"] = sim["atol"] * rtol / sim["rtol"]
+        sim["rtol"] = rtol
+    tree = {**case.tree, "simulation": sim}
+    tree = check_case(tree, source="rerun")  # the study file's rules for the changed options
+    if out is None:
+        return run_case(make_case(tree, 0), models=study.models, tolerances=study.tolerances,
+                        channels=study.channels, adequacy=study.adequacy)
+    from .runner import run_study
+
+    one = study_from_mapping({
+        "name": f"{study.name}-{case_id}", "description": f"case {case_id} of {study.name}, again",
+        "base": tree, "models": list(study.models),
+        "adequacy": {"enabled": study.adequacy, "tolerances": dict(study.tolerances),
+                     "channels": list(study.channels)}}, source="rerun")
+    return run_study(one, out, backend="serial", progress=False)
+
+
+def show_case(results_dir: str | os.PathLike, case_id: str, *,
+              out: str | os.PathLike | None = None) -> Path:
+    """Draw the case page of ``case_id`` to a PNG file; return its path.
+
+    Parameters
+    ----------
+    out : path, optional
+        The file; default ``RESULTS_DIR/report/case-<case_id>.png``.
+    """
+    from .report import make_context
+    from .report.cases import fig_case
+    from .report.render import _save_png
+    from .report.style import RC
+    from .store import load
+
+    import matplotlib
+
+    results = load(results_dir)
+    ids = set(results.runs["case_id"])
+    if case_id not in ids:
+        near = difflib.get_close_matches(str(case_id), sorted(ids), n=1, cutoff=0.5)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise CaseNotFound(f"{results_dir}: no case {case_id!r}; {hint}the study has {len(ids)} "
+                           f"cases (their ids are the case_id column of runs.parquet)")
+    path = Path(out) if out is not None else Path(results.path) / "report" / f"case-{case_id}.png"
+    ctx = make_context(results)
+    with matplotlib.rc_context(RC):
+        fig = fig_case(ctx, "shown", case_id=case_id)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _save_png(fig, path)
+    return path
