@@ -97,8 +97,9 @@ class RefineSpec:
 
     Attributes
     ----------
-    target : str
-        A name of :data:`TARGETS`.
+    targets : tuple of str
+        Names of :data:`TARGETS` (``target:`` a name or a list of names); every bracket of
+        each of them is refined.
     axes : tuple of str
         Numeric grid axes (dotted leaf paths) to refine along.
     tolerance : dict of str to float
@@ -107,13 +108,13 @@ class RefineSpec:
         Most refinement cases in all (the grid's cases are not counted).
     """
 
-    target: str
+    targets: tuple
     axes: tuple
     tolerance: dict
     max_cases: int
 
     def as_dict(self) -> dict:
-        return {"target": self.target, "axes": list(self.axes),
+        return {"target": list(self.targets), "axes": list(self.axes),
                 "tolerance": {a: self.tolerance[a] for a in self.axes}, "max_cases": self.max_cases}
 
 
@@ -148,19 +149,27 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
     for key in REFINE_KEYS:
         if key not in value:
             ctx.fail(ypath, f"missing key {key!r}; refine needs {', '.join(REFINE_KEYS)}, e.g. {example}")
-    target = value["target"]
-    if target not in TARGETS:
-        if isinstance(target, str):
-            ctx.unknown(ypath + ("target",), target, tuple(TARGETS), what="target")
-        ctx.fail(ypath + ("target",), f"expected a target name ({', '.join(TARGETS)}), got {_describe(target)}")
-    missing = [m for m in TARGETS[target].models if m not in models]
-    if missing:
-        ctx.fail(ypath + ("target",), f"target {target!r} needs the model(s) {', '.join(missing)}, which "
-                                      f"the study does not run; add them to models or choose another target")
-    if not pairs and set(TARGETS[target].models) == set(MODELS):
-        ctx.fail(ypath + ("target",), f"target {target!r} is read from pairs.parquet, which a study "
-                                      f"with adequacy: {{enabled: false}} does not compute; enable the "
-                                      f"adequacy metrics or choose completed_full / completed_simplified")
+    given = value["target"]
+    names = list(given) if isinstance(given, (list, tuple)) else [given]
+    if not names:
+        ctx.fail(ypath + ("target",), f"expected a target name or a list of them ({', '.join(TARGETS)}), "
+                                      f"got an empty list")
+    for i, target in enumerate(names):
+        tp = ypath + ("target",) + ((i,) if isinstance(given, (list, tuple)) else ())
+        if target not in TARGETS:
+            if isinstance(target, str):
+                ctx.unknown(tp, target, tuple(TARGETS), what="target")
+            ctx.fail(tp, f"expected a target name ({', '.join(TARGETS)}), got {_describe(target)}")
+        if target in names[:i]:
+            ctx.fail(tp, f"target {target!r} is listed twice; list each target once")
+        missing = [m for m in TARGETS[target].models if m not in models]
+        if missing:
+            ctx.fail(tp, f"target {target!r} needs the model(s) {', '.join(missing)}, which the study "
+                         f"does not run; add them to models or choose another target")
+        if not pairs and set(TARGETS[target].models) == set(MODELS):
+            ctx.fail(tp, f"target {target!r} is read from pairs.parquet, which a study with adequacy: "
+                         f"{{enabled: false}} does not compute; enable the adequacy metrics or choose "
+                         f"completed_full / completed_simplified")
     numeric = _numeric_grid_axes(grid, shown)
     axes = value["axes"]
     if not isinstance(axes, (list, tuple)) or not axes:
@@ -199,14 +208,17 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
     if not _is_int(budget) or budget <= 0:
         ctx.fail(ypath + ("max_cases",), f"expected a positive whole number of cases, got "
                                          f"{_describe(budget)}; write e.g. max_cases: 500")
-    return RefineSpec(target=target, axes=tuple(axes), tolerance=tolerance, max_cases=int(budget))
+    return RefineSpec(targets=tuple(names), axes=tuple(axes), tolerance=tolerance, max_cases=int(budget))
 
 
 # ---------------------------------------------------------------- the search
-def target_values(spec: RefineSpec, runs: pd.DataFrame, pairs: pd.DataFrame | None) -> dict[str, bool]:
-    """``case_id -> target`` of the cases in the tables."""
-    series = TARGETS[spec.target].read(runs, pairs)
-    return {str(k): bool(v) for k, v in series.items()}
+def target_values(spec: RefineSpec, runs: pd.DataFrame, pairs: pd.DataFrame | None) -> dict:
+    """``target name -> {case_id -> value}`` of the cases in the tables."""
+    out = {}
+    for name in spec.targets:
+        series = TARGETS[name].read(runs, pairs)
+        out[name] = {str(k): bool(v) for k, v in series.items()}
+    return out
 
 
 def _leaf(axis: str) -> tuple[str, str]:
@@ -246,17 +258,21 @@ def _lines(cases: Sequence[Any], spec: RefineSpec) -> dict[tuple[str, str], list
     return {k: sorted(lines[k], key=lambda vc: vc[0]) for k in order}
 
 
-def _brackets(cases: Sequence[Any], targets: Mapping[str, bool], spec: RefineSpec):
-    """Every pair of neighbours on a line whose targets differ: (axis, lo, hi, case_lo, case_hi)."""
-    for (axis, _), members in _lines(cases, spec).items():
-        for (v0, c0), (v1, c1) in zip(members, members[1:]):
-            t0, t1 = targets.get(c0.case_id), targets.get(c1.case_id)
-            if t0 is None or t1 is None or t0 == t1:
-                continue
-            yield axis, v0, v1, c0, c1
+def _brackets(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], spec: RefineSpec):
+    """Every pair of neighbours on a line whose target differs:
+    (target, axis, lo, hi, case_lo, case_hi), target by target."""
+    lines = _lines(cases, spec)
+    for name in spec.targets:
+        targets = values[name]
+        for (axis, _), members in lines.items():
+            for (v0, c0), (v1, c1) in zip(members, members[1:]):
+                t0, t1 = targets.get(c0.case_id), targets.get(c1.case_id)
+                if t0 is None or t1 is None or t0 == t1:
+                    continue
+                yield name, axis, v0, v1, c0, c1
 
 
-def next_round(cases: Sequence[Any], targets: Mapping[str, bool], spec: RefineSpec) -> list[dict]:
+def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], spec: RefineSpec) -> list[dict]:
     """The case trees of the next round: the midpoint of every bracket wider than its
     axis's tolerance, in line then value order, cut to the budget left.
 
@@ -264,8 +280,8 @@ def next_round(cases: Sequence[Any], targets: Mapping[str, bool], spec: RefineSp
     ----------
     cases : sequence of clfstudy.study.Case
         Every case so far (grid and earlier rounds; ``inputs["refine_round"]`` says which).
-    targets : mapping of str to bool
-        ``case_id -> target`` of those cases.
+    values : mapping of str to mapping of str to bool
+        ``target name -> {case_id -> value}`` of those cases (:func:`target_values`).
     spec : RefineSpec
 
     Returns
@@ -279,7 +295,7 @@ def next_round(cases: Sequence[Any], targets: Mapping[str, bool], spec: RefineSp
     spent = sum(1 for c in cases if c.inputs.get(REFINE_ROUND, 0) > 0)
     left = spec.max_cases - spent
     out, seen = [], set()
-    for axis, lo, hi, c_lo, _ in _brackets(cases, targets, spec):
+    for _, axis, lo, hi, c_lo, _ in _brackets(cases, values, spec):
         if hi - lo <= spec.tolerance[axis]:
             continue
         mid = 0.5 * (lo + hi)
@@ -300,7 +316,7 @@ BOUNDARY_COLUMNS = ("axis", "axis_unit", "lo", "hi", "width", "tolerance", "conv
 """The columns of ``boundary.parquet`` before the fixed inputs."""
 
 
-def boundary_rows(cases: Sequence[Any], targets: Mapping[str, bool], spec: RefineSpec) -> list[dict]:
+def boundary_rows(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], spec: RefineSpec) -> list[dict]:
     """One row per located crossing: the axis, the bracket ``[lo, hi]`` (the axis's unit),
     the target at each end, whether the bracket is within tolerance, the two cases, and
     the fixed inputs of the line (every input column of the lower case, the axis's own
@@ -309,13 +325,14 @@ def boundary_rows(cases: Sequence[Any], targets: Mapping[str, bool], spec: Refin
 
     lines = _lines(cases, spec)
     rows = []
-    for axis, lo, hi, c_lo, c_hi in _brackets(cases, targets, spec):
+    for name, axis, lo, hi, c_lo, c_hi in _brackets(cases, values, spec):
+        targets = values[name]
         group, leaf = _leaf(axis)
         fixed = {k: v for k, v in c_lo.inputs.items() if k != REFINE_ROUND}
         fixed[axis] = None
         rows.append({"axis": axis, "axis_unit": LEAVES[group][leaf].unit or "1", "lo": lo, "hi": hi,
                      "width": hi - lo, "tolerance": spec.tolerance[axis],
-                     "converged": bool(hi - lo <= spec.tolerance[axis]), "target": spec.target,
+                     "converged": bool(hi - lo <= spec.tolerance[axis]), "target": name,
                      "target_lo": bool(targets[c_lo.case_id]), "target_hi": bool(targets[c_hi.case_id]),
                      "case_id_lo": c_lo.case_id, "case_id_hi": c_hi.case_id,
                      "n_cases_line": len(lines[(axis, line_key(c_lo.tree, axis))]), **fixed})

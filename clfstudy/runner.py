@@ -674,7 +674,7 @@ def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
     except (KeyError, TypeError):  # a table without the target's columns: nothing finished
         return tuple(cases)
     last = max(c.inputs.get(REFINE_ROUND, 0) for c in cases)
-    while all(c.case_id in targets for c in cases):
+    while all(c.case_id in known for known in targets.values() for c in cases):
         trees = next_round(cases, targets, study.refine)
         if not trees:
             break
