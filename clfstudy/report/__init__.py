@@ -14,6 +14,9 @@ The figures, in page order:
 * ``adequacy_map`` — B1 (colour, diverging at the limit 1) and the verdict (hatching) over
   two axes, small multiples over a third, aggregated over the others;
 * ``outcome_map`` — per model: tracking / lost / diverged / failed over the same axes;
+* ``boundary_map``, ``boundary_axes``, ``sensitivity`` — a study with ``refine`` or
+  ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
+  plane, the boundary along each refine axis, the inputs ranked per output;
 * ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
   inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`);
 * ``distributions`` — histograms of B1..B4 with their pass limits;
@@ -70,6 +73,7 @@ from .context import ReportContext, make_context
 from .layout import LONG_TICK, MAX_ANNOTATED_CELLS, MAX_FACETS
 from .outcome_map import OUTCOME_COLORS, OUTCOME_LABELS, OUTCOMES, fig_outcome_map, run_outcomes
 from .pages import SUMMARY_WORST, fig_provenance, fig_summary
+from .refinement import fig_boundary_axes, fig_boundary_map, fig_sensitivity
 from .roles import ROLES, nominal_case, select_cases
 from .seeds import fig_seed_envelopes, fig_seed_pass
 from .statistics import HIST_BINS, HIST_FLOOR, fig_distributions, fig_topology
@@ -92,6 +96,9 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
     "summary": fig_summary,
     "adequacy_map": fig_adequacy_map,
     "outcome_map": fig_outcome_map,
+    "boundary_map": fig_boundary_map,
+    "boundary_axes": fig_boundary_axes,
+    "sensitivity": fig_sensitivity,
     **{f"case_{role}": partial(fig_case, role=role) for role in ROLES},
     "distributions": fig_distributions,
     "topology": fig_topology,
@@ -131,7 +138,8 @@ def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence
                             ("study_hash", "code", "status", "finished", "counts", "sessions")}
     except (OSError, ValueError):
         parts["results"] = None
-    for name in (store.RUNS_FILE, store.PAIRS_FILE, store.STUDY_FILE):
+    for name in (store.RUNS_FILE, store.PAIRS_FILE, store.STUDY_FILE, store.BOUNDARY_FILE,
+                 store.SENSITIVITY_FILE):
         path = results_dir / name
         if path.exists():
             st = path.stat()
