@@ -64,6 +64,22 @@ def _value(v: Any) -> str:
     return f"`{v}`"
 
 
+def _targets() -> list[str]:
+    from .refine import TARGETS
+
+    return list(TARGETS)
+
+
+def refine_targets_table() -> str:
+    """The refine targets of :data:`clfstudy.refine.TARGETS`."""
+    from .refine import TARGETS
+
+    lines = [_row("target", "models needed", "yes means"), _row("---", "---", "---")]
+    for name, target in TARGETS.items():
+        lines.append(_row(f"`{name}`", ", ".join(target.models), target.description))
+    return "\n".join(lines)
+
+
 def study_keys_table() -> str:
     """The top-level keys of a study file."""
     from . import study
@@ -85,6 +101,11 @@ def study_keys_table() -> str:
         "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
                                  "(default theta, pitch, alpha, q) and `enabled` (default true; "
                                  "false: no metrics, no pairs); see the adequacy page"),
+        "refine": ("none", "`target` (a name or a list: " + ", ".join(f"`{t}`" for t in _targets())
+                           + "), `axes` (numeric grid axes), `tolerance` (axis -> bracket width > 0, "
+                             "the axis's unit), `max_cases` (> 0); see Boundary refinement"),
+        "sensitivity": ("none", "`outputs` (run figures with the model as suffix, numeric pair "
+                                "columns); needs `sample.method` sobol or morris; see Sensitivity"),
     }
     lines = [_row("key", "default", "what"), _row("---", "---", "---")]
     for key in study.TOP_LEVEL_KEYS:
@@ -174,6 +195,7 @@ def runs_table() -> str:
 BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "study-keys": ("study-file.md", study_keys_table),
     "case-tree": ("study-file.md", case_tree_table),
+    "refine-targets": ("study-file.md", refine_targets_table),
     "trajectories": ("results.md", trajectory_table),
     "runs": ("results.md", runs_table),
 }

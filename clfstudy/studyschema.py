@@ -143,6 +143,25 @@ def study_schema() -> dict:
                          "channels": {"type": "array", "minItems": 1, "uniqueItems": True,
                                       "items": {"enum": list(ALL_CHANNELS)}}}},
     }
+    from .refine import REFINE_KEYS, TARGETS
+    from .sensitivity import SENSITIVITY_KEYS
+
+    target = {"enum": list(TARGETS)}
+    known["refine"] = {
+        "type": "object", "additionalProperties": False, "required": list(REFINE_KEYS),
+        "description": "boundary refinement after the grid (the study-file reference)",
+        "properties": {
+            "target": {"oneOf": [target, {"type": "array", "minItems": 1, "uniqueItems": True,
+                                          "items": target}]},
+            "axes": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"type": "string"}},
+            "tolerance": {"type": "object", "additionalProperties": {"type": "number",
+                                                                     "exclusiveMinimum": 0}},
+            "max_cases": {"type": "integer", "minimum": 1}}}
+    known["sensitivity"] = {
+        "type": "object", "additionalProperties": False, "required": list(SENSITIVITY_KEYS),
+        "description": "sensitivity indices of a sobol or morris sample",
+        "properties": {"outputs": {"type": "array", "minItems": 1, "uniqueItems": True,
+                                   "items": {"type": "string"}}}}
     known["adequacy"]["additionalProperties"] = not set(study.ADEQUACY_KEYS) <= set(
         known["adequacy"]["properties"])
     props = {key: known.get(key, {"description": f"{key} (see the study-file reference)"})
