@@ -650,6 +650,16 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
     return False, done
 
 
+ROUND_BATCHES_PER_WORKER = 2
+"""Batches per worker of a round of boundary refinement: a round is small (tens of cases), and
+each batch costs its commit (a few fsyncs) and its verification in every later round."""
+
+
+def _round_batch_size(n_cases: int, jobs: int) -> int:
+    """Cases per batch in a round of ``n_cases`` refinement cases."""
+    return max(1, min(MAX_BATCH_SIZE, math.ceil(n_cases / (max(1, jobs) * ROUND_BATCHES_PER_WORKER))))
+
+
 # the columns the refine targets read (clfstudy.refine.TARGETS)
 _TARGET_RUNS_COLUMNS = ("case_id", "model", "status")
 _TARGET_PAIRS_COLUMNS = ("case_id", "T1_outcome_simplified", "T1_outcome_full", "bounded",
@@ -868,7 +878,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 bar.grow(len(grown) - len(cases))
-                size = batch_size or default_batch_size(len(grown) - len(cases), jobs)
+                size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown
                 case_order[:] = [c.case_id for c in cases]
         except KeyboardInterrupt:
