@@ -214,3 +214,33 @@ def test_the_targets_are_documented():
     text = (ROOT / "docs" / "study-file.md").read_text()
     for name in TARGETS:
         assert f"`{name}`" in text
+
+
+def test_the_report_draws_the_crossings(edge_reference):
+    from clfstudy.report import make_context
+    from clfstudy.report.refinement import fig_boundary_axes, fig_boundary_map, fig_sensitivity
+
+    ctx = make_context(clfstudy.load(edge_reference))
+    boundary = pd.read_parquet(edge_reference / "boundary.parquet")
+    fig = fig_boundary_map(ctx)
+    (ax,) = fig.axes
+    crosses = [ln for ln in ax.lines if ln.get_marker() == "x" and len(ln.get_xdata()) == 1]
+    assert sorted(round(ln.get_xdata()[0], 6) for ln in crosses) == \
+        sorted(round(v, 6) for v in 0.5 * (boundary["lo"] + boundary["hi"]))
+    assert len(fig_boundary_axes(ctx).axes) == 1
+    assert fig_sensitivity(ctx) is None  # no sensitivity block
+
+
+def test_a_sensitivity_study_writes_its_indices_and_figure(tmp_path):
+    from clfstudy.report import make_context
+    from clfstudy.report.refinement import fig_boundary_map, fig_sensitivity
+
+    text = ("name: sens\nsample: {method: sobol, n: 8, seed: 3, ranges: {aircraft.mass: [9200, 9400], "
+            "engine.thrust: [44000, 46000]}}\nsimulation: {t_end: 1.0, dt_out: 0.05}\n"
+            "sensitivity: {outputs: [B1]}\n")
+    study = parse_study(text)
+    run_study(study, tmp_path / "s", backend="serial", case_fn=_cases.fake_case, progress=False)
+    table = pd.read_parquet(tmp_path / "s" / "sensitivity.parquet")
+    assert list(table["input"]) == ["aircraft.mass", "engine.thrust"] and (table["n_rows"] == 32).all()
+    ctx = make_context(clfstudy.load(tmp_path / "s"))
+    assert len(fig_sensitivity(ctx).axes) == 1 and fig_boundary_map(ctx) is None
