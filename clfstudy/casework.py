@@ -44,12 +44,54 @@ def study_cases(results_dir: str | os.PathLike) -> tuple:
     return study, cases
 
 
+def _tree_from_inputs(row: dict) -> dict:
+    """The case tree of a stored row's flat inputs (a word-given leaf from its ``_mode``;
+    a thrust schedule replaces the thrust)."""
+    import math
+
+    from .inputs import GIVEN, MODE_SUFFIX, leaves
+    from .study import LEAVES
+
+    tree: dict = {}
+    for path, leaf in leaves(LEAVES):
+        name = ".".join(path)
+        value, mode = row.get(name), row.get(name + MODE_SUFFIX)
+        if isinstance(mode, str) and mode != GIVEN:
+            value = mode
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            continue
+        if hasattr(value, "tolist"):
+            value = value.tolist()
+        node = tree
+        for part in path[:-1]:
+            node = node.setdefault(part, {})
+        node[path[-1]] = [list(step) for step in value] if getattr(leaf, "rule", "") == "schedule" else value
+    if tree.get("engine", {}).get("schedule"):
+        tree["engine"].pop("thrust", None)
+    return tree
+
+
 def find_case(results_dir: str | os.PathLike, case_id: str) -> tuple:
-    """``(study, case)`` of ``case_id``; :class:`CaseNotFound` (with the nearest ids) if absent."""
+    """``(study, case)`` of ``case_id``; :class:`CaseNotFound` (with the nearest ids) if absent.
+
+    The case is rebuilt from the stored study (its id must match); a case stored by another
+    version of the code (whose ids differ) is rebuilt from its row of ``runs.parquet``.
+    """
+    import pandas as pd
+
+    from .store import RUNS_FILE
+    from .study import check_case, make_case
+
     study, cases = study_cases(results_dir)
     for case in cases:
         if case.case_id == case_id:
             return study, case
+    runs_path = Path(results_dir) / RUNS_FILE
+    if runs_path.exists():
+        runs = pd.read_parquet(runs_path, filters=[("case_id", "==", str(case_id))])
+        if len(runs):
+            row = {k: (None if v is pd.NA else v) for k, v in runs.iloc[0].to_dict().items()}
+            return study, make_case(check_case(_tree_from_inputs(row), source="stored case"), 0)
     ids = [c.case_id for c in cases]
     near = difflib.get_close_matches(str(case_id), ids, n=1, cutoff=0.5)
     hint = f"did you mean {near[0]!r}? " if near else ""

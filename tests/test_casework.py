@@ -78,3 +78,15 @@ def test_a_bad_dt_out_is_refused_with_the_fix(results):
     case_id = pd.read_parquet(results / "runs.parquet")["case_id"].iloc[0]
     got = CliRunner().invoke(main, ["rerun", str(results), case_id, "--dt-out", "0.03"])
     assert got.exit_code == 2 and "not a whole number of dt_out" in got.output
+
+
+def test_a_stored_row_gives_back_the_case_tree_and_id(results):
+    """What rerun falls back on for a case stored by another version of the code."""
+    from clfstudy.casework import _tree_from_inputs, study_cases
+    from clfstudy.study import check_case, make_case
+
+    _, cases = study_cases(results)
+    runs = pd.read_parquet(results / "runs.parquet")
+    for case in cases:
+        row = runs[runs["case_id"] == case.case_id].iloc[0].to_dict()
+        assert make_case(check_case(_tree_from_inputs(row)), 0).case_id == case.case_id
