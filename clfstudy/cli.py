@@ -290,7 +290,8 @@ def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | 
                     **{n: sum(bool(v) for v in table.column(n).to_pylist()) for n in names}}
     files = {"study": root / store.STUDY_FILE, "manifest": root / store.MANIFEST_FILE,
              "runs": root / store.RUNS_FILE, "pairs": pairs, "units": root / store.UNITS_FILE,
-             "trajectories": root / store.TRAJECTORIES_DIR}
+             "trajectories": root / store.TRAJECTORIES_DIR, "boundary": root / store.BOUNDARY_FILE,
+             "sensitivity": root / store.SENSITIVITY_FILE}
     return {
         "study": summary.name, "status": "interrupted" if summary.interrupted else "complete",
         "exit_code": summary.exit_code, "out_dir": str(root),

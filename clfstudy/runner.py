@@ -907,6 +907,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                 raise
             final = store.finish_manifest(manifest, status="complete", counts=counts, **session)
             final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+            final["n_cases"] = len(cases)  # the grid's and the refinement's
             results.write_manifest(final)
             store.compact(results)  # a separate step: the complete tables are durable already
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
