@@ -71,6 +71,21 @@ def _tree_from_inputs(row: dict) -> dict:
     return tree
 
 
+def _without_nulls(tree: dict) -> dict:
+    """A full tree as a partial one: the leaves that are null (defaults that mean "none") left
+    out, so that it validates as a ``base`` (the nominal case puts them back)."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            value = _without_nulls(value)
+            if not value:
+                continue
+        elif value is None:
+            continue
+        out[key] = value
+    return out
+
+
 def find_case(results_dir: str | os.PathLike, case_id: str) -> tuple:
     """``(study, case)`` of ``case_id``; :class:`CaseNotFound` (with the nearest ids) if absent.
 
@@ -139,8 +154,8 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
     if rtol is not None:
         sim["atol"] = sim["atol"] * rtol / sim["rtol"]
         sim["rtol"] = rtol
+    sim = check_case({"simulation": sim}, source="rerun")["simulation"]  # the study file's rules
     tree = {**case.tree, "simulation": sim}
-    tree = check_case(tree, source="rerun")  # the study file's rules for the changed options
     if out is None:
         return run_case(make_case(tree, 0), models=study.models, tolerances=study.tolerances,
                         channels=study.channels, adequacy=study.adequacy)
@@ -148,7 +163,7 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
 
     one = study_from_mapping({
         "name": f"{study.name}-{case_id}", "description": f"case {case_id} of {study.name}, again",
-        "base": tree, "models": list(study.models),
+        "base": _without_nulls(tree), "models": list(study.models),
         "adequacy": {"enabled": study.adequacy, "tolerances": dict(study.tolerances),
                      "channels": list(study.channels)}}, source="rerun")
     return run_study(one, out, backend="serial", progress=False)
