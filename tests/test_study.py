@@ -510,7 +510,7 @@ def test_load_study_with_overrides(tmp_path):
 
 # ---------------------------------------------------------------- shipped studies
 SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "initial_offsets": 45, "gains": 27,
-           "calibration": 31, "mismatch": 225, "turbulence": 800, "boundary": 45, "sensitivity": 576}
+           "calibration": 31, "mismatch": 225, "turbulence": 800, "boundary": 45, "sensitivity": 2560}
 
 
 def test_every_shipped_study_is_known():
