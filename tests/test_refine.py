@@ -229,6 +229,12 @@ def test_the_report_draws_the_crossings(edge_reference):
         sorted(round(v, 6) for v in 0.5 * (boundary["lo"] + boundary["hi"]))
     assert len(fig_boundary_axes(ctx).axes) == 1
     assert fig_sensitivity(ctx) is None  # no sensitivity block
+    # the points the outcome map overlays: at (midpoint, the line's mass)
+    from clfstudy.report.refinement import crossing_points
+
+    xs, ys = crossing_points(ctx, "adequate", "engine.thrust", "aircraft.mass")
+    assert sorted(zip(xs, ys)) == sorted(zip(0.5 * (boundary["lo"] + boundary["hi"]), boundary["aircraft.mass"]))
+    assert len(crossing_points(ctx, "tracking_full", "engine.thrust", "aircraft.mass")[0]) == 0
 
 
 def test_a_sensitivity_study_writes_its_indices_and_figure(tmp_path):

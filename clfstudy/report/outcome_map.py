@@ -118,6 +118,16 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
                     if len(s):
                         ax.scatter(s["x"], s["y"], color=OUTCOME_COLORS[name], s=40,
                                    edgecolors="k", linewidths=0.4)
+                if lay.facet is None and len(lay.x.columns) == 1 and \
+                        (lay.y is None or len(lay.y.columns) == 1):
+                    # the boundary refinement's crossings of this model's tracking (refine)
+                    from .refinement import crossing_points
+
+                    xs, ys = crossing_points(ctx, f"tracking_{model}", lay.x.columns[0],
+                                             lay.y.columns[0] if lay.y is not None else None)
+                    if len(xs):
+                        ax.plot(xs, ys, "kx", ms=8, mew=1.8, zorder=5, label="located crossing")
+                        ax.legend(loc="upper left", fontsize=8)
             else:
                 cells = sub.groupby(["x", "y"], as_index=False).agg(
                     rank=("rank", "max"), n=("rank", "size"),

@@ -55,6 +55,21 @@ def _plane(ctx: ReportContext) -> tuple[str, str | None]:
     return x, None
 
 
+def crossing_points(ctx: ReportContext, target: str, x: str, y: str | None) -> tuple:
+    """``(xs, ys)`` of the located crossings of ``target`` in a map over the input columns
+    ``x`` and ``y`` (the bracket's midpoint on its axis, the line's fixed value on the other);
+    empty without ``boundary.parquet`` or when the map is not over the line's inputs."""
+    boundary = _table(ctx, store.BOUNDARY_FILE)
+    if boundary is None or x not in boundary.columns or (y is not None and y not in boundary.columns):
+        return np.empty(0), np.empty(0)
+    rows = boundary[(boundary["target"] == target) & boundary["axis"].isin([x, y])]
+    mid = 0.5 * (rows["lo"] + rows["hi"]).to_numpy()
+    xs = np.where(rows["axis"] == x, mid, rows[x].to_numpy(dtype=float))
+    ys = (np.where(rows["axis"] == y, mid, rows[y].to_numpy(dtype=float)) if y is not None
+          else np.zeros(len(rows)))
+    return xs, ys
+
+
 def fig_boundary_map(ctx: ReportContext) -> Figure | None:
     """The cases and the located crossings over the refine plane, one panel per target."""
     from ..refine import TARGETS
