@@ -1,6 +1,6 @@
 """The nominal data set and the resolved, immutable parameter record.
 
-This module is the one place where every default of a case lives.  A *case* is
+The defaults come from the table of inputs (:mod:`clfstudy.leaves`).  A *case* is
 the nested tree of the study contract (``aircraft``, ``engine``, ``atmosphere``,
 ``limits``, ``maneuver``, ``gains``, ``initial``, ``simulation``); a partial tree
 is merged over :data:`NOMINAL_CASE`.  :func:`resolve` turns a full tree into a
@@ -10,9 +10,10 @@ is what the simulation core consumes.
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping
+
+from .leaves import BELIEF_KEYS, nominal_tree, to_si
 
 G = 9.81
 """Gravitational acceleration [m/s^2]."""
@@ -23,55 +24,11 @@ RHO_LAPSE = 0.2257e-4
 RHO_EXPONENT = 4.256
 """Exponent of the density law [-]."""
 
-# The nominal data set of the reference (model-and-control.md).  Keys are the
-# contract's; values are SI, with angles in degrees where the key says _deg.
-NOMINAL_CASE: dict[str, dict[str, Any]] = {
-    "aircraft": {
-        "mass": 9300.0,
-        "wing_area": 27.87,
-        "chord": 3.45,
-        "Izz": 75674.0,
-        "CY_alpha": 2.0,
-        "CY_dm": 0.3,
-        "CX0": 0.02,
-        "k": 0.2,
-        "Cm_alpha": -0.1,
-        "Cm_dm": -1.2,
-        "Cm_q": -5.0,
-        "x_P": -2.0,
-        "y_P": 0.0,
-    },
-    "engine": {"thrust": 45200.0},
-    "atmosphere": {
-        "rho_scale": 1.0,
-        # discrete 1 - cos gust (zero amplitude: none)
-        "gust.w_max": 0.0, "gust.u_max": 0.0, "gust.t_start": 5.0, "gust.duration": 2.0,
-        # Dryden turbulence: a preset intensity, or sigma_u / sigma_w; None = from the preset
-        "turbulence.intensity": "none", "turbulence.sigma_u": None, "turbulence.sigma_w": None,
-        "turbulence.L_u": None, "turbulence.L_w": None, "turbulence.seed": 0,
-    },
-    # What the controller assumes; None = the plant's value (the case's aircraft, engine,
-    # atmosphere).  A None engine.thrust belief follows the plant's thrust schedule.
-    "controller": {
-        **{f"aircraft.{key}": None for key in (
-            "mass", "wing_area", "chord", "Izz", "CY_alpha", "CX0", "k", "Cm_alpha", "Cm_dm", "Cm_q",
-            "x_P", "y_P")},
-        "engine.thrust": None,
-        "atmosphere.rho_scale": None,
-    },
-    "limits": {"dm_max_deg": 30.0, "dP_max_deg": 20.0, "dP_rate_max_deg_s": 60.0},
-    "maneuver": {"theta_m_deg": 5.0, "omega": 0.2, "pitch_ref_deg": 50.0},
-    "gains": {"a1": -1.0, "a2": -2.0, "a3": -4.0, "a4": -1.0},
-    "initial": {
-        "v": 58.9,
-        "h": 5000.0,
-        "theta_deg": "ref",
-        "alpha_deg": "ref",
-        "q": 0.0,
-        "dP": "trim",
-    },
-    "simulation": {"t_end": 31.4, "dt_out": 0.05, "rtol": 1.0e-8, "atol": 1.0e-10},
-}
+NOMINAL_CASE: dict[str, dict[str, Any]] = nominal_tree()
+"""The nominal case tree (the seed paper's data set), from the table of inputs
+(:data:`clfstudy.leaves.ROWS`): group -> key -> value in the user's unit (angles in degrees
+where the key says ``_deg``); ``None`` for a value that follows another (a belief: the
+plant's; a turbulence sigma: the intensity's)."""
 
 ENGINE_ALTERNATIVES = ("thrust", "schedule")
 """An engine is given by exactly one of these keys; setting one drops the other."""
@@ -133,10 +90,6 @@ def _merge_groups(overrides: Mapping[str, Any], base: Mapping[str, Any]) -> dict
             sub[key] = item
     return out
 
-
-BELIEF_KEYS = ("mass", "wing_area", "chord", "Izz", "CY_alpha", "CX0", "k", "Cm_alpha", "Cm_dm", "Cm_q",
-               "x_P", "y_P")
-"""The aircraft parameters the controller holds a belief of (all but CY_dm, which the design takes as 0)."""
 
 
 @dataclass(frozen=True)
@@ -259,8 +212,8 @@ def _optional(value: Any) -> float | None:
     return None if value is None else float(value)
 
 
-def _angle(value: Any) -> float | None:
-    return None if isinstance(value, str) else math.radians(float(value))
+def _angle(path: str, value: Any) -> float | None:
+    return None if isinstance(value, str) else to_si(path, value)
 
 
 def resolve(case: Mapping[str, Any]) -> CaseParams:
@@ -304,15 +257,16 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
         Cm_dm=float(ac["Cm_dm"]), Cm_q=float(ac["Cm_q"]), x_P=float(ac["x_P"]), y_P=float(ac["y_P"]),
         schedule=schedule,
         rho_scale=float(c["atmosphere"]["rho_scale"]),
-        dm_max=math.radians(float(lim["dm_max_deg"])),
-        dP_max=math.radians(float(lim["dP_max_deg"])),
-        dP_rate_max=math.radians(float(lim["dP_rate_max_deg_s"])),
-        theta_m=math.radians(float(man["theta_m_deg"])),
+        dm_max=to_si("limits.dm_max_deg", lim["dm_max_deg"]),
+        dP_max=to_si("limits.dP_max_deg", lim["dP_max_deg"]),
+        dP_rate_max=to_si("limits.dP_rate_max_deg_s", lim["dP_rate_max_deg_s"]),
+        theta_m=to_si("maneuver.theta_m_deg", man["theta_m_deg"]),
         omega=float(man["omega"]),
-        pitch_ref=math.radians(float(man["pitch_ref_deg"])),
+        pitch_ref=to_si("maneuver.pitch_ref_deg", man["pitch_ref_deg"]),
         a1=float(gains["a1"]), a2=float(gains["a2"]), a3=float(gains["a3"]), a4=float(gains["a4"]),
         v0=float(ini["v"]), h0=float(ini["h"]),
-        theta0=_angle(ini["theta_deg"]), alpha0=_angle(ini["alpha_deg"]), q0=float(ini["q"]),
+        theta0=_angle("initial.theta_deg", ini["theta_deg"]),
+        alpha0=_angle("initial.alpha_deg", ini["alpha_deg"]), q0=float(ini["q"]),
         dP0=None if isinstance(dP0, str) else float(dP0),
         t_end=float(sim["t_end"]), dt_out=float(sim["dt_out"]),
         rtol=float(sim["rtol"]), atol=float(sim["atol"]),

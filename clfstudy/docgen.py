@@ -114,21 +114,15 @@ def study_keys_table() -> str:
     return "\n".join(lines)
 
 
-# What an absent leaf (nominal None) means, for the reference table.
-_NONE_DEFAULTS = {"atmosphere.turbulence.sigma_u": "from the intensity",
-                  "atmosphere.turbulence.sigma_w": "from the intensity",
-                  "atmosphere.turbulence.L_u": "533.4 (above 2000 ft)",
-                  "atmosphere.turbulence.L_w": "533.4 (above 2000 ft)"}
-
-
 def case_tree_table() -> str:
-    """Every leaf of the case tree: unit, default, allowed values, columns in the results."""
+    """Every leaf of the case tree (a row of :data:`clfstudy.leaves.ROWS`): unit, default,
+    allowed values, meaning, columns in the results."""
     from . import study
     from .inputs import MODE_SUFFIX, leaves
-    from .studyschema import _nominal
+    from .leaves import ABSENT
 
-    lines = [_row("key", "unit", "default", "allowed", "results column(s)"),
-             _row("---", "---", "---", "---", "---")]
+    lines = [_row("key", "unit", "default", "allowed", "meaning", "results column(s)"),
+             _row("---", "---", "---", "---", "---", "---")]
     for path, leaf in leaves(study.LEAVES):
         name = ".".join(path)
         rule = getattr(leaf, "rule", "")
@@ -138,15 +132,14 @@ def case_tree_table() -> str:
             allowed = study._RULES.get(rule, (None, rule))[1]
         words = getattr(leaf, "words", ())
         if words:
-            allowed += " or " + " or ".join(f"`{w}`" for w in words)
+            allowed += " or " + " or ".join(f"`{w}` ({meaning})" for w, meaning in words.items())
         if getattr(leaf, "choices", ()):
             allowed = "one of " + ", ".join(f"`{w}`" for w in leaf.choices)
         columns = f"`{name}`" + (f", `{name}{MODE_SUFFIX}`" if words else "")
         unit = getattr(leaf, "unit", "") or ("s, N" if rule == "schedule" else "-")
-        default = _nominal(path)
-        shown = _value(default) if default is not None else _NONE_DEFAULTS.get(
-            name, "the plant's value" if name.startswith("controller.") else "")
-        lines.append(_row(f"`{name}`", unit, shown, allowed, columns))
+        default = None if leaf.default is ABSENT else leaf.default
+        shown = _value(default) if default is not None else leaf.default_text
+        lines.append(_row(f"`{name}`", unit, shown, allowed, leaf.doc, columns))
     return "\n".join(lines)
 
 

@@ -41,7 +41,8 @@ import numpy as np
 import yaml
 
 from clfstudy.adequacy import ALL_CHANNELS, DEFAULT_CHANNELS, DEFAULT_TOLERANCES
-from clfstudy.aircraft import BELIEF_KEYS, ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat_group, merge_case
+from clfstudy.aircraft import ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat_group, merge_case
+from clfstudy.leaves import Leaf, group_table
 from clfstudy.trajectory import MODELS
 from clfstudy.wind import WindError, turbulence_settings
 
@@ -99,16 +100,6 @@ class StudyError(ValueError):
 
 
 # ---------------------------------------------------------------- the schema
-@dataclass(frozen=True)
-class _Leaf:
-    """What one leaf of the case tree accepts."""
-
-    rule: str                   # key of _RULES, "schedule" or "choice"
-    unit: str = ""
-    words: tuple[str, ...] = ()  # strings accepted besides numbers
-    choices: tuple[str, ...] = ()  # the strings a "choice" leaf takes (no numbers)
-
-
 _RULES = {  # rule -> (test, what it says)
     "real": (lambda x: True, "a finite number"),
     "positive": (lambda x: x > 0, "a positive number"),
@@ -123,44 +114,9 @@ _CHOICE_RULE = "choice"
 # Leaves kept as int in the case tree (every other number is a float).
 _INTEGER_RULE = "count"
 
-_CASE_SCHEMA: dict[str, dict[str, _Leaf]] = {
-    "aircraft": {
-        "mass": _Leaf("positive", "kg"), "wing_area": _Leaf("positive", "m^2"),
-        "chord": _Leaf("positive", "m"), "Izz": _Leaf("positive", "kg m^2"),
-        "CY_alpha": _Leaf("real"), "CY_dm": _Leaf("real"), "CX0": _Leaf("real"),
-        "k": _Leaf("real"), "Cm_alpha": _Leaf("real"), "Cm_dm": _Leaf("nonzero"),
-        "Cm_q": _Leaf("real"), "x_P": _Leaf("real", "m"), "y_P": _Leaf("real", "m"),
-    },
-    "engine": {"thrust": _Leaf("positive", "N"), "schedule": _Leaf("schedule")},
-    "atmosphere": {
-        "rho_scale": _Leaf("positive"),
-        "gust.w_max": _Leaf("real", "m/s"), "gust.u_max": _Leaf("real", "m/s"),
-        "gust.t_start": _Leaf("nonnegative", "s"), "gust.duration": _Leaf("positive", "s"),
-        "turbulence.intensity": _Leaf(_CHOICE_RULE, choices=("none", "light", "moderate", "severe")),
-        "turbulence.sigma_u": _Leaf("nonnegative", "m/s"), "turbulence.sigma_w": _Leaf("nonnegative", "m/s"),
-        "turbulence.L_u": _Leaf("positive", "m"), "turbulence.L_w": _Leaf("positive", "m"),
-        "turbulence.seed": _Leaf(_INTEGER_RULE),
-    },
-    "limits": {"dm_max_deg": _Leaf("positive", "deg"), "dP_max_deg": _Leaf("positive", "deg"),
-               "dP_rate_max_deg_s": _Leaf("positive", "deg/s")},
-    "maneuver": {"theta_m_deg": _Leaf("real", "deg"), "omega": _Leaf("nonnegative", "rad/s"),
-                 "pitch_ref_deg": _Leaf("real", "deg")},
-    "gains": {key: _Leaf("negative", "1/s") for key in ("a1", "a2", "a3", "a4")},
-    "initial": {
-        "v": _Leaf("positive", "m/s"), "h": _Leaf("real", "m"),
-        "theta_deg": _Leaf("real", "deg", ("ref",)), "alpha_deg": _Leaf("real", "deg", ("ref",)),
-        "q": _Leaf("real", "rad/s"), "dP": _Leaf("real", "rad", ("trim",)),
-    },
-    "simulation": {"t_end": _Leaf("positive", "s"), "dt_out": _Leaf("positive", "s"),
-                   "rtol": _Leaf("unit_open"), "atol": _Leaf("positive")},
-}
-# The controller's beliefs take the rules of the plant's leaves they stand for.
-_CASE_SCHEMA["controller"] = {
-    **{f"aircraft.{k}": _CASE_SCHEMA["aircraft"][k] for k in BELIEF_KEYS},
-    "engine.thrust": _CASE_SCHEMA["engine"]["thrust"],
-    "atmosphere.rho_scale": _CASE_SCHEMA["atmosphere"]["rho_scale"],
-}
-_CASE_SCHEMA = {g: _CASE_SCHEMA[g] for g in NOMINAL_CASE}  # the tree's group order
+_CASE_SCHEMA: dict[str, dict[str, Leaf]] = group_table()
+"""group -> key -> its row of the table of inputs (:mod:`clfstudy.leaves`); the key of a
+sub-group leaf is dotted (``"gust.w_max"``, ``"aircraft.mass"`` in ``controller``)."""
 
 
 def _nested(table: Mapping) -> dict:
@@ -184,37 +140,20 @@ as a study file writes them).  The input columns of runs and pairs (:mod:`clfstu
 and the study file's JSON Schema (:mod:`clfstudy.jsonschema`) are generated from it; the
 validator and the case tree use the flat form (``_CASE_SCHEMA["controller"]["aircraft.mass"]``),
 which gives the same dotted column names."""
-assert all(set(NOMINAL_CASE[g]) <= set(_CASE_SCHEMA[g]) for g in NOMINAL_CASE)
-assert set(_CASE_SCHEMA) == set(NOMINAL_CASE)
-
-_SCHEDULE_EXAMPLE = "[[0, 45200], [10.0, 22600]]"
-
-
-# Numbers shown in messages for the leaves whose nominal value is a word.
-_NUMERIC_EXAMPLES = {"theta_deg": "5.0", "alpha_deg": "45.0", "dP": "-0.08"}
-# Examples of the leaves whose nominal value is None (from the presets / the plant).
-_NONE_EXAMPLES = {"turbulence.sigma_u": "1.5", "turbulence.sigma_w": "1.5", "turbulence.L_u": "533.4",
-                  "turbulence.L_w": "533.4"}
-
-
 def _example(group: str, key: str, *, numbers_only: bool = False) -> str:
-    """An accepted value of a leaf, as text for messages (from the nominal case)."""
-    value = NOMINAL_CASE[group].get(key)
-    if key == "schedule":
-        return _SCHEDULE_EXAMPLE
+    """An accepted value of a leaf, as text for messages (the row's example or its default)."""
     leaf = _CASE_SCHEMA[group][key]
+    value = leaf.default
+    if leaf.rule == "schedule":
+        return leaf.example
     if leaf.rule == _CHOICE_RULE:
         return " or ".join(leaf.choices)
     if leaf.rule == _INTEGER_RULE:
         return str(int(value))
     if value is None:
-        if group == "controller":  # a belief: the plant's nominal value
-            plant_group, plant_key = key.split(".", 1)
-            return repr(float(NOMINAL_CASE[plant_group][plant_key]))
-        return _NONE_EXAMPLES[key]
+        return leaf.example
     if isinstance(value, str):
-        number = _NUMERIC_EXAMPLES[key]
-        return number if numbers_only else f"{number} or {value}"
+        return leaf.example if numbers_only else f"{leaf.example} or {value}"
     return repr(float(value))
 
 
@@ -366,7 +305,7 @@ def _check_leaf(ctx: _Context, path: tuple, group: str, key: str, value: Any, *,
 
 
 def _check_schedule(ctx: _Context, path: tuple, value: Any) -> list[list[float]]:
-    fix = f"write [[t, P], ...] with t starting at 0 and increasing, e.g. {_SCHEDULE_EXAMPLE}"
+    fix = f"write [[t, P], ...] with t starting at 0 and increasing, e.g. {_example('engine', 'schedule')}"
     if not isinstance(value, (list, tuple)) or not value:
         ctx.fail(path, f"expected a non-empty list of [time s, thrust N] steps, got {_describe(value)}; {fix}")
     out: list[list[float]] = []
@@ -791,7 +730,7 @@ def _floatify(value: Any) -> Any:
     tree = _map_leaves(value, lambda x: float(x) if _is_real(x) else x)
     for group, sub in tree.items():
         for key, item in sub.items():
-            if _is_real(item) and _CASE_SCHEMA.get(group, {}).get(key, _Leaf("real")).rule == _INTEGER_RULE:
+            if _is_real(item) and getattr(_CASE_SCHEMA.get(group, {}).get(key), "rule", "") == _INTEGER_RULE:
                 sub[key] = int(item)
     return tree
 

@@ -29,21 +29,12 @@ _RULE_BOUNDS = {  # rule -> JSON Schema keywords of the number
 }
 
 
-def _nominal(path: tuple) -> Any:
-    from .aircraft import NOMINAL_CASE
+def _default(leaf: Any) -> Any:
+    """The row's default as data (None for an absent or a following value)."""
+    from .leaves import ABSENT
 
-    node: Any = NOMINAL_CASE
-    parts = list(path)
-    while parts:
-        if not isinstance(node, Mapping):
-            return None
-        if parts[0] in node:
-            node = node[parts.pop(0)]
-        elif ".".join(parts) in node:  # a sub-group leaf: a dotted key of its group
-            return node[".".join(parts)]
-        else:
-            return None
-    return node
+    value = getattr(leaf, "default", None)
+    return None if value is ABSENT else value
 
 
 def leaf_schema(path: tuple, leaf: Any) -> dict:
@@ -56,19 +47,19 @@ def leaf_schema(path: tuple, leaf: Any) -> dict:
                                                  {"type": "number", "exclusiveMinimum": 0}],
                 "minItems": 2, "maxItems": 2}
         out: dict = {"type": "array", "items": step, "minItems": 1,
-                     "description": f"{where}: thrust steps [[time s, thrust N], ...], the first at "
+                     "description": f"{where}: {getattr(leaf, 'doc', '')}; thrust steps [[time s, thrust N], ...], the first at "
                                     f"t = 0, times increasing; replaces engine.thrust"}
     elif rule in _RULE_BOUNDS:
         number = {"type": "number", **_RULE_BOUNDS[rule]}
         words = tuple(getattr(leaf, "words", ()))
         out = {"anyOf": [number] + [{"const": w} for w in words]} if words else dict(number)
         also = "".join(f" or {w!r}" for w in words)
-        out["description"] = f"{where} [{unit or '-'}]: a {rule} number{also}"
+        out["description"] = f"{where} [{unit or '-'}]: {getattr(leaf, 'doc', '')}; a {rule} number{also}"
     elif rule == "choice":
-        out = {"enum": list(getattr(leaf, "choices", ())), "description": f"{where}: one of these words"}
+        out = {"enum": list(getattr(leaf, "choices", ())), "description": f"{where}: {getattr(leaf, 'doc', '')}; one of these words"}
     else:
         return {"description": f"{where}"}
-    default = _nominal(path)
+    default = _default(leaf)
     if default is not None:
         out["default"] = default
     return out

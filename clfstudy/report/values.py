@@ -76,8 +76,6 @@ def _num(x: Any, digits: int = 4) -> str:
 
 def _unit(column: str) -> str:
     """The unit of an input or pair column for a label (``-`` for dimensionless)."""
-    if column.startswith("gains."):
-        return "1/s"  # the error dynamics e' = a e: a rate (the store says "1")
     if column == "engine.schedule":
         return "kN, step time s"
     unit = store.unit_of(column)

@@ -73,10 +73,6 @@ def unit_of(column: str) -> str | None:
         return inputs[column]
     if column in _EXACT_UNITS:
         return _EXACT_UNITS[column]
-    if column.startswith("controller."):  # a belief has the unit of the value it stands for
-        return unit_of(column.split(".", 1)[1])
-    if column.startswith("gains."):
-        return "1/s"  # the gains a1..a4 are the rates of the error dynamics
     for pattern, unit in _PATTERN_UNITS:
         if pattern.search(column):
             return unit
