@@ -105,7 +105,8 @@ def _rows() -> tuple[Leaf, ...]:
         L("aircraft.chord", "positive", 3.45, "m", doc="mean aerodynamic chord c"),
         L("aircraft.Izz", "positive", 75674.0, "kg m^2", doc="pitch moment of inertia"),
         L("aircraft.CY_alpha", "real", 2.0, doc="lift slope CY_alpha [1/rad]"),
-        L("aircraft.CY_dm", "real", 0.3, doc="lift of the stabilizer CY_dm [1/rad] (0 in the simplified model)"),
+        L("aircraft.CY_dm", "real", 0.3,
+          doc="lift of the stabilizer CY_dm [1/rad] (0 in the simplified model)"),
         L("aircraft.CX0", "real", 0.02, doc="zero-lift drag CX0"),
         L("aircraft.k", "real", 0.2, doc="induced-drag factor k (CX = CX0 + k CY^2)"),
         L("aircraft.Cm_alpha", "real", -0.1, doc="pitch stiffness Cm_alpha [1/rad]"),
@@ -115,7 +116,8 @@ def _rows() -> tuple[Leaf, ...]:
         L("aircraft.y_P", "real", 0.0, "m", doc="nozzle position normal to the body axis"),
     )
     engine = (
-        L("engine.thrust", "positive", 45200.0, "N", doc="constant thrust P (or the first step of a schedule)"),
+        L("engine.thrust", "positive", 45200.0, "N",
+          doc="constant thrust P (or the first step of a schedule)"),
         L("engine.schedule", "schedule", ABSENT, example="[[0, 45200], [10.0, 22600]]",
           default_text="", doc="thrust steps [[t s, P N], ...] instead of engine.thrust"),
     )
@@ -125,7 +127,8 @@ def _rows() -> tuple[Leaf, ...]:
         L("atmosphere.gust.u_max", "real", 0.0, "m/s", doc="peak headwind 1 - cos gust (0: none)"),
         L("atmosphere.gust.t_start", "nonnegative", 5.0, "s", doc="start of the gust"),
         L("atmosphere.gust.duration", "positive", 2.0, "s", doc="length of the gust"),
-        L("atmosphere.turbulence.intensity", "choice", "none", choices=("none", "light", "moderate", "severe"),
+        L("atmosphere.turbulence.intensity", "choice", "none",
+          choices=("none", "light", "moderate", "severe"),
           doc="Dryden turbulence preset"),
         L("atmosphere.turbulence.sigma_u", "nonnegative", None, "m/s", example="1.5",
           default_text="from the intensity", doc="rms of the horizontal turbulence"),
@@ -151,7 +154,8 @@ def _rows() -> tuple[Leaf, ...]:
         L("limits.dm_max_deg", "positive", 30.0, "deg", DEG, doc="stabilizer deflection limit"),
         L("limits.dP_max_deg", "positive", 20.0, "deg", DEG, doc="nozzle deflection limit"),
         L("limits.dP_rate_max_deg_s", "positive", 60.0, "deg/s", DEG, doc="nozzle rate limit"),
-        L("maneuver.theta_m_deg", "real", 5.0, "deg", DEG, doc="amplitude theta_m of theta_ref = theta_m (1 + sin(omega t))"),
+        L("maneuver.theta_m_deg", "real", 5.0, "deg", DEG,
+          doc="amplitude theta_m of theta_ref = theta_m (1 + sin(omega t))"),
         L("maneuver.omega", "nonnegative", 0.2, "rad/s", doc="frequency omega of theta_ref"),
         L("maneuver.pitch_ref_deg", "real", 50.0, "deg", DEG, doc="commanded pitch angle"),
         *(L(f"gains.{k}", "negative", v, "1/s", doc=f"gain {k} of the error dynamics (a rate)")

@@ -47,7 +47,8 @@ def leaf_schema(path: tuple, leaf: Any) -> dict:
                                                  {"type": "number", "exclusiveMinimum": 0}],
                 "minItems": 2, "maxItems": 2}
         out: dict = {"type": "array", "items": step, "minItems": 1,
-                     "description": f"{where}: {getattr(leaf, 'doc', '')}; thrust steps [[time s, thrust N], ...], the first at "
+                     "description": f"{where}: {getattr(leaf, 'doc', '')}; thrust steps "
+                                    f"[[time s, thrust N], ...], the first at "
                                     f"t = 0, times increasing; replaces engine.thrust"}
     elif rule in _RULE_BOUNDS:
         number = {"type": "number", **_RULE_BOUNDS[rule]}
@@ -56,7 +57,8 @@ def leaf_schema(path: tuple, leaf: Any) -> dict:
         also = "".join(f" or {w!r}" for w in words)
         out["description"] = f"{where} [{unit or '-'}]: {getattr(leaf, 'doc', '')}; a {rule} number{also}"
     elif rule == "choice":
-        out = {"enum": list(getattr(leaf, "choices", ())), "description": f"{where}: {getattr(leaf, 'doc', '')}; one of these words"}
+        out = {"enum": list(getattr(leaf, "choices", ())),
+               "description": f"{where}: {getattr(leaf, 'doc', '')}; one of these words"}
     else:
         return {"description": f"{where}"}
     default = _default(leaf)

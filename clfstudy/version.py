@@ -5,7 +5,8 @@ case has the same id in every version and results of two versions join on
 ``case_id``.  What the code computed is recorded beside it, in two hashes kept apart:
 
 * the **kernel** hash, over :data:`KERNEL_MODULES`: the modules that define what a
-  run computes (the data set and its resolution, the plants, the controller, the
+  run computes (the table of inputs with its defaults and SI factors, their resolution,
+  the plants, the controller, the
   integrator, the wind, the canonical Jacobians, the trajectory columns and the
   compiled-kernel options).  It also keys numba's cache of the compiled kernels;
 * the **metric** hash, over :data:`METRIC_MODULES`: the adequacy metrics and the
@@ -28,8 +29,8 @@ __version__ = "0.1.0"
 __all__ = ["__version__", "KERNEL_MODULES", "METRIC_MODULES", "CODE_GROUPS", "module_digests",
            "kernel_hash", "metric_hash", "code_record", "changed_modules"]
 
-KERNEL_MODULES = ("aircraft.py", "model.py", "control.py", "engine.py", "wind.py", "canonical.py",
-                  "trajectory.py", "_numba_cache.py")
+KERNEL_MODULES = ("leaves.py", "aircraft.py", "model.py", "control.py", "engine.py", "wind.py",
+                  "canonical.py", "trajectory.py", "_numba_cache.py")
 """Modules (relative to the package) whose source defines what a run computes."""
 METRIC_MODULES = ("pipeline.py", "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
                   "adequacy/topology.py")
