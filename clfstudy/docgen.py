@@ -47,6 +47,7 @@ RUN_MEANINGS = {
     "frac_dm_limited": "fraction of the samples with dm limited",
     "frac_dP_limited": "fraction of the samples with dP limited",
     "frac_infeasible": "fraction of the samples with phi infeasible",
+    "outcome": "tracking, not_tracking (a completed run, classified as T1 does) or stopped",
     "kernel_hash": "the kernel code that computed the run (`clfstudy.version.kernel_hash`)",
     "metric_hash": "the metric code that computed the row (`clfstudy.version.metric_hash`)",
 }
@@ -177,7 +178,7 @@ def runs_table() -> str:
         else:
             meaning = "input (resolved number)" if f"{name}{MODE_SUFFIX}" in types else "input"
         lines.append(_row(f"`{name}`", unit or "-", str(types[name]), meaning))
-    for name in ("status", "message", *RUN_FIGURES, "kernel_hash", "metric_hash"):
+    for name in ("status", "message", *RUN_FIGURES, "outcome", "kernel_hash", "metric_hash"):
         unit = RUN_FIGURES.get(name, "-")
         kind = column_type(name)
         lines.append(_row(f"`{name}`", unit, str(kind) if kind is not None else "double",

@@ -111,6 +111,32 @@ def run_spectrum(params: CaseParams, run: RunResult,
     return metrics.RunSpectrum(times=times, eigenvalues=eig, internal_max_re=internal, valid=valid)
 
 
+STOPPED = "stopped"
+"""Outcome of a run that did not complete (its ``status`` says how it stopped)."""
+OUTCOMES = (metrics.TRACKING, metrics.NOT_TRACKING, STOPPED)
+"""The values of runs' ``outcome`` column."""
+
+
+def run_outcome(run: RunResult, tolerances: Mapping | None = None) -> str:
+    """The outcome class of one run: ``tracking`` / ``not_tracking`` (a completed run, by
+    :func:`clfstudy.adequacy.tracking_outcome` over its own horizon, as T1 classifies it) or
+    ``stopped``.
+
+    Parameters
+    ----------
+    run : RunResult
+    tolerances : mapping, optional
+        Overrides of :data:`clfstudy.adequacy.DEFAULT_TOLERANCES` (user units).
+    """
+    if run.status != "completed":
+        return STOPPED
+    t = run["t"]
+    tol = metrics.si_tolerances(tolerances)
+    return metrics.tracking_outcome(run.columns, status=run.status, t_start=float(t[0]) if len(t) else 0.0,
+                                    t_end=float(t[-1]) if len(t) else 0.0, tol_theta=tol["theta"],
+                                    tol_pitch=tol["pitch"])
+
+
 def run_summary(run: RunResult) -> dict:
     """The per-run figures of runs.parquet (tracking errors, fractions of time limited)."""
     n = len(run)
@@ -177,7 +203,8 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     rows = []
     code = {"kernel_hash": kernel_hash(), "metric_hash": metric_hash()}  # the code that ran here
     for model, run in runs.items():
-        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run), **code}
+        row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
+               "outcome": run_outcome(run, tolerances), **code}
         rows.append(row)
     pair = None
     if adequacy and all(m in runs for m in MODELS):

@@ -13,6 +13,7 @@ from clfstudy import report, store
 from clfstudy.report import FIGURES, ROLES, build_report, find_axes, nominal_case, select_cases
 from clfstudy.runner import run_study
 from clfstudy.study import load_study, study_from_mapping
+from clfstudy.trajectory import MODELS
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
 SHORT = {"t_end": 5.0, "dt_out": 0.05}
@@ -255,3 +256,35 @@ def test_numeric_axis_sorted_and_continuous():
     assert axis.keys[0] == 9200.0 and axis.continuous
     assert axis.title == "aircraft.mass [kg]"
     assert report.MODEL_COLORS == {"simplified": "C0", "full": "C1"}
+
+
+# ---------------------------------------------------------------- what the store records for readers
+def test_the_store_records_axes_tolerances_channels_and_outcomes(quick, failing, monkeypatch):
+    import clfstudy.study as study_mod
+    from clfstudy.pipeline import OUTCOMES
+    from clfstudy.report.context import make_context
+
+    study = load_study(QUICK, overrides={"simulation": SHORT})
+    res = store.load(quick)
+    m = res.manifest
+    assert m["axes"] == list(study.axes) and m["channels"] == list(study.channels)
+    assert m["tolerances"] == study.tolerances and m["adequacy"] is True
+    # the stored outcome of each completed run is T1's class of it
+    runs = res.runs.astype({"outcome": object, "case_id": object, "model": object})
+    assert set(runs["outcome"]) <= set(OUTCOMES)
+    t1 = {(cid, model): v for model in MODELS for cid, v in
+          zip(res.pairs["case_id"].astype(object), res.pairs[f"T1_outcome_{model}"].astype(object))}
+    assert [t1[(c, mo)] for c, mo in zip(runs["case_id"], runs["model"])] == list(runs["outcome"])
+    failed = store.load(failing).runs
+    assert set(failed.loc[failed["status"].astype(object) != "completed", "outcome"].astype(object)) == {"stopped"}
+    # the report takes the study from the manifest: study.yaml is not parsed again
+    expected = make_context(res, study=study)
+
+    def no_parse(*args, **kwargs):
+        raise AssertionError("study.yaml parsed again")
+
+    monkeypatch.setattr(study_mod, "parse_study", no_parse)
+    ctx = make_context(res)
+    assert list(ctx.axes) == list(expected.axes) and ctx.plot_axes == expected.plot_axes
+    assert ctx.tolerances == expected.tolerances and ctx.channels == expected.channels
+    assert ctx.name == expected.name and ctx.description == expected.description

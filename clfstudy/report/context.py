@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import pandas as pd
 
@@ -95,6 +95,29 @@ class ReportContext:
         return self._trajectories[case_id]
 
 
+@dataclass(frozen=True)
+class StoredStudy:
+    """What the report needs of a study, as the manifest records it (no case expansion)."""
+
+    name: str
+    description: str
+    axes: tuple
+    tolerances: dict
+    channels: tuple
+    adequacy: bool
+    study_hash: str
+
+
+def stored_study(manifest: Mapping[str, Any]) -> StoredStudy | None:
+    """The study as recorded in ``manifest`` (None for a manifest that does not record it)."""
+    if not all(k in manifest for k in ("axes", "tolerances", "channels", "adequacy")):
+        return None
+    return StoredStudy(name=str(manifest.get("study") or ""), description=str(manifest.get("description") or ""),
+                       axes=tuple(manifest["axes"]), tolerances=dict(manifest["tolerances"]),
+                       channels=tuple(manifest["channels"]), adequacy=bool(manifest["adequacy"]),
+                       study_hash=str(manifest.get("study_hash") or ""))
+
+
 def _parse_stored_study(text: str) -> Any:
     if not text.strip():
         return None
@@ -151,7 +174,9 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None,
     study_path = Path(results.path) / store.STUDY_FILE
     text = study_path.read_text(encoding="utf-8") if study_path.exists() else ""
     if study is None or getattr(study, "study_hash", None) != manifest.get("study_hash"):
-        study = _parse_stored_study(text)
+        # the manifest records the axes, tolerances and channels; study.yaml is parsed (every
+        # case expanded) only for results written before it did
+        study = stored_study(manifest) or _parse_stored_study(text)
     cases = _case_table(runs, pairs)
     found = find_axes(cases, list(study.axes) if study is not None else None)
     plot_axes = _choose_axes(found, axes)

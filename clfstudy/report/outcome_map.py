@@ -37,8 +37,10 @@ def run_outcomes(ctx: ReportContext) -> pd.DataFrame:
     """The outcome class of every run (:data:`OUTCOMES`).
 
     A run that did not complete has its status as outcome.  A completed run is
-    ``tracking`` / ``not_tracking`` as T1 classified it (pairs' ``T1_outcome_<model>``),
-    or, without pairs, by :func:`clfstudy.adequacy.tracking_outcome` on its trajectory.
+    ``tracking`` / ``not_tracking`` as the runs' ``outcome`` column records it (the pipeline
+    classifies it as T1 does); for results stored without that column, as T1 classified it
+    (pairs' ``T1_outcome_<model>``) or by :func:`clfstudy.adequacy.tracking_outcome` on its
+    trajectory.
 
     Returns
     -------
@@ -50,6 +52,11 @@ def run_outcomes(ctx: ReportContext) -> pd.DataFrame:
                         "model": runs["model"].astype(object).to_numpy(),
                         "status": runs["status"].astype(object).to_numpy()})
     outcome = [s if s in OUTCOMES else "error" for s in out["status"]]
+    if "outcome" in runs:
+        stored = runs["outcome"].astype(object).to_numpy()
+        out["outcome"] = [(v if v in ("tracking", "not_tracking") else "not_tracking")
+                          if s == "completed" else o for s, v, o in zip(out["status"], stored, outcome)]
+        return out.drop(columns="status")
     known: dict[tuple[str, str], str] = {}
     if ctx.has_pairs:
         for model in MODELS:

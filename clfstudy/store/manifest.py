@@ -45,6 +45,12 @@ def new_manifest(study: Any, *, previous: Mapping[str, Any] | None = None) -> di
         "code": code_record(),
         "versions": versions(),
         "models": list(study.models),
+        # what readers need of the study without parsing study.yaml again
+        "description": str(getattr(study, "description", "") or ""),
+        "axes": [str(name) for name in getattr(study, "axes", {})],
+        "tolerances": {str(k): float(v) for k, v in dict(getattr(study, "tolerances", {}) or {}).items()},
+        "channels": [str(c) for c in getattr(study, "channels", ())],
+        "adequacy": bool(getattr(study, "adequacy", True)),
         "n_cases": len(study.cases),
         "n_runs": len(study.cases) * len(study.models),
         "status": "running",
