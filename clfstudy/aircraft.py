@@ -58,11 +58,6 @@ def flat_group(group: str, value: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def nominal_case() -> dict[str, dict[str, Any]]:
-    """A fresh deep copy of the nominal case tree."""
-    return copy.deepcopy(NOMINAL_CASE)
-
-
 def merge_case(overrides: Mapping[str, Any] | None = None, base: Mapping | None = None) -> dict:
     """Merge a partial case tree over ``base`` (default: the nominal case); a deep copy.
 
@@ -192,14 +187,6 @@ class CaseParams:
     """The controller's beliefs; None: the plant's values throughout."""
     gust: Gust = Gust()
     turbulence: Turbulence = Turbulence()
-
-    def thrust_at(self, t: float) -> float:
-        """Thrust in force at time ``t`` [N] (steps are right-continuous)."""
-        value = self.schedule[0][1]
-        for t_start, thrust in self.schedule:
-            if t >= t_start:
-                value = thrust
-        return value
 
 
 STILL_GUST = Gust()

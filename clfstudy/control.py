@@ -30,8 +30,8 @@ from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import G, CaseParams
 from .model import (A1, A2, A3, A4, B_CHORD, B_CM_A, B_CM_DM, B_CM_Q, B_CX0, B_CY_A, B_IZZ, B_K, B_MASS,
                     B_RHO_SCALE, B_S, B_THRUST, B_XP, B_YP, DM_MAX, DP_MAX, DP_RATE_MAX, OMEGA, PITCH_REF,
-                    RHO_SCALE, THETA_M, V_GUARD, density, density_and_slope, param_vector, plant_rhs,
-                    plant_rhs_wind)
+                    RHO_SCALE, THETA_M, V_GUARD, density, density_and_slope, param_vector, path_rates,
+                    plant_rhs, plant_rhs_wind)
 from .wind import wind_at
 
 ALPHA_BRANCH_MIN = -math.pi / 4
@@ -184,14 +184,9 @@ def simplified_rates(y, p):
 
 @njit(**KERNEL_OPTIONS)
 def _simplified_rates(y, p, rho):
-    v, theta, alpha, dP = y[0], y[1], y[2], y[5]
-    vs = max(v, V_GUARD)
-    m, P = p[B_MASS], p[B_THRUST]
-    CY = p[B_CY_A] * math.sin(2.0 * alpha)
-    A1s = P / m * math.cos(alpha + dP) - 0.5 * rho * v * v * p[B_S] * (p[B_CX0] + p[B_K] * CY * CY) / m \
-        - G * math.sin(theta)
-    A2s = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * p[B_S] * CY / m - G * math.cos(theta) / vs
-    return A1s, A2s
+    # The plant's force law with the beliefs and CY_dm = 0: the simplified model (3).
+    return path_rates(y[0], y[1], y[2], y[5], rho, p[B_MASS], p[B_THRUST], p[B_S], p[B_CY_A], 0.0, 0.0,
+                      math.sin(2.0 * y[2]), p[B_CX0], p[B_K])
 
 
 @njit(**KERNEL_OPTIONS)
@@ -308,13 +303,6 @@ def closed_loop_rhs_wind(t, y, p, wind, dy, work):
         rho = density_and_slope(y[4], p[RHO_SCALE])[0]
     u_g, w_g = wind_at(t, wind)
     plant_rhs_wind(y, p, rho, work[C_DM], work[C_DP_RATE], dy, u_g, w_g)
-
-
-def closed_loop(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Python convenience wrapper: the closed-loop derivative at (t, y)."""
-    dy = np.empty(6)
-    closed_loop_rhs(float(t), np.asarray(y, dtype=float), p, dy, np.empty(N_CONTROL))
-    return dy
 
 
 class TrimError(ValueError):

@@ -160,8 +160,7 @@ def trajectory_table() -> str:
 def runs_table() -> str:
     """The columns of runs.parquet: the inputs (one schema for every study), then the figures."""
     from .inputs import MODE_SUFFIX, input_arrow_types, input_columns
-    from .pipeline import RUN_FIGURES
-    from .store.schema import column_type
+    from .store.schema import column_type, unit_of
 
     types = input_arrow_types()
     lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---"),
@@ -178,8 +177,8 @@ def runs_table() -> str:
         else:
             meaning = "input (resolved number)" if f"{name}{MODE_SUFFIX}" in types else "input"
         lines.append(_row(f"`{name}`", unit or "-", str(types[name]), meaning))
-    for name in ("status", "message", *RUN_FIGURES, "outcome", "kernel_hash", "metric_hash"):
-        unit = RUN_FIGURES.get(name, "-")
+    for name in RUN_MEANINGS:
+        unit = unit_of(name) or "-"
         kind = column_type(name)
         lines.append(_row(f"`{name}`", unit, str(kind) if kind is not None else "double",
                           RUN_MEANINGS.get(name, "")))

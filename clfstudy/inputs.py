@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from typing import Any, Iterator, Mapping
 
+from .trajectory import STATE_NAMES
+
 __all__ = ["MODE_SUFFIX", "GIVEN", "leaves", "input_columns", "input_arrow_types",
            "input_units", "flatten", "resolve_initial"]
 
@@ -141,8 +143,9 @@ def flatten(tree: Mapping, table: Mapping | None = None) -> dict[str, Any]:
 
 # Initial-state leaves given as words, resolved from the initial state vector
 # (v, theta, alpha, q, h, dP): column -> (state index, factor to the column's unit).
-_INITIAL = {"initial.theta_deg": (1, 180.0 / math.pi), "initial.alpha_deg": (2, 180.0 / math.pi),
-            "initial.dP": (5, 1.0)}
+_INITIAL = {"initial.theta_deg": (STATE_NAMES.index("theta"), 180.0 / math.pi),
+            "initial.alpha_deg": (STATE_NAMES.index("alpha"), 180.0 / math.pi),
+            "initial.dP": (STATE_NAMES.index("dP"), 1.0)}
 
 
 def resolve_initial(inputs: Mapping[str, Any], y0: Any) -> dict[str, Any]:

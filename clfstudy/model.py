@@ -6,7 +6,7 @@ stabilizer lift coefficient the *plant* sees (``p[CY_DM_PLANT]``), which is the
 case's ``CY_dm`` for the full model and 0 for the simplified model.  The
 controller never reads that entry, so both closed loops run the same law.
 
-State vector ``y`` (6,): ``(v, theta, alpha, q, h, dP)``; see :data:`STATE_NAMES`.
+State vector ``y`` (6,): ``(v, theta, alpha, q, h, dP)``; see :data:`clfstudy.trajectory.STATE_NAMES`.
 
 After the plant's entries ``p`` holds the controller's *beliefs* (``B_*``: the aircraft
 parameters, thrust and density scale the laws assume).  The plant reads only the
@@ -33,10 +33,9 @@ from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
 from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams
+from .trajectory import STATE_NAMES
 
-STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
-N_STATE = 6
-IV, ITHETA, IALPHA, IQ, IH, IDP = range(N_STATE)
+N_STATE = len(STATE_NAMES)
 
 # Layout of the parameter vector.
 (MASS, S, CHORD, IZZ, CY_A, CY_DM_PLANT, CX0, K, CM_A, CM_DM, CM_Q, XP, YP, THRUST,
@@ -127,6 +126,25 @@ def density_and_slope(h, rho_scale):
 
 
 @njit(**KERNEL_OPTIONS)
+def path_rates(v, theta, alpha, dP, rho, m, P, S, CY_a, CY_dm, dm, s2a, CX0, K):
+    """dv/dt [m/s^2] and dtheta/dt [rad/s] of (1) in still air: the one force law.
+
+    The plant calls it with its CY_dm (0 for the simplified model) and the applied
+    stabilizer deflection ``dm``; the controller with its beliefs and ``CY_dm = 0``, so
+    the simplified model the design assumes is the plant's law by construction.
+    ``s2a`` is ``sin(2 alpha)`` (the caller needs it for the pitch moment too); the lift
+    coefficient is ``CY = CY_a s2a + CY_dm dm`` and the drag ``CX = CX0 + K CY^2``.
+    """
+    vs = max(v, V_GUARD)
+    CY = CY_a * s2a + CY_dm * dm
+    CX = CX0 + K * CY * CY
+    qdyn_S = 0.5 * rho * v * v * S
+    dv = P / m * math.cos(alpha + dP) - qdyn_S * CX / m - G * math.sin(theta)
+    dtheta = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * S * CY / m - G * math.cos(theta) / vs
+    return dv, dtheta
+
+
+@njit(**KERNEL_OPTIONS)
 def plant_rhs(y, p, rho, dm, dP_rate, dy):
     """Right-hand side of the plant (1) in still air for given controls; writes ``dy`` (6,).
 
@@ -147,14 +165,13 @@ def plant_rhs(y, p, rho, dm, dP_rate, dy):
     """
     v, theta, alpha, q, dP = y[0], y[1], y[2], y[3], y[5]
     vs = max(v, V_GUARD)
-    m, P = p[MASS], p[THRUST]
+    P = p[THRUST]
     s2a = math.sin(2.0 * alpha)
-    CY = p[CY_A] * s2a + p[CY_DM_PLANT] * dm
-    CX = p[CX0] + p[K] * CY * CY
+    dv, dtheta = path_rates(v, theta, alpha, dP, rho, p[MASS], P, p[S], p[CY_A], p[CY_DM_PLANT], dm, s2a,
+                            p[CX0], p[K])
     Cm = p[CM_A] * s2a + p[CM_DM] * dm + p[CM_Q] * (p[CHORD] / vs) * q
     qdyn_S = 0.5 * rho * v * v * p[S]
-    dtheta = P / (m * vs) * math.sin(alpha + dP) + 0.5 * rho * v * p[S] * CY / m - G * math.cos(theta) / vs
-    dy[0] = P / m * math.cos(alpha + dP) - qdyn_S * CX / m - G * math.sin(theta)
+    dy[0] = dv
     dy[1] = dtheta
     dy[2] = q - dtheta
     dy[3] = (qdyn_S * p[CHORD] * Cm + P * (p[YP] + p[XP] * math.sin(dP))) / p[IZZ]

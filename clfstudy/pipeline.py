@@ -19,18 +19,10 @@ from .control import TrimError, initial_state
 from .canonical import spectra_at
 from .engine import simulate
 from .inputs import resolve_initial
-from .trajectory import MODELS, TRAJECTORY_COLUMNS, RunResult
+from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
 from .version import kernel_hash, metric_hash
 from .wind import wind_table
 
-STATE_COLUMNS = ("v", "theta", "alpha", "q", "h", "dP")
-RUN_FIGURES = {
-    # column -> unit; the per-run summary figures of runs.parquet
-    "t_final": "s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1", "wall_s": "s",
-    "max_abs_e_theta": "rad", "final_abs_e_theta": "rad",
-    "max_abs_e_pitch": "rad", "final_abs_e_pitch": "rad",
-    "frac_dm_limited": "1", "frac_dP_limited": "1", "frac_infeasible": "1",
-}
 
 
 @dataclass(frozen=True)
@@ -105,7 +97,7 @@ def run_spectrum(params: CaseParams, run: RunResult,
     valid = np.zeros(len(index), dtype=bool)
     if reached.any():
         k = index[reached]
-        states = np.column_stack([run[name][k] for name in STATE_COLUMNS])
+        states = np.column_stack([run[name][k] for name in STATE_NAMES])
         eig[reached], internal[reached], valid[reached] = spectra_at(params, run.model, run["t"][k],
                                                                      states)
     return metrics.RunSpectrum(times=times, eigenvalues=eig, internal_max_re=internal, valid=valid)

@@ -10,6 +10,9 @@ from typing import Mapping
 
 import numpy as np
 
+STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
+"""The state vector ``y`` of every kernel, in order [m/s, rad, rad, rad/s, m, rad]."""
+
 MODELS = ("simplified", "full")
 """Registry of plant models: the simplified model (1)-(3) and the full model (1)-(2)."""
 

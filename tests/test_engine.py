@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from clfstudy import simulate
-from clfstudy.aircraft import resolve
+from clfstudy.aircraft import NOMINAL_CASE, resolve
 from clfstudy.control import TrimError, initial_state, simplified_rates
 from clfstudy.engine import output_times
 from clfstudy.model import param_vector
@@ -248,3 +248,19 @@ def test_unknown_model_is_refused():
 
     with pytest.raises(ValueError, match=r"unknown model 'ful'; expected one of \['full', 'simplified'\]"):
         engine_simulate(None, "ful")
+
+
+def test_the_controller_force_law_is_the_simplified_plant_bit_for_bit():
+    """The premise of the design: the controller's A1s, A2s are the simplified plant's dv/dt,
+    dtheta/dt (one force law, model.path_rates), whatever the stabilizer deflection."""
+    from clfstudy.model import density, plant_rhs
+
+    params = resolve(NOMINAL_CASE)
+    p = param_vector(params, "simplified")
+    rng = np.random.default_rng(3)
+    dy = np.empty(6)
+    for _ in range(50):
+        y = np.array([rng.uniform(30, 90), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 1.2),
+                      rng.uniform(-1, 1), rng.uniform(0, 9000), rng.uniform(-0.3, 0.3)])
+        plant_rhs(y, p, density(y[4], params.rho_scale), rng.uniform(-0.5, 0.5), 0.0, dy)
+        assert simplified_rates(y, p) == (dy[0], dy[1])
