@@ -106,11 +106,16 @@ class StoredStudy:
     channels: tuple
     adequacy: bool
     study_hash: str
+    refine: Any = None
+    sensitivity: Any = None
 
 
 def stored_study(manifest: Mapping[str, Any]) -> StoredStudy | None:
-    """The study as recorded in ``manifest`` (None for a manifest that does not record it)."""
-    if not all(k in manifest for k in ("axes", "tolerances", "channels", "adequacy")):
+    """The study as recorded in ``manifest``; None for a manifest that does not record it, or
+    for a study with a ``refine`` or ``sensitivity`` section (whose figures read its specs and
+    cases: study.yaml is parsed for them)."""
+    if not all(k in manifest for k in ("axes", "tolerances", "channels", "adequacy", "sections")) \
+            or manifest["sections"]:
         return None
     return StoredStudy(name=str(manifest.get("study") or ""), description=str(manifest.get("description") or ""),
                        axes=tuple(manifest["axes"]), tolerances=dict(manifest["tolerances"]),

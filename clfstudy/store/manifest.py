@@ -51,6 +51,8 @@ def new_manifest(study: Any, *, previous: Mapping[str, Any] | None = None) -> di
         "tolerances": {str(k): float(v) for k, v in dict(getattr(study, "tolerances", {}) or {}).items()},
         "channels": [str(c) for c in getattr(study, "channels", ())],
         "adequacy": bool(getattr(study, "adequacy", True)),
+        # sections whose readers need the study itself (its specs and cases)
+        "sections": [s for s in ("refine", "sensitivity") if getattr(study, s, None) is not None],
         "n_cases": len(study.cases),
         "n_runs": len(study.cases) * len(study.models),
         "status": "running",
