@@ -877,6 +877,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                     break
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
+                check_disk_space(results.root, grown[len(cases):], study.models)
                 bar.grow(len(grown) - len(cases))
                 size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown
