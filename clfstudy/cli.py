@@ -326,7 +326,10 @@ def validate(study: str, as_json: bool) -> None:
                     "n_cases": len(s.cases), "models": list(s.models),
                     "n_runs": len(s.cases) * len(s.models), "study_hash": s.study_hash,
                     "axes": {name: {"n_values": len(list(v)), "values": list(v)}
-                             for name, v in s.axes.items()}})
+                             for name, v in s.axes.items()},
+                    **({"refine": s.refine.as_dict()} if s.refine is not None else {}),
+                    **({"sensitivity": {**s.sensitivity.as_dict(), "inputs": list(s.sensitivity.names)}}
+                       if s.sensitivity is not None else {})})
         return
     s = _load_study(study)
     try:
@@ -344,6 +347,13 @@ def validate(study: str, as_json: bool) -> None:
         shown = _printable(", ".join(str(v) for v in values[:AXES_SHOWN]))
         more = f", ... ({len(values) - AXES_SHOWN} more)" if len(values) > AXES_SHOWN else ""
         click.echo(f"  {name} ({len(values)}): {shown}{more}")
+    if s.refine is not None:
+        tol = ", ".join(f"{a} to {t:g}" for a, t in s.refine.tolerance.items())
+        click.echo(f"refine: {', '.join(s.refine.targets)} along {tol}; then up to "
+                   f"{s.refine.max_cases} refinement cases")
+    if s.sensitivity is not None:
+        click.echo(f"sensitivity ({s.sensitivity.method}): {', '.join(s.sensitivity.outputs)} over "
+                   f"{', '.join(s.sensitivity.names)}")
 
 
 @main.command()

@@ -250,3 +250,14 @@ def test_a_sensitivity_study_writes_its_indices_and_figure(tmp_path):
     assert list(table["input"]) == ["aircraft.mass", "engine.thrust"] and (table["n_rows"] == 32).all()
     ctx = make_context(clfstudy.load(tmp_path / "s"))
     assert len(fig_sensitivity(ctx).axes) == 1 and fig_boundary_map(ctx) is None
+
+
+def test_validate_names_the_refinement():
+    from click.testing import CliRunner
+
+    from clfstudy.cli import main
+
+    got = CliRunner().invoke(main, ["validate", str(ROOT / "studies" / "boundary.yaml")])
+    assert got.exit_code == 0, got.output
+    assert ("refine: tracking_simplified, tracking_full along engine.thrust to 5, aircraft.mass to 1; "
+            "then up to 2000 refinement cases") in got.output
