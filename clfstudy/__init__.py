@@ -16,6 +16,33 @@ the study file, and is the function the command line calls):
 and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4).
 
+Modules, in the order the data flow through them (YAML -> cases -> runs -> Parquet ->
+metrics -> report); each imports only modules above it, except the lazy imports of the
+entry points:
+
+* :mod:`.version` — the package version, the kernel and metric hashes of the code;
+* :mod:`.leaves` — the table of inputs: one row per leaf of the case tree;
+* :mod:`.aircraft` — the nominal case and the resolved parameter record :class:`CaseParams`;
+* :mod:`.inputs` — the flat input columns of runs and pairs;
+* :mod:`.study`, :mod:`.studyschema` — a study file -> validated cases with stable ids,
+  and its JSON Schema;
+* :mod:`.trajectory` — the state order, the trajectory columns, :class:`RunResult`;
+* :mod:`.wind` — gusts and Dryden turbulence as a per-case table;
+* :mod:`.model` — the plant (1) with (2) or (3), the one force law :func:`~.model.path_rates`;
+* :mod:`.control` — phi, laws (10) and (12), the limits, the trim;
+* :mod:`.engine` — the compiled integrator and the run loop;
+* :mod:`.canonical` — the canonical error dynamics' Jacobian along a run;
+* :mod:`.reference` — the same equations through SciPy (an independent check);
+* :mod:`.adequacy` — the metrics of a pair of trajectories;
+* :mod:`.pipeline` — one case: both runs, their rows, the pair's metrics;
+* :mod:`.store` — the results directory: tables and units, durable writes and locks, the
+  manifest, the writer, verification, compaction, the reader;
+* :mod:`.runner` — batches, backends, resume, progress; :mod:`.refine`,
+  :mod:`.sensitivity` — boundary refinement and sensitivity over a study;
+* :mod:`.report` — the figures, the PDF and the HTML page; :mod:`.casework` — one stored
+  case again (rerun, show);
+* :mod:`.docgen` — the generated reference tables of docs/; :mod:`.cli` — the commands.
+
 Example
 -------
 >>> import clfstudy

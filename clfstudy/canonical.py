@@ -246,7 +246,7 @@ def spectra_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarray
         Largest real part of the eigenvalues of the (v, h) Jacobian [1/s]; NaN at invalid times.
     valid : ndarray of bool (n,)
     """
-    from .engine import _schedule_arrays  # the engine imports nothing from here
+    from .engine import schedule_arrays  # the engine imports nothing from here
 
     t = np.ascontiguousarray(t, dtype=float).reshape(-1)
     states = np.ascontiguousarray(states, dtype=float).reshape(len(t), N_STATE)
@@ -255,7 +255,7 @@ def spectra_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarray
     internal = np.empty(n)
     valid = np.zeros(n, dtype=bool)
     if n:
-        seg_t, seg_P = _schedule_arrays(params)
+        seg_t, seg_P = schedule_arrays(params)
         canonical_jacobians(param_vector(params, model), seg_t, seg_P, t, states, float(step),
                             INTERNAL_REL_STEP, J, internal, valid)
     canonical = np.full((n, 4), np.nan + 0j, dtype=complex)

@@ -44,7 +44,7 @@ def study_cases(results_dir: str | os.PathLike) -> tuple:
     return study, cases
 
 
-def _tree_from_inputs(row: dict) -> dict:
+def tree_from_inputs(row: dict) -> dict:
     """The case tree of a stored row's flat inputs (a word-given leaf from its ``_mode``;
     a thrust schedule replaces the thrust)."""
     import math
@@ -106,7 +106,7 @@ def find_case(results_dir: str | os.PathLike, case_id: str) -> tuple:
         runs = pd.read_parquet(runs_path, filters=[("case_id", "==", str(case_id))])
         if len(runs):
             row = {k: (None if v is pd.NA else v) for k, v in runs.iloc[0].to_dict().items()}
-            return study, make_case(check_case(_tree_from_inputs(row), source="stored case"), 0)
+            return study, make_case(check_case(tree_from_inputs(row), source="stored case"), 0)
     ids = [c.case_id for c in cases]
     near = difflib.get_close_matches(str(case_id), ids, n=1, cutoff=0.5)
     hint = f"did you mean {near[0]!r}? " if near else ""
@@ -180,7 +180,7 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
     """
     from .report import make_context
     from .report.cases import fig_case
-    from .report.render import _save_png
+    from .report.render import save_png
     from .report.style import RC
     from .store import load
 
@@ -198,5 +198,5 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
     with matplotlib.rc_context(RC):
         fig = fig_case(ctx, "shown", case_id=case_id)
         path.parent.mkdir(parents=True, exist_ok=True)
-        _save_png(fig, path)
+        save_png(fig, path)
     return path

@@ -130,7 +130,7 @@ def case_tree_table() -> str:
         if rule == "schedule":
             allowed = "non-empty list of `[t s, P N]`, t from 0 strictly increasing, P > 0"
         else:
-            allowed = study._RULES.get(rule, (None, rule))[1]
+            allowed = study.RULES.get(rule, (None, rule))[1]
         words = getattr(leaf, "words", ())
         if words:
             allowed += " or " + " or ".join(f"`{w}` ({meaning})" for w, meaning in words.items())

@@ -347,7 +347,7 @@ def output_times(t_end: float, dt_out: float) -> np.ndarray:
     return np.arange(int(round(t_end / dt_out)) + 1) * dt_out
 
 
-def _schedule_arrays(params: CaseParams) -> tuple[np.ndarray, np.ndarray]:
+def schedule_arrays(params: CaseParams) -> tuple[np.ndarray, np.ndarray]:
     seg_t = np.array([t for t, _ in params.schedule], dtype=float)
     seg_P = np.array([thrust for _, thrust in params.schedule], dtype=float)
     return seg_t, seg_P
@@ -368,7 +368,7 @@ def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
     ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``).
     """
     p = param_vector(params, model)
-    seg_t, seg_P = _schedule_arrays(params)
+    seg_t, seg_P = schedule_arrays(params)
     wind = wind_table(params) if wind is None else wind
     Y = np.full((len(t_out), N_STATE), np.nan)
     out = integrate(p, seg_t, seg_P, np.asarray(y0, dtype=float), np.asarray(t_out, dtype=float),
@@ -446,7 +446,7 @@ def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndar
     ``wind``: the case's wind table (default: built from ``params``).
     """
     p = param_vector(params, model)
-    seg_t, seg_P = _schedule_arrays(params)
+    seg_t, seg_P = schedule_arrays(params)
     A = np.empty((len(t), N_CONTROL))
     controller_outputs(p, seg_t, seg_P, np.ascontiguousarray(t), np.ascontiguousarray(Y), len(t), A)
     v, theta, alpha, q, h, dP = (Y[:, i].copy() for i in range(N_STATE))

@@ -65,9 +65,9 @@ def _kind(leaf: Any) -> str:
 def _number_rules() -> frozenset:
     global _STUDY_NUMBER_RULES
     if _STUDY_NUMBER_RULES is None:
-        from .study import _RULES  # every rule of the validator tests a number
+        from .study import RULES  # every rule of the validator tests a number
 
-        _STUDY_NUMBER_RULES = frozenset(_RULES)
+        _STUDY_NUMBER_RULES = frozenset(RULES)
     return _STUDY_NUMBER_RULES
 
 

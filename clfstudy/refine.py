@@ -137,12 +137,12 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
     """Validate a ``refine`` block (``ctx``: the study's message context, whose ``fail`` and
     ``unknown`` raise :class:`clfstudy.study.StudyError` naming the YAML path; ``pairs``:
     whether the study computes the adequacy metrics)."""
-    from .study import _describe, _is_int, _real
+    from .study import describe, is_int, real
 
     ypath = ("refine",)
     example = "{target: tracking_full, axes: [engine.thrust], tolerance: {engine.thrust: 2.0}, max_cases: 500}"
     if not isinstance(value, Mapping):
-        ctx.fail(ypath, f"expected a mapping, got {_describe(value)}; write e.g. refine: {example}")
+        ctx.fail(ypath, f"expected a mapping, got {describe(value)}; write e.g. refine: {example}")
     for key in value:
         if key not in REFINE_KEYS:
             ctx.unknown(ypath + (key,), key, REFINE_KEYS)
@@ -159,7 +159,7 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
         if target not in TARGETS:
             if isinstance(target, str):
                 ctx.unknown(tp, target, tuple(TARGETS), what="target")
-            ctx.fail(tp, f"expected a target name ({', '.join(TARGETS)}), got {_describe(target)}")
+            ctx.fail(tp, f"expected a target name ({', '.join(TARGETS)}), got {describe(target)}")
         if target in names[:i]:
             ctx.fail(tp, f"target {target!r} is listed twice; list each target once")
         missing = [m for m in TARGETS[target].models if m not in models]
@@ -173,14 +173,14 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
     numeric = _numeric_grid_axes(grid, shown)
     axes = value["axes"]
     if not isinstance(axes, (list, tuple)) or not axes:
-        ctx.fail(ypath + ("axes",), f"expected a non-empty list of grid axes, got {_describe(axes)}; "
+        ctx.fail(ypath + ("axes",), f"expected a non-empty list of grid axes, got {describe(axes)}; "
                                     f"write e.g. axes: [{', '.join(numeric[:2]) or 'engine.thrust'}]")
     for i, axis in enumerate(axes):
         if axis not in numeric:
             near = difflib.get_close_matches(str(axis), numeric, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
             allowed = ", ".join(numeric) or "none (add a grid axis of numbers with two values or more)"
-            ctx.fail(ypath + ("axes", i), f"{_describe(axis)} is not a numeric axis of the grid; {hint}"
+            ctx.fail(ypath + ("axes", i), f"{describe(axis)} is not a numeric axis of the grid; {hint}"
                                           f"refine axes must be grid axes of numbers with at least two "
                                           f"values: {allowed}")
         if axis in axes[:i]:
@@ -188,7 +188,7 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
     tol = value["tolerance"]
     tpath = ypath + ("tolerance",)
     if not isinstance(tol, Mapping):
-        ctx.fail(tpath, f"expected a mapping axis -> bracket width, got {_describe(tol)}; "
+        ctx.fail(tpath, f"expected a mapping axis -> bracket width, got {describe(tol)}; "
                         f"write e.g. tolerance: {{{axes[0]}: 1.0}}")
     for key in tol:
         if key not in axes:
@@ -198,16 +198,16 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
         if axis not in tol:
             ctx.fail(tpath, f"missing the tolerance of axis {axis!r}; give one per refine axis, "
                             f"e.g. {{{axis}: 1.0}}")
-        x = _real(ctx, tpath + (axis,), tol[axis], expected="a positive number (the axis's unit)",
+        x = real(ctx, tpath + (axis,), tol[axis], expected="a positive number (the axis's unit)",
                   example="1.0")
         if x <= 0:
-            ctx.fail(tpath + (axis,), f"got {_describe(tol[axis])}; expected a positive bracket width "
+            ctx.fail(tpath + (axis,), f"got {describe(tol[axis])}; expected a positive bracket width "
                                       f"(the axis's unit), e.g. 1.0")
         tolerance[axis] = x
     budget = value["max_cases"]
-    if not _is_int(budget) or budget <= 0:
+    if not is_int(budget) or budget <= 0:
         ctx.fail(ypath + ("max_cases",), f"expected a positive whole number of cases, got "
-                                         f"{_describe(budget)}; write e.g. max_cases: 500")
+                                         f"{describe(budget)}; write e.g. max_cases: 500")
     return RefineSpec(targets=tuple(names), axes=tuple(axes), tolerance=tolerance, max_cases=int(budget))
 
 

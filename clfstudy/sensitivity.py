@@ -129,11 +129,11 @@ class SensitivitySpec:
 def check_sensitivity(ctx: Any, value: Any, *, sample: Any, others: bool,
                       models: Sequence[str], pairs: bool = True) -> SensitivitySpec:
     """Validate a ``sensitivity`` block (``ctx``: the study's message context)."""
-    from .study import _describe
+    from .study import describe
 
     ypath = ("sensitivity",)
     if not isinstance(value, Mapping):
-        ctx.fail(ypath, f"expected a mapping, got {_describe(value)}; write e.g. sensitivity: "
+        ctx.fail(ypath, f"expected a mapping, got {describe(value)}; write e.g. sensitivity: "
                         f"{{outputs: [B1, max_abs_e_theta_full]}}")
     for key in value:
         if key not in SENSITIVITY_KEYS:
@@ -141,7 +141,7 @@ def check_sensitivity(ctx: Any, value: Any, *, sample: Any, others: bool,
     method = sample.get("method") if isinstance(sample, Mapping) else None
     if method not in METHODS:
         ctx.fail(ypath, f"sensitivity indices need a sample of method sobol or morris (got "
-                        f"{'no sample' if sample is None else _describe(method)}); write e.g. sample: "
+                        f"{'no sample' if sample is None else describe(method)}); write e.g. sample: "
                         f"{{method: sobol, n: 256, seed: 1, ranges: {{aircraft.mass: [9200, 9400], ...}}}}")
     if others:
         ctx.fail(ypath, "sensitivity indices need the sample alone: remove grid and zip (every "
@@ -150,13 +150,13 @@ def check_sensitivity(ctx: Any, value: Any, *, sample: Any, others: bool,
     opath = ypath + ("outputs",)
     allowed = output_names(models, pairs)
     if not isinstance(outputs, (list, tuple)) or not outputs:
-        ctx.fail(opath, f"expected a non-empty list of outputs, got {_describe(outputs)}; write e.g. "
+        ctx.fail(opath, f"expected a non-empty list of outputs, got {describe(outputs)}; write e.g. "
                         f"outputs: [{', '.join(allowed[:2])}]")
     for i, name in enumerate(outputs):
         if name not in allowed:
             near = difflib.get_close_matches(str(name), allowed, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
-            ctx.fail(opath + (i,), f"unknown output {_describe(name)}; {hint}outputs are run figures with "
+            ctx.fail(opath + (i,), f"unknown output {describe(name)}; {hint}outputs are run figures with "
                                    f"the model as suffix (e.g. max_abs_e_theta_full) or numeric columns of "
                                    f"pairs.parquet (e.g. B1); allowed: {', '.join(allowed)}")
         if name in outputs[:i]:

@@ -100,7 +100,7 @@ class StudyError(ValueError):
 
 
 # ---------------------------------------------------------------- the schema
-_RULES = {  # rule -> (test, what it says)
+RULES = {  # rule -> (test, what it says)
     "real": (lambda x: True, "a finite number"),
     "positive": (lambda x: x > 0, "a positive number"),
     "negative": (lambda x: x < 0, "a negative number"),
@@ -172,7 +172,7 @@ _SHORT = reprlib.Repr()  # bounded: a list in a message never expands an alias b
 _SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxstring = 3, 4, 40
 
 
-def _describe(value: Any) -> str:
+def describe(value: Any) -> str:
     if value is None:
         return "nothing (null)"
     if isinstance(value, (bool, np.bool_)):
@@ -252,11 +252,11 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def _is_int(value: Any) -> bool:
+def is_int(value: Any) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
-def _real(ctx: _Context, path: tuple, value: Any, *, expected: str, example: str,
+def real(ctx: _Context, path: tuple, value: Any, *, expected: str, example: str,
           words: tuple[str, ...] = ()) -> float:
     """A finite real number as float (not bool, nan or inf), else fail."""
     also = "".join(f" or {w!r}" for w in words)
@@ -268,13 +268,13 @@ def _real(ctx: _Context, path: tuple, value: Any, *, expected: str, example: str
                 hint = " (remove the quotes)"
             except ValueError:
                 pass
-        ctx.fail(path, f"expected {expected}{also}, got {_describe(value)}; write e.g. {example}{hint}")
+        ctx.fail(path, f"expected {expected}{also}, got {describe(value)}; write e.g. {example}{hint}")
     try:
         x = float(value)
     except OverflowError:
         x = math.inf
     if not math.isfinite(x):
-        ctx.fail(path, f"got {_describe(value)}, which is not finite; expected {expected}{also}, "
+        ctx.fail(path, f"got {describe(value)}, which is not finite; expected {expected}{also}, "
                        f"e.g. {example}")
     return x
 
@@ -290,16 +290,16 @@ def _check_leaf(ctx: _Context, path: tuple, group: str, key: str, value: Any, *,
             return value
         if isinstance(value, str):
             ctx.unknown(path, value, leaf.choices, what="value")
-        ctx.fail(path, f"expected one of {', '.join(leaf.choices)}, got {_describe(value)}")
-    test, says = _RULES[leaf.rule]
+        ctx.fail(path, f"expected one of {', '.join(leaf.choices)}, got {describe(value)}")
+    test, says = RULES[leaf.rule]
     expected = says + (f" [{leaf.unit}]" if leaf.unit else "")
     words = () if numbers_only else leaf.words
     example = _example(group, key, numbers_only=numbers_only)
     if isinstance(value, str) and value in words:
         return value
-    x = _real(ctx, path, value, expected=expected, example=example, words=words)
+    x = real(ctx, path, value, expected=expected, example=example, words=words)
     if not test(x):
-        ctx.fail(path, f"got {_describe(value)}; expected {expected}{''.join(f' or {w!r}' for w in words)}"
+        ctx.fail(path, f"got {describe(value)}; expected {expected}{''.join(f' or {w!r}' for w in words)}"
                        f", e.g. {example}")
     return int(x) if leaf.rule == _INTEGER_RULE else x
 
@@ -307,20 +307,20 @@ def _check_leaf(ctx: _Context, path: tuple, group: str, key: str, value: Any, *,
 def _check_schedule(ctx: _Context, path: tuple, value: Any) -> list[list[float]]:
     fix = f"write [[t, P], ...] with t starting at 0 and increasing, e.g. {_example('engine', 'schedule')}"
     if not isinstance(value, (list, tuple)) or not value:
-        ctx.fail(path, f"expected a non-empty list of [time s, thrust N] steps, got {_describe(value)}; {fix}")
+        ctx.fail(path, f"expected a non-empty list of [time s, thrust N] steps, got {describe(value)}; {fix}")
     out: list[list[float]] = []
     for i, step in enumerate(value):
         if not isinstance(step, (list, tuple)) or len(step) != 2:
-            ctx.fail(path + (i,), f"expected a [time s, thrust N] pair, got {_describe(step)}; {fix}")
-        t = _real(ctx, path + (i, 0), step[0], expected="a time [s]", example="10.0")
-        p = _real(ctx, path + (i, 1), step[1], expected="a positive thrust [N]", example="22600.0")
+            ctx.fail(path + (i,), f"expected a [time s, thrust N] pair, got {describe(step)}; {fix}")
+        t = real(ctx, path + (i, 0), step[0], expected="a time [s]", example="10.0")
+        p = real(ctx, path + (i, 1), step[1], expected="a positive thrust [N]", example="22600.0")
         if i == 0 and t != 0.0:
-            ctx.fail(path + (i, 0), f"the first step must start at t = 0, got {_describe(step[0])}; {fix}")
+            ctx.fail(path + (i, 0), f"the first step must start at t = 0, got {describe(step[0])}; {fix}")
         if i > 0 and t <= out[-1][0]:
-            ctx.fail(path + (i, 0), f"times must increase strictly: {_describe(step[0])} follows "
+            ctx.fail(path + (i, 0), f"times must increase strictly: {describe(step[0])} follows "
                                     f"{out[-1][0]!r}; {fix}")
         if p <= 0:
-            ctx.fail(path + (i, 1), f"got {_describe(step[1])}; expected a positive thrust [N], e.g. 22600.0")
+            ctx.fail(path + (i, 1), f"got {describe(step[1])}; expected a positive thrust [N], e.g. 22600.0")
         out.append([t, p])
     return out
 
@@ -329,7 +329,7 @@ def _check_group(ctx: _Context, path: tuple, group: str, value: Any) -> dict:
     """Validate a partial mapping of one case group (keys and values)."""
     if not isinstance(value, Mapping):
         first = next(iter(NOMINAL_CASE[group]))
-        ctx.fail(path, f"expected a mapping of {group} keys, got {_describe(value)}; "
+        ctx.fail(path, f"expected a mapping of {group} keys, got {describe(value)}; "
                        f"write e.g. {{{first}: {_example(group, first)}}}")
     allowed = tuple(_CASE_SCHEMA[group])
     out = {}
@@ -337,7 +337,7 @@ def _check_group(ctx: _Context, path: tuple, group: str, value: Any) -> dict:
         where = path + tuple(str(key).split("."))
         if key in SUBGROUPS.get(group, ()):
             first = next(k for k in allowed if k.startswith(f"{key}."))
-            ctx.fail(where, f"{group}.{key} is a group of keys, got {_describe(item)}; write e.g. "
+            ctx.fail(where, f"{group}.{key} is a group of keys, got {describe(item)}; write e.g. "
                             f"{key}: {{{first.split('.', 1)[1]}: {_example(group, first)}}}")
         if key not in _CASE_SCHEMA[group]:
             _not_a_belief(ctx, where, group, key)
@@ -357,7 +357,7 @@ def _not_a_belief(ctx: _Context, path: tuple, group: str, key: str) -> None:
 def _check_tree(ctx: _Context, path: tuple, value: Any) -> dict:
     """Validate a partial case tree ({group: {key: value}})."""
     if not isinstance(value, Mapping):
-        ctx.fail(path, f"expected a mapping of case groups, got {_describe(value)}; "
+        ctx.fail(path, f"expected a mapping of case groups, got {describe(value)}; "
                        f"write e.g. {{initial: {{q: 0.0}}}}")
     out = {}
     for group, sub in value.items():
@@ -371,7 +371,7 @@ def _check_path(ctx: _Context, ypath: tuple, key: Any, *, leaf_only: bool = Fals
     """Parse a dotted path (``group`` or ``group.key``) used as an axis name."""
     all_leaves = [f"{g}.{k}" for g in _CASE_SCHEMA for k in _CASE_SCHEMA[g]]
     if not isinstance(key, str):
-        ctx.fail(ypath, f"expected a dotted path such as 'aircraft.mass', got {_describe(key)}")
+        ctx.fail(ypath, f"expected a dotted path such as 'aircraft.mass', got {describe(key)}")
     parts = key.split(".", 1)
     group = parts[0]
     if group not in _CASE_SCHEMA:
@@ -430,7 +430,7 @@ class _Axis:
 
 def _check_list(ctx: _Context, ypath: tuple, value: Any, what: str) -> list:
     if not isinstance(value, (list, tuple)):
-        ctx.fail(ypath, f"expected a list of values for {what}, got {_describe(value)}; write e.g. [a, b, c]")
+        ctx.fail(ypath, f"expected a list of values for {what}, got {describe(value)}; write e.g. [a, b, c]")
     if not value:
         ctx.fail(ypath, f"empty list; give at least one value for {what}, or remove the entry")
     return list(value)
@@ -449,7 +449,7 @@ def _grid_axes(ctx: _Context, grid: Any, claimed: list) -> tuple[list[_Axis], di
     if grid is None:
         return [], {}
     if not isinstance(grid, Mapping):
-        ctx.fail(("grid",), f"expected a mapping of dotted path -> list of values, got {_describe(grid)}; "
+        ctx.fail(("grid",), f"expected a mapping of dotted path -> list of values, got {describe(grid)}; "
                             f"write e.g. grid: {{aircraft.mass: [9207, 9300, 9393]}}")
     axes, shown = [], {}
     for key, raw in grid.items():
@@ -480,7 +480,7 @@ def _zip_axis(ctx: _Context, zipped: Any, claimed: list) -> tuple[list[_Axis], d
     if zipped is None:
         return [], {}
     if not isinstance(zipped, Mapping):
-        ctx.fail(("zip",), f"expected a mapping of dotted path -> list of values, got {_describe(zipped)}; "
+        ctx.fail(("zip",), f"expected a mapping of dotted path -> list of values, got {describe(zipped)}; "
                            f"write e.g. zip: {{aircraft.mass: [9207, 9393], engine.thrust: [44748, 45652]}}")
     if not zipped:
         return [], {}
@@ -526,7 +526,7 @@ def _sample_axis(ctx: _Context, sample: Any, claimed: list) -> tuple[list[_Axis]
     ypath = ("sample",)
     example = "{method: lhs, n: 100, seed: 7, ranges: {aircraft.mass: [9200, 9400]}}"
     if not isinstance(sample, Mapping):
-        ctx.fail(ypath, f"expected a mapping, got {_describe(sample)}; write e.g. sample: {example}")
+        ctx.fail(ypath, f"expected a mapping, got {describe(sample)}; write e.g. sample: {example}")
     for key in sample:
         if key not in SAMPLE_KEYS:
             ctx.unknown(ypath + (key,), key, SAMPLE_KEYS)
@@ -537,19 +537,19 @@ def _sample_axis(ctx: _Context, sample: Any, claimed: list) -> tuple[list[_Axis]
     if method not in SAMPLE_METHODS:
         if isinstance(method, str):
             ctx.unknown(ypath + ("method",), method, SAMPLE_METHODS, what="method")
-        ctx.fail(ypath + ("method",), f"expected one of {', '.join(SAMPLE_METHODS)}, got {_describe(method)}")
+        ctx.fail(ypath + ("method",), f"expected one of {', '.join(SAMPLE_METHODS)}, got {describe(method)}")
     n, seed = sample["n"], sample["seed"]
-    if not _is_int(n) or n <= 0:
-        ctx.fail(ypath + ("n",), f"expected a positive whole number of points, got {_describe(n)}; write e.g. n: 100")
+    if not is_int(n) or n <= 0:
+        ctx.fail(ypath + ("n",), f"expected a positive whole number of points, got {describe(n)}; write e.g. n: 100")
     if n > MAX_CASES:
         ctx.fail(ypath + ("n",), f"{n} points is more than the {MAX_CASES} cases a study may have; "
                                  f"reduce n")
-    if not _is_int(seed) or seed < 0:
-        ctx.fail(ypath + ("seed",), f"expected a whole number >= 0, got {_describe(seed)}; write e.g. seed: 7")
+    if not is_int(seed) or seed < 0:
+        ctx.fail(ypath + ("seed",), f"expected a whole number >= 0, got {describe(seed)}; write e.g. seed: 7")
     ranges = sample["ranges"]
     rpath = ypath + ("ranges",)
     if not isinstance(ranges, Mapping) or not ranges:
-        ctx.fail(rpath, f"expected a non-empty mapping of dotted path -> [low, high], got {_describe(ranges)}; "
+        ctx.fail(rpath, f"expected a non-empty mapping of dotted path -> [low, high], got {describe(ranges)}; "
                         f"write e.g. ranges: {{aircraft.mass: [9200, 9400]}}")
     targets, lows, highs = [], [], []
     for key, bounds in ranges.items():
@@ -557,7 +557,7 @@ def _sample_axis(ctx: _Context, sample: Any, claimed: list) -> tuple[list[_Axis]
         target = _check_path(ctx, kpath, key, leaf_only=True)
         _claim(ctx, kpath, target, claimed)
         if not isinstance(bounds, (list, tuple)) or len(bounds) != 2:
-            ctx.fail(kpath, f"expected [low, high], got {_describe(bounds)}; write e.g. [9200, 9400]")
+            ctx.fail(kpath, f"expected [low, high], got {describe(bounds)}; write e.g. [9200, 9400]")
         lo, hi = (_check_leaf(ctx, kpath + (i,), *target, b, numbers_only=True) for i, b in enumerate(bounds))
         if not lo < hi:
             ctx.fail(kpath, f"low {lo!r} is not below high {hi!r}; write [low, high] with low < high")
@@ -588,21 +588,21 @@ def _seeds_axis(ctx: _Context, seeds: Any, claimed: list) -> tuple[list[_Axis], 
         return [], {}
     ypath = ("seeds",)
     example = "seeds: {n: 50, first: 1}"
-    if _is_int(seeds):
+    if is_int(seeds):
         seeds = {"n": seeds}
     if not isinstance(seeds, Mapping):
-        ctx.fail(ypath, f"expected a number of seeds or a mapping with n (and first), got {_describe(seeds)}; "
+        ctx.fail(ypath, f"expected a number of seeds or a mapping with n (and first), got {describe(seeds)}; "
                         f"write e.g. {example}")
     for key in seeds:
         if key not in SEEDS_KEYS:
             ctx.unknown(ypath + (key,), key, SEEDS_KEYS)
     n, first = seeds.get("n"), seeds.get("first", 1)
-    if not _is_int(n) or n <= 0:
-        ctx.fail(ypath + ("n",), f"expected a positive whole number of seeds, got {_describe(n)}; write e.g. {example}")
+    if not is_int(n) or n <= 0:
+        ctx.fail(ypath + ("n",), f"expected a positive whole number of seeds, got {describe(n)}; write e.g. {example}")
     if n > MAX_CASES:
         ctx.fail(ypath + ("n",), f"{n} seeds is more than the {MAX_CASES} cases a study may have; reduce n")
-    if not _is_int(first) or first < 0:
-        ctx.fail(ypath + ("first",), f"expected a whole number >= 0, got {_describe(first)}; write e.g. {example}")
+    if not is_int(first) or first < 0:
+        ctx.fail(ypath + ("first",), f"expected a whole number >= 0, got {describe(first)}; write e.g. {example}")
     _claim(ctx, ypath, SEED_LEAF, claimed)
     values = [int(first) + i for i in range(int(n))]
     key = ".".join(SEED_LEAF)
@@ -617,7 +617,7 @@ def _check_name(ctx: _Context, data: Mapping) -> str:
     if isinstance(name, (numbers.Real, _dt.date)) and not isinstance(name, bool):
         text = str(name)
         quoted = text if NAME_PATTERN.fullmatch(text) else re.sub(r"[^A-Za-z0-9_-]+", "_", text)
-        ctx.fail(("name",), f"expected text, got {_describe(name)} (YAML reads an unquoted {text} as a "
+        ctx.fail(("name",), f"expected text, got {describe(name)} (YAML reads an unquoted {text} as a "
                             f"{'date' if isinstance(name, _dt.date) else 'number'}); quote it: "
                             f"name: \"{quoted}\"")
     if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
@@ -625,7 +625,7 @@ def _check_name(ctx: _Context, data: Mapping) -> str:
                             f"the results directory); write a shorter name")
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         safe = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_") if isinstance(name, str) else ""
-        shown = repr(name) if isinstance(name, str) else _describe(name)
+        shown = repr(name) if isinstance(name, str) else describe(name)
         ctx.fail(("name",), f"unsafe name {shown}: only letters, digits, '_' and '-' are allowed "
                             f"(it names the results directory); write e.g. name: {safe or 'my_study'}")
     return name
@@ -640,7 +640,7 @@ def _check_models(ctx: _Context, value: Any) -> tuple[str, ...]:
         if item not in MODELS:
             if isinstance(item, str):
                 ctx.unknown(("models", i), item, MODELS, what="model")
-            ctx.fail(("models", i), f"expected a model name ({', '.join(MODELS)}), got {_describe(item)}")
+            ctx.fail(("models", i), f"expected a model name ({', '.join(MODELS)}), got {describe(item)}")
         if item in seen:
             ctx.fail(("models", i), f"model {item!r} is listed twice; list each model once")
         seen.add(item)
@@ -653,29 +653,29 @@ def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...], b
         return tolerances, DEFAULT_CHANNELS, True
     ypath = ("adequacy",)
     if not isinstance(value, Mapping):
-        ctx.fail(ypath, f"expected a mapping with {', '.join(ADEQUACY_KEYS)}, got {_describe(value)}; "
+        ctx.fail(ypath, f"expected a mapping with {', '.join(ADEQUACY_KEYS)}, got {describe(value)}; "
                         f"write e.g. adequacy: {{tolerances: {{theta_deg: 1.5}}}}")
     for key in value:
         if key not in ADEQUACY_KEYS:
             ctx.unknown(ypath + (key,), key, ADEQUACY_KEYS)
     enabled = value.get("enabled", True)
     if not isinstance(enabled, (bool, np.bool_)):
-        ctx.fail(ypath + ("enabled",), f"expected true or false, got {_describe(enabled)}; write "
+        ctx.fail(ypath + ("enabled",), f"expected true or false, got {describe(enabled)}; write "
                                        f"adequacy: {{enabled: false}} to run the models without the "
                                        f"adequacy metrics")
     enabled = bool(enabled)
     given = value.get("tolerances")
     if given is not None:
         if not isinstance(given, Mapping):
-            ctx.fail(ypath + ("tolerances",), f"expected a mapping of tolerance -> number, got {_describe(given)}; "
+            ctx.fail(ypath + ("tolerances",), f"expected a mapping of tolerance -> number, got {describe(given)}; "
                                               f"write e.g. {{theta_deg: 1.5}}")
         for key, tol in given.items():
             tpath = ypath + ("tolerances", key)
             if key not in DEFAULT_TOLERANCES:
                 ctx.unknown(tpath, key, tuple(DEFAULT_TOLERANCES))
-            x = _real(ctx, tpath, tol, expected="a positive number", example=repr(DEFAULT_TOLERANCES[key]))
+            x = real(ctx, tpath, tol, expected="a positive number", example=repr(DEFAULT_TOLERANCES[key]))
             if x <= 0:
-                ctx.fail(tpath, f"got {_describe(tol)}; expected a positive number, e.g. {DEFAULT_TOLERANCES[key]!r}")
+                ctx.fail(tpath, f"got {describe(tol)}; expected a positive number, e.g. {DEFAULT_TOLERANCES[key]!r}")
             tolerances[key] = x
     channels = value.get("channels")
     if channels is None:
@@ -686,7 +686,7 @@ def _check_adequacy(ctx: _Context, value: Any) -> tuple[dict, tuple[str, ...], b
         if item not in CHANNELS:
             if isinstance(item, str):
                 ctx.unknown(cpath + (i,), item, CHANNELS, what="channel")
-            ctx.fail(cpath + (i,), f"expected a channel name ({', '.join(CHANNELS)}), got {_describe(item)}")
+            ctx.fail(cpath + (i,), f"expected a channel name ({', '.join(CHANNELS)}), got {describe(item)}")
         if item in items[:i]:
             ctx.fail(cpath + (i,), f"channel {item!r} is listed twice; list each channel once")
     return tolerances, tuple(items), enabled
@@ -942,7 +942,7 @@ def load_study(path, *, overrides: dict | None = None) -> Study:
         if not isinstance(data, Mapping):
             _Context(source).fail((), _top_level_message(data))
         if not isinstance(overrides, Mapping):
-            raise StudyError(f"{source}: overrides must be a mapping, got {_describe(overrides)}")
+            raise StudyError(f"{source}: overrides must be a mapping, got {describe(overrides)}")
         data = _deep_merge(data, overrides, (), overridden)
         # the stored study must be the one that ran: the file text, then what overrode it
         text = text.rstrip("\n") + "\n# overrides applied by the caller:\n# " + \
@@ -1126,7 +1126,7 @@ def _check_shape(text: str, source: str) -> None:
 def _load_yaml(text: str, source: str) -> tuple[Any, dict]:
     """Parse one YAML document; return the data and ``{path tuple: line}``."""
     if not isinstance(text, str):
-        raise StudyError(f"{source}: expected YAML text (str), got {_describe(text)}")
+        raise StudyError(f"{source}: expected YAML text (str), got {describe(text)}")
     _check_shape(text, source)
     loader = _StudyLoader(text)
     try:
@@ -1190,7 +1190,7 @@ def _deep_merge(data: Mapping, overrides: Mapping, path: tuple, touched: set) ->
 
 
 def _top_level_message(data: Any) -> str:
-    return (f"the study must be a mapping with keys such as name, base, grid; got {_describe(data)}; "
+    return (f"the study must be a mapping with keys such as name, base, grid; got {describe(data)}; "
             f"start the file with e.g. 'name: my_study'")
 
 
@@ -1210,7 +1210,7 @@ def _build(data: Any, ctx: _Context, *, source_text: str, path: str | None) -> S
     if description is None:
         description = ""
     if not isinstance(description, str):
-        ctx.fail(("description",), f"expected text, got {_describe(description)}; write e.g. "
+        ctx.fail(("description",), f"expected text, got {describe(description)}; write e.g. "
                                    f"description: \"mass robustness\"")
     models = _check_models(ctx, data.get("models"))
     tolerances, channels, adequacy = _check_adequacy(ctx, data.get("adequacy"))
@@ -1341,9 +1341,9 @@ def _count_cases(ctx: _Context, data: Mapping) -> int:
         factors += [len(v) for v in grid.values() if isinstance(v, (list, tuple))]
     if isinstance(zipped, Mapping):
         factors += [len(v) for v in zipped.values() if isinstance(v, (list, tuple))][:1]
-    if isinstance(sample, Mapping) and _is_int(sample.get("n")) and sample["n"] > 0:
+    if isinstance(sample, Mapping) and is_int(sample.get("n")) and sample["n"] > 0:
         if sample["n"] > MAX_CASES:
-            ctx.fail(("sample", "n"), f"{_describe(sample['n'])} points is more than the {MAX_CASES} "
+            ctx.fail(("sample", "n"), f"{describe(sample['n'])} points is more than the {MAX_CASES} "
                                       f"cases a study may have; reduce n")
         factors.append(int(sample["n"]))
     n_cases = math.prod(f for f in factors if f > 0)

@@ -248,7 +248,7 @@ def test_frechet_matches_brute_force():
 def test_frechet_of_curves_that_double_back():
     """Random walks with repeats and reversals: the pruned recursion equals the textbook one."""
     rng = np.random.default_rng(11)
-    from clfstudy.adequacy.bounded import _frechet
+    from clfstudy.adequacy.bounded import frechet
 
     for n, m in [(40, 40), (35, 50), (60, 20)]:
         p = np.cumsum(rng.standard_normal((n, 2)), axis=0)
@@ -256,8 +256,8 @@ def test_frechet_of_curves_that_double_back():
         exact = frechet_brute(p, q)
         assert ad.discrete_frechet(p, q) == pytest.approx(exact, rel=1e-14)
         # the pruned recursion alone, and the full one it falls back to, agree
-        pruned, visited = _frechet(p, q, 8, 1.0)
-        full, _ = _frechet(p, q, 8, 0.0)
+        pruned, visited = frechet(p, q, 8, 1.0)
+        full, _ = frechet(p, q, 8, 0.0)
         assert visited <= 2 * n * m and pruned == pytest.approx(exact, rel=1e-14)
         assert full == pytest.approx(exact, rel=1e-14)
     p = rng.standard_normal((8, 2))

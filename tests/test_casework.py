@@ -82,11 +82,11 @@ def test_a_bad_dt_out_is_refused_with_the_fix(results):
 
 def test_a_stored_row_gives_back_the_case_tree_and_id(results):
     """What rerun falls back on for a case stored by another version of the code."""
-    from clfstudy.casework import _tree_from_inputs, study_cases
+    from clfstudy.casework import tree_from_inputs, study_cases
     from clfstudy.study import check_case, make_case
 
     _, cases = study_cases(results)
     runs = pd.read_parquet(results / "runs.parquet")
     for case in cases:
         row = runs[runs["case_id"] == case.case_id].iloc[0].to_dict()
-        assert make_case(check_case(_tree_from_inputs(row)), 0).case_id == case.case_id
+        assert make_case(check_case(tree_from_inputs(row)), 0).case_id == case.case_id

@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 
 from clfstudy import report, store
-from clfstudy.report import FIGURES, ROLES, build_report, find_axes, nominal_case, select_cases
+from clfstudy.report import FIGURES, ROLES, build_report, find_axes, select_cases
+from clfstudy.report.roles import nominal_case
 from clfstudy.runner import run_study
 from clfstudy.study import load_study, study_from_mapping
 from clfstudy.trajectory import MODELS

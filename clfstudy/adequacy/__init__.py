@@ -37,7 +37,7 @@ from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, CANON
                      ETA, FINAL_WINDOW_FRACTION, INTERNAL_CHANNELS, MIN_SAMPLES, NO_VALID_TIME,
                      NOT_TRACKING, ONSET_TIMES, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR,
                      OVERSHOOT_SLACK, PAIR_COLUMNS, T3_LIST_COLUMNS, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR,
-                     _check_status, _columns, _verdict_channels, si_tolerances)
+                     check_status, run_columns, verdict_channels, si_tolerances)
 from .topology import (RunSpectrum, canonical_times, lyapunov_figures, signature_counts,
                        significant_overshoots, t1_outcome, t2_attractor, t3_signature, t4_attractivity,
                        t5_overshoots, tracking_outcome)
@@ -118,14 +118,14 @@ def compare_pair(
         B4 is reported with its flag but does not enter ``bounded``; nor do the per-channel
         flags ``B1_<ch>_pass``, ``B3_<ch>_pass`` of channels outside the verdict channels.
     """
-    _check_status(status_s, MODELS[0])
-    _check_status(status_f, MODELS[1])
-    verdict = _verdict_channels(channels)
+    check_status(status_s, MODELS[0])
+    check_status(status_f, MODELS[1])
+    verdict = verdict_channels(channels)
     si_tolerances(tolerances)  # validate once, before any work
 
     # each check reads its columns from these float arrays (converted and checked once)
     needed = ALL_CHANNELS + ("e_theta", "e_pitch")
-    traj_s, traj_f = _columns(traj_s, needed, MODELS[0]), _columns(traj_f, needed, MODELS[1])
+    traj_s, traj_f = run_columns(traj_s, needed, MODELS[0]), run_columns(traj_f, needed, MODELS[1])
     row: dict[str, Any] = {}
     row.update(bounded_figures(traj_s, traj_f, tolerances=tolerances, channels=verdict))
     row.update(b4_frechet(traj_s, traj_f, tolerances=tolerances))

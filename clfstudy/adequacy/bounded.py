@@ -14,8 +14,8 @@ from numba import njit
 
 from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 
-from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, MIN_SAMPLES, _B3_SUFFIXES,
-                     _common_prefix, _ok, _verdict_channels, si_tolerances)
+from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, MIN_SAMPLES, B3_SUFFIXES,
+                     common_prefix, is_within, verdict_channels, si_tolerances)
 
 
 @njit(**KERNEL_OPTIONS)
@@ -86,7 +86,7 @@ def channel_figures(traj_s: Mapping[str, np.ndarray], traj_f: Mapping[str, np.nd
         Number of common samples.
     """
     tol = si_tolerances(tolerances)
-    cs, cf, n = _common_prefix(traj_s, traj_f, ALL_CHANNELS)
+    cs, cf, n = common_prefix(traj_s, traj_f, ALL_CHANNELS)
     if n < MIN_SAMPLES:
         return {ch: np.full(6, math.nan) for ch in ALL_CHANNELS}, n
     S = np.stack([cs[ch] for ch in ALL_CHANNELS])
@@ -109,23 +109,23 @@ def bounded_figures(traj_s: Mapping[str, np.ndarray], traj_f: Mapping[str, np.nd
         plus ``B1_<ch>_pass`` (``B1_<ch> <= 1``) and ``B3_<ch>_pass`` (``B3_<ch> <= 0.25``)
         for every channel of :data:`ALL_CHANNELS`.
     """
-    verdict = _verdict_channels(channels)
+    verdict = verdict_channels(channels)
     figs, n = channel_figures(traj_s, traj_f, tolerances=tolerances)
     out: dict[str, float | bool] = {}
     for ch in ALL_CHANNELS:
         out[f"B1_{ch}"] = float(figs[ch][0])
     out["B1"] = float(np.max([out[f"B1_{ch}"] for ch in verdict]))  # NaN propagates
-    out["B1_pass"] = _ok(out["B1"], B1_LIMIT)
+    out["B1_pass"] = is_within(out["B1"], B1_LIMIT)
     j = math.sqrt(float(np.mean([figs[ch][1] for ch in verdict])))
     out["B2"] = j
-    out["B2_pass"] = _ok(j, B2_LIMIT)
+    out["B2_pass"] = is_within(j, B2_LIMIT)
     for ch in ALL_CHANNELS:
-        for suffix, value in zip(_B3_SUFFIXES, figs[ch][2:]):
+        for suffix, value in zip(B3_SUFFIXES, figs[ch][2:]):
             out[f"B3_{ch}{suffix}"] = float(value)
-    out["B3_pass"] = all(_ok(out[f"B3_{ch}"], B3_LIMIT) for ch in verdict)
+    out["B3_pass"] = all(is_within(out[f"B3_{ch}"], B3_LIMIT) for ch in verdict)
     for ch in ALL_CHANNELS:
-        out[f"B1_{ch}_pass"] = _ok(out[f"B1_{ch}"], B1_LIMIT)
-        out[f"B3_{ch}_pass"] = _ok(out[f"B3_{ch}"], B3_LIMIT)
+        out[f"B1_{ch}_pass"] = is_within(out[f"B1_{ch}"], B1_LIMIT)
+        out[f"B3_{ch}_pass"] = is_within(out[f"B3_{ch}"], B3_LIMIT)
     return out
 
 
@@ -251,7 +251,7 @@ def b3_theil(
         every verdict channel.  NaN / False for too few samples.
     """
     row = bounded_figures(traj_s, traj_f, tolerances=tolerances, channels=channels)
-    keys = [f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in _B3_SUFFIXES]
+    keys = [f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in B3_SUFFIXES]
     return {**{k: row[k] for k in keys}, "B3_pass": row["B3_pass"]}
 
 
@@ -363,7 +363,7 @@ def _frechet_pruned(p, q, bound, band, max_visited):
 
 
 @njit(**KERNEL_OPTIONS)
-def _frechet(p, q, band, max_fraction):
+def frechet(p, q, band, max_fraction):
     bound = _diagonal_coupling(p, q)
     cells = p.shape[0] * q.shape[0]
     banded, visited = _frechet_pruned(p, q, bound, band, cells)
@@ -403,7 +403,7 @@ def discrete_frechet(p: np.ndarray, q: np.ndarray) -> float:
     q = np.ascontiguousarray(q, dtype=float)
     if len(p) == 0 or len(q) == 0 or not (np.isfinite(p).all() and np.isfinite(q).all()):
         return math.nan
-    return float(_frechet(p, q, FRECHET_BAND, FRECHET_PRUNED_FRACTION)[0])
+    return float(frechet(p, q, FRECHET_BAND, FRECHET_PRUNED_FRACTION)[0])
 
 
 def b4_frechet(
@@ -424,7 +424,7 @@ def b4_frechet(
         ``B4`` [-] and ``B4_pass`` (``B4 <= 1``); NaN / False for too few samples.
     """
     tol = si_tolerances(tolerances)
-    cs, cf, n = _common_prefix(traj_s, traj_f, ("theta", "pitch"))
+    cs, cf, n = common_prefix(traj_s, traj_f, ("theta", "pitch"))
     if n < MIN_SAMPLES:
         dist = math.nan
     else:
@@ -433,4 +433,4 @@ def b4_frechet(
             np.column_stack([cs["theta"], cs["pitch"]]) / scale,
             np.column_stack([cf["theta"], cf["pitch"]]) / scale,
         )
-    return {"B4": dist, "B4_pass": _ok(dist, B4_LIMIT)}
+    return {"B4": dist, "B4_pass": is_within(dist, B4_LIMIT)}

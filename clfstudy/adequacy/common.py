@@ -108,7 +108,7 @@ OVERSHOOT_SLACK = 1
 _GRID_RTOL = 1e-9
 _GRID_ATOL = 1e-9  # [s]; the two runs of a pair come from the same t_k = k * dt_out
 
-_B3_SUFFIXES = ("", "_bias", "_variance", "_covariance")
+B3_SUFFIXES = ("", "_bias", "_variance", "_covariance")
 
 T3_LIST_COLUMNS = ("T3_times", "T3_eig_re_simplified", "T3_eig_im_simplified",
                    "T3_eig_re_full", "T3_eig_im_full")
@@ -119,7 +119,7 @@ PAIR_COLUMNS: tuple[str, ...] = (
     ("status_simplified", "status_full", "reason")
     + tuple(f"B1_{ch}" for ch in ALL_CHANNELS)
     + ("B1", "B2")
-    + tuple(f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in _B3_SUFFIXES)
+    + tuple(f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in B3_SUFFIXES)
     + ("B4",)
     + ("T1_outcome_simplified", "T1_outcome_full")
     + ("T2_V_final_simplified", "T2_V_final_full", "T2_decay_simplified", "T2_decay_full")
@@ -183,7 +183,7 @@ def si_tolerances(tolerances: Mapping[str, float] | None = None) -> dict[str, fl
     return {ch: merged[key] * factor for ch, (key, factor) in _TOLERANCE_KEYS.items()}
 
 
-def _verdict_channels(channels: Sequence[str] | None) -> tuple[str, ...]:
+def verdict_channels(channels: Sequence[str] | None) -> tuple[str, ...]:
     if channels is None:
         return DEFAULT_CHANNELS
     if isinstance(channels, str):
@@ -197,7 +197,7 @@ def _verdict_channels(channels: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(dict.fromkeys(chosen))
 
 
-def _check_status(status: str, model: str) -> None:
+def check_status(status: str, model: str) -> None:
     if status not in STATUSES:
         raise _unknown(f"status of the {model} run", status, STATUSES)
 
@@ -205,7 +205,7 @@ def _check_status(status: str, model: str) -> None:
 # --------------------------------------------------------------------------- #
 # Access to the trajectories
 # --------------------------------------------------------------------------- #
-def _columns(traj: Any, names: Sequence[str], model: str) -> dict[str, np.ndarray]:
+def run_columns(traj: Any, names: Sequence[str], model: str) -> dict[str, np.ndarray]:
     """The named columns (and ``t``) of one run as float arrays of equal length."""
     out = {}
     for name in ("t", *names):
@@ -224,10 +224,10 @@ def _columns(traj: Any, names: Sequence[str], model: str) -> dict[str, np.ndarra
     return out
 
 
-def _common_prefix(traj_s: Any, traj_f: Any, names: Sequence[str]):
+def common_prefix(traj_s: Any, traj_f: Any, names: Sequence[str]):
     """Columns of both runs cut to their common prefix, after checking the shared grid."""
-    cols_s = _columns(traj_s, names, MODELS[0])
-    cols_f = _columns(traj_f, names, MODELS[1])
+    cols_s = run_columns(traj_s, names, MODELS[0])
+    cols_f = run_columns(traj_f, names, MODELS[1])
     n = min(len(cols_s["t"]), len(cols_f["t"]))
     if not np.allclose(cols_s["t"][:n], cols_f["t"][:n], rtol=_GRID_RTOL, atol=_GRID_ATOL):
         raise ValueError(
@@ -237,6 +237,6 @@ def _common_prefix(traj_s: Any, traj_f: Any, names: Sequence[str]):
     return {name: cols_s[name][:n] for name in cols_s}, {name: cols_f[name][:n] for name in cols_f}, n
 
 
-def _ok(value: float, limit: float) -> bool:
+def is_within(value: float, limit: float) -> bool:
     """``value <= limit``; False for NaN."""
     return bool(value <= limit)

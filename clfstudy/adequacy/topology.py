@@ -13,8 +13,8 @@ from clfstudy.trajectory import MODELS
 
 from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, FINAL_WINDOW_FRACTION, MIN_SAMPLES,
                      NOT_TRACKING, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK,
-                     TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR, _check_status, _columns,
-                     _ok, si_tolerances)
+                     TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR, check_status, run_columns,
+                     is_within, si_tolerances)
 
 def tracking_outcome(
     cols: Mapping[str, np.ndarray],
@@ -48,7 +48,7 @@ def tracking_outcome(
     late = t >= t_start + TRACKING_SETTLE_FRACTION * (t_end - t_start)
     if not late.any():
         return NOT_TRACKING
-    ok = _ok(np.max(np.abs(cols["e_theta"][late])), tol_theta) and _ok(
+    ok = is_within(np.max(np.abs(cols["e_theta"][late])), tol_theta) and is_within(
         np.max(np.abs(cols["e_pitch"][late])), tol_pitch
     )
     return TRACKING if ok else NOT_TRACKING
@@ -84,10 +84,10 @@ def t1_outcome(
         and same status (both completed, or both stopped with the same status).
     """
     tol = si_tolerances(tolerances)
-    _check_status(status_s, MODELS[0])
-    _check_status(status_f, MODELS[1])
-    cs = _columns(traj_s, ("e_theta", "e_pitch"), MODELS[0])
-    cf = _columns(traj_f, ("e_theta", "e_pitch"), MODELS[1])
+    check_status(status_s, MODELS[0])
+    check_status(status_f, MODELS[1])
+    cs = run_columns(traj_s, ("e_theta", "e_pitch"), MODELS[0])
+    cf = run_columns(traj_f, ("e_theta", "e_pitch"), MODELS[1])
     times = [c["t"] for c in (cs, cf) if len(c["t"])]
     t_start = min(t[0] for t in times) if times else 0.0
     t_end = max(t[-1] for t in times) if times else 0.0
@@ -158,8 +158,8 @@ def t2_attractor(
     """
     tol = si_tolerances(tolerances)
     kw = dict(tol_theta=tol["theta"], tol_pitch=tol["pitch"])
-    vs, ds = lyapunov_figures(_columns(traj_s, ("e_theta", "e_pitch"), MODELS[0]), **kw)
-    vf, df = lyapunov_figures(_columns(traj_f, ("e_theta", "e_pitch"), MODELS[1]), **kw)
+    vs, ds = lyapunov_figures(run_columns(traj_s, ("e_theta", "e_pitch"), MODELS[0]), **kw)
+    vf, df = lyapunov_figures(run_columns(traj_f, ("e_theta", "e_pitch"), MODELS[1]), **kw)
     finite = math.isfinite(vs) and math.isfinite(vf)
     return {
         "T2_V_final_simplified": vs,
@@ -409,8 +409,8 @@ def t5_overshoots(
     """
     tol = si_tolerances(tolerances)
     cols = (
-        _columns(traj_s, ("e_theta", "e_pitch"), MODELS[0]),
-        _columns(traj_f, ("e_theta", "e_pitch"), MODELS[1]),
+        run_columns(traj_s, ("e_theta", "e_pitch"), MODELS[0]),
+        run_columns(traj_f, ("e_theta", "e_pitch"), MODELS[1]),
     )
     counts = [
         {ch: significant_overshoots(c[f"e_{ch}"], tolerance=tol[ch]) for ch in ("theta", "pitch")}

@@ -61,25 +61,22 @@ from typing import Any, Callable, Sequence
 
 from matplotlib.figure import Figure
 
-# Besides the names the registry and the entry point use, every public name of the former
-# single module ``clfstudy/report.py`` is re-exported here (``__all__`` is unchanged).
+# The names the registry and the entry point use, and the package's API (``__all__``); the
+# other names live in their modules (no re-exports of the former single module).
 from .. import store
 from ..version import __version__
-from .adequacy_map import B1_FLOOR, fig_adequacy_map
+from .adequacy_map import fig_adequacy_map
 from .along_axis import MAX_AXIS_PAGES, fig_along_axis
-from .axes import MAX_CATEGORIES, Axis, find_axes
-from .cases import LOG_PANEL_DECADES, fig_case
+from .axes import Axis, find_axes
+from .cases import fig_case
 from .context import ReportContext, make_context
-from .layout import LONG_TICK, MAX_ANNOTATED_CELLS, MAX_FACETS
-from .outcome_map import OUTCOME_COLORS, OUTCOME_LABELS, OUTCOMES, fig_outcome_map, run_outcomes
-from .pages import SUMMARY_WORST, fig_provenance, fig_summary
+from .outcome_map import fig_outcome_map
+from .pages import fig_provenance, fig_summary
 from .refinement import fig_boundary_axes, fig_boundary_map, fig_sensitivity
-from .roles import ROLES, nominal_case, select_cases
+from .roles import ROLES, select_cases
 from .seeds import fig_seed_envelopes, fig_seed_pass
-from .statistics import HIST_BINS, HIST_FLOOR, fig_distributions, fig_topology
-from .style import (CASE_PAGE_SIZE, MISSING_COLOR, MODEL_COLORS, MODEL_STYLES, NEUTRAL_COLOR, PAGE_SIZE,
-                    PNG_DPI, RC, REFERENCE_STYLE, TEXT_LINES, TEXT_SIZE, TEXT_WIDTH, _figure, _note)
-from .values import LIMITS
+from .statistics import fig_distributions, fig_topology
+from .style import MODEL_COLORS
 
 __all__ = [
     "FIGURES", "FORMATS", "MODEL_COLORS", "ROLES", "Axis", "ReportContext", "build_report",

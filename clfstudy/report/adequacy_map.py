@@ -19,10 +19,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from .context import ReportContext
-from .layout import (MAX_ANNOTATED_CELLS, _aggregation_note, _cell_size, _draw_cells, _facets,
-                     _frame_map_axes, _layout, _map_figure_size, _set_ticks)
-from .style import MISSING_COLOR, _figure, _fit_title
-from .values import LIMITS, _column, _flag, _num
+from .layout import (MAX_ANNOTATED_CELLS, aggregation_note, cell_size, draw_cells, map_facets,
+                     frame_map_axes, layout, map_figure_size, set_map_ticks)
+from .style import MISSING_COLOR, figure, fit_title
+from .values import LIMITS, numeric_column, flag_value, fmt_num
 
 
 B1_FLOOR = 1e-3
@@ -48,7 +48,7 @@ def _b1_colorbar(fig: Figure, axs, norm, cmap) -> None:
     cbar = fig.colorbar(sm, ax=axs, shrink=0.85, pad=0.02, aspect=30)
     ticks = list(range(math.ceil(norm.vmin), math.floor(norm.vmax) + 1))
     cbar.set_ticks(ticks)
-    cbar.set_ticklabels([("≤" if t == math.log10(B1_FLOOR) else "") + _num(10.0 ** t)
+    cbar.set_ticklabels([("≤" if t == math.log10(B1_FLOOR) else "") + fmt_num(10.0 ** t)
                          + (" = limit" if t == 0 else "") for t in ticks])
     cbar.ax.axhline(0.0, color="k", lw=2)
     cbar.set_label("max B1 [tolerance units], log scale; > 1 fails B1")
@@ -64,22 +64,22 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
     """B1 (colour, diverging at 1) and the verdict (hatching / marker) over two axes."""
     if not ctx.has_pairs:
         return None
-    lay = _layout(ctx)
+    lay = layout(ctx)
     if lay is None:
         return None
     p = ctx.pairs[["case_id"]].copy()
-    p["b1"] = _column(ctx.pairs, "B1")
-    p["ok"] = _flag(ctx.pairs, "adequate").to_numpy()
+    p["b1"] = numeric_column(ctx.pairs, "B1")
+    p["ok"] = flag_value(ctx.pairs, "adequate").to_numpy()
     df = lay.positions.merge(p, on="case_id", how="inner")
     norm, cmap = _b1_scale(df["b1"].to_numpy())
-    facets = _facets(lay)
+    facets = map_facets(lay)
     ncols = min(len(facets), 3)
     nrows = math.ceil(len(facets) / ncols)
     flat = lay.y is None and not lay.x.continuous
-    fig = _figure(_map_figure_size(ncols, nrows, flat=flat))
+    fig = figure(map_figure_size(ncols, nrows, flat=flat))
     axs = fig.subplots(nrows, ncols, squeeze=False)
     continuous = lay.x.continuous or (lay.y is not None and lay.y.continuous)
-    nx, ny = _cell_size(lay)
+    nx, ny = cell_size(lay)
     annotate = not continuous and nx * ny <= MAX_ANNOTATED_CELLS and len(facets) <= 6
     for i, f in enumerate(facets):
         ax = axs.flat[i]
@@ -106,19 +106,19 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
             def text(rec):
                 if not annotate:
                     return ""
-                b1 = _num(rec["b1"], 2)
+                b1 = fmt_num(rec["b1"], 2)
                 return b1 if rec["n"] == 1 else f"{b1}\n{int(rec['n_ok'])}/{int(rec['n'])} ok"
 
-            _draw_cells(ax, cells, color, text, lambda rec: _hatch(rec["frac"]))
-            _frame_map_axes(ax, lay)
+            draw_cells(ax, cells, color, text, lambda rec: _hatch(rec["frac"]))
+            frame_map_axes(ax, lay)
         if not lay.x.continuous:
-            _set_ticks(ax, lay.x, "x")
+            set_map_ticks(ax, lay.x, "x")
         else:
             ax.set_xlabel(lay.x.title)
         if lay.y is None and not continuous:
-            _set_ticks(ax, None, "y")
+            set_map_ticks(ax, None, "y")
         elif lay.y is not None and not lay.y.continuous:
-            _set_ticks(ax, lay.y, "y")
+            set_map_ticks(ax, lay.y, "y")
         elif lay.y is not None:
             ax.set_ylabel(lay.y.title)
         if lay.facet is not None:
@@ -137,9 +137,9 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
                    Patch(fc=MISSING_COLOR, ec="0.25", label="no B1 (no pair / NaN)")]
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
     what = ("cells: max B1 and adequate / cases" if not continuous else "one point per case")
-    note = _aggregation_note(lay, what) if not continuous else (
+    note = aggregation_note(lay, what) if not continuous else (
         "one point per case" + (f"; other axes not shown: {', '.join(lay.others)}" if lay.others else ""))
     over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
-    fig.suptitle(_fit_title(fig, f"Adequacy map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
+    fig.suptitle(fit_title(fig, f"Adequacy map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
                             + f"\n{note}"))
     return fig

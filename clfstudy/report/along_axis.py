@@ -18,8 +18,8 @@ from matplotlib.figure import Figure
 from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
-from .style import MODEL_COLORS, PAGE_SIZE, _figure, _note
-from .values import _flag, _hashable, _is_number, _label, _num, _unit, non_discriminating
+from .style import MODEL_COLORS, PAGE_SIZE, figure, note
+from .values import flag_value, hashable, is_number, input_label, fmt_num, unit_label, non_discriminating
 
 MAX_AXIS_PAGES = 4
 """Pages of this figure at most (numeric axes beyond are not drawn)."""
@@ -48,7 +48,7 @@ def numeric_axes(ctx: ReportContext) -> list:
         if ax is None or len(ax.columns) != 1:
             continue
         keys = [k for k in ax.keys if k is not None]
-        if len(keys) >= MIN_AXIS_VALUES and all(_is_number(k) for k in keys):
+        if len(keys) >= MIN_AXIS_VALUES and all(is_number(k) for k in keys):
             out.append(ax)
     return out
 
@@ -65,7 +65,7 @@ def _spectra(cell: Any) -> np.ndarray:
 def _pass_fractions(p: pd.DataFrame, x: np.ndarray, values: np.ndarray, flags: list[str]) -> dict:
     out = {}
     for flag in flags:
-        f = _flag(p, flag).to_numpy()
+        f = flag_value(p, flag).to_numpy()
         out[flag] = np.array([f[x == v].mean() if (x == v).any() else np.nan for v in values])
     return out
 
@@ -85,7 +85,7 @@ def _eigen_panel(ax, p: pd.DataFrame, x: np.ndarray, values: np.ndarray, model: 
         lo[i], hi[i] = np.quantile(block, EIG_QUANTILES, axis=0)
     color = MODEL_COLORS[model]
     if not np.isfinite(med).any():
-        _note(ax, f"no compared time: no canonical spectrum of the {model} model")
+        note(ax, f"no compared time: no canonical spectrum of the {model} model")
     for k in range(4):
         ax.fill_between(values, np.clip(lo[:, k], *EIG_YLIM), np.clip(hi[:, k], *EIG_YLIM),
                         color=color, alpha=0.12, lw=0)
@@ -111,13 +111,13 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     axis = axes[index]
     col = axis.columns[0]
     p = ctx.pairs
-    x = p[col].map(_hashable).to_numpy(dtype=object)
-    x = np.array([float(v) if _is_number(v) else np.nan for v in x])
+    x = p[col].map(hashable).to_numpy(dtype=object)
+    x = np.array([float(v) if is_number(v) else np.nan for v in x])
     values = np.array(sorted({v for v in x if np.isfinite(v)}))
-    label = f"{_label(col)} [{_unit(col)}]"
+    label = f"{input_label(col)} [{unit_label(col)}]"
     quiet = set(non_discriminating(p))
 
-    fig = _figure(PAGE_SIZE)
+    fig = figure(PAGE_SIZE)
     gs = fig.add_gridspec(2, 2, width_ratios=[1.2, 1.0])
     axp = fig.add_subplot(gs[:, 0])
     flags = [f"{c}_pass" for c in adequacy.CHECKS] + [f for f in INTERNAL_FLAGS if f in p]
@@ -130,7 +130,7 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     for i, flag in enumerate(flags):
         check = flag[: -len("_pass")]
         below = np.flatnonzero(grid[i] < 1.0)
-        where = f"< 1 from {_num(values[below[0]])}" if len(below) else "all pass"
+        where = f"< 1 from {fmt_num(values[below[0]])}" if len(below) else "all pass"
         if check in adequacy.CHECKS:
             names.append(f"{check}: " + ("did not discriminate here" if check in quiet else where))
         else:
@@ -139,12 +139,12 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     axp.set_yticklabels(names)
     step = max(1, int(np.ceil(len(values) / MAX_TICKS)))
     axp.set_xticks(range(0, len(values), step))
-    axp.set_xticklabels([_num(v) for v in values[::step]], rotation=45 if len(values) > 12 else 0)
+    axp.set_xticklabels([fmt_num(v) for v in values[::step]], rotation=45 if len(values) > 12 else 0)
     axp.set_xlabel(label)
     if grid.size <= MAX_ANNOTATED:
         for (i, j), v in np.ndenumerate(grid):
             if np.isfinite(v):
-                axp.text(j, i, _num(v, 2), ha="center", va="center", fontsize=9,
+                axp.text(j, i, fmt_num(v, 2), ha="center", va="center", fontsize=9,
                          color="k" if 0.25 < v < 0.85 else "w")
     for i, flag in enumerate(flags):  # where each check first stops passing everywhere
         below = np.flatnonzero(grid[i] < 1.0)

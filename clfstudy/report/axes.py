@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .values import _hashable, _is_number, _label, _unit, _value_text
+from .values import hashable, is_number, input_label, unit_label, value_text
 
 log = logging.getLogger(__name__)
 
@@ -53,30 +53,30 @@ class Axis:
     @property
     def label(self) -> str:
         """The axis name for titles (a controller belief reads ``belief: <key>``)."""
-        return _label(self.name)
+        return input_label(self.name)
 
     @property
     def title(self) -> str:
         """The axis label with its unit(s)."""
         if len(self.columns) == 1:
-            return f"{_label(self.columns[0])} [{_unit(self.columns[0])}]"
+            return f"{input_label(self.columns[0])} [{unit_label(self.columns[0])}]"
         if self.name.startswith("zip("):
-            return "zip(" + ", ".join(f"{_label(c)} [{_unit(c)}]" for c in self.columns) + ")"
-        units = sorted({_unit(c) for c in self.columns})
+            return "zip(" + ", ".join(f"{input_label(c)} [{unit_label(c)}]" for c in self.columns) + ")"
+        units = sorted({unit_label(c) for c in self.columns})
         subs = ", ".join(c.split(".", 1)[-1] for c in self.columns)
         return f"{self.name} ({subs}) [{', '.join(units)}]"
 
     def key_of(self, row: Mapping[str, Any]) -> Any:
         """The key of a case (a row with the input columns)."""
-        values = tuple(_hashable(row.get(c)) for c in self.columns)
+        values = tuple(hashable(row.get(c)) for c in self.columns)
         return values[0] if len(values) == 1 else values
 
     def describe(self, key: Any) -> str:
         """``name = value unit`` of one key, for titles and tables."""
         label = self.labels[self.keys.index(key)] if key in self.keys else "n/a"
-        name = _label(self.name)
-        if len(self.columns) == 1 and _unit(self.columns[0]) not in ("-", "kN, step time s"):
-            return f"{name} = {label} {_unit(self.columns[0])}"
+        name = input_label(self.name)
+        if len(self.columns) == 1 and unit_label(self.columns[0]) not in ("-", "kN, step time s"):
+            return f"{name} = {label} {unit_label(self.columns[0])}"
         return f"{name} = {label}"
 
 
@@ -93,8 +93,8 @@ def _axis_columns(name: str, inputs: Sequence[str]) -> tuple[str, ...]:
     return tuple(c for c in inputs if c.startswith(name + "."))
 
 
-def _codes(series: pd.Series) -> np.ndarray:
-    return pd.factorize(series.map(_hashable), use_na_sentinel=False)[0]
+def axis_codes(series: pd.Series) -> np.ndarray:
+    return pd.factorize(series.map(hashable), use_na_sentinel=False)[0]
 
 
 def _discover_axes(cases: pd.DataFrame, inputs: Sequence[str]) -> list[tuple[str, tuple[str, ...]]]:
@@ -106,7 +106,7 @@ def _discover_axes(cases: pd.DataFrame, inputs: Sequence[str]) -> list[tuple[str
     ranges of a sample stay separate axes).
     """
     n = len(cases)
-    codes = {c: _codes(cases[c]) for c in inputs}
+    codes = {c: axis_codes(cases[c]) for c in inputs}
     varying = [c for c in inputs if len(set(codes[c].tolist())) > 1]
     parent = {c: c for c in varying}
 
@@ -146,14 +146,14 @@ def _make_axis(name: str, columns: tuple[str, ...], cases: pd.DataFrame) -> Axis
         key = probe.key_of(row)
         if key not in keys:
             keys.append(key)
-    numeric = len(columns) == 1 and all(k is None or _is_number(k) for k in keys)
+    numeric = len(columns) == 1 and all(k is None or is_number(k) for k in keys)
     if numeric:
         keys.sort(key=lambda k: (k is None, 0.0 if k is None else float(k)))
-    shown = [c for c in columns if len({_hashable(r.get(c)) for r in rows}) > 1] or list(columns)
+    shown = [c for c in columns if len({hashable(r.get(c)) for r in rows}) > 1] or list(columns)
     labels = []
     for key in keys:
         values = (key,) if len(columns) == 1 else key
-        parts = {c: _value_text(c, v) for c, v in zip(columns, values)}
+        parts = {c: value_text(c, v) for c, v in zip(columns, values)}
         if len(columns) == 1:
             labels.append(parts[columns[0]])
         elif name.startswith("zip("):

@@ -20,10 +20,10 @@ from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
 from .roles import ROLES
-from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, REFERENCE_STYLE, _clip, _fixed_figure,
-                    _note, _text_block, _text_page, _wrap)
-from .values import (_FLAT_NOMINAL, _b3_max, _column, _hashable, _is_number, _num, _truthy,
-                     _verdict_text, _worst_channel)
+from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, REFERENCE_STYLE, clip, fixed_figure,
+                    note, text_block, text_page, wrap_text)
+from .values import (FLAT_NOMINAL, b3_max, numeric_column, hashable, is_number, fmt_num, truthy,
+                     verdict_text, worst_channel)
 
 
 LOG_PANEL_DECADES = 8
@@ -100,7 +100,7 @@ def _log_panel(ax, frames: Mapping[str, pd.DataFrame], column: str, scale: float
                     floors.append(pos.min())
     top = max(peaks + ([tolerance] if tolerance else []), default=0.0)
     if not top > 0:
-        _note(ax, "identically 0 (nothing on a log scale)")
+        note(ax, "identically 0 (nothing on a log scale)")
         return
     _plot_models(ax, frames, "t", column, ys=scale, absolute=True)
     ax.set_yscale("log")
@@ -112,7 +112,7 @@ def _log_panel(ax, frames: Mapping[str, pd.DataFrame], column: str, scale: float
     ax.set_ylim(bottom / 2.0, top * 3.0)
     if tolerance:
         ax.axhline(tolerance, color="0.3", ls="--", lw=1.0)
-        ax.text(0.98, tolerance / 1.3, f"tolerance {_num(tolerance)} deg", transform=ax.get_yaxis_transform(),
+        ax.text(0.98, tolerance / 1.3, f"tolerance {fmt_num(tolerance)} deg", transform=ax.get_yaxis_transform(),
                 ha="right", va="top", fontsize=9, color="0.3", in_layout=False)
     hidden = [m for m, g in frames.items() if column in g
               and not np.any(np.abs(g[column].to_numpy(dtype=float)) * scale >= bottom)]
@@ -131,34 +131,34 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
         lines.append("also: " + ", ".join(f"case_{r}" for r in also))
     for rec in runs.to_dict("records"):
         model, status = rec.get("model"), rec.get("status")
-        t_final = _hashable(rec.get("t_final"))
-        text = f"{model}: {status}" + (f", t_final {_num(t_final, 4)} s" if _is_number(t_final) else "")
+        t_final = hashable(rec.get("t_final"))
+        text = f"{model}: {status}" + (f", t_final {fmt_num(t_final, 4)} s" if is_number(t_final) else "")
         frac = rec.get("frac_dP_limited")
-        if _is_number(_hashable(frac)):
+        if is_number(hashable(frac)):
             text += f", dP limited {100 * float(frac):.0f} %"
         frac = rec.get("frac_dm_limited")
-        if _is_number(_hashable(frac)):
+        if is_number(hashable(frac)):
             text += f", dm limited {100 * float(frac):.0f} % of the time"
-        lines += _wrap(text, width)
-        message = str(_hashable(rec.get("message")) or "").strip()  # null: no message
+        lines += wrap_text(text, width)
+        message = str(hashable(rec.get("message")) or "").strip()  # null: no message
         if message:
-            lines += _wrap(message, width, indent="    ")
+            lines += wrap_text(message, width, indent="    ")
     if pair:
-        b3 = _b3_max(pd.DataFrame([pair]), ctx.channels)[0]
-        worst = _worst_channel(pair, ctx.channels)
-        lines.append(f"B1 {_num(pair.get('B1'), 3)}" + (f" (worst channel {worst})" if worst else "")
-                     + f", B2 {_num(pair.get('B2'), 3)}, B3 {_num(b3, 3)} (max over verdict "
-                     f"channels), B4 {_num(pair.get('B4'), 3)}")
-        passed = [c for c in adequacy.CHECKS if _truthy(pair.get(f"{c}_pass"))]
+        b3 = b3_max(pd.DataFrame([pair]), ctx.channels)[0]
+        worst = worst_channel(pair, ctx.channels)
+        lines.append(f"B1 {fmt_num(pair.get('B1'), 3)}" + (f" (worst channel {worst})" if worst else "")
+                     + f", B2 {fmt_num(pair.get('B2'), 3)}, B3 {fmt_num(b3, 3)} (max over verdict "
+                     f"channels), B4 {fmt_num(pair.get('B4'), 3)}")
+        passed = [c for c in adequacy.CHECKS if truthy(pair.get(f"{c}_pass"))]
         failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and c not in passed]
         lines.append(f"passes: {', '.join(passed) or '-'};  fails: {', '.join(failed) or '-'}")
-        lines.append(f"verdict: {_verdict_text(pair)}")
-        reason = str(_hashable(pair.get("reason")) or "").strip()
+        lines.append(f"verdict: {verdict_text(pair)}")
+        reason = str(hashable(pair.get("reason")) or "").strip()
         if reason:
-            lines += _wrap(f"reason: {reason}", width)
+            lines += wrap_text(f"reason: {reason}", width)
     elif ctx.has_pairs:
         lines.append("no pair row for this case")
-    return _clip(lines, n=12, width=width)
+    return clip(lines, n=12, width=width)
 
 
 def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figure | None:
@@ -172,17 +172,17 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     title = f"case_{role}: {ROLES.get(role, 'the case asked for')}"
     if role == "nominal" and not ctx.nominal_exact:
         title += " (no case has all-nominal inputs: the first case)"
-    title = f"{title} — case {case_id}\n" + "\n".join(_wrap(ctx.inputs_text(case_id, sep="; "), 160))
+    title = f"{title} — case {case_id}\n" + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160))
     if not frames:
-        return _text_page(title, [("no trajectory stored for this case: runs and metrics",
+        return text_page(title, [("no trajectory stored for this case: runs and metrics",
                                    _case_info(ctx, case_id, role))])
-    fig = _fixed_figure(CASE_PAGE_SIZE, title_lines=title.count("\n") + 1, legend=True,
+    fig = fixed_figure(CASE_PAGE_SIZE, title_lines=title.count("\n") + 1, legend=True,
                         left=0.05, wspace=0.42, hspace=0.5)
     axd = fig.subplot_mosaic(_CASE_MOSAIC)
     fig.suptitle(title, y=1.0 - 0.12 / CASE_PAGE_SIZE[1], va="top")
-    _text_block(axd["info"], _case_info(ctx, case_id, role), "runs and metrics")
+    text_block(axd["info"], _case_info(ctx, case_id, role), "runs and metrics")
 
-    t_end = _column(pd.DataFrame([row]), "simulation.t_end")[0] if row else np.nan
+    t_end = numeric_column(pd.DataFrame([row]), "simulation.t_end")[0] if row else np.nan
     ref = max(frames.values(), key=len)  # the longer run carries the reference further
     tol = adequacy.si_tolerances(ctx.tolerances)
     # A channel the controller holds (pitch, q) is round-off around a constant: the
@@ -194,7 +194,7 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     if "theta_ref" in ref:
         axd["theta"].plot(ref["t"], ref["theta_ref"] * _DEG, **REFERENCE_STYLE)
     pitch_ref = row.get("maneuver.pitch_ref_deg")
-    if _is_number(_hashable(pitch_ref)):
+    if is_number(hashable(pitch_ref)):
         axd["pitch"].axhline(float(pitch_ref), **REFERENCE_STYLE)
     for col, label, scale in series:
         ax = axd[col]
@@ -206,15 +206,15 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     for col, key in (("dm", "limits.dm_max_deg"), ("dP", "limits.dP_max_deg")):
         ax = axd[col]
         _plot_models(ax, frames, "t", col, ys=_DEG)
-        limit = row.get(key, _FLAT_NOMINAL[key])
+        limit = row.get(key, FLAT_NOMINAL[key])
         values = np.concatenate([g[col].to_numpy(dtype=float) * _DEG for g in frames.values()
                                  if col in g] or [np.array([np.nan])])
         finite = values[np.isfinite(values)]
         what = "stabilizer dm" if col == "dm" else "nozzle dP"
-        if _is_number(_hashable(limit)):
+        if is_number(hashable(limit)):
             _shade_limits(ax, float(limit), finite.min() if finite.size else np.nan,
                           finite.max() if finite.size else np.nan)
-            what += f" (limit ±{_num(limit)} deg)"
+            what += f" (limit ±{fmt_num(limit)} deg)"
         ax.set_ylabel(f"{col} [deg]")
         ax.set_title(what)
     for col, ch in (("e_theta", "theta"), ("e_pitch", "pitch")):

@@ -16,7 +16,7 @@ import pandas as pd
 from .. import adequacy, store
 from ..trajectory import MODELS
 from .axes import find_axes
-from .roles import _case_table, _varying_columns, nominal_case, select_cases
+from .roles import case_table, varying_columns, nominal_case, select_cases
 
 log = logging.getLogger(__name__)
 
@@ -182,10 +182,10 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None,
         # the manifest records the axes, tolerances and channels; study.yaml is parsed (every
         # case expanded) only for results written before it did
         study = stored_study(manifest) or _parse_stored_study(text)
-    cases = _case_table(runs, pairs)
+    cases = case_table(runs, pairs)
     found = find_axes(cases, list(study.axes) if study is not None else None)
     plot_axes = _choose_axes(found, axes)
-    moving = set(_varying_columns(cases))
+    moving = set(varying_columns(cases))
     varying = [c for a in found.values() for c in a.columns if c in moving] if found else None
     roles = select_cases(runs, pairs, varying=varying)
     _, exact = nominal_case(cases, varying)

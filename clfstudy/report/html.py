@@ -18,7 +18,7 @@ import numpy as np
 from .. import adequacy
 from ..trajectory import STATUSES
 from ..version import __version__
-from .values import _column, _flag, _num, _verdict_text
+from .values import numeric_column, flag_value, fmt_num, verdict_text
 
 __all__ = ["write_index"]
 
@@ -99,9 +99,9 @@ def _summary(ctx: Any) -> str:
     parts.append("<h3>Runs by status</h3>" + _table(["model", *STATUSES], rows))
     if ctx.has_pairs:
         p = ctx.pairs
-        verdicts = [[v, int(_flag(p, v).sum()), len(p)] for v in ("bounded", "equivalent", "adequate")]
+        verdicts = [[v, int(flag_value(p, v).sum()), len(p)] for v in ("bounded", "equivalent", "adequate")]
         parts.append("<h3>Verdicts</h3>" + _table(["verdict", "pairs", "of"], verdicts))
-        checks = [[c, int(_flag(p, f"{c}_pass").sum()), adequacy.CHECK_DESCRIPTIONS.get(c, "")]
+        checks = [[c, int(flag_value(p, f"{c}_pass").sum()), adequacy.CHECK_DESCRIPTIONS.get(c, "")]
                   for c in adequacy.CHECKS]
         parts.append("<h3>Checks</h3>" + _table(["check", "passes", "what"], checks))
     if ctx.axes:
@@ -113,7 +113,7 @@ def _summary(ctx: Any) -> str:
 
 def _number(value: Any) -> tuple[str, float | str]:
     x = float(value) if value is not None and not isinstance(value, str) else math.nan
-    return (_num(x, 3), x if math.isfinite(x) else "")
+    return (fmt_num(x, 3), x if math.isfinite(x) else "")
 
 
 def _cases(ctx: Any) -> str:
@@ -124,9 +124,9 @@ def _cases(ctx: Any) -> str:
     pairs = {}
     if ctx.has_pairs:
         p = ctx.pairs
-        b1, b2 = _column(p, "B1"), _column(p, "B2")
+        b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
         for i, rec in enumerate(p.to_dict("records")):
-            pairs[rec["case_id"]] = (b1[i], b2[i], _verdict_text(rec))
+            pairs[rec["case_id"]] = (b1[i], b2[i], verdict_text(rec))
     head = ["#", "case id"] + [ax.name for ax in axes] + [f"status {m}" for m in ctx.models]
     if pairs:
         head += ["B1", "B2", "verdict"]

@@ -1,6 +1,6 @@
 """The grid of the maps: where every case sits on the map axes, and the cell drawing.
 
-:func:`_layout` places each case on the x / y / facet axes of :attr:`ReportContext.plot_axes`
+:func:`layout` places each case on the x / y / facet axes of :attr:`ReportContext.plot_axes`
 (categorical positions, or values for a continuous axis); the helpers size the figure,
 set the categorical ticks, draw coloured cells and frame the panels.  Shared by the
 adequacy and outcome maps.
@@ -19,8 +19,8 @@ from matplotlib.patches import Rectangle
 
 from .axes import MAX_CATEGORIES, Axis
 from .context import ReportContext
-from .style import _text_color
-from .values import _label
+from .style import text_color
+from .values import input_label
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +33,7 @@ LONG_TICK = 9
 """Tick labels longer than this [characters] on an x axis are rotated."""
 
 
-def _set_ticks(ax, axis: Axis | None, which: str) -> None:
+def set_map_ticks(ax, axis: Axis | None, which: str) -> None:
     """Categorical ticks of a map axis."""
     setter = ax.set_xticks if which == "x" else ax.set_yticks
     if axis is None:
@@ -65,7 +65,7 @@ class _MapLayout:
     positions: pd.DataFrame   # case_id, x, y, facet (ints; y / facet 0 when absent)
 
 
-def _layout(ctx: ReportContext) -> _MapLayout | None:
+def layout(ctx: ReportContext) -> _MapLayout | None:
     if not ctx.axes or not ctx.plot_axes:
         return None
     chosen = [ctx.axes[n] for n in ctx.plot_axes]
@@ -98,26 +98,26 @@ def _position(axis: Axis | None, row: Mapping) -> float:
     return axis.keys.index(key) if key in axis.keys else np.nan
 
 
-def _aggregation_note(lay: _MapLayout, what: str) -> str:
+def aggregation_note(lay: _MapLayout, what: str) -> str:
     if not lay.others:
         return "one case per cell"
-    return f"{what} over the other axes ({', '.join(_label(o) for o in lay.others)})"
+    return f"{what} over the other axes ({', '.join(input_label(o) for o in lay.others)})"
 
 
-def _cell_size(lay: _MapLayout) -> tuple[int, int]:
+def cell_size(lay: _MapLayout) -> tuple[int, int]:
     nx = len(lay.x.keys) if lay.x is not None and not lay.x.continuous else 0
     ny = len(lay.y.keys) if lay.y is not None and not lay.y.continuous else (1 if lay.y is None else 0)
     return nx, ny
 
 
-def _map_figure_size(n_panels_x: int, n_panels_y: int, *, flat: bool = False) -> tuple[float, float]:
+def map_figure_size(n_panels_x: int, n_panels_y: int, *, flat: bool = False) -> tuple[float, float]:
     """Figure size [in] for a grid of map panels (``flat``: one row of cells per panel)."""
     w = min(16.0, 4.5 + 3.6 * n_panels_x)
     h = min(12.0, 2.6 + (1.9 if flat else 3.4) * n_panels_y)
     return (max(w, 9.0), max(h, 4.0 if flat else 6.0))
 
 
-def _draw_cells(ax, cells: pd.DataFrame, color_of: Callable, text_of: Callable | None,
+def draw_cells(ax, cells: pd.DataFrame, color_of: Callable, text_of: Callable | None,
                 hatch_of: Callable | None = None) -> None:
     """Rectangles at integer (x, y) with a colour, optional hatching and text."""
     for rec in cells.to_dict("records"):
@@ -129,13 +129,13 @@ def _draw_cells(ax, cells: pd.DataFrame, color_of: Callable, text_of: Callable |
             txt = text_of(rec)
             if txt:
                 ax.text(rec["x"], rec["y"], txt, ha="center", va="center", fontsize=9,
-                        color=_text_color(mcolors.to_rgba(face)),
+                        color=text_color(mcolors.to_rgba(face)),
                         bbox=dict(boxstyle="round,pad=0.15", fc=face, ec="none", alpha=0.85)
                         if hatch else None)
 
 
-def _frame_map_axes(ax, lay: _MapLayout) -> None:
-    nx, ny = _cell_size(lay)
+def frame_map_axes(ax, lay: _MapLayout) -> None:
+    nx, ny = cell_size(lay)
     if nx:
         ax.set_xlim(-0.5, nx - 0.5)
     if ny:
@@ -143,6 +143,6 @@ def _frame_map_axes(ax, lay: _MapLayout) -> None:
     ax.grid(False)
 
 
-def _facets(lay: _MapLayout) -> list[int]:
+def map_facets(lay: _MapLayout) -> list[int]:
     """Positions of the small multiples (one panel without a facet axis)."""
     return list(range(len(lay.facet.keys))) if lay.facet is not None else [0]

@@ -16,10 +16,10 @@ from matplotlib.patches import Patch
 from .. import adequacy
 from ..trajectory import MODELS, STATUSES
 from .context import ReportContext
-from .layout import (MAX_ANNOTATED_CELLS, _aggregation_note, _cell_size, _draw_cells, _facets,
-                     _frame_map_axes, _layout, _map_figure_size, _set_ticks)
-from .style import MODEL_COLORS, _figure, _fit_title
-from .values import _column
+from .layout import (MAX_ANNOTATED_CELLS, aggregation_note, cell_size, draw_cells, map_facets,
+                     frame_map_axes, layout, map_figure_size, set_map_ticks)
+from .style import MODEL_COLORS, figure, fit_title
+from .values import numeric_column
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +85,7 @@ def _tracking_from_trajectories(ctx: ReportContext, wanted: set) -> dict:
     except Exception as exc:  # noqa: BLE001
         log.warning("trajectories unreadable, outcomes of completed runs unknown: %s", exc)
         return {}
-    t_end = dict(zip(ctx.cases["case_id"], _column(ctx.cases, "simulation.t_end")))
+    t_end = dict(zip(ctx.cases["case_id"], numeric_column(ctx.cases, "simulation.t_end")))
     out = {}
     for (cid, model), g in traj.groupby(["case_id", "model"], sort=False):
         if (cid, model) not in wanted:
@@ -102,18 +102,18 @@ def _tracking_from_trajectories(ctx: ReportContext, wanted: set) -> dict:
 
 def fig_outcome_map(ctx: ReportContext) -> Figure | None:
     """Per model: tracking / lost / diverged / failed over the map axes (worst per cell)."""
-    lay = _layout(ctx)
+    lay = layout(ctx)
     if lay is None or not ctx.models:
         return None
     outcomes = run_outcomes(ctx)
     outcomes["rank"] = outcomes["outcome"].map(OUTCOMES.index)
     df = lay.positions.merge(outcomes, on="case_id", how="inner")
-    facets = _facets(lay)
+    facets = map_facets(lay)
     models = list(ctx.models)
-    fig = _figure(_map_figure_size(len(facets), len(models), flat=lay.y is None))
+    fig = figure(map_figure_size(len(facets), len(models), flat=lay.y is None))
     axs = fig.subplots(len(models), len(facets), squeeze=False)
     continuous = lay.x.continuous or (lay.y is not None and lay.y.continuous)
-    nx, ny = _cell_size(lay)
+    nx, ny = cell_size(lay)
     annotate = not continuous and nx * ny <= MAX_ANNOTATED_CELLS and len(facets) <= 4
     for r, model in enumerate(models):
         for c, f in enumerate(facets):
@@ -145,18 +145,18 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
                         return ""
                     return f"{int(rec['n_track'])}/{int(rec['n'])}\ntracking"
 
-                _draw_cells(ax, cells, lambda rec: OUTCOME_COLORS[OUTCOMES[int(rec["rank"])]], text)
-                _frame_map_axes(ax, lay)
+                draw_cells(ax, cells, lambda rec: OUTCOME_COLORS[OUTCOMES[int(rec["rank"])]], text)
+                frame_map_axes(ax, lay)
             if lay.x.continuous:
                 ax.set_xlabel(lay.x.title)
             else:
-                _set_ticks(ax, lay.x, "x")
+                set_map_ticks(ax, lay.x, "x")
             if lay.y is None:
-                _set_ticks(ax, None, "y")
+                set_map_ticks(ax, None, "y")
             elif lay.y.continuous:
                 ax.set_ylabel(lay.y.title)
             else:
-                _set_ticks(ax, lay.y, "y")
+                set_map_ticks(ax, lay.y, "y")
             title = f"{model} model"
             if lay.facet is not None:
                 title += f" — {lay.facet.describe(lay.facet.keys[f])}"
@@ -172,8 +172,8 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
     over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
     what = "cells: the worst outcome (and cases tracking / cases)"
-    note = _aggregation_note(lay, what) if not continuous else "one point per run"
+    note = aggregation_note(lay, what) if not continuous else "one point per run"
     source = "T1 classification (|e_theta|, |e_pitch| within tolerance after the first 10 %)"
-    fig.suptitle(_fit_title(fig, f"Outcome map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
+    fig.suptitle(fit_title(fig, f"Outcome map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
                             + f"\n{note}; tracking = {source}"))
     return fig

@@ -1,6 +1,6 @@
 """The text pages: ``summary`` (counts, checks, worst pairs, axes) and ``provenance``.
 
-Both are monospace text laid out by :func:`.style._text_page`: the summary of the study and
+Both are monospace text laid out by :func:`.style.text_page`: the summary of the study and
 its verdicts, and where the results came from (the study file, versions, hashes, times).
 """
 from __future__ import annotations
@@ -12,8 +12,8 @@ from .. import adequacy
 from ..trajectory import STATUSES
 from ..version import __version__
 from .context import ReportContext
-from .style import _FULL_CHARS, _HALF_CHARS, TEXT_WIDTH, _clip, _text_page, _wrap
-from .values import _b3_max, _column, _flag, _num, _verdict_text, _worst_channel, non_discriminating
+from .style import FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text
+from .values import b3_max, numeric_column, flag_value, fmt_num, verdict_text, worst_channel, non_discriminating
 
 
 SUMMARY_WORST = 8
@@ -24,7 +24,7 @@ SUMMARY_WORST = 8
 # Summary
 # --------------------------------------------------------------------------- #
 def _summary_study(ctx: ReportContext) -> list[str]:
-    lines = _wrap(f"{ctx.name}: {ctx.description}" if ctx.description else ctx.name)
+    lines = wrap_text(f"{ctx.name}: {ctx.description}" if ctx.description else ctx.name)
     planned = ctx.manifest.get("n_cases")
     lines.append("")
     lines.append(f"cases {len(ctx.cases)}"
@@ -44,9 +44,9 @@ def _summary_study(ctx: ReportContext) -> list[str]:
     if ctx.has_pairs:
         p = ctx.pairs
         lines.append(f"verdicts of {len(p)} pairs: " + ", ".join(
-            f"{v} {int(_flag(p, v).sum())}" for v in ("bounded", "equivalent", "adequate")))
+            f"{v} {int(flag_value(p, v).sum())}" for v in ("bounded", "equivalent", "adequate")))
         lines.append("  bounded = B1, B2, B3; equivalent = T1..T5; adequate = both")
-        lines += _wrap(f"  verdict channels: {', '.join(ctx.channels)}", TEXT_WIDTH)
+        lines += wrap_text(f"  verdict channels: {', '.join(ctx.channels)}", TEXT_WIDTH)
     elif len(ctx.models) > 1 and not getattr(ctx.study, "adequacy", True):
         lines.append("adequacy: {enabled: false}: no pairs, no adequacy verdicts")
     else:
@@ -54,9 +54,9 @@ def _summary_study(ctx: ReportContext) -> list[str]:
     lines.append("")
     lines.append("axes:" if ctx.axes else "axes: none (the study is its base case)")
     for ax in ctx.axes.values():
-        lines += _wrap(f"{ax.title}: {len(ax.keys)} values", TEXT_WIDTH, indent="  ")
+        lines += wrap_text(f"{ax.title}: {len(ax.keys)} values", TEXT_WIDTH, indent="  ")
         shown = "; ".join(ax.labels[:12]) + ("; …" if len(ax.labels) > 12 else "")
-        lines += _wrap(shown, TEXT_WIDTH, indent="      ")
+        lines += wrap_text(shown, TEXT_WIDTH, indent="      ")
     if ctx.plot_axes:
         lines.append(f"maps over: {', '.join(ctx.plot_axes)}")
     return lines
@@ -69,19 +69,19 @@ def _summary_checks(ctx: ReportContext) -> list[str]:
         quiet = set(non_discriminating(p))
         lines.append(f"{'check':<6}{'passes':>10}   what")
         for check in adequacy.CHECKS:
-            k = int(_flag(p, f"{check}_pass").sum())
+            k = int(flag_value(p, f"{check}_pass").sum())
             text = adequacy.CHECK_DESCRIPTIONS.get(check, "")
             if check in quiet:
                 text = "[did not discriminate here: passes in every pair] " + text
-            body = _wrap(text, TEXT_WIDTH - 19)
+            body = wrap_text(text, TEXT_WIDTH - 19)
             lines.append(f"{check:<6}{f'{k}/{len(p)}':>10}   {body[0]}")
             lines.extend(" " * 19 + ln for ln in body[1:])
         internal = [ch for ch in adequacy.INTERNAL_CHANNELS if ch not in ctx.channels]
         if internal:
             lines.append("internal dynamics (not in the verdict unless listed):")
             for ch in internal:
-                k1 = int(_flag(p, f"B1_{ch}_pass").sum())
-                k3 = int(_flag(p, f"B3_{ch}_pass").sum())
+                k1 = int(flag_value(p, f"B1_{ch}_pass").sum())
+                k3 = int(flag_value(p, f"B3_{ch}_pass").sum())
                 lines.append(f"  B1_{ch:<3}{f'{k1}/{len(p)}':>9}   B3_{ch} {k3}/{len(p)}")
         lines.append("")
     if ctx.roles:
@@ -96,17 +96,17 @@ def _summary_worst(ctx: ReportContext) -> list[str]:
     if not ctx.has_pairs:
         return []
     p = ctx.pairs.copy()
-    p["_b1"] = _column(p, "B1")
-    p["_b3"] = _b3_max(p, ctx.channels)
+    p["_b1"] = numeric_column(p, "B1")
+    p["_b3"] = b3_max(p, ctx.channels)
     worst = p.sort_values("_b1", ascending=False, na_position="last", kind="stable")
     lines = [f"{'#':>2}  {'case id':<18}{'B1 (channel)':<16}{'B2':>7}{'B3':>7}   verdict"]
     for i, row in enumerate(worst.head(SUMMARY_WORST).to_dict("records"), 1):
-        b1 = _num(row["_b1"], 3)
+        b1 = fmt_num(row["_b1"], 3)
         if np.isfinite(row["_b1"]) and row["_b1"] > 0:
-            b1 += f" ({_worst_channel(row, ctx.channels)})"
-        lines.append(f"{i:>2}  {str(row['case_id']):<18}{b1:<16}{_num(row.get('B2'), 3):>7}"
-                     f"{_num(row['_b3'], 2):>7}   {_verdict_text(row)}")
-        lines += _wrap(ctx.inputs_text(row["case_id"], sep="; "), _FULL_CHARS, indent=" " * 24)
+            b1 += f" ({worst_channel(row, ctx.channels)})"
+        lines.append(f"{i:>2}  {str(row['case_id']):<18}{b1:<16}{fmt_num(row.get('B2'), 3):>7}"
+                     f"{fmt_num(row['_b3'], 2):>7}   {verdict_text(row)}")
+        lines += wrap_text(ctx.inputs_text(row["case_id"], sep="; "), FULL_CHARS, indent=" " * 24)
     return lines
 
 
@@ -116,12 +116,12 @@ def fig_summary(ctx: ReportContext) -> Figure:
     bottom = None
     if worst:
         bottom = (f"worst pairs by B1 (top {min(SUMMARY_WORST, len(ctx.pairs))}), with their inputs",
-                  _clip(worst, n=3 * SUMMARY_WORST + 1, width=_FULL_CHARS))
-    columns = [("study", _clip(_summary_study(ctx), width=_HALF_CHARS))]
+                  clip(worst, n=3 * SUMMARY_WORST + 1, width=FULL_CHARS))
+    columns = [("study", clip(_summary_study(ctx), width=HALF_CHARS))]
     checks = _summary_checks(ctx)
     if checks:
-        columns.append(("checks" if ctx.has_pairs else "case pages", _clip(checks, width=_HALF_CHARS)))
-    return _text_page(f"clfstudy report: {ctx.name} — summary", columns, bottom)
+        columns.append(("checks" if ctx.has_pairs else "case pages", clip(checks, width=HALF_CHARS)))
+    return text_page(f"clfstudy report: {ctx.name} — summary", columns, bottom)
 
 
 # --------------------------------------------------------------------------- #
@@ -155,9 +155,9 @@ def fig_provenance(ctx: ReportContext) -> Figure:
         for i, s in enumerate(sessions[-6:], max(1, len(sessions) - 5)):
             extra = ", ".join(f"{k} {s[k]}" for k in ("backend", "jobs", "batch_size", "n_cases_resumed")
                               if k in s)
-            right += _wrap(f"{i}. {s.get('started', '?')} → {s.get('finished', '?')}"
+            right += wrap_text(f"{i}. {s.get('started', '?')} → {s.get('finished', '?')}"
                            + (f", {extra}" if extra else ""), TEXT_WIDTH - 4, indent="  ")
     right += ["", f"report drawn by clfstudy {__version__}"]
-    return _text_page(f"clfstudy report: {ctx.name} — provenance",
-                      [("study.yaml (as given)", _clip(study_lines, width=_HALF_CHARS)),
-                       ("provenance", _clip(right, width=_HALF_CHARS))])
+    return text_page(f"clfstudy report: {ctx.name} — provenance",
+                      [("study.yaml (as given)", clip(study_lines, width=HALF_CHARS)),
+                       ("provenance", clip(right, width=HALF_CHARS))])

@@ -22,8 +22,8 @@ from matplotlib.figure import Figure
 
 from .. import store
 from .context import ReportContext
-from .style import NEUTRAL_COLOR, _figure
-from .values import _unit
+from .style import NEUTRAL_COLOR, figure
+from .values import unit_label
 
 TARGET_COLORS = {True: "#4daf4a", False: "#ffb000"}
 """Colour of a case whose target holds / does not."""
@@ -40,7 +40,7 @@ def _table(ctx: ReportContext, name: str) -> pd.DataFrame | None:
 
 
 def _title(column: str) -> str:
-    return f"{column} [{_unit(column)}]"
+    return f"{column} [{unit_label(column)}]"
 
 
 def _plane(ctx: ReportContext) -> tuple[str, str | None]:
@@ -80,7 +80,7 @@ def fig_boundary_map(ctx: ReportContext) -> Figure | None:
         return None
     x, y = _plane(ctx)
     targets = study.refine.targets
-    fig = _figure()
+    fig = figure()
     axs = fig.subplots(1, len(targets), squeeze=False)[0]
     cases = ctx.runs.drop_duplicates("case_id").set_index("case_id")
     rounds = cases["refine_round"] if "refine_round" in cases else pd.Series(0, index=cases.index)
@@ -129,7 +129,7 @@ def fig_boundary_axes(ctx: ReportContext) -> Figure | None:
     if study is None or study.refine is None or boundary is None:
         return None
     axes = study.refine.axes
-    fig = _figure()
+    fig = figure()
     axs = fig.subplots(1, len(axes), squeeze=False)[0]
     colors = dict(zip(study.refine.targets, ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
                                              "#8c564b", "#e377c2")))
@@ -152,7 +152,7 @@ def fig_boundary_axes(ctx: ReportContext) -> Figure | None:
         else:
             ax.set_xticks(range(len(colors)), list(colors))
         tol = study.refine.tolerance[axis]
-        ax.set_title(f"along {axis}: {len(rows)} crossings, tolerance {tol:g} {_unit(axis)}")
+        ax.set_title(f"along {axis}: {len(rows)} crossings, tolerance {tol:g} {unit_label(axis)}")
         ax.grid(True, alpha=0.3)
         if len(rows):
             ax.legend(loc="best", fontsize=8)
@@ -172,7 +172,7 @@ def fig_sensitivity(ctx: ReportContext) -> Figure | None:
     outputs = list(dict.fromkeys(table["output"]))[:MAX_SENSITIVITY_PANELS]
     n_cols = min(3, len(outputs))
     n_rows = math.ceil(len(outputs) / n_cols)
-    fig = _figure()
+    fig = figure()
     axs = np.atleast_1d(fig.subplots(n_rows, n_cols, squeeze=False)).ravel()
     sobol = study.sensitivity.method == "sobol"
     for ax, output in zip(axs, outputs):
@@ -191,7 +191,7 @@ def fig_sensitivity(ctx: ReportContext) -> Figure | None:
             ax.barh(pos, rows["mu_star"], height=0.5, xerr=rows["mu_star_conf"], color="#1f77b4",
                     label="mu*", capsize=2)
             ax.plot(rows["sigma"], pos, "kD", ms=4, label="sigma")
-            ax.set_xlabel(f"elementary effect per range [{_unit(output) or 'output unit'}]")
+            ax.set_xlabel(f"elementary effect per range [{unit_label(output) or 'output unit'}]")
         ax.set_yticks(pos, rows["input"])
         missing = int(rows["n_missing"].max()) if "n_missing" in rows else 0
         ax.set_title(output + (f" ({missing} rows not finite: no indices)" if missing else ""))

@@ -20,7 +20,7 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from .style import PAGE_SIZE, PNG_DPI, RC, _figure, _note
+from .style import PAGE_SIZE, PNG_DPI, RC, figure, note
 
 log = logging.getLogger(__name__)
 
@@ -39,10 +39,10 @@ def _cost(name: str) -> float:
 
 
 def _error_page(name: str, exc: BaseException) -> Figure:
-    fig = _figure(PAGE_SIZE)
+    fig = figure(PAGE_SIZE)
     ax = fig.add_subplot()
     ax.set_axis_off()
-    _note(ax, f"figure {name!r} could not be drawn:\n{type(exc).__name__}: {exc}", color="#b22222")
+    note(ax, f"figure {name!r} could not be drawn:\n{type(exc).__name__}: {exc}", color="#b22222")
     return fig
 
 
@@ -63,7 +63,7 @@ def _draw_share(ctx: Any, figures: Mapping[str, Callable], names: Sequence[str],
             if fig is None:
                 status[name] = "none"
                 continue
-            _save_png(fig, out / f"{name}.png")
+            save_png(fig, out / f"{name}.png")
             status[name] = "drawn"
     return status
 
@@ -73,7 +73,7 @@ PNG_COMPRESS_LEVEL = 1
 mostly flat colour, so the files grow little."""
 
 
-def _save_png(fig: Figure, path: Path) -> None:
+def save_png(fig: Figure, path: Path) -> None:
     """Render ``fig`` once (Agg) to an 8-bit RGB PNG (the PDF embeds these bytes as they are)."""
     import io
 

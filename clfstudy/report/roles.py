@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 
 from ..trajectory import MODELS
-from .axes import _codes
-from .values import _FLAT_NOMINAL, _flag, _hashable, _is_number
+from .axes import axis_codes
+from .values import FLAT_NOMINAL, flag_value, hashable, is_number
 
 
 ROLES: dict[str, str] = {
@@ -28,13 +28,13 @@ ROLES: dict[str, str] = {
 
 
 def _same(a: Any, b: Any) -> bool:
-    a, b = _hashable(a), _hashable(b)
-    if _is_number(a) and _is_number(b):
+    a, b = hashable(a), hashable(b)
+    if is_number(a) and is_number(b):
         return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
     return a == b
 
 
-def _case_table(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.DataFrame:
+def case_table(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.DataFrame:
     """One row per case in case order (first appearance in runs, then pairs)."""
     frames = [f for f in (runs, pairs) if f is not None and len(f)]
     if not frames:
@@ -43,24 +43,24 @@ def _case_table(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.DataFrame:
     return table.drop_duplicates("case_id", keep="first").reset_index(drop=True)
 
 
-def _varying_columns(cases: pd.DataFrame) -> list[str]:
-    return [c for c in cases.columns if "." in c and len(set(_codes(cases[c]).tolist())) > 1]
+def varying_columns(cases: pd.DataFrame) -> list[str]:
+    return [c for c in cases.columns if "." in c and len(set(axis_codes(cases[c]).tolist())) > 1]
 
 
 def _is_nominal(column: str, value: Any) -> bool:
     """Whether an input value is the nominal one (a constant schedule = the nominal thrust)."""
     if column == "engine.schedule":
-        value = _hashable(value)
+        value = hashable(value)
         if value is None:  # the case has a thrust instead
             return True
         try:
             steps = json.loads(value) if isinstance(value, str) else value
-            return len(steps) == 1 and _same(steps[0][1], _FLAT_NOMINAL["engine.thrust"])
+            return len(steps) == 1 and _same(steps[0][1], FLAT_NOMINAL["engine.thrust"])
         except (TypeError, ValueError, IndexError):
             return False
-    if column == "engine.thrust" and _hashable(value) is None:
+    if column == "engine.thrust" and hashable(value) is None:
         return True  # the case has a schedule instead; judged by that column
-    return column in _FLAT_NOMINAL and _same(value, _FLAT_NOMINAL[column])
+    return column in FLAT_NOMINAL and _same(value, FLAT_NOMINAL[column])
 
 
 def nominal_case(cases: pd.DataFrame, varying: Sequence[str] | None = None) -> tuple[str | None, bool]:
@@ -82,7 +82,7 @@ def nominal_case(cases: pd.DataFrame, varying: Sequence[str] | None = None) -> t
     """
     if not len(cases):
         return None, False
-    varying = _varying_columns(cases) if varying is None else list(varying)
+    varying = varying_columns(cases) if varying is None else list(varying)
     for row in cases.to_dict("records"):
         if all(_is_nominal(c, row.get(c)) for c in varying):
             return row["case_id"], True
@@ -126,13 +126,13 @@ def select_cases(runs: pd.DataFrame, pairs: pd.DataFrame | None = None, *,
 
         A NaN B1 ranks below every number; ties go to the first case.
     """
-    cases = _case_table(runs, pairs)
+    cases = case_table(runs, pairs)
     out: dict[str, str] = {}
     nominal, _ = nominal_case(cases, varying)
     if nominal is not None:
         out["nominal"] = str(nominal)
     if pairs is not None and len(pairs):
-        adequate = _flag(pairs, "adequate")
+        adequate = flag_value(pairs, "adequate")
         both = pd.Series(True, index=pairs.index)
         for model in MODELS:
             col = f"status_{model}"

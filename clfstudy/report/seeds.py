@@ -22,11 +22,11 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..trajectory import MODELS
-from .axes import _codes
+from .axes import axis_codes
 from .context import ReportContext
 from .outcome_map import run_outcomes
-from .style import CASE_PAGE_SIZE, MODEL_COLORS, PAGE_SIZE, _figure, _note
-from .values import _flag, _hashable, _label, _value_text
+from .style import CASE_PAGE_SIZE, MODEL_COLORS, PAGE_SIZE, figure, note
+from .values import flag_value, hashable, input_label, value_text
 
 SEED_COLUMN = "atmosphere.turbulence.seed"
 PERCENTILES = (5.0, 50.0, 95.0)
@@ -63,18 +63,18 @@ def _turbulent(ctx: ReportContext, case_ids: list[str]) -> bool:
 def seed_groups(ctx: ReportContext) -> list[tuple[str, list[str]]] | None:
     """``[(group label, case ids)]`` over the other varying inputs; None without a seed axis."""
     cases = ctx.cases
-    if SEED_COLUMN not in cases or len(set(_codes(cases[SEED_COLUMN]).tolist())) < 2:
+    if SEED_COLUMN not in cases or len(set(axis_codes(cases[SEED_COLUMN]).tolist())) < 2:
         return None
     others = [c for a in ctx.axes.values() for c in a.columns if c != SEED_COLUMN and c in cases]
-    others = [c for c in dict.fromkeys(others) if len(set(_codes(cases[c]).tolist())) > 1]
+    others = [c for c in dict.fromkeys(others) if len(set(axis_codes(cases[c]).tolist())) > 1]
     if not others:
         return [("all cases", cases["case_id"].astype(str).tolist())]
     groups: dict[Any, list[str]] = {}
     labels: dict[Any, str] = {}
     for _, row in cases.iterrows():
-        key = tuple(_hashable(row[c]) for c in others)
+        key = tuple(hashable(row[c]) for c in others)
         groups.setdefault(key, []).append(str(row["case_id"]))
-        labels[key] = ", ".join(f"{_label(c).split('.')[-1]} {_value_text(c, row[c])}" for c in others)
+        labels[key] = ", ".join(f"{input_label(c).split('.')[-1]} {value_text(c, row[c])}" for c in others)
     return [(labels[k], ids) for k, ids in groups.items()]
 
 
@@ -102,7 +102,7 @@ def fig_seed_envelopes(ctx: ReportContext) -> Figure | None:
     frame = ctx.results.trajectories(case_id=ids, columns=["t"] + [q for q, _ in ENVELOPE_QUANTITIES])
     frame = frame.assign(model=frame["model"].astype(object), case_id=frame["case_id"].astype(object))
     rows = len(shown)
-    fig = _figure((CASE_PAGE_SIZE[0], max(PAGE_SIZE[1], 3.0 * rows + 1.2)))
+    fig = figure((CASE_PAGE_SIZE[0], max(PAGE_SIZE[1], 3.0 * rows + 1.2)))
     axs = np.atleast_2d(fig.subplots(rows, len(ENVELOPE_QUANTITIES), squeeze=False))
     for r, (label, case_ids) in enumerate(shown):
         sub = frame[frame["case_id"].isin(case_ids)]
@@ -122,7 +122,7 @@ def fig_seed_envelopes(ctx: ReportContext) -> Figure | None:
                         label=f"{model} median")
                 counts.append(f"{model[0].upper()} {n_end}/{n_runs}")
             if not counts:
-                _note(ax, "no trajectories")
+                note(ax, "no trajectories")
             ax.set_xlabel("t [s]")
             ax.set_ylabel(ylabel)
             ax.set_title(f"{label}\nruns reaching t_end: {', '.join(counts)}", fontsize=9.5)
@@ -160,7 +160,7 @@ def pass_fractions(ctx: ReportContext) -> pd.DataFrame | None:
         if ctx.has_pairs:
             pairs = ctx.pairs[ctx.pairs["case_id"].isin(ids)]
             if len(pairs):
-                rows.append((label, "adequate pair", int(_flag(pairs, "adequate").sum()), len(pairs)))
+                rows.append((label, "adequate pair", int(flag_value(pairs, "adequate").sum()), len(pairs)))
     out = pd.DataFrame(rows, columns=["group", "what", "k", "n"])
     bounds = [wilson_interval(k, n) for k, n in zip(out["k"], out["n"])]
     out["fraction"] = out["k"] / out["n"]
@@ -180,7 +180,7 @@ def fig_seed_pass(ctx: ReportContext) -> Figure | None:
         return None
     groups = list(dict.fromkeys(table["group"]))
     whats = list(dict.fromkeys(table["what"]))
-    fig = _figure((PAGE_SIZE[0], max(5.0, 0.9 + 0.55 * len(groups) * len(whats) / 2)))
+    fig = figure((PAGE_SIZE[0], max(5.0, 0.9 + 0.55 * len(groups) * len(whats) / 2)))
     ax = fig.add_subplot()
     height = 0.8 / len(whats)
     for j, what in enumerate(whats):

@@ -17,8 +17,8 @@ from matplotlib.ticker import LogFormatter, MaxNLocator
 from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
-from .style import MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, _figure, _fixed_figure, _note
-from .values import LIMITS, _b3_max, _column, _flag, _num
+from .style import MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, figure, fixed_figure, note
+from .values import LIMITS, b3_max, numeric_column, flag_value, fmt_num
 
 
 HIST_FLOOR = 1e-6
@@ -37,7 +37,7 @@ class _PlainLogFormatter(LogFormatter):
     """Log-axis labels as plain numbers (``0.6``, ``2``, ``1e-05``), no mathtext."""
 
     def _num_to_string(self, x, vmin, vmax):  # noqa: ARG002 - matplotlib's hook
-        return _num(x, 3)
+        return fmt_num(x, 3)
 
 
 def fig_distributions(ctx: ReportContext) -> Figure | None:
@@ -45,16 +45,16 @@ def fig_distributions(ctx: ReportContext) -> Figure | None:
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
-    fig = _fixed_figure(PAGE_SIZE, title_lines=1, left=0.06, wspace=0.2, hspace=0.3, bottom_in=0.6)
+    fig = fixed_figure(PAGE_SIZE, title_lines=1, left=0.06, wspace=0.2, hspace=0.3, bottom_in=0.6)
     axs = fig.subplots(2, 2)
     for ax, (name, label) in zip(axs.flat, _DISTRIBUTIONS):
-        values = _b3_max(p, ctx.channels) if name == "B3" else _column(p, name)
+        values = b3_max(p, ctx.channels) if name == "B3" else numeric_column(p, name)
         finite = values[np.isfinite(values)]
         limit = LIMITS[name]
         ax.set_xlabel(label)
         ax.set_ylabel("pairs [count]")
         if not finite.size:
-            _note(ax, f"no finite {name} (no pair has two usable runs)")
+            note(ax, f"no finite {name} (no pair has two usable runs)")
             continue
         # Pairs with S = F (e.g. CY_dm = 0) would stretch the log axis over decades of
         # nothing: they are counted in the legend instead.
@@ -69,7 +69,7 @@ def fig_distributions(ctx: ReportContext) -> Figure | None:
         ax.xaxis.set_minor_formatter(_PlainLogFormatter(labelOnlyBase=False, minor_thresholds=(1.2, 0.4)))
         n_pass = int((finite <= limit).sum())
         ax.axvline(limit, color="#b22222", ls="--", lw=1.6,
-                   label=f"pass limit {_num(limit)}: {n_pass} of {len(finite)} pass")
+                   label=f"pass limit {fmt_num(limit)}: {n_pass} of {len(finite)} pass")
         tiny = int((finite < HIST_FLOOR).sum())
         if tiny:
             ax.plot([], [], " ", label=f"{tiny} below {HIST_FLOOR:.0e} (S = F), not shown")
@@ -114,13 +114,13 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
-    fig = _figure(PAGE_SIZE)
+    fig = figure(PAGE_SIZE)
     (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
 
     # T4: the largest Re of J_e over each run's valid times, S against F
-    s4, f4 = _column(p, "T4_max_re_simplified"), _column(p, "T4_max_re_full")
+    s4, f4 = numeric_column(p, "T4_max_re_simplified"), numeric_column(p, "T4_max_re_full")
     ok = np.isfinite(s4) & np.isfinite(f4)
-    passed = _flag(p, "T4_pass").to_numpy()
+    passed = flag_value(p, "T4_pass").to_numpy()
     ax4.set_xlabel("T4: max Re λ of J_e, simplified model [1/s]")
     ax4.set_ylabel("T4: max Re λ of J_e, full model [1/s]")
     ax4.set_title(f"T4: the cascade attracts in both or in neither — {int(passed.sum())} of {len(p)} pass")
@@ -134,12 +134,12 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         ax4.text(0.03, 0.97, "one repels", transform=ax4.transAxes, va="top", fontsize=9, color="#b22222")
         ax4.legend(loc="lower right")
     else:
-        _note(ax4, "no pair with a valid time in both runs")
+        note(ax4, "no pair with a valid time in both runs")
 
     # T3: how far each run's spectrum is from a bifurcation at the compared times
-    ms, mf = _column(p, "T3_margin_simplified"), _column(p, "T3_margin_full")
+    ms, mf = numeric_column(p, "T3_margin_simplified"), numeric_column(p, "T3_margin_full")
     ok3 = np.isfinite(ms) & np.isfinite(mf)
-    passed3 = _flag(p, "T3_pass").to_numpy()
+    passed3 = flag_value(p, "T3_pass").to_numpy()
     ax3.set_xlabel("T3 margin, simplified: min |Re λ| over compared times [1/s]")
     ax3.set_ylabel("T3 margin, full [1/s]")
     ax3.set_title(f"T3: same signature at every compared time — {int(passed3.sum())} of {len(p)} pass")
@@ -152,16 +152,16 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         for line in (ax3.axvline, ax3.axhline):
             line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
         ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
-        none = int((_column(p, "T3_n_times") == 0).sum())
+        none = int((numeric_column(p, "T3_n_times") == 0).sum())
         if none:
             ax3.plot([], [], " ", label=f"{none} pairs without a compared time (fail)")
         ax3.legend(loc="lower right")
     else:
-        _note(ax3, "no pair with a time valid in both runs")
+        note(ax3, "no pair with a time valid in both runs")
 
     # T3: the shift of the spectrum and how many times were compared
-    shift = _column(p, "T3_shift")
-    n_t, n_x = _column(p, "T3_n_times"), _column(p, "T3_excluded")
+    shift = numeric_column(p, "T3_shift")
+    n_t, n_x = numeric_column(p, "T3_n_times"), numeric_column(p, "T3_excluded")
     fin = shift[np.isfinite(shift)]
     axs.set_xlabel("T3_shift: max |λ_F − λ_S| over compared times [1/s]")
     axs.set_ylabel("pairs [count]")
@@ -173,21 +173,21 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         axs.hist(shown, bins=bins, color=NEUTRAL_COLOR, edgecolor="w", linewidth=0.5)
         axs.set_xscale("log")
         axs.xaxis.set_major_formatter(_PlainLogFormatter())
-        axs.plot([], [], " ", label=f"compared times per pair: median {_num(np.nanmedian(n_t))}, "
-                                    f"excluded median {_num(np.nanmedian(n_x))}")
+        axs.plot([], [], " ", label=f"compared times per pair: median {fmt_num(np.nanmedian(n_t))}, "
+                                    f"excluded median {fmt_num(np.nanmedian(n_x))}")
         if zero:
             axs.plot([], [], " ", label=f"{zero} below {SHIFT_FLOOR:g} 1/s (S = F) drawn at it")
         axs.legend(loc="upper left")
         axs.yaxis.set_major_locator(MaxNLocator(integer=True))
     else:
-        _note(axs, "no compared time in any pair")
+        note(axs, "no compared time in any pair")
 
     # the internal dynamics: the (v, h) Jacobian, not part of the verdict
-    si, fi = _column(p, "internal_max_re_simplified"), _column(p, "internal_max_re_full")
+    si, fi = numeric_column(p, "internal_max_re_simplified"), numeric_column(p, "internal_max_re_full")
     oki = np.isfinite(si) & np.isfinite(fi)
     axi.set_xlabel("internal (v, h): max Re λ, simplified [1/s]")
     axi.set_ylabel("internal (v, h): max Re λ, full [1/s]")
-    flags = ", ".join(f"B1_{ch} {int(_flag(p, f'B1_{ch}_pass').sum())}/{len(p)}"
+    flags = ", ".join(f"B1_{ch} {int(flag_value(p, f'B1_{ch}_pass').sum())}/{len(p)}"
                       for ch in adequacy.INTERNAL_CHANNELS)
     listed = [ch for ch in adequacy.INTERNAL_CHANNELS if ch in ctx.channels]
     axi.set_title("internal dynamics " + ("(in the verdict: " + ", ".join(listed) + ")" if listed
@@ -204,7 +204,7 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         axi.plot([], [], " ", label="the speed mode the design leaves uncontrolled (near 0)")
         axi.legend(loc="upper left")
     else:
-        _note(axi, "no valid time")
+        note(axi, "no valid time")
     fig.suptitle("Topological equivalence on the canonical spectrum: attractivity (T4), "
                  "signature (T3), internal dynamics")
     return fig

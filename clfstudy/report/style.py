@@ -3,7 +3,7 @@
 Everything here is about how a page looks, not what it shows: the matplotlib settings
 :data:`RC` applied around the drawing, the colour of each model (:data:`MODEL_COLORS`),
 empty :class:`~matplotlib.figure.Figure` pages, notes, and monospace text blocks and
-pages (:func:`_text_page`) placed by line counts.
+pages (:func:`text_page`) placed by line counts.
 """
 from __future__ import annotations
 
@@ -67,11 +67,11 @@ TEXT_LINES = 46
 """Lines of a text block on a page before it is truncated."""
 
 
-def _wrap(text: str, width: int = TEXT_WIDTH, indent: str = "") -> list[str]:
+def wrap_text(text: str, width: int = TEXT_WIDTH, indent: str = "") -> list[str]:
     return textwrap.wrap(text, width=width, initial_indent=indent, subsequent_indent=indent) or [indent]
 
 
-def _clip(lines: list[str], n: int = TEXT_LINES, width: int = 2 * TEXT_WIDTH) -> list[str]:
+def clip(lines: list[str], n: int = TEXT_LINES, width: int = 2 * TEXT_WIDTH) -> list[str]:
     """At most ``n`` lines of at most ``width`` characters, saying what was left out."""
     lines = [ln if len(ln) <= width else ln[: width - 1] + "…" for ln in lines]
     if len(lines) > n:
@@ -82,7 +82,7 @@ def _clip(lines: list[str], n: int = TEXT_LINES, width: int = 2 * TEXT_WIDTH) ->
 # --------------------------------------------------------------------------- #
 # Figures and text pages
 # --------------------------------------------------------------------------- #
-def _figure(size: tuple[float, float] = PAGE_SIZE) -> Figure:
+def figure(size: tuple[float, float] = PAGE_SIZE) -> Figure:
     return Figure(figsize=size, layout="constrained")
 
 
@@ -90,7 +90,7 @@ _TITLE_LINE_IN = 0.24
 """Height of a line of a figure's suptitle [in] (12 pt with spacing)."""
 
 
-def _fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: bool = False,
+def fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: bool = False,
                   left: float = 0.06, right: float = 0.985, wspace: float = 0.35,
                   hspace: float = 0.45, bottom_in: float = 0.55) -> Figure:
     """A page laid out by fixed margins, not by a layout engine.
@@ -108,18 +108,18 @@ def _fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: bo
     return fig
 
 
-def _fit_title(fig: Figure, text: str) -> str:
+def fit_title(fig: Figure, text: str) -> str:
     """``text`` with each line wrapped to the figure's width (a narrow map page cuts no title)."""
     chars = max(40, int(fig.get_figwidth() * 72 / (0.56 * RC["figure.titlesize"])))
     return "\n".join("\n".join(textwrap.wrap(line, chars) or [""]) for line in text.split("\n"))
 
 
-def _note(ax, text: str, **kw) -> None:
+def note(ax, text: str, **kw) -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, wrap=True,
             fontsize=kw.pop("fontsize", 10.5), color=kw.pop("color", "0.3"), in_layout=False, **kw)
 
 
-def _text_block(ax, lines: Sequence[str], title: str | None = None) -> None:
+def text_block(ax, lines: Sequence[str], title: str | None = None) -> None:
     ax.set_axis_off()
     if title:
         ax.set_title(title, loc="left", fontweight="bold")
@@ -128,12 +128,12 @@ def _text_block(ax, lines: Sequence[str], title: str | None = None) -> None:
             family="monospace", fontsize=TEXT_SIZE, linespacing=1.25, in_layout=False)
 
 
-def _text_color(rgba) -> str:
+def text_color(rgba) -> str:
     r, g, b = rgba[:3]
     return "k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w"
 
 
-def _text_page(title: str, columns: Sequence[tuple[str, list[str]]],
+def text_page(title: str, columns: Sequence[tuple[str, list[str]]],
                bottom: tuple[str, list[str]] | None = None) -> Figure:
     """A page of monospace text: one or two columns, then an optional full-width block.
 
@@ -162,5 +162,5 @@ def _text_page(title: str, columns: Sequence[tuple[str, list[str]]],
     return fig
 
 
-_HALF_CHARS = int((PAGE_SIZE[0] / 2 - 1.5 * _MARGIN_IN) / _CHAR_IN)
-_FULL_CHARS = int((PAGE_SIZE[0] - 2 * _MARGIN_IN) / _CHAR_IN)
+HALF_CHARS = int((PAGE_SIZE[0] / 2 - 1.5 * _MARGIN_IN) / _CHAR_IN)
+FULL_CHARS = int((PAGE_SIZE[0] - 2 * _MARGIN_IN) / _CHAR_IN)

@@ -1,8 +1,8 @@
 """Values of the stored tables as text and numbers: formatting, units, metric columns, verdicts.
 
 No drawing here: helpers that turn cells of runs / pairs into keys, compact numbers and
-labels with units (:func:`_num`, :func:`_unit`, :func:`_value_text`), numeric columns
-(:func:`_column`, :func:`_b3_max`), flags (:func:`_flag`, :func:`_truthy`) and the text of
+labels with units (:func:`fmt_num`, :func:`unit_label`, :func:`value_text`), numeric columns
+(:func:`numeric_column`, :func:`b3_max`), flags (:func:`flag_value`, :func:`truthy`) and the text of
 a pair's verdict.
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ LIMITS = {"B1": adequacy.B1_LIMIT, "B2": adequacy.B2_LIMIT, "B3": adequacy.B3_LI
           "B4": adequacy.B4_LIMIT}
 """Pass limits of the bounded-difference metrics [-]."""
 
-_FLAT_NOMINAL = {f"{g}.{k}": v for g, sub in NOMINAL_CASE.items() for k, v in sub.items()}
+FLAT_NOMINAL = {f"{g}.{k}": v for g, sub in NOMINAL_CASE.items() for k, v in sub.items()}
 
 
 # --------------------------------------------------------------------------- #
@@ -39,7 +39,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _hashable(value: Any) -> Any:
+def hashable(value: Any) -> Any:
     """A value usable as a dict key: NaN / NA -> None, numpy scalars -> Python, lists -> JSON."""
     if isinstance(value, (np.ndarray, list, tuple)):
         return json.dumps(_plain(value), sort_keys=True)
@@ -56,15 +56,15 @@ def _hashable(value: Any) -> Any:
     return value
 
 
-def _is_number(value: Any) -> bool:
+def is_number(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def _num(x: Any, digits: int = 4) -> str:
+def fmt_num(x: Any, digits: int = 4) -> str:
     """A compact number: ``45200``, ``0.3``, ``1.11``, ``1e-07``, ``n/a`` for NaN."""
     if x is None:
         return "n/a"
-    if not _is_number(x):
+    if not is_number(x):
         return str(x)
     x = float(x)
     if not math.isfinite(x):
@@ -74,7 +74,7 @@ def _num(x: Any, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
-def _unit(column: str) -> str:
+def unit_label(column: str) -> str:
     """The unit of an input or pair column for a label (``-`` for dimensionless)."""
     if column == "engine.schedule":
         return "kN, step time s"
@@ -86,7 +86,7 @@ BELIEF_PREFIX = "controller."
 """Inputs under this prefix are the controller's beliefs, not the plant's values."""
 
 
-def _label(column: str) -> str:
+def input_label(column: str) -> str:
     """The name of an input in labels: ``belief: mass`` for ``controller.aircraft.mass``."""
     if column.startswith(BELIEF_PREFIX):
         return "belief: " + column[len(BELIEF_PREFIX):].split(".", 1)[-1]
@@ -109,13 +109,13 @@ def _schedule_text(text: str) -> str:
     return "→".join(parts) + " kN@s"
 
 
-def _value_text(column: str, value: Any) -> str:
-    value = _hashable(value)
+def value_text(column: str, value: Any) -> str:
+    value = hashable(value)
     if value is None:
         return "n/a"
     if column == "engine.schedule" and isinstance(value, str):
         return _schedule_text(value)
-    return _num(value)
+    return fmt_num(value)
 
 
 # --------------------------------------------------------------------------- #
@@ -126,58 +126,58 @@ def _finite(values: Any) -> np.ndarray:
     return arr[np.isfinite(arr)]
 
 
-def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
+def numeric_column(frame: pd.DataFrame, name: str) -> np.ndarray:
     """A numeric column as float (NaN where missing or not a number)."""
     if name not in frame:
         return np.full(len(frame), np.nan)
     return pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)
 
 
-def _b3_max(pairs: pd.DataFrame, channels: Sequence[str]) -> np.ndarray:
+def b3_max(pairs: pd.DataFrame, channels: Sequence[str]) -> np.ndarray:
     cols = [f"B3_{ch}" for ch in channels if f"B3_{ch}" in pairs]
     if not cols:
         return np.full(len(pairs), np.nan)
-    block = np.column_stack([_column(pairs, c) for c in cols])
+    block = np.column_stack([numeric_column(pairs, c) for c in cols])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmax(block, axis=1)
 
 
-def _flag(frame: pd.DataFrame, column: str) -> pd.Series:
+def flag_value(frame: pd.DataFrame, column: str) -> pd.Series:
     if column not in frame:
         return pd.Series(False, index=frame.index)
-    return frame[column].map(lambda v: bool(v) if _hashable(v) is not None else False).astype(bool)
+    return frame[column].map(lambda v: bool(v) if hashable(v) is not None else False).astype(bool)
 
 
 def non_discriminating(pairs: pd.DataFrame) -> list[str]:
     """The checks that pass in every pair: in this study they did not discriminate."""
     if pairs is None or not len(pairs):
         return []
-    return [c for c in adequacy.CHECKS if f"{c}_pass" in pairs and bool(_flag(pairs, f"{c}_pass").all())]
+    return [c for c in adequacy.CHECKS if f"{c}_pass" in pairs and bool(flag_value(pairs, f"{c}_pass").all())]
 
 
 # --------------------------------------------------------------------------- #
 # Verdicts
 # --------------------------------------------------------------------------- #
-def _verdict_text(pair: Mapping) -> str:
+def verdict_text(pair: Mapping) -> str:
     if not pair:
         return "no pair"
-    failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and not _truthy(pair[f"{c}_pass"])]
-    if _truthy(pair.get("adequate")):
+    failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and not truthy(pair[f"{c}_pass"])]
+    if truthy(pair.get("adequate")):
         return "adequate" + (f" (fails {', '.join(failed)}, outside the verdict)" if failed else "")
     return "not adequate" + (f" (fails {', '.join(failed)})" if failed else "")
 
 
-def _truthy(value: Any) -> bool:
-    value = _hashable(value)
+def truthy(value: Any) -> bool:
+    value = hashable(value)
     return bool(value) if value is not None else False
 
 
-def _worst_channel(pair: Mapping, channels: Sequence[str]) -> str:
+def worst_channel(pair: Mapping, channels: Sequence[str]) -> str:
     best, name = -np.inf, ""
     for ch in channels:
         v = pair.get(f"B1_{ch}")
-        v = float(v) if _is_number(_hashable(v)) else np.nan
+        v = float(v) if is_number(hashable(v)) else np.nan
         if np.isfinite(v) and v > max(best, 0.0):  # no worst channel when all are 0
             best, name = v, ch
     return name

@@ -1,7 +1,7 @@
 """Durable atomic file writes and the Parquet write options.
 
 A file is written to a hidden temp name in its final directory (ending
-in ``_TMP_SUFFIX``), flushed, fsynced and renamed over its final name; the
+in ``TMP_SUFFIX``), flushed, fsynced and renamed over its final name; the
 directory is fsynced after the rename.  A crash leaves either the old file or
 the new one, plus at most a temp file that the next run removes.
 
@@ -28,10 +28,10 @@ trajectory it would cost more than half of the write time and make the files lar
 STATISTICS_COLUMNS = ["case_id", "model", "t", "status"]
 """Columns whose row-group statistics are written (the readers' filters prune by case id);
 statistics of every float column of a trajectory would cost a third of the write time."""
-_TMP_SUFFIX = ".tmp"
+TMP_SUFFIX = ".tmp"
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY | NOFOLLOW)
     try:
         os.fsync(fd)
@@ -40,10 +40,10 @@ def _fsync_dir(path: Path) -> None:
 
 
 def _tmp_path(final: Path) -> Path:
-    return final.with_name(f".{final.name}.{os.getpid()}-{secrets.token_hex(4)}{_TMP_SUFFIX}")
+    return final.with_name(f".{final.name}.{os.getpid()}-{secrets.token_hex(4)}{TMP_SUFFIX}")
 
 
-def _dictionary(table: pa.Table) -> list[str]:
+def dictionary_array(table: pa.Table) -> list[str]:
     return [name for name in DICTIONARY_COLUMNS if name in table.column_names]
 
 
@@ -59,7 +59,7 @@ def _open_new(path: Path, mode: str, **kwargs: Any):
     return os.fdopen(fd, mode, **kwargs)
 
 
-def _write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
+def write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
     """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path."""
     tmp = _tmp_path(final)
     try:
@@ -74,25 +74,25 @@ def _write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
 
 
 def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
-    tmp = _write_tmp(final, write, text=text)
+    tmp = write_tmp(final, write, text=text)
     try:
         os.replace(tmp, final)
     finally:
         tmp.unlink(missing_ok=True)
-    _fsync_dir(final.parent)
+    fsync_dir(final.parent)
 
 
-def _parquet_writer(table: pa.Table):
+def parquet_writer(table: pa.Table):
     def write(fh) -> None:
-        pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary(table),
+        pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=dictionary_array(table),
                        write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names],
                        row_group_size=max(1, table.num_rows))
     return write
 
 
-def _write_parquet_atomic(table: pa.Table, final: Path) -> None:
-    _write_atomic(final, _parquet_writer(table))
+def write_parquet_atomic(table: pa.Table, final: Path) -> None:
+    _write_atomic(final, parquet_writer(table))
 
 
-def _write_text_atomic(text: str, final: Path) -> None:
+def write_text_atomic(text: str, final: Path) -> None:
     _write_atomic(final, lambda fh: fh.write(text), text=True)

@@ -32,7 +32,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .atomic import COMPRESSION, STATISTICS_COLUMNS, _dictionary, _fsync_dir
+from .atomic import COMPRESSION, STATISTICS_COLUMNS, dictionary_array, fsync_dir
 from ..trajectory import MODELS
 from .resultsdir import ResultsDir
 from .schema import TRAJECTORY_SCHEMA
@@ -88,7 +88,7 @@ def recover(rd: ResultsDir) -> None:
     staging, old = rd.root / STAGING_DIR, rd.root / OLD_TRAJECTORIES_DIR
     if staging.exists() and not rd.trajectories.exists() and old.exists():
         os.replace(staging, rd.trajectories)  # the swap was cut between its two renames
-        _fsync_dir(rd.root)
+        fsync_dir(rd.root)
     _rmtree(staging)
     _rmtree(old)
     _rmtree(rd.root / OLD_PARTS_DIR)
@@ -143,7 +143,7 @@ def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
             state["fh"] = open(out_dir / f"{DATA_PREFIX}{state['files']:04d}.parquet", "wb")
             state["writer"] = pq.ParquetWriter(
                 state["fh"], TRAJECTORY_SCHEMA, compression=COMPRESSION,
-                use_dictionary=_dictionary(table),
+                use_dictionary=dictionary_array(table),
                 write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names])
         start = 0
         while start < table.num_rows:
@@ -172,7 +172,7 @@ def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
     finally:
         if state["fh"] is not None:
             state["fh"].close()
-    _fsync_dir(out_dir)
+    fsync_dir(out_dir)
     return state["files"]
 
 
@@ -205,15 +205,15 @@ def compact(rd: ResultsDir) -> dict[str, int]:
         with ThreadPoolExecutor(max_workers=max(1, len(models))) as pool:
             list(pool.map(one, models))
         pa.default_memory_pool().release_unused()  # the chunks' memory back to the system
-        _fsync_dir(staging)
+        fsync_dir(staging)
         old = rd.root / OLD_TRAJECTORIES_DIR
         os.replace(rd.trajectories, old)
         os.replace(staging, rd.trajectories)
-        _fsync_dir(rd.root)
+        fsync_dir(rd.root)
         ResultsDir.move_foreign(old, rd.trajectories)  # the user's files stay where they were
         _rmtree(old)
     if rd.parts.exists():
         os.replace(rd.parts, rd.root / OLD_PARTS_DIR)
-        _fsync_dir(rd.root)
+        fsync_dir(rd.root)
         _rmtree(rd.root / OLD_PARTS_DIR)
     return counts

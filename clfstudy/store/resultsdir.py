@@ -24,7 +24,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .atomic import NOFOLLOW, _TMP_SUFFIX, _write_parquet_atomic, _write_text_atomic
+from .atomic import NOFOLLOW, TMP_SUFFIX, write_parquet_atomic, write_text_atomic
 from .schema import TRAJECTORY_SCHEMA, units, with_units
 from .verify import entry_problem, read_checked, verify_part
 from ..trajectory import MODELS, STATUSES
@@ -71,7 +71,7 @@ BATCH_METADATA_KEY = b"clfstudy.batch"
 """Schema metadata key of a runs part: JSON ``{"pairs": rows, "trajectories": {model: rows}}``,
 what the batch's other parts hold (checked on resume)."""
 _OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json)"
-                         r"\.\d+-[0-9a-f]+" + re.escape(_TMP_SUFFIX) + "$")
+                         r"\.\d+-[0-9a-f]+" + re.escape(TMP_SUFFIX) + "$")
 
 HASH_COMMENT = "# clfstudy study_hash:"
 """Prefix of the trailing comment of ``study.yaml`` that records the study hash."""
@@ -334,7 +334,7 @@ class ResultsDir:
             if d.is_dir() and not d.is_symlink():
                 plan += [p for p in d.iterdir() if _PART_RE.match(p.name) or _DATA_RE.match(p.name)
                          or p.name == SESSION_FILE
-                         or (p.name.startswith(".") and p.name.endswith(_TMP_SUFFIX))]
+                         or (p.name.startswith(".") and p.name.endswith(TMP_SUFFIX))]
         for path in plan:
             if entry_problem(path) is None:  # a regular file (never a link, never a directory)
                 path.unlink(missing_ok=True)
@@ -393,7 +393,7 @@ class ResultsDir:
     def ensure_study_yaml(self, study: Any) -> None:
         """Write ``study.yaml`` when it is absent or does not carry this study's hash (damaged)."""
         if self._yaml_hash() != study.study_hash:
-            _write_text_atomic(_study_yaml_text(study), self.study_yaml)
+            write_text_atomic(_study_yaml_text(study), self.study_yaml)
 
     def begin(self, study: Any, case_order: Sequence[str] | None = None,
               models: Sequence[str] | None = None) -> ResumeState:
@@ -476,7 +476,7 @@ class ResultsDir:
         """
         for d in self._part_dirs():
             for path in d.iterdir():
-                if path.name.startswith(".") and path.name.endswith(_TMP_SUFFIX) and \
+                if path.name.startswith(".") and path.name.endswith(TMP_SUFFIX) and \
                         entry_problem(path) is None:
                     path.unlink(missing_ok=True)
         files = list(self._part_files())
@@ -586,7 +586,7 @@ class ResultsDir:
                     empty = walk(Path(entry.path)) and empty
                 elif entry.is_file(follow_symlinks=False) and (
                         _PART_RE.match(entry.name) or _DATA_RE.match(entry.name)
-                        or entry.name == SESSION_FILE or entry.name.endswith(_TMP_SUFFIX)):
+                        or entry.name == SESSION_FILE or entry.name.endswith(TMP_SUFFIX)):
                     os.unlink(entry.path)
                 else:
                     empty = False
@@ -613,7 +613,7 @@ class ResultsDir:
                 os.rename(entry.path, target)  # a directory of the user's, whole
             elif not (entry.is_file(follow_symlinks=False) and (
                     _PART_RE.match(entry.name) or _DATA_RE.match(entry.name)
-                    or entry.name.endswith(_TMP_SUFFIX))) and not os.path.lexists(target):
+                    or entry.name.endswith(TMP_SUFFIX))) and not os.path.lexists(target):
                 os.rename(entry.path, target)
 
     def compacted_files(self) -> list[Path]:
@@ -675,7 +675,7 @@ class ResultsDir:
                 table_units["pairs"] = units(pq.read_schema(self.pairs_path))
             table_units["trajectories"] = units(TRAJECTORY_SCHEMA)
             log.warning("%s was damaged; rewritten from the tables", self.units_path)
-            _write_text_atomic(json.dumps(table_units, indent=1) + "\n", self.units_path)
+            write_text_atomic(json.dumps(table_units, indent=1) + "\n", self.units_path)
         return None
 
     def write_manifest(self, manifest: Mapping[str, Any]) -> None:
@@ -683,7 +683,7 @@ class ResultsDir:
         file are reused), so that the manifest still says how the run ended."""
         text = json.dumps(manifest, indent=2, sort_keys=False) + "\n"
         try:
-            _write_text_atomic(text, self.manifest_path)
+            write_text_atomic(text, self.manifest_path)
         except OSError as exc:
             if exc.errno not in (errno.ENOSPC, errno.EDQUOT) or not os.path.lexists(self.manifest_path):
                 raise
@@ -765,7 +765,7 @@ class ResultsDir:
         if name not in (BOUNDARY_FILE, SENSITIVITY_FILE):
             raise ValueError(f"{name!r} is not a derived table of a results directory")
         path = self.root / name
-        _write_parquet_atomic(with_units(table), path)
+        write_parquet_atomic(with_units(table), path)
         return path
 
     def consolidate(self, case_order: Sequence[str], *,
@@ -787,15 +787,15 @@ class ResultsDir:
         if runs is None:
             return counts
         runs = with_units(_sorted(runs, rank, mrank, self.root, ("case_id", "model")))
-        _write_parquet_atomic(runs, self.runs_path)
+        write_parquet_atomic(runs, self.runs_path)
         pairs = self._read_parts("pairs")
         table_units = {"runs": units(runs.schema)}
         if pairs is not None:
             pairs = with_units(_sorted(pairs, rank, mrank, self.root, ("case_id",)))
-            _write_parquet_atomic(pairs, self.pairs_path)
+            write_parquet_atomic(pairs, self.pairs_path)
             table_units["pairs"] = units(pairs.schema)
         table_units["trajectories"] = units(TRAJECTORY_SCHEMA)
-        _write_text_atomic(json.dumps(table_units, indent=1) + "\n", self.units_path)
+        write_text_atomic(json.dumps(table_units, indent=1) + "\n", self.units_path)
         for status in runs.column("status").to_pylist():
             counts[status] = counts.get(status, 0) + 1
         return counts

@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 
 import pyarrow as pa
 
-from .atomic import NOFOLLOW, _fsync_dir, _parquet_writer, _write_tmp
+from .atomic import NOFOLLOW, fsync_dir, parquet_writer, write_tmp
 from .resultsdir import BATCH_METADATA_KEY, ResultsDir
 from .schema import rows_to_table, trajectories_table
 
@@ -82,7 +82,7 @@ class BatchWriter:
             self.abort()
 
     def _stage(self, table: pa.Table, final: Path) -> Path:
-        return _write_tmp(final, _parquet_writer(table))
+        return write_tmp(final, parquet_writer(table))
 
     def _replace_all(self, staged: list[tuple[Path, Path]]) -> bool:
         try:
@@ -98,11 +98,11 @@ class BatchWriter:
                     os.replace(tmp, final)
             for d in sorted({final.parent for _, final in staged}):
                 if d != self.dir.parts:
-                    _fsync_dir(d)  # the trajectories are durable before the done marker
+                    fsync_dir(d)  # the trajectories are durable before the done marker
             for tmp, final in staged:
                 if final.parent == self.dir.parts:  # pairs, then runs (the done marker) last
                     os.replace(tmp, final)
-            _fsync_dir(self.dir.parts)
+            fsync_dir(self.dir.parts)
             return True
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
