@@ -37,7 +37,7 @@ from .aircraft import CaseParams
 from .control import (C_DM_LIMITED, C_DP_LIMITED, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, phi_terms,
                       reference)
 from .model import (A4, B_RHO_SCALE, MODEL_CY_DM, N_STATE, PITCH_REF, density_and_slope, param_vector,
-                    set_thrust)
+                    set_thrust, thrust_at)
 
 CONTROLLED_INDEX = np.array([1, 2, 3, 5])
 """Positions of x_c = (theta, alpha, q, dP) in the state (v, theta, alpha, q, h, dP)."""
@@ -150,11 +150,7 @@ def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, val
     B = np.empty((4, 4))
     Ji = np.empty((2, 2))
     for k in range(t.shape[0]):
-        thrust = seg_P[0]
-        for s in range(seg_t.shape[0]):
-            if t[k] >= seg_t[s]:
-                thrust = seg_P[s]
-        set_thrust(p, thrust)  # the controller's thrust too, when it follows the schedule
+        set_thrust(p, thrust_at(t[k], seg_t, seg_P))  # the controller's too, when it follows the schedule
         for i in range(N_STATE):
             y[i] = Y[k, i]
         closed_loop_rhs(t[k], y, p, dy2, work)  # the base point: its record and rates

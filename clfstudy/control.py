@@ -65,6 +65,18 @@ def reference(t, p):
 
 
 @njit(**KERNEL_OPTIONS)
+def safeguarded_step(x, f, df, newton_ok, lo, hi):
+    """One step of safeguarded Newton inside the bracket ``[lo, hi]`` (already updated by the
+    caller with the sign of ``f`` at ``x``): Newton's ``x - f / df`` when ``newton_ok`` and it
+    stays in the bracket, else the bisection point.  Returns the new point and whether the
+    iteration has converged (a step or a bracket of at most :data:`ROOT_XTOL`)."""
+    x_new = x - f / df if newton_ok else 0.5 * (lo + hi)
+    if not (lo <= x_new <= hi):
+        x_new = 0.5 * (lo + hi)
+    return x_new, abs(x_new - x) <= ROOT_XTOL or hi - lo <= ROOT_XTOL
+
+
+@njit(**KERNEL_OPTIONS)
 def _f_alpha(a, c1, c2, dP):
     # dF/da with F(a) = c1 sin(a + dP) + c2 sin(2a) + c0.
     return c1 * math.cos(a + dP) + 2.0 * c2 * math.cos(2.0 * a)
@@ -94,10 +106,8 @@ def fold_angle(c1, c2, dP):
         else:
             hi = a
         df = -c1 * math.sin(a + dP) - 4.0 * c2 * math.sin(2.0 * a)
-        a_new = a - f / df if df < 0.0 else 0.5 * (lo + hi)
-        if not (lo <= a_new <= hi):
-            a_new = 0.5 * (lo + hi)
-        if abs(a_new - a) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
+        a_new, done = safeguarded_step(a, f, df, df < 0.0, lo, hi)
+        if done:
             return a_new
         a = a_new
     return a
@@ -167,10 +177,8 @@ def solve_phi_bracketed(c0, c1, c2, dP, guess):
         else:
             hi = a
         df = _f_alpha(a, c1, c2, dP)
-        a_new = a - f / df if df > 0.0 else 0.5 * (lo + hi)
-        if not (lo <= a_new <= hi):
-            a_new = 0.5 * (lo + hi)
-        if abs(a_new - a) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
+        a_new, done = safeguarded_step(a, f, df, df > 0.0, lo, hi)
+        if done:
             return a_new, False
         a = a_new
     return a, False
@@ -345,10 +353,8 @@ def trim_nozzle(y, p, target, lo, hi):
         else:
             hi = d
         slope = slope_scale * math.cos(x[2] + d)
-        d_new = d - r / slope if slope != 0.0 else 0.5 * (lo + hi)
-        if not (lo <= d_new <= hi):
-            d_new = 0.5 * (lo + hi)
-        if abs(d_new - d) <= ROOT_XTOL or hi - lo <= ROOT_XTOL:
+        d_new, done = safeguarded_step(d, r, slope, slope != 0.0, lo, hi)
+        if done:
             return d_new, r_lo, r_hi
         d = d_new
     return d, r_lo, r_hi

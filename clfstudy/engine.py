@@ -25,7 +25,7 @@ from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import CaseParams, resolve
 from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
                       N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind, control_law, initial_state)
-from .model import MODEL_CY_DM, N_STATE, param_vector, set_thrust
+from .model import MODEL_CY_DM, N_STATE, param_vector, set_thrust, thrust_at
 from .trajectory import RunResult
 from .wind import wind_series, wind_table
 
@@ -334,11 +334,7 @@ def controller_outputs(p0, seg_t, seg_P, t_out, Y, n_filled, A):
     """The controller record at each output sample (thrust right-continuous in t)."""
     p = p0.copy()
     for k in range(n_filled):
-        thrust = seg_P[0]
-        for s in range(seg_t.shape[0]):
-            if t_out[k] >= seg_t[s]:
-                thrust = seg_P[s]
-        set_thrust(p, thrust)
+        set_thrust(p, thrust_at(t_out[k], seg_t, seg_P))
         control_law(t_out[k], Y[k], p, A[k])
 
 

@@ -33,7 +33,7 @@ from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
 from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams
-from .trajectory import STATE_NAMES
+from .trajectory import MODEL_CY_DM, STATE_NAMES
 
 N_STATE = len(STATE_NAMES)
 
@@ -45,8 +45,6 @@ N_STATE = len(STATE_NAMES)
  B_RHO_SCALE, B_THRUST_FOLLOWS) = range(25, 40)
 N_PARAMS = 40
 
-MODEL_CY_DM = {"simplified": False, "full": True}
-"""Registry of plant models: whether the plant's lift sees the stabilizer (CY_dm term)."""
 
 V_GUARD = 1.0
 """Smallest airspeed used as a divisor [m/s]; the envelope ends a run at 10 m/s."""
@@ -108,6 +106,17 @@ def set_thrust(p, thrust):
     p[THRUST] = thrust
     if p[B_THRUST_FOLLOWS] != 0.0:
         p[B_THRUST] = thrust
+
+
+@njit(**KERNEL_OPTIONS)
+def thrust_at(t, seg_t, seg_P):
+    """The thrust in force at ``t`` [N] of the schedule ``seg_t`` [s], ``seg_P`` [N] (steps are
+    right-continuous: a step's thrust holds from its start time on)."""
+    thrust = seg_P[0]
+    for s in range(seg_t.shape[0]):
+        if t >= seg_t[s]:
+            thrust = seg_P[s]
+    return thrust
 
 
 @njit(**KERNEL_OPTIONS)

@@ -13,8 +13,11 @@ import numpy as np
 STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
 """The state vector ``y`` of every kernel, in order [m/s, rad, rad, rad/s, m, rad]."""
 
-MODELS = ("simplified", "full")
-"""Registry of plant models: the simplified model (1)-(3) and the full model (1)-(2)."""
+MODEL_CY_DM = {"simplified": False, "full": True}
+"""The registry of plant models: name -> whether the plant's lift sees the stabilizer (the
+CY_dm term of (2)); the simplified model (3) is the full one with CY_dm = 0."""
+MODELS = tuple(MODEL_CY_DM)
+"""The plant models in registry order: the simplified model (1)-(3) and the full model (1)-(2)."""
 
 STATUSES = ("completed", "diverged", "solver_failed", "error")
 """Run outcomes.  ``diverged``: left the flight envelope; ``solver_failed``: step size
