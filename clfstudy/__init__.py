@@ -37,7 +37,8 @@ entry points:
 * :mod:`.pipeline` — one case: both runs, their rows, the pair's metrics;
 * :mod:`.store` — the results directory: tables and units, durable writes and locks, the
   manifest, the writer, verification, compaction, the reader;
-* :mod:`.runner` — batches, backends, resume, progress; :mod:`.refine`,
+* :mod:`.executors` — one batch in a worker and the backends (serial, loky, dask);
+* :mod:`.runner` — the batches of a study, resume, the manifest, progress; :mod:`.refine`,
   :mod:`.sensitivity` — boundary refinement and sensitivity over a study;
 * :mod:`.report` — the figures, the PDF and the HTML page; :mod:`.casework` — one stored
   case again (rerun, show);
@@ -173,7 +174,7 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
     jobs : int, optional
         Processes that run cases; default all cores.
     backend : {"loky", "dask", "serial"}
-        How cases run in parallel (:data:`clfstudy.runner.BACKENDS`).
+        How cases run in parallel (:data:`clfstudy.executors.BACKENDS`).
     scheduler : str, optional
         The address of a running dask scheduler (``backend="dask"``).
     force : bool

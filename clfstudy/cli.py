@@ -222,7 +222,8 @@ def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
 def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
          scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
          worker_timeout: float, as_json: bool) -> None:
-    from .runner import BACKENDS, RunOptionError, WorkersUnavailable, run_study
+    from .executors import BACKENDS, WorkersUnavailable
+    from .runner import RunOptionError, run_study
     from .store import ResultsError
     from .study import StudyError
 

@@ -24,31 +24,25 @@ killed by the next one).
 """
 from __future__ import annotations
 
-import collections
-import dataclasses
 import functools
 import logging
 import math
 import os
-import queue as _queue
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 from . import store
+from .executors import BACKENDS, EXECUTORS, WORKER_TIMEOUT, BatchTask
 from .trajectory import MODELS, STATUSES
 
-__all__ = ["run_study", "StudySummary", "RunOptionError", "WorkersUnavailable", "BACKENDS",
-           "default_batch_size", "plan_batches", "run_batch", "BatchTask", "BatchReport",
+__all__ = ["run_study", "StudySummary", "RunOptionError", "default_batch_size", "plan_batches",
            "EnvironmentFailure", "check_study", "check_disk_space"]
 
 log = logging.getLogger("clfstudy")
 
-BACKENDS = ("loky", "dask", "serial")
-"""Registry of execution backends (the CLI's ``--backend`` choices)."""
 FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
 """Run statuses that make the exit code 1."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -58,9 +52,6 @@ MAX_BATCH_SIZE = 64
 of work, so little is lost to an interruption, and each batch costs a few fsyncs)."""
 BATCHES_PER_WORKER = 8
 """Default batches per worker: enough for load balance, few enough that dispatch is cheap."""
-THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "MKL_NUM_THREADS": "1"}
-"""One thread per worker process: the parallelism is across processes."""
 LOG_EVERY_FRACTION = 0.1
 """Without a terminal, a progress line every this fraction of the cases."""
 
@@ -96,263 +87,6 @@ def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> 
     return batches
 
 
-@dataclass(frozen=True)
-class BatchTask:
-    """Everything a worker needs for one batch (small and picklable)."""
-
-    root: str
-    bid: str
-    session: str
-    cases: tuple
-    models: tuple
-    tolerances: dict
-    channels: tuple
-    case_fn: Callable | None
-    input_types: dict
-    limit_threads: bool = True
-    adequacy: bool = True
-
-
-@dataclass(frozen=True)
-class BatchReport:
-    """What a worker sends back: ``(case_id, model, status)`` per run."""
-
-    bid: str
-    statuses: tuple
-    committed: bool
-    wall_s: float
-
-
-def _limit_threads() -> None:
-    # For a scheduler we did not start; before numba / BLAS start their pools.
-    for key, value in THREAD_ENV.items():
-        os.environ.setdefault(key, value)
-
-
-def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: float, adequacy: bool):
-    message = f"{type(exc).__name__}: {exc}"
-    runs = [{"case_id": case.case_id, "model": m, **case.inputs, "status": "error",
-             "message": message, "t_final": math.nan, "n_rhs": 0, "n_steps": 0,
-             "wall_s": wall} for m in models]
-    pair = None
-    if adequacy and set(MODELS) <= set(models):
-        pair = {"case_id": case.case_id, **case.inputs,
-                **{f"status_{m}": "error" for m in MODELS}, "reason": message,
-                "bounded": False, "equivalent": False, "adequate": False}
-    return runs, pair, {}
-
-
-def _run_case(case_fn: Callable, case: Any, task: BatchTask):
-    start = time.perf_counter()
-    try:
-        # adequacy: {enabled: false} is passed on; a case function without the keyword
-        # keeps working for studies that leave the metrics on
-        extra = {} if task.adequacy else {"adequacy": False}
-        outcome = case_fn(case, models=task.models, tolerances=task.tolerances,
-                          channels=task.channels, **extra)
-        runs = [dict(r) for r in outcome.runs]
-        for r in runs:
-            r.setdefault("case_id", case.case_id)
-        pair = None if outcome.pair is None or not task.adequacy else dict(outcome.pair)
-        trajectories = dict(outcome.trajectories or {})
-        if {r.get("model") for r in runs} != set(task.models):
-            raise ValueError(f"the case function returned runs for {[r.get('model') for r in runs]}, "
-                             f"expected one per model of {list(task.models)}")
-        return runs, pair, trajectories
-    except Exception as exc:  # noqa: BLE001 - a failed case is data (style rule 5)
-        return _error_outcome(case, task.models, exc, time.perf_counter() - start, task.adequacy)
-
-
-def run_batch(task: BatchTask) -> BatchReport:
-    """Run one batch and write its parts (executed in a worker)."""
-    if task.limit_threads:
-        _limit_threads()
-    start = time.perf_counter()
-    case_fn = task.case_fn
-    if case_fn is None:
-        from .pipeline import run_case as case_fn
-    writer = store.BatchWriter(task.root, task.bid, task.session, input_types=task.input_types)
-    statuses = []
-    try:
-        for case in task.cases:
-            runs, pair, trajectories = _run_case(case_fn, case, task)
-            writer.add(case.case_id, runs, pair, trajectories)
-            statuses.extend((case.case_id, r.get("model"), r.get("status")) for r in runs)
-        committed = writer.commit()
-    finally:
-        writer.abort()
-    return BatchReport(bid=task.bid, statuses=tuple(statuses), committed=committed,
-                       wall_s=time.perf_counter() - start)
-
-
-# --------------------------------------------------------------------------- backends
-def _serial(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
-    for task in tasks:
-        yield run_batch(task)
-
-
-def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
-    """``jobs`` processes: ``jobs - 1`` loky workers take batches from the front of the queue,
-    the parent itself takes them from the back.
-
-    The parent has its kernels loaded already (it checked every case's trim), so it computes
-    from the first moment, while each worker spends about a second starting (Python, numba,
-    pyarrow, the cached kernels).  Who runs a batch does not change its parts (they are
-    named by batch), so the results are the same as with any other backend.
-    """
-    queue = collections.deque(tasks)
-    if jobs <= 1:
-        while queue:
-            yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
-        return
-    reports: _queue.Queue = _queue.Queue()
-    stop = threading.Event()
-    worker_thread = threading.Thread(target=_loky_workers, args=(queue, jobs - 1, reports, stop),
-                                     name="clfstudy-loky", daemon=True)
-    worker_thread.start()
-    workers_done = False
-    try:
-        while queue:
-            try:
-                task = queue.pop()
-            except IndexError:  # the workers took the last one
-                break
-            yield run_batch(dataclasses.replace(task, limit_threads=False))
-            while not workers_done and not reports.empty():
-                workers_done = (yield from _forward(reports.get()))
-        while not workers_done:
-            workers_done = (yield from _forward(reports.get()))
-    finally:
-        if not workers_done:  # interrupted or failed: stop feeding, stop the workers
-            stop.set()
-            queue.clear()
-            _kill_loky_workers()
-
-
-_WORKERS_DONE = object()
-
-
-def _forward(item: Any) -> Iterator[BatchReport]:
-    """Yield a worker's report; re-raise a worker's error; True when the workers are done."""
-    if item is _WORKERS_DONE:
-        return True
-    if isinstance(item, BaseException):
-        raise item
-    yield item
-    return False
-
-
-def _loky_workers(queue: collections.deque, n_workers: int, reports: _queue.Queue,
-                  stop: threading.Event) -> None:
-    """Feed batches from the front of ``queue`` to ``n_workers`` loky processes (a thread).
-
-    joblib's reusable loky executor is used directly rather than through ``joblib.Parallel``,
-    which runs ``n_jobs=1`` in the calling thread instead of a process.  One batch is in
-    flight per worker, so that the parent can still take any batch not yet started.
-    """
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    from joblib.externals.loky import get_reusable_executor
-
-    try:
-        executor = get_reusable_executor(max_workers=n_workers, env=dict(THREAD_ENV))
-        pending: set = set()
-        while True:
-            while not stop.is_set() and len(pending) < n_workers:
-                try:
-                    task = queue.popleft()
-                except IndexError:
-                    break
-                pending.add(executor.submit(run_batch, task))
-            if not pending:
-                return
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                reports.put(future.result())
-    except BaseException as exc:  # noqa: BLE001 - handed to the main thread
-        reports.put(exc)
-    finally:
-        reports.put(_WORKERS_DONE)
-
-
-def _kill_loky_workers() -> None:
-    """Stop joblib's reusable loky executor, if one is running (batches in flight are lost:
-    they were not committed, and the next run recomputes them)."""
-    from joblib.externals.loky import reusable_executor
-
-    executor = reusable_executor._executor  # None when no executor was started
-    if executor is not None:
-        executor.shutdown(wait=False, kill_workers=True)
-
-
-WORKER_TIMEOUT = 60.0
-"""Default seconds a dask run waits while the cluster has no worker (at the start, or after
-losing them all) before it stops with :class:`WorkersUnavailable`."""
-WORKER_POLL = 2.0
-"""Seconds between two looks at the dask cluster's workers while waiting."""
-
-
-class WorkersUnavailable(RuntimeError):
-    """The dask cluster had no worker for longer than the timeout (an environment failure)."""
-
-
-def _worker_count(client: Any) -> int:
-    try:
-        return len(client.scheduler_info().get("workers", {}))
-    except Exception:  # noqa: BLE001 - an unreachable scheduler has no workers for us
-        return 0
-
-
-def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None, *,
-          worker_timeout: float = WORKER_TIMEOUT) -> Iterator[BatchReport]:
-    """Batches on a dask cluster; stops with :class:`WorkersUnavailable` when the cluster
-    has no worker for ``worker_timeout`` seconds (a line on the log meanwhile)."""
-    from distributed import Client, LocalCluster, wait
-
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None, env=dict(THREAD_ENV))
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    futures = []
-    try:
-        futures = [client.submit(run_batch, t, key=f"clfstudy-batch-{t.session}-{t.bid}",
-                                 pure=False) for t in tasks]
-        pending = set(futures)
-        idle_since: float | None = None
-        while pending:
-            try:
-                done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
-            except TimeoutError:  # nothing finished within the poll
-                done = set()
-            for future in done:
-                yield future.result()
-                future.release()
-            if done or _worker_count(client):
-                idle_since = None
-                continue
-            now = time.perf_counter()
-            idle_since = now if idle_since is None else idle_since
-            waited = now - idle_since
-            if waited >= worker_timeout:
-                raise WorkersUnavailable(
-                    f"the dask cluster {scheduler or '(local)'} has had no worker for "
-                    f"{waited:.0f} s ({len(pending)} batches not run); start workers "
-                    f"(dask worker {scheduler or 'ADDRESS'}) or raise --worker-timeout, and "
-                    f"run the same command again to resume")
-            log.warning("waiting for dask workers: none connected to %s for %.0f s (giving up "
-                        "after %.0f s)", scheduler or "the local cluster", waited, worker_timeout)
-    finally:
-        if futures:
-            client.cancel(futures)
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-
-_EXECUTORS = {"serial": _serial, "loky": _loky, "dask": _dask}
 
 
 # --------------------------------------------------------------------------- progress
@@ -594,7 +328,7 @@ _WORKER_DEATHS = ("TerminatedWorkerError", "BrokenProcessPool", "KilledWorker")
 def _execute(tasks: Sequence[BatchTask], backend: str, workers: int, scheduler: str | None,
              results: Any, bar: Any, worker_timeout: float = WORKER_TIMEOUT) -> None:
     """Run ``tasks`` on ``backend``; a dead worker process becomes :class:`EnvironmentFailure`."""
-    executor = _EXECUTORS[backend]
+    executor = EXECUTORS[backend]
     if backend == "dask":
         executor = functools.partial(executor, worker_timeout=worker_timeout)
     try:
@@ -796,7 +530,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     clfstudy.store.ResultsError
         ``out_dir`` holds another study's results (without ``force``), is not a
         results directory, or is in use by another run.
-    WorkersUnavailable
+    clfstudy.executors.WorkersUnavailable
         ``dask``: no worker for ``worker_timeout`` seconds (finished batches are kept).
     """
     if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) \
