@@ -35,7 +35,7 @@ from numba import njit
 from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
 from .aircraft import CaseParams
 from .control import (C_DM_LIMITED, C_DP_LIMITED, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, phi_terms,
-                      reference)
+                      theta_ref)
 from .model import (A4, B_RHO_SCALE, MODEL_CY_DM, N_STATE, PITCH_REF, density_and_slope, param_vector,
                     set_thrust, thrust_at)
 
@@ -65,7 +65,7 @@ def canonical_error(t, y, p, e, e_dot, dy, work):
     closed_loop_rhs(t, y, p, dy, work)
     rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])  # phi is the controller's: its density
     phi, _, F_a, F_t, F_theta, F_dP, F_v, F_h = phi_terms(t, y, p, rho, drho)
-    th_r, th_r1, _ = reference(t, p)
+    th_r, th_r1, _ = theta_ref(t, p)
     a4 = p[A4]
     pitch_bar = y[1] + y[2] - p[PITCH_REF]
     e[0] = y[1] - th_r

@@ -57,8 +57,9 @@ N_CONTROL = 8
 
 
 @njit(**KERNEL_OPTIONS)
-def reference(t, p):
-    """theta_r(t) and its first two derivatives [rad, rad/s, rad/s^2]."""
+def theta_ref(t, p):
+    """The theta reference theta_r(t) = theta_m (1 + sin(omega t)) and its first two
+    derivatives [rad, rad/s, rad/s^2]."""
     w, tm = p[OMEGA], p[THETA_M]
     s, c = math.sin(w * t), math.cos(w * t)
     return tm * (1.0 + s), tm * w * c, -tm * w * w * s
@@ -207,7 +208,7 @@ def phi_terms(t, y, p, rho, drho):
     v, theta, alpha, dP = y[0], y[1], y[2], y[5]
     vs = max(v, V_GUARD)
     m, P = p[B_MASS], p[B_THRUST]
-    th_r, th_r1, th_r2 = reference(t, p)
+    th_r, th_r1, th_r2 = theta_ref(t, p)
     a1 = p[A1]
     c1 = P / (m * vs)
     c2 = 0.5 * rho * v * p[B_S] * p[B_CY_A] / m

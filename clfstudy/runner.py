@@ -17,7 +17,7 @@ input (exit 2 in the CLI), ``OSError`` or :class:`EnvironmentFailure` when the
 machine failed (exit 3).
 
 Resume is verified: every finished batch's parts are checked before they are
-trusted, and again before consolidation (:meth:`clfstudy.store.ResultsDir.scan`);
+trusted, and again before consolidation (:meth:`clfstudy.store.ResultsDir.prune_and_scan`);
 a damaged batch runs again.  The manifest always says how the run ended
 (complete, interrupted, failed; a run killed without a word is recorded as
 killed by the next one).

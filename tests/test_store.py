@@ -245,7 +245,7 @@ def test_scan_removes_orphans_and_temp_files(parts_state, tmp_path):
     (copy / "parts" / "runs-00000004.parquet").unlink()
     tmp_file = copy / "trajectories" / "full" / ".part-00000008.parquet.123-ab.tmp"
     tmp_file.write_bytes(b"half a file")
-    done_ids, n_orphans, damaged = rd.scan()
+    done_ids, n_orphans, damaged = rd.prune_and_scan()
     assert damaged == []
     assert n_orphans == 3  # two trajectory parts and one pairs part
     assert not tmp_file.exists()

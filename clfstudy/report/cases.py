@@ -20,7 +20,7 @@ from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
 from .roles import ROLES
-from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, REFERENCE_STYLE, clip, fixed_figure,
+from .style import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figure,
                     note, text_block, text_page, wrap_text)
 from .values import (FLAT_NOMINAL, b3_max, numeric_column, hashable, is_number, fmt_num, truthy,
                      verdict_text, worst_channel)
@@ -192,10 +192,10 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     series = [("theta", "θ [deg]", _DEG), ("pitch", "pitch angle [deg]", _DEG),
               ("alpha", "α [deg]", _DEG), ("v", "v [m/s]", 1.0), ("h", "h [m]", 1.0)]
     if "theta_ref" in ref:
-        axd["theta"].plot(ref["t"], ref["theta_ref"] * _DEG, **REFERENCE_STYLE)
+        axd["theta"].plot(ref["t"], ref["theta_ref"] * _DEG, **COMMAND_STYLE)
     pitch_ref = row.get("maneuver.pitch_ref_deg")
     if is_number(hashable(pitch_ref)):
-        axd["pitch"].axhline(float(pitch_ref), **REFERENCE_STYLE)
+        axd["pitch"].axhline(float(pitch_ref), **COMMAND_STYLE)
     for col, label, scale in series:
         ax = axd[col]
         _plot_models(ax, frames, "t", col, ys=scale)
@@ -246,7 +246,7 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     ax.set_title("phase: (α, q)")
     handles = [Line2D([], [], color=MODEL_COLORS[m], label=f"{m} model", **MODEL_STYLES[m])
                for m in MODELS if m in frames]
-    handles += [Line2D([], [], label="reference (θ_ref, pitch_ref)", **REFERENCE_STYLE),
+    handles += [Line2D([], [], label="reference (θ_ref, pitch_ref)", **COMMAND_STYLE),
                 Line2D([], [], ls="", marker="o", mfc="w", mec="0.3", label="start (phase plots)"),
                 Patch(fc="#f3c9c9", label="beyond the actuator limit")]
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,

@@ -51,7 +51,7 @@ MODEL_COLORS: dict[str, str] = {"simplified": "C0", "full": "C1"}
 """The colour of each model, in every figure."""
 MODEL_STYLES: dict[str, dict] = {"simplified": {"ls": "-", "lw": 1.8}, "full": {"ls": "--", "lw": 1.6}}
 """Line styles: the full model dashed, so that it does not hide an identical simplified run."""
-REFERENCE_STYLE = {"color": "k", "ls": ":", "lw": 1.5, "zorder": 4}
+COMMAND_STYLE = {"color": "k", "ls": ":", "lw": 1.5, "zorder": 4}
 NEUTRAL_COLOR = "#5a6b7b"
 """Colour of study-wide histograms (neither model's colour)."""
 MISSING_COLOR = "#d9d9d9"

@@ -18,7 +18,7 @@ case order.  Every file is written to a hidden temp name in its final directory
 fsynced and renamed.  A batch commits its trajectory parts first, then its pairs
 part and, last, its runs part: the runs part is the batch's *done marker*.  A
 trajectory or pairs part without a runs part is an orphan of a crash; the next
-run removes it before it starts (:meth:`ResultsDir.scan`), so a batch's rows
+run removes it before it starts (:meth:`ResultsDir.prune_and_scan`), so a batch's rows
 never appear twice.
 
 A worker left over from a killed run could still be computing and try to commit

@@ -402,7 +402,7 @@ class ResultsDir:
 
         Writes ``study.yaml`` (when absent), installs a new session token (fencing off
         workers of earlier runs), removes temp files, orphan parts and damaged batches
-        (:meth:`scan`) and returns the ids of the finished cases.
+        (:meth:`prune_and_scan`) and returns the ids of the finished cases.
         """
         for d in (self.parts, self.trajectories):
             self._mkdir(d)
@@ -412,15 +412,15 @@ class ResultsDir:
             os.ftruncate(fd, 0)
             os.write(fd, session.encode())
             os.fsync(fd)
-            done, n_orphans, damaged = self.scan(case_order, models, report=True)
+            done, n_orphans, damaged = self.prune_and_scan(case_order, models, report=True)
         return ResumeState(done_case_ids=frozenset(done), n_orphans=n_orphans, session=session,
                            damaged=tuple(damaged))
 
     def rescan(self, case_order: Sequence[str], models: Sequence[str]) -> tuple[set[str], list[str]]:
-        """:meth:`scan` again at the end of a run (under the session lock): finished case ids
+        """:meth:`prune_and_scan` again at the end of a run (under the session lock): finished case ids
         and the damaged files removed."""
         with self._session_lock():
-            done, _, damaged = self.scan(case_order, models, report=True)
+            done, _, damaged = self.prune_and_scan(case_order, models, report=True)
         return done, damaged
 
     class _SessionLock:
@@ -461,7 +461,7 @@ class ResultsDir:
                 if m:
                     yield m.group(1), m.group(2), path
 
-    def scan(self, case_order: Sequence[str] | None = None, models: Sequence[str] | None = None, *,
+    def prune_and_scan(self, case_order: Sequence[str] | None = None, models: Sequence[str] | None = None, *,
              report: bool = False) -> tuple[set[str], int, list[str]]:
         """Remove temp files, orphan parts and damaged batches; return (finished case ids,
         orphans removed, damaged files).

@@ -4,7 +4,7 @@
 wrong with it, or ``None``; :func:`entry_problem` says whether a name the store
 owns holds what the store puts there (a regular file or a directory, never a
 symbolic link).  Both only read; what to do about a problem is the caller's choice
-(:meth:`clfstudy.store.ResultsDir.scan` re-runs the batch of a damaged part).
+(:meth:`clfstudy.store.ResultsDir.prune_and_scan` re-runs the batch of a damaged part).
 """
 from __future__ import annotations
 
