@@ -69,10 +69,13 @@ def _limit_threads() -> None:
 
 
 def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: float, adequacy: bool):
+    from .version import kernel_hash, metric_hash
+
     message = f"{type(exc).__name__}: {exc}"
     runs = [{"case_id": case.case_id, "model": m, **case.inputs, "status": "error",
              "message": message, "t_final": math.nan, "n_rhs": 0, "n_steps": 0,
-             "wall_s": wall} for m in models]
+             "wall_s": wall, "outcome": "stopped", "kernel_hash": kernel_hash(),
+             "metric_hash": metric_hash()} for m in models]
     pair = None
     if adequacy and set(MODELS) <= set(models):
         pair = {"case_id": case.case_id, **case.inputs,

@@ -192,3 +192,17 @@ def test_a_metric_edit_keeps_the_case_ids_and_reuses_the_compiled_kernels(tmp_pa
         assert set(runs["before"]["kernel_hash"]) == set(runs["after"]["kernel_hash"])
     finally:
         shutil.rmtree(after["metric_dir"], ignore_errors=True)  # the stand-in's (empty) directory
+
+
+def test_error_rows_record_the_code_and_a_stopped_outcome(tmp_path):
+    """A case whose function raised is still a runs row with the code that produced it."""
+    import pandas as pd
+
+    path = _cases.write_study(tmp_path, masses=(_cases.FAIL_MASS,), thrusts=(_cases.FAIL_THRUST,))
+    run_study(load_study(path), tmp_path / "out", backend="serial", case_fn=_cases.flaky_case,
+              progress=False)
+    runs = pd.read_parquet(tmp_path / "out" / "runs.parquet")
+    assert list(runs["status"]) == ["error", "error"]
+    assert set(runs["outcome"]) == {"stopped"}
+    assert set(runs["kernel_hash"]) == {version.kernel_hash()}
+    assert set(runs["metric_hash"]) == {version.metric_hash()}
