@@ -35,13 +35,16 @@ entry points:
 * :mod:`.reference` — the same equations through SciPy (an independent check);
 * :mod:`.adequacy` — the metrics of a pair of trajectories;
 * :mod:`.pipeline` — one case: both runs, their rows, the pair's metrics;
-* :mod:`.store` — the results directory: tables and units, durable writes and locks, the
-  manifest, the writer, verification, compaction, the reader;
+* :mod:`.store` — the results directory: :mod:`~.store.tables` (units, the part files'
+  tables, their verification), :mod:`~.store.durable` (atomic writes, the run lock),
+  :mod:`~.store.directory` (the directory, its manifest, the writer, compaction),
+  :mod:`~.store.reader`;
 * :mod:`.executors` — one batch in a worker and the backends (serial, loky, dask);
 * :mod:`.runner` — the batches of a study, resume, the manifest, progress; :mod:`.refine`,
   :mod:`.sensitivity` — boundary refinement and sensitivity over a study;
-* :mod:`.report` — the figures, the PDF and the HTML page; :mod:`.casework` — one stored
-  case again (rerun, show);
+* :mod:`.report` — the figures, the PDF and the HTML page: :mod:`~.report.format`,
+  :mod:`~.report.context`, :mod:`~.report.maps`, :mod:`~.report.cases`, :mod:`~.report.pages`,
+  :mod:`~.report.registry`; :mod:`.casework` — one stored case again (rerun, show);
 * :mod:`.docgen` — the generated reference tables of docs/; :mod:`.cli` — the commands.
 
 Example

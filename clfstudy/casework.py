@@ -180,8 +180,8 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
     """
     from .report import make_context
     from .report.cases import fig_case
-    from .report.render import save_png
-    from .report.style import RC
+    from .report.registry import save_png
+    from .report.format import RC
     from .store import load
 
     import matplotlib

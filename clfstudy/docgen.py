@@ -146,7 +146,7 @@ def case_tree_table() -> str:
 
 def trajectory_table() -> str:
     """The trajectory columns: unit, Arrow type, meaning."""
-    from .store.schema import TRAJECTORY_SCHEMA
+    from .store.tables import TRAJECTORY_SCHEMA
 
     lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
     for f in TRAJECTORY_SCHEMA:
@@ -160,7 +160,7 @@ def trajectory_table() -> str:
 def runs_table() -> str:
     """The columns of runs.parquet: the inputs (one schema for every study), then the figures."""
     from .inputs import MODE_SUFFIX, input_arrow_types, input_columns
-    from .store.schema import column_type, unit_of
+    from .store.tables import column_type, unit_of
 
     types = input_arrow_types()
     lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---"),

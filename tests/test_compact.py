@@ -16,7 +16,7 @@ import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
-compaction = importlib.import_module("clfstudy.store.compact")  # the module (the package re-exports the function)
+compaction = importlib.import_module("clfstudy.store.directory")  # the module of compaction (the package re-exports the function)
 from clfstudy.study import load_study  # noqa: E402
 from clfstudy.trajectory import MODELS  # noqa: E402
 

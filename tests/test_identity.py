@@ -41,7 +41,7 @@ def test_edits_outside_kernel_and_metrics_change_no_hash_and_a_metric_edit_names
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
     original = _code_record(tmp_path)
     assert original == version.code_record()
-    for name in ("report/pages.py", "cli.py", "store/resultsdir.py", "study.py", "__init__.py"):
+    for name in ("report/pages.py", "cli.py", "store/directory.py", "study.py", "__init__.py"):
         with open(copy / name, "a") as f:
             f.write("\n# an edit outside the kernel and metric code\n")
     assert _code_record(tmp_path) == original

@@ -11,7 +11,7 @@ import pytest
 
 from clfstudy import report, store
 from clfstudy.report import FIGURES, ROLES, build_report, find_axes, select_cases
-from clfstudy.report.roles import nominal_case
+from clfstudy.report.context import nominal_case
 from clfstudy.runner import run_study
 from clfstudy.study import load_study, study_from_mapping
 from clfstudy.trajectory import MODELS
@@ -87,13 +87,13 @@ def test_quick_report_files_pages_and_names(quick):
     assert not stale.exists()  # a registry figure not drawn this time is removed
     assert mine.read_text() == "keep me"  # anything else is left alone
     hidden = [p.name for p in out.iterdir() if p.name.startswith(".")]
-    assert hidden == [report.KEY_FILE], "temp files left behind"
+    assert hidden == [report.registry.KEY_FILE], "temp files left behind"
 
 
 def test_axes_option(quick):
     ctx = report.make_context(store.load(quick), axes=["engine.thrust", "aircraft.CY_dm"])
     assert ctx.plot_axes == ("engine.thrust", "aircraft.CY_dm")
-    fig = report.fig_adequacy_map(ctx)
+    fig = report.maps.fig_adequacy_map(ctx)
     assert fig.axes[0].get_xlabel() == "engine.thrust [N]"
     assert report.make_context(store.load(quick)).plot_axes == ("aircraft.CY_dm", "engine.thrust")
     with pytest.raises(ValueError, match=r"'nope' is not an axis of the study; expected some of "
@@ -145,18 +145,18 @@ def test_all_runs_failed_and_single_model(tmp_path):
 
 def test_along_axis_flags_checks_that_did_not_discriminate(quick):
     ctx = report.make_context(store.load(quick))
-    quiet = report.values.non_discriminating(ctx.pairs)
+    quiet = report.format.non_discriminating(ctx.pairs)
     assert quiet == [c for c in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
                      if ctx.pairs[f"{c}_pass"].all()]
     assert quiet, "quick on 5 s: some check passes in every pair"
-    fig = report.fig_along_axis(ctx, index=0)
+    fig = report.maps.fig_along_axis(ctx, index=0)
     labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
     assert len(labels) == 11  # nine checks and the two internal channels
     for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
         label = next(lab for lab in labels if lab.startswith(check + ":"))
         assert ("did not discriminate here" in label) == (check in quiet), label
     assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [-]"
-    assert report.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
+    assert report.maps.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
 
 
 def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):

@@ -93,7 +93,7 @@ def test_pdf_pages_are_the_png_drawings(drawn):
         assert pdf[offset:].startswith(f"{number} 0 obj".encode())
     assert len(re.findall(rb"/Type /Page\b", pdf)) == len(pngs)
     # the first page's image is the first PNG's image data, as it is
-    from clfstudy.report.pdf import png_image
+    from clfstudy.report.registry import png_image
 
     width, height, _, colours, stream, predicted = png_image(pngs[0].read_bytes())
     assert predicted and stream in pdf

@@ -360,7 +360,7 @@ def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path):
 
 
 def test_wilson_interval_matches_scipy():
-    from clfstudy.report.seeds import wilson_interval
+    from clfstudy.report.cases import wilson_interval
 
     for k, n in ((0, 50), (3, 50), (25, 50), (50, 50), (1, 3)):
         ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
@@ -370,7 +370,7 @@ def test_wilson_interval_matches_scipy():
 def test_seed_pages_are_drawn_and_belief_axes_are_labelled(tmp_path):
     from clfstudy import store
     from clfstudy.report import build_report, make_context
-    from clfstudy.report.seeds import pass_fractions
+    from clfstudy.report.cases import pass_fractions
     from clfstudy.runner import run_study
 
     study = _seed_study(tmp_path)
@@ -383,7 +383,7 @@ def test_seed_pages_are_drawn_and_belief_axes_are_labelled(tmp_path):
     assert set(table["n"]) == {3}
     assert np.all((table["low"] <= table["fraction"]) & (table["fraction"] <= table["high"]))
 
-    from clfstudy.report.axes import find_axes
+    from clfstudy.report.context import find_axes
     import pandas as pd
     cases = pd.DataFrame({"case_id": ["a", "b"], "controller.aircraft.mass": [9200.0, 9300.0]})
     axis = find_axes(cases)["controller.aircraft.mass"]

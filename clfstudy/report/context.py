@@ -1,4 +1,20 @@
-"""The report context: everything the figures read, loaded once (:func:`make_context`).
+"""What the figures draw from: the study's axes, the cases of the case pages, and
+:class:`ReportContext`.
+
+The axes of a study as the report sees them: :class:`Axis` and :func:`find_axes`.
+
+An axis is an input the study varies (a leaf, a whole group, or a zip of either), with
+its distinct values in display order and a short label per value.  The axes are named by
+the study (:attr:`clfstudy.study.Study.axes`) or, when the study file cannot be used,
+discovered from the data (:func:`_discover_axes`).
+
+The cases of the case pages: one case per role of :data:`ROLES` (:func:`select_cases`).
+
+The nominal case (:func:`nominal_case`: the varying inputs all equal
+:data:`clfstudy.aircraft.NOMINAL_CASE`), the worst adequate and worst inadequate pairs by
+B1, and the first case with a run that did not complete.
+
+The report context: everything the figures read, loaded once (:func:`make_context`).
 
 :class:`ReportContext` holds the stored tables, one row per case, the study's axes and the
 axes of the maps, the case of each role, the manifest and the re-parsed study file, and
@@ -6,19 +22,339 @@ caches the trajectories of the case pages.
 """
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, field
+import json
+import logging
+import math
 from pathlib import Path
+import re
 from typing import Any, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
 from .. import adequacy, store
 from ..trajectory import MODELS
-from .axes import find_axes
-from .roles import case_table, varying_columns, nominal_case, select_cases
+from .format import (hashable, is_number, input_label, unit_label, value_text, FLAT_NOMINAL,
+                     flag_value)
+
 
 log = logging.getLogger(__name__)
+
+
+MAX_CATEGORIES = 15
+"""A numeric axis with more distinct values is drawn as continuous (scatter, no cells)."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One input the study varies, as the report sees it.
+
+    Attributes
+    ----------
+    name : str
+        As in :attr:`clfstudy.study.Study.axes`: ``"aircraft.mass"``, a group ``"gains"``,
+        ``"zip(aircraft.mass, engine.thrust)"``.
+    columns : tuple of str
+        The flat input columns (runs / pairs) that carry it.
+    keys : tuple
+        Its distinct values over the cases in display order (numbers ascending, others in
+        case order); a scalar per case for one column, a tuple for several.
+    labels : tuple of str
+        A short text per key (tick labels), without units.
+    continuous : bool
+        A numeric axis with more than :data:`MAX_CATEGORIES` values (drawn as a scatter).
+    """
+
+    name: str
+    columns: tuple[str, ...]
+    keys: tuple
+    labels: tuple[str, ...]
+    continuous: bool = False
+
+    @property
+    def label(self) -> str:
+        """The axis name for titles (a controller belief reads ``belief: <key>``)."""
+        return input_label(self.name)
+
+    @property
+    def title(self) -> str:
+        """The axis label with its unit(s)."""
+        if len(self.columns) == 1:
+            return f"{input_label(self.columns[0])} [{unit_label(self.columns[0])}]"
+        if self.name.startswith("zip("):
+            return "zip(" + ", ".join(f"{input_label(c)} [{unit_label(c)}]" for c in self.columns) + ")"
+        units = sorted({unit_label(c) for c in self.columns})
+        subs = ", ".join(c.split(".", 1)[-1] for c in self.columns)
+        return f"{self.name} ({subs}) [{', '.join(units)}]"
+
+    def key_of(self, row: Mapping[str, Any]) -> Any:
+        """The key of a case (a row with the input columns)."""
+        values = tuple(hashable(row.get(c)) for c in self.columns)
+        return values[0] if len(values) == 1 else values
+
+    def describe(self, key: Any) -> str:
+        """``name = value unit`` of one key, for titles and tables."""
+        label = self.labels[self.keys.index(key)] if key in self.keys else "n/a"
+        name = input_label(self.name)
+        if len(self.columns) == 1 and unit_label(self.columns[0]) not in ("-", "kN, step time s"):
+            return f"{name} = {label} {unit_label(self.columns[0])}"
+        return f"{name} = {label}"
+
+
+def _axis_columns(name: str, inputs: Sequence[str]) -> tuple[str, ...]:
+    """The input columns of one axis name (leaf, group or zip of either)."""
+    m = re.fullmatch(r"\s*zip\((.*)\)\s*", name)
+    if m:
+        out: list[str] = []
+        for part in m.group(1).split(","):
+            out.extend(c for c in _axis_columns(part.strip(), inputs) if c not in out)
+        return tuple(out)
+    if name in inputs:
+        return (name,)
+    return tuple(c for c in inputs if c.startswith(name + "."))
+
+
+def axis_codes(series: pd.Series) -> np.ndarray:
+    return pd.factorize(series.map(hashable), use_na_sentinel=False)[0]
+
+
+def _discover_axes(cases: pd.DataFrame, inputs: Sequence[str]) -> list[tuple[str, tuple[str, ...]]]:
+    """Axes from the data alone: varying input columns, joined when they vary together.
+
+    Columns whose values determine each other one to one (a group axis such as
+    ``gains``, or a zip) form one axis; columns of one group always do, columns of
+    different groups only when they take fewer values than there are cases (so that the
+    ranges of a sample stay separate axes).
+    """
+    n = len(cases)
+    codes = {c: axis_codes(cases[c]) for c in inputs}
+    varying = [c for c in inputs if len(set(codes[c].tolist())) > 1]
+    parent = {c: c for c in varying}
+
+    def root(c: str) -> str:
+        while parent[c] != c:
+            c = parent[c]
+        return c
+
+    for i, a in enumerate(varying):
+        for b in varying[i + 1:]:
+            na, nb = codes[a].max() + 1, codes[b].max() + 1
+            joint = len(set(zip(codes[a].tolist(), codes[b].tolist())))
+            same_group = a.split(".")[0] == b.split(".")[0]
+            if joint == na == nb and (same_group or na < n):
+                parent[root(b)] = root(a)
+    groups: dict[str, list[str]] = {}
+    for c in varying:
+        groups.setdefault(root(c), []).append(c)
+    out = []
+    for cols in groups.values():
+        prefixes = {c.split(".")[0] for c in cols}
+        if len(cols) == 1:
+            name = cols[0]
+        elif len(prefixes) == 1:
+            name = next(iter(prefixes))
+        else:
+            name = "zip(" + ", ".join(cols) + ")"
+        out.append((name, tuple(cols)))
+    return out
+
+
+def _make_axis(name: str, columns: tuple[str, ...], cases: pd.DataFrame) -> Axis:
+    rows = cases[list(columns)].to_dict("records")
+    probe = Axis(name, columns, (), ())
+    keys: list = []
+    for row in rows:
+        key = probe.key_of(row)
+        if key not in keys:
+            keys.append(key)
+    numeric = len(columns) == 1 and all(k is None or is_number(k) for k in keys)
+    if numeric:
+        keys.sort(key=lambda k: (k is None, 0.0 if k is None else float(k)))
+    shown = [c for c in columns if len({hashable(r.get(c)) for r in rows}) > 1] or list(columns)
+    labels = []
+    for key in keys:
+        values = (key,) if len(columns) == 1 else key
+        parts = {c: value_text(c, v) for c, v in zip(columns, values)}
+        if len(columns) == 1:
+            labels.append(parts[columns[0]])
+        elif name.startswith("zip("):
+            labels.append(", ".join(parts[c] for c in shown))
+        else:
+            labels.append(", ".join(f"{c.split('.', 1)[-1]} {parts[c]}" for c in shown))
+    return Axis(name=name, columns=columns, keys=tuple(keys), labels=tuple(labels),
+                continuous=bool(numeric and len(keys) > MAX_CATEGORIES))
+
+
+def find_axes(cases: pd.DataFrame, names: Sequence[str] | None = None) -> dict[str, Axis]:
+    """The study's axes over a table of cases.
+
+    Parameters
+    ----------
+    cases : pandas.DataFrame
+        One row per case with the flat input columns (dotted names, as in runs.parquet).
+    names : sequence of str, optional
+        Axis names from the study (:attr:`clfstudy.study.Study.axes`), in order.  Names
+        without columns in ``cases`` are dropped.  None (or nothing usable): the axes are
+        found from the data (:func:`_discover_axes`).
+
+    Returns
+    -------
+    dict of str to Axis
+        In study order; empty when nothing varies.
+    """
+    inputs = [c for c in cases.columns if "." in c]
+    pairs = []
+    for name in names or ():
+        cols = _axis_columns(name, inputs)
+        if cols:
+            pairs.append((name, cols))
+        else:
+            log.warning("study axis %r has no column in the runs table; left out", name)
+    if not pairs:
+        pairs = _discover_axes(cases, inputs)
+    return {name: _make_axis(name, cols, cases) for name, cols in pairs}
+
+
+ROLES: dict[str, str] = {
+    "nominal": "the nominal case",
+    "worst_adequate": "the worst adequate case (largest B1)",
+    "worst_inadequate": "the worst inadequate case with both runs completed (largest B1)",
+    "first_failed": "the first case with a run that did not complete",
+}
+"""Roles of the case pages, in page order; a role no case fills has no page."""
+
+
+def _same(a: Any, b: Any) -> bool:
+    a, b = hashable(a), hashable(b)
+    if is_number(a) and is_number(b):
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    return a == b
+
+
+def case_table(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.DataFrame:
+    """One row per case in case order (first appearance in runs, then pairs)."""
+    frames = [f for f in (runs, pairs) if f is not None and len(f)]
+    if not frames:
+        return pd.DataFrame({"case_id": pd.Series([], dtype=object)})
+    table = pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+    return table.drop_duplicates("case_id", keep="first").reset_index(drop=True)
+
+
+def varying_columns(cases: pd.DataFrame) -> list[str]:
+    return [c for c in cases.columns if "." in c and len(set(axis_codes(cases[c]).tolist())) > 1]
+
+
+def _is_nominal(column: str, value: Any) -> bool:
+    """Whether an input value is the nominal one (a constant schedule = the nominal thrust)."""
+    if column == "engine.schedule":
+        value = hashable(value)
+        if value is None:  # the case has a thrust instead
+            return True
+        try:
+            steps = json.loads(value) if isinstance(value, str) else value
+            return len(steps) == 1 and _same(steps[0][1], FLAT_NOMINAL["engine.thrust"])
+        except (TypeError, ValueError, IndexError):
+            return False
+    if column == "engine.thrust" and hashable(value) is None:
+        return True  # the case has a schedule instead; judged by that column
+    return column in FLAT_NOMINAL and _same(value, FLAT_NOMINAL[column])
+
+
+def nominal_case(cases: pd.DataFrame, varying: Sequence[str] | None = None) -> tuple[str | None, bool]:
+    """The case whose varying inputs all equal the nominal data set.
+
+    Parameters
+    ----------
+    cases : pandas.DataFrame
+        One row per case (``case_id`` and flat inputs), in case order.
+    varying : sequence of str, optional
+        The inputs to compare (default: every input column that varies over ``cases``).
+
+    Returns
+    -------
+    case_id : str or None
+        The first such case, else the first case (None for no cases).
+    exact : bool
+        Whether it is nominal in every varying input.
+    """
+    if not len(cases):
+        return None, False
+    varying = varying_columns(cases) if varying is None else list(varying)
+    for row in cases.to_dict("records"):
+        if all(_is_nominal(c, row.get(c)) for c in varying):
+            return row["case_id"], True
+    return cases["case_id"].iloc[0], False
+
+
+def _worst(frame: pd.DataFrame, mask: pd.Series) -> str | None:
+    chosen = frame[mask]
+    if not len(chosen):
+        return None
+    b1 = pd.to_numeric(chosen.get("B1", pd.Series(np.nan, index=chosen.index)), errors="coerce")
+    b1 = b1.fillna(-np.inf).to_numpy()
+    return str(chosen["case_id"].iloc[int(np.argmax(b1))])  # argmax: the first of ties
+
+
+def select_cases(runs: pd.DataFrame, pairs: pd.DataFrame | None = None, *,
+                 varying: Sequence[str] | None = None) -> dict[str, str]:
+    """The case of each role of :data:`ROLES` that some case fills.
+
+    Parameters
+    ----------
+    runs : pandas.DataFrame
+        runs.parquet (``case_id``, ``model``, ``status``, flat inputs), in case order.
+    pairs : pandas.DataFrame, optional
+        pairs.parquet (``case_id``, ``B1``, ``adequate``, ``status_simplified``,
+        ``status_full``); None for a single-model study.
+    varying : sequence of str, optional
+        Inputs compared with the nominal data set (default: those that vary).
+
+    Returns
+    -------
+    dict of str to str
+        Role -> case id, in :data:`ROLES` order:
+
+        * ``nominal``: the first case whose varying inputs are all nominal
+          (:data:`clfstudy.aircraft.NOMINAL_CASE`), else the first case;
+        * ``worst_adequate``: the adequate pair of largest B1;
+        * ``worst_inadequate``: the pair of largest B1 that is not adequate and whose
+          runs both completed;
+        * ``first_failed``: the first case with a run whose status is not ``completed``.
+
+        A NaN B1 ranks below every number; ties go to the first case.
+    """
+    cases = case_table(runs, pairs)
+    out: dict[str, str] = {}
+    nominal, _ = nominal_case(cases, varying)
+    if nominal is not None:
+        out["nominal"] = str(nominal)
+    if pairs is not None and len(pairs):
+        adequate = flag_value(pairs, "adequate")
+        both = pd.Series(True, index=pairs.index)
+        for model in MODELS:
+            col = f"status_{model}"
+            if col in pairs:
+                both &= pairs[col].astype(object).eq("completed")
+        for role, mask in (("worst_adequate", adequate), ("worst_inadequate", ~adequate & both)):
+            case = _worst(pairs, mask)
+            if case is not None:
+                out[role] = case
+    failed = None
+    if runs is not None and len(runs) and "status" in runs:
+        bad = runs[~runs["status"].astype(object).eq("completed")]
+        failed = str(bad["case_id"].iloc[0]) if len(bad) else None
+    elif pairs is not None and len(pairs):
+        bad = pd.Series(False, index=pairs.index)
+        for model in MODELS:
+            if f"status_{model}" in pairs:
+                bad |= ~pairs[f"status_{model}"].astype(object).eq("completed")
+        failed = str(pairs["case_id"][bad].iloc[0]) if bad.any() else None
+    if failed is not None:
+        out["first_failed"] = failed
+    return {role: out[role] for role in ROLES if role in out}
+
+
 
 
 @dataclass

@@ -1,19 +1,34 @@
-"""The text pages: ``summary`` (counts, checks, worst pairs, axes) and ``provenance``.
+"""The text and statistics pages: summary, provenance, distributions, topology.
 
-Both are monospace text laid out by :func:`.style.text_page`: the summary of the study and
+The text pages: ``summary`` (counts, checks, worst pairs, axes) and ``provenance``.
+
+Both are monospace text laid out by :func:`.format.text_page`: the summary of the study and
 its verdicts, and where the results came from (the study file, versions, hashes, times).
+
+Study-wide figures: ``distributions`` (histograms of B1..B4) and ``topology`` (T3, T4).
+
+Both need pairs (None in a single-model study or with the adequacy metrics off).  The
+histograms are on log scales with the pass limits; the topology page plots the largest
+real part of the canonical spectrum of S against F (T4), the distance of each run's
+spectrum from a bifurcation and the spectral shift (T3), and the internal (v, h) dynamics.
 """
 from __future__ import annotations
 
-import numpy as np
+import math
+
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
+from matplotlib.ticker import LogFormatter, MaxNLocator
+import numpy as np
 
 from .. import adequacy
-from ..trajectory import STATUSES
+from ..trajectory import STATUSES, MODELS
 from ..version import __version__
 from .context import ReportContext
-from .style import FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text
-from .values import b3_max, numeric_column, flag_value, fmt_num, verdict_text, worst_channel, non_discriminating
+from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text, b3_max,
+                     numeric_column, flag_value, fmt_num, verdict_text, worst_channel,
+                     non_discriminating, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, figure,
+                     fixed_figure, note, LIMITS)
 
 
 SUMMARY_WORST = 8
@@ -129,7 +144,7 @@ def fig_summary(ctx: ReportContext) -> Figure:
 # --------------------------------------------------------------------------- #
 def fig_provenance(ctx: ReportContext) -> Figure:
     """The study file, versions, hashes, times and counts."""
-    from ..store.resultsdir import other_code
+    from ..store.directory import other_code
 
     m = ctx.manifest
     study_lines = ctx.study_text.splitlines() or ["(study.yaml is missing)"]
@@ -161,3 +176,192 @@ def fig_provenance(ctx: ReportContext) -> Figure:
     return text_page(f"clfstudy report: {ctx.name} — provenance",
                       [("study.yaml (as given)", clip(study_lines, width=HALF_CHARS)),
                        ("provenance", clip(right, width=HALF_CHARS))])
+
+
+HIST_FLOOR = 1e-6
+"""Histogram values below this (identical runs) are counted, not drawn [-]."""
+HIST_BINS = 30
+
+_DISTRIBUTIONS = (
+    ("B1", "B1 = max over verdict channels of max_t |ΔX|/tol [tolerance units]"),
+    ("B2", "B2 = tolerance-weighted RMS of ΔX [tolerance units]"),
+    ("B3", "B3 = max over verdict channels of Theil's U [-]"),
+    ("B4", "B4 = Fréchet distance, scaled (θ, pitch) plane [tolerance units]"),
+)
+
+
+class _PlainLogFormatter(LogFormatter):
+    """Log-axis labels as plain numbers (``0.6``, ``2``, ``1e-05``), no mathtext."""
+
+    def _num_to_string(self, x, vmin, vmax):  # noqa: ARG002 - matplotlib's hook
+        return fmt_num(x, 3)
+
+
+def fig_distributions(ctx: ReportContext) -> Figure | None:
+    """Histograms of B1..B4 over the study with the pass limits."""
+    if not ctx.has_pairs:
+        return None
+    p = ctx.pairs
+    fig = fixed_figure(PAGE_SIZE, title_lines=1, left=0.06, wspace=0.2, hspace=0.3, bottom_in=0.6)
+    axs = fig.subplots(2, 2)
+    for ax, (name, label) in zip(axs.flat, _DISTRIBUTIONS):
+        values = b3_max(p, ctx.channels) if name == "B3" else numeric_column(p, name)
+        finite = values[np.isfinite(values)]
+        limit = LIMITS[name]
+        ax.set_xlabel(label)
+        ax.set_ylabel("pairs [count]")
+        if not finite.size:
+            note(ax, f"no finite {name} (no pair has two usable runs)")
+            continue
+        # Pairs with S = F (e.g. CY_dm = 0) would stretch the log axis over decades of
+        # nothing: they are counted in the legend instead.
+        shown = finite[finite >= HIST_FLOOR]
+        lo = min(shown.min() if shown.size else limit, limit) / 1.5
+        hi = max(shown.max() if shown.size else limit, limit) * 1.5
+        bins = np.logspace(math.log10(lo), math.log10(hi), HIST_BINS + 1)
+        counts, _, _ = ax.hist(shown, bins=bins, color=NEUTRAL_COLOR, edgecolor="w", linewidth=0.5)
+        ax.set_ylim(0, max(1.0, float(np.max(counts, initial=0.0))) * 1.35)  # room for the legend
+        ax.set_xscale("log")
+        ax.xaxis.set_major_formatter(_PlainLogFormatter())
+        ax.xaxis.set_minor_formatter(_PlainLogFormatter(labelOnlyBase=False, minor_thresholds=(1.2, 0.4)))
+        n_pass = int((finite <= limit).sum())
+        ax.axvline(limit, color="#b22222", ls="--", lw=1.6,
+                   label=f"pass limit {fmt_num(limit)}: {n_pass} of {len(finite)} pass")
+        tiny = int((finite < HIST_FLOOR).sum())
+        if tiny:
+            ax.plot([], [], " ", label=f"{tiny} below {HIST_FLOOR:.0e} (S = F), not shown")
+        missing = len(values) - len(finite)
+        if missing:
+            ax.plot([], [], " ", label=f"{missing} without a value (NaN)")
+        ax.legend(loc="best")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_title(name)
+    fig.suptitle(f"Distributions of the bounded-difference metrics over {len(p)} pair{'s' * (len(p) != 1)} "
+                 f"(verdict channels: {', '.join(ctx.channels)})", y=1.0 - 0.12 / PAGE_SIZE[1], va="top")
+    return fig
+
+
+# --------------------------------------------------------------------------- topology
+SYMLOG_LINTHRESH = 0.1
+"""Linear range of the symmetric-log axes of the spectrum figures [1/s]."""
+SHIFT_FLOOR = 1e-9
+"""Spectral shifts below this (S = F) are drawn at it on the log axis [1/s]."""
+
+
+def _sign_quadrants(ax, lim: float) -> None:
+    for (x0, y0), same in (((0, 0), True), ((-lim, -lim), True), ((-lim, 0), False), ((0, -lim), False)):
+        ax.add_patch(Rectangle((x0, y0), lim, lim, color="#4daf4a" if same else "#d62728",
+                               alpha=0.12, lw=0, zorder=0))
+    ax.axhline(0, color="0.3", lw=0.8)
+    ax.axvline(0, color="0.3", lw=0.8)
+    ax.plot([-lim, lim], [-lim, lim], color="0.5", ls=":", lw=1)
+    ax.set_xscale("symlog", linthresh=SYMLOG_LINTHRESH)
+    ax.set_yscale("symlog", linthresh=SYMLOG_LINTHRESH)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+
+
+def _scatter_pass(ax, xs, ys, passed, check: str) -> None:
+    ax.scatter(xs[passed], ys[passed], s=26, color="k", label=f"{check} passes")
+    ax.scatter(xs[~passed], ys[~passed], s=36, marker="X", color="#d62728", label=f"{check} fails")
+
+
+def fig_topology(ctx: ReportContext) -> Figure | None:
+    """T4 attractivity of S against F, T3 margins and spectral shift, the internal dynamics."""
+    if not ctx.has_pairs:
+        return None
+    p = ctx.pairs
+    fig = figure(PAGE_SIZE)
+    (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
+
+    # T4: the largest Re of J_e over each run's valid times, S against F
+    s4, f4 = numeric_column(p, "T4_max_re_simplified"), numeric_column(p, "T4_max_re_full")
+    ok = np.isfinite(s4) & np.isfinite(f4)
+    passed = flag_value(p, "T4_pass").to_numpy()
+    ax4.set_xlabel("T4: max Re λ of J_e, simplified model [1/s]")
+    ax4.set_ylabel("T4: max Re λ of J_e, full model [1/s]")
+    ax4.set_title(f"T4: the cascade attracts in both or in neither — {int(passed.sum())} of {len(p)} pass")
+    if ok.any():
+        lim = 1.5 * max(np.abs(s4[ok]).max(), np.abs(f4[ok]).max(), 1.0)
+        _sign_quadrants(ax4, lim)
+        _scatter_pass(ax4, s4[ok], f4[ok], passed[ok], "T4")
+        if (~ok).any():
+            ax4.plot([], [], " ", label=f"{int((~ok).sum())} pairs without a valid time in a run")
+        ax4.text(0.03, 0.03, "both attract", transform=ax4.transAxes, fontsize=9, color="#2e7d32")
+        ax4.text(0.03, 0.97, "one repels", transform=ax4.transAxes, va="top", fontsize=9, color="#b22222")
+        ax4.legend(loc="lower right")
+    else:
+        note(ax4, "no pair with a valid time in both runs")
+
+    # T3: how far each run's spectrum is from a bifurcation at the compared times
+    ms, mf = numeric_column(p, "T3_margin_simplified"), numeric_column(p, "T3_margin_full")
+    ok3 = np.isfinite(ms) & np.isfinite(mf)
+    passed3 = flag_value(p, "T3_pass").to_numpy()
+    ax3.set_xlabel("T3 margin, simplified: min |Re λ| over compared times [1/s]")
+    ax3.set_ylabel("T3 margin, full [1/s]")
+    ax3.set_title(f"T3: same signature at every compared time — {int(passed3.sum())} of {len(p)} pass")
+    if ok3.any():
+        floor = adequacy.ETA / 10
+        xs, ys = np.maximum(ms[ok3], floor), np.maximum(mf[ok3], floor)
+        _scatter_pass(ax3, xs, ys, passed3[ok3], "T3")
+        ax3.set_xscale("log")
+        ax3.set_yscale("log")
+        for line in (ax3.axvline, ax3.axhline):
+            line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
+        ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
+        none = int((numeric_column(p, "T3_n_times") == 0).sum())
+        if none:
+            ax3.plot([], [], " ", label=f"{none} pairs without a compared time (fail)")
+        ax3.legend(loc="lower right")
+    else:
+        note(ax3, "no pair with a time valid in both runs")
+
+    # T3: the shift of the spectrum and how many times were compared
+    shift = numeric_column(p, "T3_shift")
+    n_t, n_x = numeric_column(p, "T3_n_times"), numeric_column(p, "T3_excluded")
+    fin = shift[np.isfinite(shift)]
+    axs.set_xlabel("T3_shift: max |λ_F − λ_S| over compared times [1/s]")
+    axs.set_ylabel("pairs [count]")
+    axs.set_title("T3: shift of the canonical spectrum from S to F")
+    if fin.size:
+        zero = int((fin < SHIFT_FLOOR).sum())
+        shown = np.maximum(fin, SHIFT_FLOOR)
+        bins = np.logspace(np.log10(shown.min()) - 0.1, np.log10(shown.max()) + 0.1, HIST_BINS + 1)
+        axs.hist(shown, bins=bins, color=NEUTRAL_COLOR, edgecolor="w", linewidth=0.5)
+        axs.set_xscale("log")
+        axs.xaxis.set_major_formatter(_PlainLogFormatter())
+        axs.plot([], [], " ", label=f"compared times per pair: median {fmt_num(np.nanmedian(n_t))}, "
+                                    f"excluded median {fmt_num(np.nanmedian(n_x))}")
+        if zero:
+            axs.plot([], [], " ", label=f"{zero} below {SHIFT_FLOOR:g} 1/s (S = F) drawn at it")
+        axs.legend(loc="upper left")
+        axs.yaxis.set_major_locator(MaxNLocator(integer=True))
+    else:
+        note(axs, "no compared time in any pair")
+
+    # the internal dynamics: the (v, h) Jacobian, not part of the verdict
+    si, fi = numeric_column(p, "internal_max_re_simplified"), numeric_column(p, "internal_max_re_full")
+    oki = np.isfinite(si) & np.isfinite(fi)
+    axi.set_xlabel("internal (v, h): max Re λ, simplified [1/s]")
+    axi.set_ylabel("internal (v, h): max Re λ, full [1/s]")
+    flags = ", ".join(f"B1_{ch} {int(flag_value(p, f'B1_{ch}_pass').sum())}/{len(p)}"
+                      for ch in adequacy.INTERNAL_CHANNELS)
+    listed = [ch for ch in adequacy.INTERNAL_CHANNELS if ch in ctx.channels]
+    axi.set_title("internal dynamics " + ("(in the verdict: " + ", ".join(listed) + ")" if listed
+                                          else "(not in the verdict)") + f" — pass {flags}")
+    if oki.any():
+        axi.scatter(si[oki], fi[oki], s=22, color=MODEL_COLORS[MODELS[1]])
+        lo = min(si[oki].min(), fi[oki].min())
+        hi = max(si[oki].max(), fi[oki].max())
+        pad = 0.05 * max(hi - lo, 1e-6)
+        axi.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.5", ls=":", lw=1)
+        axi.axhline(0, color="0.3", lw=0.8)
+        axi.axvline(0, color="0.3", lw=0.8)
+        axi.ticklabel_format(style="sci", scilimits=(-2, 3), useMathText=False)
+        axi.plot([], [], " ", label="the speed mode the design leaves uncontrolled (near 0)")
+        axi.legend(loc="upper left")
+    else:
+        note(axi, "no valid time")
+    fig.suptitle("Topological equivalence on the canonical spectrum: attractivity (T4), "
+                 "signature (T3), internal dynamics")
+    return fig

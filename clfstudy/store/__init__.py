@@ -27,20 +27,19 @@ after the next run has started.  Commits therefore happen under a shared lock on
 own; a new run takes the lock exclusively to install its token, which waits for
 commits in flight to finish and fences off every older worker.
 
-Column units: :mod:`clfstudy.store.schema`.
+Column units: :mod:`clfstudy.store.tables`.
 
 The store is a package split by job; this module re-exports the public names of
 
 ================================  ================================================================
-:mod:`clfstudy.store.schema`      column units and the Arrow tables of the part files
-:mod:`clfstudy.store.atomic`      durable atomic file writes, the Parquet write options
-:mod:`clfstudy.store.verify`      checks of a part file or an entry before it is trusted
-:mod:`clfstudy.store.resultsdir`  file names, :class:`ResultsDir` (resume, orphans, consolidation)
-:mod:`clfstudy.store.lock`        :class:`RunLock`, one run at a time per directory
-:mod:`clfstudy.store.manifest`    the content of ``manifest.json``
-:mod:`clfstudy.store.writer`      :class:`BatchWriter`, the worker side
-:mod:`clfstudy.store.results`     :func:`load` and :class:`Results`, the reader side
-:mod:`clfstudy.store.compact`     :func:`compact`: a few trajectory files per model at the end
+:mod:`clfstudy.store.tables`      column units, the Arrow tables of the part files, and the checks
+                                  of a part file or an entry before it is trusted
+:mod:`clfstudy.store.durable`     durable atomic file writes, the Parquet write options, and
+                                  :class:`RunLock` (one run at a time per directory)
+:mod:`clfstudy.store.directory`   file names, :class:`ResultsDir` (resume, orphans, consolidation),
+                                  the content of ``manifest.json``, :class:`BatchWriter` (the
+                                  worker side), :func:`compact` (a few trajectory files per model)
+:mod:`clfstudy.store.reader`      :func:`load` and :class:`Results`, the reader side
 ================================  ================================================================
 
 so that ``clfstudy.store.X`` keeps working.  Imports run one way: each of those
@@ -49,19 +48,15 @@ modules imports only modules above it in the table, and none imports this one.
 from __future__ import annotations
 
 # Re-exports (the names below are the store's API; see the table above).
-from .atomic import COMPRESSION, DICTIONARY_COLUMNS
-from .lock import RunLock
-from .manifest import finish_manifest, new_manifest, versions
-from .results import Results, load
-from .resultsdir import (BATCH_ID_WIDTH, BOUNDARY_FILE, SENSITIVITY_FILE, HASH_COMMENT, LOCK_FILE, MANIFEST_FILE, OWNED_ENTRIES,
-                         PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SESSION_FILE, STATUS_KILLED,
-                         STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, ResultsDir, ResultsError, ResumeState,
-                         batch_id)
-from .verify import entry_problem, verify_part
-from .schema import (TRAJECTORY_SCHEMA, input_types, rows_to_table, trajectories_table,
-                     trajectory_table, unit_of, units, with_units)
-from .writer import BatchWriter
-from .compact import compact, is_compacted, recover
+from .durable import COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock
+from .directory import (BATCH_ID_WIDTH, BOUNDARY_FILE, HASH_COMMENT, MANIFEST_FILE, OWNED_ENTRIES,
+                        PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE,
+                        STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, BatchWriter,
+                        ResultsDir, ResumeState, batch_id, compact, finish_manifest, is_compacted,
+                        new_manifest, recover, versions)
+from .reader import Results, load
+from .tables import (TRAJECTORY_SCHEMA, entry_problem, input_types, rows_to_table,
+                     trajectories_table, trajectory_table, unit_of, units, verify_part, with_units)
 
 __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",

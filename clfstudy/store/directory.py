@@ -1,41 +1,84 @@
-"""The results directory: file names, resume and consolidation.
+"""The results directory: file names, :class:`ResultsDir` (resume, orphans, consolidation),
+the content of ``manifest.json``, :class:`BatchWriter` (the worker side) and :func:`compact`.
+
+The results directory: file names, resume and consolidation.
 
 Layout and commit protocol: see :mod:`clfstudy.store`.  :class:`ResultsDir`
 knows the path of every file, decides whether a run starts, resumes or
 overwrites (:meth:`ResultsDir.check`), prepares a run (:meth:`ResultsDir.begin`:
 session token, orphan removal) and, at the end, merges the part files into
 ``runs.parquet`` and ``pairs.parquet`` (:meth:`ResultsDir.consolidate`).
+
+The manifest of a run (``manifest.json``): versions, hashes, times, counts.
+
+Pure functions that build the manifest's content;
+:meth:`ResultsDir.write_manifest` writes it.
+
+The worker side of the store: writing and committing one batch's part files.
+
+The commit protocol (trajectory parts, then pairs, then the runs part as the
+batch's done marker, under the session lock) is described in :mod:`clfstudy.store`.
+
+Compaction of a completed study: a few trajectory files per model, and no ``parts/``.
+
+While a study runs, every batch writes one trajectory part per model (the resume state
+is in those files).  Once the study is complete (``runs.parquet`` and ``pairs.parquet``
+written, the manifest says ``complete``), :func:`compact` rewrites the trajectories as
+``trajectories/<model>/data-<k>.parquet``: the cases are sorted by ``case_id`` in chunks
+of the file (each case's rows in ``t`` order), every row group holds whole cases and
+carries ``case_id`` statistics, so a reader filtering on ``case_id`` opens one row group
+per chunk.  It is one
+separate step and atomic as seen from the directory:
+
+1. the compacted files are written and fsynced under ``.trajectories-compact/``;
+2. ``trajectories/`` is renamed to ``.trajectories-old/`` and the staging directory to
+   ``trajectories/`` (the swap), then the old one is removed;
+3. ``parts/`` is renamed to ``.parts-old/`` and removed.
+
+:func:`recover` (called before compacting, and by the runner before a run) finishes
+or undoes an interrupted compaction: a staging directory beside an intact
+``trajectories/`` is dropped, a swap cut between its two renames is completed, and the
+``.old`` directories are removed.  A completed, compacted directory
+(:func:`is_compacted`) is left as it is by a new run of the same study.
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+import datetime as _dt
 import errno
 import fcntl
 import json
 import logging
 import os
+from pathlib import Path
 import re
 import secrets
+import shutil
 import stat
-from dataclasses import dataclass
-from pathlib import Path
+import sys
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .atomic import NOFOLLOW, TMP_SUFFIX, write_parquet_atomic, write_text_atomic
-from .schema import TRAJECTORY_SCHEMA, units, with_units
-from .verify import entry_problem, read_checked, verify_part
 from ..trajectory import MODELS, STATUSES
+from .durable import (COMPRESSION, LOCK_FILE, NOFOLLOW, STATISTICS_COLUMNS, TMP_SUFFIX, ResultsError,
+                      dictionary_array, fsync_dir, parquet_writer, write_parquet_atomic,
+                      write_text_atomic, write_tmp)
+from .tables import (TRAJECTORY_SCHEMA, units, with_units, entry_problem, read_checked, verify_part,
+                     rows_to_table, trajectories_table)
 
-__all__ = ["ResultsError", "ResultsDir", "ResumeState", "batch_id", "BATCH_METADATA_KEY"]
+__all__ = ["ResultsDir", "ResumeState", "batch_id", "BATCH_METADATA_KEY", "versions",
+           "new_manifest", "finish_manifest", "BatchWriter", "compact", "recover",
+           "is_compacted", "ROW_GROUP_BYTES", "CHUNK_BYTES", "FILE_BYTES", "STAGING_DIR",
+           "OLD_TRAJECTORIES_DIR", "OLD_PARTS_DIR", "DATA_PREFIX"]
+
 
 log = logging.getLogger("clfstudy")
 
 
-class ResultsError(ValueError):
-    """A results directory cannot be used as asked (other study, busy, corrupt, missing)."""
 
 
 # --------------------------------------------------------------------------- names
@@ -51,7 +94,6 @@ BOUNDARY_FILE = "boundary.parquet"
 """The located crossings of a study with a ``refine`` block (:mod:`clfstudy.refine`)."""
 SENSITIVITY_FILE = "sensitivity.parquet"
 """The sensitivity indices of a study with a ``sensitivity`` block (:mod:`clfstudy.sensitivity`)."""
-LOCK_FILE = ".lock"
 SESSION_FILE = ".session"
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
                  REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, ".trajectories-compact", ".trajectories-old", ".parts-old")
@@ -61,8 +103,6 @@ _DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, ".trajectories-compact"
                 ".parts-old")
 _FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE,
           ".lock")
-LOCK_TEXT = "clfstudy run lock, pid {pid}\n"
-"""Content of ``.lock``: a lock file with other content is not ours and is never touched."""
 _LOCK_RE = re.compile(r"^clfstudy run lock, pid \d+\n$")
 STATUS_KILLED = "killed"
 """Manifest status of a run that ended without recording its end (SIGKILL, crash, power cut):
@@ -79,7 +119,7 @@ BATCH_ID_WIDTH = 8
 """Digits of a batch id (the first case's index): file names sort in case order."""
 _PART_RE = re.compile(r"^(runs|pairs|part)-(\d+)\.parquet$")
 _DATA_RE = re.compile(r"^data-\d+\.parquet$")
-"""Compacted trajectory files (:mod:`clfstudy.store.compact`)."""
+"""Compacted trajectory files (:func:`compact`)."""
 _STAGING, _OLD_TRAJECTORIES, _OLD_PARTS = ".trajectories-compact", ".trajectories-old", ".parts-old"
 
 
@@ -845,3 +885,335 @@ def _study_yaml_text(study: Any) -> str:
     body = "\n".join(lines).rstrip("\n")
     return (f"{body}\n\n# clfstudy: the hash of the resolved cases (compared on resume)\n"
             f"{HASH_COMMENT} {study.study_hash}\n")
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def versions() -> dict[str, str]:
+    """Versions of clfstudy, numpy, scipy, numba, pyarrow, pandas and Python."""
+    from importlib import metadata
+
+    from ..version import __version__
+
+    out = {"clfstudy": __version__}
+    for name in ("numpy", "scipy", "numba", "pyarrow", "pandas"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    out["python"] = sys.version.split()[0]
+    return out
+
+
+def new_manifest(study: Any, *, previous: Mapping[str, Any] | None = None) -> dict:
+    """The manifest of a run that starts now (keeping the first start time on resume)."""
+    from ..version import code_record
+
+    previous = dict(previous or {})
+    return {
+        "study": study.name,
+        "study_hash": study.study_hash,
+        # the kernel and metric code that computed the results, one digest per module
+        "code": code_record(),
+        "versions": versions(),
+        "models": list(study.models),
+        # what readers need of the study without parsing study.yaml again
+        "description": str(getattr(study, "description", "") or ""),
+        "axes": [str(name) for name in getattr(study, "axes", {})],
+        "tolerances": {str(k): float(v) for k, v in dict(getattr(study, "tolerances", {}) or {}).items()},
+        "channels": [str(c) for c in getattr(study, "channels", ())],
+        "adequacy": bool(getattr(study, "adequacy", True)),
+        # sections whose readers need the study itself (its specs and cases)
+        "sections": [s for s in ("refine", "sensitivity") if getattr(study, s, None) is not None],
+        "n_cases": len(study.cases),
+        "n_runs": len(study.cases) * len(study.models),
+        "status": "running",
+        "started": previous.get("started") or _now(),
+        "finished": None,
+        "sessions": list(previous.get("sessions", [])) + [{"started": _now(), "pid": os.getpid()}],
+        "counts": previous.get("counts", {}),
+    }
+
+
+def finish_manifest(manifest: dict, *, status: str, counts: Mapping[str, int],
+                    **session_info: Any) -> dict:
+    """The manifest updated at the end of a run (``status`` complete | interrupted)."""
+    manifest = dict(manifest)
+    manifest["status"] = status
+    manifest["finished"] = _now()
+    manifest["counts"] = dict(counts)
+    if manifest.get("sessions"):
+        manifest["sessions"] = list(manifest["sessions"])
+        manifest["sessions"][-1] = {**manifest["sessions"][-1], "finished": manifest["finished"],
+                                    **session_info}
+    return manifest
+
+
+class BatchWriter:
+    """Writes one batch's part files (used inside a worker).
+
+    The batch's trajectories are buffered (a batch is at most a few tens of cases)
+    and written as one row group per model: a row group per run would cost more
+    than the metadata it saves.  :meth:`commit` writes every part to a temp file,
+    then renames the trajectory parts, the pairs part and, last, the runs part.
+    """
+
+    def __init__(self, root: str | os.PathLike, bid: str, session: str, *,
+                 input_types: Mapping[str, pa.DataType] | None = None):
+        self.dir = ResultsDir(root)
+        self.bid = bid
+        self.session = session
+        self.input_types = dict(input_types or {})
+        self._trajectories: dict[str, list[tuple[str, Any]]] = {}
+        self.runs: list[dict] = []
+        self.pairs: list[dict] = []
+
+    def add(self, case_id: str, runs: Sequence[Mapping], pair: Mapping | None,
+            trajectories: Mapping[str, Any]) -> None:
+        """One case: its runs rows, its pair row (or None) and model -> RunResult."""
+        for model, result in trajectories.items():
+            if len(result.columns.get("t", ())):
+                self._trajectories.setdefault(model, []).append((case_id, result))
+        self.runs.extend(dict(r) for r in runs)
+        if pair is not None:
+            self.pairs.append(dict(pair))
+
+    def abort(self) -> None:
+        """Drop what was buffered (nothing is on disk before :meth:`commit`)."""
+        self._trajectories.clear()
+        self.runs, self.pairs = [], []
+
+    def commit(self) -> bool:
+        """Make the batch visible; ``False`` (and nothing written) if a newer run took over."""
+        staged: list[tuple[Path, Path]] = []
+        announced: dict = {"pairs": len(self.pairs), "trajectories": {}}
+        try:
+            for model in sorted(self._trajectories):
+                final = self.dir.trajectory_part(model, self.bid)
+                self.dir._mkdir(final.parent)  # never through a link
+                table = trajectories_table(self._trajectories[model], model=model)
+                announced["trajectories"][model] = table.num_rows
+                staged.append((self._stage(table, final), final))
+            if self.pairs:
+                final = self.dir.pairs_part(self.bid)
+                staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
+                                           final), final))
+            final = self.dir.runs_part(self.bid)
+            runs = rows_to_table(self.runs, types=self.input_types)
+            # The done marker says what the batch's other parts hold, for the checks on resume.
+            runs = runs.replace_schema_metadata({**(runs.schema.metadata or {}),
+                                                 BATCH_METADATA_KEY: json.dumps(announced).encode()})
+            staged.append((self._stage(runs, final), final))
+            return self._replace_all(staged)
+        finally:
+            for tmp, _ in staged:
+                tmp.unlink(missing_ok=True)
+            self.abort()
+
+    def _stage(self, table: pa.Table, final: Path) -> Path:
+        return write_tmp(final, parquet_writer(table))
+
+    def _replace_all(self, staged: list[tuple[Path, Path]]) -> bool:
+        try:
+            fd = os.open(self.dir.session_path, os.O_RDONLY | NOFOLLOW)
+        except (FileNotFoundError, OSError):  # gone, or a link in its place: not our session
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH)
+            if os.read(fd, 64).decode() != self.session:
+                return False
+            for tmp, final in staged:
+                if final.parent != self.dir.parts:
+                    os.replace(tmp, final)
+            for d in sorted({final.parent for _, final in staged}):
+                if d != self.dir.parts:
+                    fsync_dir(d)  # the trajectories are durable before the done marker
+            for tmp, final in staged:
+                if final.parent == self.dir.parts:  # pairs, then runs (the done marker) last
+                    os.replace(tmp, final)
+            fsync_dir(self.dir.parts)
+            return True
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+
+
+ROW_GROUP_BYTES = 4 << 20
+"""Target uncompressed size of a row group [bytes] (whole cases; about 35 nominal runs): small
+enough that a filtered read of one case decodes little, large enough for scans."""
+CHUNK_BYTES = 32 << 20
+"""Uncompressed bytes of trajectories sorted together (the memory compaction needs per model)."""
+FILE_BYTES = 1 << 30
+"""Target uncompressed size of a compacted file [bytes] (about 9000 nominal runs): a study of
+tens of thousands of cases has a few files per model."""
+STAGING_DIR = ".trajectories-compact"
+OLD_TRAJECTORIES_DIR = ".trajectories-old"
+OLD_PARTS_DIR = ".parts-old"
+DATA_PREFIX = "data-"
+"""Compacted files are ``<model>/data-<k>.parquet`` (part files are ``part-<batch>``)."""
+
+
+def _row_bytes() -> int:
+    return sum(8 if pa.types.is_floating(f.type) else 1 if pa.types.is_boolean(f.type) else 24
+               for f in TRAJECTORY_SCHEMA)
+
+
+def _part_paths(rd: ResultsDir, model: str) -> list[Path]:
+    d = rd.model_dir(model)
+    return sorted(d.glob("part-*.parquet")) if d.is_dir() else []
+
+
+def is_compacted(rd: ResultsDir) -> bool:
+    """Whether the trajectories are compacted and ``parts/`` is gone (a finished directory)."""
+    if rd.parts.exists() or (rd.root / STAGING_DIR).exists():
+        return False
+    return not any(_part_paths(rd, m) for m in _models(rd))
+
+
+def _models(rd: ResultsDir) -> list[str]:
+    found = [p.name for p in rd.trajectories.iterdir() if p.is_dir()] if rd.trajectories.is_dir() else []
+    return [m for m in MODELS if m in found] + sorted(m for m in found if m not in MODELS)
+
+
+def _rmtree(path: Path) -> None:
+    """Remove a directory of the store: only the files it wrote, known by name (a file
+    that is not one of them, and its directory, stay, with a warning)."""
+    ResultsDir.remove_owned_tree(path)
+
+
+def recover(rd: ResultsDir) -> None:
+    """Finish or undo an interrupted compaction (see the module docstring)."""
+    staging, old = rd.root / STAGING_DIR, rd.root / OLD_TRAJECTORIES_DIR
+    if staging.exists() and not rd.trajectories.exists() and old.exists():
+        os.replace(staging, rd.trajectories)  # the swap was cut between its two renames
+        fsync_dir(rd.root)
+    _rmtree(staging)
+    _rmtree(old)
+    _rmtree(rd.root / OLD_PARTS_DIR)
+
+
+def _sorted_by_case(chunk: list[pa.Table]) -> tuple[pa.Table, np.ndarray]:
+    """The rows of ``chunk`` with the cases in case_id order (each case's rows stay in t
+    order), and the row index where each case ends."""
+    table = pa.concat_tables(chunk, promote_options="permissive")
+    if table.schema != TRAJECTORY_SCHEMA:
+        table = table.cast(TRAJECTORY_SCHEMA)
+    ids = table.column("case_id").combine_chunks().dictionary_encode()
+    codes = ids.indices.to_numpy()
+    if not len(codes):
+        return table, np.empty(0, dtype=np.int64)
+    # each case's rows are contiguous and in time order: sort the cases, not the rows
+    starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
+    ends = np.r_[starts[1:], len(codes)]
+    names = np.asarray(ids.dictionary.to_pylist(), dtype=object)[codes[starts]]
+    order = np.argsort(names, kind="stable")
+    index = np.concatenate([np.arange(starts[i], ends[i]) for i in order])
+    return table.take(pa.array(index)), np.cumsum((ends - starts)[order])
+
+
+def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
+    """Compacted files of one model from its parts (in case order); returns the files written.
+
+    The parts are read in chunks of about :data:`CHUNK_BYTES`; a chunk's cases are sorted
+    by id and cut into row groups of whole cases, so memory stays bounded and a row group's
+    ``case_id`` range is a narrow slice of the id space (a filter opens one row group per
+    chunk).  A file takes chunks up to about :data:`FILE_BYTES`.
+    """
+    row_bytes = _row_bytes()
+    rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes)
+    rows_per_chunk = max(rows_per_group, CHUNK_BYTES // row_bytes)
+    rows_per_file = max(rows_per_chunk, FILE_BYTES // row_bytes)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    state = {"files": 0, "rows": 0, "writer": None, "fh": None}
+
+    def close_file() -> None:
+        if state["writer"] is not None:
+            state["writer"].close()
+            state["fh"].flush()
+            os.fsync(state["fh"].fileno())
+            state["fh"].close()
+            state["writer"], state["fh"], state["rows"] = None, None, 0
+            state["files"] += 1
+
+    def write(chunk: list[pa.Table]) -> None:
+        table, case_ends = _sorted_by_case(chunk)
+        if state["writer"] is None:
+            state["fh"] = open(out_dir / f"{DATA_PREFIX}{state['files']:04d}.parquet", "wb")
+            state["writer"] = pq.ParquetWriter(
+                state["fh"], TRAJECTORY_SCHEMA, compression=COMPRESSION,
+                use_dictionary=dictionary_array(table),
+                write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names])
+        start = 0
+        while start < table.num_rows:
+            # the first case end at or after the target size: a case never spans two row groups
+            k = int(np.searchsorted(case_ends, min(table.num_rows, start + rows_per_group)))
+            stop = int(case_ends[min(k, len(case_ends) - 1)])
+            state["writer"].write_table(table.slice(start, stop - start), row_group_size=stop - start)
+            start = stop
+        state["rows"] += table.num_rows
+        if state["rows"] >= rows_per_file:
+            close_file()
+
+    chunk: list[pa.Table] = []
+    n_chunk = 0
+    try:
+        for part in parts:
+            table = pq.read_table(part)
+            chunk.append(table)
+            n_chunk += table.num_rows
+            if n_chunk >= rows_per_chunk:
+                write(chunk)
+                chunk, n_chunk = [], 0
+        if chunk:
+            write(chunk)
+        close_file()
+    finally:
+        if state["fh"] is not None:
+            state["fh"].close()
+    fsync_dir(out_dir)
+    return state["files"]
+
+
+def compact(rd: ResultsDir) -> dict[str, int]:
+    """Compact the trajectories of a completed study and remove ``parts/``.
+
+    Call it only once ``runs.parquet`` / ``pairs.parquet`` and the ``complete`` manifest
+    are written: afterwards the part files (the resume state) are gone.
+
+    Returns
+    -------
+    dict of str to int
+        Model -> number of compacted files (empty when there was nothing to compact).
+    """
+    recover(rd)
+    staging = rd.root / STAGING_DIR
+    counts: dict[str, int] = {}
+    models = _models(rd)
+    if any(_part_paths(rd, m) for m in models):
+        staging.mkdir()
+
+        def one(model: str) -> None:
+            parts = _part_paths(rd, model)
+            if parts:
+                counts[model] = _write_model(parts, staging / model)
+            else:
+                shutil.copytree(rd.model_dir(model), staging / model)
+
+        # one thread per model: Arrow and Parquet release the GIL, and the workers are idle now
+        with ThreadPoolExecutor(max_workers=max(1, len(models))) as pool:
+            list(pool.map(one, models))
+        pa.default_memory_pool().release_unused()  # the chunks' memory back to the system
+        fsync_dir(staging)
+        old = rd.root / OLD_TRAJECTORIES_DIR
+        os.replace(rd.trajectories, old)
+        os.replace(staging, rd.trajectories)
+        fsync_dir(rd.root)
+        ResultsDir.move_foreign(old, rd.trajectories)  # the user's files stay where they were
+        _rmtree(old)
+    if rd.parts.exists():
+        os.replace(rd.parts, rd.root / OLD_PARTS_DIR)
+        fsync_dir(rd.root)
+        _rmtree(rd.root / OLD_PARTS_DIR)
+    return counts

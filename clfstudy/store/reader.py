@@ -1,4 +1,6 @@
-"""Reading stored results: :func:`load` and :class:`Results`.
+"""The reader side: :func:`load` and :class:`Results`.
+
+Reading stored results: :func:`load` and :class:`Results`.
 
 The reader side of the store.  ``pyarrow.dataset`` and pandas are imported only
 when a table or trajectories are asked for (the workers never pay for them).
@@ -13,15 +15,18 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import pyarrow.parquet as pq
 
+from ..trajectory import MODELS, TRAJECTORY_COLUMNS
+from .directory import MANIFEST_FILE, STATUS_KILLED, ResultsDir, batch_id, DATA_PREFIX
+from .durable import ResultsError
+from .tables import TRAJECTORY_SCHEMA, units
+
+__all__ = ["Results", "load"]
+
+
 if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
 
-from .resultsdir import MANIFEST_FILE, STATUS_KILLED, ResultsDir, ResultsError, batch_id
-from .compact import DATA_PREFIX
-from .schema import TRAJECTORY_SCHEMA, units
-from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 
-__all__ = ["Results", "load"]
 
 
 class Results:
@@ -205,7 +210,7 @@ def _frame(table):
 
 
 def _lock_held(root: Path) -> bool:
-    from .lock import RunLock
+    from .durable import RunLock
 
     return RunLock.held(root)
 
