@@ -306,8 +306,8 @@ def canonical_spectrum(case: Mapping | CaseParams | None, model: str,
         return out
     grid, inverse = np.unique(t, return_inverse=True)
     t_out = grid if grid[0] == 0.0 else np.concatenate([[0.0], grid])
-    Y, _code, n_filled, *_ = flow(params, model, initial_state(params), t_out,
-                                  rtol=params.rtol, atol=params.atol)
+    Y, result = flow(params, model, initial_state(params), t_out, rtol=params.rtol, atol=params.atol)
+    n_filled = result.n_filled
     first = len(t_out) - len(grid)  # index of grid[0] in t_out
     reached = np.arange(len(grid)) + first < n_filled
     eig = np.full((len(grid), 4), np.nan + 0j, dtype=complex)

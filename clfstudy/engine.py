@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -26,7 +26,7 @@ from .aircraft import CaseParams, resolve
 from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
                       N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind, control_law, initial_state)
 from .model import MODEL_CY_DM, N_STATE, param_vector, set_thrust, thrust_at
-from .trajectory import RunResult
+from .trajectory import RunResult, SolverOptions
 from .wind import wind_series, wind_table
 
 # Dormand-Prince 5(4) tableau.
@@ -148,6 +148,124 @@ def _initial_step(t, y, f, p, wind, rtol, atol, work, tmp_y, tmp_f):
     return min(100.0 * h0, h1)
 
 
+class Integration(NamedTuple):
+    """What :func:`integrate` returns (a named record; numba builds it in nopython mode)."""
+
+    code: int
+    """How the integration ended: ``OK``, ``DIVERGED``, ``STEP_COLLAPSE`` or ``STEP_BUDGET``."""
+    n_filled: int
+    """Output samples filled (rows ``Y[:n_filled]``)."""
+    t_final: float
+    """Time reached [s]: the envelope crossing for ``DIVERGED``."""
+    n_rhs: int
+    """Right-hand-side evaluations."""
+    n_steps: int
+    """Accepted steps."""
+    n_rejected: int
+    """Rejected steps."""
+    envelope: int
+    """The envelope code of the state that ended a ``DIVERGED`` run (``INSIDE`` otherwise)."""
+    h_last: float
+    """The last step size [s] (the collapsed one for ``STEP_COLLAPSE``)."""
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new, f_new, tmp, work,
+                 err_vec, scale):
+    """One Dormand-Prince 5(4) step of size ``h`` from ``(t, y)`` with ``f = rhs(t, y)``.
+
+    Fills the stages ``K`` (row 6 is ``f_new = rhs(t_new, y_new)``, first same as last),
+    the 5th-order solution ``y_new`` and returns the scaled RMS error estimate (accept
+    when < 1).  Six right-hand-side evaluations; ``t_new`` [s] is the end of the step
+    (passed in so that the last step of a segment ends exactly on its end time).
+    """
+    n = y.shape[0]
+    for i in range(n):
+        K[0, i] = f[i]
+    for s in range(1, 6):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += DP_A[s, j] * K[j, i]
+            y_stage[i] = y[i] + h * acc
+        if wind is None:
+            closed_loop_rhs(t + DP_C[s] * h, y_stage, p, tmp, work)
+        else:
+            closed_loop_rhs_wind(t + DP_C[s] * h, y_stage, p, wind, tmp, work)
+        for i in range(n):
+            K[s, i] = tmp[i]
+    for i in range(n):
+        acc = 0.0
+        for j in range(6):
+            acc += DP_B[j] * K[j, i]
+        y_new[i] = y[i] + h * acc
+    if wind is None:
+        closed_loop_rhs(t_new, y_new, p, f_new, work)
+    else:
+        closed_loop_rhs_wind(t_new, y_new, p, wind, f_new, work)
+    for i in range(n):
+        K[6, i] = f_new[i]
+        acc = 0.0
+        for j in range(7):
+            acc += DP_E[j] * K[j, i]
+        err_vec[i] = h * acc
+        scale[i] = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+    return _rms_scaled(err_vec, scale)
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def step_factor(err, rejected):
+    """The factor of the next step size after an error estimate ``err`` (scipy's RK45 rule).
+
+    Accepted (``err < 1``): grow by at most ``MAX_FACTOR``, not at all right after a
+    rejection; rejected: shrink by at least ``MIN_FACTOR`` (at once for a non-finite error).
+    """
+    if err < 1.0:
+        if err == 0.0:
+            factor = MAX_FACTOR
+        else:
+            factor = min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+        if rejected:
+            factor = min(1.0, factor)
+        return factor
+    if not math.isfinite(err):
+        return MIN_FACTOR
+    return max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def emit_samples(y, K, t, h, t_stop, t_out, k, Y, tmp):
+    """Fill the output rows ``Y[k:]`` with ``t_out <= t_stop`` from the dense output of the step
+    ``(t, y, K, h)`` alone (the samples before an envelope crossing).  Returns the next row to fill.
+    """
+    n_out = t_out.shape[0]
+    while k < n_out and t_out[k] <= t_stop:
+        _dense(y, K, h, (t_out[k] - t) / h, tmp)
+        Y[k, :] = tmp
+        k += 1
+    return k
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def locate_crossing(y, K, t, h, env, tmp):
+    """The time [s] the dense output of the step ``(t, y, K, h)`` leaves the envelope.
+
+    Bisection (``BISECTION_ITERATIONS``) on the step fraction for the last inside point;
+    a non-finite end state (``env == NON_FINITE``) has no trustworthy dense output, so
+    the crossing is the step's start.
+    """
+    lo, hi = 0.0, 1.0
+    if env != NON_FINITE:
+        for _ in range(BISECTION_ITERATIONS):
+            mid = 0.5 * (lo + hi)
+            _dense(y, K, h, mid, tmp)
+            if envelope_code(tmp) == INSIDE:
+                lo = mid
+            else:
+                hi = mid
+    return t + lo * h
+
+
 @njit(**KERNEL_OPTIONS)
 def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y, wind=None):
     """Integrate the closed loop over ``[0, t_out[-1]]`` and sample it at ``t_out``.
@@ -180,7 +298,8 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
 
     Returns
     -------
-    code, n_filled, t_final, n_rhs, n_steps, n_rejected, envelope, h_last
+    Integration
+        The named record (code, n_filled, t_final, n_rhs, n_steps, n_rejected, envelope, h_last).
     """
     n = y0.shape[0]
     n_out = t_out.shape[0]
@@ -205,7 +324,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
 
     env = envelope_code(y)
     if env != INSIDE:
-        return DIVERGED, 0, 0.0, n_rhs, n_steps, n_rej, env, h
+        return Integration(DIVERGED, 0, 0.0, n_rhs, n_steps, n_rej, env, h)
     while k < n_out and t_out[k] <= t:
         Y[k, :] = y
         k += 1
@@ -238,54 +357,16 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
             rejected = False
             while True:
                 if h < min_step:
-                    return STEP_COLLAPSE, k, t, n_rhs, n_steps, n_rej, INSIDE, h
+                    return Integration(STEP_COLLAPSE, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
                 if n_steps + n_rej >= max_steps:
-                    return STEP_BUDGET, k, t, n_rhs, n_steps, n_rej, INSIDE, h
-                for i in range(n):
-                    K[0, i] = f[i]
-                for s in range(1, 6):
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(s):
-                            acc += DP_A[s, j] * K[j, i]
-                        y_stage[i] = y[i] + h * acc
-                    if wind is None:
-                        closed_loop_rhs(t + DP_C[s] * h, y_stage, p, tmp, work)
-                    else:
-                        closed_loop_rhs_wind(t + DP_C[s] * h, y_stage, p, wind, tmp, work)
-                    for i in range(n):
-                        K[s, i] = tmp[i]
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(6):
-                        acc += DP_B[j] * K[j, i]
-                    y_new[i] = y[i] + h * acc
+                    return Integration(STEP_BUDGET, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
                 t_new = t_seg_end if last else t + h
-                if wind is None:
-                    closed_loop_rhs(t_new, y_new, p, f_new, work)
-                else:
-                    closed_loop_rhs_wind(t_new, y_new, p, wind, f_new, work)
+                err = attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
+                                   f_new, tmp, work, err_vec, scale)
                 n_rhs += 6
-                for i in range(n):
-                    K[6, i] = f_new[i]
-                    acc = 0.0
-                    for j in range(7):
-                        acc += DP_E[j] * K[j, i]
-                    err_vec[i] = h * acc
-                    scale[i] = atol + max(abs(y[i]), abs(y_new[i])) * rtol
-                err = _rms_scaled(err_vec, scale)
+                factor = step_factor(err, rejected)
                 if err < 1.0:
-                    if err == 0.0:
-                        factor = MAX_FACTOR
-                    else:
-                        factor = min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-                    if rejected:
-                        factor = min(1.0, factor)
                     break
-                if not math.isfinite(err):
-                    factor = MIN_FACTOR
-                else:
-                    factor = max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
                 h *= factor
                 last = False
                 if t + h >= t_seg_end:
@@ -297,23 +378,13 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
 
             env = envelope_code(y_new)
             if env != INSIDE:
-                # Locate the crossing on the dense output, keep the samples before it.
-                lo, hi = 0.0, 1.0
-                if env != NON_FINITE:
-                    for _ in range(BISECTION_ITERATIONS):
-                        mid = 0.5 * (lo + hi)
-                        _dense(y, K, h, mid, tmp)
-                        if envelope_code(tmp) == INSIDE:
-                            lo = mid
-                        else:
-                            hi = mid
-                t_cross = t + lo * h
-                while k < n_out and t_out[k] <= t_cross:
-                    _dense(y, K, h, (t_out[k] - t) / h, tmp)
-                    Y[k, :] = tmp
-                    k += 1
-                return DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h
+                # Keep the samples before the crossing (all from the dense output).
+                t_cross = locate_crossing(y, K, t, h, env, tmp)
+                k = emit_samples(y, K, t, h, t_cross, t_out, k, Y, tmp)
+                return Integration(DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
 
+            # The samples of an accepted step, written out here rather than by emit_samples:
+            # the helper cost 4 % per run here, measured (the sample at the step's end is y_new).
             while k < n_out and t_out[k] <= t_new:
                 if t_out[k] == t_new:
                     Y[k, :] = y_new
@@ -326,7 +397,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 y[i] = y_new[i]
                 f[i] = f_new[i]
             h *= factor
-    return OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h
+    return Integration(OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
 
 
 @njit(**KERNEL_OPTIONS)
@@ -356,10 +427,19 @@ def as_params(case: Mapping | CaseParams | None) -> CaseParams:
     return resolve(case or {})
 
 
+class Flow(NamedTuple):
+    """What :func:`flow` returns: the sampled states and the integrator's record."""
+
+    Y: np.ndarray
+    """States at the output times, shape (n_out, 6); rows from ``result.n_filled`` on are NaN."""
+    result: Integration
+    """How the integration went (:class:`Integration`)."""
+
+
 def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
          rtol: float, atol: float, h_max: float = MAX_STEP, max_steps: int = MAX_STEPS,
-         first_step: float = 0.0, wind: np.ndarray | None = None):
-    """Integrate from ``y0`` and return ``(Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h)``.
+         first_step: float = 0.0, wind: np.ndarray | None = None) -> Flow:
+    """Integrate from ``y0`` and sample at ``t_out``: a :class:`Flow` ``(Y, result)``.
 
     ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``).
     """
@@ -370,7 +450,7 @@ def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
     out = integrate(p, seg_t, seg_P, np.asarray(y0, dtype=float), np.asarray(t_out, dtype=float),
                     float(rtol), float(atol), float(h_max), int(max_steps), float(first_step), Y,
                     wind if wind.shape[0] else None)
-    return (Y,) + tuple(out)
+    return Flow(Y, Integration(*out))
 
 
 def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
@@ -414,10 +494,13 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     y0 = initial_state(params)
     start = time.perf_counter()
     wind = wind_table(params) if wind is None else wind
-    Y, code, n_filled, t_final, n_rhs, n_steps, n_rej, env, h_last = flow(
-        params, model, y0, t_out, rtol=rtol, atol=atol, h_max=h_max,
-        max_steps=max_steps, first_step=first_step, wind=wind)
+    solver = SolverOptions(rtol=rtol, atol=atol, h_max=float(h_max), max_steps=int(max_steps),
+                           first_step=float(first_step))
+    Y, out = flow(params, model, y0, t_out, rtol=solver.rtol, atol=solver.atol,
+                  h_max=solver.h_max, max_steps=solver.max_steps, first_step=solver.first_step,
+                  wind=wind)
     wall = time.perf_counter() - start
+    code, n_filled, t_final, env, h_last = out.code, out.n_filled, out.t_final, out.envelope, out.h_last
     if code == OK:
         status, message = "completed", ""
     elif code == DIVERGED:
@@ -431,8 +514,8 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
         message = f"step budget of {max_steps} steps spent at t = {t_final:.4f} s"
     columns = trajectory_columns(params, model, t_out[:n_filled], Y[:n_filled], wind=wind)
     return RunResult(model=model, status=status, message=message, t_final=float(t_final),
-                     n_rhs=int(n_rhs), n_steps=int(n_steps), n_rejected=int(n_rej), wall_s=wall,
-                     columns=columns)
+                     n_rhs=int(out.n_rhs), n_steps=int(out.n_steps), n_rejected=int(out.n_rejected),
+                     wall_s=wall, columns=columns, params=params, solver=solver)
 
 
 def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndarray, *,

@@ -6,7 +6,7 @@ writes them to Parquet, the adequacy metrics read them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -54,6 +54,21 @@ TRAJECTORY_COLUMNS: dict[str, str] = {
 BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited")
 
 
+class SolverOptions(NamedTuple):
+    """The integrator options a run was computed with."""
+
+    rtol: float
+    """Relative tolerance of the error control."""
+    atol: float
+    """Absolute tolerance of the error control (in the state's SI units)."""
+    h_max: float
+    """Max-step guard [s]."""
+    max_steps: int
+    """Step budget (accepted plus rejected)."""
+    first_step: float
+    """First step of each thrust segment [s]; 0 chose it automatically."""
+
+
 @dataclass(frozen=True)
 class RunResult:
     """One closed-loop simulation on the output grid.
@@ -74,6 +89,11 @@ class RunResult:
         Wall-clock time of the integration [s].
     columns : mapping of str to ndarray, shape (n_samples,)
         The trajectory, keys of :data:`TRAJECTORY_COLUMNS`; samples up to ``t_final``.
+    params : CaseParams or None
+        The resolved case the run was computed with (None for a run that never started,
+        such as an ``error`` run).  Not part of the stored tables.
+    solver : SolverOptions or None
+        The integrator options the run was computed with (None as for ``params``).
     """
 
     model: str
@@ -85,6 +105,8 @@ class RunResult:
     n_rejected: int
     wall_s: float
     columns: Mapping[str, np.ndarray] = field(repr=False)
+    params: Any = field(default=None, repr=False, compare=False)
+    solver: SolverOptions | None = field(default=None, compare=False)
 
     @property
     def success(self) -> bool:

@@ -7,9 +7,11 @@ import pytest
 from clfstudy import simulate
 from clfstudy.aircraft import NOMINAL_CASE, resolve
 from clfstudy.control import TrimError, initial_state, simplified_rates
-from clfstudy.engine import output_times
+from clfstudy.engine import (DIVERGED, HIGH_ALPHA, INSIDE, MAX_STEP, STEP_BUDGET, Integration, flow,
+                             output_times)
 from clfstudy.model import param_vector
 from clfstudy.reference import simulate_reference
+from clfstudy.trajectory import SolverOptions
 
 DEG = math.pi / 180
 OFFSET_CASE = {
@@ -264,3 +266,35 @@ def test_the_controller_force_law_is_the_simplified_plant_bit_for_bit():
                       rng.uniform(-1, 1), rng.uniform(0, 9000), rng.uniform(-0.3, 0.3)])
         plant_rhs(y, p, density(y[4], params.rho_scale), rng.uniform(-0.5, 0.5), 0.0, dy)
         assert simplified_rates(y, p) == (dy[0], dy[1])
+
+
+def test_a_run_records_its_parameters_and_solver_options_and_they_reproduce_it():
+    case = {"aircraft": {"mass": 9400.0}, "simulation": {"t_end": 2.0}}
+    run = simulate(case, "full", rtol=1e-7, max_steps=5000, first_step=1e-3)
+    assert run.params == resolve(case)
+    assert run.solver == SolverOptions(rtol=1e-7, atol=resolve(case).atol, h_max=MAX_STEP,
+                                       max_steps=5000, first_step=1e-3)
+    again = simulate(run.params, run.model, **run.solver._asdict())
+    assert (again.n_rhs, again.n_steps, again.n_rejected) == (run.n_rhs, run.n_steps, run.n_rejected)
+    for name in run.columns:
+        assert np.array_equal(again[name], run[name])
+    default = simulate(case, "full", rtol=1e-7)  # a different solver option, a different run
+    assert default.solver.first_step == 0.0 and default.n_rhs != run.n_rhs
+
+
+def test_flow_returns_the_named_integration_record():
+    case = {"engine": {"schedule": [[0.0, 45200.0], [2.0, 1000.0]]}}
+    params = resolve(case)
+    t_out = output_times(params.t_end, params.dt_out)
+    Y, result = flow(params, "full", initial_state(params), t_out, rtol=params.rtol, atol=params.atol)
+    assert type(result) is Integration and Integration._fields == (
+        "code", "n_filled", "t_final", "n_rhs", "n_steps", "n_rejected", "envelope", "h_last")
+    assert result.code == DIVERGED and result.envelope == HIGH_ALPHA
+    run = simulate(case, "full")
+    assert (result.n_rhs, result.n_steps, result.n_rejected) == (run.n_rhs, run.n_steps, run.n_rejected)
+    assert result.t_final == run.t_final and result.n_filled == len(run)
+    assert np.array_equal(Y[:result.n_filled, 2], run["alpha"]) and np.isnan(Y[result.n_filled:]).all()
+    budget = flow(params, "full", initial_state(params), t_out, rtol=params.rtol, atol=params.atol,
+                  max_steps=7).result
+    assert budget.code == STEP_BUDGET and budget.n_steps + budget.n_rejected == 7
+    assert budget.h_last > 0.0 and budget.envelope == INSIDE
