@@ -15,6 +15,7 @@ import logging
 import math
 import os
 import queue as _queue
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from . import store
 from .trajectory import MODELS
 
 __all__ = ["BACKENDS", "EXECUTORS", "THREAD_ENV", "WORKER_TIMEOUT", "BatchTask", "BatchReport",
-           "WorkersUnavailable", "run_batch", "kill_loky_workers"]
+           "WorkersUnavailable", "run_batch", "start_workers", "warm_parent"]
 
 log = logging.getLogger("clfstudy")
 
@@ -137,19 +138,22 @@ def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Itera
     """``jobs`` processes: ``jobs - 1`` loky workers take batches from the front of the queue,
     the parent itself takes them from the back.
 
-    The parent has its kernels loaded already (it checked every case's trim), so it computes
-    from the first moment, while each worker spends about a second starting (Python, numba,
-    pyarrow, the cached kernels).  Who runs a batch does not change its parts (they are
-    named by batch), so the results are the same as with any other backend.
+    The parent loads every kernel first (:func:`warm_parent`); on Linux the workers are then
+    forked from it (:func:`start_workers`), so they start in milliseconds with the kernels
+    loaded, instead of spending about a second each importing and loading them.  Who runs a
+    batch does not change its parts (they are named by batch), so the results are the same as
+    with any other backend.
     """
     queue = collections.deque(tasks)
     if jobs <= 1:
         while queue:
             yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
         return
+    warm_parent(tasks)
+    executor = start_workers(jobs - 1)
     reports: _queue.Queue = _queue.Queue()
     stop = threading.Event()
-    worker_thread = threading.Thread(target=_loky_workers, args=(queue, jobs - 1, reports, stop),
+    worker_thread = threading.Thread(target=_loky_workers, args=(queue, executor, jobs - 1, reports, stop),
                                      name="clfstudy-loky", daemon=True)
     worker_thread.start()
     workers_done = False
@@ -168,7 +172,66 @@ def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Itera
         if not workers_done:  # interrupted or failed: stop feeding, stop the workers
             stop.set()
             queue.clear()
-            kill_loky_workers()
+            executor.shutdown(wait=False, kill_workers=True)
+        else:
+            executor.shutdown(wait=True)
+
+
+def warm_parent(tasks: Sequence[BatchTask]) -> None:
+    """Load every kernel the default case function runs, in this process, before workers are
+    forked from it (nothing for a custom case function)."""
+    if any(t.case_fn is None for t in tasks):
+        from .pipeline import warm_up
+
+        warm_up(adequacy=any(t.adequacy for t in tasks if t.case_fn is None))
+
+
+FORK = sys.platform.startswith("linux")
+"""Whether loky workers are forked from the parent (Linux) rather than started afresh
+(elsewhere: fork is unsafe on macOS and absent on Windows)."""
+PR_SET_PDEATHSIG = 1
+"""``prctl`` option: the signal a process gets when its parent (the forking thread) ends."""
+
+
+def _worker_init() -> None:
+    """First thing in a forked worker: drop the parent's lock descriptors, and die with the
+    parent (a worker orphaned by a killed ``run`` must not compute on, or hold the lock)."""
+    store.drop_inherited_locks()
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        if os.getppid() == 1:  # the parent died before the request took effect
+            os._exit(1)
+    except (OSError, AttributeError):  # no prctl: the worker stops when its queue breaks
+        pass
+
+
+def start_workers(n_workers: int) -> Any:
+    """A loky process pool of ``n_workers`` started now, from this (the main) thread.
+
+    On Linux the workers are forked (see :data:`FORK`); each one runs :func:`_worker_init`
+    first.  One thread per worker (:data:`THREAD_ENV`).  The caller shuts the pool down.
+    """
+    import warnings
+
+    from joblib.externals.loky import ProcessPoolExecutor
+    from joblib.externals.loky.backend.context import get_context
+
+    if not FORK:
+        return ProcessPoolExecutor(max_workers=n_workers, env=dict(THREAD_ENV))
+    with warnings.catch_warnings():  # loky warns that fork is unsafe in general; see FORK
+        warnings.simplefilter("ignore")
+        context = get_context("fork")
+    for key, value in THREAD_ENV.items():  # inherited at the fork (set before any pool starts)
+        os.environ.setdefault(key, value)
+    executor = ProcessPoolExecutor(max_workers=n_workers, context=context, initializer=_worker_init,
+                                   env=dict(THREAD_ENV))
+    # the first submission forks every worker, here: a worker dies with the thread that forked it
+    for future in [executor.submit(os.getpid) for _ in range(n_workers)]:
+        future.result()
+    return executor
 
 
 _WORKERS_DONE = object()
@@ -184,20 +247,14 @@ def _forward(item: Any) -> Iterator[BatchReport]:
     return False
 
 
-def _loky_workers(queue: collections.deque, n_workers: int, reports: _queue.Queue,
+def _loky_workers(queue: collections.deque, executor: Any, n_workers: int, reports: _queue.Queue,
                   stop: threading.Event) -> None:
-    """Feed batches from the front of ``queue`` to ``n_workers`` loky processes (a thread).
-
-    joblib's reusable loky executor is used directly rather than through ``joblib.Parallel``,
-    which runs ``n_jobs=1`` in the calling thread instead of a process.  One batch is in
-    flight per worker, so that the parent can still take any batch not yet started.
-    """
+    """Feed batches from the front of ``queue`` to the ``n_workers`` processes of ``executor``
+    (a thread).  One batch is in flight per worker, so that the parent can still take any
+    batch not yet started."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    from joblib.externals.loky import get_reusable_executor
-
     try:
-        executor = get_reusable_executor(max_workers=n_workers, env=dict(THREAD_ENV))
         pending: set = set()
         while True:
             while not stop.is_set() and len(pending) < n_workers:
@@ -215,16 +272,6 @@ def _loky_workers(queue: collections.deque, n_workers: int, reports: _queue.Queu
         reports.put(exc)
     finally:
         reports.put(_WORKERS_DONE)
-
-
-def kill_loky_workers() -> None:
-    """Stop joblib's reusable loky executor, if one is running (batches in flight are lost:
-    they were not committed, and the next run recomputes them)."""
-    from joblib.externals.loky import reusable_executor
-
-    executor = reusable_executor._executor  # None when no executor was started
-    if executor is not None:
-        executor.shutdown(wait=False, kill_workers=True)
 
 
 WORKER_TIMEOUT = 60.0

@@ -38,3 +38,24 @@ def worker_killing_case(case, **kw):
         open(marker, "w").close()
         os.kill(os.getpid(), signal.SIGKILL)
     return _cases.fake_case(case, **kw)
+
+
+WORKER_PID_ENV = "CLFSTUDY_TEST_WORKER_PID_FILE"
+"""File: :func:`parent_killing_case` writes the pid of a worker there, then the parent dies."""
+
+
+def parent_killing_case(case, **kw):
+    """:func:`_cases.slow_case`; a worker writes its pid to ``$CLFSTUDY_TEST_WORKER_PID_FILE``,
+    and the parent (``$CLFSTUDY_TEST_PARENT_PID``) SIGKILLs itself once that file exists, so
+    that a worker is busy when its parent dies."""
+    pid_file = os.environ[WORKER_PID_ENV]
+    if str(os.getpid()) == os.environ.get(_cases.PARENT_ENV):
+        deadline = time.monotonic() + WAIT_S
+        while not os.path.exists(pid_file) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        os.kill(os.getpid(), signal.SIGKILL)
+    elif not os.path.exists(pid_file):
+        with open(pid_file + ".tmp", "w") as fh:
+            fh.write(str(os.getpid()))
+        os.replace(pid_file + ".tmp", pid_file)
+    return _cases.slow_case(case, **kw)

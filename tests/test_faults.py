@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 import types
 from pathlib import Path
 
@@ -356,6 +357,29 @@ def test_sigkill_of_the_parent_at_several_points_then_resume(study, reference, t
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete"
     assert manifest["sessions"][0]["ended"] == "killed"
+
+
+def test_a_worker_dies_with_its_killed_parent_and_leaves_the_lock_free(study, reference, tmp_path):
+    """SIGKILL of the parent while a (forked) worker is busy: the worker does not compute on
+    as an orphan, the directory's lock is free at once, and the resumed run is identical."""
+    import psutil
+
+    out, pid_file = tmp_path / "orphan", tmp_path / "worker.pid"
+    code = ("import os; os.environ['CLFSTUDY_TEST_PARENT_PID'] = str(os.getpid()); "
+            + _kill_case_code(Path(study.path), out, backend="loky", jobs=2).replace(
+                "h.killing_case", "h.parent_killing_case"))
+    env = {**SUBPROCESS_ENV, "CLFSTUDY_TEST_WORKER_PID_FILE": str(pid_file), "CLFSTUDY_TEST_SLEEP": "20"}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, timeout=120)
+    assert proc.returncode == -signal.SIGKILL
+    worker = int(pid_file.read_text())
+    deadline = time.monotonic() + 5  # an orphan would still be in its 20 s case
+    while psutil.pid_exists(worker) and psutil.Process(worker).status() != psutil.STATUS_ZOMBIE \
+            and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not psutil.pid_exists(worker) or psutil.Process(worker).status() == psutil.STATUS_ZOMBIE
+    assert not store.RunLock.held(out)
+    _run(study, out)
+    _same(reference, out)
 
 
 def test_sigkill_of_a_worker_is_exit_3_then_resume(study, reference, tmp_path, monkeypatch):

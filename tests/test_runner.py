@@ -222,9 +222,9 @@ def test_interrupt_keeps_finished_batches(reference, quick, tmp_path):
 def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monkeypatch):
     """With loky the parent runs batches too; a Ctrl-C in the parent stops the worker as well,
     keeps what was committed, and the resumed study equals the uninterrupted one."""
-    from joblib.externals.loky import get_reusable_executor, reusable_executor
+    import psutil
 
-    get_reusable_executor().shutdown(wait=True)  # fresh workers: they must see this test's env
+    before = {p.pid for p in psutil.Process().children(recursive=True)}
     monkeypatch.setenv(_cases.PARENT_ENV, str(os.getpid()))
     monkeypatch.setenv(_cases.MARKER_ENV, str(tmp_path / "worker-ran"))
     monkeypatch.setenv(_cases.SLEEP_ENV, "0.2")
@@ -236,7 +236,11 @@ def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monk
     assert (tmp_path / "worker-ran").exists()  # the worker was busy when the parent stopped
     assert summary.interrupted and summary.exit_code == 130
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
-    assert reusable_executor._executor._flags.shutdown  # the worker was stopped too
+    # the worker was stopped too: no process of this run outlives it
+    psutil.wait_procs([p for p in psutil.Process().children(recursive=True) if p.pid not in before],
+                      timeout=10)
+    assert {p.pid for p in psutil.Process().children(recursive=True) if p.is_running()
+            and p.status() != psutil.STATUS_ZOMBIE} <= before
     monkeypatch.delenv(_cases.PARENT_ENV)
     monkeypatch.setenv(_cases.SLEEP_ENV, "0")
     again = run_study(study, out, backend="loky", jobs=2, batch_size=1, case_fn=_cases.slow_case,
