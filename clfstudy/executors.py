@@ -178,8 +178,12 @@ def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Itera
 
 
 def warm_parent(tasks: Sequence[BatchTask]) -> None:
-    """Load every kernel the default case function runs, in this process, before workers are
-    forked from it (nothing for a custom case function)."""
+    """Load, in this process, what every batch needs before workers are forked from it: the
+    kernels of the default case function (not for a custom one), and pyarrow's pandas shim
+    (the first ``pa.array`` of a batch's tables imports pandas, about 0.3 s per process)."""
+    import pyarrow as pa
+
+    pa.array([0.0])
     if any(t.case_fn is None for t in tasks):
         from .pipeline import warm_up
 

@@ -65,21 +65,17 @@ def test_compacted_holds_the_same_rows_in_few_files(uncompacted, compacted):
     assert store.is_compacted(store.ResultsDir(compacted))
 
 
-def test_row_groups_hold_whole_cases_and_filters_prune_by_statistics(compacted, monkeypatch, study):
+def test_row_groups_hold_whole_cases_and_filters_prune_by_statistics(monkeypatch, study, tmp_path):
     monkeypatch.setattr(compaction, "ROW_GROUP_BYTES", 1)  # the smallest row group: one case
-    copy = compacted.parent / "small-groups"
-    shutil.copytree(compacted, copy)
-    # recompact from the stored trajectories into one-case row groups
-    for model in MODELS:
-        d = copy / "trajectories" / model
-        (d / "data-0000.parquet").rename(d / "part-00000000.parquet")
-    rd = store.ResultsDir(copy)
-    store.compact(rd)
-    path = copy / "trajectories" / "full" / "data-0000.parquet"
+    _run(study, tmp_path / "r")
+    path = tmp_path / "r" / "trajectories" / "full" / "data-0000.parquet"
     meta = pq.ParquetFile(path).metadata
     assert meta.num_row_groups == len(study.cases)
     ids = pq.read_table(path, columns=["case_id"]).column("case_id").to_pylist()
-    assert ids == sorted(ids)  # sorted by case, so each row group's min/max is one case
+    cases = list(dict.fromkeys(ids))
+    for k in range(0, len(cases), 2):  # sorted within each batch (of two cases), batches in order
+        assert cases[k:k + 2] == sorted(cases[k:k + 2])
+        assert set(cases[k:k + 2]) == {c.case_id for c in study.cases[k:k + 2]}
     for g in range(meta.num_row_groups):
         stats = meta.row_group(g).column(0).statistics
         assert stats.has_min_max and stats.min == stats.max
@@ -87,9 +83,49 @@ def test_row_groups_hold_whole_cases_and_filters_prune_by_statistics(compacted, 
     fragment = next(iter(ds.dataset(path).get_fragments()))
     groups = fragment.split_by_row_group(ds.field("case_id") == wanted)
     assert len(groups) == 1  # the reader opens the one row group that holds the case
-    res = store.load(copy)
+    res = store.load(tmp_path / "r")
     one = res.trajectories(case_id=wanted, model="full")
     assert set(one["case_id"]) == {wanted} and len(one) == len(_cases._result(study.cases[5], "full")["t"])
+
+
+def test_a_filter_opens_at_most_one_row_group_per_batch(compacted, monkeypatch, study, tmp_path):
+    row = compaction._row_bytes()
+    n = len(_cases._result(study.cases[0], "full")["t"])
+    monkeypatch.setattr(compaction, "ROW_GROUP_BYTES", n * row)  # one case per row group
+    out = tmp_path / "r"
+    run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False, batch_size=4)
+    path = out / "trajectories" / "full" / "data-0000.parquet"
+    assert pq.ParquetFile(path).metadata.num_row_groups == len(study.cases)
+    n_batches = -(-len(study.cases) // 4)
+    fragment = next(iter(ds.dataset(path).get_fragments()))
+    for case in study.cases:
+        groups = fragment.split_by_row_group(ds.field("case_id") == case.case_id)
+        assert 1 <= len(groups) <= n_batches
+    _equal_tables(compacted, out)
+
+
+def test_a_file_takes_parts_up_to_its_size(compacted, monkeypatch, study, tmp_path):
+    monkeypatch.setattr(compaction, "FILE_BYTES", 1)  # every part starts a new file
+    out = tmp_path / "r"
+    _run(study, out)
+    files = sorted((out / "trajectories" / "full").glob("*.parquet"))
+    assert [f.name for f in files] == [f"data-{k:04d}.parquet" for k in range(len(study.cases) // 2)]
+    _equal_tables(compacted, out)
+
+
+def test_a_part_of_an_older_schema_is_rewritten_not_joined_as_it_is(study, uncompacted, compacted,
+                                                                    tmp_path):
+    out = tmp_path / "r"
+    shutil.copytree(uncompacted, out)
+    part = sorted((out / "trajectories" / "full").glob("part-*.parquet"))[1]
+    old = pq.read_table(part).drop_columns(["u_g", "w_g"])  # as a version without wind wrote it
+    pq.write_table(old, part)
+    store.compact(store.ResultsDir(out))
+    got = pd.read_parquet(out / "trajectories" / "full")
+    want = pd.read_parquet(compacted / "trajectories" / "full")
+    rows = got["case_id"].isin(set(old.column("case_id").to_pylist()))
+    assert got.loc[rows, ["u_g", "w_g"]].isna().all().all()
+    pd.testing.assert_frame_equal(got.drop(columns=["u_g", "w_g"]), want.drop(columns=["u_g", "w_g"]))
 
 
 def test_rerun_of_a_completed_study_is_a_no_op(study, compacted):
@@ -126,28 +162,3 @@ def test_a_crash_during_compaction_recovers_on_the_next_run(study, uncompacted, 
     assert store.is_compacted(store.ResultsDir(out))
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".") and p.is_dir()) == []
     _equal_tables(uncompacted, out)
-
-
-def test_chunked_compaction_bounds_memory_and_still_prunes(compacted, monkeypatch, study):
-    row = compaction._row_bytes()
-    n = len(_cases._result(study.cases[0], "full")["t"])
-    monkeypatch.setattr(compaction, "ROW_GROUP_BYTES", 2 * n * row)  # two cases per row group
-    monkeypatch.setattr(compaction, "CHUNK_BYTES", 4 * n * row)      # four cases sorted together
-    copy = compacted.parent / "chunked"
-    shutil.copytree(compacted, copy)
-    for model in MODELS:
-        d = copy / "trajectories" / model
-        (d / "data-0000.parquet").rename(d / "part-00000000.parquet")
-    store.compact(store.ResultsDir(copy))
-    path = copy / "trajectories" / "full" / "data-0000.parquet"
-    assert pq.ParquetFile(path).metadata.num_row_groups == len(study.cases) // 2
-    ids = pq.read_table(path, columns=["case_id"]).column("case_id").to_pylist()
-    cases = list(dict.fromkeys(ids))
-    for k in range(0, len(cases), 4):  # sorted within each chunk of four cases
-        assert cases[k:k + 4] == sorted(cases[k:k + 4])
-    n_chunks = -(-len(cases) // 4)
-    fragment = next(iter(ds.dataset(path).get_fragments()))
-    for case in study.cases:
-        groups = fragment.split_by_row_group(ds.field("case_id") == case.case_id)
-        assert 1 <= len(groups) <= n_chunks
-    _equal_tables(compacted, copy)

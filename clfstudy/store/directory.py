@@ -22,12 +22,13 @@ batch's done marker, under the session lock) is described in :mod:`clfstudy.stor
 Compaction of a completed study: a few trajectory files per model, and no ``parts/``.
 
 While a study runs, every batch writes one trajectory part per model (the resume state
-is in those files).  Once the study is complete (``runs.parquet`` and ``pairs.parquet``
-written, the manifest says ``complete``), :func:`compact` rewrites the trajectories as
-``trajectories/<model>/data-<k>.parquet``: the cases are sorted by ``case_id`` in chunks
-of the file (each case's rows in ``t`` order), every row group holds whole cases and
-carries ``case_id`` statistics, so a reader filtering on ``case_id`` opens one row group
-per chunk.  It is one
+is in those files): its cases sorted by ``case_id`` (each case's rows in ``t`` order), in
+row groups of whole cases of about :data:`ROW_GROUP_BYTES`, with ``case_id`` statistics.
+Once the study is complete (``runs.parquet`` and ``pairs.parquet`` written, the manifest
+says ``complete``), :func:`compact` joins each model's parts, in batch order, into
+``trajectories/<model>/data-<k>.parquet`` by copying their row groups byte for byte
+(:mod:`clfstudy.store.footer`: nothing is decoded or compressed again), so a reader
+filtering on ``case_id`` opens at most one row group per batch.  It is one
 separate step and atomic as seen from the directory:
 
 1. the compacted files are written and fsynced under ``.trajectories-compact/``;
@@ -43,7 +44,6 @@ or undoes an interrupted compaction: a staging directory beside an intact
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 import datetime as _dt
 import errno
@@ -67,12 +67,13 @@ from ..trajectory import MODELS, STATUSES
 from .durable import (COMPRESSION, LOCK_FILE, NOFOLLOW, STATISTICS_COLUMNS, TMP_SUFFIX, ResultsError,
                       dictionary_array, fsync_dir, parquet_writer, write_parquet_atomic,
                       write_text_atomic, write_tmp)
+from .footer import SchemaMismatch, concat_parquet
 from .tables import (TRAJECTORY_SCHEMA, units, with_units, entry_problem, read_checked, verify_part,
                      rows_to_table, trajectories_table)
 
 __all__ = ["ResultsDir", "ResumeState", "batch_id", "BATCH_METADATA_KEY", "versions",
            "new_manifest", "finish_manifest", "BatchWriter", "compact", "recover",
-           "is_compacted", "ROW_GROUP_BYTES", "CHUNK_BYTES", "FILE_BYTES", "STAGING_DIR",
+           "is_compacted", "ROW_GROUP_BYTES", "FILE_BYTES", "STAGING_DIR",
            "OLD_TRAJECTORIES_DIR", "OLD_PARTS_DIR", "DATA_PREFIX"]
 
 
@@ -954,9 +955,9 @@ def finish_manifest(manifest: dict, *, status: str, counts: Mapping[str, int],
 class BatchWriter:
     """Writes one batch's part files (used inside a worker).
 
-    The batch's trajectories are buffered (a batch is at most a few tens of cases)
-    and written as one row group per model: a row group per run would cost more
-    than the metadata it saves.  :meth:`commit` writes every part to a temp file,
+    The batch's trajectories are buffered (a batch is at most a few tens of cases) and
+    written per model sorted by ``case_id``, in row groups of whole cases
+    (:func:`write_trajectory_part`).  :meth:`commit` writes every part to a temp file,
     then renames the trajectory parts, the pairs part and, last, the runs part.
     """
 
@@ -993,9 +994,12 @@ class BatchWriter:
             for model in sorted(self._trajectories):
                 final = self.dir.trajectory_part(model, self.bid)
                 self.dir._mkdir(final.parent)  # never through a link
-                table = trajectories_table(self._trajectories[model], model=model)
+                runs = sorted(self._trajectories[model], key=lambda run: run[0])
+                table = trajectories_table(runs, model=model)
                 announced["trajectories"][model] = table.num_rows
-                staged.append((self._stage(table, final), final))
+                lengths = [len(result.columns["t"]) for _, result in runs]
+                staged.append((write_tmp(final, lambda fh: write_trajectory_part(fh, table, lengths)),
+                               final))
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
                 staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
@@ -1040,14 +1044,13 @@ class BatchWriter:
             os.close(fd)
 
 
-ROW_GROUP_BYTES = 4 << 20
-"""Target uncompressed size of a row group [bytes] (whole cases; about 35 nominal runs): small
-enough that a filtered read of one case decodes little, large enough for scans."""
-CHUNK_BYTES = 32 << 20
-"""Uncompressed bytes of trajectories sorted together (the memory compaction needs per model)."""
+ROW_GROUP_BYTES = 1 << 20
+"""Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
+one; about 8 nominal runs): a filtered read of one case decodes one row group per batch, and
+the footer of a compacted file stays small (about 140 row groups per 1000 nominal cases)."""
 FILE_BYTES = 1 << 30
-"""Target uncompressed size of a compacted file [bytes] (about 9000 nominal runs): a study of
-tens of thousands of cases has a few files per model."""
+"""Target size of a compacted file [bytes] (parts are joined while the file is smaller; about
+14000 nominal runs): a study of tens of thousands of cases has a few files per model."""
 STAGING_DIR = ".trajectories-compact"
 OLD_TRAJECTORIES_DIR = ".trajectories-old"
 OLD_PARTS_DIR = ".parts-old"
@@ -1094,86 +1097,73 @@ def recover(rd: ResultsDir) -> None:
     _rmtree(rd.root / OLD_PARTS_DIR)
 
 
-def _sorted_by_case(chunk: list[pa.Table]) -> tuple[pa.Table, np.ndarray]:
-    """The rows of ``chunk`` with the cases in case_id order (each case's rows stay in t
-    order), and the row index where each case ends."""
-    table = pa.concat_tables(chunk, promote_options="permissive")
-    if table.schema != TRAJECTORY_SCHEMA:
-        table = table.cast(TRAJECTORY_SCHEMA)
-    ids = table.column("case_id").combine_chunks().dictionary_encode()
-    codes = ids.indices.to_numpy()
-    if not len(codes):
-        return table, np.empty(0, dtype=np.int64)
-    # each case's rows are contiguous and in time order: sort the cases, not the rows
-    starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]])
-    ends = np.r_[starts[1:], len(codes)]
-    names = np.asarray(ids.dictionary.to_pylist(), dtype=object)[codes[starts]]
-    order = np.argsort(names, kind="stable")
-    index = np.concatenate([np.arange(starts[i], ends[i]) for i in order])
-    return table.take(pa.array(index)), np.cumsum((ends - starts)[order])
+def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int]) -> None:
+    """Write one model's trajectories of a batch to ``fh``: ``table`` holds whole runs of
+    ``lengths`` rows each, already sorted by ``case_id``; each row group holds whole runs,
+    about :data:`ROW_GROUP_BYTES` (at least one run)."""
+    rows_per_group = max(1, ROW_GROUP_BYTES // _row_bytes())
+    ends = np.cumsum(lengths)
+    with pq.ParquetWriter(fh, TRAJECTORY_SCHEMA, compression=COMPRESSION,
+                          use_dictionary=dictionary_array(table),
+                          write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names]) as writer:
+        start = 0
+        while start < table.num_rows:
+            # the first run end at or after the target size: a run never spans two row groups
+            k = int(np.searchsorted(ends, start + rows_per_group))
+            stop = int(ends[min(k, len(ends) - 1)])
+            writer.write_table(table.slice(start, stop - start), row_group_size=stop - start)
+            start = stop
+
+
+def _as_current_part(part: Path) -> bytes:
+    """A part of another schema (written by another version) rewritten in the current one."""
+    import io
+
+    table = pq.read_table(part)
+    table = table.select([n for n in TRAJECTORY_SCHEMA.names if n in table.column_names])
+    for f in TRAJECTORY_SCHEMA:
+        if f.name not in table.column_names:
+            table = table.append_column(f.name, pa.nulls(table.num_rows, f.type))
+    table = table.select(TRAJECTORY_SCHEMA.names).cast(TRAJECTORY_SCHEMA)
+    ids = table.column("case_id").to_numpy(zero_copy_only=False)
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]]) if len(ids) else np.empty(0, int)
+    order = np.argsort(ids[starts], kind="stable")
+    ends = np.r_[starts[1:], len(ids)]
+    table = pa.concat_tables([table.slice(starts[i], ends[i] - starts[i]) for i in order]) \
+        if len(order) else table
+    buf = io.BytesIO()
+    write_trajectory_part(buf, table, [int(ends[i] - starts[i]) for i in order])
+    return buf.getvalue()
 
 
 def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
-    """Compacted files of one model from its parts (in case order); returns the files written.
+    """Compacted files of one model from its parts (in batch order); returns the files written.
 
-    The parts are read in chunks of about :data:`CHUNK_BYTES`; a chunk's cases are sorted
-    by id and cut into row groups of whole cases, so memory stays bounded and a row group's
-    ``case_id`` range is a narrow slice of the id space (a filter opens one row group per
-    chunk).  A file takes chunks up to about :data:`FILE_BYTES`.
+    The parts' row groups are copied as they are (:func:`clfstudy.store.footer.concat_parquet`);
+    a file takes parts while it is smaller than :data:`FILE_BYTES`.  A part of another schema
+    (an older version's, in a resumed study) is rewritten in the current one first.
     """
-    row_bytes = _row_bytes()
-    rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes)
-    rows_per_chunk = max(rows_per_group, CHUNK_BYTES // row_bytes)
-    rows_per_file = max(rows_per_chunk, FILE_BYTES // row_bytes)
     out_dir.mkdir(parents=True, exist_ok=True)
-    state = {"files": 0, "rows": 0, "writer": None, "fh": None}
-
-    def close_file() -> None:
-        if state["writer"] is not None:
-            state["writer"].close()
-            state["fh"].flush()
-            os.fsync(state["fh"].fileno())
-            state["fh"].close()
-            state["writer"], state["fh"], state["rows"] = None, None, 0
-            state["files"] += 1
-
-    def write(chunk: list[pa.Table]) -> None:
-        table, case_ends = _sorted_by_case(chunk)
-        if state["writer"] is None:
-            state["fh"] = open(out_dir / f"{DATA_PREFIX}{state['files']:04d}.parquet", "wb")
-            state["writer"] = pq.ParquetWriter(
-                state["fh"], TRAJECTORY_SCHEMA, compression=COMPRESSION,
-                use_dictionary=dictionary_array(table),
-                write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names])
-        start = 0
-        while start < table.num_rows:
-            # the first case end at or after the target size: a case never spans two row groups
-            k = int(np.searchsorted(case_ends, min(table.num_rows, start + rows_per_group)))
-            stop = int(case_ends[min(k, len(case_ends) - 1)])
-            state["writer"].write_table(table.slice(start, stop - start), row_group_size=stop - start)
-            start = stop
-        state["rows"] += table.num_rows
-        if state["rows"] >= rows_per_file:
-            close_file()
-
-    chunk: list[pa.Table] = []
-    n_chunk = 0
-    try:
-        for part in parts:
-            table = pq.read_table(part)
-            chunk.append(table)
-            n_chunk += table.num_rows
-            if n_chunk >= rows_per_chunk:
-                write(chunk)
-                chunk, n_chunk = [], 0
-        if chunk:
-            write(chunk)
-        close_file()
-    finally:
-        if state["fh"] is not None:
-            state["fh"].close()
+    groups: list[list[Path]] = [[]]
+    size = 0
+    for part in parts:
+        if groups[-1] and size >= FILE_BYTES:
+            groups.append([])
+            size = 0
+        groups[-1].append(part)
+        size += part.stat().st_size
+    for k, group in enumerate(groups):
+        with open(out_dir / f"{DATA_PREFIX}{k:04d}.parquet", "wb") as fh:
+            try:
+                concat_parquet(group, fh)
+            except SchemaMismatch:
+                fh.seek(0)
+                fh.truncate()
+                concat_parquet([_as_current_part(p) for p in group], fh)
+            fh.flush()
+            os.fsync(fh.fileno())
     fsync_dir(out_dir)
-    return state["files"]
+    return len(groups)
 
 
 def compact(rd: ResultsDir) -> dict[str, int]:
@@ -1194,17 +1184,12 @@ def compact(rd: ResultsDir) -> dict[str, int]:
     if any(_part_paths(rd, m) for m in models):
         staging.mkdir()
 
-        def one(model: str) -> None:
+        for model in models:
             parts = _part_paths(rd, model)
             if parts:
                 counts[model] = _write_model(parts, staging / model)
             else:
                 shutil.copytree(rd.model_dir(model), staging / model)
-
-        # one thread per model: Arrow and Parquet release the GIL, and the workers are idle now
-        with ThreadPoolExecutor(max_workers=max(1, len(models))) as pool:
-            list(pool.map(one, models))
-        pa.default_memory_pool().release_unused()  # the chunks' memory back to the system
         fsync_dir(staging)
         old = rd.root / OLD_TRAJECTORIES_DIR
         os.replace(rd.trajectories, old)

@@ -170,21 +170,22 @@ def trajectories_table(runs: Sequence[tuple[str, Any]], model: str | None = None
     for f in TRAJECTORY_SCHEMA:
         if f.name in ("case_id", "model"):
             continue
+        columns = [result.columns.get(f.name) for _, result in runs]
         if f.type == pa.bool_():
-            parts = [np.asarray(result.columns[f.name], dtype=bool) for _, result in runs
-                     if f.name in result.columns]
-            if len(parts) == len(runs):
-                arrays.append(pa.array(np.concatenate(parts) if parts else np.empty(0, bool)))
+            if all(c is not None for c in columns):
+                values = np.concatenate(columns).astype(bool, copy=False) if columns else np.empty(0, bool)
+                arrays.append(pa.array(values, pa.bool_()))
                 continue
-            arrays.append(pa.array([v for (_, result), length in zip(runs, lengths)
-                                    for v in (result.columns[f.name].tolist()
-                                              if f.name in result.columns else [None] * length)],
-                                   pa.bool_()))
+            missing = np.concatenate([np.zeros(length, bool) if c is not None else np.ones(length, bool)
+                                      for c, length in zip(columns, lengths)])
+            values = np.concatenate([np.asarray(c, bool) if c is not None else np.zeros(length, bool)
+                                     for c, length in zip(columns, lengths)])
+            arrays.append(pa.array(values, pa.bool_(), mask=missing))
             continue
-        parts = [np.asarray(result.columns[f.name], dtype=np.float64) if f.name in result.columns
-                 else np.full(length, np.nan) for (_, result), length in zip(runs, lengths)]
-        values = np.concatenate(parts) if parts else np.empty(n, dtype=np.float64)
-        arrays.append(pa.array(values, pa.float64(), from_pandas=True))  # NaN -> null
+        values = np.concatenate([np.asarray(c, np.float64) if c is not None else np.full(length, np.nan)
+                                 for c, length in zip(columns, lengths)]) if runs else np.empty(n)
+        nan = np.isnan(values)
+        arrays.append(pa.array(values, pa.float64(), mask=nan if nan.any() else None))  # NaN -> null
     return pa.Table.from_arrays(arrays, schema=TRAJECTORY_SCHEMA)
 
 
