@@ -58,15 +58,18 @@ def flat_group(group: str, value: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def merge_case(overrides: Mapping[str, Any] | None = None, base: Mapping | None = None) -> dict:
+def merge_case(overrides: Mapping[str, Any] | None = None, base: Mapping | None = None, *,
+               deep: bool = True) -> dict:
     """Merge a partial case tree over ``base`` (default: the nominal case); a deep copy.
 
     A mapping value merges key by key; any other value replaces.  Within
     ``engine``, setting ``thrust`` removes ``schedule`` and vice versa.
     Keys are not validated here (that is :mod:`clfstudy.study`'s job); an
-    unknown top-level group raises ``KeyError``.
+    unknown top-level group raises ``KeyError``.  ``deep=False`` returns new group
+    dicts that share the leaves of both trees (for a caller that copies them itself).
     """
-    return copy.deepcopy(_merge_groups(overrides or {}, NOMINAL_CASE if base is None else base))
+    merged = _merge_groups(overrides or {}, NOMINAL_CASE if base is None else base)
+    return copy.deepcopy(merged) if deep else merged
 
 
 def _merge_groups(overrides: Mapping[str, Any], base: Mapping[str, Any]) -> dict[str, dict[str, Any]]:

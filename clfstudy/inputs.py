@@ -105,7 +105,7 @@ def input_units(table: Mapping | None = None) -> dict[str, str]:
 def _lookup(tree: Mapping, path: tuple) -> tuple[bool, Any]:
     node: Any = tree
     for part in path:
-        if not isinstance(node, Mapping) or part not in node:
+        if not (type(node) is dict or isinstance(node, Mapping)) or part not in node:
             return False, None
         node = node[part]
     return True, node
@@ -118,16 +118,27 @@ def _number(value: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+_PLANS: dict[int, tuple[Mapping | None, list]] = {}
+"""id(table) -> (the table, ``(path, column, kind, words)`` of its leaves): computed once."""
+
+
+def _plan(table: Mapping | None) -> list:
+    kept = _PLANS.get(id(table))
+    if kept is None or kept[0] is not table:
+        kept = (table, [(path, ".".join(path), _kind(leaf), getattr(leaf, "words", ()))
+                        for path, leaf in leaves(table)])
+        _PLANS[id(table)] = kept
+    return kept[1]
+
+
 def flatten(tree: Mapping, table: Mapping | None = None) -> dict[str, Any]:
     """The flat inputs of a full case tree: a value (or None) for every input column."""
     flat: dict[str, Any] = {}
-    for path, leaf in leaves(table):
-        name = ".".join(path)
+    for path, name, kind, words in _plan(table):
         found, value = _lookup(tree, path)
         if not found and path[-2:] in _DERIVED:
             group = _lookup(tree, path[:-1])[1] or {}
             found, value = True, _DERIVED[path[-2:]](group)
-        kind = _kind(leaf)
         if kind == "schedule":
             steps = [[float(t), float(p)] for t, p in value] if found and value else None
             flat[name] = steps if steps and len(steps) > 1 else None
@@ -135,7 +146,6 @@ def flatten(tree: Mapping, table: Mapping | None = None) -> dict[str, Any]:
             flat[name] = _number(value) if found else None
         else:
             flat[name] = None if not found or value is None else str(value)
-        words = getattr(leaf, "words", ())
         if words:
             flat[name + MODE_SUFFIX] = (value if isinstance(value, str) else GIVEN) if found else None
     return flat

@@ -226,8 +226,14 @@ class _Context:
 
 
 # ---------------------------------------------------------------- primitives
+_SCALARS = frozenset({float, int, str, bool, type(None)})
+"""Leaf types tested first (the abstract-class checks below cost ten times more)."""
+
+
 def _map_leaves(value: Any, leaf: Any) -> Any:
     """A copy of a tree (mappings to dicts, tuples to lists) with ``leaf`` applied to every leaf."""
+    if type(value) in _SCALARS:
+        return leaf(value)
     if isinstance(value, Mapping):
         return {k: _map_leaves(v, leaf) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -249,11 +255,17 @@ def _hash(obj: Any) -> str:
 
 
 def _is_real(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    kind = type(value)
+    if kind is float or kind is int:
+        return True
+    return kind is not bool and isinstance(value, numbers.Real) and not isinstance(value, np.bool_)
 
 
 def is_int(value: Any) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+    kind = type(value)
+    if kind is int:
+        return True
+    return kind is not bool and isinstance(value, numbers.Integral) and not isinstance(value, np.bool_)
 
 
 def real(ctx: _Context, path: tuple, value: Any, *, expected: str, example: str,
@@ -1366,8 +1378,8 @@ def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, d
         else:
             partial.setdefault(group, {})[key] = value
             case_origins[f"{group}.{key}"] = where
-    tree = merge_case(partial, base={**base_tree, **replaced})
-    return _floatify(tree), case_origins
+    tree = merge_case(partial, base={**base_tree, **replaced}, deep=False)
+    return _floatify(tree), case_origins  # (_floatify copies every container)
 
 
 def _differences(first: list, second: list) -> str:
