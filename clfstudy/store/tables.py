@@ -361,15 +361,19 @@ def verify_part(path: Path, expected_case_ids: Collection[str] | None = None, *,
     if os.lstat(path).st_size == 0:
         return "empty (0 bytes)"
     try:
-        meta = pq.ParquetFile(path).metadata
-        if rows is not None and meta.num_rows != rows:
-            return f"holds {meta.num_rows} rows, expected {rows}"
-        ids = pq.read_table(path, columns=["case_id"]).column("case_id")
+        part = pq.ParquetFile(path, read_dictionary=["case_id"])
+        if rows is not None and part.metadata.num_rows != rows:
+            return f"holds {part.metadata.num_rows} rows, expected {rows}"
+        ids = part.read(columns=["case_id"]).column("case_id")
+        found: set = set()
+        for chunk in ids.chunks:  # the distinct ids of each chunk, not every row's
+            found.update((chunk.dictionary if pa.types.is_dictionary(chunk.type) else chunk.unique())
+                         .to_pylist())
     except (pa.ArrowException, OSError, ValueError, KeyError) as exc:
         reason = (str(exc).splitlines() or [type(exc).__name__])[0].split(". ")[0]
         return f"truncated or not a Parquet file: {reason[:100]}"
     if expected_case_ids is not None:
-        unknown = set(ids.to_pylist()) - set(expected_case_ids)
+        unknown = found - set(expected_case_ids)
         if unknown:
             return f"holds {len(unknown)} case(s) that do not belong to its batch"
     return None
