@@ -151,9 +151,13 @@ def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Itera
         return
     warm_parent(tasks)
     executor = start_workers(jobs - 1)
+    # the workers' first batches are sent from here, before this process starts computing:
+    # the feeding thread would wait for the interpreter lock meanwhile
+    first = {executor.submit(run_batch, queue.popleft()) for _ in range(min(jobs - 1, len(queue)))}
     reports: _queue.Queue = _queue.Queue()
     stop = threading.Event()
-    worker_thread = threading.Thread(target=_loky_workers, args=(queue, executor, jobs - 1, reports, stop),
+    worker_thread = threading.Thread(target=_loky_workers,
+                                     args=(queue, executor, jobs - 1, reports, stop, first),
                                      name="clfstudy-loky", daemon=True)
     worker_thread.start()
     workers_done = False
@@ -252,14 +256,13 @@ def _forward(item: Any) -> Iterator[BatchReport]:
 
 
 def _loky_workers(queue: collections.deque, executor: Any, n_workers: int, reports: _queue.Queue,
-                  stop: threading.Event) -> None:
+                  stop: threading.Event, pending: set) -> None:
     """Feed batches from the front of ``queue`` to the ``n_workers`` processes of ``executor``
-    (a thread).  One batch is in flight per worker, so that the parent can still take any
-    batch not yet started."""
+    (a thread), after the batches already ``pending``.  One batch is in flight per worker, so
+    that the parent can still take any batch not yet started."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
     try:
-        pending: set = set()
         while True:
             while not stop.is_set() and len(pending) < n_workers:
                 try:
