@@ -246,7 +246,23 @@ def _missing(value: Any) -> Any:
     return value
 
 
+_FLOATS = frozenset({float, int, np.float64, type(None)})
+"""Value types of a column built through numpy (None and NaN become nulls)."""
+
+
+def _floats(values: list) -> np.ndarray | None:
+    """``values`` as float64 (None as NaN) when every one is a float, an int or None; else None."""
+    if not all(type(v) in _FLOATS for v in values):
+        return None
+    return np.array([math.nan if v is None else v for v in values], dtype=np.float64)
+
+
 def _column(values: list, kind: pa.DataType | None) -> pa.Array:
+    if kind is None or pa.types.is_floating(kind):  # the figures: most columns, a fast path
+        floats = _floats(values)
+        if floats is not None and (kind is not None or any(type(v) is float for v in values)):
+            nan = np.isnan(floats)
+            return pa.array(floats, pa.float64(), mask=nan if nan.any() else None)
     values = [_missing(v) for v in values]
     if kind is not None:
         if pa.types.is_string(kind):
