@@ -32,6 +32,8 @@ Column units: :mod:`clfstudy.store.tables`.
 The store is a package split by job; this module re-exports the public names of
 
 ================================  ================================================================
+:mod:`clfstudy.store.footer`      Parquet files joined byte for byte (the row groups copied, one
+                                  footer written with the moved offsets): how compaction works
 :mod:`clfstudy.store.tables`      column units, the Arrow tables of the part files, and the checks
                                   of a part file or an entry before it is trusted
 :mod:`clfstudy.store.durable`     durable atomic file writes, the Parquet write options, and
