@@ -235,6 +235,13 @@ def input_types(cases: Iterable[Any] = ()) -> dict[str, pa.DataType]:
 
 def _missing(value: Any) -> Any:
     """None for a missing value (NaN, an empty string), also inside lists; else the value."""
+    kind = type(value)
+    if kind is float:
+        return None if value != value else value
+    if kind is list or kind is tuple:
+        if all(type(v) is float for v in value):  # the lists of the T3 columns: one pass
+            return [None if v != v else v for v in value]
+        return [_missing(v) for v in value]
     if isinstance(value, (float, np.floating)) and math.isnan(value):
         return None
     if isinstance(value, str) and not value:
