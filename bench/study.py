@@ -208,6 +208,11 @@ def main(argv=None) -> None:
     print(f"study (validate, simulate, write): {s.n_cases} cases "
           f"({' x '.join(map(str, grid_shape(n_cases)))}), {s.n_runs} runs, {jobs} jobs, batch size "
           f"{s.batch_size}: {runs_only['wall']:.2f} s -> {runs_only['rate']:.1f} runs/s  {s.counts}")
+    load_s = runs_only["wall"] - s.wall_s
+    ph = s.phases
+    print(f"  phases: load and validate {load_s:.2f} s, prepare {ph['prepare_s']:.2f} s, compute "
+          f"{ph['compute_s']:.2f} s (kernels, workers, batches, final check of the parts), finish "
+          f"{ph['finish_s']:.2f} s (runs.parquet, compaction)")
     f = full["summary"]
     per_pair = (cpu_with - cpu_without) / f.n_cases
     print(f"study with adequacy (as `clfstudy run`, no report): {full['wall']:.2f} s -> "
@@ -227,7 +232,8 @@ def main(argv=None) -> None:
           f"(with adequacy: {full['rate'] / ref:.0f} x)")
     limit, n_lim = engine_limit(study.cases, models, n_engine, jobs)
     print(f"engine limit (simulate only, no I/O): {limit:.1f} runs/s ({n_lim} runs on {jobs} cores)")
-    print(f"  study achieves {100 * runs_only['rate'] / limit:.0f} % of the engine limit")
+    print(f"  study achieves {100 * runs_only['rate'] / limit:.0f} % of the engine limit "
+          f"({100 * s.n_runs / ph['compute_s'] / limit:.0f} % in its compute phase alone)")
     q = quarter["summary"]
     print(f"peak RSS (parent + children): {runs_only['rss'] / 2**20:.0f} MiB for {s.n_cases} cases, "
           f"{quarter['rss'] / 2**20:.0f} MiB for {q.n_cases} cases "

@@ -300,7 +300,8 @@ def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | 
         "counts": dict(summary.counts), "n_failed": summary.n_failed, "verdicts": verdicts,
         "files": {k: str(v) for k, v in files.items() if v.exists()},
         "report": [str(p) for p in report_paths],
-        "timings": {"run_s": round(summary.wall_s, 3), "report_s": round(report_s, 3)},
+        "timings": {"run_s": round(summary.wall_s, 3), "report_s": round(report_s, 3),
+                    **{k: round(v, 3) for k, v in (summary.phases or {}).items()}},
         "backend": summary.backend, "jobs": summary.jobs, "batch_size": summary.batch_size,
         **({"resume": resume} if resume else {}),
     }

@@ -171,6 +171,10 @@ class StudySummary:
     batch_size: int = 1
     n_orphans: int = 0
     n_damaged: int = 0
+    phases: dict | None = None
+    """Seconds of this call by phase: ``prepare_s`` (checks, resume scan, manifest),
+    ``compute_s`` (loading the kernels, starting the workers, the batches, the final check
+    of the parts) and ``finish_s`` (runs.parquet, pairs.parquet, compaction)."""
 
     @property
     def n_failed(self) -> int:
@@ -586,6 +590,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         bar = None
         state = store.ResumeState(done_case_ids=frozenset(), n_orphans=0, session="")
         n_skipped, interrupted = 0, False
+        t_compute = time.perf_counter()
         try:
             state = results.begin(study, case_order, study.models)
             n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
@@ -600,6 +605,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             types = store.input_types(cases)
             bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
             done = set(state.done_case_ids)
+            t_compute = time.perf_counter()
             while True:  # the grid, then each round of boundary refinement (study.refine)
                 interrupted, done = _run_pending(cases, done, size, study, state, results, case_fn,
                                                  types, backend, jobs, scheduler, bar, worker_timeout,
@@ -629,6 +635,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         finally:
             if bar is not None:
                 bar.close()
+        t_finish = time.perf_counter()
         if interrupted:
             counts = results.part_counts()
             _write_final(results, manifest, "interrupted", session, counts=counts)
@@ -648,8 +655,10 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
             exit_code = EXIT_FAILED if failed else EXIT_OK
     workers = session["jobs"]
+    t_end = time.perf_counter()
+    phases = {"prepare_s": t_compute - t0, "compute_s": t_finish - t_compute, "finish_s": t_end - t_finish}
     return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
                         n_runs=len(cases) * len(study.models), n_skipped=n_skipped,
-                        counts=counts, wall_s=time.perf_counter() - t0, exit_code=exit_code,
+                        counts=counts, wall_s=t_end - t0, exit_code=exit_code,
                         interrupted=interrupted, backend=backend, jobs=workers, batch_size=size,
-                        n_orphans=state.n_orphans, n_damaged=len(state.damaged))
+                        n_orphans=state.n_orphans, n_damaged=len(state.damaged), phases=phases)

@@ -71,6 +71,8 @@ def test_run_json_has_counts_paths_timings_and_verdicts(cli, tmp_path, monkeypat
     for key in ("runs", "pairs", "manifest", "units", "trajectories"):
         assert Path(data["files"][key]).exists(), key
     assert data["timings"]["run_s"] > 0 and data["report"] == []
+    phases = [data["timings"][k] for k in ("prepare_s", "compute_s", "finish_s")]
+    assert all(x >= 0 for x in phases) and sum(phases) == pytest.approx(data["timings"]["run_s"], abs=2e-3)
     bad = cli.invoke(main, ["run", "missing.yaml", "--json"])
     assert bad.exit_code == 2
     failed = json.loads(bad.stdout)
