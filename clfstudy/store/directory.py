@@ -760,8 +760,14 @@ class ResultsDir:
         ResultsError
             When a part cannot be read (damaged after the run verified it), naming it.
         """
+        from concurrent.futures import ThreadPoolExecutor
+
+        paths = [path for k, _, path in self._part_files() if k == kind]
         try:
-            tables = [read_checked(path) for k, _, path in self._part_files() if k == kind]
+            # small files of many columns: their decoding releases the interpreter lock, and the
+            # workers are done, so they are read side by side
+            with ThreadPoolExecutor(max_workers=READ_THREADS) as pool:
+                tables = list(pool.map(read_checked, paths))
         except ValueError as exc:
             raise ResultsError(f"{exc}; run the same command again: its batch is recomputed") from None
         if not tables:
@@ -1044,6 +1050,8 @@ class BatchWriter:
             os.close(fd)
 
 
+READ_THREADS = 4
+"""Threads that read the runs or pairs parts at consolidation."""
 ROW_GROUP_BYTES = 1 << 20
 """Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
 one; about 8 nominal runs): a filtered read of one case decodes one row group per batch, and
