@@ -641,17 +641,24 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             _write_final(results, manifest, "interrupted", session, counts=counts)
             exit_code = EXIT_INTERRUPTED
         else:
-            try:
-                counts = results.consolidate(case_order, model_order=MODELS)
-                write_derived(study, results, cases)
-            except BaseException as exc:
-                _write_final(results, manifest, "failed", session, reason=_one_line(exc))
-                raise
-            final = store.finish_manifest(manifest, status="complete", counts=counts, **session)
-            final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
-            final["n_cases"] = len(cases)  # the grid's and the refinement's
-            results.write_manifest(final)
-            store.compact(results)  # a separate step: the complete tables are durable already
+            finished: dict = {}
+
+            def finish() -> None:
+                try:
+                    finished.update(results.consolidate(case_order, model_order=MODELS))
+                    write_derived(study, results, cases)
+                except BaseException as exc:
+                    _write_final(results, manifest, "failed", session, reason=_one_line(exc))
+                    raise
+                final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
+                final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+                final["n_cases"] = len(cases)  # the grid's and the refinement's
+                results.write_manifest(final)
+
+            # the compacted files are written while the tables and the manifest are; the part
+            # files go only once the complete tables are durable
+            store.compact(results, concurrently=finish)
+            counts = finished
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
             exit_code = EXIT_FAILED if failed else EXIT_OK
     workers = session["jobs"]

@@ -168,3 +168,11 @@ def refine_study_yaml(name: str = "edge", masses=(9200, 9300, 9400), thrusts=(44
     return (study_yaml(name, masses=masses, thrusts=thrusts, t_end=1.0)
             + f"refine: {{target: {target}, axes: [engine.thrust], "
               f"tolerance: {{engine.thrust: {tolerance}}}, max_cases: {max_cases}}}\n")
+
+
+def tables_only(results, concurrently=None) -> dict:
+    """A stand-in for :func:`clfstudy.store.compact` that writes the tables and the manifest
+    (``concurrently``) but leaves the parts uncompacted."""
+    if concurrently is not None:
+        concurrently()
+    return {}

@@ -38,7 +38,7 @@ def uncompacted(study, tmp_path_factory):
     """The study as it is just before compaction."""
     out = tmp_path_factory.mktemp("uncompacted") / "r"
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(store, "compact", lambda results: {})
+        mp.setattr(store, "compact", _cases.tables_only)
         _run(study, out)
     return out
 

@@ -141,7 +141,7 @@ def test_exception_in_a_case_becomes_error_rows(quick, tmp_path):
 def test_resume_recomputes_only_unfinished_batches(reference, quick, tmp_path):
     out = tmp_path / "r"
     with pytest.MonkeyPatch.context() as mp:  # the parts as they are before the compaction
-        mp.setattr(store, "compact", lambda results: {})
+        mp.setattr(store, "compact", _cases.tables_only)
         run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case,
                   progress=False)
     # a crash after batch 2's trajectory parts, before its runs part (the done marker)

@@ -42,7 +42,7 @@ def parts_state(tmp_path_factory):
     study = load_study(_cases.write_study(tmp))
     out = tmp / "results" / "quick"
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(store, "compact", lambda results: {})
+        mp.setattr(store, "compact", _cases.tables_only)
         summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
                             batch_size=4)
     return study, out, summary

@@ -1174,32 +1174,33 @@ def _write_model(parts: Sequence[Path], out_dir: Path) -> int:
     return len(groups)
 
 
-def compact(rd: ResultsDir) -> dict[str, int]:
+def compact(rd: ResultsDir, concurrently: Any = None) -> dict[str, int]:
     """Compact the trajectories of a completed study and remove ``parts/``.
 
     Call it only once ``runs.parquet`` / ``pairs.parquet`` and the ``complete`` manifest
-    are written: afterwards the part files (the resume state) are gone.
+    are written, or pass what writes them as ``concurrently``: it is called while a thread
+    writes the compacted files (they only read the parts), and the swap that removes the
+    part files (the resume state) follows only if it returns.
 
     Returns
     -------
     dict of str to int
         Model -> number of compacted files (empty when there was nothing to compact).
     """
-    recover(rd)
-    staging = rd.root / STAGING_DIR
-    counts: dict[str, int] = {}
-    models = _models(rd)
-    if any(_part_paths(rd, m) for m in models):
-        staging.mkdir()
+    from concurrent.futures import ThreadPoolExecutor
 
-        for model in models:
-            parts = _part_paths(rd, model)
-            if parts:
-                counts[model] = _write_model(parts, staging / model)
-            else:
-                shutil.copytree(rd.model_dir(model), staging / model)
-        fsync_dir(staging)
-        old = rd.root / OLD_TRAJECTORIES_DIR
+    recover(rd)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        staged = pool.submit(_stage, rd)
+        if concurrently is not None:
+            try:
+                concurrently()
+            except BaseException:
+                staged.cancel()
+                raise  # (the staging directory, if written, is dropped by the next recover)
+        counts = staged.result()
+    if counts is not None:
+        staging, old = rd.root / STAGING_DIR, rd.root / OLD_TRAJECTORIES_DIR
         os.replace(rd.trajectories, old)
         os.replace(staging, rd.trajectories)
         fsync_dir(rd.root)
@@ -1209,4 +1210,23 @@ def compact(rd: ResultsDir) -> dict[str, int]:
         os.replace(rd.parts, rd.root / OLD_PARTS_DIR)
         fsync_dir(rd.root)
         _rmtree(rd.root / OLD_PARTS_DIR)
+    return counts or {}
+
+
+def _stage(rd: ResultsDir) -> dict[str, int] | None:
+    """Step 1 of :func:`compact`: the compacted files, written and fsynced under the staging
+    directory (the parts stay); None when there is nothing to compact."""
+    models = _models(rd)
+    if not any(_part_paths(rd, m) for m in models):
+        return None
+    staging = rd.root / STAGING_DIR
+    staging.mkdir()
+    counts: dict[str, int] = {}
+    for model in models:
+        parts = _part_paths(rd, model)
+        if parts:
+            counts[model] = _write_model(parts, staging / model)
+        else:
+            shutil.copytree(rd.model_dir(model), staging / model)
+    fsync_dir(staging)
     return counts
