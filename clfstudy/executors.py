@@ -135,8 +135,8 @@ def _serial(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Ite
 
 
 def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
-    """``jobs`` processes: ``jobs - 1`` loky workers take batches from the front of the queue,
-    the parent itself takes them from the back.
+    """``jobs`` processes: ``jobs - 1`` loky workers and the parent itself take batches from
+    the front of the queue, in case order (the last ones are the small ones of the taper).
 
     The parent loads every kernel first (:func:`warm_parent`); on Linux the workers are then
     forked from it (:func:`start_workers`), so they start in milliseconds with the kernels
@@ -164,7 +164,7 @@ def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Itera
     try:
         while queue:
             try:
-                task = queue.pop()
+                task = queue.popleft()  # in order, as the workers: the small batches come last
             except IndexError:  # the workers took the last one
                 break
             yield run_batch(dataclasses.replace(task, limit_threads=False))

@@ -39,6 +39,7 @@ from .executors import BACKENDS, EXECUTORS, WORKER_TIMEOUT, BatchTask
 from .trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "RunOptionError", "default_batch_size", "plan_batches",
+           "batch_starts",
            "EnvironmentFailure", "check_study", "check_disk_space"]
 
 log = logging.getLogger("clfstudy")
@@ -66,17 +67,35 @@ def default_batch_size(n_cases: int, jobs: int) -> int:
     return max(1, min(MAX_BATCH_SIZE, n_cases // (max(1, jobs) * BATCHES_PER_WORKER)))
 
 
+TAPER_BATCHES = 2
+"""The last ``TAPER_BATCHES * batch_size`` cases run in batches of a quarter of the size (when
+that is 2 cases or more), so that the processes run out of work at about the same time."""
+TAPER_FACTOR = 4
+
+
+def batch_starts(n_cases: int, batch_size: int) -> set[int]:
+    """The case positions where a batch starts: every ``batch_size`` cases, then (the taper)
+    every ``batch_size // TAPER_FACTOR`` for the last ``TAPER_BATCHES`` batches' worth."""
+    small = batch_size // TAPER_FACTOR
+    if small < 2:
+        return set(range(0, n_cases, batch_size))
+    cut = max(0, (n_cases - TAPER_BATCHES * batch_size) // batch_size * batch_size)
+    return set(range(0, cut, batch_size)) | set(range(cut, n_cases, small))
+
+
 def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> list[list[Any]]:
-    """Pending cases cut into batches of consecutive cases on the fixed grid of ``batch_size``.
+    """Pending cases cut into batches of consecutive cases on the fixed grid of
+    :func:`batch_starts`.
 
     Each batch is a contiguous range of case positions holding no finished case,
     so part files (named by a batch's first position) sort in case order.
     """
     done = set(done)
+    starts = batch_starts(len(cases), batch_size)
     batches: list[list[Any]] = []
     current: list[Any] = []
     for pos, case in enumerate(cases):
-        if case.case_id in done or (pos % batch_size == 0 and current):
+        if case.case_id in done or (pos in starts and current):
             if current:
                 batches.append(current)
             current = []

@@ -19,7 +19,8 @@ sys.path.insert(0, str(HERE))
 import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
-from clfstudy.runner import (RunOptionError, default_batch_size, plan_batches,  # noqa: E402
+from clfstudy.runner import (TAPER_BATCHES, RunOptionError, batch_starts,  # noqa: E402
+                             default_batch_size, plan_batches,
                              run_study)
 from clfstudy.study import load_study  # noqa: E402
 
@@ -65,6 +66,22 @@ def test_plan_batches_on_a_fixed_grid_split_at_finished_cases():
     assert [[pos for pos, _ in b] for b in batches] == [[0], [2, 3], [4], [7], [8, 9]]
     assert [[pos for pos, _ in b] for b in plan_batches(cases, set(), 4)] == [
         [0, 1, 2, 3], [4, 5, 6, 7], [8, 9]]
+
+
+@pytest.mark.parametrize("n, size", [(1000, 62), (1000, 64), (130, 16), (17, 8), (7, 8), (100, 6)])
+def test_the_batch_grid_tapers_to_quarter_batches_at_the_end(n, size):
+    starts = sorted(batch_starts(n, size))
+    assert starts[0] == 0 and starts[-1] < n and len(set(starts)) == len(starts)
+    sizes = [b - a for a, b in zip(starts, starts[1:] + [n])]
+    small = size // 4
+    if small < 2:  # no taper: the plain grid
+        assert starts == list(range(0, n, size))
+        return
+    full = [k for k, x in enumerate(sizes) if x == size]
+    assert full == list(range(len(full)))  # full batches first, each exactly batch_size
+    tail = sizes[len(full):]
+    assert all(x <= small for x in tail) and sum(tail) <= (TAPER_BATCHES + 1) * size
+    assert sum(tail) >= min(n, TAPER_BATCHES * size)
 
 
 def test_summary_counts_and_exit_code(reference, quick):
