@@ -54,6 +54,10 @@ RC = {
     "hatch.linewidth": 0.8,
     # Unhinted glyphs: the default autohints every glyph, a third of the time of a text page.
     "text.hinting": "none",
+    # Titles at the top of their axes: the automatic placement measures every tick label of
+    # the y axis for each title at each drawing (a sixth of a case page); no panel has tick
+    # labels above it, and the one with an offset text above it pads its title.
+    "axes.titley": 1.0,
 }
 """Matplotlib settings of every figure (nothing smaller than 9 pt)."""
 TEXT_SIZE = 9.5
@@ -105,7 +109,7 @@ def figure(size: tuple[float, float] = PAGE_SIZE) -> Figure:
     return Figure(figsize=size, layout="constrained")
 
 
-_TITLE_LINE_IN = 0.24
+TITLE_LINE_IN = 0.24
 """Height of a line of a figure's suptitle [in] (12 pt with spacing)."""
 
 
@@ -121,10 +125,60 @@ def fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: boo
     """
     fig = Figure(figsize=size)
     height = size[1]
-    top = 1.0 - (0.45 + _TITLE_LINE_IN * title_lines) / height  # and the panels' own titles
+    top = 1.0 - (0.45 + TITLE_LINE_IN * title_lines) / height  # and the panels' own titles
     bottom = (bottom_in + (0.4 if legend else 0.0)) / height
     fig.subplots_adjust(left=left, right=right, top=top, bottom=bottom, wspace=wspace, hspace=hspace)
     return fig
+
+
+def text_width_in(texts: Sequence[str], size: float) -> float:
+    """Width [in] of the widest of ``texts`` (one line each) in the default font at ``size`` pt.
+
+    Measured by FreeType on the font the figures use (no renderer, no figure): the fixed
+    margins of a page leave exactly the room its tick labels need.
+    """
+    from matplotlib import font_manager
+    from matplotlib.backends.backend_agg import get_hinting_flag
+
+    texts = [t for t in texts if t]
+    if not texts:
+        return 0.0
+    font = font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
+    font.set_size(size, PNG_DPI)  # at the drawing's resolution: hinting depends on it
+    widest = 0.0
+    for text in texts:
+        for line in str(text).split("\n"):
+            font.set_text(line, 0.0, flags=get_hinting_flag())
+            widest = max(widest, font.get_width_height()[0] / 64.0)  # 26.6 fixed point [px]
+    return widest / PNG_DPI
+
+
+def grid_margins(fig: Figure, nrows: int, ncols: int, *, left_in: float, right_in: float,
+                 top_in: float, bottom_in: float, wgap_in: float, hgap_in: float,
+                 width_ratios: Sequence[float] | None = None) -> dict[str, float]:
+    """The ``subplots_adjust`` / ``add_gridspec`` parameters of a grid placed by inches.
+
+    ``left_in`` .. ``bottom_in`` are the figure's margins around the panels, ``wgap_in`` and
+    ``hgap_in`` the gaps between neighbouring panels (their tick labels, titles): a page laid
+    out once by its own label sizes, not by a layout engine that measures every artist.
+    """
+    width, height = fig.get_size_inches()
+    inner_w = max(width - left_in - right_in, 0.2 * width)
+    inner_h = max(height - top_in - bottom_in, 0.2 * height)
+    panel_w = max((inner_w - (ncols - 1) * wgap_in) / ncols, 0.05 * width)  # the mean width
+    panel_h = max((inner_h - (nrows - 1) * hgap_in) / nrows, 0.05 * height)
+    return dict(left=left_in / width, right=1.0 - right_in / width, bottom=bottom_in / height,
+                top=1.0 - top_in / height, wspace=wgap_in / panel_w, hspace=hgap_in / panel_h)
+
+
+TICK_PAD_IN = 0.1
+"""Room of a tick mark and its label's pad [in] (3.5 + 3.5 pt)."""
+LABEL_LINE_IN = 0.22
+"""Room of an axis label line [in] (10 pt with its pad)."""
+TICK_LINE_IN = 0.19
+"""Height of a line of tick labels [in] (9.5 pt with descent)."""
+TITLE_IN = 0.26
+"""Room of one line of a panel title above its axes [in] (10.5 pt with its pad)."""
 
 
 def fit_title(fig: Figure, text: str) -> str:

@@ -64,7 +64,8 @@ from ..trajectory import MODELS, STATUSES
 from .context import MAX_CATEGORIES, Axis, ReportContext
 from .format import (text_color, input_label, MODEL_COLORS, figure, fit_title, numeric_column,
                      MISSING_COLOR, LIMITS, flag_value, fmt_num, PAGE_SIZE, note, hashable,
-                     is_number, unit_label, non_discriminating, NEUTRAL_COLOR)
+                     is_number, unit_label, non_discriminating, NEUTRAL_COLOR, RC, LABEL_LINE_IN,
+                     TICK_LINE_IN, TICK_PAD_IN, TITLE_IN, grid_margins, text_width_in, TITLE_LINE_IN)
 
 
 log = logging.getLogger(__name__)
@@ -160,6 +161,47 @@ def map_figure_size(n_panels_x: int, n_panels_y: int, *, flat: bool = False) -> 
     w = min(16.0, 4.5 + 3.6 * n_panels_x)
     h = min(12.0, 2.6 + (1.9 if flat else 3.4) * n_panels_y)
     return (max(w, 9.0), max(h, 4.0 if flat else 6.0))
+
+
+CONTINUOUS_TICK = "\N{MINUS SIGN}0.0000"
+"""A stand-in for the widest tick label of a continuous map axis (the locator's numbers)."""
+LEGEND_ROW_IN = 0.4
+"""Room of the legend row at the bottom of a map [in]."""
+
+
+def _tick_texts(axis: Axis | None, which: str) -> list[str]:
+    if axis is None:
+        return ["all cases"]
+    if axis.continuous:
+        return [CONTINUOUS_TICK]
+    step = max(1, math.ceil(len(axis.keys) / MAX_CATEGORIES))
+    return list(axis.labels[::step])
+
+
+def map_margins(fig: Figure, lay: _MapLayout, nrows: int, ncols: int, *, title: str,
+                panel_titles: bool, ylabel_every: bool, xlabels_every: bool,
+                right_in: float = 0.3, log_y: bool = False) -> dict[str, float]:
+    """Fixed margins of a grid of map panels, from the sizes of the map's own labels.
+
+    The y tick labels (and the y label) fit left of every panel that shows them, the
+    x tick labels (rotated when long, as :func:`set_map_ticks` draws them) below, the
+    ``title`` (its lines) and the panel titles above, the legend row at the bottom.
+    """
+    size = RC["ytick.labelsize"]
+    ywide = text_width_in(_tick_texts(lay.y, "y") if not log_y else ["1e-05"], size)
+    ylab = LABEL_LINE_IN if (lay.y is not None or log_y) else 0.0
+    xticks = _tick_texts(lay.x, "x")
+    xwide = text_width_in(xticks, size)
+    rotated = lay.x is not None and not lay.x.continuous and max(map(len, xticks)) > LONG_TICK
+    xtall = (xwide * math.sin(math.radians(25)) + TICK_LINE_IN) if rotated else TICK_LINE_IN
+    below = xtall + TICK_PAD_IN + LABEL_LINE_IN
+    above = TITLE_IN if panel_titles else 0.1
+    left = 0.12 + ylab + ywide + TICK_PAD_IN
+    return grid_margins(
+        fig, nrows, ncols, left_in=left, right_in=right_in,
+        top_in=0.2 + TITLE_LINE_IN * (title.count("\n") + 1) + above,
+        bottom_in=below + LEGEND_ROW_IN, wgap_in=left + (0.0 if ylabel_every else -ylab) + 0.15,
+        hgap_in=(below if xlabels_every else 0.15) + above + 0.1)
 
 
 def draw_cells(ax, cells: pd.DataFrame, color_of: Callable, text_of: Callable | None,
@@ -281,9 +323,17 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
     df = lay.positions.merge(outcomes, on="case_id", how="inner")
     facets = map_facets(lay)
     models = list(ctx.models)
-    fig = figure(map_figure_size(len(facets), len(models), flat=lay.y is None))
-    axs = fig.subplots(len(models), len(facets), squeeze=False)
+    fig = Figure(figsize=map_figure_size(len(facets), len(models), flat=lay.y is None))
     continuous = lay.x.continuous or (lay.y is not None and lay.y.continuous)
+    over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
+    what = "cells: the worst outcome (and cases tracking / cases)"
+    note = aggregation_note(lay, what) if not continuous else "one point per run"
+    source = "T1 classification (|e_theta|, |e_pitch| within tolerance after the first 10 %)"
+    page_title = fit_title(fig, f"Outcome map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
+                      + f"\n{note}; tracking = {source}")
+    fig.subplots_adjust(**map_margins(fig, lay, len(models), len(facets), title=page_title,
+                                      panel_titles=True, ylabel_every=False, xlabels_every=False))
+    axs = fig.subplots(len(models), len(facets), squeeze=False)
     nx, ny = cell_size(lay)
     annotate = not continuous and nx * ny <= MAX_ANNOTATED_CELLS and len(facets) <= 4
     for r, model in enumerate(models):
@@ -339,13 +389,9 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
     present = set(outcomes["outcome"])
     handles = [Patch(fc=OUTCOME_COLORS[o], ec="0.25", label=OUTCOME_LABELS[o])
                for o in OUTCOMES if o in present or o in ("tracking", "not_tracking", "diverged")]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
-    over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
-    what = "cells: the worst outcome (and cases tracking / cases)"
-    note = aggregation_note(lay, what) if not continuous else "one point per run"
-    source = "T1 classification (|e_theta|, |e_pitch| within tolerance after the first 10 %)"
-    fig.suptitle(fit_title(fig, f"Outcome map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
-                            + f"\n{note}; tracking = {source}"))
+    fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
+               bbox_to_anchor=(0.5, 0.0))
+    fig.suptitle(page_title, y=1.0 - 0.08 / fig.get_figheight(), va="top")
     return fig
 
 
@@ -400,9 +446,18 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
     ncols = min(len(facets), 3)
     nrows = math.ceil(len(facets) / ncols)
     flat = lay.y is None and not lay.x.continuous
-    fig = figure(map_figure_size(ncols, nrows, flat=flat))
-    axs = fig.subplots(nrows, ncols, squeeze=False)
+    fig = Figure(figsize=map_figure_size(ncols, nrows, flat=flat))
     continuous = lay.x.continuous or (lay.y is not None and lay.y.continuous)
+    what = ("cells: max B1 and adequate / cases" if not continuous else "one point per case")
+    note = aggregation_note(lay, what) if not continuous else (
+        "one point per case" + (f"; other axes not shown: {', '.join(lay.others)}" if lay.others else ""))
+    over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
+    page_title = fit_title(fig, f"Adequacy map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
+                      + f"\n{note}")
+    fig.subplots_adjust(**map_margins(fig, lay, nrows, ncols, title=page_title,
+                                      panel_titles=lay.facet is not None, ylabel_every=True,
+                                      xlabels_every=True, log_y=continuous and lay.y is None))
+    axs = fig.subplots(nrows, ncols, squeeze=False)
     nx, ny = cell_size(lay)
     annotate = not continuous and nx * ny <= MAX_ANNOTATED_CELLS and len(facets) <= 6
     for i, f in enumerate(facets):
@@ -459,13 +514,9 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
                    Patch(fc="w", ec="0.25", hatch="//", label="some not adequate"),
                    Patch(fc="w", ec="0.25", hatch="xx", label="none adequate"),
                    Patch(fc=MISSING_COLOR, ec="0.25", label="no B1 (no pair / NaN)")]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
-    what = ("cells: max B1 and adequate / cases" if not continuous else "one point per case")
-    note = aggregation_note(lay, what) if not continuous else (
-        "one point per case" + (f"; other axes not shown: {', '.join(lay.others)}" if lay.others else ""))
-    over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
-    fig.suptitle(fit_title(fig, f"Adequacy map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
-                            + f"\n{note}"))
+    fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
+               bbox_to_anchor=(0.5, 0.0))
+    fig.suptitle(page_title, y=1.0 - 0.08 / fig.get_figheight(), va="top")
     return fig
 
 
@@ -542,6 +593,10 @@ def _eigen_panel(ax, p: pd.DataFrame, x: np.ndarray, values: np.ndarray, model: 
                 label="weakest (theta attractor)" if k == 3 else ("the other three" if k == 0 else None))
     ax.axhline(0.0, color="#b22222", lw=1.0)
     ax.set_ylim(*EIG_YLIM)
+    # ticks at the study's values (at most MAX_TICKS): the locator's would crowd a narrow range
+    step = max(1, int(np.ceil(len(values) / MAX_TICKS)))
+    ax.set_xticks(values[::step], [fmt_num(v) for v in values[::step]],
+                  rotation=45 if len(values) > 12 else 0)
     ax.set_xlabel(label)
     ax.set_ylabel("Re λ of J_e [1/s]")
     ax.set_title(f"{model} model: Re λ of J_e at the compared times\n"
@@ -565,24 +620,31 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     label = f"{input_label(col)} [{unit_label(col)}]"
     quiet = set(non_discriminating(p))
 
-    fig = figure(PAGE_SIZE)
-    gs = fig.add_gridspec(2, 2, width_ratios=[1.2, 1.0])
-    axp = fig.add_subplot(gs[:, 0])
     flags = [f"{c}_pass" for c in adequacy.CHECKS] + [f for f in INTERNAL_FLAGS if f in p]
     frac = _pass_fractions(p, x, values, flags)
-    grid = np.array([frac[f] for f in flags])  # (checks, values)
-    image = axp.imshow(grid, aspect="auto", cmap=PASS_CMAP, vmin=0.0, vmax=1.0,
-                       interpolation="nearest")
-    axp.grid(False)
     names = []
-    for i, flag in enumerate(flags):
+    for flag in flags:
         check = flag[: -len("_pass")]
-        below = np.flatnonzero(grid[i] < 1.0)
+        below = np.flatnonzero(frac[flag] < 1.0)
         where = f"< 1 from {fmt_num(values[below[0]])}" if len(below) else "all pass"
         if check in adequacy.CHECKS:
             names.append(f"{check}: " + ("did not discriminate here" if check in quiet else where))
         else:
             names.append(f"{check} (internal): {where}")
+
+    fig = Figure(figsize=PAGE_SIZE)
+    # fixed margins: the check names on the left, the spectra's labels in the gap
+    gap = LABEL_LINE_IN + text_width_in(["\N{MINUS SIGN}5"], RC["ytick.labelsize"]) + TICK_PAD_IN + 0.3
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.2, 1.0], **grid_margins(
+        fig, 2, 2, left_in=text_width_in(names, RC["ytick.labelsize"]) + TICK_PAD_IN + 0.15,
+        right_in=0.3, top_in=0.3 + 2 * TITLE_IN + 0.1,
+        bottom_in=2 * TICK_LINE_IN + TICK_PAD_IN + LABEL_LINE_IN + 0.1, wgap_in=gap + 0.75,
+        hgap_in=TICK_LINE_IN + TICK_PAD_IN + LABEL_LINE_IN + 2 * TITLE_IN + 0.2))
+    axp = fig.add_subplot(gs[:, 0])
+    grid = np.array([frac[f] for f in flags])  # (checks, values)
+    image = axp.imshow(grid, aspect="auto", cmap=PASS_CMAP, vmin=0.0, vmax=1.0,
+                       interpolation="nearest")
+    axp.grid(False)
     axp.set_yticks(range(len(flags)))
     axp.set_yticklabels(names)
     step = max(1, int(np.ceil(len(values) / MAX_TICKS)))
@@ -607,7 +669,8 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     for row, model in enumerate(MODELS):
         _eigen_panel(fig.add_subplot(gs[row, 1]), p, x, values, model, label)
     fig.suptitle(f"Adequacy along {axis.label}: where each check flips (verdict channels: "
-                 f"{', '.join(ctx.channels)}), and the canonical spectra")
+                 f"{', '.join(ctx.channels)}), and the canonical spectra",
+                 y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
     return fig
 
 

@@ -27,8 +27,9 @@ from ..version import __version__
 from .context import ReportContext
 from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text, b3_max,
                      numeric_column, flag_value, fmt_num, verdict_text, worst_channel,
-                     non_discriminating, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, figure,
-                     fixed_figure, note, LIMITS)
+                     non_discriminating, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, RC,
+                     fixed_figure, note, LIMITS, LABEL_LINE_IN, TICK_LINE_IN, TICK_PAD_IN, TITLE_IN,
+                     grid_margins, text_width_in)
 
 
 SUMMARY_WORST = 8
@@ -191,10 +192,17 @@ _DISTRIBUTIONS = (
 
 
 class _PlainLogFormatter(LogFormatter):
-    """Log-axis labels as plain numbers (``0.6``, ``2``, ``1e-05``), no mathtext."""
+    """Log-axis labels as plain numbers (``0.6``, ``2``, ``1e-05``, ``−100``), no mathtext.
+
+    The default's ``10^k`` labels are mathtext: parsing it costs more than the rest of a panel.
+    """
 
     def _num_to_string(self, x, vmin, vmax):  # noqa: ARG002 - matplotlib's hook
         return fmt_num(x, 3)
+
+    def __call__(self, x, pos=None):
+        text = super().__call__(x, pos)  # of |x|: the base class drops the sign (symlog)
+        return self.fix_minus("-" + text) if x < 0 and text else text
 
 
 def fig_distributions(ctx: ReportContext) -> Figure | None:
@@ -248,6 +256,10 @@ SHIFT_FLOOR = 1e-9
 """Spectral shifts below this (S = F) are drawn at it on the log axis [1/s]."""
 
 
+OFFSET_TITLE_PAD = 20.0
+"""Title pad above a panel with a scientific offset text (``1e-4``) over its y axis [pt]."""
+
+
 def _sign_quadrants(ax, lim: float) -> None:
     for (x0, y0), same in (((0, 0), True), ((-lim, -lim), True), ((-lim, 0), False), ((0, -lim), False)):
         ax.add_patch(Rectangle((x0, y0), lim, lim, color="#4daf4a" if same else "#d62728",
@@ -257,6 +269,8 @@ def _sign_quadrants(ax, lim: float) -> None:
     ax.plot([-lim, lim], [-lim, lim], color="0.5", ls=":", lw=1)
     ax.set_xscale("symlog", linthresh=SYMLOG_LINTHRESH)
     ax.set_yscale("symlog", linthresh=SYMLOG_LINTHRESH)
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(_PlainLogFormatter(linthresh=SYMLOG_LINTHRESH))
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
 
@@ -271,7 +285,13 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
-    fig = figure(PAGE_SIZE)
+    fig = Figure(figsize=PAGE_SIZE)
+    ticks = text_width_in(["\N{MINUS SIGN}1000"], RC["ytick.labelsize"])  # the widest symlog label
+    gap = LABEL_LINE_IN + ticks + TICK_PAD_IN + 0.35
+    fig.subplots_adjust(**grid_margins(
+        fig, 2, 2, left_in=gap - 0.2, right_in=0.35, top_in=0.3 + TITLE_IN + 0.1,
+        bottom_in=TICK_LINE_IN + TICK_PAD_IN + LABEL_LINE_IN + 0.15, wgap_in=gap,
+        hgap_in=TICK_LINE_IN + TICK_PAD_IN + LABEL_LINE_IN + TITLE_IN + 0.3))
     (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
 
     # T4: the largest Re of J_e over each run's valid times, S against F
@@ -306,6 +326,8 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         _scatter_pass(ax3, xs, ys, passed3[ok3], "T3")
         ax3.set_xscale("log")
         ax3.set_yscale("log")
+        ax3.xaxis.set_major_formatter(_PlainLogFormatter())
+        ax3.yaxis.set_major_formatter(_PlainLogFormatter())
         for line in (ax3.axvline, ax3.axhline):
             line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
         ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
@@ -348,7 +370,8 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
                       for ch in adequacy.INTERNAL_CHANNELS)
     listed = [ch for ch in adequacy.INTERNAL_CHANNELS if ch in ctx.channels]
     axi.set_title("internal dynamics " + ("(in the verdict: " + ", ".join(listed) + ")" if listed
-                                          else "(not in the verdict)") + f" — pass {flags}")
+                                          else "(not in the verdict)") + f" — pass {flags}",
+                  pad=OFFSET_TITLE_PAD)
     if oki.any():
         axi.scatter(si[oki], fi[oki], s=22, color=MODEL_COLORS[MODELS[1]])
         lo = min(si[oki].min(), fi[oki].min())
@@ -363,5 +386,5 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     else:
         note(axi, "no valid time")
     fig.suptitle("Topological equivalence on the canonical spectrum: attractivity (T4), "
-                 "signature (T3), internal dynamics")
+                 "signature (T3), internal dynamics", y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
     return fig
