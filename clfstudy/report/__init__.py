@@ -44,6 +44,7 @@ The modules, each importing only those above it:
   checks along an axis, the boundary and sensitivity pages;
 * :mod:`.cases` — the case pages and the seed Monte Carlo pages;
 * :mod:`.pages` — the text and statistics pages (summary, provenance, distributions, topology);
+* :mod:`.render` — a figure drawn once by Agg (a leaner text loop, same pixels) to PNG bytes;
 * :mod:`.registry` — the registry :data:`FIGURES` and :func:`build_report`, drawing the figures
   to PNG in parallel, the PDF of the same pages, ``report/index.html``;
 * this package — the names of ``__all__``, imported from those modules.

@@ -14,8 +14,9 @@ Drawing the registry's figures to PNG, in parallel, and the PDF made of the same
 Each figure is drawn once: rendered by Agg to ``<name>.png``, and the PDF page is that
 rendering (one image per page, at :data:`.format.PNG_DPI`), so a page costs one drawing,
 not one for each format.  With ``jobs > 1`` the figures are shared between this process
-and forked children (they inherit the loaded context, so they start in milliseconds);
-who draws a figure does not change it.
+and forked children (they inherit the loaded context, so they start in milliseconds),
+each taking the next figure, longest first, from one queue; who draws a figure does not
+change it.
 
 ``report/index.html``: one static, self-contained page of the report.
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import base64
 from functools import partial
+import gc
 import hashlib
 import html
 import json
@@ -56,12 +58,12 @@ from .format import (PAGE_SIZE, PNG_DPI, RC, figure, note, numeric_column, flag_
 from .maps import (fig_adequacy_map, MAX_AXIS_PAGES, fig_along_axis, fig_outcome_map,
                    fig_boundary_axes, fig_boundary_map, fig_sensitivity)
 from .pages import fig_provenance, fig_summary, fig_distributions, fig_topology
+from .render import PNG_SIGNATURE, save_png
 
 __all__ = ["write_pdf", "png_image", "draw_pngs", "pdf_from_pngs", "FIGURE_COST", "MAX_JOBS",
            "write_index", "FIGURES", "FORMATS", "build_report"]
 
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _COLOR_SPACES = {0: ("/DeviceGray", 1), 2: ("/DeviceRGB", 3)}
 
 
@@ -70,7 +72,7 @@ def png_image(data: bytes) -> tuple[int, int, str, int, bytes, bool]:
 
     ``predicted`` is True when ``data`` is the PNG's own IDAT stream (PNG predictors).
     """
-    if data[:8] != _PNG_SIGNATURE:
+    if data[:8] != PNG_SIGNATURE:
         raise ValueError("not a PNG file")
     pos, idat, header = 8, [], None
     while pos < len(data):
@@ -153,9 +155,11 @@ log = logging.getLogger(__name__)
 MAX_JOBS = 2
 """Processes that draw the figures by default (this one and a forked child): the report is
 drawn right after a study, on the same cores."""
-FIGURE_COST = {"case_": 3.0, "distributions": 2.0, "adequacy_map": 1.5, "outcome_map": 1.5,
-               "topology": 1.5, "summary": 1.0, "provenance": 0.5}
-"""Relative drawing cost of a figure (by name prefix), to share the figures evenly; 1 otherwise."""
+FIGURE_COST = {"case_": 3.0, "topology": 2.5, "summary": 2.0, "distributions": 2.0,
+               "outcome_map": 2.0, "adequacy_map": 1.5, "along_axis_": 1.3, "provenance": 1.0}
+"""Relative drawing cost of a figure (by name prefix; 1 otherwise), measured on the robust
+study: the drawers take the figures longest first, so that none is left with a long one at
+the end."""
 
 
 def _cost(name: str) -> float:
@@ -170,9 +174,10 @@ def _error_page(name: str, exc: BaseException) -> Figure:
     return fig
 
 
-def _draw_share(ctx: Any, figures: Mapping[str, Callable], names: Sequence[str], out: Path,
+def _draw_names(ctx: Any, figures: Mapping[str, Callable], names: Any, out: Path,
                 strict: bool) -> dict[str, str]:
-    """Draw ``names`` to ``out/<name>.png``; name -> "drawn", "none" or "error: <traceback>"."""
+    """Draw ``names`` (an iterable, taken one at a time) to ``out/<name>.png``; name ->
+    "drawn", "none" or "error: <traceback>"."""
     status: dict[str, str] = {}
     with matplotlib.rc_context(RC):
         for name in names:
@@ -192,42 +197,25 @@ def _draw_share(ctx: Any, figures: Mapping[str, Callable], names: Sequence[str],
     return status
 
 
-PNG_COMPRESS_LEVEL = 1
-"""zlib level of the PNGs: a fraction of the default level's encoding time; the plots are
-mostly flat colour, so the files grow little."""
+def _taken(read: int, names: Sequence[str]):
+    """The names whose index this process reads from the shared pipe ``read``, one at a time.
 
-
-def save_png(fig: Figure, path: Path) -> None:
-    """Render ``fig`` once (Agg) to an 8-bit RGB PNG (the PDF embeds these bytes as they are)."""
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="rgba", dpi=PNG_DPI)
-    width, height = (int(x * PNG_DPI) for x in fig.get_size_inches())
-    raw = buf.getvalue()
-    if width * height * 4 != len(raw):  # pragma: no cover - a renderer that rounds otherwise
-        fig.savefig(path, dpi=PNG_DPI)
-        return
-    Image.frombuffer("RGBA", (width, height), raw, "raw", "RGBA", 0, 1).convert("RGB").save(
-        path, "PNG", compress_level=PNG_COMPRESS_LEVEL)
-
-
-def _shares(names: Sequence[str], jobs: int) -> list[list[str]]:
-    """Names shared between ``jobs`` drawers, greedily by cost (largest first)."""
-    shares: list[list[str]] = [[] for _ in range(jobs)]
-    load = [0.0] * jobs
-    for name in sorted(names, key=_cost, reverse=True):
-        i = int(np.argmin(load))
-        shares[i].append(name)
-        load[i] += _cost(name)
-    return shares
+    A read of one byte from a pipe is atomic: each index goes to exactly one of the
+    processes reading it, whichever is free first.
+    """
+    while True:
+        byte = os.read(read, 1)
+        if not byte:
+            return
+        yield names[byte[0]]
 
 
 def draw_pngs(ctx: Any, figures: Mapping[str, Callable], out: Path, *, strict: bool = False,
               jobs: int | None = None) -> list[str]:
     """Draw every figure of ``figures`` to ``out/<name>.png``; return the drawn names in order.
+
+    With ``jobs > 1`` this process and ``jobs - 1`` forked children take the figures from one
+    queue, longest first (:data:`FIGURE_COST`), each the next one when it is free.
 
     Raises
     ------
@@ -236,19 +224,37 @@ def draw_pngs(ctx: Any, figures: Mapping[str, Callable], out: Path, *, strict: b
     """
     names = list(figures)
     jobs = min(MAX_JOBS if jobs is None else max(1, int(jobs)), len(names), os.cpu_count() or 1)
-    if jobs <= 1 or not hasattr(os, "fork"):
-        status = _draw_share(ctx, figures, names, out, strict)
+    # the loaded modules and tables outlive the drawing: the collector need not walk them
+    # again at every collection while the figures are drawn (a tenth of the drawing time)
+    gc.freeze()
+    try:
+        status = _draw_all(ctx, figures, names, out, strict, jobs)
+    finally:
+        gc.unfreeze()
+    for name, state in status.items():
+        if state.startswith("error: "):
+            raise RuntimeError(f"figure {name or '?'} failed:\n{state[len('error: '):]}")
+    return [n for n in names if status.get(n) == "drawn"]
+
+
+def _draw_all(ctx: Any, figures: Mapping[str, Callable], names: list[str], out: Path, strict: bool,
+              jobs: int) -> dict[str, str]:
+    if jobs <= 1 or not hasattr(os, "fork") or len(names) > QUEUE_LIMIT:
+        status = _draw_names(ctx, figures, names, out, strict)
     else:
-        shares = _shares(names, jobs)
+        order = sorted(range(len(names)), key=lambda i: -_cost(names[i]))  # stable: page order
+        queue, feed = os.pipe()
+        os.write(feed, bytes(order))  # a few bytes: within the pipe's buffer
+        os.close(feed)
         children = []
-        for share in shares[1:]:
+        for _ in range(jobs - 1):
             read, write = os.pipe()
             pid = os.fork()
-            if pid == 0:  # the child: draw its share, report, leave without cleanup handlers
+            if pid == 0:  # the child: draw what it takes, report, leave without cleanup handlers
                 code = 0
                 try:
                     os.close(read)
-                    payload = _draw_share(ctx, figures, share, out, strict)
+                    payload = _draw_names(ctx, figures, _taken(queue, names), out, strict)
                 except BaseException:  # noqa: BLE001 - reported to the parent
                     payload, code = {"": "error: " + traceback.format_exc()}, 1
                 try:
@@ -258,16 +264,20 @@ def draw_pngs(ctx: Any, figures: Mapping[str, Callable], out: Path, *, strict: b
                     os._exit(code)
             os.close(write)
             children.append((pid, read))
-        status = _draw_share(ctx, figures, shares[0], out, strict)
+        try:
+            status = _draw_names(ctx, figures, _taken(queue, names), out, strict)
+        finally:
+            os.close(queue)
         for pid, read in children:
             with os.fdopen(read) as fh:
                 text = fh.read()
             os.waitpid(pid, 0)
             status.update(json.loads(text) if text else {"": "error: a drawing process died"})
-    for name, state in status.items():
-        if state.startswith("error: "):
-            raise RuntimeError(f"figure {name or '?'} failed:\n{state[len('error: '):]}")
-    return [n for n in names if status.get(n) == "drawn"]
+    return status
+
+
+QUEUE_LIMIT = 255
+"""Figures the shared queue holds at most (one byte per index)."""
 
 
 def pdf_from_pngs(pngs: Sequence[Path], path: Path, *, metadata: Mapping[str, str]) -> None:
