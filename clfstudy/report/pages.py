@@ -191,7 +191,7 @@ _DISTRIBUTIONS = (
 )
 
 
-class _PlainLogFormatter(LogFormatter):
+class PlainLogFormatter(LogFormatter):
     """Log-axis labels as plain numbers (``0.6``, ``2``, ``1e-05``, ``−100``), no mathtext.
 
     The default's ``10^k`` labels are mathtext: parsing it costs more than the rest of a panel.
@@ -230,8 +230,8 @@ def fig_distributions(ctx: ReportContext) -> Figure | None:
         counts, _, _ = ax.hist(shown, bins=bins, color=NEUTRAL_COLOR, edgecolor="w", linewidth=0.5)
         ax.set_ylim(0, max(1.0, float(np.max(counts, initial=0.0))) * 1.35)  # room for the legend
         ax.set_xscale("log")
-        ax.xaxis.set_major_formatter(_PlainLogFormatter())
-        ax.xaxis.set_minor_formatter(_PlainLogFormatter(labelOnlyBase=False, minor_thresholds=(1.2, 0.4)))
+        ax.xaxis.set_major_formatter(PlainLogFormatter())
+        ax.xaxis.set_minor_formatter(PlainLogFormatter(labelOnlyBase=False, minor_thresholds=(1.2, 0.4)))
         n_pass = int((finite <= limit).sum())
         ax.axvline(limit, color="#b22222", ls="--", lw=1.6,
                    label=f"pass limit {fmt_num(limit)}: {n_pass} of {len(finite)} pass")
@@ -270,7 +270,7 @@ def _sign_quadrants(ax, lim: float) -> None:
     ax.set_xscale("symlog", linthresh=SYMLOG_LINTHRESH)
     ax.set_yscale("symlog", linthresh=SYMLOG_LINTHRESH)
     for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_formatter(_PlainLogFormatter(linthresh=SYMLOG_LINTHRESH))
+        axis.set_major_formatter(PlainLogFormatter(linthresh=SYMLOG_LINTHRESH))
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
 
@@ -326,8 +326,8 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         _scatter_pass(ax3, xs, ys, passed3[ok3], "T3")
         ax3.set_xscale("log")
         ax3.set_yscale("log")
-        ax3.xaxis.set_major_formatter(_PlainLogFormatter())
-        ax3.yaxis.set_major_formatter(_PlainLogFormatter())
+        ax3.xaxis.set_major_formatter(PlainLogFormatter())
+        ax3.yaxis.set_major_formatter(PlainLogFormatter())
         for line in (ax3.axvline, ax3.axhline):
             line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
         ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
@@ -351,7 +351,7 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         bins = np.logspace(np.log10(shown.min()) - 0.1, np.log10(shown.max()) + 0.1, HIST_BINS + 1)
         axs.hist(shown, bins=bins, color=NEUTRAL_COLOR, edgecolor="w", linewidth=0.5)
         axs.set_xscale("log")
-        axs.xaxis.set_major_formatter(_PlainLogFormatter())
+        axs.xaxis.set_major_formatter(PlainLogFormatter())
         axs.plot([], [], " ", label=f"compared times per pair: median {fmt_num(np.nanmedian(n_t))}, "
                                     f"excluded median {fmt_num(np.nanmedian(n_x))}")
         if zero:
