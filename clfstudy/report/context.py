@@ -116,6 +116,9 @@ def _axis_columns(name: str, inputs: Sequence[str]) -> tuple[str, ...]:
 
 
 def axis_codes(series: pd.Series) -> np.ndarray:
+    """One code per distinct value (missing values one more), in order of appearance."""
+    if series.dtype != object:  # numbers and strings group as they are (NaN / NA together)
+        return pd.factorize(series, use_na_sentinel=False)[0]
     return pd.factorize(series.map(hashable), use_na_sentinel=False)[0]
 
 
@@ -281,7 +284,7 @@ def nominal_case(cases: pd.DataFrame, varying: Sequence[str] | None = None) -> t
     if not len(cases):
         return None, False
     varying = varying_columns(cases) if varying is None else list(varying)
-    for row in cases.to_dict("records"):
+    for row in cases[["case_id", *[c for c in varying if c in cases and c != "case_id"]]].to_dict("records"):
         if all(_is_nominal(c, row.get(c)) for c in varying):
             return row["case_id"], True
     return cases["case_id"].iloc[0], False
@@ -418,6 +421,25 @@ class ReportContext:
             return "the base case (no varying inputs)"
         return sep.join(ax.describe(ax.key_of(row)) for ax in self.axes.values())
 
+    def preload(self, case_ids: Sequence[str]) -> None:
+        """Read the trajectories of ``case_ids`` in one pass (cached as :meth:`trajectories`).
+
+        One scan of the dataset instead of one per case page; forked drawers inherit them.
+        A read that fails leaves each case to :meth:`trajectories` (which logs why).
+        """
+        wanted = [c for c in dict.fromkeys(case_ids) if c not in self._trajectories]
+        if len(wanted) < 2:
+            return
+        try:
+            frame = self.results.trajectories(case_id=wanted)
+        except Exception:  # noqa: BLE001 - read again case by case, with the reason logged
+            return
+        frame.attrs = {}
+        ids = frame["case_id"].astype(object).to_numpy()
+        for cid in wanted:
+            one = frame[ids == cid].reset_index(drop=True)
+            self._trajectories[cid] = one.sort_values(["model", "t"], kind="stable")
+
     def trajectories(self, case_id: str) -> pd.DataFrame:
         """Both models' trajectories of one case, sorted by model and time (cached)."""
         if case_id not in self._trajectories:
@@ -524,7 +546,10 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None,
     moving = set(varying_columns(cases))
     varying = [c for a in found.values() for c in a.columns if c in moving] if found else None
     roles = select_cases(runs, pairs, varying=varying)
-    _, exact = nominal_case(cases, varying)
+    # the nominal role is the first all-nominal case, else the first case: check that one
+    row = cases[cases["case_id"] == roles["nominal"]].iloc[0] if "nominal" in roles else {}
+    exact = bool(len(row)) and all(_is_nominal(c, row.get(c)) for c in
+                                   (varying_columns(cases) if varying is None else varying))
     models = tuple(m for m in MODELS if "model" in runs and (runs["model"].astype(object) == m).any())
     return ReportContext(
         results=results, runs=runs, pairs=pairs, cases=cases, axes=found, plot_axes=plot_axes,

@@ -581,6 +581,7 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
         log.info("report of %s unchanged: not redrawn", results.path)
         return same
     ctx = make_context(results, axes=axes, study=study)
+    ctx.preload(list(ctx.roles.values()))  # the case pages' trajectories, read once
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / KEY_FILE).unlink(missing_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
