@@ -40,6 +40,7 @@ from pathlib import Path
 import shutil
 import struct
 import tempfile
+import time
 import traceback
 from typing import Mapping, Sequence, Any, Callable
 import zlib
@@ -181,6 +182,7 @@ def _draw_names(ctx: Any, figures: Mapping[str, Callable], names: Any, out: Path
     status: dict[str, str] = {}
     with matplotlib.rc_context(RC):
         for name in names:
+            start = time.perf_counter()
             try:
                 fig = figures[name](ctx)
             except Exception as exc:  # noqa: BLE001 - one broken figure keeps the others
@@ -192,8 +194,11 @@ def _draw_names(ctx: Any, figures: Mapping[str, Callable], names: Any, out: Path
             if fig is None:
                 status[name] = "none"
                 continue
+            built = time.perf_counter()
             save_png(fig, out / f"{name}.png")
             status[name] = "drawn"
+            log.debug("figure %s: built in %.3f s, drawn in %.3f s (process %d)", name,
+                      built - start, time.perf_counter() - built, os.getpid())
     return status
 
 
@@ -397,18 +402,21 @@ def _cases(ctx: Any) -> str:
     if ctx.has_pairs:
         p = ctx.pairs
         b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
-        for i, rec in enumerate(p.to_dict("records")):
+        wanted = ["case_id", "adequate"] + [f"{c}_pass" for c in adequacy.CHECKS]
+        for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
             pairs[rec["case_id"]] = (b1[i], b2[i], verdict_text(rec))
     head = ["#", "case id"] + [ax.name for ax in axes] + [f"status {m}" for m in ctx.models]
     if pairs:
         head += ["B1", "B2", "verdict"]
+    labels = [dict(zip(ax.keys, ax.labels)) for ax in axes]
+    columns = ["case_id"] + list(dict.fromkeys(c for ax in axes for c in ax.columns if c != "case_id"))
     rows = []
-    for i, rec in enumerate(ctx.cases.to_dict("records")):
+    for i, rec in enumerate(ctx.cases[[c for c in columns if c in ctx.cases]].to_dict("records")):
         cid = rec["case_id"]
         row: list = [(str(i), i), cid]
-        for ax in axes:
+        for ax, label_of in zip(axes, labels):
             key = ax.key_of(rec)
-            label = ax.labels[ax.keys.index(key)] if key in ax.keys else "n/a"
+            label = label_of.get(key, "n/a")
             sort = key if isinstance(key, (int, float)) and not isinstance(key, bool) else label
             row.append((label, sort))
         row += [status.get((cid, m), "") for m in ctx.models]
