@@ -199,6 +199,8 @@ def _draw_names(ctx: Any, figures: Mapping[str, Callable], names: Any, out: Path
             status[name] = "drawn"
             log.debug("figure %s: built in %.3f s, drawn in %.3f s (process %d)", name,
                       built - start, time.perf_counter() - built, os.getpid())
+            del fig
+            gc.collect()  # the page's reference cycles, once (automatic collection is off)
     return status
 
 
@@ -229,13 +231,19 @@ def draw_pngs(ctx: Any, figures: Mapping[str, Callable], out: Path, *, strict: b
     """
     names = list(figures)
     jobs = min(MAX_JOBS if jobs is None else max(1, int(jobs)), len(names), os.cpu_count() or 1)
-    # the loaded modules and tables outlive the drawing: the collector need not walk them
-    # again at every collection while the figures are drawn (a tenth of the drawing time)
+    # The loaded modules and tables outlive the drawing: frozen, the collector does not walk
+    # them again; and a page's garbage is collected once when it is written, not by the
+    # hundreds of automatic collections its artists would trigger (together a tenth of
+    # the drawing time).
+    enabled = gc.isenabled()
     gc.freeze()
+    gc.disable()
     try:
         status = _draw_all(ctx, figures, names, out, strict, jobs)
     finally:
         gc.unfreeze()
+        if enabled:
+            gc.enable()
     for name, state in status.items():
         if state.startswith("error: "):
             raise RuntimeError(f"figure {name or '?'} failed:\n{state[len('error: '):]}")
