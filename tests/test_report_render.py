@@ -138,3 +138,26 @@ def test_every_label_stays_on_the_page(quick_ctx):
             for what, box in boxes:
                 assert box.x0 >= -1 and box.x1 <= width + 1 and box.y0 >= -1 and box.y1 <= height + 1, \
                     (name, what, box.bounds, (width, height))
+
+
+def test_cell_table_equals_pandas_groupby():
+    from clfstudy.report.maps import cell_table
+    import pandas as pd
+
+    rng = np.random.default_rng(3)
+    n = 200
+    frame = pd.DataFrame({"x": rng.integers(0, 4, n).astype(float), "y": rng.integers(0, 3, n).astype(float),
+                          "b1": rng.lognormal(size=n), "ok": rng.random(n) < 0.6})
+    frame.loc[::7, "b1"] = np.nan
+    frame.loc[frame.index[(frame["x"] == 3) & (frame["y"] == 2)], "b1"] = np.nan  # a cell of NaN only
+    frame.loc[5, "x"] = np.nan  # a case off the map
+    got = cell_table(frame, b1=("b1", "max"), frac=("ok", "mean"), n=("ok", "size"), n_ok=("ok", "sum"))
+    want = frame.groupby(["x", "y"], as_index=False).agg(
+        b1=("b1", "max"), frac=("ok", "mean"), n=("ok", "size"), n_ok=("ok", "sum"))
+    assert list(got.columns) == list(want.columns)
+    for column in want.columns:
+        np.testing.assert_allclose(got[column].to_numpy(dtype=float), want[column].to_numpy(dtype=float),
+                                   equal_nan=True, err_msg=column)
+    assert got["b1"].isna().any()
+    with pytest.raises(ValueError, match="unknown aggregate 'median' for 'b1'"):
+        cell_table(frame, b1=("b1", "median"))

@@ -123,7 +123,9 @@ def layout(ctx: ReportContext) -> _MapLayout | None:
                  len(facet.keys), MAX_FACETS)
         facet = None
     used = {a.name for a in (x, y, facet) if a is not None}
-    rows = ctx.cases.to_dict("records")
+    columns = ["case_id"] + [c for a in (x, y, facet) if a is not None for c in a.columns
+                             if c in ctx.cases and c != "case_id"]
+    rows = ctx.cases[list(dict.fromkeys(columns))].to_dict("records")
     pos = pd.DataFrame({
         "case_id": [r["case_id"] for r in rows],
         "x": [_position(x, r) for r in rows],
@@ -202,6 +204,38 @@ def map_margins(fig: Figure, lay: _MapLayout, nrows: int, ncols: int, *, title: 
         top_in=0.2 + TITLE_LINE_IN * (title.count("\n") + 1) + above,
         bottom_in=below + LEGEND_ROW_IN, wgap_in=left + (0.0 if ylabel_every else -ylab) + 0.15,
         hgap_in=(below if xlabels_every else 0.15) + above + 0.1)
+
+
+def cell_table(frame: pd.DataFrame, **aggregates: tuple[str, str]) -> pd.DataFrame:
+    """The rows of ``frame`` grouped by their cell (``x``, ``y``), in (x, y) order.
+
+    ``aggregates`` are ``name=(column, how)`` with ``how`` one of ``"max"`` (ignoring NaN;
+    NaN when all are), ``"sum"``, ``"mean"``, ``"size"``: ``DataFrame.groupby(...).agg`` on a
+    few hundred rows, without its fixed cost (most of a map's building time).  Rows whose
+    cell is not known (NaN position) are left out, as ``groupby`` does.
+    """
+    keys = frame[["x", "y"]].to_numpy(dtype=float)
+    known = np.isfinite(keys).all(axis=1)
+    keys = keys[known]
+    cells, index = np.unique(keys, axis=0, return_inverse=True)
+    index = index.ravel()
+    counts = np.bincount(index, minlength=len(cells))
+    out = {"x": cells[:, 0], "y": cells[:, 1]}
+    for name, (column, how) in aggregates.items():
+        values = frame[column].to_numpy(dtype=float)[known]
+        if how == "size":
+            out[name] = counts
+        elif how == "sum":
+            out[name] = np.bincount(index, weights=values, minlength=len(cells))
+        elif how == "mean":
+            out[name] = np.bincount(index, weights=values, minlength=len(cells)) / counts
+        elif how == "max":
+            top = np.full(len(cells), np.nan)
+            np.fmax.at(top, index, values)
+            out[name] = top
+        else:
+            raise ValueError(f"cell_table: unknown aggregate {how!r} for {name!r}")
+    return pd.DataFrame(out)
 
 
 def draw_cells(ax, cells: pd.DataFrame, color_of: Callable, text_of: Callable | None,
@@ -320,6 +354,7 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
         return None
     outcomes = run_outcomes(ctx)
     outcomes["rank"] = outcomes["outcome"].map(OUTCOMES.index)
+    outcomes["track"] = (outcomes["outcome"] == "tracking").astype(int)
     df = lay.positions.merge(outcomes, on="case_id", how="inner")
     facets = map_facets(lay)
     models = list(ctx.models)
@@ -356,9 +391,8 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
                         ax.plot(xs, ys, "kx", ms=8, mew=1.8, zorder=5, label="located crossing")
                         ax.legend(loc="upper left", fontsize=8)
             else:
-                cells = sub.groupby(["x", "y"], as_index=False).agg(
-                    rank=("rank", "max"), n=("rank", "size"),
-                    n_track=("outcome", lambda s: int((s == "tracking").sum())))
+                cells = cell_table(sub, rank=("rank", "max"), n=("rank", "size"),
+                                   n_track=("track", "sum"))
 
                 def text(rec):
                     if not annotate or rec["n"] == 1:
@@ -476,8 +510,8 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
                 ax.axhline(LIMITS["B1"], color="k", lw=1, ls="--")
                 ax.set_ylabel("B1 [tolerance units]")
         else:
-            cells = sub.groupby(["x", "y"], as_index=False).agg(
-                b1=("b1", "max"), frac=("ok", "mean"), n=("ok", "size"), n_ok=("ok", "sum"))
+            cells = cell_table(sub, b1=("b1", "max"), frac=("ok", "mean"), n=("ok", "size"),
+                               n_ok=("ok", "sum"))
 
             def color(rec):
                 return cmap(norm(_b1_log(rec["b1"]))) if math.isfinite(rec["b1"]) else MISSING_COLOR
