@@ -235,13 +235,15 @@ def draw_pngs(ctx: Any, figures: Mapping[str, Callable], out: Path, *, strict: b
     # them again; and a page's garbage is collected once when it is written, not by the
     # hundreds of automatic collections its artists would trigger (together a tenth of
     # the drawing time).
-    enabled = gc.isenabled()
-    gc.freeze()
+    enabled, freeze = gc.isenabled(), gc.get_freeze_count() == 0  # a caller's freeze stays as it is
+    if freeze:
+        gc.freeze()
     gc.disable()
     try:
         status = _draw_all(ctx, figures, names, out, strict, jobs)
     finally:
-        gc.unfreeze()
+        if freeze:
+            gc.unfreeze()
         if enabled:
             gc.enable()
     for name, state in status.items():
