@@ -87,7 +87,7 @@ def test_quick_report_files_pages_and_names(quick):
     assert not stale.exists()  # a registry figure not drawn this time is removed
     assert mine.read_text() == "keep me"  # anything else is left alone
     hidden = [p.name for p in out.iterdir() if p.name.startswith(".")]
-    assert hidden == [report.registry.KEY_FILE], "temp files left behind"
+    assert hidden == [report.build.KEY_FILE], "temp files left behind"
 
 
 def test_axes_option(quick):

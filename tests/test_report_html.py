@@ -5,13 +5,14 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import zlib
 from pathlib import Path
 
 import pytest
 
 from clfstudy import report, store
-from clfstudy.report import FIGURES, build_report
+from clfstudy.report import FIGURES, build_report, registry
 from clfstudy.runner import run_study
 from clfstudy.study import load_study
 
@@ -104,7 +105,7 @@ def test_an_unchanged_report_is_not_redrawn(drawn, monkeypatch):
     out, paths = drawn
     before = {p: p.stat().st_mtime_ns for p in paths}
     store.ResultsDir(out).record_report(paths)  # the CLI lists the files in the manifest
-    monkeypatch.setattr(report, "FIGURES", {})  # drawing anything now would drop every page
+    monkeypatch.setattr(registry, "FIGURES", {})  # drawing anything now would drop every page
     assert build_report(out) == paths
     assert {p: p.stat().st_mtime_ns for p in paths} == before
     monkeypatch.undo()
@@ -112,3 +113,14 @@ def test_an_unchanged_report_is_not_redrawn(drawn, monkeypatch):
     assert {p.name for p in paths} >= {f"{n}.png" for n in ("summary", "provenance")}
     assert all(p.stat().st_mtime_ns >= before[p] for p in paths)
     assert list(FIGURES)  # the registry is intact
+
+
+def test_the_unchanged_short_cut_imports_no_plotting_library(drawn):
+    """An unchanged report costs the store, not matplotlib, pandas or numba (a new process)."""
+    out, paths = drawn
+    build_report(out)  # the key of this code and these results
+    code = ("import sys; from clfstudy.report import build_report; "
+            f"paths = build_report({str(out)!r}); "
+            "print(len(paths), *sorted(m for m in ('matplotlib', 'pandas', 'numba') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.split() == [str(len(paths))], proc.stdout + proc.stderr

@@ -45,19 +45,41 @@ The modules, each importing only those above it:
 * :mod:`.cases` — the case pages and the seed Monte Carlo pages;
 * :mod:`.pages` — the text and statistics pages (summary, provenance, distributions, topology);
 * :mod:`.render` — a figure drawn once by Agg (a leaner text loop, same pixels) to PNG bytes;
-* :mod:`.registry` — the registry :data:`FIGURES` and :func:`build_report`, drawing the figures
-  to PNG in parallel, the PDF of the same pages, ``report/index.html``;
-* this package — the names of ``__all__``, imported from those modules.
+* :mod:`.registry` — the registry :data:`FIGURES`, drawing the figures to PNG in parallel,
+  the PDF of the same pages, ``report/index.html``;
+* :mod:`.build` — :func:`build_report`: the unchanged-report short cut (the store only), then
+  the drawing (importing the modules above);
+* this package — the names of ``__all__``, each imported from its module when first used, so
+  that ``from clfstudy.report import build_report`` costs no plotting library until a
+  report is drawn.
 """
 from __future__ import annotations
 
-# The package's API (``__all__``); the other names live in their modules (no re-exports of
-# the former single module).
-from .context import ROLES, Axis, ReportContext, find_axes, make_context, select_cases
-from .format import MODEL_COLORS
-from .registry import FIGURES, FORMATS, build_report
+import importlib
+from typing import Any
+
+# The package's API (``__all__``) and the module of each name; the other names live in their
+# modules (no re-exports of the former single module).
+_HOMES = {
+    "FIGURES": "registry", "FORMATS": "build", "MODEL_COLORS": "format", "ROLES": "context",
+    "Axis": "context", "ReportContext": "context", "build_report": "build",
+    "find_axes": "context", "make_context": "context", "select_cases": "context",
+}
 
 __all__ = [
     "FIGURES", "FORMATS", "MODEL_COLORS", "ROLES", "Axis", "ReportContext", "build_report",
     "find_axes", "make_context", "select_cases",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{home}", __name__), name)
+    globals()[name] = value  # once: later uses are plain lookups
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,0 +1,169 @@
+"""The entry point :func:`build_report`: the unchanged-report short cut, then the drawing.
+
+A report whose key (:data:`KEY_FILE`: the results' manifest entries and file stamps, the
+axes, the formats, the report's code) matches the one it was drawn from is not drawn again.
+That check needs the store and nothing of the drawing: this module imports matplotlib and
+the figures (:mod:`.registry`, :mod:`.context`) only when it draws, so that an unchanged
+report costs Python's start-up and the store, not the plotting libraries.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from pathlib import Path
+import shutil
+import tempfile
+from typing import Any, Sequence
+
+from .. import store
+from ..version import __version__
+
+__all__ = ["FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash"]
+
+log = logging.getLogger(__name__)
+
+
+FORMATS = ("pdf", "png", "html")
+"""Output formats of :func:`build_report` (``html``: ``report/index.html``)."""
+
+
+def source_hash() -> str:
+    """A hash of the report's code (a change redraws an unchanged study's report)."""
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+PDF_NAME = "report.pdf"
+HTML_NAME = "index.html"
+KEY_FILE = ".report-key"
+"""Hidden file of the report directory: what the report was drawn from.  A report whose key
+matches (same results, axes, formats and report code) is not drawn again."""
+
+
+def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(formats, str):
+        formats = (formats,)
+    out = tuple(dict.fromkeys(formats))
+    bad = [f for f in out if f not in FORMATS]
+    if bad or not out:
+        raise ValueError(f"formats: {bad or 'nothing'} given; expected some of {list(FORMATS)}")
+    return out
+
+
+def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence[str]) -> str:
+
+    parts: dict = {"version": __version__, "code": source_hash(), "axes": list(axes or []),
+                   "formats": list(formats)}
+    try:  # what the results are; not the manifest's other entries (e.g. the report's files)
+        manifest = json.loads((results_dir / store.MANIFEST_FILE).read_text(encoding="utf-8"))
+        parts["results"] = {k: manifest.get(k) for k in
+                            ("study_hash", "code", "status", "finished", "counts", "sessions")}
+    except (OSError, ValueError):
+        parts["results"] = None
+    for name in (store.RUNS_FILE, store.PAIRS_FILE, store.STUDY_FILE, store.BOUNDARY_FILE,
+                 store.SENSITIVITY_FILE):
+        path = results_dir / name
+        if path.exists():
+            st = path.stat()
+            parts[name] = [st.st_size, st.st_mtime_ns]
+    return json.dumps(parts, sort_keys=True, default=str)
+
+
+def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
+    """The files of a report drawn from the same key, if they are all there."""
+    try:
+        stored = json.loads((out_dir / KEY_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if stored.get("key") != key:
+        return None
+    paths = [out_dir / f for f in stored.get("files", [])]
+    return paths if paths and all(p.exists() for p in paths) else None
+
+
+def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None = None,
+                 formats: Sequence[str] = FORMATS, strict: bool = False,
+                 jobs: int | None = None, force: bool = False, study: Any = None) -> list[Path]:
+    """Draw the report of a results directory.
+
+    Parameters
+    ----------
+    results_dir : path
+        A results directory (:func:`clfstudy.store.load`).
+    axes : sequence of str, optional
+        The axes of the maps: x, then y and facets (one to three names of the study's
+        axes, e.g. ``["aircraft.mass", "engine.thrust"]``); default the first two.
+    formats : sequence of {"pdf", "png", "html"}
+        What to write (the PDF's pages and the HTML page's images are the PNG drawings).
+    strict : bool
+        Raise when a figure fails instead of drawing a page that says so.
+    jobs : int, optional
+        Processes that draw (this one and forked children); default
+        :data:`.registry.MAX_JOBS`.
+    force : bool
+        Draw even when the report was drawn from the same results, axes and formats
+        already (otherwise those files are returned as they are).
+    study : clfstudy.study.Study, optional
+        The study of the results, when the caller has it (spares parsing ``study.yaml``
+        again); ignored unless its hash is the one of the results.
+
+    Returns
+    -------
+    list of Path
+        ``report/report.pdf`` (one page per drawn figure, in :data:`.registry.FIGURES` order),
+        ``report/<name>.png`` per drawn figure, then ``report/index.html``.  Files are
+        written into a temporary directory and moved into place one by one (each
+        replace is atomic); PNGs of registry figures not drawn this time are removed.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``axes`` or ``formats``.
+    clfstudy.store.ResultsError
+        ``results_dir`` is not a results directory or holds no runs.
+    """
+
+    formats = _check_formats(formats)
+    results = store.load(results_dir)
+    out_dir = Path(results.path) / store.REPORT_DIR
+    key = _report_key(Path(results.path), axes, formats)
+    if not force and (same := _unchanged(out_dir, key)) is not None:
+        # the same results, axes and formats were drawn (and the axes validated) already
+        log.info("report of %s unchanged: not redrawn", results.path)
+        return same
+    from .context import make_context
+    from .registry import FIGURES, draw_pngs, pdf_from_pngs, write_index
+
+    ctx = make_context(results, axes=axes, study=study)
+    ctx.preload(list(ctx.roles.values()))  # the case pages' trajectories, read once
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / KEY_FILE).unlink(missing_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
+    try:
+        drawn = draw_pngs(ctx, FIGURES, tmp, strict=strict, jobs=jobs)
+        pngs = [tmp / f"{n}.png" for n in drawn]
+        produced: list[str] = []
+        if "pdf" in formats:
+            pdf_from_pngs(pngs, tmp / PDF_NAME, metadata={
+                "Title": f"clfstudy report: {ctx.name}", "Creator": f"clfstudy {__version__}"})
+            produced.append(PDF_NAME)
+        if "png" in formats:
+            produced += [p.name for p in pngs]
+        if "html" in formats:
+            write_index(ctx, pngs, tmp / HTML_NAME)
+            produced.append(HTML_NAME)
+        for fname in produced:
+            os.replace(tmp / fname, out_dir / fname)
+        if "png" in formats:
+            for name in FIGURES:
+                if name not in drawn:
+                    (out_dir / f"{name}.png").unlink(missing_ok=True)
+        (out_dir / KEY_FILE).write_text(json.dumps({"key": key, "files": produced}),
+                                        encoding="utf-8")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [out_dir / f for f in produced]
