@@ -363,9 +363,13 @@ def b3_max(pairs: pd.DataFrame, channels: Sequence[str]) -> np.ndarray:
 
 
 def flag_value(frame: pd.DataFrame, column: str) -> pd.Series:
+    """A flag column as bool (missing: False)."""
     if column not in frame:
         return pd.Series(False, index=frame.index)
-    return frame[column].map(lambda v: bool(v) if hashable(v) is not None else False).astype(bool)
+    values = frame[column]
+    if values.dtype == bool:  # the stored flags: no per-value conversion
+        return values.astype(bool)
+    return values.map(lambda v: bool(v) if hashable(v) is not None else False).astype(bool)
 
 
 def non_discriminating(pairs: pd.DataFrame) -> list[str]:
