@@ -19,7 +19,7 @@ from clfstudy.report.pages import PlainLogFormatter
 from clfstudy.report.registry import draw_pngs
 from clfstudy.report.render import png_bytes, render_rgb
 from clfstudy.runner import run_study
-from clfstudy.study import load_study
+from clfstudy.study import load_study, study_from_mapping
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
 
@@ -108,36 +108,69 @@ def test_parallel_drawing_equals_serial(quick_ctx, tmp_path):
         assert (tmp_path / "1" / f"{name}.png").read_bytes() == (tmp_path / "2" / f"{name}.png").read_bytes(), name
 
 
-def test_every_label_stays_on_the_page(quick_ctx):
-    """The pages laid out by fixed margins leave room for every title and tick label."""
+@pytest.fixture(scope="module")
+def gains_results(tmp_path_factory):
+    """Three axes, one with long labels (whole gain mappings): 8 cases on a 5 s horizon."""
+    study = study_from_mapping({
+        "name": "labels", "simulation": {"t_end": 5.0, "dt_out": 0.05},
+        "grid": {"gains": [{"a1": -0.5, "a2": -1, "a3": -2, "a4": -0.5}, {"a1": -1, "a2": -2, "a3": -4, "a4": -1}],
+                 "engine.thrust": [45200, 45652], "aircraft.CY_dm": [0.0, 0.3]}})
+    out = tmp_path_factory.mktemp("render") / "labels"
+    run_study(study, out, jobs=1, backend="serial", progress=False)
+    return store.load(out)
+
+
+def _assert_labels_on_page(name: str, fig) -> None:
     from clfstudy.report.render import _Canvas  # noqa: PLC2701 - the renderer of the PNGs
 
+    fig.set_dpi(PNG_DPI)
+    canvas = _Canvas(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    width, height = canvas.get_width_height()
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in [*fig.texts]
+             if t.get_visible() and t.get_text().strip()]
+    boxes += [("legend", leg.get_window_extent(renderer)) for leg in fig.legends]
+    panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_label() != "<colorbar>"]
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        for axis in (ax.xaxis, ax.yaxis):  # the drawn tick labels and the axis label
+            box = axis.get_tightbbox(renderer)
+            if box is not None:
+                boxes.append((f"{ax.get_title()!r} {axis.axis_name} axis", box))
+        boxes += [(t.get_text(), t.get_window_extent(renderer))
+                  for t in (ax.title, ax._left_title, ax._right_title) if t.get_text()]
+    assert len(boxes) > 3
+    for what, box in boxes:
+        assert box.x0 >= -1 and box.x1 <= width + 1 and box.y0 >= -1 and box.y1 <= height + 1, \
+            (name, what, box.bounds, (width, height))
+    for ax in panels:  # a panel's y labels and title stay clear of the other panels
+        own = [b for b in (ax.yaxis.get_tightbbox(renderer), ax.title.get_window_extent(renderer)) if b is not None]
+        for other in panels:
+            if other is not ax:
+                area = other.get_window_extent(renderer)
+                assert not any(b.overlaps(area) for b in own), (name, ax.get_title(), other.get_title())
+
+
+@pytest.mark.parametrize("axes", [None, ["engine.thrust", "gains"], ["gains", "aircraft.CY_dm", "engine.thrust"],
+                                  ["aircraft.CY_dm", "gains", "engine.thrust"]])
+def test_map_labels_stay_on_the_page_and_clear_of_the_panels(gains_results, axes):
+    ctx = make_context(gains_results, axes=axes)
+    with matplotlib.rc_context(RC):
+        for name in ("adequacy_map", "outcome_map"):
+            fig = FIGURES[name](ctx)
+            assert fig is not None
+            _assert_labels_on_page(name, fig)
+
+
+def test_every_label_stays_on_the_page(quick_ctx):
+    """The pages laid out by fixed margins leave room for every title and tick label."""
     with matplotlib.rc_context(RC):
         for name in SOME:
             fig = FIGURES[name](quick_ctx)
-            if fig is None:
-                continue
-            fig.set_dpi(PNG_DPI)
-            canvas = _Canvas(fig)
-            canvas.draw()
-            renderer = canvas.get_renderer()
-            width, height = canvas.get_width_height()
-            boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in [*fig.texts]
-                     if t.get_visible() and t.get_text().strip()]
-            boxes += [("legend", leg.get_window_extent(renderer)) for leg in fig.legends]
-            for ax in fig.axes:
-                if not ax.get_visible():
-                    continue
-                for axis in (ax.xaxis, ax.yaxis):  # the drawn tick labels and the axis label
-                    box = axis.get_tightbbox(renderer)
-                    if box is not None:
-                        boxes.append((f"{ax.get_title()!r} {axis.axis_name} axis", box))
-                boxes += [(t.get_text(), t.get_window_extent(renderer))
-                          for t in (ax.title, ax._left_title, ax._right_title) if t.get_text()]
-            assert len(boxes) > 3
-            for what, box in boxes:
-                assert box.x0 >= -1 and box.x1 <= width + 1 and box.y0 >= -1 and box.y1 <= height + 1, \
-                    (name, what, box.bounds, (width, height))
+            if fig is not None:
+                _assert_labels_on_page(name, fig)
 
 
 def test_cell_table_equals_pandas_groupby():

@@ -131,8 +131,8 @@ def fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: boo
     return fig
 
 
-def text_width_in(texts: Sequence[str], size: float) -> float:
-    """Width [in] of the widest of ``texts`` (one line each) in the default font at ``size`` pt.
+def text_width_in(texts: Sequence[str], size: float, *, bold: bool = False) -> float:
+    """Width [in] of the widest of ``texts`` (each line) in the default font at ``size`` pt.
 
     Measured by FreeType on the font the figures use (no renderer, no figure): the fixed
     margins of a page leave exactly the room its tick labels need.
@@ -143,7 +143,8 @@ def text_width_in(texts: Sequence[str], size: float) -> float:
     texts = [t for t in texts if t]
     if not texts:
         return 0.0
-    font = font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
+    font = font_manager.get_font(font_manager.findfont(
+        font_manager.FontProperties(weight="bold" if bold else "normal")))
     font.set_size(size, PNG_DPI)  # at the drawing's resolution: hinting depends on it
     widest = 0.0
     for text in texts:

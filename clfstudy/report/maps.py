@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import logging
 import math
 from pathlib import Path
-from typing import Callable, Mapping, Any
+from typing import Callable, Mapping, Any, Sequence
 
 from matplotlib import colors as mcolors
 import matplotlib
@@ -171,7 +171,7 @@ LEGEND_ROW_IN = 0.4
 """Room of the legend row at the bottom of a map [in]."""
 
 
-def _tick_texts(axis: Axis | None, which: str) -> list[str]:
+def _tick_texts(axis: Axis | None) -> list[str]:
     if axis is None:
         return ["all cases"]
     if axis.continuous:
@@ -181,28 +181,50 @@ def _tick_texts(axis: Axis | None, which: str) -> list[str]:
 
 
 def map_margins(fig: Figure, lay: _MapLayout, nrows: int, ncols: int, *, title: str,
-                panel_titles: bool, ylabel_every: bool, xlabels_every: bool,
-                right_in: float = 0.3, log_y: bool = False) -> dict[str, float]:
+                titles: Sequence[str] = (), bold_titles: bool = False, ylabel_every: bool,
+                xlabels_every: bool, right_in: float = 0.3, log_y: bool = False) -> dict[str, float]:
     """Fixed margins of a grid of map panels, from the sizes of the map's own labels.
 
     The y tick labels (and the y label) fit left of every panel that shows them, the
     x tick labels (rotated when long, as :func:`set_map_ticks` draws them) below, the
-    ``title`` (its lines) and the panel titles above, the legend row at the bottom.
+    ``title`` (its lines) and the panel ``titles`` above (a title wider than its panel
+    widens the gaps and the right margin), the legend row at the bottom.
     """
     size = RC["ytick.labelsize"]
-    ywide = text_width_in(_tick_texts(lay.y, "y") if not log_y else ["1e-05"], size)
+    ywide = text_width_in(_tick_texts(lay.y) if not log_y else ["1e-05"], size)
     ylab = LABEL_LINE_IN if (lay.y is not None or log_y) else 0.0
-    xticks = _tick_texts(lay.x, "x")
+    xticks = _tick_texts(lay.x)
     xwide = text_width_in(xticks, size)
     rotated = lay.x is not None and not lay.x.continuous and max(map(len, xticks)) > LONG_TICK
     xtall = (xwide * math.sin(math.radians(25)) + TICK_LINE_IN) if rotated else TICK_LINE_IN
     below = xtall + TICK_PAD_IN + LABEL_LINE_IN
-    above = TITLE_IN if panel_titles else 0.1
+    above = TITLE_IN if titles else 0.1
     left = 0.12 + ylab + ywide + TICK_PAD_IN
+    wgap = left + (0.0 if ylabel_every else -ylab) + 0.15
+    # A panel title wider than its panel needs the gap to its neighbour's and the right margin:
+    # the widest panel p whose row of panels, gaps and margins fits the page (each term grows
+    # with p, so bisection finds it).
+    title_w = text_width_in(titles, RC["axes.titlesize"], bold=bold_titles) + 0.1
+    room = fig.get_figwidth() - left
+
+    def gap_of(p: float) -> float:
+        return max(wgap, title_w - p)
+
+    def right_of(p: float) -> float:
+        return max(right_in, (title_w - p) / 2)
+
+    lo, hi = 0.0, room
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if ncols * mid + (ncols - 1) * gap_of(mid) + right_of(mid) > room:
+            hi = mid
+        else:
+            lo = mid
+    wgap, right_in = gap_of(lo), right_of(lo)
     return grid_margins(
         fig, nrows, ncols, left_in=left, right_in=right_in,
         top_in=0.2 + TITLE_LINE_IN * (title.count("\n") + 1) + above,
-        bottom_in=below + LEGEND_ROW_IN, wgap_in=left + (0.0 if ylabel_every else -ylab) + 0.15,
+        bottom_in=below + LEGEND_ROW_IN, wgap_in=wgap,
         hgap_in=(below if xlabels_every else 0.15) + above + 0.1)
 
 
@@ -366,8 +388,11 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
     source = "T1 classification (|e_theta|, |e_pitch| within tolerance after the first 10 %)"
     page_title = fit_title(fig, f"Outcome map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
                       + f"\n{note}; tracking = {source}")
+    titles = [f"{model} model" + (f" — {lay.facet.describe(lay.facet.keys[f])}" if lay.facet else "")
+              for model in models for f in facets]
     fig.subplots_adjust(**map_margins(fig, lay, len(models), len(facets), title=page_title,
-                                      panel_titles=True, ylabel_every=False, xlabels_every=False))
+                                      titles=titles, bold_titles=True, ylabel_every=False,
+                                      xlabels_every=False))
     axs = fig.subplots(len(models), len(facets), squeeze=False)
     nx, ny = cell_size(lay)
     annotate = not continuous and nx * ny <= MAX_ANNOTATED_CELLS and len(facets) <= 4
@@ -411,10 +436,8 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
                 ax.set_ylabel(lay.y.title)
             else:
                 set_map_ticks(ax, lay.y, "y")
-            title = f"{model} model"
-            if lay.facet is not None:
-                title += f" — {lay.facet.describe(lay.facet.keys[f])}"
-            ax.set_title(title, color=MODEL_COLORS.get(model, "k"), fontweight="bold")
+            ax.set_title(titles[r * len(facets) + c], color=MODEL_COLORS.get(model, "k"),
+                         fontweight="bold")
             if r < len(models) - 1:
                 ax.set_xlabel("")
                 ax.tick_params(labelbottom=False)
@@ -447,9 +470,23 @@ def _b1_log(b1: Any) -> float:
     return math.log10(max(b1, B1_FLOOR)) if math.isfinite(b1) else math.nan
 
 
+COLORBAR_PAD_IN = 0.2
+"""Gap between the panels and the colour bar [in]."""
+COLORBAR_WIDTH_IN = 0.18
+COLORBAR_SHRINK = 0.85
+"""Height of the colour bar as a fraction of the panels'."""
+
+
 def _b1_colorbar(fig: Figure, axs, norm, cmap) -> None:
+    """The colour bar right of the panels, in the margin left for it (the panels keep their size)."""
     sm = ScalarMappable(norm=norm, cmap=cmap)
-    cbar = fig.colorbar(sm, ax=axs, shrink=0.85, pad=0.02, aspect=30)
+    boxes = [ax.get_position() for ax in axs]
+    x0, y0 = max(b.x1 for b in boxes), min(b.y0 for b in boxes)
+    height = (max(b.y1 for b in boxes) - y0) * COLORBAR_SHRINK
+    width_in = fig.get_figwidth()
+    cax = fig.add_axes((x0 + COLORBAR_PAD_IN / width_in, y0 + height * (1 - COLORBAR_SHRINK) / 2 / COLORBAR_SHRINK,
+                        COLORBAR_WIDTH_IN / width_in, height))
+    cbar = fig.colorbar(sm, cax=cax)
     ticks = list(range(math.ceil(norm.vmin), math.floor(norm.vmax) + 1))
     cbar.set_ticks(ticks)
     cbar.set_ticklabels([("≤" if t == math.log10(B1_FLOOR) else "") + fmt_num(10.0 ** t)
@@ -488,9 +525,12 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
     over = lay.x.label + (f" × {lay.y.label}" if lay.y is not None else "")
     page_title = fit_title(fig, f"Adequacy map over {over}" + (f", by {lay.facet.label}" if lay.facet else "")
                       + f"\n{note}")
-    fig.subplots_adjust(**map_margins(fig, lay, nrows, ncols, title=page_title,
-                                      panel_titles=lay.facet is not None, ylabel_every=True,
-                                      xlabels_every=True, log_y=continuous and lay.y is None))
+    titles = [lay.facet.describe(lay.facet.keys[f]) for f in facets] if lay.facet is not None else []
+    cbar_in = (COLORBAR_PAD_IN + COLORBAR_WIDTH_IN + TICK_PAD_IN + LABEL_LINE_IN + 0.2
+               + text_width_in(["≤0.001", "1 = limit"], RC["ytick.labelsize"]))
+    fig.subplots_adjust(**map_margins(fig, lay, nrows, ncols, title=page_title, titles=titles,
+                                      ylabel_every=True, xlabels_every=True, right_in=cbar_in,
+                                      log_y=continuous and lay.y is None))
     axs = fig.subplots(nrows, ncols, squeeze=False)
     nx, ny = cell_size(lay)
     annotate = not continuous and nx * ny <= MAX_ANNOTATED_CELLS and len(facets) <= 6
