@@ -286,7 +286,13 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         return None
     p = ctx.pairs
     fig = Figure(figsize=PAGE_SIZE)
-    ticks = text_width_in(["\N{MINUS SIGN}1000"], RC["ytick.labelsize"])  # the widest symlog label
+    # the widest tick labels: the symlog decades up to the data's, the log axes' small values
+    s4, f4 = numeric_column(p, "T4_max_re_simplified"), numeric_column(p, "T4_max_re_full")
+    big = np.abs(np.concatenate([s4, f4]))
+    big = float(np.max(big[np.isfinite(big)], initial=1.0)) * 1.5
+    decades = range(0, max(1, math.ceil(math.log10(max(big, 1.0)))) + 1)
+    ticks = text_width_in([fmt_num(-(10.0 ** k)).replace("-", "\N{MINUS SIGN}") for k in decades]
+                          + ["1e\N{MINUS SIGN}05", "0.001"], RC["ytick.labelsize"])
     gap = LABEL_LINE_IN + ticks + TICK_PAD_IN + 0.35
     fig.subplots_adjust(**grid_margins(
         fig, 2, 2, left_in=gap - 0.2, right_in=0.35, top_in=0.3 + TITLE_IN + 0.1,
@@ -295,7 +301,6 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
 
     # T4: the largest Re of J_e over each run's valid times, S against F
-    s4, f4 = numeric_column(p, "T4_max_re_simplified"), numeric_column(p, "T4_max_re_full")
     ok = np.isfinite(s4) & np.isfinite(f4)
     passed = flag_value(p, "T4_pass").to_numpy()
     ax4.set_xlabel("T4: max Re λ of J_e, simplified model [1/s]")
