@@ -126,6 +126,17 @@ def _skip(buf: bytes, pos: int, kind: int) -> int:
     raise ValueError(f"not a Parquet footer (Thrift type {kind} at byte {pos})")
 
 
+def _field_header(buf: bytes, pos: int, last: int) -> tuple[int, int, int]:
+    """``(field id, type, position after the header)`` of the field header at ``pos`` of a
+    struct whose previous field id is ``last`` (short form: the id as a delta; long form:
+    the id follows as a zigzag varint)."""
+    head = buf[pos]
+    if head >> 4:
+        return last + (head >> 4), head & 0x0F, pos + 1
+    fid, end = _zigzag(buf, pos + 1)
+    return fid, head & 0x0F, end
+
+
 def _copy_struct(buf: bytes, pos: int, out: bytearray, by: int, offsets: frozenset,
                  nested: dict, ordinal: list | None = None) -> int:
     """Copy the struct at ``pos`` to ``out``; ``by`` is added to its fields in ``offsets``
@@ -133,30 +144,24 @@ def _copy_struct(buf: bytes, pos: int, out: bytearray, by: int, offsets: frozens
     and a field :data:`RG_ORDINAL` becomes ``ordinal[0]`` when ``ordinal`` is given."""
     last = 0
     while True:
-        head = buf[pos]
-        if not head:
+        if not buf[pos]:
             out.append(0)
             return pos + 1
         start = pos
-        pos += 1
-        if head >> 4:
-            fid = last + (head >> 4)
-        else:
-            fid, pos = _zigzag(buf, pos)
-        last = fid
-        if fid in offsets:
+        last, kind, pos = _field_header(buf, pos, last)
+        if last in offsets:
             out += buf[start:pos]
             value, pos = _zigzag(buf, pos)
             _put_zigzag(out, value + by if value > 0 else value)
-        elif ordinal is not None and fid == RG_ORDINAL:
+        elif ordinal is not None and last == RG_ORDINAL:
             out += buf[start:pos]
-            pos = _skip(buf, pos, head & 0x0F)
+            pos = _skip(buf, pos, kind)
             _put_zigzag(out, ordinal[0])
-        elif fid in nested:
+        elif last in nested:
             out += buf[start:pos]
-            pos = nested[fid](buf, pos, out, by)
+            pos = nested[last](buf, pos, out, by)
         else:
-            end = _skip(buf, pos, head & 0x0F)
+            end = _skip(buf, pos, kind)
             out += buf[start:end]
             pos = end
 
@@ -194,17 +199,11 @@ class _Footer:
         self.buf = buf
         self.fields: list[tuple[int, int, int, int]] = []  # (field id, type, start, end) of values
         self.num_rows = 0
-        pos, last = 0, 0
+        pos, fid = 0, 0
         while buf[pos]:
-            head = buf[pos]
-            pos += 1
-            if head >> 4:
-                fid = last + (head >> 4)
-            else:
-                fid, pos = _zigzag(buf, pos)
-            last = fid
-            end = _skip(buf, pos, head & 0x0F)
-            self.fields.append((fid, head & 0x0F, pos, end))
+            fid, kind, pos = _field_header(buf, pos, fid)
+            end = _skip(buf, pos, kind)
+            self.fields.append((fid, kind, pos, end))
             if fid == FMD_NUM_ROWS:
                 self.num_rows = _zigzag(buf, pos)[0]
             pos = end
