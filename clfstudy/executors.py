@@ -205,6 +205,7 @@ def _worker_init() -> None:
     """First thing in a forked worker: drop the parent's lock descriptors, and die with the
     parent (a worker orphaned by a killed ``run`` must not compute on, or hold the lock)."""
     store.drop_inherited_locks()
+    os.environ.update(THREAD_ENV)  # for a library that starts a thread pool in this worker
     try:
         import ctypes
         import signal
@@ -232,8 +233,6 @@ def start_workers(n_workers: int) -> Any:
     with warnings.catch_warnings():  # loky warns that fork is unsafe in general; see FORK
         warnings.simplefilter("ignore")
         context = get_context("fork")
-    for key, value in THREAD_ENV.items():  # inherited at the fork (set before any pool starts)
-        os.environ.setdefault(key, value)
     executor = ProcessPoolExecutor(max_workers=n_workers, context=context, initializer=_worker_init,
                                    env=dict(THREAD_ENV))
     # the first submission forks every worker, here: a worker dies with the thread that forked it
