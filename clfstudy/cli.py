@@ -235,9 +235,13 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
         raise BadInput(f"--axes: {unknown} not among the study's axes {list(the_study.axes)}")
     out = out if out is not None else Path("results") / the_study.name
     try:
+        preload = None
+        if not no_report:  # the plotting libraries are imported while the results are written
+            from .report.build import preload
         summary = run_study(the_study, out, jobs=jobs, backend=backend, scheduler=scheduler,
                             force=force, progress=False if obj["quiet"] else None,
-                            verbose=bool(obj["verbose"]), worker_timeout=worker_timeout)
+                            verbose=bool(obj["verbose"]), worker_timeout=worker_timeout,
+                            preload=preload)
     except (StudyError, ResultsError, RunOptionError) as exc:
         raise BadInput(str(exc)) from None
     except WorkersUnavailable as exc:

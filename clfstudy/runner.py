@@ -51,8 +51,9 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 MAX_BATCH_SIZE = 64
 """Upper bound of the default batch size [cases] (a batch of 64 cases is well under a second
 of work, so little is lost to an interruption, and each batch costs a few fsyncs)."""
-BATCHES_PER_WORKER = 8
-"""Default batches per worker: enough for load balance, few enough that dispatch is cheap."""
+BATCHES_PER_WORKER = 4
+"""Default full-size batches per worker: the taper (:func:`batch_starts`) balances the end, so a
+few are enough, and each batch costs its commit (a few fsyncs, four files)."""
 LOG_EVERY_FRACTION = 0.1
 """Without a terminal, a progress line every this fraction of the cases."""
 
@@ -492,6 +493,20 @@ def boundary_table(rows: Sequence[dict]) -> Any:
     return store.rows_to_table(rows, types=types)
 
 
+def _start_preload(preload: Callable[[], Any]) -> Any:
+    import threading
+
+    def run() -> None:
+        try:
+            preload()
+        except Exception as exc:  # noqa: BLE001 - an optimisation: the caller imports again
+            log.debug("preload failed: %s", exc)
+
+    thread = threading.Thread(target=run, name="clfstudy-preload", daemon=True)
+    thread.start()
+    return thread
+
+
 def check_study(study: Any) -> None:
     """What the pipeline can check before the first job (every trim has a solution);
     :class:`clfstudy.study.StudyError` naming the first case that fails."""
@@ -502,7 +517,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
               backend: str = "loky", scheduler: str | None = None, force: bool = False,
               progress: bool | None = None, case_fn: Callable | None = None,
               batch_size: int | None = None, verbose: bool = False,
-              worker_timeout: float = WORKER_TIMEOUT) -> StudySummary:
+              worker_timeout: float = WORKER_TIMEOUT,
+              preload: Callable[[], Any] | None = None) -> StudySummary:
     """Run every case of ``study`` and store the results in ``out_dir``.
 
     Parameters
@@ -538,6 +554,10 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     worker_timeout : float
         ``dask``: seconds without any worker (at the start or after losing them all)
         before the run stops with :class:`WorkersUnavailable` [s].
+    preload : callable, optional
+        Called in a thread once the batches are done, while the results are consolidated and
+        compacted (work that mostly waits for the disk and Arrow, with the workers gone): e.g.
+        importing what the caller does next.  Its errors are logged, not raised.
 
     Returns
     -------
@@ -655,6 +675,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             if bar is not None:
                 bar.close()
         t_finish = time.perf_counter()
+        preloading = _start_preload(preload) if preload is not None and not interrupted else None
         if interrupted:
             counts = results.part_counts()
             _write_final(results, manifest, "interrupted", session, counts=counts)
@@ -680,6 +701,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
             counts = finished
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
             exit_code = EXIT_FAILED if failed else EXIT_OK
+    if preloading is not None:
+        preloading.join()
     workers = session["jobs"]
     t_end = time.perf_counter()
     phases = {"prepare_s": t_compute - t0, "compute_s": t_finish - t_compute, "finish_s": t_end - t_finish}

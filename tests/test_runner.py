@@ -50,9 +50,9 @@ def reference(quick, tmp_path_factory):
 
 
 def test_default_batch_size():
-    assert default_batch_size(1000, 2) == 62
+    assert default_batch_size(1000, 2) == 64
     assert default_batch_size(10_000, 2) == 64
-    assert default_batch_size(100, 2) == 6
+    assert default_batch_size(100, 2) == 12
     assert default_batch_size(5, 4) == 1
 
 
@@ -354,3 +354,19 @@ def test_progress_bar(quick, tmp_path, capsys):
     run_study(quick, tmp_path / "bar", backend="serial", case_fn=_cases.fake_case, progress=True)
     err = capsys.readouterr().err
     assert "quick: 100%" in err and "6/6" in err and "failed=2" in err
+
+
+def test_preload_runs_in_a_thread_after_the_batches_and_its_errors_are_not_raised(quick, tmp_path):
+    import threading
+
+    seen = []
+
+    def preload():
+        seen.append(threading.current_thread() is threading.main_thread())
+        raise RuntimeError("an optimisation that failed")
+
+    summary = run_study(quick, tmp_path / "p", backend="serial", case_fn=_cases.fake_case,
+                        progress=False, preload=preload)
+    assert seen == [False]  # called once, in a thread
+    assert summary.exit_code == 1 and not summary.interrupted  # (quick has diverged runs)
+    assert summary.counts["completed"] + summary.counts["diverged"] == summary.n_runs

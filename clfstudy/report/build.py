@@ -20,13 +20,19 @@ from typing import Any, Sequence
 from .. import store
 from ..version import __version__
 
-__all__ = ["FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash"]
+__all__ = ["FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash", "preload"]
 
 log = logging.getLogger(__name__)
 
 
 FORMATS = ("pdf", "png", "html")
 """Output formats of :func:`build_report` (``html``: ``report/index.html``)."""
+
+
+def preload() -> None:
+    """Import the drawing (matplotlib and the figures) now, e.g. in a thread while a study
+    writes its results, so that :func:`build_report` starts drawing at once."""
+    from . import context, registry  # noqa: F401
 
 
 def source_hash() -> str:
