@@ -529,7 +529,10 @@ class ResultsDir:
         damaged: list[str] = []
         n_orphans = 0
         covered = -1  # the last case position held by a batch already accepted
-        for bid in sorted(by_batch, key=int):
+        order = sorted(by_batch, key=int)
+        checked = self._check_batches({bid: by_batch[bid] for bid in order if "runs" in by_batch[bid]},
+                                      case_order, models)
+        for bid in order:
             paths = by_batch[bid]
             if "runs" not in paths:
                 # A crash between a batch's commits, or a deleted done marker: the batch reruns.
@@ -540,7 +543,9 @@ class ResultsDir:
                     path.unlink(missing_ok=True)
                     n_orphans += 1
                 continue
-            problem, ids = self._check_batch(int(bid), paths, case_order, models, covered)
+            problem, ids = checked[bid]
+            if ids and case_order is not None and int(bid) <= covered:  # (checked first, as it was)
+                problem = (paths["runs"], f"overlaps the batch before it (case {int(bid)} is already done)")
             if problem is None:
                 done.update(ids)
                 covered = int(bid) + len(ids) - 1
@@ -558,8 +563,20 @@ class ResultsDir:
                     path.unlink(missing_ok=True)
         return done, n_orphans, damaged
 
+    def _check_batches(self, batches: Mapping[str, Mapping[str, Path]], case_order: Sequence[str] | None,
+                       models: Sequence[str] | None) -> dict:
+        """:meth:`_check_batch` of every batch (by id), in threads: reading the parts releases the
+        interpreter lock.  (Whether a batch overlaps the one before is the caller's check.)"""
+        from concurrent.futures import ThreadPoolExecutor
+
+        def one(bid: str):
+            return self._check_batch(int(bid), batches[bid], case_order, models)
+
+        with ThreadPoolExecutor(max_workers=READ_THREADS) as pool:
+            return dict(zip(batches, pool.map(one, batches)))
+
     def _check_batch(self, first: int, paths: Mapping[str, Path], case_order: Sequence[str] | None,
-                     models: Sequence[str] | None, covered: int):
+                     models: Sequence[str] | None):
         """``(None, case ids)`` for a sound batch, else ``((file, reason), case ids)``."""
         runs = paths["runs"]
         problem = verify_part(runs)
@@ -574,8 +591,6 @@ class ResultsDir:
         ids = list(dict.fromkeys(c for c, _ in rows))
         if case_order is not None:
             expected = list(case_order[first:first + len(ids)])
-            if first <= covered:
-                return (runs, f"overlaps the batch before it (case {first} is already done)"), ids
             if ids != expected:
                 return (runs, "holds cases that are not the study's cases at its position"), ids
             if models is not None and sorted(rows) != sorted((c, m) for c in ids for m in models):
