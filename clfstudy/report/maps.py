@@ -675,7 +675,7 @@ def _eigen_panel(ax, p: pd.DataFrame, x: np.ndarray, values: np.ndarray, model: 
     ax.set_ylabel("Re λ of J_e [1/s]")
     ax.set_title(f"{model} model: Re λ of J_e at the compared times\n"
                  f"(median, {int(EIG_QUANTILES[0] * 100)}-{int(EIG_QUANTILES[1] * 100)} % band)")
-    ax.legend(loc="lower left")
+    ax.legend(loc="best")  # the bands can reach any corner
 
 
 def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:

@@ -339,7 +339,7 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         none = int((numeric_column(p, "T3_n_times") == 0).sum())
         if none:
             ax3.plot([], [], " ", label=f"{none} pairs without a compared time (fail)")
-        ax3.legend(loc="lower right")
+        ax3.legend(loc="best")  # the margins can lie in any corner
     else:
         note(ax3, "no pair with a time valid in both runs")
 
