@@ -332,11 +332,12 @@ def test_a_lock_left_by_a_killed_run_in_a_new_directory_is_ours(study, reference
 
 
 # --------------------------------------------------------------------------- kills
-def _kill_case_code(path: Path, out: Path, backend: str = "serial", jobs: int = 1) -> str:
+def _kill_case_code(path: Path, out: Path, backend: str = "serial", jobs: int = 1,
+                    case_fn: str = "killing_case") -> str:
     return ("import sys; from clfstudy.study import load_study; from clfstudy.runner import run_study; "
             "import _cases, _faults_helpers as h; "
             f"run_study(load_study({str(path)!r}), {str(out)!r}, backend={backend!r}, jobs={jobs}, "
-            f"batch_size={BATCH}, case_fn=h.killing_case, progress=False)")
+            f"batch_size={BATCH}, case_fn=h.{case_fn}, progress=False)")
 
 
 @pytest.mark.parametrize("at_case", [0, 3, 5])
@@ -366,8 +367,8 @@ def test_a_worker_dies_with_its_killed_parent_and_leaves_the_lock_free(study, re
 
     out, pid_file = tmp_path / "orphan", tmp_path / "worker.pid"
     code = ("import os; os.environ['CLFSTUDY_TEST_PARENT_PID'] = str(os.getpid()); "
-            + _kill_case_code(Path(study.path), out, backend="loky", jobs=2).replace(
-                "h.killing_case", "h.parent_killing_case"))
+            + _kill_case_code(Path(study.path), out, backend="loky", jobs=2,
+                              case_fn="parent_killing_case"))
     env = {**SUBPROCESS_ENV, "CLFSTUDY_TEST_WORKER_PID_FILE": str(pid_file), "CLFSTUDY_TEST_SLEEP": "20"}
     proc = subprocess.run([sys.executable, "-c", code], env=env, timeout=120)
     assert proc.returncode == -signal.SIGKILL

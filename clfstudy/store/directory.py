@@ -44,6 +44,7 @@ or undoes an interrupted compaction: a staging directory beside an intact
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 import datetime as _dt
 import errno
@@ -567,8 +568,6 @@ class ResultsDir:
                        models: Sequence[str] | None) -> dict:
         """:meth:`_check_batch` of every batch (by id), in threads: reading the parts releases the
         interpreter lock.  (Whether a batch overlaps the one before is the caller's check.)"""
-        from concurrent.futures import ThreadPoolExecutor
-
         def one(bid: str):
             return self._check_batch(int(bid), batches[bid], case_order, models)
 
@@ -775,8 +774,6 @@ class ResultsDir:
         ResultsError
             When a part cannot be read (damaged after the run verified it), naming it.
         """
-        from concurrent.futures import ThreadPoolExecutor
-
         paths = [path for k, _, path in self._part_files() if k == kind]
         try:
             # small files of many columns: their decoding releases the interpreter lock, and the
@@ -1202,8 +1199,6 @@ def compact(rd: ResultsDir, concurrently: Any = None) -> dict[str, int]:
     dict of str to int
         Model -> number of compacted files (empty when there was nothing to compact).
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     recover(rd)
     with ThreadPoolExecutor(max_workers=1) as pool:
         staged = pool.submit(_stage, rd)

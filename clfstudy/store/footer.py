@@ -230,20 +230,27 @@ class _Footer:
         return size
 
 
-def footer_of(data: bytes) -> tuple[bytes, int]:
-    """The footer bytes of a whole Parquet file's ``data`` and where they start.
+def _footer_start(size: int, head: bytes, end: bytes) -> int:
+    """Where the footer of a Parquet file of ``size`` bytes starts, from its first 4 and last
+    8 bytes.
 
     Raises
     ------
     ValueError
         Not a Parquet file (magic numbers, footer length).
     """
-    if len(data) < 12 or data[:4] != MAGIC or data[-4:] != MAGIC:
+    if size < 12 or head != MAGIC or end[-4:] != MAGIC:
         raise ValueError("not a Parquet file (no PAR1 magic at both ends)")
-    length = int.from_bytes(data[-8:-4], "little")
-    start = len(data) - 8 - length
+    start = size - 8 - int.from_bytes(end[:4], "little")
     if start < 4:
         raise ValueError("not a Parquet file (footer longer than the file)")
+    return start
+
+
+def footer_of(data: bytes) -> tuple[bytes, int]:
+    """The footer bytes of a whole Parquet file's ``data`` and where they start
+    (:class:`ValueError` for what is not a Parquet file)."""
+    start = _footer_start(len(data), data[:4], data[-8:])
     return data[start:len(data) - 8], start
 
 
@@ -321,20 +328,17 @@ def _read_footer(path: Path) -> tuple[bytes, int]:
     """The footer bytes of the Parquet file ``path`` and where they start (reading only the end)."""
     with open(path, "rb", buffering=0) as fh:
         size = os.fstat(fh.fileno()).st_size
-        if size < 12:
-            raise ValueError(f"{path}: not a Parquet file ({size} bytes)")
+        head = fh.read(4)
         tail_start = max(0, size - FOOTER_GUESS)
         fh.seek(tail_start)
         tail = fh.read(size - tail_start)
-        if tail[-4:] != MAGIC:
-            raise ValueError(f"{path}: not a Parquet file (no PAR1 magic at its end)")
-        length = int.from_bytes(tail[-8:-4], "little")
-        start = size - 8 - length
-        if start < 4:
-            raise ValueError(f"{path}: not a Parquet file (footer longer than the file)")
+        try:
+            start = _footer_start(size, head, tail[-8:])
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         if start < tail_start:
             fh.seek(start)
-            return fh.read(length), start
+            return fh.read(size - 8 - start), start
         return tail[start - tail_start:len(tail) - 8], start
 
 
