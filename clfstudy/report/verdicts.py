@@ -1,0 +1,172 @@
+"""The answer tables of a study: the verdict distribution, the S x F outcome table, per-group intervals.
+
+Pure tables (pandas, no drawing), shared by the summary page, the maps and ``index.html``:
+
+* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, hazard first;
+* :func:`contingency` — the S x F table of run outcomes (tracking / lost / diverged / failed);
+* :func:`group_verdicts` — per group of seeds, each class's fraction with its Wilson 95 % interval;
+* :func:`adequacy_among_both_track` — the adequate fraction among pairs where both models track;
+* :func:`jaccard` — the overlap of the S and F tracking sets over the study's cases.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Sequence
+
+import pandas as pd
+
+VERDICT_ORDER = ("hazard", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
+                 "fails_on_both", "failed_run")
+"""The headline classes, the hazard (S fine, F not) first, as the report lists them."""
+VERDICT_MEANINGS = {
+    "hazard": "S tracks, F does not: the design looked fine on S and fails on F",
+    "transfers": "both track and S is adequate for F",
+    "transfers_differs": "both track, but the closed loops differ beyond the limits",
+    "transfers_unchecked": "both track; too few valid times to judge equivalence",
+    "conservative": "S does not track, F does",
+    "fails_on_both": "neither model tracks (adequacy is moot)",
+    "failed_run": "a run failed (solver or error)",
+}
+"""One line per class, for legends and tables."""
+OUTCOME_ORDER = ("tracking", "lost", "diverged", "failed")
+"""Run outcomes in table order."""
+WILSON_Z = 1.959963984540054
+"""Normal quantile of the 95 % Wilson score interval."""
+
+
+def wilson_interval(k: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k / n (0..1; (nan, nan) for n = 0)."""
+    if n <= 0:
+        return math.nan, math.nan
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _classes(values: Iterable, order: Sequence[str]) -> list[str]:
+    """``order`` followed by any other value seen (sorted), so nothing is hidden."""
+    seen = {str(v) for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))}
+    return list(order) + sorted(seen - set(order))
+
+
+def verdict_distribution(pairs: pd.DataFrame) -> pd.DataFrame:
+    """Counts and fractions of each verdict class.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``verdict``, ``count``, ``fraction`` (of all pairs), ``low``, ``high`` (Wilson 95 %);
+        one row per class of :data:`VERDICT_ORDER` (zero counts included), then any other value seen.
+    """
+    values = pairs["verdict"].astype(object) if "verdict" in pairs else pd.Series([], dtype=object)
+    n = len(values)
+    rows = []
+    for cls in _classes(values, VERDICT_ORDER):
+        k = int((values == cls).sum())
+        low, high = wilson_interval(k, n)
+        rows.append((cls, k, k / n if n else math.nan, low, high))
+    return pd.DataFrame(rows, columns=["verdict", "count", "fraction", "low", "high"])
+
+
+def contingency(pairs: pd.DataFrame) -> pd.DataFrame:
+    """The S x F table of run outcomes: rows the simplified model's, columns the full model's.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Integer counts indexed by :data:`OUTCOME_ORDER` (rows ``S: ...``, columns ``F: ...``, both
+        named by the bare outcome), with any other outcome seen appended.
+    """
+    s = pairs["outcome_simplified"].astype(object) if "outcome_simplified" in pairs else pd.Series([], dtype=object)
+    f = pairs["outcome_full"].astype(object) if "outcome_full" in pairs else pd.Series([], dtype=object)
+    rows = _classes(s, OUTCOME_ORDER)
+    cols = _classes(f, OUTCOME_ORDER)
+    table = pd.DataFrame(0, index=pd.Index(rows, name="simplified"), columns=pd.Index(cols, name="full"))
+    for a, b in zip(s, f):
+        if a in table.index and b in table.columns:
+            table.loc[a, b] += 1
+    return table
+
+
+def group_verdicts(pairs: pd.DataFrame, groups: Sequence[tuple[str, Sequence[str]]]) -> pd.DataFrame:
+    """Per group of cases (e.g. the seeds of one setting), each verdict class's fraction.
+
+    Parameters
+    ----------
+    pairs : pandas.DataFrame
+        With ``case_id`` and ``verdict``.
+    groups : sequence of (label, case ids)
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``group``, ``verdict``, ``k``, ``n``, ``fraction``, ``low``, ``high`` (Wilson 95 %);
+        every class of :data:`VERDICT_ORDER` for every group.
+    """
+    rows = []
+    ids = pairs["case_id"].astype(str)
+    verdicts = pairs["verdict"].astype(object)
+    classes = _classes(verdicts, VERDICT_ORDER)
+    for label, members in groups:
+        chosen = verdicts[ids.isin(set(map(str, members)))]
+        n = len(chosen)
+        for cls in classes:
+            k = int((chosen == cls).sum())
+            low, high = wilson_interval(k, n)
+            rows.append((label, cls, k, n, k / n if n else math.nan, low, high))
+    return pd.DataFrame(rows, columns=["group", "verdict", "k", "n", "fraction", "low", "high"])
+
+
+def adequacy_among_both_track(pairs: pd.DataFrame) -> tuple[int, int, int]:
+    """``(adequate, judged, both_track)``: adequate pairs among the both-tracking pairs.
+
+    ``judged`` counts the both-tracking pairs whose ``adequate`` is known (not null).
+    """
+    if "transfer" not in pairs:
+        return 0, 0, 0
+    both = pairs[pairs["transfer"].astype(object) == "both_track"]
+    adequate = both["adequate"].astype(object) if "adequate" in both else pd.Series([], dtype=object)
+    known = adequate[adequate.notna()]
+    return int((known == True).sum()), int(len(known)), int(len(both))  # noqa: E712 (object dtype)
+
+
+def jaccard(pairs: pd.DataFrame) -> tuple[float, int, int]:
+    """Overlap of the cases where S tracks and where F tracks: ``(|S and F| / |S or F|, |S|, |F|)``.
+
+    NaN when neither model tracks anywhere.
+    """
+    s = pairs["outcome_simplified"].astype(object) == "tracking" if "outcome_simplified" in pairs else None
+    f = pairs["outcome_full"].astype(object) == "tracking" if "outcome_full" in pairs else None
+    if s is None or f is None:
+        return math.nan, 0, 0
+    union = int((s | f).sum())
+    return (int((s & f).sum()) / union if union else math.nan), int(s.sum()), int(f.sum())
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f} %"
+
+
+def answer_lines(pairs: pd.DataFrame) -> list[str]:
+    """The answer as monospace text lines: the verdict distribution, then the S x F table."""
+    dist = verdict_distribution(pairs)
+    n = len(pairs)
+    lines = [f"verdicts of {n} pairs (does the design made on S hold on F, and did S predict it?)",
+             f"  {'verdict':<21}{'pairs':>7}{'fraction':>10}   95 % interval"]
+    for row in dist.itertuples(index=False):
+        interval = "" if not n else f"[{_pct(row.low)}, {_pct(row.high)}]"
+        lines.append(f"  {row.verdict:<21}{row.count:>7}{_pct(row.fraction):>10}   {interval}")
+    k, judged, both = adequacy_among_both_track(pairs)
+    lines.append(f"  adequate among both-tracking pairs: {k}/{judged}"
+                 + (f" ({both - judged} unjudged: too few valid times)" if both > judged else ""))
+    table = contingency(pairs)
+    lines.append("")
+    lines.append("run outcomes, S (rows) x F (columns)")
+    width = max(10, *(len(c) + 2 for c in table.columns))
+    corner = "S \\ F"
+    lines.append(f"  {corner:<10}" + "".join(f"{c:>{width}}" for c in table.columns))
+    for idx, row in table.iterrows():
+        lines.append(f"  {idx:<10}" + "".join(f"{int(v):>{width}}" for v in row))
+    return lines
