@@ -1,6 +1,6 @@
 """The flat input columns of runs and pairs: one schema for every study, from the leaf table.
 
-Every leaf of the case tree (:data:`clfstudy.study.LEAVES`, walked recursively, so that
+Every leaf of the case tree (:func:`clfstudy.leaves.nested_table`, walked recursively, so that
 a new group or sub-group adds its columns here without a change) is one column named by
 its dotted path, with one Arrow type whatever the study:
 
@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from typing import Any, Iterator, Mapping
 
+from .leaves import RULES, nested_table
 from .trajectory import STATE_NAMES
 
 __all__ = ["MODE_SUFFIX", "GIVEN", "leaves", "input_columns", "input_arrow_types",
@@ -45,7 +46,7 @@ _DERIVED = {("engine", "thrust"): lambda group: (group["schedule"][0][1]
 def leaves(table: Mapping | None = None, prefix: tuple = ()) -> Iterator[tuple[tuple, Any]]:
     """``(path tuple, leaf)`` of every leaf of the leaf table, in table order."""
     if table is None:
-        from .study import LEAVES as table
+        table = nested_table()
     for key, item in table.items():
         if isinstance(item, Mapping):
             yield from leaves(item, prefix + (key,))
@@ -57,21 +58,9 @@ def _kind(leaf: Any) -> str:
     rule = getattr(leaf, "rule", "")
     if rule == SCHEDULE_RULE:
         return "schedule"
-    if rule in NUMBER_RULES or rule in _number_rules():
+    if rule in NUMBER_RULES or rule in RULES:  # every rule of the validator tests a number
         return "number"
     return "string"
-
-
-def _number_rules() -> frozenset:
-    global _STUDY_NUMBER_RULES
-    if _STUDY_NUMBER_RULES is None:
-        from .study import RULES  # every rule of the validator tests a number
-
-        _STUDY_NUMBER_RULES = frozenset(RULES)
-    return _STUDY_NUMBER_RULES
-
-
-_STUDY_NUMBER_RULES: frozenset | None = None
 
 
 def input_columns(table: Mapping | None = None) -> list[tuple[str, str, str | None]]:

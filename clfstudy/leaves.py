@@ -7,7 +7,7 @@ numbers (``ref``, ``trim``) and what they mean, an example for messages, and a o
 description.  Everything else is derived from :data:`ROWS`:
 
 * the nominal case tree (:func:`nominal_tree`, :data:`clfstudy.aircraft.NOMINAL_CASE`);
-* the validator's table (:func:`group_table`, used by :mod:`clfstudy.study`, whose
+* the validator's table (:func:`group_table`, used by :mod:`clfstudy.study.casetree`, whose
   line-numbered messages take their examples from here);
 * the SI conversion of :func:`clfstudy.aircraft.resolve` (:func:`to_si`);
 * the input columns of runs and pairs and their stored units (:mod:`clfstudy.inputs`);
@@ -18,7 +18,7 @@ Adding a leaf is one row here plus its physics (the field of
 :class:`clfstudy.aircraft.CaseParams` and the equations that use it);
 ``tests/test_leaves.py`` walks the table and checks every row reaches each of these.
 The rules across leaves (the axes, ``t_end`` a whole number of ``dt_out``, one of
-``engine.thrust`` / ``engine.schedule``) stay code, in :mod:`clfstudy.study`.
+``engine.thrust`` / ``engine.schedule``) stay code, in :mod:`clfstudy.study.casetree`.
 """
 from __future__ import annotations
 
@@ -26,11 +26,23 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Iterator, Mapping
 
-__all__ = ["Leaf", "ROWS", "ABSENT", "DEG", "BELIEF_KEYS", "nominal_tree", "group_table", "row",
-           "to_si", "iter_rows"]
+__all__ = ["Leaf", "ROWS", "RULES", "ABSENT", "DEG", "BELIEF_KEYS", "nominal_tree",
+           "group_table", "nested_table", "row", "to_si", "iter_rows"]
 
 DEG = math.pi / 180.0
 """Factor degrees -> radians (``x * DEG`` is bit for bit ``math.radians(x)``)."""
+
+RULES = {  # rule -> (test, what it says)
+    "real": (lambda x: True, "a finite number"),
+    "positive": (lambda x: x > 0, "a positive number"),
+    "negative": (lambda x: x < 0, "a negative number"),
+    "nonnegative": (lambda x: x >= 0, "a number >= 0"),
+    "nonzero": (lambda x: x != 0, "a non-zero number"),
+    "unit_open": (lambda x: 0 < x < 1, "a number between 0 and 1 (both excluded)"),
+    "count": (lambda x: x >= 0 and x == int(x), "a whole number >= 0"),
+}
+"""The number rules a leaf's value may obey: rule -> (its test on a float, what it says in a
+message).  Every rule here tests a number (:mod:`clfstudy.inputs` stores them as float64)."""
 
 
 class _Absent:
@@ -53,7 +65,7 @@ class Leaf:
         Dotted path in the case tree (``"aircraft.mass"``, ``"atmosphere.gust.w_max"``);
         the first part is the group, the rest the key within it.
     rule : str
-        What the value obeys: a number rule of :data:`clfstudy.study.RULES` (``positive``,
+        What the value obeys: a number rule of :data:`RULES` (``positive``,
         ``real``, ...), ``schedule`` (a list of ``[t s, P N]`` steps), ``choice`` (one of
         ``choices``) or ``count`` (a whole number >= 0, kept as int).
     default : object
@@ -221,3 +233,23 @@ def to_si(path: str, value: Any) -> float:
     """A number of the leaf ``path`` in SI (``value * si``)."""
     factor = row(path).si
     return float(value) if factor == 1.0 else float(value) * factor
+
+
+def nested_table() -> dict:
+    """The table as a study file writes it: group -> key -> row, with the sub-groups of
+    :data:`clfstudy.aircraft.SUBGROUPS` nested (``controller -> aircraft -> mass``).
+
+    The input columns of runs and pairs (:mod:`clfstudy.inputs`) and the study file's JSON
+    Schema (:mod:`clfstudy.studyschema`) are generated from it; the validator uses the flat
+    form (:func:`group_table`), which gives the same dotted column names."""
+    out: dict = {}
+    for group, sub in group_table().items():
+        node = out.setdefault(group, {})
+        for key, leaf in sub.items():
+            *parents, last = key.split(".")
+            target = node
+            for part in parents:
+                target = target.setdefault(part, {})
+            target[last] = leaf
+    return out
+

@@ -136,8 +136,8 @@ def study_schema() -> dict:
                          "channels": {"type": "array", "minItems": 1, "uniqueItems": True,
                                       "items": {"enum": list(ALL_CHANNELS)}}}},
     }
-    from .refine import REFINE_KEYS, TARGETS
-    from .sensitivity import SENSITIVITY_KEYS
+    from .study.refine_block import REFINE_KEYS, TARGETS
+    from .study.sensitivity_block import SENSITIVITY_KEYS
 
     target = {"enum": list(TARGETS)}
     known["refine"] = {

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from clfstudy import study as study_mod
+from clfstudy.study import limits as study_limits
 from clfstudy import version
 from clfstudy.aircraft import NOMINAL_CASE
 from clfstudy.study import (
@@ -436,7 +437,7 @@ def test_a_study_file_over_the_size_cap_is_refused_before_parsing(tmp_path):
 
 
 def test_output_budget_is_checked_before_running(monkeypatch):
-    monkeypatch.setattr(study_mod, "MAX_OUTPUT_BYTES", 10_000_000)
+    monkeypatch.setattr(study_limits, "MAX_OUTPUT_BYTES", 10_000_000)
     with pytest.raises(StudyError, match=r"the study would write about 32\.2 MB of trajectories \(100 cases x "
                                          r"2 models x their output samples x 256 bytes\), more than the 10\.0 MB"):
         parse_study("name: a\nsimulation: {t_end: 31.4, dt_out: 0.05}\n"

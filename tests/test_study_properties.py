@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from clfstudy import study as study_mod
+from clfstudy.study import limits as study_limits
 from clfstudy.study import Study, StudyError, parse_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -26,7 +27,7 @@ CASE_LIMIT = 500
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
 
-GROUPS = {g: list(keys) for g, keys in study_mod._CASE_SCHEMA.items()}
+GROUPS = {g: list(keys) for g, keys in study_mod.CASE_SCHEMA.items()}
 LEAVES = [f"{g}.{k}" for g, keys in GROUPS.items() for k in keys]
 
 numbers = st.one_of(
@@ -73,7 +74,7 @@ studies = st.fixed_dictionaries({}, optional={
 
 
 def _loads_or_refuses(text: str) -> None:
-    with mock.patch.object(study_mod, "MAX_CASES", CASE_LIMIT):
+    with mock.patch.object(study_limits, "MAX_CASES", CASE_LIMIT):
         try:
             result = parse_study(text, source="drawn.yaml")
         except StudyError as exc:

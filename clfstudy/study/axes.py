@@ -1,0 +1,250 @@
+"""The axes of a study (``grid``, ``zip``, ``sample``, ``seeds``): each a list of assignments to leaves."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from clfstudy.aircraft import ENGINE_ALTERNATIVES, merge_case
+
+from .casetree import SEED_LEAF, check_axis_value, check_leaf, check_path
+from .cases import canonical
+from . import limits
+from .messages import Context, describe, fmt_path, is_int
+from .sensitivity_block import check_design_size, design
+
+__all__ = ["SAMPLE_METHODS", "SAMPLE_KEYS", "SEEDS_KEYS", "Axis", "grid_axes", "zip_axis", "sample_axis",
+           "seeds_axis", "count_cases", "check_list", "claim"]
+
+SAMPLE_METHODS = ("uniform", "lhs", "sobol", "morris")
+"""Sampling methods of the ``sample`` section (``sobol`` and ``morris``: the designs of
+:mod:`clfstudy.sensitivity`, built by SALib)."""
+SEEDS_KEYS = ("n", "first")
+SAMPLE_KEYS = ("method", "n", "seed", "ranges")
+
+
+def _resolved_axis_value(target: tuple[str, str | None], value: Any) -> Any:
+    """What an axis value sets: a leaf value, or the full group merged over nominal."""
+    return merge_case({target[0]: value})[target[0]] if target[1] is None else value
+
+
+def _conflict(a: tuple[str, str | None], b: tuple[str, str | None]) -> bool:
+    if a[0] != b[0]:
+        return False
+    if a[1] is None or b[1] is None or a[1] == b[1]:
+        return True
+    return a[0] == "engine" and {a[1], b[1]} == set(ENGINE_ALTERNATIVES)
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One factor of the product: each value is a list of assignments."""
+
+    values: list  # list of list of (target, value, origin ypath)
+
+
+def check_list(ctx: Context, ypath: tuple, value: Any, what: str) -> list:
+    if not isinstance(value, (list, tuple)):
+        ctx.fail(ypath, f"expected a list of values for {what}, got {describe(value)}; write e.g. [a, b, c]")
+    if not value:
+        ctx.fail(ypath, f"empty list; give at least one value for {what}, or remove the entry")
+    return list(value)
+
+
+def _no_repeats(ctx: Context, ypath: tuple, keys: list[str]) -> None:
+    seen: dict[str, int] = {}
+    for i, k in enumerate(keys):
+        if k in seen:
+            ctx.fail(ypath + (i,), f"value repeats {fmt_path(ypath + (seen[k],))}; every value of an axis "
+                                   f"must differ: remove the repeat")
+        seen[k] = i
+
+
+def grid_axes(ctx: Context, grid: Any, claimed: list) -> tuple[list[Axis], dict]:
+    if grid is None:
+        return [], {}
+    if not isinstance(grid, Mapping):
+        ctx.fail(("grid",), f"expected a mapping of dotted path -> list of values, got {describe(grid)}; "
+                            f"write e.g. grid: {{aircraft.mass: [9207, 9300, 9393]}}")
+    axes, shown = [], {}
+    for key, raw in grid.items():
+        ypath = ("grid", key)
+        target = check_path(ctx, ypath, key)
+        claim(ctx, ypath, target, claimed)
+        items = check_list(ctx, ypath, raw, key)
+        values = [check_axis_value(ctx, ypath + (i,), target, v) for i, v in enumerate(items)]
+        _no_repeats(ctx, ypath, [canonical(_resolved_axis_value(target, v)) for v in values])
+        axes.append(Axis([[(target, _resolved_axis_value(target, v), ypath + (i,))]
+                           for i, v in enumerate(values)]))
+        shown[key] = values
+    return axes, shown
+
+
+def claim(ctx: Context, ypath: tuple, target: tuple, claimed: list) -> None:
+    for other, where in claimed:
+        if _conflict(target, other):
+            if target[1] != other[1] and target[1] is not None and other[1] is not None:
+                ctx.fail(ypath, f"engine.thrust and engine.schedule are alternatives and "
+                                f"{fmt_path(where)} already varies the other; vary only one of them")
+            ctx.fail(ypath, f"overlaps {fmt_path(where)}: an input may vary along one axis only; "
+                            f"merge the two into one axis or remove one")
+    claimed.append((target, ypath))
+
+
+def zip_axis(ctx: Context, zipped: Any, claimed: list) -> tuple[list[Axis], dict]:
+    if zipped is None:
+        return [], {}
+    if not isinstance(zipped, Mapping):
+        ctx.fail(("zip",), f"expected a mapping of dotted path -> list of values, got {describe(zipped)}; "
+                           f"write e.g. zip: {{aircraft.mass: [9207, 9393], engine.thrust: [44748, 45652]}}")
+    if not zipped:
+        return [], {}
+    columns, first = {}, None
+    for key, raw in zipped.items():
+        ypath = ("zip", key)
+        target = check_path(ctx, ypath, key)
+        claim(ctx, ypath, target, claimed)
+        items = check_list(ctx, ypath, raw, key)
+        if first is None:
+            first = (key, len(items))
+        elif len(items) != first[1]:
+            ctx.fail(ypath, f"has {len(items)} values but zip.{first[0]} has {first[1]}; "
+                            f"all zip lists must have the same length")
+        columns[key] = (target, [check_axis_value(ctx, ypath + (i,), target, v) for i, v in enumerate(items)])
+    n = first[1]
+    rows = [[(t, _resolved_axis_value(t, vals[i]), ("zip", key, i)) for key, (t, vals) in columns.items()]
+            for i in range(n)]
+    label = "zip(" + ", ".join(columns) + ")"
+    _no_repeats(ctx, ("zip", first[0]), [canonical([v for _, v, _ in row]) for row in rows])
+    shown = {label: [tuple(vals[i] for _, vals in columns.values()) for i in range(n)]}
+    return [Axis(rows)], shown
+
+
+def _sample_unit(method: str, n: int, d: int, seed: int) -> np.ndarray:
+    """Points in the unit cube, shape (n, d): uniform, or Latin hypercube.
+
+    LHS puts exactly one point in each of the n equal bins of every dimension,
+    with an independent random permutation of the bins per dimension.
+    """
+    rng = np.random.default_rng(seed)
+    if method == "uniform":
+        return rng.random((n, d))
+    unit = np.empty((n, d))
+    for j in range(d):
+        unit[:, j] = (rng.permutation(n) + rng.random(n)) / n
+    return unit
+
+
+def sample_axis(ctx: Context, sample: Any, claimed: list) -> tuple[list[Axis], dict]:
+    if sample is None:
+        return [], {}
+    ypath = ("sample",)
+    example = "{method: lhs, n: 100, seed: 7, ranges: {aircraft.mass: [9200, 9400]}}"
+    if not isinstance(sample, Mapping):
+        ctx.fail(ypath, f"expected a mapping, got {describe(sample)}; write e.g. sample: {example}")
+    for key in sample:
+        if key not in SAMPLE_KEYS:
+            ctx.unknown(ypath + (key,), key, SAMPLE_KEYS)
+    for key in SAMPLE_KEYS:
+        if key not in sample:
+            ctx.fail(ypath, f"missing key {key!r}; a sample needs {', '.join(SAMPLE_KEYS)}, e.g. {example}")
+    method = sample["method"]
+    if method not in SAMPLE_METHODS:
+        if isinstance(method, str):
+            ctx.unknown(ypath + ("method",), method, SAMPLE_METHODS, what="method")
+        ctx.fail(ypath + ("method",), f"expected one of {', '.join(SAMPLE_METHODS)}, got {describe(method)}")
+    n, seed = sample["n"], sample["seed"]
+    if not is_int(n) or n <= 0:
+        ctx.fail(ypath + ("n",), f"expected a positive whole number of points, got {describe(n)}; write e.g. n: 100")
+    if n > limits.MAX_CASES:
+        ctx.fail(ypath + ("n",), f"{n} points is more than the {limits.MAX_CASES} cases a study may have; "
+                                 f"reduce n")
+    if not is_int(seed) or seed < 0:
+        ctx.fail(ypath + ("seed",), f"expected a whole number >= 0, got {describe(seed)}; write e.g. seed: 7")
+    ranges = sample["ranges"]
+    rpath = ypath + ("ranges",)
+    if not isinstance(ranges, Mapping) or not ranges:
+        ctx.fail(rpath, f"expected a non-empty mapping of dotted path -> [low, high], got {describe(ranges)}; "
+                        f"write e.g. ranges: {{aircraft.mass: [9200, 9400]}}")
+    targets, lows, highs = [], [], []
+    for key, bounds in ranges.items():
+        kpath = rpath + (key,)
+        target = check_path(ctx, kpath, key, leaf_only=True)
+        claim(ctx, kpath, target, claimed)
+        if not isinstance(bounds, (list, tuple)) or len(bounds) != 2:
+            ctx.fail(kpath, f"expected [low, high], got {describe(bounds)}; write e.g. [9200, 9400]")
+        lo, hi = (check_leaf(ctx, kpath + (i,), *target, b, numbers_only=True) for i, b in enumerate(bounds))
+        if not lo < hi:
+            ctx.fail(kpath, f"low {lo!r} is not below high {hi!r}; write [low, high] with low < high")
+        targets.append((key, target))
+        lows.append(lo)
+        highs.append(hi)
+    if method in ("sobol", "morris"):
+        problem = check_design_size(method, int(n), len(targets))
+        if problem:
+            ctx.fail(ypath + ("n",), problem)
+        points = design(method, int(n), int(seed), [(lo, hi) for lo, hi in zip(lows, highs)])
+        # a point two Morris trajectories share is one case (the analysis maps rows to cases)
+        points = points[np.sort(np.unique(points, axis=0, return_index=True)[1])]
+    else:
+        unit = _sample_unit(method, int(n), len(targets), int(seed))
+        points = np.asarray(lows) + unit * (np.asarray(highs) - np.asarray(lows))
+    rows = [[(t, float(points[i, j]), rpath + (key,)) for j, (key, t) in enumerate(targets)]
+            for i in range(len(points))]
+    shown = {key: [float(x) for x in points[:, j]] for j, (key, _) in enumerate(targets)}
+    return [Axis(rows)], shown
+
+
+def seeds_axis(ctx: Context, seeds: Any, claimed: list) -> tuple[list[Axis], dict]:
+    """``seeds: N`` or ``seeds: {n: N, first: F}``: the turbulence seeds F .. F + N - 1 (fastest axis)."""
+    if seeds is None:
+        return [], {}
+    ypath = ("seeds",)
+    example = "seeds: {n: 50, first: 1}"
+    if is_int(seeds):
+        seeds = {"n": seeds}
+    if not isinstance(seeds, Mapping):
+        ctx.fail(ypath, f"expected a number of seeds or a mapping with n (and first), got {describe(seeds)}; "
+                        f"write e.g. {example}")
+    for key in seeds:
+        if key not in SEEDS_KEYS:
+            ctx.unknown(ypath + (key,), key, SEEDS_KEYS)
+    n, first = seeds.get("n"), seeds.get("first", 1)
+    if not is_int(n) or n <= 0:
+        ctx.fail(ypath + ("n",), f"expected a positive whole number of seeds, got {describe(n)}; write e.g. {example}")
+    if n > limits.MAX_CASES:
+        ctx.fail(ypath + ("n",), f"{n} seeds is more than the {limits.MAX_CASES} cases a study may have; reduce n")
+    if not is_int(first) or first < 0:
+        ctx.fail(ypath + ("first",), f"expected a whole number >= 0, got {describe(first)}; write e.g. {example}")
+    claim(ctx, ypath, SEED_LEAF, claimed)
+    values = [int(first) + i for i in range(int(n))]
+    key = ".".join(SEED_LEAF)
+    return [Axis([[(SEED_LEAF, v, ypath)] for v in values])], {key: values}
+
+
+def count_cases(ctx: Context, data: Mapping) -> int:
+    """The number of cases, from the lengths of the axis lists alone (values unchecked).
+
+    Refuses a study of more than :data:`~clfstudy.study.limits.MAX_CASES` cases in time linear in the number
+    of axes, however long the lists are.  Malformed sections count as one case here;
+    their own checks explain them afterwards.
+    """
+    factors: list[int] = []
+    grid, zipped, sample = data.get("grid"), data.get("zip"), data.get("sample")
+    if isinstance(grid, Mapping):
+        factors += [len(v) for v in grid.values() if isinstance(v, (list, tuple))]
+    if isinstance(zipped, Mapping):
+        factors += [len(v) for v in zipped.values() if isinstance(v, (list, tuple))][:1]
+    if isinstance(sample, Mapping) and is_int(sample.get("n")) and sample["n"] > 0:
+        if sample["n"] > limits.MAX_CASES:
+            ctx.fail(("sample", "n"), f"{describe(sample['n'])} points is more than the {limits.MAX_CASES} "
+                                      f"cases a study may have; reduce n")
+        factors.append(int(sample["n"]))
+    n_cases = math.prod(f for f in factors if f > 0)
+    if n_cases > limits.MAX_CASES:
+        ctx.fail((), f"the study expands to {n_cases} cases, more than {limits.MAX_CASES}; "
+                     f"reduce the axes or sample.n")
+    return n_cases
+

@@ -1,0 +1,163 @@
+"""A case and a study as values: their records, the id rule and the estimated output size."""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from clfstudy.inputs import flatten
+
+from .casetree import CASE_SCHEMA, floatify, plain
+from .limits import BYTES_PER_SAMPLE, ID_HEX_DIGITS
+
+__all__ = ["Case", "Study", "REFINE_ROUND", "make_case", "canonical", "short_hash", "flatten_inputs",
+           "format_bytes", "samples_per_run", "output_bytes"]
+
+REFINE_ROUND = "refine_round"
+"""Input column of a study with a ``refine`` block: 0 for a grid case, k for a case of the
+k-th round of boundary refinement."""
+
+
+def canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def short_hash(obj: Any) -> str:
+    return hashlib.sha256(canonical(obj).encode()).hexdigest()[:ID_HEX_DIGITS]
+
+
+def flatten_inputs(tree: dict) -> dict:
+    return flatten(tree, CASE_SCHEMA)
+
+
+# ---------------------------------------------------------------- public API
+@dataclass(frozen=True)
+class Case:
+    """One fully resolved case of a study.
+
+    Attributes
+    ----------
+    case_id : str
+        16 hex digits: SHA-256 of the canonical JSON of ``{"tree": tree}`` (sorted
+        keys, numbers as float repr): the same case has the same id in every version
+        of the code (what code computed a run is recorded beside it:
+        :mod:`clfstudy.version`).
+    index : int
+        Position in the expansion order, from 0.
+    tree : dict
+        The full case tree (nominal <- base <- simulation <- axis values), numbers
+        as float; the engine group holds exactly one of ``thrust``, ``schedule``.
+    inputs : dict
+        ``{"group.key": value}`` for every leaf of the leaf table, the same keys for
+        every study (:func:`clfstudy.inputs.flatten`): numbers as float, a leaf given as
+        a word (``ref``, ``trim``) as None plus ``<key>_mode`` (the word, or ``given``),
+        the thrust schedule as a list of ``[t, P]`` (None when constant) and
+        ``engine.thrust`` the initial thrust.
+    """
+
+    case_id: str
+    index: int
+    tree: dict
+    inputs: dict
+
+    def __hash__(self) -> int:
+        return hash(self.case_id)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated, expanded study.
+
+    Attributes
+    ----------
+    name, description : str
+        From the study file; ``name`` matches ``[A-Za-z0-9_-]+``.
+    source_text : str
+        The YAML as given.
+    path : str or None
+        The file it came from, if any.
+    cases : tuple of Case
+        In expansion order: grid axes in given order (the first slowest), then
+        the zip axis, then the sample points, then the ``seeds`` (fastest).
+    axes : dict
+        What varies, in order: ``{"group.key": [values]}`` per grid axis (for
+        a group-level axis ``{"group": [mappings as given]}``), one
+        ``{"zip(p1, p2)": [(v1, v2), ...]}`` for the zip axis, and
+        ``{"group.key": [n sampled values]}`` per sampled range, then
+        ``{"atmosphere.turbulence.seed": [seeds]}`` for ``seeds``.  Numbers as float
+        (seeds as int).
+    models : tuple of str
+        Models run per case, in registry order (:data:`clfstudy.trajectory.MODELS`).
+    tolerances : dict
+        :data:`DEFAULT_TOLERANCES` overridden by ``adequacy.tolerances``.
+    channels : tuple of str
+        Adequacy verdict channels.
+    study_hash : str
+        16 hex digits over the case ids, models, tolerances, channels and ``adequacy`` (and the
+        ``refine`` and ``sensitivity`` blocks when given).
+    refine : clfstudy.refine.RefineSpec or None
+        The ``refine`` block: boundary refinement after the grid.
+    sensitivity : clfstudy.sensitivity.SensitivitySpec or None
+        The ``sensitivity`` block: indices of the ``sample`` design.
+    adequacy : bool
+        ``adequacy.enabled``: False runs the models without the adequacy metrics (no
+        ``pairs.parquet``).
+    """
+
+    name: str
+    description: str
+    source_text: str
+    path: str | None
+    cases: tuple[Case, ...]
+    axes: dict
+    models: tuple[str, ...]
+    tolerances: dict
+    channels: tuple[str, ...]
+    study_hash: str
+    adequacy: bool = True
+    refine: Any = None
+    sensitivity: Any = None
+
+    def __hash__(self) -> int:
+        return hash(self.study_hash)
+
+
+def make_case(tree: Mapping[str, Any], index: int, *, extra: Mapping[str, Any] | None = None) -> Case:
+    """A case built from a full case tree with the study's id rule (what the grid's cases get).
+
+    Parameters
+    ----------
+    tree : mapping
+        A full, validated case tree (e.g. a grid case's tree with one leaf changed).
+    index : int
+        Its position in the study.
+    extra : mapping, optional
+        Inputs beside the leaves (e.g. ``refine_round``), added to ``Case.inputs``.
+    """
+    tree = floatify(plain(tree))
+    inputs = flatten_inputs(tree)
+    inputs.update(extra or {})
+    return Case(case_id=short_hash({"tree": tree}), index=index, tree=tree, inputs=inputs)
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes as text with a decimal unit (``"3.2 MB"``)."""
+    for unit in ("B", "kB", "MB", "GB"):
+        if abs(n) < 1000:
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} TB"
+
+
+def samples_per_run(case: Case) -> int:
+    """Output samples of one run of ``case``: round(t_end / dt_out) + 1."""
+    sim = case.tree["simulation"]
+    return int(round(sim["t_end"] / sim["dt_out"])) + 1
+
+
+def output_bytes(cases, models) -> int:
+    """Estimated size of the trajectories of ``cases`` x ``models`` on disk [bytes]
+    (:data:`BYTES_PER_SAMPLE` per output sample, an upper estimate)."""
+    return sum(samples_per_run(c) for c in cases) * len(models) * BYTES_PER_SAMPLE
+

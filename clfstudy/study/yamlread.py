@@ -1,0 +1,253 @@
+"""Safe reading of a study file: a bounded regular file, the safe YAML loader, the shape guards, the lines."""
+from __future__ import annotations
+
+import copy
+import os
+import re
+import stat
+from typing import Any, Mapping
+
+import yaml
+
+from . import limits
+from .limits import MAX_DEPTH, MAX_INTEGER_DIGITS, MAX_STUDY_BYTES
+from .messages import StudyError, describe, fmt_path
+
+__all__ = ["read_study_file", "load_yaml", "deep_merge"]
+
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def read_study_file(path, source: str) -> str:
+    """The text of a study file: a regular file of at most :data:`MAX_STUDY_BYTES`, UTF-8.
+
+    Opened without blocking (a FIFO does not wait for a writer) and checked with
+    ``fstat`` before anything is read, so a device or a pipe is refused at once.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise StudyError(f"{source}: cannot read the study file: no such file; check the path") from None
+    except IsADirectoryError:
+        raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file") from None
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read the study file: {exc.strerror or exc}; "
+                         f"check the path and its permissions") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = next((what for test, what in _FILE_KINDS if test(info.st_mode)), "not a regular file")
+            if kind == "a directory":
+                raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file")
+            raise StudyError(f"{source}: is {kind}, not a regular file; give the path of a .yaml file")
+        if info.st_size > MAX_STUDY_BYTES:
+            raise StudyError(f"{source}: the file has {info.st_size / 1e6:.1f} MB, more than the "
+                             f"{MAX_STUDY_BYTES / 1e6:.1f} MB a study file may have; describe the cases "
+                             f"with fewer values (grid axes multiply; sample: draws n points)")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while size <= MAX_STUDY_BYTES:  # the size may grow while we read
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > MAX_STUDY_BYTES:
+            raise StudyError(f"{source}: the file grew past {MAX_STUDY_BYTES / 1e6:.1f} MB while it was "
+                             f"read; a study file may have at most that")
+    except OSError as exc:
+        raise StudyError(f"{source}: cannot read the study file: {exc.strerror or exc}; "
+                         f"check the path and its permissions") from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"{source}: cannot read the study file: not UTF-8 text (byte {exc.start}); "
+                         f"save it as UTF-8") from None
+
+
+_BaseLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: faster, not recursive
+
+
+class _StudyLoader(_BaseLoader):
+    """The safe loader, also reading ``1e-7`` (no dot) as a float, as YAML 1.2 does."""
+
+
+_StudyLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_StudyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+_LONG_INTEGER = re.compile(r"[-+]?[0-9_]{%d,}" % (MAX_INTEGER_DIGITS + 1))
+_OPEN_EVENTS = (yaml.MappingStartEvent, yaml.SequenceStartEvent)
+_CLOSE_EVENTS = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
+
+
+def _yaml_failure(exc: yaml.YAMLError, source: str) -> StudyError:
+    """The study's own error for an error of the YAML library."""
+    if isinstance(exc, yaml.constructor.ConstructorError):
+        if "unhashable" in (exc.problem or ""):
+            return StudyError(f"{source}: unsupported YAML{_mark(exc)}: a key is a list or a mapping; "
+                              f"keys must be plain words such as aircraft.mass")
+        return StudyError(f"{source}: unsupported YAML{_mark(exc)}: {_problem(exc)}; "
+                          f"use plain YAML (no tags such as !!python/...)")
+    if isinstance(exc, yaml.MarkedYAMLError):
+        return StudyError(f"{source}: YAML syntax error{_mark(exc)}: {_problem(exc)}; "
+                          f"fix the YAML there")
+    return StudyError(f"{source}: YAML error: {exc}; fix the YAML")
+
+
+class _Frame:
+    """An open collection of the event stream: what its next node is."""
+
+    __slots__ = ("is_map", "expect_key", "key", "items", "axis")
+
+    def __init__(self, is_map: bool, axis: bool = False):
+        self.is_map, self.expect_key, self.key, self.items, self.axis = is_map, True, None, 0, axis
+
+
+def _check_shape(text: str, source: str) -> None:
+    """Refuse, from the event stream (no tree is built), YAML nested deeper than
+    :data:`MAX_DEPTH`, plain integers longer than :data:`MAX_INTEGER_DIGITS` digits and a
+    study of more than :data:`~clfstudy.study.limits.MAX_CASES` cases.
+
+    The cases are counted as the lists of ``grid``, ``zip`` (its first list) and
+    ``sample.n`` go by, and the stream stops as soon as their product is too large:
+    no value is built or checked first.  Lists given by an alias are counted later,
+    by :func:`count_cases`.
+    """
+    loader = _StudyLoader(text)
+    stack: list[_Frame] = []
+    done = 1          # product of the finished axes
+    first_zip = [True]
+
+    def too_many(n: int, line: int) -> None:
+        raise StudyError(f"{source}: line {line}: the study expands to more than {limits.MAX_CASES} cases "
+                         f"(counted {n} so far); reduce the axes or sample.n")
+
+    try:
+        while loader.check_event():
+            event = loader.get_event()
+            if type(event) is yaml.ScalarEvent and stack and not stack[-1].is_map:
+                # the hot path: an item of a list (most of a large study)
+                parent = stack[-1]
+                parent.items += 1
+                if parent.axis and done * parent.items > limits.MAX_CASES:
+                    too_many(done * parent.items, event.start_mark.line + 1)
+                if not (event.implicit[0] and _LONG_INTEGER.fullmatch(event.value)):
+                    continue
+                parent.items -= 1  # counted again below, where the long number is refused
+            line = event.start_mark.line + 1
+            if isinstance(event, _CLOSE_EVENTS):
+                frame = stack.pop()
+                if frame.axis:
+                    done *= max(1, frame.items)
+                continue
+            if not isinstance(event, (*_OPEN_EVENTS, yaml.ScalarEvent, yaml.AliasEvent)):
+                continue
+            is_key = False
+            path = tuple(f.key for f in stack)  # the keys above this node
+            if stack:
+                parent = stack[-1]
+                if parent.is_map:
+                    is_key = parent.expect_key
+                    parent.expect_key = not parent.expect_key
+                else:
+                    parent.items += 1
+                    if parent.axis and done * parent.items > limits.MAX_CASES:
+                        too_many(done * parent.items, line)
+            if isinstance(event, yaml.ScalarEvent):
+                if event.implicit[0] and _LONG_INTEGER.fullmatch(event.value):
+                    digits = sum(ch.isdigit() for ch in event.value)
+                    raise StudyError(f"{source}: line {line}: a whole number of {digits} digits; numbers "
+                                     f"have at most {MAX_INTEGER_DIGITS} digits: write it with an exponent "
+                                     f"(e.g. 1.5e+20) or check the value")
+                if is_key:
+                    stack[-1].key = event.value
+                elif path == ("sample", "n") and event.implicit[0] and event.value.isdigit():
+                    if done * int(event.value) > limits.MAX_CASES:
+                        too_many(done * int(event.value), line)
+                    done *= max(1, int(event.value))
+            elif isinstance(event, _OPEN_EVENTS):
+                if len(stack) >= MAX_DEPTH:
+                    raise StudyError(f"{source}: line {line}: the YAML is nested more than {MAX_DEPTH} "
+                                     f"levels deep; a study needs fewer than 10")
+                axis = (isinstance(event, yaml.SequenceStartEvent) and len(path) == 2 and not is_key
+                        and (path[0] == "grid" or (path[0] == "zip" and first_zip[0])))
+                if axis and path[0] == "zip":
+                    first_zip[0] = False
+                stack.append(_Frame(isinstance(event, yaml.MappingStartEvent), axis=axis))
+    except yaml.YAMLError as exc:
+        raise _yaml_failure(exc, source) from None
+    finally:
+        loader.dispose()
+
+
+def load_yaml(text: str, source: str) -> tuple[Any, dict]:
+    """Parse one YAML document; return the data and ``{path tuple: line}``."""
+    if not isinstance(text, str):
+        raise StudyError(f"{source}: expected YAML text (str), got {describe(text)}")
+    _check_shape(text, source)
+    loader = _StudyLoader(text)
+    try:
+        node = loader.get_single_node()
+        lines: dict = {}
+        if node is not None:
+            # Before construction: constructing a mapping flattens its merge keys (<<: *x)
+            # into it, which would make an override of a merged key look like a duplicate.
+            _line_map(loader, node, (), lines, source, set())
+        data = loader.construct_document(node) if node is not None else None
+    except yaml.YAMLError as exc:
+        raise _yaml_failure(exc, source) from None
+    finally:
+        loader.dispose()
+    return data, lines
+
+
+def _mark(exc: yaml.MarkedYAMLError) -> str:
+    mark = exc.problem_mark or exc.context_mark
+    return f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+
+
+def _problem(exc: yaml.MarkedYAMLError) -> str:
+    return "; ".join(p for p in (exc.context, exc.problem) if p)
+
+
+def _line_map(loader, node, path: tuple, out: dict, source: str, visited: set) -> None:
+    # An aliased node is walked once only (its other paths fall back to the
+    # alias's line): this keeps recursive aliases and alias bombs linear.
+    if id(node) in visited:
+        return
+    visited.add(id(node))
+    if isinstance(node, yaml.MappingNode):
+        first: dict = {}
+        for knode, vnode in node.value:
+            if not isinstance(knode, yaml.ScalarNode) or knode.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = loader.construct_object(knode, deep=True)
+            line = knode.start_mark.line + 1
+            if key in first:
+                raise StudyError(f"{source}: {fmt_path(path + (key,))} (line {line}): duplicate key {key!r} "
+                                 f"(first at line {first[key]}); keep only one")
+            first[key] = line
+            out[path + (key,)] = line
+            _line_map(loader, vnode, path + (key,), out, source, visited)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            out[path + (i,)] = item.start_mark.line + 1
+            _line_map(loader, item, path + (i,), out, source, visited)
+
+
+def deep_merge(data: Mapping, overrides: Mapping, path: tuple, touched: set) -> dict:
+    out = dict(data)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value, path + (key,), touched)
+        else:
+            out[key] = copy.deepcopy(value)
+            touched.add(path + (key,))
+    return out
