@@ -16,36 +16,30 @@ the study file, and is the function the command line calls):
 and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4).
 
-Modules, in the order the data flow through them (YAML -> cases -> runs -> Parquet ->
-metrics -> report); each imports only modules above it, except the lazy imports of the
-entry points:
+Modules, in layers: each imports only modules of the layers above it, function-level
+imports included; the one exception is this package's own functions above, the entry
+points, which load the module they call.
 
-* :mod:`.version` — the package version, the kernel and metric hashes of the code;
-* :mod:`.leaves` — the table of inputs: one row per leaf of the case tree;
-* :mod:`.aircraft` — the nominal case and the resolved parameter record :class:`CaseParams`;
-* :mod:`.inputs` — the flat input columns of runs and pairs;
-* :mod:`.study`, :mod:`.studyschema` — a study file -> validated cases with stable ids,
-  and its JSON Schema;
-* :mod:`.trajectory` — the state order, the trajectory columns, :class:`RunResult`;
-* :mod:`.wind` — gusts and Dryden turbulence as a per-case table;
-* :mod:`.model` — the plant (1) with (2) or (3), the one force law :func:`~.model.path_rates`;
-* :mod:`.control` — phi, laws (10) and (12), the limits, the trim;
-* :mod:`.engine` — the compiled integrator and the run loop;
-* :mod:`.canonical` — the canonical error dynamics' Jacobian along a run;
-* :mod:`.reference` — the same equations through SciPy (an independent check);
-* :mod:`.adequacy` — the metrics of a pair of trajectories;
-* :mod:`.pipeline` — one case: both runs, their rows, the pair's metrics;
-* :mod:`.store` — the results directory: :mod:`~.store.tables` (units, the part files'
-  tables, their verification), :mod:`~.store.durable` (atomic writes, the run lock),
-  :mod:`~.store.directory` (the directory, its manifest, the writer, compaction),
-  :mod:`~.store.reader`;
-* :mod:`.executors` — one batch in a worker and the backends (serial, loky, dask);
-* :mod:`.runner` — the batches of a study, resume, the manifest, progress; :mod:`.refine`,
-  :mod:`.sensitivity` — boundary refinement and sensitivity over a study;
-* :mod:`.report` — the figures, the PDF and the HTML page: :mod:`~.report.format`,
-  :mod:`~.report.context`, :mod:`~.report.maps`, :mod:`~.report.cases`, :mod:`~.report.pages`,
-  :mod:`~.report.registry`; :mod:`.casework` — one stored case again (rerun, show);
-* :mod:`.docgen` — the generated reference tables of docs/; :mod:`.cli` — the commands.
+* vocabulary — :mod:`.version` (the package version, the kernel and metric hashes of the
+  code), :mod:`.trajectory` (the state order, the model names, :class:`RunResult`),
+  :mod:`.leaves` (the table of inputs: one row per leaf of the case tree);
+* physics — :mod:`.aircraft` (the nominal case and the parameter record :class:`CaseParams`),
+  :mod:`.wind` (gusts and Dryden turbulence), :mod:`.model` (the plant (1) with (2) or (3)),
+  :mod:`.control` (phi, laws (10) and (12), the limits, the trim), :mod:`.engine` (the
+  compiled integrator and the run loop), :mod:`.canonical` (the canonical error dynamics'
+  Jacobian), :mod:`.reference` (the same equations through SciPy, an independent check);
+* metrics — :mod:`.adequacy` (the metrics of a pair of trajectories);
+* the study — :mod:`.inputs` (the flat input columns of runs and pairs), :mod:`.study` (a
+  study file -> validated cases with stable ids; it validates against the registries of
+  the layers above: model names, turbulence presets, metric tolerances and channels),
+  :mod:`.studyschema` (its JSON Schema);
+* running — :mod:`.pipeline` (one case: both runs, their rows, the pair's metrics),
+  :mod:`.store` (the results directory), :mod:`.executors` (one batch in a worker, the
+  backends), :mod:`.refine` and :mod:`.sensitivity` (boundary refinement and sensitivity
+  over a study's tables), :mod:`.runner` (the batches of a study, resume, the manifest);
+* output — :mod:`.report` (the figures, the PDF and the HTML page), :mod:`.casework` (one
+  stored case again: rerun, show), :mod:`.docgen` (the generated reference tables of
+  docs/), :mod:`.cli` (the commands).
 
 Example
 -------
