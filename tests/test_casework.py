@@ -1,15 +1,11 @@
 """rerun and show: one stored case again and its page; unknown ids are exit 2 with a hint."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-
-HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
 
 from clfstudy.casework import CaseNotFound, rerun_case, show_case  # noqa: E402
 from clfstudy.cli import main  # noqa: E402

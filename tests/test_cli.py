@@ -3,14 +3,12 @@ from __future__ import annotations
 
 import json
 import sys
-import types
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-sys.path.insert(0, str(Path(__file__).parent))
 import _cases  # noqa: E402
 
 from clfstudy.cli import main  # noqa: E402
@@ -28,10 +26,8 @@ def cli(tmp_path, monkeypatch):
 @pytest.fixture
 def fake_pipeline(monkeypatch):
     """``clfstudy.pipeline.run_case`` replaced by the fake case function (serial runs only)."""
-    module = types.ModuleType("clfstudy.pipeline")
-    module.run_case = _cases.fake_case
-    module.check_initial_states = lambda cases: None
-    monkeypatch.setitem(sys.modules, "clfstudy.pipeline", module)
+    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.fake_case)
+    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
 
 
 def test_version(cli):
@@ -215,9 +211,9 @@ def test_sigterm_is_an_interrupt_exit_130(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[1]),
                                                         str(Path(__file__).parent)]),
            _cases.SLEEP_ENV: "0.1"}
-    code = ("import sys, types, _cases; m = types.ModuleType('clfstudy.pipeline'); "
+    code = ("import _cases; import clfstudy.pipeline as m; "
             "m.run_case = _cases.slow_case; m.check_initial_states = lambda cases: None; "
-            "sys.modules['clfstudy.pipeline'] = m; from clfstudy.cli import main; "
+            "from clfstudy.cli import main; "
             f"main(['run', {str(path)!r}, '--out', {str(tmp_path / 'o')!r}, '--backend', 'serial', "
             "'--no-report'])")
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE, text=True)

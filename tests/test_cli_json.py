@@ -3,14 +3,11 @@ from __future__ import annotations
 
 import json
 import shlex
-import sys
-import types
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
-sys.path.insert(0, str(Path(__file__).parent))
 import _cases  # noqa: E402
 
 from clfstudy.cli import main  # noqa: E402
@@ -25,10 +22,8 @@ def cli(tmp_path, monkeypatch):
 
 
 def _fake_pipeline(monkeypatch, run_case=_cases.fake_case):
-    module = types.ModuleType("clfstudy.pipeline")
-    module.run_case = run_case
-    module.check_initial_states = lambda cases: None
-    monkeypatch.setitem(sys.modules, "clfstudy.pipeline", module)
+    monkeypatch.setattr("clfstudy.pipeline.run_case", run_case)
+    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
 
 
 def test_global_flags_after_the_subcommand(cli, tmp_path, monkeypatch):

@@ -16,7 +16,6 @@ import signal
 import subprocess
 import sys
 import time
-import types
 from pathlib import Path
 
 import pandas as pd
@@ -25,7 +24,6 @@ from click.testing import CliRunner
 from pandas.testing import assert_frame_equal
 
 HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
 import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
@@ -408,10 +406,8 @@ def test_sigkill_of_a_worker_is_exit_3_then_resume(study, reference, tmp_path, m
 
 # --------------------------------------------------------------------------- the environment
 def _use_fake_pipeline(monkeypatch):
-    module = types.ModuleType("clfstudy.pipeline")
-    module.run_case = _cases.fake_case
-    module.check_initial_states = lambda cases: None
-    monkeypatch.setitem(sys.modules, "clfstudy.pipeline", module)
+    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.fake_case)
+    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
 
 
 def _mount(*args) -> None:

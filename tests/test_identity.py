@@ -14,7 +14,6 @@ import pytest
 from click.testing import CliRunner
 
 HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
 import _cases  # noqa: E402
 
 from clfstudy import version  # noqa: E402

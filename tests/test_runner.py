@@ -15,7 +15,6 @@ import pytest
 from pandas.testing import assert_frame_equal
 
 HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
 import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
