@@ -10,8 +10,8 @@ import numpy as np
 from clfstudy.aircraft import ENGINE_ALTERNATIVES, merge_case
 
 from .casetree import SEED_LEAF, check_axis_value, check_leaf, check_path
-from .cases import canonical
 from . import limits
+from .cases import canonical
 from .messages import Context, describe, fmt_path, is_int
 from .sensitivity_block import check_design_size, design
 
@@ -46,6 +46,7 @@ class Axis:
 
 
 def check_list(ctx: Context, ypath: tuple, value: Any, what: str) -> list:
+    """A non-empty list of an axis's values (a tuple becomes a list), else fail."""
     if not isinstance(value, (list, tuple)):
         ctx.fail(ypath, f"expected a list of values for {what}, got {describe(value)}; write e.g. [a, b, c]")
     if not value:
@@ -63,6 +64,7 @@ def _no_repeats(ctx: Context, ypath: tuple, keys: list[str]) -> None:
 
 
 def grid_axes(ctx: Context, grid: Any, claimed: list) -> tuple[list[Axis], dict]:
+    """The ``grid`` section: one axis per dotted path, and the values as shown in :attr:`Study.axes`."""
     if grid is None:
         return [], {}
     if not isinstance(grid, Mapping):
@@ -83,6 +85,7 @@ def grid_axes(ctx: Context, grid: Any, claimed: list) -> tuple[list[Axis], dict]
 
 
 def claim(ctx: Context, ypath: tuple, target: tuple, claimed: list) -> None:
+    """Record that ``target`` varies along the axis at ``ypath``; fail if another axis varies it."""
     for other, where in claimed:
         if _conflict(target, other):
             if target[1] != other[1] and target[1] is not None and other[1] is not None:
@@ -94,6 +97,7 @@ def claim(ctx: Context, ypath: tuple, target: tuple, claimed: list) -> None:
 
 
 def zip_axis(ctx: Context, zipped: Any, claimed: list) -> tuple[list[Axis], dict]:
+    """The ``zip`` section: one axis whose k-th value sets the k-th item of every list."""
     if zipped is None:
         return [], {}
     if not isinstance(zipped, Mapping):
@@ -138,6 +142,7 @@ def _sample_unit(method: str, n: int, d: int, seed: int) -> np.ndarray:
 
 
 def sample_axis(ctx: Context, sample: Any, claimed: list) -> tuple[list[Axis], dict]:
+    """The ``sample`` section: one axis of ``n`` points (uniform, LHS, or a SALib design) over the ranges."""
     if sample is None:
         return [], {}
     ypath = ("sample",)

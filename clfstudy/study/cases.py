@@ -20,14 +20,17 @@ k-th round of boundary refinement."""
 
 
 def canonical(obj: Any) -> str:
+    """Canonical JSON of ``obj`` (sorted keys, no spaces, no NaN): the text every hash is taken of."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def short_hash(obj: Any) -> str:
+    """The first :data:`ID_HEX_DIGITS` hex digits of the SHA-256 of :func:`canonical` ``(obj)``."""
     return hashlib.sha256(canonical(obj).encode()).hexdigest()[:ID_HEX_DIGITS]
 
 
 def flatten_inputs(tree: dict) -> dict:
+    """The flat input columns of a case tree (:func:`clfstudy.inputs.flatten` over the leaf table)."""
     return flatten(tree, CASE_SCHEMA)
 
 

@@ -145,6 +145,7 @@ def check_group(ctx: Context, path: tuple, group: str, value: Any) -> dict:
 
 
 def not_a_belief(ctx: Context, path: tuple, group: str, key: str) -> None:
+    """Fail with the fix when a study sets ``controller.aircraft.CY_dm`` (the design takes it as 0)."""
     if group == "controller" and key == "aircraft.CY_dm":
         ctx.fail(path, "controller.aircraft.CY_dm is not a belief: the design takes CY_dm as 0 (the "
                        "simplified model); vary aircraft.CY_dm, the plant's, instead")

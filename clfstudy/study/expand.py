@@ -1,4 +1,4 @@
-"""A study file or mapping -> a validated :class:`~clfstudy.study.cases.Study` of cases (the public entry points)."""
+"""The entry points: a study file, YAML text or mapping -> a validated, expanded :class:`Study`."""
 from __future__ import annotations
 
 import itertools
@@ -10,9 +10,10 @@ import yaml
 from clfstudy.aircraft import NOMINAL_CASE, merge_case
 
 from .axes import Axis, count_cases, grid_axes, sample_axis, seeds_axis, zip_axis
-from .cases import REFINE_ROUND, Case, Study, canonical, flatten_inputs, format_bytes, output_bytes, short_hash
-from .casetree import CASE_SCHEMA, check_case_tree, check_group, check_tree, floatify, plain
+from .cases import (REFINE_ROUND, Case, Study, canonical, flatten_inputs, format_bytes, output_bytes,
+                    short_hash)
 from . import limits
+from .casetree import CASE_SCHEMA, check_case_tree, check_group, check_tree, floatify, plain
 from .limits import BYTES_PER_SAMPLE
 from .messages import Context, StudyError, describe, fmt_path
 from .refine_block import check_refine
@@ -21,6 +22,7 @@ from .sensitivity_block import check_sensitivity
 from .yamlread import deep_merge, load_yaml, read_study_file
 
 __all__ = ["study_from_mapping", "check_case", "parse_study", "load_study", "build"]
+
 
 def study_from_mapping(data: dict, *, source: str = "<mapping>", source_text: str = "") -> Study:
     """Validate and expand a study given as a mapping (the parsed YAML).
@@ -141,6 +143,7 @@ def load_study(path, *, overrides: dict | None = None) -> Study:
 
 # ---------------------------------------------------------------- building
 def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Study:
+    """Validate a parsed study mapping and expand it to its cases (the work of every entry point)."""
     if not isinstance(data, Mapping):
         ctx.fail((), top_level_message(data))
     for key in data:

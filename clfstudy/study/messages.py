@@ -19,6 +19,7 @@ class StudyError(ValueError):
 
 
 def fmt_path(path: tuple) -> str:
+    """A YAML path as text: ``grid.aircraft.mass[2]``."""
     out = ""
     for part in path:
         if isinstance(part, int) and not isinstance(part, bool):
@@ -33,6 +34,7 @@ _SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxstring = 3, 4, 40
 
 
 def describe(value: Any) -> str:
+    """What a value is, for a message: ``the string 'x'``, ``a boolean (true)``, a bounded list."""
     if value is None:
         return "nothing (null)"
     if isinstance(value, (bool, np.bool_)):
@@ -67,6 +69,7 @@ class Context:
         self.overridden = overridden or set()
 
     def where(self, path: tuple) -> str:
+        """The message prefix of ``path``: the path, with its line or ``(from overrides)``."""
         if not path:
             return ""
         if any(path[:len(p)] == p for p in self.overridden):
@@ -77,15 +80,18 @@ class Context:
         return f"{fmt_path(path)}: "
 
     def fail(self, path: tuple, message: str) -> NoReturn:
+        """Raise :class:`StudyError` for ``path`` with ``message``."""
         raise StudyError(f"{self.source}: {self.where(path)}{message}")
 
     def unknown(self, path: tuple, key: Any, allowed: tuple | list, what: str = "key") -> NoReturn:
+        """Fail for an unknown ``key``, naming the nearest allowed one and every allowed one."""
         near = difflib.get_close_matches(str(key), list(allowed), n=1)
         hint = f"did you mean {near[0]!r}? " if near else ""
         self.fail(path, f"unknown {what} {key!r}; {hint}Allowed: {', '.join(allowed)}")
 
 
 def is_real(value: Any) -> bool:
+    """Whether ``value`` is a real number (not a boolean)."""
     kind = type(value)
     if kind is float or kind is int:
         return True
@@ -93,6 +99,7 @@ def is_real(value: Any) -> bool:
 
 
 def is_int(value: Any) -> bool:
+    """Whether ``value`` is a whole number type (not a boolean)."""
     kind = type(value)
     if kind is int:
         return True

@@ -61,6 +61,7 @@ def check_design_size(method: str, n: int, d: int) -> str | None:
 
 
 def salib_problem(bounds: Sequence[tuple[float, float]], names: Sequence[str] | None = None) -> dict:
+    """The SALib problem of ``bounds`` (names default to ``x0, x1, ...``)."""
     names = list(names) if names is not None else [f"x{j}" for j in range(len(bounds))]
     return {"num_vars": len(bounds), "names": names, "bounds": [list(map(float, b)) for b in bounds]}
 

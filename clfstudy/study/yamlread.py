@@ -243,6 +243,8 @@ def _line_map(loader, node, path: tuple, out: dict, source: str, visited: set) -
 
 
 def deep_merge(data: Mapping, overrides: Mapping, path: tuple, touched: set) -> dict:
+    """``data`` with ``overrides`` merged key by key (recursively for mappings); the paths replaced
+    are added to ``touched``."""
     out = dict(data)
     for key, value in overrides.items():
         if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
