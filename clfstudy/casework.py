@@ -4,7 +4,7 @@
 of boundary refinement found again from the stored tables); :func:`rerun_case` runs one
 of them again, e.g. at a finer output step or a tighter tolerance, in memory or into a
 new results directory of its own; :func:`show_case` draws its case page (the report's
-page for one case) to a PNG file.  The CLI's ``rerun`` and ``show`` call these.
+page for one case) to a PNG, PDF or SVG file.  The CLI's ``rerun`` and ``show`` call these.
 """
 from __future__ import annotations
 
@@ -171,21 +171,33 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
 
 def show_case(results_dir: str | os.PathLike, case_id: str, *,
               out: str | os.PathLike | None = None) -> Path:
-    """Draw the case page of ``case_id`` to a PNG file; return its path.
+    """Draw the case page of ``case_id`` to a file; return its path.
 
     Parameters
     ----------
+    results_dir : path
+        A results directory.
+    case_id : str
+        A case of it (``runs.parquet``'s ``case_id``).
     out : path, optional
-        The file; default ``RESULTS_DIR/report/case-<case_id>.png``.
+        The file; its suffix names the format (``.png``, ``.pdf`` or ``.svg``, as
+        :data:`clfstudy.report.output.FILE_FORMATS`); default
+        ``RESULTS_DIR/report/case-<case_id>.png``.
+
+    Raises
+    ------
+    ValueError
+        ``out`` has another suffix (checked before anything is read or drawn).
+    CaseNotFound
+        ``case_id`` is not a case of ``results_dir``.
     """
-    from .report import make_context
-    from .report.cases import fig_case
-    from .report.registry import save_png
-    from .report.format import RC
+    from .report.output import FILE_FORMATS, save_figure
     from .store import load
 
-    import matplotlib
-
+    if out is not None and Path(out).suffix.lower().lstrip(".") not in FILE_FORMATS:
+        raise ValueError(f"out: {str(out)!r} has the suffix {Path(out).suffix or '(none)'!r}; the case "
+                         f"page is written as {', '.join('.' + f for f in FILE_FORMATS)}: name the "
+                         f"file with one of them")
     results = load(results_dir)
     ids = set(results.runs["case_id"])
     if case_id not in ids:
@@ -193,10 +205,14 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         hint = f"did you mean {near[0]!r}? " if near else ""
         raise CaseNotFound(f"{results_dir}: no case {case_id!r}; {hint}the study has {len(ids)} "
                            f"cases (their ids are the case_id column of runs.parquet)")
+    import matplotlib
+
+    from .report import make_context
+    from .report.cases import fig_case
+    from .report.format import RC
+
     path = Path(out) if out is not None else Path(results.path) / "report" / f"case-{case_id}.png"
     ctx = make_context(results)
     with matplotlib.rc_context(RC):
         fig = fig_case(ctx, "shown", case_id=case_id)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        save_png(fig, path)
-    return path
+        return save_figure(fig, path)

@@ -365,19 +365,24 @@ def validate(study: str, as_json: bool) -> None:
 @main.command()
 @click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--axes", multiple=True, metavar="A,B", help="Axes of the report's figures.")
+@click.option("--format", "formats", multiple=True, metavar="F,G",
+              help="What to write: any of pdf, png, svg, html, comma-separated or repeated "
+                   "[default: pdf,png,html].")
 @click.option("--force", is_flag=True, help="Redraw even if the results and options are unchanged.")
 @_global_options
-def report(results_dir: Path, axes: tuple[str, ...], force: bool) -> None:
+def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], force: bool) -> None:
     """(Re)draw the report of RESULTS_DIR from the stored results."""
     from .report import build_report
+    from .report.build import DEFAULT_FORMATS
     from .store import ResultsDir, ResultsError, load
 
+    chosen = [f.strip().lower() for v in formats for f in v.split(",") if f.strip()] or DEFAULT_FORMATS
     try:
         load(results_dir)
         ResultsDir(results_dir).check_entries()  # the report is never written through a link
-        paths = build_report(results_dir, axes=_split_axes(axes), force=force)
+        paths = build_report(results_dir, axes=_split_axes(axes), formats=chosen, force=force)
     except (ResultsError, ValueError) as exc:
-        raise BadInput(str(exc)) from None
+        raise BadInput(f"--format: {exc}" if str(exc).startswith("formats:") else str(exc)) from None
     ResultsDir(results_dir).record_report(paths)
     for path in paths:
         click.echo(str(path))
@@ -420,10 +425,10 @@ def rerun(results_dir: Path, case_id: str, dt_out: float | None, rtol: float | N
 @click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.argument("case_id")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
-              help="The PNG file [default: RESULTS_DIR/report/case-CASE_ID.png].")
+              help="The file, .png, .pdf or .svg [default: RESULTS_DIR/report/case-CASE_ID.png].")
 @_global_options
 def show(results_dir: Path, case_id: str, out: Path | None) -> None:
-    """Draw the case page of CASE_ID of RESULTS_DIR to a PNG file (prints where)."""
+    """Draw the case page of CASE_ID of RESULTS_DIR to a PNG, PDF or SVG file (prints where)."""
     from .casework import CaseNotFound, show_case
     from .store import ResultsDir, ResultsError
 
@@ -433,6 +438,8 @@ def show(results_dir: Path, case_id: str, out: Path | None) -> None:
         path = show_case(results_dir, case_id, out=out)
     except (CaseNotFound, ResultsError) as exc:
         raise BadInput(str(exc)) from None
+    except ValueError as exc:  # the suffix of --out (checked before anything is drawn)
+        raise BadInput(f"--{exc}") from None
     if out is None:
         ResultsDir(results_dir).record_report([path])
     click.echo(str(path))

@@ -218,7 +218,7 @@ def test_the_targets_are_documented():
 
 def test_the_report_draws_the_crossings(edge_reference):
     from clfstudy.report import make_context
-    from clfstudy.report.maps import fig_boundary_axes, fig_boundary_map, fig_sensitivity
+    from clfstudy.report.refinement import fig_boundary_axes, fig_boundary_map, fig_sensitivity
 
     ctx = make_context(clfstudy.load(edge_reference))
     boundary = pd.read_parquet(edge_reference / "boundary.parquet")
@@ -230,7 +230,7 @@ def test_the_report_draws_the_crossings(edge_reference):
     assert len(fig_boundary_axes(ctx).axes) == 1
     assert fig_sensitivity(ctx) is None  # no sensitivity block
     # the points the outcome map overlays: at (midpoint, the line's mass)
-    from clfstudy.report.maps import crossing_points
+    from clfstudy.report.refinement import crossing_points
 
     xs, ys = crossing_points(ctx, "adequate", "engine.thrust", "aircraft.mass")
     assert sorted(zip(xs, ys)) == sorted(zip(0.5 * (boundary["lo"] + boundary["hi"]), boundary["aircraft.mass"]))
@@ -239,7 +239,7 @@ def test_the_report_draws_the_crossings(edge_reference):
 
 def test_a_sensitivity_study_writes_its_indices_and_figure(tmp_path):
     from clfstudy.report import make_context
-    from clfstudy.report.maps import fig_boundary_map, fig_sensitivity
+    from clfstudy.report.refinement import fig_boundary_map, fig_sensitivity
 
     text = ("name: sens\nsample: {method: sobol, n: 8, seed: 3, ranges: {aircraft.mass: [9200, 9400], "
             "engine.thrust: [44000, 46000]}}\nsimulation: {t_end: 1.0, dt_out: 0.05}\n"

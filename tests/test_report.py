@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pypdf
 import pytest
 
 from clfstudy import report, store
@@ -28,8 +29,8 @@ def _run(study, out: Path) -> Path:
 
 
 def pdf_pages(path: Path) -> int:
-    """Pages of a PDF: its ``/Type /Page`` objects (``/Pages`` is the tree node)."""
-    return len(re.findall(rb"/Type\s*/Page\b", path.read_bytes()))
+    """Pages of a PDF (read by pypdf)."""
+    return len(pypdf.PdfReader(path).pages)
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -99,8 +100,8 @@ def test_axes_option(quick):
     with pytest.raises(ValueError, match=r"'nope' is not an axis of the study; expected some of "
                                          r"\['aircraft.CY_dm', 'engine.thrust'\]"):
         build_report(quick, axes=["nope"])
-    with pytest.raises(ValueError, match="formats"):
-        build_report(quick, formats=("svg",))
+    with pytest.raises(ValueError, match="formats: 'tiff' given"):
+        build_report(quick, formats=("tiff",))
 
 
 def test_one_case_study(tmp_path):
@@ -149,14 +150,14 @@ def test_along_axis_flags_checks_that_did_not_discriminate(quick):
     assert quiet == [c for c in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
                      if ctx.pairs[f"{c}_pass"].all()]
     assert quiet, "quick on 5 s: some check passes in every pair"
-    fig = report.maps.fig_along_axis(ctx, index=0)
+    fig = report.along.fig_along_axis(ctx, index=0)
     labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
     assert len(labels) == 11  # nine checks and the two internal channels
     for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
         label = next(lab for lab in labels if lab.startswith(check + ":"))
         assert ("did not discriminate here" in label) == (check in quiet), label
     assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [-]"
-    assert report.maps.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
+    assert report.along.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
 
 
 def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):

@@ -1,4 +1,4 @@
-"""report/index.html in a real headless browser, the PDF made of the PNG pages, the unchanged-report cache."""
+"""report/index.html in a real headless browser, the unchanged-report cache."""
 from __future__ import annotations
 
 import os
@@ -6,7 +6,6 @@ import re
 import shutil
 import subprocess
 import sys
-import zlib
 from pathlib import Path
 
 import pytest
@@ -80,25 +79,6 @@ def test_the_browser_check_sees_a_broken_page(drawn, tmp_path):
     assert any("boom" in line for line in console)
     m = re.search(r'data-images="(\d+)/(\d+)"', dom)
     assert m and int(m.group(1)) == int(m.group(2)) - 1
-
-
-def test_pdf_pages_are_the_png_drawings(drawn):
-    out, paths = drawn
-    pdf = (out / "report" / "report.pdf").read_bytes()
-    pngs = [p for p in paths if p.suffix == ".png"]
-    # every object the cross-reference table names starts where it says
-    xref = int(re.search(rb"startxref\n(\d+)", pdf).group(1))
-    rows = pdf[xref:].split(b"\n")[3:]
-    offsets = [int(r[:10]) for r in rows if r.endswith(b" n ")]
-    for number, offset in enumerate(offsets, 1):
-        assert pdf[offset:].startswith(f"{number} 0 obj".encode())
-    assert len(re.findall(rb"/Type /Page\b", pdf)) == len(pngs)
-    # the first page's image is the first PNG's image data, as it is
-    from clfstudy.report.registry import png_image
-
-    width, height, _, colours, stream, predicted = png_image(pngs[0].read_bytes())
-    assert predicted and stream in pdf
-    assert len(zlib.decompress(stream)) == height * (1 + width * colours)
 
 
 def test_an_unchanged_report_is_not_redrawn(drawn, monkeypatch):

@@ -1,72 +1,182 @@
-"""Drawing the report's figures: the PNG encoder, the lean text loop, serial against
-parallel drawing, fixed margins that keep every label on the page."""
+"""The report's files as matplotlib writes them: a vector PDF with selectable text and pages of
+one size, SVG and PNG, ``report --format`` and ``show --out`` by suffix, no fork of the caller;
+fixed margins that keep every label on the page."""
 from __future__ import annotations
 
-import io
+import os
 from pathlib import Path
 
+from click.testing import CliRunner
 import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 import numpy as np
-from PIL import Image
+import pypdf
 import pytest
 
 from clfstudy import store
-from clfstudy.report import FIGURES, make_context
-from clfstudy.report.format import PNG_DPI, RC, text_width_in
+from clfstudy.cli import main
+from clfstudy.report import FIGURES, build_report, make_context
+from clfstudy.report.format import PAGE_SIZE, PNG_DPI, RC, text_width_in
 from clfstudy.report.pages import PlainLogFormatter
-from clfstudy.report.registry import draw_pngs
-from clfstudy.report.render import png_bytes, render_rgb
 from clfstudy.runner import run_study
 from clfstudy.study import load_study, study_from_mapping
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
+PT_PER_IN = 72.0
 
 
 @pytest.fixture(scope="module")
-def quick_ctx(tmp_path_factory):
+def quick(tmp_path_factory):
+    """studies/quick.yaml on a 5 s horizon (4 cases), and its report in every format."""
     study = load_study(QUICK, overrides={"simulation": {"t_end": 5.0, "dt_out": 0.05}})
-    out = tmp_path_factory.mktemp("render") / "quick"
+    out = tmp_path_factory.mktemp("output") / "quick"
     run_study(study, out, jobs=1, backend="serial", progress=False)
-    return make_context(store.load(out))
+    paths = build_report(out, formats=("pdf", "png", "svg", "html"), strict=True)
+    return out, paths
 
 
-@pytest.mark.parametrize("shape", [(1, 1), (7, 13), (120, 91)])
-def test_png_bytes_decode_to_the_pixels(shape):
-    rgb = np.random.default_rng(sum(shape)).integers(0, 256, size=(*shape, 3), dtype=np.uint8)
-    rgb[: shape[0] // 2] = (255, 255, 255)  # flat colour too, as in the plots
-    with Image.open(io.BytesIO(png_bytes(rgb))) as im:
-        assert im.mode == "RGB" and im.size == (shape[1], shape[0])
-        np.testing.assert_array_equal(np.asarray(im), rgb)
+@pytest.fixture(scope="module")
+def quick_ctx(quick):
+    return make_context(store.load(quick[0]))
 
 
-def _text_figure() -> Figure:
-    fig = Figure(figsize=(4, 3))
-    ax = fig.add_subplot()
-    ax.plot([0, 1], [0, 1])
-    ax.set_title("θ, α — pitch angle [deg]")
-    ax.set_ylabel("|e_theta| [deg]")
-    ax.text(0.2, 0.5, "rotated 33°", rotation=33, fontsize=13)
-    ax.text(0.1, 0.2, "mono\nblock", family="monospace", fontsize=9.5)
-    ax.text(0.5, 0.8, "aliased", antialiased=False)
-    ax.set_xlabel(r"$\alpha^2$ mathtext")  # drawn by the stock path
-    return fig
+def _pdf(quick) -> pypdf.PdfReader:
+    out, paths = quick
+    assert paths[0] == out / "report" / "report.pdf"
+    return pypdf.PdfReader(paths[0])
 
 
-def test_lean_text_loop_draws_the_stock_pixels():
-    with matplotlib.rc_context(RC):
-        lean = render_rgb(_text_figure())
-        fig = _text_figure()
-        fig.set_dpi(PNG_DPI)
-        canvas = FigureCanvasAgg(fig)
-        canvas.draw()
-        stock = np.asarray(canvas.buffer_rgba())[:, :, :3]
-    assert lean.shape == stock.shape
-    assert (stock != 255).any()
-    np.testing.assert_array_equal(lean, stock)
+# ---------------------------------------------------------------- the PDF
+def test_pdf_text_is_selectable_with_the_study_name_case_ids_and_tables(quick):
+    out, paths = quick
+    pages = [page.extract_text() for page in _pdf(quick).pages]
+    assert len(pages) == sum(p.suffix == ".png" for p in paths)  # one page per figure
+    assert all(text.strip() for text in pages), "a page without text"
+    text = "\n".join(pages)
+    assert "clfstudy report: quick" in pages[0]
+    for case_id in store.load(out).pairs["case_id"]:  # the summary's table of the worst pairs
+        assert case_id in pages[0], case_id
+    assert "runs by status" in pages[0] and "completed" in pages[0]
+    assert "aircraft.CY_dm" in text and "case_nominal" in text
 
 
+def test_pdf_fonts_are_embedded(quick):
+    fonts = {}
+    for page in _pdf(quick).pages:
+        for name, font in page["/Resources"]["/Font"].get_object().items():
+            fonts[str(font.get_object()["/BaseFont"])] = font.get_object()
+    assert any("DejaVuSans" in name for name in fonts)
+    for name, font in fonts.items():
+        descendants = [d.get_object() for d in font.get("/DescendantFonts", [])] or [font]
+        for d in descendants:
+            descriptor = d["/FontDescriptor"].get_object()
+            assert any(k in descriptor for k in ("/FontFile", "/FontFile2", "/FontFile3")), name
+
+
+def test_pdf_is_vector_with_a_few_small_images_and_pages_of_one_size(quick):
+    reader = _pdf(quick)
+    sizes = {(float(p.mediabox.width), float(p.mediabox.height)) for p in reader.pages}
+    assert sizes == {(PAGE_SIZE[0] * PT_PER_IN, PAGE_SIZE[1] * PT_PER_IN)}
+    page_area = PAGE_SIZE[0] * PAGE_SIZE[1] * PT_PER_IN ** 2
+    images = {}
+    for page in reader.pages:
+        xobjects = page["/Resources"].get("/XObject")
+        for name, obj in (xobjects.get_object().items() if xobjects else ()):
+            obj = obj.get_object()
+            if obj.get("/Subtype") == "/Image":
+                images[obj.indirect_reference.idnum] = (int(obj["/Width"]), int(obj["/Height"]))
+    assert len(images) <= len(reader.pages)  # colour bars and the pass-fraction cells
+    for width, height in images.values():  # none near a page's size (a page drawn as a picture)
+        assert width * height < 0.05 * page_area, (width, height)
+
+
+def test_pdf_of_the_same_report_is_smaller_than_its_pngs(quick):
+    out, paths = quick
+    pngs = sum(p.stat().st_size for p in paths if p.suffix == ".png")
+    assert paths[0].stat().st_size < pngs
+
+
+# ---------------------------------------------------------------- PNG, SVG, --format
+def test_every_figure_is_written_as_png_and_svg(quick):
+    out, paths = quick
+    pngs = [p for p in paths if p.suffix == ".png"]
+    svgs = [p for p in paths if p.suffix == ".svg"]
+    assert [p.stem for p in pngs] == [p.stem for p in svgs] and len(pngs) >= 8
+    for png in pngs:
+        data = png.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+        assert (width, height) == (round(PAGE_SIZE[0] * PNG_DPI), round(PAGE_SIZE[1] * PNG_DPI)), png.name
+    for svg in svgs:
+        head = svg.read_text(encoding="utf-8")[:400]
+        assert head.startswith("<?xml") and "<svg" in head, svg.name
+
+
+def test_report_format_svg_through_the_cli(quick):
+    out, _ = quick
+    got = CliRunner().invoke(main, ["report", str(out), "--format", "svg", "--force"])
+    assert got.exit_code == 0, got.output
+    listed = [Path(line) for line in got.output.split()]
+    assert listed and all(p.suffix == ".svg" and p.exists() for p in listed)
+    assert {p.stem for p in listed} >= {"summary", "provenance"}
+
+
+def test_report_format_unknown_is_exit_2_naming_the_choices(quick):
+    out, _ = quick
+    key = (out / "report" / ".report-key").read_bytes()
+    got = CliRunner().invoke(main, ["report", str(out), "--format", "pdf,tiff"])
+    assert got.exit_code == 2
+    assert "--format" in got.output and "'tiff'" in got.output
+    assert "pdf, png, svg, html" in got.output
+    assert (out / "report" / ".report-key").read_bytes() == key  # nothing redrawn
+    with pytest.raises(ValueError, match=r"formats: 'jpeg' given; expected some of pdf, png, svg, html"):
+        build_report(out, formats=("jpeg",))
+
+
+# ---------------------------------------------------------------- show --out
+@pytest.mark.parametrize("suffix, head", [(".svg", b"<?xml"), (".pdf", b"%PDF-"), (".png", b"\x89PNG")])
+def test_show_writes_the_format_its_suffix_names(quick, tmp_path, suffix, head):
+    out, _ = quick
+    case_id = str(store.load(out).runs["case_id"].iloc[0])
+    target = tmp_path / f"case{suffix}"
+    got = CliRunner().invoke(main, ["show", str(out), case_id, "--out", str(target)])
+    assert got.exit_code == 0, got.output
+    assert got.output.strip() == str(target)
+    assert target.read_bytes().startswith(head)
+    assert [p.name for p in tmp_path.iterdir()] == [target.name]  # no temporary file left
+    if suffix == ".pdf":
+        assert case_id in pypdf.PdfReader(target).pages[0].extract_text()
+
+
+def test_show_with_another_suffix_is_exit_2_and_writes_nothing(quick, tmp_path):
+    out, _ = quick
+    case_id = str(store.load(out).runs["case_id"].iloc[0])
+    target = tmp_path / "case.txt"
+    got = CliRunner().invoke(main, ["show", str(out), case_id, "--out", str(target)])
+    assert got.exit_code == 2
+    assert "--out" in got.output and "'.txt'" in got.output and ".png, .pdf, .svg" in got.output
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------- no fork
+def test_build_report_forks_nothing(quick):
+    """The report is drawn in the calling process: no fork (``os.register_at_fork`` sees every
+    ``os.fork``, including a fork-context process pool's)."""
+    out, _ = quick
+    forks: list[int] = []
+    watching = [True]
+    os.register_at_fork(before=lambda: forks.append(os.getpid()) if watching[0] else None)
+    try:
+        paths = build_report(out, formats=("pdf",), force=True)
+    finally:
+        watching[0] = False
+    assert forks == []
+    assert paths == [out / "report" / "report.pdf"]
+
+
+# ---------------------------------------------------------------- text and labels
 def test_text_width_agrees_with_the_drawn_text():
     texts = ["45652", "T5: did not discriminate here", "a1 -0.5, a2 -1, a3 -2, a4 -0.5"]
     with matplotlib.rc_context(RC):
@@ -78,6 +188,8 @@ def test_text_width_agrees_with_the_drawn_text():
         for text, width in zip(texts, drawn):
             assert text_width_in([text], 9.5) == pytest.approx(width, rel=0.03), text
         assert text_width_in(texts, 9.5) == pytest.approx(max(drawn), rel=0.03)
+        assert text_width_in(["a\nlonger line"], 9.5) == pytest.approx(text_width_in(["longer line"], 9.5))
+        assert text_width_in([], 9.5) == 0.0
 
 
 def test_plain_log_labels_keep_the_sign_on_a_symlog_axis():
@@ -97,17 +209,6 @@ SOME = ("summary", "adequacy_map", "outcome_map", "case_nominal", "topology", "a
         "distributions")
 
 
-def test_parallel_drawing_equals_serial(quick_ctx, tmp_path):
-    figures = {n: FIGURES[n] for n in SOME}
-    (tmp_path / "1").mkdir()
-    (tmp_path / "2").mkdir()
-    serial = draw_pngs(quick_ctx, figures, tmp_path / "1", strict=True, jobs=1)
-    parallel = draw_pngs(quick_ctx, figures, tmp_path / "2", strict=True, jobs=2)
-    assert serial == parallel and len(serial) >= 5
-    for name in serial:
-        assert (tmp_path / "1" / f"{name}.png").read_bytes() == (tmp_path / "2" / f"{name}.png").read_bytes(), name
-
-
 @pytest.fixture(scope="module")
 def gains_results(tmp_path_factory):
     """Three axes, one with long labels (whole gain mappings): 8 cases on a 5 s horizon."""
@@ -115,16 +216,14 @@ def gains_results(tmp_path_factory):
         "name": "labels", "simulation": {"t_end": 5.0, "dt_out": 0.05},
         "grid": {"gains": [{"a1": -0.5, "a2": -1, "a3": -2, "a4": -0.5}, {"a1": -1, "a2": -2, "a3": -4, "a4": -1}],
                  "engine.thrust": [45200, 45652], "aircraft.CY_dm": [0.0, 0.3]}})
-    out = tmp_path_factory.mktemp("render") / "labels"
+    out = tmp_path_factory.mktemp("output") / "labels"
     run_study(study, out, jobs=1, backend="serial", progress=False)
     return store.load(out)
 
 
 def _assert_labels_on_page(name: str, fig) -> None:
-    from clfstudy.report.render import _Canvas  # noqa: PLC2701 - the renderer of the PNGs
-
     fig.set_dpi(PNG_DPI)
-    canvas = _Canvas(fig)
+    canvas = FigureCanvasAgg(fig)  # the renderer of the PNGs
     canvas.draw()
     renderer = canvas.get_renderer()
     width, height = canvas.get_width_height()
@@ -139,8 +238,9 @@ def _assert_labels_on_page(name: str, fig) -> None:
             box = axis.get_tightbbox(renderer)
             if box is not None:
                 boxes.append((f"{ax.get_title()!r} {axis.axis_name} axis", box))
-        boxes += [(t.get_text(), t.get_window_extent(renderer))
-                  for t in (ax.title, ax._left_title, ax._right_title) if t.get_text()]
+        titles = [c for c in ax.get_children()  # the left, centre and right titles
+                  if isinstance(c, Text) and c not in ax.texts and c.get_text()]
+        boxes += [(t.get_text(), t.get_window_extent(renderer)) for t in titles]
     assert len(boxes) > 3
     for what, box in boxes:
         assert box.x0 >= -1 and box.x1 <= width + 1 and box.y0 >= -1 and box.y1 <= height + 1, \
@@ -174,7 +274,7 @@ def test_every_label_stays_on_the_page(quick_ctx):
 
 
 def test_cell_table_equals_pandas_groupby():
-    from clfstudy.report.maps import cell_table
+    from clfstudy.report.mapgrid import cell_table
     import pandas as pd
 
     rng = np.random.default_rng(3)

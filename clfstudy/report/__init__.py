@@ -1,12 +1,13 @@
-"""Figures of a study's stored results, and the PDF report.
+"""Figures of a study's stored results, and the report's files (PDF, PNG, SVG, HTML).
 
 :func:`build_report` opens a results directory (:func:`clfstudy.store.load`), builds one
 :class:`ReportContext` (the tables, the study's axes, the cases of the case pages) and
 draws the figures of the registry :data:`FIGURES` in order: one page of
-``report/report.pdf`` and one ``report/<name>.png`` per figure.  A figure function takes
-the context and returns a :class:`matplotlib.figure.Figure`, or None when it does not
-apply (no pairs in a single-model study, no axes in a one-case study, a case role no case
-fills); it never writes anything.
+``report/report.pdf``, one ``report/<name>.png`` (and ``.svg`` when asked) per figure, and
+``report/index.html``.  A figure function takes the context and returns a
+:class:`matplotlib.figure.Figure`, or None when it does not apply (no pairs in a
+single-model study, no axes in a one-case study, a case role no case fills); it never
+writes anything.
 
 The figures, in page order:
 
@@ -15,7 +16,7 @@ The figures, in page order:
   two axes, small multiples over a third, aggregated over the others;
 * ``outcome_map`` — per model: tracking / lost / diverged / failed over the same axes;
 * ``boundary_map``, ``boundary_axes``, ``sensitivity`` — a study with ``refine`` or
-  ``sensitivity`` (:mod:`.maps`): the cases and the located crossings over the refine
+  ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
   plane, the boundary along each refine axis, the inputs ranked per output;
 * ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
   inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`);
@@ -28,11 +29,11 @@ The figures, in page order:
   5/50/95 % envelopes over time, and tracking / adequacy fractions with Wilson intervals;
 * ``provenance`` — the study file, versions, hashes, times.
 
-Figures are plain ``Figure`` objects rendered by Agg: no pyplot, no global backend; the
-fonts are set by a :func:`matplotlib.rc_context` around the drawing only.  The stored
-tables are SI with angles in radians (``spec/study-and-results.md``); every figure shows
-angles in degrees and names the unit on every axis.  The two models have the same colour
-everywhere (:data:`MODEL_COLORS`).
+Figures are plain ``Figure`` objects saved by :meth:`~matplotlib.figure.Figure.savefig`: no
+pyplot, no global backend; the fonts are set by a :func:`matplotlib.rc_context` around the
+drawing only.  The stored tables are SI with angles in radians; every figure shows angles in
+degrees and names the unit on every axis.  The two models have the same colour everywhere
+(:data:`MODEL_COLORS`).
 
 The modules, each importing only those above it:
 
@@ -40,13 +41,15 @@ The modules, each importing only those above it:
   helpers; values of the tables as text and numbers, metric columns, verdict text;
 * :mod:`.context` — the study's axes (:class:`Axis`, :func:`find_axes`), the cases of the case
   pages (:data:`ROLES`, :func:`select_cases`), :class:`ReportContext`, :func:`make_context`;
-* :mod:`.maps` — the grid of the maps and the cell drawing, the adequacy and outcome maps, the
-  checks along an axis, the boundary and sensitivity pages;
+* :mod:`.mapgrid` — where every case sits on the maps' axes, the cells, ticks and margins;
+* :mod:`.refinement` — the boundary and sensitivity pages;
+* :mod:`.maps` — the adequacy and outcome maps;
+* :mod:`.along` — the checks and spectra along a numeric axis;
 * :mod:`.cases` — the case pages and the seed Monte Carlo pages;
 * :mod:`.pages` — the text and statistics pages (summary, provenance, distributions, topology);
-* :mod:`.render` — a figure drawn once by Agg (a leaner text loop, same pixels) to PNG bytes;
-* :mod:`.registry` — the registry :data:`FIGURES`, drawing the figures to PNG in parallel,
-  the PDF of the same pages, ``report/index.html``;
+* :mod:`.registry` — the registry :data:`FIGURES`;
+* :mod:`.output` — each figure saved as a PDF page, PNG and SVG by matplotlib, serially;
+* :mod:`.html` — ``report/index.html``;
 * :mod:`.build` — :func:`build_report`: the unchanged-report short cut (the store only), then
   the drawing (importing the modules above);
 * this package — the names of ``__all__``, each imported from its module when first used, so

@@ -20,19 +20,22 @@ from typing import Any, Sequence
 from .. import store
 from ..version import __version__
 
-__all__ = ["FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash", "preload"]
+__all__ = ["FORMATS", "DEFAULT_FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash", "preload"]
 
 log = logging.getLogger(__name__)
 
 
-FORMATS = ("pdf", "png", "html")
-"""Output formats of :func:`build_report` (``html``: ``report/index.html``)."""
+FORMATS = ("pdf", "png", "svg", "html")
+"""Output formats of :func:`build_report`: ``report/report.pdf``, ``report/<name>.png``,
+``report/<name>.svg``, ``report/index.html``."""
+DEFAULT_FORMATS = ("pdf", "png", "html")
+"""What :func:`build_report` writes unless told otherwise."""
 
 
 def preload() -> None:
     """Import the drawing (matplotlib and the figures) now, e.g. in a thread while a study
     writes its results, so that :func:`build_report` starts drawing at once."""
-    from . import context, registry  # noqa: F401
+    from . import context, output, registry  # noqa: F401
 
 
 def source_hash() -> str:
@@ -56,7 +59,8 @@ def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
     out = tuple(dict.fromkeys(formats))
     bad = [f for f in out if f not in FORMATS]
     if bad or not out:
-        raise ValueError(f"formats: {bad or 'nothing'} given; expected some of {list(FORMATS)}")
+        raise ValueError(f"formats: {', '.join(map(repr, bad)) or 'nothing'} given; "
+                         f"expected some of {', '.join(FORMATS)}")
     return out
 
 
@@ -92,9 +96,11 @@ def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
 
 
 def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None = None,
-                 formats: Sequence[str] = FORMATS, strict: bool = False,
-                 jobs: int | None = None, force: bool = False, study: Any = None) -> list[Path]:
+                 formats: Sequence[str] = DEFAULT_FORMATS, strict: bool = False,
+                 force: bool = False, study: Any = None) -> list[Path]:
     """Draw the report of a results directory.
+
+    The figures are drawn one after the other in this process (:mod:`.output`).
 
     Parameters
     ----------
@@ -103,13 +109,11 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     axes : sequence of str, optional
         The axes of the maps: x, then y and facets (one to three names of the study's
         axes, e.g. ``["aircraft.mass", "engine.thrust"]``); default the first two.
-    formats : sequence of {"pdf", "png", "html"}
-        What to write (the PDF's pages and the HTML page's images are the PNG drawings).
+    formats : sequence of {"pdf", "png", "svg", "html"}
+        What to write (:data:`FORMATS`; default :data:`DEFAULT_FORMATS`).  The PDF is
+        vector with selectable text; the HTML page embeds the PNG drawings.
     strict : bool
         Raise when a figure fails instead of drawing a page that says so.
-    jobs : int, optional
-        Processes that draw (this one and forked children); default
-        :data:`.registry.MAX_JOBS`.
     force : bool
         Draw even when the report was drawn from the same results, axes and formats
         already (otherwise those files are returned as they are).
@@ -121,9 +125,10 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     -------
     list of Path
         ``report/report.pdf`` (one page per drawn figure, in :data:`.registry.FIGURES` order),
-        ``report/<name>.png`` per drawn figure, then ``report/index.html``.  Files are
-        written into a temporary directory and moved into place one by one (each
-        replace is atomic); PNGs of registry figures not drawn this time are removed.
+        ``report/<name>.png`` per drawn figure, ``report/<name>.svg`` likewise, then
+        ``report/index.html`` (each when its format is asked for).  Files are written into
+        a temporary directory and moved into place one by one (each replace is atomic);
+        PNGs and SVGs of registry figures not drawn this time are removed.
 
     Raises
     ------
@@ -131,6 +136,8 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
         Unknown ``axes`` or ``formats``.
     clfstudy.store.ResultsError
         ``results_dir`` is not a results directory or holds no runs.
+    RuntimeError
+        With ``strict``, a figure that failed.
     """
 
     formats = _check_formats(formats)
@@ -141,8 +148,10 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
         # the same results, axes and formats were drawn (and the axes validated) already
         log.info("report of %s unchanged: not redrawn", results.path)
         return same
+    from . import registry
     from .context import make_context
-    from .registry import FIGURES, draw_pngs, pdf_from_pngs, write_index
+    from .html import write_index
+    from .output import draw_figures
 
     ctx = make_context(results, axes=axes, study=study)
     ctx.preload(list(ctx.roles.values()))  # the case pages' trajectories, read once
@@ -150,24 +159,27 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     (out_dir / KEY_FILE).unlink(missing_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
     try:
-        drawn = draw_pngs(ctx, FIGURES, tmp, strict=strict, jobs=jobs)
-        pngs = [tmp / f"{n}.png" for n in drawn]
+        drawn = draw_figures(
+            ctx, registry.FIGURES, tmp, formats=[f for f in formats if f != "html"],
+            pdf_name=PDF_NAME, keep_png="html" in formats, strict=strict,
+            metadata={"Title": f"clfstudy report: {ctx.name}", "Creator": f"clfstudy {__version__}",
+                      "Subject": ctx.description or ctx.name})
         produced: list[str] = []
         if "pdf" in formats:
-            pdf_from_pngs(pngs, tmp / PDF_NAME, metadata={
-                "Title": f"clfstudy report: {ctx.name}", "Creator": f"clfstudy {__version__}"})
             produced.append(PDF_NAME)
-        if "png" in formats:
-            produced += [p.name for p in pngs]
+        for kind in ("png", "svg"):
+            if kind in formats:
+                produced += [f"{n}.{kind}" for n in drawn.names]
         if "html" in formats:
-            write_index(ctx, pngs, tmp / HTML_NAME)
+            write_index(ctx, drawn.png, tmp / HTML_NAME)
             produced.append(HTML_NAME)
         for fname in produced:
             os.replace(tmp / fname, out_dir / fname)
-        if "png" in formats:
-            for name in FIGURES:
-                if name not in drawn:
-                    (out_dir / f"{name}.png").unlink(missing_ok=True)
+        for kind in ("png", "svg"):
+            if kind in formats:
+                for name in registry.FIGURES:
+                    if name not in drawn.names:
+                        (out_dir / f"{name}.{kind}").unlink(missing_ok=True)
         (out_dir / KEY_FILE).write_text(json.dumps({"key": key, "files": produced}),
                                         encoding="utf-8")
     finally:

@@ -1,16 +1,13 @@
 """The case pages: S against F over time for one case, and the seed Monte Carlo pages.
 
-The ``case_<role>`` pages: S against F over time for the case of one role (:func:`fig_case`).
+A ``case_<role>`` page (:func:`fig_case`) has twelve panels: the tracked and other states, the
+actuators with their limits shaded, the tracking errors and the Lyapunov function on log
+scales, two phase plots, and a block of the runs' statuses and the pair's metrics and verdict.
 
-Twelve panels per case: the tracked and other states, the actuators with their limits
-shaded, the tracking errors and the Lyapunov function on log scales, two phase plots, and
-a block of the runs' statuses and the pair's metrics and verdict.
-
-Monte Carlo over turbulence seeds: ``seed_envelopes`` and ``seed_pass``.
-
-Both apply when the study varies ``atmosphere.turbulence.seed`` (a ``seeds`` axis or a
-grid of seeds).  The cases are grouped by every *other* input that varies (e.g. the
-intensity); within a group the seeds are the Monte Carlo samples.
+The Monte Carlo pages over turbulence seeds, ``seed_envelopes`` and ``seed_pass``, apply when
+the study varies ``atmosphere.turbulence.seed`` (a ``seeds`` axis or a grid of seeds). The
+cases are grouped by every *other* input that varies (e.g. the intensity); within a group the
+seeds are the Monte Carlo samples.
 
 * ``seed_envelopes`` — per group in turbulence (the first :data:`MAX_GROUPS`; in still air
   every seed gives the same run) and model, the 5 / 50 / 95 % percentiles over the seeds,
@@ -35,7 +32,7 @@ import pandas as pd
 from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext, ROLES, axis_codes
-from .format import (CASE_PAGE_SIZE, MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figure,
+from .format import (MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figure,
                      note, text_block, text_page, wrap_text, FLAT_NOMINAL, b3_max, numeric_column,
                      hashable, is_number, fmt_num, truthy, verdict_text, worst_channel, PAGE_SIZE,
                      figure, flag_value, input_label, value_text)
@@ -192,10 +189,10 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     if not frames:
         return text_page(title, [("no trajectory stored for this case: runs and metrics",
                                    _case_info(ctx, case_id, role))])
-    fig = fixed_figure(CASE_PAGE_SIZE, title_lines=title.count("\n") + 1, legend=True,
+    fig = fixed_figure(PAGE_SIZE, title_lines=title.count("\n") + 1, legend=True,
                         left=0.05, wspace=0.42, hspace=0.5)
     axd = fig.subplot_mosaic(_CASE_MOSAIC)
-    fig.suptitle(title, y=1.0 - 0.12 / CASE_PAGE_SIZE[1], va="top")
+    fig.suptitle(title, y=1.0 - 0.12 / PAGE_SIZE[1], va="top")
     text_block(axd["info"], _case_info(ctx, case_id, role), "runs and metrics")
 
     t_end = numeric_column(pd.DataFrame([row]), "simulation.t_end")[0] if row else np.nan
@@ -347,7 +344,7 @@ def fig_seed_envelopes(ctx: ReportContext) -> Figure | None:
     frame = ctx.results.trajectories(case_id=ids, columns=["t"] + [q for q, _ in ENVELOPE_QUANTITIES])
     frame = frame.assign(model=frame["model"].astype(object), case_id=frame["case_id"].astype(object))
     rows = len(shown)
-    fig = figure((CASE_PAGE_SIZE[0], max(PAGE_SIZE[1], 3.0 * rows + 1.2)))
+    fig = figure((PAGE_SIZE[0], max(PAGE_SIZE[1], 3.0 * rows + 1.2)))
     axs = np.atleast_2d(fig.subplots(rows, len(ENVELOPE_QUANTITIES), squeeze=False))
     for r, (label, case_ids) in enumerate(shown):
         sub = frame[frame["case_id"].isin(case_ids)]
@@ -425,7 +422,7 @@ def fig_seed_pass(ctx: ReportContext) -> Figure | None:
         return None
     groups = list(dict.fromkeys(table["group"]))
     whats = list(dict.fromkeys(table["what"]))
-    fig = figure((PAGE_SIZE[0], max(5.0, 0.9 + 0.55 * len(groups) * len(whats) / 2)))
+    fig = figure((PAGE_SIZE[0], max(PAGE_SIZE[1], 0.9 + 0.55 * len(groups) * len(whats) / 2)))
     ax = fig.add_subplot()
     height = 0.8 / len(whats)
     for j, what in enumerate(whats):

@@ -1,24 +1,19 @@
-"""What the figures draw from: the study's axes, the cases of the case pages, and
+"""What the figures draw from, loaded once: the study's axes, the cases of the case pages and
 :class:`ReportContext`.
 
-The axes of a study as the report sees them: :class:`Axis` and :func:`find_axes`.
+An axis (:class:`Axis`, :func:`find_axes`) is an input the study varies (a leaf, a whole group,
+or a zip of either), with its distinct values in display order and a short label per value. The
+axes are named by the study (:attr:`clfstudy.study.Study.axes`) or, when the study file cannot
+be used, discovered from the data (:func:`_discover_axes`).
 
-An axis is an input the study varies (a leaf, a whole group, or a zip of either), with
-its distinct values in display order and a short label per value.  The axes are named by
-the study (:attr:`clfstudy.study.Study.axes`) or, when the study file cannot be used,
-discovered from the data (:func:`_discover_axes`).
+The case pages show one case per role of :data:`ROLES` (:func:`select_cases`): the nominal case
+(:func:`nominal_case`: the varying inputs all equal :data:`clfstudy.aircraft.NOMINAL_CASE`),
+the worst adequate and worst inadequate pairs by B1, and the first case with a run that did not
+complete.
 
-The cases of the case pages: one case per role of :data:`ROLES` (:func:`select_cases`).
-
-The nominal case (:func:`nominal_case`: the varying inputs all equal
-:data:`clfstudy.aircraft.NOMINAL_CASE`), the worst adequate and worst inadequate pairs by
-B1, and the first case with a run that did not complete.
-
-The report context: everything the figures read, loaded once (:func:`make_context`).
-
-:class:`ReportContext` holds the stored tables, one row per case, the study's axes and the
-axes of the maps, the case of each role, the manifest and the re-parsed study file, and
-caches the trajectories of the case pages.
+:class:`ReportContext` (:func:`make_context`) holds the stored tables, one row per case, the
+study's axes and the axes of the maps, the case of each role, the manifest and the re-parsed
+study file, and caches the trajectories of the case pages.
 """
 from __future__ import annotations
 

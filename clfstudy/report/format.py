@@ -1,19 +1,13 @@
-"""The report's formatting: page sizes, fonts, colours, figure and text-page helpers, and the
-values of the tables as text and numbers.
+"""How a page of the report looks and how the tables' values read on it.
 
-Appearance of the report: page sizes, fonts, colours, and the figure and text-page helpers.
+The appearance: the matplotlib settings :data:`RC` applied around the drawing, the colour of
+each model (:data:`MODEL_COLORS`), empty :class:`~matplotlib.figure.Figure` pages, notes, and
+monospace text blocks and pages (:func:`text_page`) placed by line counts.
 
-Everything here is about how a page looks, not what it shows: the matplotlib settings
-:data:`RC` applied around the drawing, the colour of each model (:data:`MODEL_COLORS`),
-empty :class:`~matplotlib.figure.Figure` pages, notes, and monospace text blocks and
-pages (:func:`text_page`) placed by line counts.
-
-Values of the stored tables as text and numbers: formatting, units, metric columns, verdicts.
-
-No drawing here: helpers that turn cells of runs / pairs into keys, compact numbers and
-labels with units (:func:`fmt_num`, :func:`unit_label`, :func:`value_text`), numeric columns
-(:func:`numeric_column`, :func:`b3_max`), flags (:func:`flag_value`, :func:`truthy`) and the text of
-a pair's verdict.
+The values, without drawing: helpers that turn cells of runs / pairs into keys, compact numbers
+and labels with units (:func:`fmt_num`, :func:`unit_label`, :func:`value_text`), numeric
+columns (:func:`numeric_column`, :func:`b3_max`), flags (:func:`flag_value`, :func:`truthy`)
+and the text of a pair's verdict.
 """
 from __future__ import annotations
 
@@ -36,11 +30,10 @@ from ..aircraft import NOMINAL_CASE
 # Pages and fonts
 # --------------------------------------------------------------------------- #
 PNG_DPI = 110
-"""Resolution of the PNGs [dots per inch]: a 13 in page is ~1430 px wide, readable at 100 %."""
-PAGE_SIZE = (13.0, 8.5)
-"""Size of a page [in] (PDF and PNG)."""
-CASE_PAGE_SIZE = (15.0, 10.0)
-"""Size of a case page [in]: twelve panels."""
+"""Resolution of the PNGs [dots per inch]: a 15 in page is 1650 px wide, readable at 100 %."""
+PAGE_SIZE = (15.0, 10.0)
+"""Size of a page [in] (PDF, PNG and SVG): room for the twelve panels of a case page; a
+figure is larger only when its content needs it (a long text page, many small multiples)."""
 RC = {
     "font.size": 10.0,
     "axes.titlesize": 10.5,
@@ -134,24 +127,19 @@ def fixed_figure(size: tuple[float, float], *, title_lines: int = 1, legend: boo
 def text_width_in(texts: Sequence[str], size: float, *, bold: bool = False) -> float:
     """Width [in] of the widest of ``texts`` (each line) in the default font at ``size`` pt.
 
-    Measured by FreeType on the font the figures use (no renderer, no figure): the fixed
-    margins of a page leave exactly the room its tick labels need.
+    Measured by matplotlib's :class:`~matplotlib.textpath.TextToPath` on the font the figures
+    use (unhinted, as :data:`RC` draws them; no renderer, no figure): the fixed margins of a
+    page leave exactly the room its tick labels need.
     """
-    from matplotlib import font_manager
-    from matplotlib.backends.backend_agg import get_hinting_flag
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
 
-    texts = [t for t in texts if t]
-    if not texts:
+    lines = [line for t in texts if t for line in str(t).split("\n") if line]
+    if not lines:
         return 0.0
-    font = font_manager.get_font(font_manager.findfont(
-        font_manager.FontProperties(weight="bold" if bold else "normal")))
-    font.set_size(size, PNG_DPI)  # at the drawing's resolution: hinting depends on it
-    widest = 0.0
-    for text in texts:
-        for line in str(text).split("\n"):
-            font.set_text(line, 0.0, flags=get_hinting_flag())
-            widest = max(widest, font.get_width_height()[0] / 64.0)  # 26.6 fixed point [px]
-    return widest / PNG_DPI
+    prop = FontProperties(weight="bold" if bold else "normal", size=size)
+    measure = TextToPath().get_text_width_height_descent
+    return max(measure(line, prop, ismath=False)[0] for line in lines) / 72.0  # [pt] -> [in]
 
 
 def grid_margins(fig: Figure, nrows: int, ncols: int, *, left_in: float, right_in: float,

@@ -1,16 +1,14 @@
 """The text and statistics pages: summary, provenance, distributions, topology.
 
-The text pages: ``summary`` (counts, checks, worst pairs, axes) and ``provenance``.
+``summary`` (counts, checks, worst pairs, axes) and ``provenance`` are monospace text laid out
+by :func:`.format.text_page`: the summary of the study and its verdicts, and where the results
+came from (the study file, versions, hashes, times).
 
-Both are monospace text laid out by :func:`.format.text_page`: the summary of the study and
-its verdicts, and where the results came from (the study file, versions, hashes, times).
-
-Study-wide figures: ``distributions`` (histograms of B1..B4) and ``topology`` (T3, T4).
-
-Both need pairs (None in a single-model study or with the adequacy metrics off).  The
-histograms are on log scales with the pass limits; the topology page plots the largest
-real part of the canonical spectrum of S against F (T4), the distance of each run's
-spectrum from a bifurcation and the spectral shift (T3), and the internal (v, h) dynamics.
+The study-wide figures ``distributions`` (histograms of B1..B4) and ``topology`` (T3, T4) need
+pairs (None in a single-model study or with the adequacy metrics off). The histograms are on
+log scales with the pass limits; the topology page plots the largest real part of the canonical
+spectrum of S against F (T4), the distance of each run's spectrum from a bifurcation and the
+spectral shift (T3), and the internal (v, h) dynamics.
 """
 from __future__ import annotations
 

@@ -1,0 +1,197 @@
+"""``report/index.html``: one static, self-contained page of the report.
+
+The summary tables, every figure (the PNG drawings, embedded as data URIs so the page is
+one file that needs no network) and a per-case table a reader sorts by clicking a column
+heading.  A few lines of plain JavaScript sort the table and flag an image that did not
+load (``data-images`` on the page root says how many loaded); no framework, no request.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import math
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .. import adequacy
+from ..trajectory import STATUSES
+from ..version import __version__
+from .format import numeric_column, flag_value, fmt_num, verdict_text
+
+__all__ = ["write_index"]
+
+
+_STYLE = """
+body{font-family:system-ui,sans-serif;margin:1.5em auto;max-width:1500px;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.5em 0 1.5em}th,td{border:1px solid #ccc;padding:.25em .6em;
+text-align:right}th{background:#f3f3f3}td.t,th.t{text-align:left}
+table.sortable th{cursor:pointer}table.sortable th:after{content:" \\2195";color:#999}
+figure{margin:1em 0 2em}figure img{max-width:100%;border:1px solid #ddd}
+.broken{outline:3px solid #b22222}#warn{color:#b22222;font-weight:bold}
+nav a{margin-right:1em}
+"""
+
+_SCRIPT = """
+(function () {
+  function key(cell) {
+    var v = cell.getAttribute("data-v"); if (v === null) v = cell.textContent;
+    var x = parseFloat(v); return isNaN(x) ? v.toLowerCase() : x;
+  }
+  document.querySelectorAll("table.sortable").forEach(function (table) {
+    table.querySelectorAll("th").forEach(function (th, col) {
+      th.addEventListener("click", function () {
+        var body = table.tBodies[0], rows = Array.prototype.slice.call(body.rows);
+        var up = th.getAttribute("data-dir") !== "up";
+        rows.sort(function (a, b) {
+          var x = key(a.cells[col]), y = key(b.cells[col]);
+          if (typeof x !== typeof y) { x = String(x); y = String(y); }
+          return (x < y ? -1 : x > y ? 1 : 0) * (up ? 1 : -1);
+        });
+        rows.forEach(function (r) { body.appendChild(r); });
+        table.querySelectorAll("th").forEach(function (h) { h.removeAttribute("data-dir"); });
+        th.setAttribute("data-dir", up ? "up" : "down");
+      });
+    });
+  });
+  window.addEventListener("load", function () {
+    var images = document.querySelectorAll("img"), ok = 0;
+    images.forEach(function (img) {
+      if (img.complete && img.naturalWidth > 0) { ok += 1; } else { img.classList.add("broken"); }
+    });
+    document.documentElement.setAttribute("data-images", ok + "/" + images.length);
+    if (ok < images.length) {
+      document.getElementById("warn").textContent = (images.length - ok) + " figure(s) did not load";
+    }
+  });
+})();
+"""
+
+
+def _e(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[Any]], *, sortable: bool = False,
+           left: int = 1) -> str:
+    cls = ' class="sortable"' if sortable else ""
+    ths = "".join(f'<th class="t">{_e(h)}</th>' if i < left else f"<th>{_e(h)}</th>"
+                  for i, h in enumerate(head))
+    body = []
+    for row in rows:
+        cells = []
+        for i, cell in enumerate(row):
+            text, sort = cell if isinstance(cell, tuple) else (cell, None)
+            attr = f' data-v="{_e(sort)}"' if sort is not None else ""
+            cells.append(f'<td class="t"{attr}>{_e(text)}</td>' if i < left
+                         else f"<td{attr}>{_e(text)}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table{cls}><thead><tr>{ths}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def _summary(ctx: Any) -> str:
+    runs = ctx.runs
+    parts = []
+    rows = []
+    for model in ctx.models:
+        status = runs.loc[runs["model"].astype(object) == model, "status"].astype(object)
+        rows.append([model] + [int((status == s).sum()) for s in STATUSES])
+    parts.append("<h3>Runs by status</h3>" + _table(["model", *STATUSES], rows))
+    if ctx.has_pairs:
+        p = ctx.pairs
+        verdicts = [[v, int(flag_value(p, v).sum()), len(p)] for v in ("bounded", "equivalent", "adequate")]
+        parts.append("<h3>Verdicts</h3>" + _table(["verdict", "pairs", "of"], verdicts))
+        checks = [[c, int(flag_value(p, f"{c}_pass").sum()), adequacy.CHECK_DESCRIPTIONS.get(c, "")]
+                  for c in adequacy.CHECKS]
+        parts.append("<h3>Checks</h3>" + _table(["check", "passes", "what"], checks))
+    if ctx.axes:
+        axes = [[ax.title, len(ax.keys), "; ".join(ax.labels[:12]) + ("; …" if len(ax.labels) > 12 else "")]
+                for ax in ctx.axes.values()]
+        parts.append("<h3>Axes</h3>" + _table(["axis", "values", "labels"], axes, left=3))
+    return "\n".join(parts)
+
+
+def _number(value: Any) -> tuple[str, float | str]:
+    x = float(value) if value is not None and not isinstance(value, str) else math.nan
+    return (fmt_num(x, 3), x if math.isfinite(x) else "")
+
+
+def _cases(ctx: Any) -> str:
+    axes = list(ctx.axes.values())
+    status = {(c, m): s for c, m, s in zip(ctx.runs["case_id"].astype(object),
+                                           ctx.runs["model"].astype(object),
+                                           ctx.runs["status"].astype(object))}
+    pairs = {}
+    if ctx.has_pairs:
+        p = ctx.pairs
+        b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
+        wanted = ["case_id", "adequate"] + [f"{c}_pass" for c in adequacy.CHECKS]
+        for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
+            pairs[rec["case_id"]] = (b1[i], b2[i], verdict_text(rec))
+    head = ["#", "case id"] + [ax.name for ax in axes] + [f"status {m}" for m in ctx.models]
+    if pairs:
+        head += ["B1", "B2", "verdict"]
+    labels = [dict(zip(ax.keys, ax.labels)) for ax in axes]
+    columns = ["case_id"] + list(dict.fromkeys(c for ax in axes for c in ax.columns if c != "case_id"))
+    rows = []
+    for i, rec in enumerate(ctx.cases[[c for c in columns if c in ctx.cases]].to_dict("records")):
+        cid = rec["case_id"]
+        row: list = [(str(i), i), cid]
+        for ax, label_of in zip(axes, labels):
+            key = ax.key_of(rec)
+            label = label_of.get(key, "n/a")
+            sort = key if isinstance(key, (int, float)) and not isinstance(key, bool) else label
+            row.append((label, sort))
+        row += [status.get((cid, m), "") for m in ctx.models]
+        if pairs:
+            b1, b2, verdict = pairs.get(cid, (np.nan, np.nan, "no pair"))
+            row += [_number(b1), _number(b2), verdict]
+        rows.append(row)
+    return _table(head, rows, sortable=True, left=2 + len(axes))
+
+
+def write_index(ctx: Any, images: Mapping[str, bytes], path: Path) -> None:
+    """Write the page ``path``.
+
+    Parameters
+    ----------
+    ctx : ReportContext
+        The study's tables (the summary tables and the case table).
+    images : mapping of str to bytes
+        Figure name -> its PNG drawing, in page order (each embedded as a data URI).
+    path : Path
+        The HTML file to write.
+    """
+    figures = []
+    for name, png in images.items():
+        data = base64.b64encode(png).decode("ascii")
+        figures.append(f'<figure id="{_e(name)}"><img alt="{_e(name)}" '
+                       f'src="data:image/png;base64,{data}"><figcaption>{_e(name)}'
+                       f"</figcaption></figure>")
+    nav = " ".join(f'<a href="#{_e(name)}">{_e(name)}</a>' for name in images)
+    title = f"clfstudy report: {ctx.name}"
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{_e(title)}</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<style>{_STYLE}</style></head>
+<body>
+<h1>{_e(title)}</h1>
+<p>{_e(ctx.description)}</p>
+<p id="warn"></p>
+<p>{len(ctx.cases)} cases, {len(ctx.runs)} runs, models {_e(', '.join(ctx.models))};
+results status {_e(ctx.manifest.get('status', 'unknown'))}; drawn by clfstudy {_e(__version__)}.
+The tables of the study are <code>runs.parquet</code> and <code>pairs.parquet</code> beside this
+directory; <code>report.pdf</code> has the same pages.</p>
+<h2>Summary</h2>
+{_summary(ctx)}
+<h2>Figures</h2>
+<nav>{nav}</nav>
+{''.join(figures)}
+<h2>Cases</h2>
+<p>Click a column heading to sort.</p>
+{_cases(ctx)}
+<script>{_SCRIPT}</script>
+</body></html>
+"""
+    path.write_text(page, encoding="utf-8")
