@@ -382,7 +382,10 @@ def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], f
         ResultsDir(results_dir).check_entries()  # the report is never written through a link
         paths = build_report(results_dir, axes=_split_axes(axes), formats=chosen, force=force)
     except (ResultsError, ValueError) as exc:
-        raise BadInput(f"--format: {exc}" if str(exc).startswith("formats:") else str(exc)) from None
+        message = str(exc)
+        if message.startswith("formats: "):  # the library names its keyword; here it is --format
+            message = "--format: " + message[len("formats: "):]
+        raise BadInput(message) from None
     ResultsDir(results_dir).record_report(paths)
     for path in paths:
         click.echo(str(path))
