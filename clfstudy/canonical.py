@@ -17,8 +17,9 @@ The canonical Jacobian ``J_e = (d e_dot / d x_c) (d e / d x_c)^-1`` with
 ``x_c = (theta, alpha, q, dP)`` and t, v, h held is formed from central differences of
 ``e`` and ``e_dot`` in x_c (:data:`CANONICAL_STEP`).  For the simplified model with the
 laws in force it is triangular on ``alpha_bar = 0`` with the gains on its diagonal.
-The internal Jacobian is ``d (v', h') / d (v, h)`` with x_c held (the dynamics the
-design leaves uncontrolled).
+At each time the fold figure ``F_alpha`` (the derivative of the residual of (5) in alpha
+at phi; 0 at the fold, where phi ceases to exist) is reported with it.  The speed the
+design leaves uncontrolled is judged by its zero dynamics (:mod:`clfstudy.zerodyn`).
 
 A time is *valid* when, at that state, phi is feasible and no limit is active
 (stabilizer position, nozzle position or rate): only there is the flow smooth and
@@ -41,8 +42,6 @@ from .model import (A4, B_RHO_SCALE, MODEL_CY_DM, N_STATE, PITCH_REF, density_an
 
 CONTROLLED_INDEX = np.array([1, 2, 3, 5])
 """Positions of x_c = (theta, alpha, q, dP) in the state (v, theta, alpha, q, h, dP)."""
-INTERNAL_INDEX = np.array([0, 4])
-"""Positions of the internal coordinates (v, h) in the state."""
 CANONICAL_STEP = 1e-7
 """Central-difference step in x_c [rad, rad/s].  e_dot is exact to round-off, but its third
 derivatives are large (phi_x = -F_x / F_alpha with F_alpha about 0.06 1/s near alpha = 45 deg),
@@ -50,9 +49,6 @@ so the truncation error of the eigenvalues is about 3e5 step^2 on the nominal ca
 round-off error about 1e-15 / step: measured on the simplified model (three gain sets, 30 times
 each), the largest error against the gains is 3e-4 at step 1e-5, 3e-6 at 1e-6, 2e-8 at 1e-7 and
 3e-8 at 3e-8 (round-off taking over)."""
-INTERNAL_REL_STEP = 1e-7
-"""Forward-difference step of the internal Jacobian, relative to max(1, |x|) (v in m/s,
-h in m)."""
 
 
 @njit(**KERNEL_OPTIONS)
@@ -112,8 +108,8 @@ def _solve_right(A, B, X):
 
 
 @njit(**KERNEL_OPTIONS)
-def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, valid):
-    """The canonical Jacobian and the internal dynamics' largest real eigenvalue at each time.
+def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, J, fold, valid):
+    """The canonical Jacobian and the fold figure F_alpha at each time.
 
     Parameters
     ----------
@@ -127,13 +123,10 @@ def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, val
         States at those times.
     step : float
         Central-difference step in x_c.
-    rel_step : float
-        Relative step of the internal Jacobian.
     J : ndarray (n, 4, 4)
         Output: ``J_e = (d e_dot / d x_c) (d e / d x_c)^-1``.
-    internal : ndarray (n,)
-        Output: the largest real part of the eigenvalues of ``d (v', h') / d (v, h)``
-        (closed form of a 2 x 2 matrix).
+    fold : ndarray (n,)
+        Output: F_alpha at phi [1/s] (the controller's residual of (5)).
     valid : ndarray of bool (n,)
         Output: phi feasible, no limit active at ``(t[k], Y[k])``, and J_e finite.
     """
@@ -144,16 +137,14 @@ def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, val
     d_p = np.empty(4)
     d_m = np.empty(4)
     dy = np.empty(N_STATE)
-    dy2 = np.empty(N_STATE)
     work = np.empty(N_CONTROL)
     A = np.empty((4, 4))
     B = np.empty((4, 4))
-    Ji = np.empty((2, 2))
     for k in range(t.shape[0]):
         set_thrust(p, thrust_at(t[k], seg_t, seg_P))  # the controller's too, when it follows the schedule
         for i in range(N_STATE):
             y[i] = Y[k, i]
-        closed_loop_rhs(t[k], y, p, dy2, work)  # the base point: its record and rates
+        closed_loop_rhs(t[k], y, p, dy, work)  # the base point: its record
         ok = True
         for i in range(N_STATE):
             if not math.isfinite(y[i]):
@@ -161,7 +152,7 @@ def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, val
         valid[k] = ok and work[C_INFEASIBLE] == 0.0 and work[C_DM_LIMITED] == 0.0 \
             and work[C_DP_LIMITED] == 0.0
         if not valid[k]:  # the figures are not used there: no differences taken
-            internal[k] = math.nan
+            fold[k] = math.nan
             for i in range(4):
                 for j in range(4):
                     J[k, i, j] = math.nan
@@ -176,25 +167,14 @@ def canonical_jacobians(p0, seg_t, seg_P, t, Y, step, rel_step, J, internal, val
             for i in range(4):
                 A[i, j] = (d_p[i] - d_m[i]) / (2.0 * step)
                 B[i, j] = (e_p[i] - e_m[i]) / (2.0 * step)
-        # internal Jacobian by forward differences from the base point (dy2 keeps its rates):
-        # its figure is reported, not judged, and an error of order rel_step is far below it
-        for j in range(2):
-            col = INTERNAL_INDEX[j]
-            delta = rel_step * max(1.0, abs(Y[k, col]))
-            y[col] = Y[k, col] + delta
-            closed_loop_rhs(t[k], y, p, dy, work)
-            y[col] = Y[k, col]
-            for i in range(2):
-                Ji[i, j] = (dy[INTERNAL_INDEX[i]] - dy2[INTERNAL_INDEX[i]]) / delta
-        half_trace = 0.5 * (Ji[0, 0] + Ji[1, 1])
-        disc = half_trace * half_trace - (Ji[0, 0] * Ji[1, 1] - Ji[0, 1] * Ji[1, 0])
-        internal[k] = half_trace + math.sqrt(disc) if disc > 0.0 else half_trace
+        rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])
+        fold[k] = phi_terms(t[k], y, p, rho, drho)[2]
         solved = _solve_right(A, B, J[k])
         for i in range(4):
             for j in range(4):
                 if not math.isfinite(J[k, i, j]):
                     solved = False
-        valid[k] = valid[k] and solved and math.isfinite(internal[k])
+        valid[k] = valid[k] and solved and math.isfinite(fold[k])
 
 
 def sorted_eigenvalues(matrices: np.ndarray) -> np.ndarray:
@@ -221,7 +201,7 @@ def sorted_eigenvalues(matrices: np.ndarray) -> np.ndarray:
 
 def spectra_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarray, *,
                step: float = CANONICAL_STEP):
-    """Canonical and internal spectra at given states of one run.
+    """Canonical spectra and fold figures at given states of one run.
 
     Parameters
     ----------
@@ -238,8 +218,8 @@ def spectra_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarray
     -------
     canonical : ndarray of complex (n, 4)
         Eigenvalues of J_e [1/s], sorted by real part; NaN rows at invalid times.
-    internal_max_re : ndarray (n,)
-        Largest real part of the eigenvalues of the (v, h) Jacobian [1/s]; NaN at invalid times.
+    fold : ndarray (n,)
+        F_alpha at phi [1/s]; NaN at invalid times.
     valid : ndarray of bool (n,)
     """
     from .engine import schedule_arrays  # the engine imports nothing from here
@@ -248,18 +228,17 @@ def spectra_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarray
     states = np.ascontiguousarray(states, dtype=float).reshape(len(t), N_STATE)
     n = len(t)
     J = np.empty((n, 4, 4))
-    internal = np.empty(n)
+    fold = np.empty(n)
     valid = np.zeros(n, dtype=bool)
     if n:
         seg_t, seg_P = schedule_arrays(params)
         canonical_jacobians(param_vector(params, model), seg_t, seg_P, t, states, float(step),
-                            INTERNAL_REL_STEP, J, internal, valid)
+                            J, fold, valid)
     canonical = np.full((n, 4), np.nan + 0j, dtype=complex)
     if valid.any():
         canonical[valid] = sorted_eigenvalues(J[valid])
-    internal[~valid] = np.nan
-    ok = valid
-    return canonical, internal, ok
+    fold[~valid] = np.nan
+    return canonical, fold, valid
 
 
 def canonical_spectrum(case: Mapping | CaseParams | None, model: str,

@@ -75,13 +75,14 @@ def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: f
     message = f"{type(exc).__name__}: {exc}"
     runs = [{"case_id": case.case_id, "model": m, **case.inputs, "status": "error",
              "message": message, "t_final": math.nan, "n_rhs": 0, "n_steps": 0,
-             "wall_s": wall, "outcome": "stopped", "kernel_hash": kernel_hash(),
+             "wall_s": wall, "outcome": "failed", "kernel_hash": kernel_hash(),
              "metric_hash": metric_hash()} for m in models]
     pair = None
     if adequacy and set(MODELS) <= set(models):
         pair = {"case_id": case.case_id, **case.inputs,
                 **{f"status_{m}": "error" for m in MODELS}, "reason": message,
-                "bounded": False, "equivalent": False, "adequate": False}
+                "bounded": False, "equivalent": False, "adequate": False,
+                **{f"outcome_{m}": "failed" for m in MODELS}, "transfer": "failed", "verdict": "failed_run"}
     return runs, pair, {}
 
 

@@ -1,4 +1,4 @@
-"""One case, end to end and in memory: both runs, their canonical spectra, the adequacy row.
+"""One case, end to end and in memory: both runs, their figures and spectra, the adequacy row.
 
 :func:`run_case` is what a worker executes for every case of a study.  It never
 raises: a failure inside a run becomes a row with status ``error`` and its message.
@@ -18,6 +18,7 @@ from . import adequacy as metrics
 from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
 from .canonical import spectra_at
+from .zerodyn import zero_dynamics_at
 from .engine import simulate
 from .engine import warm_up as warm_up_engine
 from .inputs import resolve_initial
@@ -83,7 +84,8 @@ def spectrum_index(params: CaseParams, runs: Sequence[RunResult]) -> np.ndarray:
 
 def run_spectrum(params: CaseParams, run: RunResult,
                  index: np.ndarray | None = None) -> metrics.RunSpectrum | None:
-    """The run's canonical spectrum at the output samples ``index`` (default: the planned times).
+    """The run's canonical spectrum, fold figure and zero dynamics at the output samples
+    ``index`` (default: the planned times).
 
     The spectrum is evaluated on the states the run already computed; a sample the run did
     not reach is not valid.  None for a run without samples (an ``error`` run).
@@ -95,40 +97,52 @@ def run_spectrum(params: CaseParams, run: RunResult,
     times = index * params.dt_out
     reached = index < len(run)
     eig = np.full((len(index), 4), np.nan + 0j, dtype=complex)
-    internal = np.full(len(index), np.nan)
+    fold = np.full(len(index), np.nan)
     valid = np.zeros(len(index), dtype=bool)
+    lam = np.full(len(index), np.nan)
     if reached.any():
         k = index[reached]
         states = np.column_stack([run[name][k] for name in STATE_NAMES])
-        eig[reached], internal[reached], valid[reached] = spectra_at(params, run.model, run["t"][k],
-                                                                     states)
-    return metrics.RunSpectrum(times=times, eigenvalues=eig, internal_max_re=internal, valid=valid)
+        eig[reached], fold[reached], valid[reached] = spectra_at(params, run.model, run["t"][k], states)
+        lam[reached] = zero_dynamics_at(params, run.model, run["t"][k], run["v"][k], run["h"][k],
+                                        run["dP"][k])
+    return metrics.RunSpectrum(times=times, eigenvalues=eig, fold=fold, valid=valid, zero_dynamics=lam)
 
 
-STOPPED = "stopped"
-"""Outcome of a run that did not complete (its ``status`` says how it stopped)."""
-OUTCOMES = (metrics.TRACKING, metrics.NOT_TRACKING, STOPPED)
-"""The values of runs' ``outcome`` column."""
+def zero_dynamics_index(params: CaseParams) -> np.ndarray:
+    """Output samples of the zero-dynamics growth integral: :data:`clfstudy.adequacy.
+    ZERO_DYNAMICS_TIMES` evenly spaced over the horizon, each at the nearest sample."""
+    n_out = int(round(params.t_end / params.dt_out)) + 1
+    count = min(metrics.ZERO_DYNAMICS_TIMES, n_out)
+    return np.unique(np.rint(np.linspace(0.0, n_out - 1, count)).astype(int))
 
 
-def run_outcome(run: RunResult, tolerances: Mapping | None = None) -> str:
-    """The outcome class of one run: ``tracking`` / ``not_tracking`` (a completed run, by
-    :func:`clfstudy.adequacy.tracking_outcome` over its own horizon, as T1 classifies it) or
-    ``stopped``.
+def run_zero_dynamics(params: CaseParams, run: RunResult) -> dict:
+    """``zero_dynamics_growth`` and ``zero_dynamics_coverage`` of one run
+    (:func:`clfstudy.adequacy.zero_dynamics_figures` over :func:`zero_dynamics_index`; a
+    sample counts where the run reached it, phi was feasible and no limit was active)."""
+    index = zero_dynamics_index(params)
+    k = index[index < len(run)]
+    lam = np.full(len(index), np.nan)
+    valid = np.zeros(len(index), dtype=bool)
+    if len(k):
+        lam[:len(k)] = zero_dynamics_at(params, run.model, run["t"][k], run["v"][k], run["h"][k],
+                                        run["dP"][k])
+        valid[:len(k)] = ~(run["infeasible"][k] | run["dm_limited"][k] | run["dP_limited"][k])
+    return metrics.zero_dynamics_figures(index * params.dt_out, lam, valid, t_end=params.t_end)
 
-    Parameters
-    ----------
-    run : RunResult
-    tolerances : mapping, optional
-        Overrides of :data:`clfstudy.adequacy.DEFAULT_TOLERANCES` (user units).
-    """
-    if run.status != "completed":
-        return STOPPED
-    t = run["t"]
-    tol = metrics.si_tolerances(tolerances)
-    return metrics.tracking_outcome(run.columns, status=run.status, t_start=float(t[0]) if len(t) else 0.0,
-                                    t_end=float(t[-1]) if len(t) else 0.0, tol_theta=tol["theta"],
-                                    tol_pitch=tol["pitch"])
+
+OUTCOMES = metrics.OUTCOMES
+"""The values of runs' ``outcome`` column (:data:`clfstudy.adequacy.OUTCOMES`)."""
+
+
+RUN_SUMMARY_UNITS: dict[str, str] = {
+    "t_final": "s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1", "wall_s": "s",
+    "max_abs_e_theta": "rad", "final_abs_e_theta": "rad", "max_abs_e_pitch": "rad",
+    "final_abs_e_pitch": "rad", "frac_dm_limited": "1", "frac_dP_limited": "1", "frac_infeasible": "1",
+    **{name: unit for name, unit in metrics.RUN_FIGURE_UNITS.items() if unit},
+}
+"""Unit of every numeric column :func:`run_case` writes to runs.parquet."""
 
 
 def run_summary(run: RunResult) -> dict:
@@ -195,10 +209,19 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
                 spectra[model] = None
 
     rows = []
+    figures = {}
     code = {"kernel_hash": kernel_hash(), "metric_hash": metric_hash()}  # the code that ran here
     for model, run in runs.items():
+        if isinstance(params, Exception):
+            t_end, dm_max, dP_max, zd = math.nan, math.nan, math.nan, None
+        else:
+            t_end, dm_max, dP_max = params.t_end, params.dm_max, params.dP_max
+            zd = run_zero_dynamics(params, run) if adequacy and len(run) else None
+        figures[model] = metrics.run_figures(run.columns, status=run.status, t_end=t_end,
+                                             tolerances=tolerances, dm_max=dm_max, dP_max=dP_max,
+                                             spectrum=spectra.get(model), zero_dynamics=zd)
         row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
-               "outcome": run_outcome(run, tolerances), **code}
+               **figures[model], **code}
         rows.append(row)
     pair = None
     if adequacy and all(m in runs for m in MODELS):
@@ -206,7 +229,8 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         row = metrics.compare_pair(
             s.columns, f.columns, status_s=s.status, status_f=f.status, message_s=s.message,
             message_f=f.message, spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
-            tolerances=tolerances, channels=channels)
+            tolerances=tolerances, channels=channels, figures_s=figures[MODELS[0]],
+            figures_f=figures[MODELS[1]])
         pair = {"case_id": case.case_id, **inputs, **row}
     return CaseOutcome(case_id=case.case_id, runs=rows, pair=pair, trajectories=runs)
 

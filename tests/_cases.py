@@ -57,7 +57,7 @@ def fake_case(case, *, models, tolerances, channels) -> Outcome:
         runs.append({"case_id": case.case_id, "model": m, **case.inputs, "status": r.status,
                      "message": r.message, "t_final": r.t_final, "n_rhs": r.n_rhs,
                      "n_steps": r.n_steps, "wall_s": r.wall_s,
-                     "e_theta_max": float(np.max(np.abs(r["e_theta"]))),
+                     "max_abs_e_theta": float(np.max(np.abs(r["e_theta"]))),
                      "frac_dm_limited": float(np.mean(r["dm_limited"]))})
     pair = None
     if len(models) == 2:

@@ -45,13 +45,13 @@ def shifted(traj, channel, delta):
     return out
 
 
-def spectrum(eigs, n=ad.CANONICAL_TIMES, valid=None, internal=1e-3):
+def spectrum(eigs, n=ad.CANONICAL_TIMES, valid=None, fold=0.05):
     """A RunSpectrum with the same eigenvalues (sorted by real part) at n times."""
     lam = np.sort_complex(np.asarray(eigs, dtype=complex))
     ok = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
     eig = np.where(ok[:, None], lam[None, :], np.nan + 0j)
     return ad.RunSpectrum(times=ad.canonical_times(T_END, n=max(n, ad.CANONICAL_TIMES))[:n],
-                          eigenvalues=eig, internal_max_re=np.where(ok, internal, np.nan), valid=ok)
+                          eigenvalues=eig, fold=np.where(ok, fold, np.nan), valid=ok)
 
 
 def pair(traj_s, traj_f, **kw):
@@ -104,7 +104,8 @@ def test_identical_runs_are_adequate_with_zero_b_metrics():
         assert row[f"B3_{ch}"] == 0.0
     assert row["B1"] == row["B2"] == row["B4"] == 0.0
     assert all(row[f"{c}_pass"] for c in ad.CHECKS)
-    assert row["T1_outcome_simplified"] == row["T1_outcome_full"] == "tracking"
+    assert row["outcome_simplified"] == row["outcome_full"] == "tracking"
+    assert row["transfer"] == "both_track" and row["verdict"] == "transfers"
     assert row["T3_n_times"] == ad.CANONICAL_TIMES and row["T3_excluded"] == 0
     assert row["T3_eig_re_full"][0] == [-4.0, -2.1, -1.0, -0.7]
     assert row["T3_shift"] == pytest.approx(0.3) and row["T3_margin_full"] == pytest.approx(0.7)
@@ -280,8 +281,9 @@ def test_t1_ignores_initial_transient_and_detects_loss_of_tracking():
     s = make_traj(e_theta=big_start)
     f = make_traj(e_pitch=lost)
     row = ad.t1_outcome(s, f, status_s="completed", status_f="completed")
-    assert row == {"T1_outcome_simplified": "tracking", "T1_outcome_full": "not_tracking",
-                   "T1_pass": False}
+    assert row == {"T1_pass": False}
+    assert ad.tracking_outcome(f, status="completed", t_start=0.0, t_end=T_END, tol_theta=TOL["theta"],
+                               tol_pitch=TOL["pitch"]) == "not_tracking"
     assert ad.t1_outcome(s, s, status_s="completed", status_f="completed")["T1_pass"]
 
 
@@ -323,11 +325,12 @@ def test_t3_compares_only_times_valid_in_both_runs():
     assert row["T3_times"] == pytest.approx(list(s.times[:10]))
     assert len(row["T3_eig_re_full"]) == 10
     none = ad.t3_signature(s, spectrum([-1.0] * 4, valid=np.zeros(n)))
-    assert (none["T3_n_times"], none["T3_excluded"], none["T3_pass"]) == (0, n, False)
+    assert (none["T3_n_times"], none["T3_excluded"], none["T3_pass"]) == (0, n, None)
     assert math.isnan(none["T3_shift"]) and none["T3_times"] == []
     traj = make_traj()
     row = pair(traj, traj, spectrum_f=spectrum([-1.0] * 4, valid=np.zeros(n)))
-    assert row["reason"] == ad.NO_VALID_TIME and not row["equivalent"]
+    assert row["reason"] == ad.too_few_times(0) and row["equivalent"] is None
+    assert row["adequate"] is None and row["verdict"] == "transfers_unchecked"
     assert not ad.t3_signature(s, None)["T3_pass"]
     with pytest.raises(ValueError, match="not at the same times"):
         ad.t3_signature(s, spectrum([-1.0] * 4, n=n - 1))
@@ -350,25 +353,24 @@ def test_canonical_times():
         ad.canonical_times(31.4, n=5)
 
 
-def test_t4_attractivity_and_internal_dynamics():
-    s = spectrum([-4.0, -2.0, -1.0, -1.0], internal=2e-3)
+def test_t4_attractivity():
+    s = spectrum([-4.0, -2.0, -1.0, -1.0])
     half = np.arange(ad.CANONICAL_TIMES) < 12
     # F's weakest eigenvalue crosses 0 at a time that is not valid: it does not count
     f = ad.RunSpectrum(times=s.times, eigenvalues=np.where(half[:, None], s.eigenvalues, 0.5 + 0j),
-                       internal_max_re=np.full(ad.CANONICAL_TIMES, 3e-3), valid=half)
+                       fold=np.full(ad.CANONICAL_TIMES, 3e-3), valid=half)
     row = ad.t4_attractivity(s, f)
     assert row["T4_max_re_simplified"] == -1.0 and row["T4_max_re_full"] == -1.0 and row["T4_pass"]
-    assert row["internal_max_re_simplified"] == 2e-3 and row["internal_max_re_full"] == 3e-3
     both = dict(valid=np.ones(ad.CANONICAL_TIMES, dtype=bool), times=s.times,
-                internal_max_re=s.internal_max_re)
+                fold=s.fold)
     f_all = ad.RunSpectrum(eigenvalues=np.where(half[:, None], s.eigenvalues, 0.5 + 0j), **both)
     assert ad.t4_attractivity(s, f_all)["T4_max_re_full"] == 0.5
     assert not ad.t4_attractivity(s, f_all)["T4_pass"]
     assert ad.t4_attractivity(f_all, f_all)["T4_pass"]  # unstable in both: same attractivity
     none = ad.t4_attractivity(s, None)
-    assert math.isnan(none["T4_max_re_full"]) and not none["T4_pass"]
+    assert math.isnan(none["T4_max_re_full"]) and none["T4_pass"] is None  # nothing compared
     with pytest.raises(ValueError, match="eigenvalues must have shape"):
-        ad.RunSpectrum(times=s.times, eigenvalues=np.zeros((3, 4)), internal_max_re=s.internal_max_re,
+        ad.RunSpectrum(times=s.times, eigenvalues=np.zeros((3, 4)), fold=s.fold,
                        valid=s.valid)
 
 
@@ -431,7 +433,7 @@ def test_short_trajectories_give_nan_and_false(n):
         assert math.isnan(row[key])
     assert not any(row[f"{c}_pass"] for c in ad.CHECKS)
     assert not any(row[f"B1_{ch}_pass"] or row[f"B3_{ch}_pass"] for ch in ad.ALL_CHANNELS)
-    assert not row["adequate"] and ad.NO_VALID_TIME in row["reason"]
+    assert row["adequate"] is False and ad.too_few_times(0) in row["reason"]
     assert tuple(row) == ad.PAIR_COLUMNS
     completed = pair(s, make_traj(), spectrum_s=None)
     assert math.isnan(completed["B1"]) and not completed["adequate"]

@@ -28,8 +28,12 @@ def test_null_check_simplified_against_itself_at_tighter_tolerance():
     assert row["T3_shift"] <= 1e-3
     assert row["T3_n_times"] == adequacy.CANONICAL_TIMES and row["T3_excluded"] == 0
     assert row["T4_max_re_simplified"] == pytest.approx(-1.0, abs=1e-6)
-    # the speed mode the design leaves alone: near 0, reported apart from the verdict
-    assert abs(row["internal_max_re_simplified"]) < 0.01
+    # the speed the design leaves alone is unstable on the tracking manifold (zero dynamics),
+    # reported apart from the verdict, and alike in both runs
+    assert 0.1 < row["zero_dynamics_max_simplified"] < 0.25
+    assert row["zero_dynamics_max_full"] == pytest.approx(row["zero_dynamics_max_simplified"], rel=1e-4)
+    assert row["transfer"] == "both_track" and row["verdict"] == "transfers"
+    assert row["performance_ratio"] == row["rms_error_full"] / row["rms_error_simplified"]
 
 
 def test_run_spectrum_on_the_output_samples():
@@ -106,8 +110,12 @@ def test_calibration_study_every_check_flips_once_along_cy_dm():
     for check in adequacy.CHECKS:
         flags = [p[f"{check}_pass"] for p in pairs]
         assert flags[0], check
-        assert all(a >= b for a, b in zip(flags, flags[1:])), (check, flags)
-        assert not flags[-1], check
+        # null (unknown) only where T3/T4 compared too few valid times
+        unknown = [p["T3_n_times"] < adequacy.MIN_EVIDENCE for p in pairs]
+        assert [f is None for f in flags] == (unknown if check in ("T3", "T4") else [False] * len(flags))
+        known = [f for f in flags if f is not None]
+        assert all(a >= b for a, b in zip(known, known[1:])), (check, flags)
+        assert known[-1] is False, check
     # the theta attractor of F weakens along the axis (median over the compared times)
     weakest = [np.median(np.array(p["T3_eig_re_full"])[:, -1]) for p in pairs[:8]]
     assert all(a > b for a, b in zip(weakest[1:], weakest)), weakest

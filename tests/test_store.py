@@ -57,8 +57,12 @@ def test_unit_of_known_columns():
     assert store.unit_of("aircraft.mass") == "kg"
     assert store.unit_of("engine.thrust") == "N"
     assert store.unit_of("max_abs_e_theta") == "rad"
-    assert store.unit_of("e_pitch_final") == "rad"
-    assert store.unit_of("e_q_max") == "rad/s"
+    assert store.unit_of("final_abs_e_pitch") == "rad"
+    assert store.unit_of("aircraft.CY_dm") == "1/rad"
+    assert store.unit_of("zero_dynamics_max") == "1/s" and store.unit_of("zero_dynamics_max_full") == "1/s"
+    assert store.unit_of("track_error_simplified") == "1" and store.unit_of("t_lost") == "s"
+    assert store.unit_of("verdict") is None and store.unit_of("outcome_full") is None
+    assert store.unit_of("e_q_max") is None  # not a column clfstudy writes: no unit guessed
     assert store.unit_of("frac_dm_limited") == "1"
     assert store.unit_of("B1_theta") == "1"
     assert store.unit_of("T4_max_re_full") == "1/s"
@@ -117,7 +121,7 @@ def test_units_round_trip_through_parquet(done):
     assert runs_units["t_final"] == "s"
     assert runs_units["wall_s"] == "s"
     assert runs_units["aircraft.mass"] == "kg"
-    assert runs_units["e_theta_max"] == "rad"
+    assert runs_units["max_abs_e_theta"] == "rad"
     assert "status" not in runs_units
     pairs_units = store.units(pq.read_schema(out / "pairs.parquet"))
     assert pairs_units["B1_theta"] == "1"

@@ -95,7 +95,16 @@ ONSET_TIMES = 24
 """At most this many limit onsets per run (the last valid sample before a limit becomes
 active) join the canonical times of a pair."""
 NO_VALID_TIME = "T3: no valid time"
-"""Added to a pair's ``reason`` when no time is valid in both runs (T3 then fails)."""
+"""Kept for readers of older tables: the reason v2 gave when no time was valid in both runs."""
+MIN_EVIDENCE = 8
+"""Fewest compared valid times on which T3 and T4 are judged; with fewer their pass flags are
+null (unknown) and the pair's ``reason`` says ``too few valid times (n)``."""
+
+
+def too_few_times(n: int) -> str:
+    """The ``reason`` part of a pair whose T3/T4 compared only ``n`` valid times."""
+    return f"T3/T4: too few valid times ({n})"
+
 
 OVERSHOOT_FRACTION = 0.05
 """T5: an overshoot is significant when its extreme |e| exceeds this fraction of the reference."""
@@ -110,6 +119,27 @@ _GRID_ATOL = 1e-9  # [s]; the two runs of a pair come from the same t_k = k * dt
 
 B3_SUFFIXES = ("", "_bias", "_variance", "_covariance")
 
+RUN_FIGURE_UNITS: dict[str, str] = {
+    "outcome": "",
+    "track_error": "1",
+    "rms_error": "1",
+    "t_lost": "s",
+    "t_first_limit": "s",
+    "nozzle_margin": "1",
+    "stabilizer_margin": "1",
+    "fold_margin": "1/s",
+    "zero_dynamics_max": "1/s",
+    "zero_dynamics_growth": "1",
+    "zero_dynamics_coverage": "1",
+}
+"""The v3 figures of one run (runs.parquet; ``<name>_simplified`` / ``<name>_full`` in
+pairs.parquet) and their units ("" for the text column ``outcome``)."""
+RUN_FIGURES = tuple(RUN_FIGURE_UNITS)
+
+PAIR_FIGURE_UNITS: dict[str, str] = {"transfer": "", "verdict": "", "performance_ratio": "1"}
+"""The v3 figures of a pair and their units."""
+
+
 T3_LIST_COLUMNS = ("T3_times", "T3_eig_re_simplified", "T3_eig_im_simplified",
                    "T3_eig_re_full", "T3_eig_im_full")
 """The T3 columns that hold lists (Arrow ``list<double>`` for the times, ``list<list<double>>``
@@ -121,13 +151,13 @@ PAIR_COLUMNS: tuple[str, ...] = (
     + ("B1", "B2")
     + tuple(f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in B3_SUFFIXES)
     + ("B4",)
-    + ("T1_outcome_simplified", "T1_outcome_full")
     + ("T2_V_final_simplified", "T2_V_final_full", "T2_decay_simplified", "T2_decay_full")
     + T3_LIST_COLUMNS
     + ("T3_shift", "T3_margin_simplified", "T3_margin_full", "T3_n_times", "T3_excluded")
     + ("T4_max_re_simplified", "T4_max_re_full")
     + ("T5_overshoots_simplified", "T5_overshoots_full")
-    + ("internal_max_re_simplified", "internal_max_re_full")
+    + tuple(f"{fig}_{model}" for fig in RUN_FIGURES for model in MODELS)
+    + ("transfer", "verdict", "performance_ratio")
     + tuple(f"{check}_pass" for check in CHECKS)
     + tuple(f"B1_{ch}_pass" for ch in ALL_CHANNELS)
     + tuple(f"B3_{ch}_pass" for ch in ALL_CHANNELS)
@@ -135,10 +165,40 @@ PAIR_COLUMNS: tuple[str, ...] = (
 )
 """The keys of :func:`compare_pair`'s row, in column order.  ``B1_<ch>_pass`` and
 ``B3_<ch>_pass`` are each channel's own flags (internal and control channels included),
-whether or not it is a verdict channel."""
+whether or not it is a verdict channel.  ``T3_pass``, ``T4_pass``, ``equivalent`` and
+``adequate`` may be null (unknown: too few valid times)."""
+
+NULLABLE_FLAGS = ("T3_pass", "T4_pass", "equivalent", "adequate")
+"""The boolean pair columns that may be null (unknown)."""
 
 TRACKING = "tracking"
 NOT_TRACKING = "not_tracking"
+"""T1's class of a run that is not tracking (lost, diverged or failed alike)."""
+
+
+def _pair_units() -> dict[str, str]:
+    units: dict[str, str] = {}
+    for ch in ALL_CHANNELS:
+        units[f"B1_{ch}"] = "1"
+        for suffix in B3_SUFFIXES:
+            units[f"B3_{ch}{suffix}"] = "1"
+    units.update({"B1": "1", "B2": "1", "B4": "1", "T3_times": "s", "T3_shift": "1/s",
+                  "T3_n_times": "1", "T3_excluded": "1"})
+    for model in MODELS:
+        units.update({f"T2_V_final_{model}": "1", f"T2_decay_{model}": "1/s",
+                      f"T3_eig_re_{model}": "1/s", f"T3_eig_im_{model}": "1/s",
+                      f"T3_margin_{model}": "1/s", f"T4_max_re_{model}": "1/s",
+                      f"T5_overshoots_{model}": "1"})
+        units.update({f"{fig}_{model}": unit for fig, unit in RUN_FIGURE_UNITS.items() if unit})
+    units.update({name: unit for name, unit in PAIR_FIGURE_UNITS.items() if unit})
+    units.update({name: "bool" for name in PAIR_COLUMNS if name.endswith("_pass")})
+    units.update({"bounded": "bool", "equivalent": "bool", "adequate": "bool"})
+    return units
+
+
+PAIR_UNITS: dict[str, str] = _pair_units()
+"""Unit of every numeric and boolean column of :data:`PAIR_COLUMNS` ("1": dimensionless,
+tolerance units for the B figures; "bool" for the flags)."""
 
 
 # --------------------------------------------------------------------------- #

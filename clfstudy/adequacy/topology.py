@@ -11,7 +11,7 @@ from numba import njit
 from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 from clfstudy.trajectory import MODELS
 
-from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, FINAL_WINDOW_FRACTION, MIN_SAMPLES,
+from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, FINAL_WINDOW_FRACTION, MIN_EVIDENCE, MIN_SAMPLES,
                      NOT_TRACKING, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK,
                      TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR, check_status, run_columns,
                      is_within, si_tolerances)
@@ -80,8 +80,9 @@ def t1_outcome(
     Returns
     -------
     dict
-        ``T1_outcome_simplified``, ``T1_outcome_full`` (str) and ``T1_pass``: same class
-        and same status (both completed, or both stopped with the same status).
+        ``T1_pass``: the same class (:func:`tracking_outcome`) and the same status (both
+        completed, or both stopped with the same status).  The runs' own classes are the
+        pair's ``outcome_simplified`` / ``outcome_full`` (:mod:`.outcome`).
     """
     tol = si_tolerances(tolerances)
     check_status(status_s, MODELS[0])
@@ -94,11 +95,7 @@ def t1_outcome(
     kw = dict(t_start=t_start, t_end=t_end, tol_theta=tol["theta"], tol_pitch=tol["pitch"])
     out_s = tracking_outcome(cs, status=status_s, **kw)
     out_f = tracking_outcome(cf, status=status_f, **kw)
-    return {
-        "T1_outcome_simplified": out_s,
-        "T1_outcome_full": out_f,
-        "T1_pass": bool(out_s == out_f and status_s == status_f),
-    }
+    return {"T1_pass": bool(out_s == out_f and status_s == status_f)}
 
 
 def lyapunov_figures(cols: Mapping[str, np.ndarray], *, tol_theta: float, tol_pitch: float):
@@ -204,22 +201,29 @@ class RunSpectrum:
         The times [s] (output samples); the same for both runs of a pair.
     eigenvalues : ndarray of complex (n, 4)
         Eigenvalues of J_e [1/s] sorted by real part; NaN rows where not valid.
-    internal_max_re : ndarray (n,)
-        Largest real part of the (v, h) Jacobian's eigenvalues [1/s]; NaN where not valid.
+    fold : ndarray (n,)
+        F_alpha, the derivative of the residual of (5) in alpha at phi [1/s] (0 at the fold,
+        where phi ceases to exist); NaN where not valid.
     valid : ndarray of bool (n,)
         Reached by the run, phi feasible and no limit active.
+    zero_dynamics : ndarray (n,), optional
+        The zero-dynamics eigenvalue of the speed, lambda_zd [1/s]
+        (:func:`clfstudy.zerodyn.zero_dynamics_at`); NaN where undefined.
     """
 
     times: np.ndarray
     eigenvalues: np.ndarray
-    internal_max_re: np.ndarray
+    fold: np.ndarray
     valid: np.ndarray
+    zero_dynamics: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.times)
         shapes = {"eigenvalues": (np.shape(self.eigenvalues), (n, 4)),
-                  "internal_max_re": (np.shape(self.internal_max_re), (n,)),
+                  "fold": (np.shape(self.fold), (n,)),
                   "valid": (np.shape(self.valid), (n,))}
+        if self.zero_dynamics is not None:
+            shapes["zero_dynamics"] = (np.shape(self.zero_dynamics), (n,))
         for name, (got, want) in shapes.items():
             if got != want:
                 raise ValueError(f"RunSpectrum.{name} must have shape {want} for {n} times, got {got}")
@@ -272,8 +276,9 @@ def t3_signature(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None,
         [1/s]); ``T3_shift`` (max over compared times of ``max_i |lambda_F,i - lambda_S,i|``
         [1/s]); ``T3_margin_simplified``, ``T3_margin_full`` (min over compared times of
         ``min_i |Re lambda_i|`` [1/s]); ``T3_n_times`` (compared), ``T3_excluded`` (planned
-        times not valid in one of the runs); ``T3_pass``: at least one compared time and
-        equal counts at each.  The figures are NaN without a compared time.
+        times not valid in one of the runs); ``T3_pass``: equal counts at each compared time,
+        null (unknown) with fewer than :data:`MIN_EVIDENCE` compared times.  The figures are
+        NaN without a compared time.
     """
     if spectrum_s is not None and spectrum_f is not None:
         if not np.array_equal(spectrum_s.times, spectrum_f.times):
@@ -300,7 +305,7 @@ def t3_signature(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None,
         ok = bool(np.array_equal(signature_counts(ls, eta=eta), signature_counts(lf, eta=eta)))
     out["T3_n_times"] = n
     out["T3_excluded"] = int(planned - n)
-    out["T3_pass"] = ok
+    out["T3_pass"] = ok if n >= MIN_EVIDENCE else None
     return out
 
 
@@ -309,26 +314,25 @@ def _max_over_valid(values: np.ndarray, valid: np.ndarray) -> float:
 
 
 def t4_attractivity(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None) -> dict:
-    """T4, the same attractivity of the cascade, and the internal dynamics of each run.
+    """T4, the same attractivity of the cascade.
 
     Returns
     -------
     dict
         ``T4_max_re_simplified``, ``T4_max_re_full``: the largest real part of J_e's
         eigenvalues over the valid times of that run [1/s] (NaN without a valid time);
-        ``T4_pass`` when both are finite and both < 0 or both >= 0.
-        ``internal_max_re_simplified``, ``internal_max_re_full``: the largest real part of
-        the (v, h) Jacobian's eigenvalues over the same times [1/s] (reported, not judged).
+        ``T4_pass`` when both are finite and both < 0 or both >= 0; null (unknown) when
+        fewer than :data:`MIN_EVIDENCE` times are valid in both runs.
     """
     out: dict = {}
     for model, spec in ((MODELS[0], spectrum_s), (MODELS[1], spectrum_f)):
-        if spec is None:
-            out[f"T4_max_re_{model}"] = out[f"internal_max_re_{model}"] = math.nan
-            continue
-        out[f"T4_max_re_{model}"] = _max_over_valid(spec.eigenvalues.real.max(axis=1), spec.valid)
-        out[f"internal_max_re_{model}"] = _max_over_valid(spec.internal_max_re, spec.valid)
+        out[f"T4_max_re_{model}"] = (math.nan if spec is None else
+                                     _max_over_valid(spec.eigenvalues.real.max(axis=1), spec.valid))
     s, f = out[f"T4_max_re_{MODELS[0]}"], out[f"T4_max_re_{MODELS[1]}"]
-    out["T4_pass"] = bool(math.isfinite(s) and math.isfinite(f) and (s < 0.0) == (f < 0.0))
+    compared = (int((spectrum_s.valid & spectrum_f.valid).sum())
+                if spectrum_s is not None and spectrum_f is not None else 0)
+    out["T4_pass"] = (bool(math.isfinite(s) and math.isfinite(f) and (s < 0.0) == (f < 0.0))
+                      if compared >= MIN_EVIDENCE else None)
     return out
 
 

@@ -48,53 +48,35 @@ UNITS_KEY = b"units"
 
 
 # --------------------------------------------------------------------------- units
-# Inputs (dotted case-tree names) and run/pair figures whose unit is fixed.
-# (The inputs' units come from the leaf table: :func:`clfstudy.inputs.input_units`.)
+# Every unit is declared where its column is computed: the inputs in the leaf table
+# (:func:`clfstudy.inputs.input_units`), the trajectory columns in
+# :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`, the run figures in
+# :data:`clfstudy.pipeline.RUN_SUMMARY_UNITS`, the pair figures in
+# :data:`clfstudy.adequacy.PAIR_UNITS`; here only the columns the store and the study
+# searches add.
 _EXACT_UNITS: dict[str, str] = {
-    "t_final": "s", "wall_s": "s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1",
-    "B2": "1", "B4": "1",
-    "T3_times": "s", "T3_shift": "1/s", "T3_n_times": "1", "T3_excluded": "1",
     # boundary refinement and sensitivity (lo, hi, width, tolerance: the unit in `axis_unit`)
     "refine_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
 }
-# (pattern, unit), first match wins; for figures whose exact name the pipeline chooses.
-_PATTERN_UNITS: tuple[tuple[re.Pattern, str], ...] = tuple((re.compile(p), u) for p, u in (
-    (r"_pass$", "bool"),
-    (r"^(bounded|equivalent|adequate)$", "bool"),
-    (r"^B1(_|$)", "1"),                       # tolerance units
-    (r"^B3_", "1"),
-    (r"^T2_V_", "1"),                         # V in tolerance units
-    (r"^T2_decay_", "1/s"),
-    (r"^T3_(eig_(re|im)|margin)_", "1/s"),  # canonical eigenvalues and their distance to 0
-    (r"^(T4|internal)_max_re_", "1/s"),
-    (r"^T5_overshoots_", "1"),
-    (r"(^|_)(frac|fraction)(_|$)", "1"),
-    (r"(^|_)wall(_s)?(_|$)", "s"),
-    (r"(^|_)e_q(_|$)", "rad/s"),
-    (r"(^|_)e_(theta|pitch|alpha)(_|$)", "rad"),
-))
 
 
 def unit_of(column: str) -> str | None:
     """The unit of a column of runs, pairs or trajectories, or ``None`` when unknown.
 
     Trajectory columns take theirs from :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`.
-    ``"1"`` marks a dimensionless number (tolerance units for the adequacy figures).
+    ``"1"`` marks a dimensionless number (tolerance units for the adequacy figures),
+    ``"bool"`` a flag; text columns have none.
     """
     if column in TRAJECTORY_COLUMNS:
         return TRAJECTORY_COLUMNS[column]
-    inputs = _input_units()
-    if column in inputs:
-        return inputs[column]
-    if column in _EXACT_UNITS:
-        return _EXACT_UNITS[column]
-    for pattern, unit in _PATTERN_UNITS:
-        if pattern.search(column):
-            return unit
+    for table in (_input_units(), _figure_units(), _EXACT_UNITS):
+        if column in table:
+            return table[column]
     return None
 
 
 _INPUT_UNITS: dict[str, str] | None = None
+_FIGURE_UNITS: dict[str, str] | None = None
 
 
 def _input_units() -> dict[str, str]:
@@ -104,6 +86,16 @@ def _input_units() -> dict[str, str]:
 
         _INPUT_UNITS = input_units()
     return _INPUT_UNITS
+
+
+def _figure_units() -> dict[str, str]:
+    global _FIGURE_UNITS
+    if _FIGURE_UNITS is None:
+        from ..adequacy import PAIR_UNITS
+        from ..pipeline import RUN_SUMMARY_UNITS
+
+        _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS}
+    return _FIGURE_UNITS
 
 
 def with_units(table: pa.Table) -> pa.Table:
@@ -302,7 +294,8 @@ _EXACT_TYPES: dict[str, pa.DataType] = {
 _PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
     (re.compile(p), t) for p, t in (
         (r"^(status|message|reason)_", pa.string()),
-        (r"^T1_outcome", pa.string()),
+        (r"^outcome_", pa.string()),
+        (r"^(transfer|verdict)$", pa.string()),
         (r"_pass$", pa.bool_()),
         (r"^(bounded|equivalent|adequate)$", pa.bool_()),
     ))

@@ -1,0 +1,215 @@
+"""The zero dynamics of the speed: how the speed moves while the design holds the tracking manifold.
+
+The design controls theta and pitch, not the speed.  On the tracking manifold ``{e = 0}``
+the state at ``(t, v, h)`` is fixed: ``theta = theta_r(t)``, ``alpha* = pitch_ref -
+theta_r(t)``, ``q = 0``, and the two controls that keep the manifold invariant solve two
+equations of the model being judged (its plant parameters, still air):
+
+* its theta equation with ``theta' = theta_r'(t)``:
+  ``A2(t, v, theta_r, alpha*, dP, h, dm) = theta_r'(t)`` (the simplified model has no
+  ``dm`` term in A2);
+* ``q' = 0``: the pitching moment is zero (its ``Cm_q`` term is zero since ``q = 0``), which
+  is linear in ``dm``: ``dm*(dP) = -(P (y_P + x_P sin dP) / (0.5 rho v^2 S l)
+  + Cm_alpha sin 2 alpha*) / Cm_dm``.
+
+Substituting ``dm*(dP)`` leaves one equation in ``dP``, solved by bracketing on
+``[-dP_max, dP_max]`` (the root nearest a guess, the run's own ``dP``) and bisection to
+round-off.  The speed then obeys ``v' = A1(t, v, theta_r, alpha*, dP*, h, dm*)``, and the
+zero-dynamics eigenvalue is ``lambda_zd = d v' / d v`` along the manifold (``dP*`` and
+``dm*`` re-solved at ``v +- dv``; central difference, :data:`SPEED_STEP`).  It is NaN where
+the manifold controls have no solution within the limits (``|dP*| <= dP_max``,
+``|dm*| <= dm_max``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+from numba import njit
+
+from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
+from .aircraft import CaseParams
+from .control import theta_ref
+from .model import (CHORD, CM_A, CM_DM, DM_MAX, DP_MAX, MASS, MODEL_CY_DM, PITCH_REF, RHO_SCALE, S,
+                    CY_A, CY_DM_PLANT, CX0, K, THRUST, XP, YP, density, param_vector, path_rates,
+                    set_thrust, thrust_at)
+
+__all__ = ["zero_dynamics", "zero_dynamics_at", "SPEED_STEP", "SCAN_POINTS"]
+
+SPEED_STEP = 1e-3
+"""Central-difference step of ``d v' / d v`` [m/s].  The manifold controls are solved to
+round-off (about 1e-16 rad), so the difference quotient's round-off is about 1e-12 1/s; its
+truncation error is of order ``SPEED_STEP^2`` times the third derivative, far below that."""
+SCAN_POINTS = 64
+"""Sub-intervals of ``[-dP_max, dP_max]`` scanned for a sign change of the theta equation."""
+_BISECTIONS = 80
+
+
+@njit(**KERNEL_OPTIONS)
+def _manifold_residual(dP, t, v, h, p, rho):
+    # theta' - theta_r' on the manifold with dm = dm*(dP); returns (residual, dm*, v')
+    th_r, th_r1, _ = theta_ref(t, p)
+    alpha = p[PITCH_REF] - th_r
+    P = p[THRUST]
+    s2a = math.sin(2.0 * alpha)
+    qsl = 0.5 * rho * v * v * p[S] * p[CHORD]
+    dm = -(P * (p[YP] + p[XP] * math.sin(dP)) / qsl + p[CM_A] * s2a) / p[CM_DM]
+    dv, dtheta = path_rates(v, th_r, alpha, dP, rho, p[MASS], P, p[S], p[CY_A], p[CY_DM_PLANT], dm, s2a,
+                            p[CX0], p[K])
+    return dtheta - th_r1, dm, dv
+
+
+@njit(**KERNEL_OPTIONS)
+def _manifold_speed_rate(t, v, h, p, guess):
+    # v' on the manifold at (t, v, h) and dP*; NaN when the controls leave the limits
+    rho = density(h, p[RHO_SCALE])
+    lo_end, hi_end = -p[DP_MAX], p[DP_MAX]
+    best_lo, best_hi, best_dist = math.nan, math.nan, math.inf
+    step = (hi_end - lo_end) / SCAN_POINTS
+    a = lo_end
+    fa = _manifold_residual(a, t, v, h, p, rho)[0]
+    for k in range(1, SCAN_POINTS + 1):
+        b = lo_end + k * step
+        fb = _manifold_residual(b, t, v, h, p, rho)[0]
+        if fa == 0.0 or fa * fb < 0.0 or (k == SCAN_POINTS and fb == 0.0):
+            mid = 0.5 * (a + b)
+            dist = abs(mid - guess)
+            if dist < best_dist:
+                best_lo, best_hi, best_dist = a, b, dist
+        a, fa = b, fb
+    if not math.isfinite(best_dist):
+        return math.nan, math.nan
+    lo, hi = best_lo, best_hi
+    f_lo = _manifold_residual(lo, t, v, h, p, rho)[0]
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        f_mid = _manifold_residual(mid, t, v, h, p, rho)[0]
+        if f_mid == 0.0:
+            lo = hi = mid
+            break
+        if (f_mid < 0.0) == (f_lo < 0.0):
+            lo, f_lo = mid, f_mid
+        else:
+            hi = mid
+    dP = 0.5 * (lo + hi)
+    _, dm, dv = _manifold_residual(dP, t, v, h, p, rho)
+    if abs(dm) > p[DM_MAX]:
+        return math.nan, dP
+    return dv, dP
+
+
+@njit(**KERNEL_OPTIONS)
+def _zero_dynamics_kernel(p0, seg_t, seg_P, t, v, h, guess, dv_step, out):
+    p = p0.copy()
+    for k in range(t.shape[0]):
+        out[k] = math.nan
+        if not (math.isfinite(t[k]) and math.isfinite(v[k]) and math.isfinite(h[k])):
+            continue
+        set_thrust(p, thrust_at(t[k], seg_t, seg_P))
+        g = guess[k] if math.isfinite(guess[k]) else 0.0
+        base, dP = _manifold_speed_rate(t[k], v[k], h[k], p, g)
+        if not math.isfinite(base):
+            continue
+        up, _ = _manifold_speed_rate(t[k], v[k] + dv_step, h[k], p, dP)
+        down, _ = _manifold_speed_rate(t[k], v[k] - dv_step, h[k], p, dP)
+        out[k] = (up - down) / (2.0 * dv_step)
+
+
+def zero_dynamics_at(params: CaseParams, model: str, t: np.ndarray, v: np.ndarray, h: np.ndarray,
+                     dP_guess: np.ndarray | None = None) -> np.ndarray:
+    """``lambda_zd = d v' / d v`` on the tracking manifold at given ``(t, v, h)``.
+
+    Parameters
+    ----------
+    params : CaseParams
+    model : {"simplified", "full"}
+        The model being judged (its plant parameters).
+    t, v, h : ndarray (n,)
+        Times [s], speeds [m/s] and altitudes [m] (a run's own, typically).
+    dP_guess : ndarray (n,), optional
+        Nozzle deflection [rad] near which the manifold's ``dP*`` is sought (a run's own
+        ``dP``); default 0.
+
+    Returns
+    -------
+    ndarray (n,)
+        lambda_zd [1/s]; NaN where the manifold controls have no solution within the limits.
+    """
+    from .engine import schedule_arrays  # the engine imports nothing from here
+
+    if model not in MODEL_CY_DM:
+        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
+    t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+    v = np.ascontiguousarray(v, dtype=float).reshape(-1)
+    h = np.ascontiguousarray(h, dtype=float).reshape(-1)
+    guess = (np.zeros(len(t)) if dP_guess is None
+             else np.ascontiguousarray(dP_guess, dtype=float).reshape(-1))
+    if not len(t) == len(v) == len(h) == len(guess):
+        raise ValueError(f"t, v, h and dP_guess must have one length, got {len(t)}, {len(v)}, "
+                         f"{len(h)}, {len(guess)}")
+    out = np.full(len(t), np.nan)
+    if len(t):
+        seg_t, seg_P = schedule_arrays(params)
+        _zero_dynamics_kernel(param_vector(params, model), seg_t, seg_P, t, v, h, guess,
+                              SPEED_STEP, out)
+    return out
+
+
+def zero_dynamics(case: Mapping | CaseParams | None, model: str,
+                  times: Sequence[float] | np.ndarray) -> np.ndarray:
+    """The zero-dynamics eigenvalue of the speed along one simulated closed loop.
+
+    The case is simulated (its own tolerances and thrust schedule) up to the last time
+    asked for, and ``lambda_zd(t) = d v' / d v`` on the tracking manifold is evaluated at
+    the run's own ``(t, v(t), h(t))`` (see the module docstring for the construction).
+    ``exp(integral of lambda_zd dt)`` is the factor by which the design multiplies a speed
+    error over that time.
+
+    Parameters
+    ----------
+    case : mapping or CaseParams or None
+        A (partial) case tree merged over the nominal case, or a resolved
+        :class:`CaseParams`; None is the nominal case.
+    model : {"simplified", "full"}
+    times : sequence of float
+        Times [s], each in ``[0, t_end]`` of the case; any order, repeats allowed.
+
+    Returns
+    -------
+    ndarray of float, shape (len(times),)
+        lambda_zd [1/s]; NaN where the manifold controls have no solution within the limits,
+        or the run stopped before the time.
+
+    Raises
+    ------
+    ValueError
+        For an unknown model, or a time that is not finite or outside ``[0, t_end]``.
+    """
+    from .control import initial_state
+    from .engine import as_params, flow
+
+    if model not in MODEL_CY_DM:
+        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
+    params = as_params(case)
+    t = np.asarray(times, dtype=float).reshape(-1)
+    bad = ~np.isfinite(t) | (t < 0.0) | (t > params.t_end)
+    if bad.any():
+        raise ValueError(f"times must be finite and within [0, t_end = {params.t_end:g}] s; "
+                         f"got {float(t[bad][0]):g}")
+    out = np.full(len(t), np.nan)
+    if not len(t):
+        return out
+    grid, inverse = np.unique(t, return_inverse=True)
+    t_out = grid if grid[0] == 0.0 else np.concatenate([[0.0], grid])
+    Y, result = flow(params, model, initial_state(params), t_out, rtol=params.rtol, atol=params.atol)
+    first = len(t_out) - len(grid)
+    reached = np.arange(len(grid)) + first < result.n_filled
+    lam = np.full(len(grid), np.nan)
+    if reached.any():
+        rows = Y[np.flatnonzero(reached) + first]
+        lam[reached] = zero_dynamics_at(params, model, grid[reached], rows[:, 0], rows[:, 4], rows[:, 5])
+    out[:] = lam[inverse]
+    return out
