@@ -14,7 +14,8 @@ the study file, and is the function the command line calls):
   ``.trajectories(...)``, pandas frames with ``attrs["units"]``).
 
 and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
-along a simulated run (the figures of the adequacy checks T3 and T4).
+along a simulated run (the figures of the adequacy checks T3 and T4), and
+:func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run.
 
 Modules, in the order the data flow through them (YAML -> cases -> runs -> Parquet ->
 metrics -> report); each imports only modules above it, except the lazy imports of the
@@ -32,6 +33,7 @@ entry points:
 * :mod:`.control` — phi, laws (10) and (12), the limits, the trim;
 * :mod:`.engine` — the compiled integrator and the run loop;
 * :mod:`.canonical` — the canonical error dynamics' Jacobian along a run;
+* :mod:`.zerodyn` — the zero dynamics of the speed on the tracking manifold;
 * :mod:`.reference` — the same equations through SciPy (an independent check);
 * :mod:`.adequacy` — the metrics of a pair of trajectories;
 * :mod:`.pipeline` — one case: both runs, their rows, the pair's metrics;
@@ -71,7 +73,8 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .study import Study
     from .trajectory import RunResult
 
-__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum", "dryden"]
+__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum",
+           "zero_dynamics", "dryden"]
 
 
 def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
@@ -261,6 +264,46 @@ def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,
 
     tree = case if isinstance(case, _CaseParams) else check_case(case)
     return _canonical_spectrum(tree, model, times)
+
+
+def zero_dynamics(case: Mapping[str, Any] | CaseParams | None, model: str,
+                  times: Sequence[float] | np.ndarray) -> np.ndarray:
+    """The zero-dynamics eigenvalue of the speed, ``lambda_zd = d v' / d v`` on the tracking
+    manifold, along one simulated closed loop at ``times``.
+
+    On the manifold ``{e = 0}`` (theta on its reference, pitch held, q = 0) the controls that
+    keep it invariant are solved from the model's own theta and pitch-moment equations, and
+    the speed obeys ``v' = A1`` with them; ``exp(integral of lambda_zd dt)`` is how much the
+    design multiplies a speed error over that time.
+
+    Parameters
+    ----------
+    case : mapping, CaseParams or None
+        As :func:`simulate` takes it (a partial case tree over the nominal, validated).
+    model : {"simplified", "full"}
+    times : sequence of float
+        Times [s] within ``[0, t_end]`` of the case.
+
+    Returns
+    -------
+    numpy.ndarray of float, shape (len(times),)
+        lambda_zd [1/s], evaluated at the run's own ``(t, v(t), h(t))``; NaN where the
+        manifold controls have no solution within the limits, or the run stopped before
+        the time.  See :func:`clfstudy.zerodyn.zero_dynamics`.
+
+    Examples
+    --------
+    >>> import clfstudy
+    >>> lam = clfstudy.zero_dynamics(None, "simplified", [1.0, 15.0])
+    >>> bool((lam > 0).all())  # the speed is unstable on the manifold of the nominal case
+    True
+    """
+    from .aircraft import CaseParams as _CaseParams
+    from .study import check_case
+    from .zerodyn import zero_dynamics as _zero_dynamics
+
+    tree = case if isinstance(case, _CaseParams) else check_case(case)
+    return _zero_dynamics(tree, model, times)
 
 
 def dryden(t: Sequence[float] | np.ndarray, *, V: float, h: float, sigma_u: float | None = None,
