@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 __all__ = ["BLOCKS", "study_keys_table", "case_tree_table", "trajectory_table", "runs_table",
-           "render", "update"]
+           "pairs_verdict_table", "render", "update"]
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
@@ -47,7 +47,24 @@ RUN_MEANINGS = {
     "frac_dm_limited": "fraction of the samples with dm limited",
     "frac_dP_limited": "fraction of the samples with dP limited",
     "frac_infeasible": "fraction of the samples with phi infeasible",
-    "outcome": "tracking, not_tracking (a completed run, classified as T1 does) or stopped",
+    "outcome": "tracking (completed, and the tracking error within the tolerances after the first "
+               "10 % of the horizon), lost (completed, not tracking), diverged (stopped at the "
+               "envelope) or failed (solver_failed or error)",
+    "track_error": "max over t >= 10 % of the horizon of max(|e_theta| / tol_theta, "
+                   "|e_pitch| / tol_pitch): the figure behind `outcome` (<= 1: tracking)",
+    "rms_error": "the RMS of the same quantity over the same window",
+    "t_lost": "the first time after 10 % of the horizon when it exceeds 1 (null while tracking; "
+              "horizon-free)",
+    "t_first_limit": "first time any limit is active (dm, dP position, dP rate); null if none",
+    "nozzle_margin": "min over t of 1 - |dP| / dP_max (0 at the limit)",
+    "stabilizer_margin": "min over t of 1 - |dm| / dm_max (0 at the limit)",
+    "fold_margin": "min over the valid canonical times of F_alpha, the slope of the residual of (5) "
+                   "in alpha at phi (0 at the fold, where phi ceases to exist)",
+    "zero_dynamics_max": "max over the valid canonical times of lambda_zd, the speed's eigenvalue on "
+                         "the tracking manifold (`clfstudy.zero_dynamics`; > 0: unstable)",
+    "zero_dynamics_growth": "exp(integral of lambda_zd) over the run's valid times (48 evenly spaced "
+                            "samples): the factor by which the design multiplies a speed error",
+    "zero_dynamics_coverage": "the share of the horizon the growth integral covers",
     "kernel_hash": "the kernel code that computed the run (`clfstudy.version.kernel_hash`)",
     "metric_hash": "the metric code that computed the row (`clfstudy.version.metric_hash`)",
 }
@@ -105,7 +122,8 @@ def study_keys_table() -> str:
         "refine": ("none", "`target` (a name or a list: " + ", ".join(f"`{t}`" for t in _targets())
                            + "), `axes` (numeric grid axes), `tolerance` (axis -> bracket width > 0, "
                              "the axis's unit), `max_cases` (> 0); see Boundary refinement"),
-        "sensitivity": ("none", "`outputs` (run figures with the model as suffix, numeric pair "
+        "sensitivity": ("none", "`outputs` (run figures with the model as suffix, e.g. "
+                                "`track_error_full`, `zero_dynamics_max_simplified`, numeric pair "
                                 "columns); needs `sample.method` sobol or morris; see Sensitivity"),
     }
     lines = [_row("key", "default", "what"), _row("---", "---", "---")]
@@ -185,12 +203,44 @@ def runs_table() -> str:
     return "\n".join(lines)
 
 
+PAIR_MEANINGS = {
+    "transfer": "both_track, hazard (S tracks, F does not), conservative (F tracks, S does not), "
+                "neither, or failed (a run failed)",
+    "verdict": "transfers (both track, adequate), transfers_differs (both track, not adequate), "
+               "transfers_unchecked (both track, adequacy unknown), hazard, conservative, "
+               "fails_on_both, failed_run",
+    "performance_ratio": "rms_error_full / rms_error_simplified (null when S's is 0)",
+    "T3_pass": "T3 passed; null (unknown) with fewer than 8 compared valid times",
+    "T4_pass": "T4 passed; null (unknown) with fewer than 8 compared valid times",
+    "equivalent": "T1 and ... and T5 (null when a check is unknown and none failed)",
+    "adequate": "bounded and equivalent (null when unknown)",
+}
+
+
+def pairs_verdict_table() -> str:
+    """The v3 columns of pairs.parquet: each run figure per model, the transfer and the verdict."""
+    from .adequacy import RUN_FIGURES
+    from .trajectory import MODELS
+    from .store.tables import column_type, unit_of
+
+    lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
+    names = [(f"{fig}_{MODELS[0]}`, `{fig}_{MODELS[1]}", f"{fig}_{MODELS[1]}",
+              f"the run's `{fig}` (runs.parquet)") for fig in RUN_FIGURES]
+    names += [(name, name, meaning) for name, meaning in PAIR_MEANINGS.items()]
+    for shown, name, meaning in names:
+        kind = column_type(name)
+        lines.append(_row(f"`{shown}`", unit_of(name) or "-", str(kind) if kind is not None else "double",
+                          meaning))
+    return "\n".join(lines)
+
+
 BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "study-keys": ("study-file.md", study_keys_table),
     "case-tree": ("study-file.md", case_tree_table),
     "refine-targets": ("study-file.md", refine_targets_table),
     "trajectories": ("results.md", trajectory_table),
     "runs": ("results.md", runs_table),
+    "pairs-verdict": ("results.md", pairs_verdict_table),
 }
 """Generated block name -> (page in docs/, generator)."""
 

@@ -1,9 +1,9 @@
-"""Boundary refinement: where a yes/no figure of the cases changes along a grid axis.
+"""Boundary refinement: where a yes/no figure or a class of the cases changes along a grid axis.
 
 A study with a ``refine`` block runs its grid first.  Then, along every refine axis, each
 *line* of the grid (the grid cases that differ in that axis only) is searched for
 neighbouring cases whose target differs (e.g. the full model tracks at one thrust and not at
-the next); the interval between them is bisected until it is narrower than the axis's
+the next, or the pair's verdict is ``transfers`` at one and ``hazard`` at the next); the interval between them is bisected until it is narrower than the axis's
 tolerance.  Each new point is an ordinary case (a grid case's tree with the axis value
 changed, the study's id rule), run in rounds: round ``k`` holds the midpoints of every
 bracket still too wide after round ``k - 1``.
@@ -26,9 +26,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import pandas as pd
 
+from .adequacy import TRANSFERS, VERDICTS
 from .trajectory import MODELS
 
-__all__ = ["TARGETS", "Target", "RefineSpec", "check_refine", "target_values", "next_round",
+__all__ = ["TARGETS", "TARGET_PAIRS_COLUMNS", "TARGET_RUNS_COLUMNS", "Target", "RefineSpec", "check_refine", "target_values", "next_round",
            "boundary_rows", "line_key", "max_cases_per_crossing", "BOUNDARY_COLUMNS"]
 
 REFINE_KEYS = ("target", "axes", "tolerance", "max_cases")
@@ -36,27 +37,31 @@ REFINE_KEYS = ("target", "axes", "tolerance", "max_cases")
 
 @dataclass(frozen=True)
 class Target:
-    """One refine target: a yes/no figure of a case, read from the stored tables.
+    """One refine target: a yes/no figure or a class of a case, read from the stored tables.
 
     Attributes
     ----------
     description : str
-        What "yes" means (documentation and messages).
+        What "yes" means, or what the classes are (documentation and messages).
     models : tuple of str
         The models the study must run for the figure to exist.
     read : callable
-        ``read(runs, pairs) -> pandas.Series`` of bool indexed by ``case_id``
-        (``runs``, ``pairs``: DataFrames with the columns named in the description).
+        ``read(runs, pairs) -> pandas.Series`` indexed by ``case_id``, of bool (a flag) or
+        of str (a class) (``runs``, ``pairs``: DataFrames with the columns named in
+        :data:`TARGET_PAIRS_COLUMNS` and :data:`TARGET_RUNS_COLUMNS`).
+    classes : tuple of str
+        The values of a class target (empty for a flag).
     """
 
     description: str
     models: tuple
     read: Callable[[pd.DataFrame, pd.DataFrame | None], pd.Series]
+    classes: tuple = ()
 
 
 def _tracking(model: str) -> Callable:
     def read(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.Series:
-        return pd.Series((pairs[f"T1_outcome_{model}"] == "tracking").to_numpy(),
+        return pd.Series((pairs[f"outcome_{model}"].astype(object) == "tracking").to_numpy(dtype=bool),
                          index=pairs["case_id"].to_numpy())
     return read
 
@@ -70,25 +75,42 @@ def _completed(model: str) -> Callable:
 
 def _verdict(column: str) -> Callable:
     def read(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.Series:
-        values = pairs[column].astype("boolean").fillna(False).astype(bool)
+        values = pairs[column].astype("boolean").fillna(False).astype(bool)  # null (unknown): not
         return pd.Series(values.to_numpy(), index=pairs["case_id"].to_numpy())
     return read
 
 
+def _class(column: str) -> Callable:
+    def read(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.Series:
+        return pd.Series([str(v) for v in pairs[column].astype(object)], index=pairs["case_id"].to_numpy(),
+                         dtype=object)
+    return read
+
+
 TARGETS: dict[str, Target] = {
-    **{f"tracking_{m}": Target(f"the {m} model tracks the reference (T1's class `tracking`: "
+    **{f"tracking_{m}": Target(f"the {m} model tracks the reference (its `outcome_{m}` is `tracking`: "
                                f"completed, and the errors within the tolerances after the first "
                                f"10 % of the horizon)", tuple(MODELS), _tracking(m)) for m in MODELS},
     **{f"completed_{m}": Target(f"the {m} model's run completed (status `completed`)", (m,),
                                 _completed(m)) for m in MODELS},
-    "adequate": Target("the pair's verdict `adequate` (bounded and equivalent)", tuple(MODELS),
-                       _verdict("adequate")),
+    "transfer": Target("the pair's class `transfer` (" + ", ".join(TRANSFERS) + "): where it "
+                       "changes", tuple(MODELS), _class("transfer"), TRANSFERS),
+    "verdict": Target("the pair's headline class `verdict` (" + ", ".join(VERDICTS) + "): where it "
+                      "changes", tuple(MODELS), _class("verdict"), VERDICTS),
+    "adequate": Target("the pair's verdict `adequate` (bounded and equivalent; null, unknown, counts as "
+                       "not adequate)", tuple(MODELS), _verdict("adequate")),
     "bounded": Target("the pair's verdict `bounded` (B1, B2, B3 pass)", tuple(MODELS),
                       _verdict("bounded")),
-    "equivalent": Target("the pair's verdict `equivalent` (T1..T5 pass)", tuple(MODELS),
+    "equivalent": Target("the pair's verdict `equivalent` (T1..T5 pass; null counts as not)", tuple(MODELS),
                          _verdict("equivalent")),
 }
 """Registry of refine targets: name -> :class:`Target`."""
+
+TARGET_RUNS_COLUMNS = ("case_id", "model", "status")
+"""The runs.parquet columns the targets read."""
+TARGET_PAIRS_COLUMNS = ("case_id", *(f"outcome_{m}" for m in MODELS), "transfer", "verdict", "bounded",
+                        "equivalent", "adequate")
+"""The pairs.parquet columns the targets read."""
 
 
 @dataclass(frozen=True)
@@ -213,11 +235,13 @@ def check_refine(ctx: Any, value: Any, *, grid: Any, shown: Mapping, models: Seq
 
 # ---------------------------------------------------------------- the search
 def target_values(spec: RefineSpec, runs: pd.DataFrame, pairs: pd.DataFrame | None) -> dict:
-    """``target name -> {case_id -> value}`` of the cases in the tables."""
+    """``target name -> {case_id -> value}`` of the cases in the tables (bool for a flag,
+    str for a class)."""
     out = {}
     for name in spec.targets:
         series = TARGETS[name].read(runs, pairs)
-        out[name] = {str(k): bool(v) for k, v in series.items()}
+        cast = str if TARGETS[name].classes else bool
+        out[name] = {str(k): cast(v) for k, v in series.items()}
     return out
 
 
@@ -272,7 +296,7 @@ def _brackets(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], sp
                 yield name, axis, v0, v1, c0, c1
 
 
-def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], spec: RefineSpec) -> list[dict]:
+def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, Any]], spec: RefineSpec) -> list[dict]:
     """The case trees of the next round: the midpoint of every bracket wider than its
     axis's tolerance, in line then value order, cut to the budget left.
 
@@ -280,7 +304,7 @@ def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], s
     ----------
     cases : sequence of clfstudy.study.Case
         Every case so far (grid and earlier rounds; ``inputs["refine_round"]`` says which).
-    values : mapping of str to mapping of str to bool
+    values : mapping of str to mapping of str to bool or str
         ``target name -> {case_id -> value}`` of those cases (:func:`target_values`).
     spec : RefineSpec
 
@@ -312,13 +336,16 @@ def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], s
 
 
 BOUNDARY_COLUMNS = ("axis", "axis_unit", "lo", "hi", "width", "tolerance", "converged", "target",
-                    "target_lo", "target_hi", "case_id_lo", "case_id_hi", "n_cases_line")
-"""The columns of ``boundary.parquet`` before the fixed inputs."""
+                    "target_lo", "target_hi", "class_lo", "class_hi", "case_id_lo", "case_id_hi",
+                    "n_cases_line")
+"""The columns of ``boundary.parquet`` before the fixed inputs: ``target_lo`` / ``target_hi``
+hold a flag target's value at each end (null for a class target), ``class_lo`` / ``class_hi`` a
+class target's class at each end (null for a flag)."""
 
 
 def boundary_rows(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]], spec: RefineSpec) -> list[dict]:
     """One row per located crossing: the axis, the bracket ``[lo, hi]`` (the axis's unit),
-    the target at each end, whether the bracket is within tolerance, the two cases, and
+    the target (or its class) at each end, whether the bracket is within tolerance, the two cases, and
     the fixed inputs of the line (every input column of the lower case, the axis's own
     column null)."""
     from .study import LEAVES, REFINE_ROUND
@@ -333,10 +360,16 @@ def boundary_rows(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]]
         rows.append({"axis": axis, "axis_unit": LEAVES[group][leaf].unit or "1", "lo": lo, "hi": hi,
                      "width": hi - lo, "tolerance": spec.tolerance[axis],
                      "converged": bool(hi - lo <= spec.tolerance[axis]), "target": name,
-                     "target_lo": bool(targets[c_lo.case_id]), "target_hi": bool(targets[c_hi.case_id]),
+                     **_ends(name, targets[c_lo.case_id], targets[c_hi.case_id]),
                      "case_id_lo": c_lo.case_id, "case_id_hi": c_hi.case_id,
                      "n_cases_line": len(lines[(axis, line_key(c_lo.tree, axis))]), **fixed})
     return rows
+
+
+def _ends(name: str, lo: Any, hi: Any) -> dict:
+    if TARGETS[name].classes:
+        return {"target_lo": None, "target_hi": None, "class_lo": str(lo), "class_hi": str(hi)}
+    return {"target_lo": bool(lo), "target_hi": bool(hi), "class_lo": None, "class_hi": None}
 
 
 def max_cases_per_crossing(width: float, tolerance: float) -> int:

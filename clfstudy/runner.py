@@ -418,10 +418,6 @@ def _round_batch_size(n_cases: int, jobs: int) -> int:
     return max(1, min(MAX_BATCH_SIZE, math.ceil(n_cases / (max(1, jobs) * ROUND_BATCHES_PER_WORKER))))
 
 
-# the columns the refine targets read (clfstudy.refine.TARGETS)
-_TARGET_RUNS_COLUMNS = ("case_id", "model", "status")
-_TARGET_PAIRS_COLUMNS = ("case_id", "T1_outcome_simplified", "T1_outcome_full", "bounded",
-                         "equivalent", "adequate")
 
 
 def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
@@ -430,10 +426,10 @@ def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
     determine (:func:`clfstudy.refine.next_round`): a round is added while every case
     before it is finished (all of them, or one round with ``one_round``).  A function of
     the finished cases only, so a resumed run finds the same rounds again."""
-    from .refine import next_round, target_values
+    from .refine import TARGET_PAIRS_COLUMNS, TARGET_RUNS_COLUMNS, next_round, target_values
     from .study import REFINE_ROUND, make_case
 
-    runs, pairs = results.read_finished(_TARGET_RUNS_COLUMNS, _TARGET_PAIRS_COLUMNS)
+    runs, pairs = results.read_finished(TARGET_RUNS_COLUMNS, TARGET_PAIRS_COLUMNS)
     cases = list(cases)
     if runs is None or len(runs) == 0:
         return tuple(cases)
@@ -485,7 +481,7 @@ def boundary_table(rows: Sequence[dict]) -> Any:
     types = {**store.input_types(), "axis": pa.string(), "axis_unit": pa.string(), "lo": pa.float64(),
              "hi": pa.float64(), "width": pa.float64(), "tolerance": pa.float64(),
              "converged": pa.bool_(), "target": pa.string(), "target_lo": pa.bool_(),
-             "target_hi": pa.bool_(), "case_id_lo": pa.string(), "case_id_hi": pa.string(),
+             "target_hi": pa.bool_(), "class_lo": pa.string(), "class_hi": pa.string(), "case_id_lo": pa.string(), "case_id_hi": pa.string(),
              "n_cases_line": pa.int64()}
     if not rows:
         names = list(BOUNDARY_COLUMNS) + [k for k in store.input_types() if k not in BOUNDARY_COLUMNS]

@@ -10,7 +10,10 @@
 
 ``sensitivity: {outputs: [...]}`` names the outputs whose indices go to
 ``sensitivity.parquet``: a run figure with the model as suffix (``max_abs_e_theta_full``)
-or a numeric column of ``pairs.parquet`` (``B1``; a verdict counts as 0 / 1).
+or a numeric column of ``pairs.parquet`` (``B1``; a verdict counts as 0 / 1, and a null one,
+unknown, makes the output's indices null).  The continuous v3 figures (``track_error_full``,
+``rms_error_simplified``, ``zero_dynamics_max_full``, ``nozzle_margin_full`` ...) are the
+outputs to rank inputs by.
 :func:`indices` computes them from a design and the outputs on it; :func:`analyze_tables`
 is the same from a study's stored tables.
 """
@@ -40,9 +43,13 @@ MORRIS_LEVELS = 4
 SENSITIVITY_KEYS = ("outputs",)
 
 # Per-run figures that are outputs (wall_s measures the machine, not the case).
+# The v3 figures (adequacy.md) are continuous; t_lost and t_first_limit are null on the cases
+# that keep tracking or never reach a limit, so they have no indices and are not offered.
 _RUN_OUTPUTS = ("t_final", "n_rhs", "n_steps", "n_rejected", "max_abs_e_theta", "final_abs_e_theta",
                 "max_abs_e_pitch", "final_abs_e_pitch", "frac_dm_limited", "frac_dP_limited",
-                "frac_infeasible", "ftle")
+                "frac_infeasible", "track_error", "rms_error", "nozzle_margin", "stabilizer_margin",
+                "fold_margin", "zero_dynamics_max", "zero_dynamics_growth", "zero_dynamics_coverage")
+_TEXT_PAIR_COLUMNS = ("status_", "reason", "outcome_", "transfer", "verdict", "T3_times", "T3_eig_")
 
 
 def output_names(models: Sequence[str], pairs: bool = True) -> list[str]:
@@ -52,8 +59,7 @@ def output_names(models: Sequence[str], pairs: bool = True) -> list[str]:
 
     names = [f"{fig}_{m}" for m in models for fig in _RUN_OUTPUTS]
     if pairs and set(MODELS) <= set(models):
-        names += [c for c in PAIR_COLUMNS if not c.startswith(("status_", "reason", "T1_outcome",
-                                                               "T3_signature"))]
+        names += [c for c in PAIR_COLUMNS if not c.startswith(_TEXT_PAIR_COLUMNS) and c not in names]
     return names
 
 

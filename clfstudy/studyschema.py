@@ -137,6 +137,8 @@ def study_schema() -> dict:
                                       "items": {"enum": list(ALL_CHANNELS)}}}},
     }
     from .refine import REFINE_KEYS, TARGETS
+    from .sensitivity import output_names
+    from .trajectory import MODELS
     from .sensitivity import SENSITIVITY_KEYS
 
     target = {"enum": list(TARGETS)}
@@ -154,7 +156,7 @@ def study_schema() -> dict:
         "type": "object", "additionalProperties": False, "required": list(SENSITIVITY_KEYS),
         "description": "sensitivity indices of a sobol or morris sample",
         "properties": {"outputs": {"type": "array", "minItems": 1, "uniqueItems": True,
-                                   "items": {"type": "string"}}}}
+                                   "items": {"enum": output_names(MODELS)}}}}
     known["adequacy"]["additionalProperties"] = not set(study.ADEQUACY_KEYS) <= set(
         known["adequacy"]["properties"])
     props = {key: known.get(key, {"description": f"{key} (see the study-file reference)"})

@@ -87,6 +87,49 @@ def test_refinement_brackets_the_threshold_found_by_dense_bisection(tmp_path):
     assert rounds == [0, 0] + list(range(1, n_refined + 1))
 
 
+def _tracks(model: str, thrust: float) -> bool:
+    run = clfstudy.simulate({"engine": {"thrust": thrust}, "simulation": {"t_end": KNOWN_T_END}},
+                            model=model)
+    tol = si_tolerances(DEFAULT_TOLERANCES)
+    return tracking_outcome(run.columns, status=run.status, t_start=0.0, t_end=KNOWN_T_END,
+                            tol_theta=tol["theta"], tol_pitch=tol["pitch"]) == "tracking"
+
+
+def _transfer(thrust: float) -> str:
+    return {(True, True): "both_track", (True, False): "hazard", (False, True): "conservative",
+            (False, False): "neither"}[(_tracks("simplified", thrust), _tracks("full", thrust))]
+
+
+def _threshold(model: str, lo: float, hi: float) -> float:
+    a, b = lo, hi
+    while b - a > 0.5:
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if _tracks(model, mid) == _tracks(model, lo) else (a, mid)
+    return 0.5 * (a + b)
+
+
+def test_refinement_on_the_transfer_class_brackets_each_models_threshold(tmp_path):
+    """``target: transfer`` bisects where the class changes; boundary.parquet names the classes,
+    checked against each model's own tracking threshold found by dense bisection here."""
+    lo, hi = KNOWN_RANGE
+    thresholds = sorted(_threshold(m, lo, hi) for m in ("simplified", "full")
+                        if _tracks(m, lo) != _tracks(m, hi))
+    assert thresholds  # the transfer class changes on this axis
+    text = (f"name: known\ngrid: {{engine.thrust: [{lo}, {hi}]}}\nsimulation: {{t_end: {KNOWN_T_END}}}\n"
+            f"refine: {{target: transfer, axes: [engine.thrust], "
+            f"tolerance: {{engine.thrust: {KNOWN_TOL}}}, max_cases: 200}}\n")
+    summary = run_study(parse_study(text), tmp_path / "cls", backend="serial", progress=False)
+    assert summary.exit_code == 0
+    boundary = pd.read_parquet(tmp_path / "cls" / "boundary.parquet").sort_values("lo")
+    assert len(boundary) == len(thresholds)
+    for (_, row), edge_at in zip(boundary.iterrows(), thresholds):
+        assert row["target"] == "transfer" and row["converged"]
+        assert row["lo"] - 0.25 <= edge_at <= row["hi"] + 0.25
+        assert (row["class_lo"], row["class_hi"]) == (_transfer(row["lo"]), _transfer(row["hi"]))
+        assert row["class_lo"] != row["class_hi"]
+        assert pd.isna(row["target_lo"]) and pd.isna(row["target_hi"])
+
+
 @pytest.fixture(scope="module")
 def edge(tmp_path_factory):
     d = tmp_path_factory.mktemp("edge")

@@ -155,7 +155,7 @@ def test_along_axis_flags_checks_that_did_not_discriminate(quick):
     for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
         label = next(lab for lab in labels if lab.startswith(check + ":"))
         assert ("did not discriminate here" in label) == (check in quiet), label
-    assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [-]"
+    assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [1/rad]"
     assert report.maps.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
 
 

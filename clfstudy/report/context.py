@@ -339,7 +339,8 @@ def select_cases(runs: pd.DataFrame, pairs: pd.DataFrame | None = None, *,
             col = f"status_{model}"
             if col in pairs:
                 both &= pairs[col].astype(object).eq("completed")
-        for role, mask in (("worst_adequate", adequate), ("worst_inadequate", ~adequate & both)):
+        known = pairs["adequate"].notna() if "adequate" in pairs else pd.Series(True, index=pairs.index)
+        for role, mask in (("worst_adequate", adequate), ("worst_inadequate", ~adequate & both & known)):
             case = _worst(pairs, mask)
             if case is not None:
                 out[role] = case

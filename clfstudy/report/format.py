@@ -386,7 +386,10 @@ def non_discriminating(pairs: pd.DataFrame) -> list[str]:
 def verdict_text(pair: Mapping) -> str:
     if not pair:
         return "no pair"
-    failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and not truthy(pair[f"{c}_pass"])]
+    failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and hashable(pair[f"{c}_pass"]) is not None
+              and not truthy(pair[f"{c}_pass"])]
+    if "adequate" in pair and hashable(pair["adequate"]) is None and not failed:
+        return "adequacy unknown (" + (pair.get("reason") or "too few valid times") + ")"
     if truthy(pair.get("adequate")):
         return "adequate" + (f" (fails {', '.join(failed)}, outside the verdict)" if failed else "")
     return "not adequate" + (f" (fails {', '.join(failed)})" if failed else "")

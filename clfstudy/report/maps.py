@@ -306,9 +306,9 @@ def run_outcomes(ctx: ReportContext) -> pd.DataFrame:
     """The outcome class of every run (:data:`OUTCOMES`).
 
     A run that did not complete has its status as outcome.  A completed run is
-    ``tracking`` / ``not_tracking`` as the runs' ``outcome`` column records it (the pipeline
-    classifies it as T1 does); for results stored without that column, as T1 classified it
-    (pairs' ``T1_outcome_<model>``) or by :func:`clfstudy.adequacy.tracking_outcome` on its
+    ``tracking`` / ``not_tracking`` as the runs' ``outcome`` column records it (``lost`` is
+    ``not_tracking`` here); for results stored without that column, as the pairs record it
+    (``outcome_<model>``) or by :func:`clfstudy.adequacy.tracking_outcome` on its
     trajectory.
 
     Returns
@@ -329,11 +329,11 @@ def run_outcomes(ctx: ReportContext) -> pd.DataFrame:
     known: dict[tuple[str, str], str] = {}
     if ctx.has_pairs:
         for model in MODELS:
-            col = f"T1_outcome_{model}"
+            col = f"outcome_{model}"
             if col in ctx.pairs:
                 for cid, v in zip(ctx.pairs["case_id"], ctx.pairs[col].astype(object)):
-                    if v in ("tracking", "not_tracking"):
-                        known[(cid, model)] = v
+                    if v in ("tracking", "lost"):
+                        known[(cid, model)] = "tracking" if v == "tracking" else "not_tracking"
     missing = [i for i, s in enumerate(out["status"])
                if s == "completed" and (out["case_id"][i], out["model"][i]) not in known]
     if missing:
@@ -539,7 +539,7 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
         sub = df[df["facet"] == f]
         if continuous:
             yv = sub["y"] if lay.y is not None else sub["b1"].clip(lower=B1_FLOOR)
-            for ok, marker, label in ((True, "o", "adequate"), (False, "X", "not adequate")):
+            for ok, marker, label in ((True, "o", "adequate"), (False, "X", "not adequate or unknown")):
                 s = sub[sub["ok"] == ok]
                 ys = yv[sub["ok"] == ok]
                 col = [cmap(norm(_b1_log(b))) if math.isfinite(b) else MISSING_COLOR for b in s["b1"]]
@@ -582,10 +582,10 @@ def fig_adequacy_map(ctx: ReportContext) -> Figure | None:
     _b1_colorbar(fig, used, norm, cmap)
     if continuous:
         handles = [Line2D([], [], ls="", marker="o", mfc="w", mec="k", label="adequate"),
-                   Line2D([], [], ls="", marker="X", mfc="w", mec="k", label="not adequate")]
+                   Line2D([], [], ls="", marker="X", mfc="w", mec="k", label="not adequate or unknown")]
     else:
         handles = [Patch(fc="w", ec="0.25", label="all adequate"),
-                   Patch(fc="w", ec="0.25", hatch="//", label="some not adequate"),
+                   Patch(fc="w", ec="0.25", hatch="//", label="some not adequate or unknown"),
                    Patch(fc="w", ec="0.25", hatch="xx", label="none adequate"),
                    Patch(fc=MISSING_COLOR, ec="0.25", label="no B1 (no pair / NaN)")]
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,

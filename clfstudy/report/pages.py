@@ -366,11 +366,11 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     else:
         note(axs, "no compared time in any pair")
 
-    # the internal dynamics: the (v, h) Jacobian, not part of the verdict
-    si, fi = numeric_column(p, "internal_max_re_simplified"), numeric_column(p, "internal_max_re_full")
+    # the internal dynamics: the speed's zero dynamics on the tracking manifold, not in the verdict
+    si, fi = numeric_column(p, "zero_dynamics_max_simplified"), numeric_column(p, "zero_dynamics_max_full")
     oki = np.isfinite(si) & np.isfinite(fi)
-    axi.set_xlabel("internal (v, h): max Re λ, simplified [1/s]")
-    axi.set_ylabel("internal (v, h): max Re λ, full [1/s]")
+    axi.set_xlabel("speed zero dynamics: max λ_zd, simplified [1/s]")
+    axi.set_ylabel("speed zero dynamics: max λ_zd, full [1/s]")
     flags = ", ".join(f"B1_{ch} {int(flag_value(p, f'B1_{ch}_pass').sum())}/{len(p)}"
                       for ch in adequacy.INTERNAL_CHANNELS)
     listed = [ch for ch in adequacy.INTERNAL_CHANNELS if ch in ctx.channels]
@@ -386,7 +386,7 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         axi.axhline(0, color="0.3", lw=0.8)
         axi.axvline(0, color="0.3", lw=0.8)
         axi.ticklabel_format(style="sci", scilimits=(-2, 3), useMathText=False)
-        axi.plot([], [], " ", label="the speed mode the design leaves uncontrolled (near 0)")
+        axi.plot([], [], " ", label="the speed the design leaves uncontrolled (> 0: unstable on the manifold)")
         axi.legend(loc="upper left")
     else:
         note(axi, "no valid time")
