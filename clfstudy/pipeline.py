@@ -22,6 +22,7 @@ from .zerodyn import zero_dynamics_at
 from .engine import simulate
 from .engine import warm_up as warm_up_engine
 from .inputs import resolve_initial
+from .runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
 from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
 from .version import kernel_hash, metric_hash
 from .wind import wind_table
@@ -134,35 +135,6 @@ def run_zero_dynamics(params: CaseParams, run: RunResult) -> dict:
 
 OUTCOMES = metrics.OUTCOMES
 """The values of runs' ``outcome`` column (:data:`clfstudy.adequacy.OUTCOMES`)."""
-
-
-RUN_SUMMARY_UNITS: dict[str, str] = {
-    "t_final": "s", "n_rhs": "1", "n_steps": "1", "n_rejected": "1", "wall_s": "s",
-    "max_abs_e_theta": "rad", "final_abs_e_theta": "rad", "max_abs_e_pitch": "rad",
-    "final_abs_e_pitch": "rad", "frac_dm_limited": "1", "frac_dP_limited": "1", "frac_infeasible": "1",
-    **{name: unit for name, unit in metrics.RUN_FIGURE_UNITS.items() if unit},
-}
-"""Unit of every numeric column :func:`run_case` writes to runs.parquet."""
-
-
-def run_summary(run: RunResult) -> dict:
-    """The per-run figures of runs.parquet (tracking errors, fractions of time limited)."""
-    n = len(run)
-
-    def stat(values, fn):
-        return float(fn(values)) if n else math.nan
-
-    return {
-        "status": run.status, "message": run.message, "t_final": run.t_final, "n_rhs": run.n_rhs,
-        "n_steps": run.n_steps, "n_rejected": run.n_rejected, "wall_s": run.wall_s,
-        "max_abs_e_theta": stat(np.abs(run["e_theta"]), np.max),
-        "final_abs_e_theta": stat(np.abs(run["e_theta"]), lambda x: x[-1]),
-        "max_abs_e_pitch": stat(np.abs(run["e_pitch"]), np.max),
-        "final_abs_e_pitch": stat(np.abs(run["e_pitch"]), lambda x: x[-1]),
-        "frac_dm_limited": stat(run["dm_limited"], np.mean),
-        "frac_dP_limited": stat(run["dP_limited"], np.mean),
-        "frac_infeasible": stat(run["infeasible"], np.mean),
-    }
 
 
 def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None = None,

@@ -203,6 +203,6 @@ def test_error_rows_record_the_code_and_a_stopped_outcome(tmp_path):
               progress=False)
     runs = pd.read_parquet(tmp_path / "out" / "runs.parquet")
     assert list(runs["status"]) == ["error", "error"]
-    assert set(runs["outcome"]) == {"stopped"}
+    assert set(runs["outcome"]) == {"failed"}
     assert set(runs["kernel_hash"]) == {version.kernel_hash()}
     assert set(runs["metric_hash"]) == {version.metric_hash()}

@@ -270,14 +270,17 @@ def test_the_store_records_axes_tolerances_channels_and_outcomes(quick, failing,
     m = res.manifest
     assert m["axes"] == list(study.axes) and m["channels"] == list(study.channels)
     assert m["tolerances"] == study.tolerances and m["adequacy"] is True
-    # the stored outcome of each completed run is T1's class of it
+    # the stored outcome of each run is the one its pair mirrors
     runs = res.runs.astype({"outcome": object, "case_id": object, "model": object})
     assert set(runs["outcome"]) <= set(OUTCOMES)
-    t1 = {(cid, model): v for model in MODELS for cid, v in
-          zip(res.pairs["case_id"].astype(object), res.pairs[f"T1_outcome_{model}"].astype(object))}
-    assert [t1[(c, mo)] for c, mo in zip(runs["case_id"], runs["model"])] == list(runs["outcome"])
+    mirrored = {(cid, model): v for model in MODELS for cid, v in
+                zip(res.pairs["case_id"].astype(object), res.pairs[f"outcome_{model}"].astype(object))}
+    assert [mirrored[(c, mo)] for c, mo in zip(runs["case_id"], runs["model"])] == list(runs["outcome"])
     failed = store.load(failing).runs
-    assert set(failed.loc[failed["status"].astype(object) != "completed", "outcome"].astype(object)) == {"stopped"}
+    stopped = failed.loc[failed["status"].astype(object) != "completed"]
+    assert set(stopped["outcome"].astype(object)) <= {"diverged", "failed"} and len(stopped)
+    assert all((o == "diverged") == (s == "diverged") for o, s in
+               zip(stopped["outcome"].astype(object), stopped["status"].astype(object)))
     # the report takes the study from the manifest: study.yaml is not parsed again
     expected = make_context(res, study=study)
 

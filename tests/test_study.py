@@ -510,7 +510,8 @@ def test_load_study_with_overrides(tmp_path):
 
 # ---------------------------------------------------------------- shipped studies
 SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "initial_offsets": 45, "gains": 27,
-           "calibration": 31, "mismatch": 225, "turbulence": 800, "boundary": 45, "sensitivity": 2560}
+           "calibration": 31, "mismatch": 225, "turbulence": 600, "gusts": 7, "horizon": 27, "boundary": 45,
+           "sensitivity": 5120}
 
 
 def test_every_shipped_study_is_known():

@@ -51,7 +51,7 @@ UNITS_KEY = b"units"
 # Every unit is declared where its column is computed: the inputs in the leaf table
 # (:func:`clfstudy.inputs.input_units`), the trajectory columns in
 # :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`, the run figures in
-# :data:`clfstudy.pipeline.RUN_SUMMARY_UNITS`, the pair figures in
+# :data:`clfstudy.runsummary.RUN_SUMMARY_UNITS`, the pair figures in
 # :data:`clfstudy.adequacy.PAIR_UNITS`; here only the columns the store and the study
 # searches add.
 _EXACT_UNITS: dict[str, str] = {
@@ -92,7 +92,7 @@ def _figure_units() -> dict[str, str]:
     global _FIGURE_UNITS
     if _FIGURE_UNITS is None:
         from ..adequacy import PAIR_UNITS
-        from ..pipeline import RUN_SUMMARY_UNITS
+        from ..runsummary import RUN_SUMMARY_UNITS
 
         _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS}
     return _FIGURE_UNITS
