@@ -12,9 +12,9 @@ equations of the model being judged (its plant parameters, still air):
   is linear in ``dm``: ``dm*(dP) = -(P (y_P + x_P sin dP) / (0.5 rho v^2 S l)
   + Cm_alpha sin 2 alpha*) / Cm_dm``.
 
-Substituting ``dm*(dP)`` leaves one equation in ``dP``, solved by bracketing on
-``[-dP_max, dP_max]`` (the root nearest a guess, the run's own ``dP``) and bisection to
-round-off.  The speed then obeys ``v' = A1(t, v, theta_r, alpha*, dP*, h, dm*)``, and the
+Substituting ``dm*(dP)`` leaves one equation in ``dP``, solved by bracketing (first near a
+guess, the run's own ``dP``; else the sign change on ``[-dP_max, dP_max]`` nearest it) and
+Illinois' regula falsi to round-off.  The speed then obeys ``v' = A1(t, v, theta_r, alpha*, dP*, h, dm*)``, and the
 zero-dynamics eigenvalue is ``lambda_zd = d v' / d v`` along the manifold (``dP*`` and
 ``dm*`` re-solved at ``v +- dv``; central difference, :data:`SPEED_STEP`).  It is NaN where
 the manifold controls have no solution within the limits (``|dP*| <= dP_max``,
@@ -42,8 +42,15 @@ SPEED_STEP = 1e-3
 round-off (about 1e-16 rad), so the difference quotient's round-off is about 1e-12 1/s; its
 truncation error is of order ``SPEED_STEP^2`` times the third derivative, far below that."""
 SCAN_POINTS = 64
-"""Sub-intervals of ``[-dP_max, dP_max]`` scanned for a sign change of the theta equation."""
-_BISECTIONS = 80
+"""Sub-intervals of ``[-dP_max, dP_max]`` scanned for a sign change of the theta equation when
+none lies within the window around the guess."""
+GUESS_WINDOW = 0.05
+"""Half-width of the first bracket around the run's own dP [rad]."""
+NEIGHBOUR_WINDOW = 1e-3
+"""Half-width of the bracket around dP* when the controls are re-solved at v +- dv [rad]."""
+ROOT_TOL = 1e-15
+"""The bracket width at which the root of the theta equation is taken [rad]."""
+_ITERATIONS = 100
 
 
 @njit(**KERNEL_OPTIONS)
@@ -61,40 +68,58 @@ def _manifold_residual(dP, t, v, h, p, rho):
 
 
 @njit(**KERNEL_OPTIONS)
-def _manifold_speed_rate(t, v, h, p, guess):
-    # v' on the manifold at (t, v, h) and dP*; NaN when the controls leave the limits
+def _root_in(lo, hi, f_lo, f_hi, t, v, h, p, rho):
+    # the root of the theta equation in [lo, hi] (a sign change): Illinois' regula falsi,
+    # which keeps a bracket and converges superlinearly
+    a, fa, b, fb = lo, f_lo, hi, f_hi
+    for _ in range(_ITERATIONS):
+        c = b - fb * (b - a) / (fb - fa)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        fc = _manifold_residual(c, t, v, h, p, rho)[0]
+        if fc == 0.0:
+            return c
+        if (fc < 0.0) != (fb < 0.0):
+            a, fa = b, fb
+        else:
+            fa *= 0.5
+        b, fb = c, fc
+        if abs(b - a) <= ROOT_TOL:
+            break
+    return b
+
+
+@njit(**KERNEL_OPTIONS)
+def _manifold_speed_rate(t, v, h, p, guess, window):
+    # v' on the manifold at (t, v, h) and dP*; NaN when the controls leave the limits.  The root
+    # is sought first within ``window`` of ``guess``, then over the whole range (the sign change
+    # nearest the guess).
     rho = density(h, p[RHO_SCALE])
     lo_end, hi_end = -p[DP_MAX], p[DP_MAX]
-    best_lo, best_hi, best_dist = math.nan, math.nan, math.inf
-    step = (hi_end - lo_end) / SCAN_POINTS
-    a = lo_end
-    fa = _manifold_residual(a, t, v, h, p, rho)[0]
-    for k in range(1, SCAN_POINTS + 1):
-        b = lo_end + k * step
-        fb = _manifold_residual(b, t, v, h, p, rho)[0]
-        if fa == 0.0 or fa * fb < 0.0 or (k == SCAN_POINTS and fb == 0.0):
-            mid = 0.5 * (a + b)
-            dist = abs(mid - guess)
-            if dist < best_dist:
-                best_lo, best_hi, best_dist = a, b, dist
-        a, fa = b, fb
-    if not math.isfinite(best_dist):
-        return math.nan, math.nan
-    lo, hi = best_lo, best_hi
-    f_lo = _manifold_residual(lo, t, v, h, p, rho)[0]
-    for _ in range(_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        if not lo < mid < hi:
-            break
-        f_mid = _manifold_residual(mid, t, v, h, p, rho)[0]
-        if f_mid == 0.0:
-            lo = hi = mid
-            break
-        if (f_mid < 0.0) == (f_lo < 0.0):
-            lo, f_lo = mid, f_mid
-        else:
-            hi = mid
-    dP = 0.5 * (lo + hi)
+    lo, hi = max(lo_end, guess - window), min(hi_end, guess + window)
+    f_lo = _manifold_residual(lo, t, v, h, p, rho)[0] if lo < hi else math.nan
+    f_hi = _manifold_residual(hi, t, v, h, p, rho)[0] if lo < hi else math.nan
+    if not (f_lo * f_hi <= 0.0):
+        best_dist = math.inf
+        step = (hi_end - lo_end) / SCAN_POINTS
+        a = lo_end
+        fa = _manifold_residual(a, t, v, h, p, rho)[0]
+        for k in range(1, SCAN_POINTS + 1):
+            b = lo_end + k * step
+            fb = _manifold_residual(b, t, v, h, p, rho)[0]
+            if fa * fb <= 0.0:
+                dist = abs(0.5 * (a + b) - guess)
+                if dist < best_dist:
+                    lo, hi, f_lo, f_hi, best_dist = a, b, fa, fb, dist
+            a, fa = b, fb
+        if not math.isfinite(best_dist):
+            return math.nan, math.nan
+    if f_lo == 0.0:
+        dP = lo
+    elif f_hi == 0.0:
+        dP = hi
+    else:
+        dP = _root_in(lo, hi, f_lo, f_hi, t, v, h, p, rho)
     _, dm, dv = _manifold_residual(dP, t, v, h, p, rho)
     if abs(dm) > p[DM_MAX]:
         return math.nan, dP
@@ -110,11 +135,11 @@ def _zero_dynamics_kernel(p0, seg_t, seg_P, t, v, h, guess, dv_step, out):
             continue
         set_thrust(p, thrust_at(t[k], seg_t, seg_P))
         g = guess[k] if math.isfinite(guess[k]) else 0.0
-        base, dP = _manifold_speed_rate(t[k], v[k], h[k], p, g)
+        base, dP = _manifold_speed_rate(t[k], v[k], h[k], p, g, GUESS_WINDOW)
         if not math.isfinite(base):
             continue
-        up, _ = _manifold_speed_rate(t[k], v[k] + dv_step, h[k], p, dP)
-        down, _ = _manifold_speed_rate(t[k], v[k] - dv_step, h[k], p, dP)
+        up, _ = _manifold_speed_rate(t[k], v[k] + dv_step, h[k], p, dP, NEIGHBOUR_WINDOW)
+        down, _ = _manifold_speed_rate(t[k], v[k] - dv_step, h[k], p, dP, NEIGHBOUR_WINDOW)
         out[k] = (up - down) / (2.0 * dv_step)
 
 
