@@ -510,7 +510,7 @@ def test_load_study_with_overrides(tmp_path):
 
 # ---------------------------------------------------------------- shipped studies
 SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "initial_offsets": 45, "gains": 27,
-           "calibration": 31, "mismatch": 225, "turbulence": 600, "gusts": 7, "horizon": 27, "boundary": 45,
+           "calibration": 31, "mismatch": 225, "turbulence": 600, "gusts": 7, "horizon": 183, "boundary": 45,
            "sensitivity": 5120}
 
 
