@@ -10,7 +10,10 @@
 
 ``sensitivity: {outputs: [...]}`` names the outputs whose indices go to
 ``sensitivity.parquet``: a run figure with the model as suffix (``max_abs_e_theta_full``)
-or a numeric column of ``pairs.parquet`` (``B1``; a verdict counts as 0 / 1).
+or a numeric column of ``pairs.parquet`` (``B1``; a verdict counts as 0 / 1, and a null one,
+unknown, makes the output's indices null).  The continuous v3 figures (``track_error_full``,
+``rms_error_simplified``, ``zero_dynamics_max_full``, ``nozzle_margin_full`` ...) are the
+outputs to rank inputs by.
 :func:`indices` computes them from a design and the outputs on it; :func:`analyze_tables`
 is the same from a study's stored tables.
 """

@@ -137,7 +137,8 @@ def study_schema() -> dict:
                                       "items": {"enum": list(ALL_CHANNELS)}}}},
     }
     from .study.refine_block import REFINE_KEYS, TARGETS
-    from .study.sensitivity_block import SENSITIVITY_KEYS
+    from .study.sensitivity_block import SENSITIVITY_KEYS, output_names
+    from .trajectory import MODELS
 
     target = {"enum": list(TARGETS)}
     known["refine"] = {
@@ -154,7 +155,7 @@ def study_schema() -> dict:
         "type": "object", "additionalProperties": False, "required": list(SENSITIVITY_KEYS),
         "description": "sensitivity indices of a sobol or morris sample",
         "properties": {"outputs": {"type": "array", "minItems": 1, "uniqueItems": True,
-                                   "items": {"type": "string"}}}}
+                                   "items": {"enum": output_names(MODELS)}}}}
     known["adequacy"]["additionalProperties"] = not set(study.ADEQUACY_KEYS) <= set(
         known["adequacy"]["properties"])
     props = {key: known.get(key, {"description": f"{key} (see the study-file reference)"})

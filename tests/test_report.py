@@ -156,7 +156,7 @@ def test_along_axis_flags_checks_that_did_not_discriminate(quick):
     for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
         label = next(lab for lab in labels if lab.startswith(check + ":"))
         assert ("did not discriminate here" in label) == (check in quiet), label
-    assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [-]"
+    assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [1/rad]"
     assert report.along.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
 
 
@@ -271,14 +271,17 @@ def test_the_store_records_axes_tolerances_channels_and_outcomes(quick, failing,
     m = res.manifest
     assert m["axes"] == list(study.axes) and m["channels"] == list(study.channels)
     assert m["tolerances"] == study.tolerances and m["adequacy"] is True
-    # the stored outcome of each completed run is T1's class of it
+    # the stored outcome of each run is the one its pair mirrors
     runs = res.runs.astype({"outcome": object, "case_id": object, "model": object})
     assert set(runs["outcome"]) <= set(OUTCOMES)
-    t1 = {(cid, model): v for model in MODELS for cid, v in
-          zip(res.pairs["case_id"].astype(object), res.pairs[f"T1_outcome_{model}"].astype(object))}
-    assert [t1[(c, mo)] for c, mo in zip(runs["case_id"], runs["model"])] == list(runs["outcome"])
+    mirrored = {(cid, model): v for model in MODELS for cid, v in
+                zip(res.pairs["case_id"].astype(object), res.pairs[f"outcome_{model}"].astype(object))}
+    assert [mirrored[(c, mo)] for c, mo in zip(runs["case_id"], runs["model"])] == list(runs["outcome"])
     failed = store.load(failing).runs
-    assert set(failed.loc[failed["status"].astype(object) != "completed", "outcome"].astype(object)) == {"stopped"}
+    stopped = failed.loc[failed["status"].astype(object) != "completed"]
+    assert set(stopped["outcome"].astype(object)) <= {"diverged", "failed"} and len(stopped)
+    assert all((o == "diverged") == (s == "diverged") for o, s in
+               zip(stopped["outcome"].astype(object), stopped["status"].astype(object)))
     # the report takes the study from the manifest: study.yaml is not parsed again
     expected = make_context(res, study=study)
 

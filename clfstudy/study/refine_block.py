@@ -11,38 +11,44 @@ from typing import Any, Callable, Mapping, Sequence
 
 import pandas as pd
 
+from clfstudy.adequacy import TRANSFERS, VERDICTS
 from clfstudy.trajectory import MODELS
 
 from .messages import Context, describe, is_int, real
 
-__all__ = ["REFINE_KEYS", "TARGETS", "Target", "RefineSpec", "check_refine"]
+__all__ = ["REFINE_KEYS", "TARGETS", "TARGET_PAIRS_COLUMNS", "TARGET_RUNS_COLUMNS", "Target", "RefineSpec",
+           "check_refine"]
 
 REFINE_KEYS = ("target", "axes", "tolerance", "max_cases")
 
 
 @dataclass(frozen=True)
 class Target:
-    """One refine target: a yes/no figure of a case, read from the stored tables.
+    """One refine target: a yes/no figure or a class of a case, read from the stored tables.
 
     Attributes
     ----------
     description : str
-        What "yes" means (documentation and messages).
+        What "yes" means, or what the classes are (documentation and messages).
     models : tuple of str
         The models the study must run for the figure to exist.
     read : callable
-        ``read(runs, pairs) -> pandas.Series`` of bool indexed by ``case_id``
-        (``runs``, ``pairs``: DataFrames with the columns named in the description).
+        ``read(runs, pairs) -> pandas.Series`` indexed by ``case_id``, of bool (a flag) or
+        of str (a class) (``runs``, ``pairs``: DataFrames with the columns named in
+        :data:`TARGET_PAIRS_COLUMNS` and :data:`TARGET_RUNS_COLUMNS`).
+    classes : tuple of str
+        The values of a class target (empty for a flag).
     """
 
     description: str
     models: tuple
     read: Callable[[pd.DataFrame, pd.DataFrame | None], pd.Series]
+    classes: tuple = ()
 
 
 def _tracking(model: str) -> Callable:
     def read(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.Series:
-        return pd.Series((pairs[f"T1_outcome_{model}"] == "tracking").to_numpy(),
+        return pd.Series((pairs[f"outcome_{model}"].astype(object) == "tracking").to_numpy(dtype=bool),
                          index=pairs["case_id"].to_numpy())
     return read
 
@@ -56,25 +62,42 @@ def _completed(model: str) -> Callable:
 
 def _verdict(column: str) -> Callable:
     def read(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.Series:
-        values = pairs[column].astype("boolean").fillna(False).astype(bool)
+        values = pairs[column].astype("boolean").fillna(False).astype(bool)  # null (unknown): not
         return pd.Series(values.to_numpy(), index=pairs["case_id"].to_numpy())
     return read
 
 
+def _class(column: str) -> Callable:
+    def read(runs: pd.DataFrame, pairs: pd.DataFrame | None) -> pd.Series:
+        return pd.Series([str(v) for v in pairs[column].astype(object)], index=pairs["case_id"].to_numpy(),
+                         dtype=object)
+    return read
+
+
 TARGETS: dict[str, Target] = {
-    **{f"tracking_{m}": Target(f"the {m} model tracks the reference (T1's class `tracking`: "
+    **{f"tracking_{m}": Target(f"the {m} model tracks the reference (its `outcome_{m}` is `tracking`: "
                                f"completed, and the errors within the tolerances after the first "
                                f"10 % of the horizon)", tuple(MODELS), _tracking(m)) for m in MODELS},
     **{f"completed_{m}": Target(f"the {m} model's run completed (status `completed`)", (m,),
                                 _completed(m)) for m in MODELS},
-    "adequate": Target("the pair's verdict `adequate` (bounded and equivalent)", tuple(MODELS),
-                       _verdict("adequate")),
+    "transfer": Target("the pair's class `transfer` (" + ", ".join(TRANSFERS) + "): where it "
+                       "changes", tuple(MODELS), _class("transfer"), TRANSFERS),
+    "verdict": Target("the pair's headline class `verdict` (" + ", ".join(VERDICTS) + "): where it "
+                      "changes", tuple(MODELS), _class("verdict"), VERDICTS),
+    "adequate": Target("the pair's verdict `adequate` (bounded and equivalent; null, unknown, counts as "
+                       "not adequate)", tuple(MODELS), _verdict("adequate")),
     "bounded": Target("the pair's verdict `bounded` (B1, B2, B3 pass)", tuple(MODELS),
                       _verdict("bounded")),
-    "equivalent": Target("the pair's verdict `equivalent` (T1..T5 pass)", tuple(MODELS),
+    "equivalent": Target("the pair's verdict `equivalent` (T1..T5 pass; null counts as not)", tuple(MODELS),
                          _verdict("equivalent")),
 }
 """Registry of refine targets: name -> :class:`Target`."""
+
+TARGET_RUNS_COLUMNS = ("case_id", "model", "status")
+"""The runs.parquet columns the targets read."""
+TARGET_PAIRS_COLUMNS = ("case_id", *(f"outcome_{m}" for m in MODELS), "transfer", "verdict", "bounded",
+                        "equivalent", "adequate")
+"""The pairs.parquet columns the targets read."""
 
 
 @dataclass(frozen=True)

@@ -28,9 +28,13 @@ MORRIS_LEVELS = 4
 SENSITIVITY_KEYS = ("outputs",)
 
 # Per-run figures that are outputs (wall_s measures the machine, not the case).
+# The v3 figures (adequacy.md) are continuous; t_lost and t_first_limit are null on the cases
+# that keep tracking or never reach a limit, so they have no indices and are not offered.
 RUN_OUTPUTS = ("t_final", "n_rhs", "n_steps", "n_rejected", "max_abs_e_theta", "final_abs_e_theta",
                "max_abs_e_pitch", "final_abs_e_pitch", "frac_dm_limited", "frac_dP_limited",
-               "frac_infeasible", "ftle")
+               "frac_infeasible", "track_error", "rms_error", "nozzle_margin", "stabilizer_margin",
+               "fold_margin", "zero_dynamics_max", "zero_dynamics_growth", "zero_dynamics_coverage")
+_TEXT_PAIR_COLUMNS = ("status_", "reason", "outcome_", "transfer", "verdict", "T3_times", "T3_eig_")
 
 
 def output_names(models: Sequence[str], pairs: bool = True) -> list[str]:
@@ -38,8 +42,7 @@ def output_names(models: Sequence[str], pairs: bool = True) -> list[str]:
     numeric pair columns (with both models and the adequacy metrics enabled)."""
     names = [f"{fig}_{m}" for m in models for fig in RUN_OUTPUTS]
     if pairs and set(MODELS) <= set(models):
-        names += [c for c in PAIR_COLUMNS if not c.startswith(("status_", "reason", "T1_outcome",
-                                                               "T3_signature"))]
+        names += [c for c in PAIR_COLUMNS if not c.startswith(_TEXT_PAIR_COLUMNS) and c not in names]
     return names
 
 
