@@ -10,8 +10,8 @@ PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours
     ("_numba_cache", "aircraft"),
-    ("wind",), ("model",), ("control",), ("engine",), ("canonical", "reference"),  # physics
-    ("adequacy",),                                    # metrics
+    ("wind",), ("model",), ("control",), ("engine",), ("canonical", "reference", "zerodyn"),  # physics
+    ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
     ("pipeline",), ("store",), ("executors",), ("refine", "sensitivity"), ("runner",),  # running
     ("report",), ("casework",), ("docgen",), ("cli",), ("__main__",),  # output
