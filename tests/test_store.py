@@ -288,3 +288,54 @@ def test_single_model_study_has_no_pairs(tmp_path):
     assert set(res.runs["model"]) == {"full"}
     assert sorted(p.name for p in (out / "trajectories").iterdir()) == ["full"]
     assert len(pd.read_parquet(out / "trajectories")) == 6 * N_SAMPLES
+
+
+@pytest.mark.parametrize("recorded", [None, 0, store.FORMAT_VERSION + 1], ids=["absent", "older", "newer"])
+def test_results_of_another_format_version_are_refused_not_converted(done, tmp_path, recorded):
+    from click.testing import CliRunner
+
+    from clfstudy.cli import main
+
+    study, out, _ = done
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    assert manifest["format"] == store.FORMAT_VERSION  # what this version records
+    manifest.pop("format")
+    if recorded is not None:
+        manifest["format"] = recorded
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    before = {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()}
+    what = "an older results format" if recorded is None else f"results format {recorded}"
+    message = (rf"holds results of {what} \(this clfstudy \S+ reads and writes results format "
+               rf"{store.FORMAT_VERSION}\); results are never converted")
+    with pytest.raises(store.ResultsError, match=message + ": use --force to compute them again"):
+        run_study(study, copy, backend="serial", case_fn=_cases.fake_case, progress=False)
+    with pytest.raises(store.ResultsError, match=message + r": compute them again with `clfstudy run"):
+        store.load(copy)
+    result = CliRunner().invoke(main, ["report", str(copy)])
+    assert result.exit_code == 2 and "results are never converted" in result.output
+    assert {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()} == before  # nothing written
+    summary = run_study(study, copy, backend="serial", case_fn=_cases.fake_case, progress=False,
+                        force=True)
+    assert summary.n_skipped == 0 and store.load(copy).manifest["format"] == store.FORMAT_VERSION
+    for x, y in zip(_cases.tables(out), _cases.tables(copy)):
+        pd.testing.assert_frame_equal(x, y)
+
+
+def test_a_runs_part_without_its_batch_metadata_is_damaged_and_its_batch_reruns(parts_state, tmp_path,
+                                                                                caplog):
+    study, out, _ = parts_state
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    part = copy / "parts" / "runs-00000004.parquet"
+    table = pq.read_table(part)
+    meta = {k: v for k, v in table.schema.metadata.items() if k != store.names.BATCH_METADATA_KEY}
+    pq.write_table(table.replace_schema_metadata(meta), part)
+    done_ids, _, damaged = store.ResultsDir(copy).prune_and_scan(
+        [c.case_id for c in study.cases], list(MODELS), report=True)
+    assert damaged == [str(part)]
+    assert done_ids == {c.case_id for c in study.cases[:4]}
+    assert not part.exists() and not list(copy.rglob("*-00000004.parquet"))
+    assert any(r.getMessage() == f"{part} is damaged (no batch metadata); its batch (cases 4-5) runs again"
+               for r in caplog.records)

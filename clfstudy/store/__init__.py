@@ -31,32 +31,45 @@ Column units: :mod:`clfstudy.store.tables`.
 
 The store is a package split by job; this module re-exports the public names of
 
-================================  ================================================================
-:mod:`clfstudy.store.footer`      Parquet files joined byte for byte (the row groups copied, one
-                                  footer written with the moved offsets): how compaction works
-:mod:`clfstudy.store.tables`      column units, the Arrow tables of the part files, and the checks
-                                  of a part file or an entry before it is trusted
-:mod:`clfstudy.store.durable`     durable atomic file writes, the Parquet write options, and
-                                  :class:`RunLock` (one run at a time per directory)
-:mod:`clfstudy.store.directory`   file names, :class:`ResultsDir` (resume, orphans, consolidation),
-                                  the content of ``manifest.json``, :class:`BatchWriter` (the
-                                  worker side), :func:`compact` (a few trajectory files per model)
-:mod:`clfstudy.store.reader`      :func:`load` and :class:`Results`, the reader side
-================================  ================================================================
+====================================  ============================================================
+:mod:`clfstudy.store.durable`         durable atomic file writes, the Parquet write options, and
+                                      :class:`RunLock` (one run at a time per directory)
+:mod:`clfstudy.store.tables`          column units, the Arrow tables of the part files, and the
+                                      checks of a part file or an entry before it is trusted
+:mod:`clfstudy.store.names`           file and directory names, batch ids, the results format
+                                      version
+:mod:`clfstudy.store.manifest`        the content of ``manifest.json``, reading and writing it
+:mod:`clfstudy.store.tree`            removing and moving the store's own files in a tree
+:mod:`clfstudy.store.scan`            the resume scan: finished batches, orphans, damaged parts
+:mod:`clfstudy.store.consolidation`   ``runs.parquet``, ``pairs.parquet`` and ``units.json``
+                                      from the parts; the check of a completed directory
+:mod:`clfstudy.store.directory`       :class:`ResultsDir`: paths, ownership, start / resume /
+                                      overwrite, preparing a run
+:mod:`clfstudy.store.writer`          :class:`BatchWriter` (the worker side) and the trajectory
+                                      writer options
+:mod:`clfstudy.store.compaction`      :func:`compact` (a few trajectory files per model, by
+                                      pyarrow) and :func:`recover`
+:mod:`clfstudy.store.reader`          :func:`load` and :class:`Results`, the reader side
+====================================  ============================================================
 
 so that ``clfstudy.store.X`` keeps working.  Imports run one way: each of those
 modules imports only modules above it in the table, and none imports this one.
+Every Parquet file is written and read by pyarrow; results of another results format
+version (:data:`clfstudy.store.names.FORMAT_VERSION`, recorded in the manifest) are
+refused with a message, never converted.
 """
 from __future__ import annotations
 
 # Re-exports (the names below are the store's API; see the table above).
 from .durable import (COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock,
                       drop_inherited_locks)
-from .directory import (BATCH_ID_WIDTH, BOUNDARY_FILE, HASH_COMMENT, MANIFEST_FILE, OWNED_ENTRIES,
-                        PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE,
-                        STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, BatchWriter,
-                        ResultsDir, ResumeState, batch_id, compact, finish_manifest, is_compacted,
-                        new_manifest, recover, versions)
+from .names import (BATCH_ID_WIDTH, BOUNDARY_FILE, FORMAT_VERSION, HASH_COMMENT, MANIFEST_FILE,
+                    OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE,
+                    SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
+from .manifest import finish_manifest, new_manifest, versions
+from .directory import ResultsDir, ResumeState
+from .writer import BatchWriter
+from .compaction import compact, is_compacted, recover
 from .reader import Results, load
 from .tables import (TRAJECTORY_SCHEMA, entry_problem, input_types, rows_to_table,
                      trajectories_table, trajectory_table, unit_of, units, verify_part, with_units)

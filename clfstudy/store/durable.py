@@ -1,16 +1,10 @@
-"""Durable writes and the run lock: atomic file writes, the Parquet write options, and
-:class:`RunLock`, one run at a time per directory.
-
-Durable atomic file writes and the Parquet write options.
+"""Durable writes and the run lock: atomic file writes, the Parquet write options, and :class:`RunLock`, one run at a time per directory.
 
 A file is written to a hidden temp name in its final directory (ending
 in ``TMP_SUFFIX``), flushed, fsynced and renamed over its final name; the
 directory is fsynced after the rename.  A crash leaves either the old file or
-the new one, plus at most a temp file that the next run removes.
-
-The helpers are package-internal (used by :mod:`clfstudy.store.directory`).
-
-The run lock: one ``run`` at a time per results directory.
+the new one, plus at most a temp file that the next run removes.  The helpers
+are package-internal.
 """
 from __future__ import annotations
 

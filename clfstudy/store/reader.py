@@ -1,9 +1,7 @@
-"""The reader side: :func:`load` and :class:`Results`.
+"""The reader side of the store: :func:`load` and :class:`Results`, the stored tables and trajectories read lazily.
 
-Reading stored results: :func:`load` and :class:`Results`.
-
-The reader side of the store.  ``pyarrow.dataset`` and pandas are imported only
-when a table or trajectories are asked for (the workers never pay for them).
+``pyarrow.dataset`` and pandas are imported only when a table or trajectories are asked
+for (the workers never pay for them).
 """
 from __future__ import annotations
 
@@ -16,8 +14,10 @@ from typing import TYPE_CHECKING, Any, Sequence
 import pyarrow.parquet as pq
 
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
-from .directory import MANIFEST_FILE, STATUS_KILLED, ResultsDir, batch_id, DATA_PREFIX
-from .durable import ResultsError
+from .directory import ResultsDir
+from .durable import ResultsError, RunLock
+from .manifest import format_problem
+from .names import DATA_PREFIX, MANIFEST_FILE, STATUS_KILLED, batch_id
 from .tables import TRAJECTORY_SCHEMA, units
 
 __all__ = ["Results", "load"]
@@ -25,8 +25,6 @@ __all__ = ["Results", "load"]
 
 if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
-
-
 
 
 class Results:
@@ -50,7 +48,11 @@ class Results:
         manifest = self.dir.read_manifest()
         if manifest is None:
             raise ResultsError(f"{self.path} is not a clfstudy results directory (no {MANIFEST_FILE})")
-        if manifest.get("status") == "running" and not _lock_held(self.path):
+        problem = format_problem(manifest)
+        if problem:
+            raise ResultsError(f"{self.path} holds results of {problem}; results are never converted: "
+                               f"compute them again with `clfstudy run STUDY.yaml --out {self.path} --force`")
+        if manifest.get("status") == "running" and not RunLock.held(self.path):
             # No process holds the run lock: the run that wrote "running" ended without a
             # word (SIGKILL, a crash, a power cut).  Say so instead of repeating "running".
             manifest = {**manifest, "status": STATUS_KILLED}
@@ -79,7 +81,7 @@ class Results:
     def _table(self, path: Path, kind: str):
         if path.exists() and self.complete:
             return _frame(pq.read_table(path))
-        table = self.dir._read_parts(kind) if self.dir.parts.is_dir() else None
+        table = self.dir.read_parts(kind) if self.dir.parts.is_dir() else None
         if table is None:
             if kind == "pairs":
                 return None
@@ -106,11 +108,11 @@ class Results:
                 ids = pq.read_table(self.dir.runs_path, columns=["case_id"]).column(
                     "case_id").to_pylist()
                 order = list(dict.fromkeys(ids))
-                starts = sorted(int(b) for k, b, _ in self.dir._part_files() if k == "runs")
+                starts = sorted(int(b) for k, b, _ in self.dir.part_files() if k == "runs")
                 for index, cid in enumerate(order):
                     mapping[cid] = batch_id(starts[bisect.bisect_right(starts, index) - 1])
             else:
-                for kind, bid, path in self.dir._part_files():
+                for kind, bid, path in self.dir.part_files():
                     if kind == "runs":
                         for cid in pq.read_table(path, columns=["case_id"]).column(
                                 "case_id").to_pylist():
@@ -207,12 +209,6 @@ def _frame(table):
     frame = table.to_pandas()
     frame.attrs["units"] = units(table.schema)
     return frame
-
-
-def _lock_held(root: Path) -> bool:
-    from .durable import RunLock
-
-    return RunLock.held(root)
 
 
 def load(path: str | os.PathLike) -> Results:

@@ -1,7 +1,4 @@
-"""The tables of a results directory: column units, the Arrow tables of the part files, and the
-checks of a part file or an entry before it is trusted.
-
-Column units and the Arrow tables of the part files.
+"""The tables of a results directory: column units, the Arrow tables of the part files, and the checks of a file before it is trusted.
 
 Every column of known unit carries it twice: as Arrow field metadata
 (``{"unit": ...}``) and in one plain JSON map, column -> unit, under the key
@@ -10,17 +7,15 @@ DuckDB's ``parquet_kv_metadata`` and polars' ``read_parquet_metadata`` show).
 Columns are SI with angles in radians.
 
 The input columns have one type in every study (:mod:`clfstudy.inputs`, from the leaf
-table); a missing value is a null, never NaN or an empty string.  This module turns what
-a worker computed (rows of figures, trajectories) into Arrow tables; it neither reads nor
-writes files.
-
-Checks of the files of a results directory before they are trusted.
+table); a missing value is a null, never NaN or an empty string.  The table builders
+turn what a worker computed (rows of figures, trajectories) into Arrow tables and
+neither read nor write files.
 
 :func:`verify_part` looks at one Parquet file the store wrote and says what is
 wrong with it, or ``None``; :func:`entry_problem` says whether a name the store
 owns holds what the store puts there (a regular file or a directory, never a
 symbolic link).  Both only read; what to do about a problem is the caller's choice
-(:meth:`clfstudy.store.ResultsDir.prune_and_scan` re-runs the batch of a damaged part).
+(:func:`clfstudy.store.scan.prune_and_scan` re-runs the batch of a damaged part).
 """
 from __future__ import annotations
 
@@ -364,12 +359,13 @@ def entry_problem(path: Path, *, directory: bool = False) -> str | None:
 
 
 def verify_part(path: Path, expected_case_ids: Collection[str] | None = None, *,
-                rows: int | None = None) -> str | None:
+                rows: int | None = None, schema: pa.Schema | None = None) -> str | None:
     """What is wrong with the Parquet part ``path``, or ``None`` when it can be trusted.
 
     Checks, in order: a regular file (not a link), a readable Parquet footer, the
-    row count (``rows``, when given) and that every ``case_id`` is one of
-    ``expected_case_ids`` (when given); the ``case_id`` column is decoded in full.
+    column names and types (``schema``, when given; metadata aside), the row count
+    (``rows``, when given) and that every ``case_id`` is one of ``expected_case_ids``
+    (when given); the ``case_id`` column is decoded in full.
 
     Returns
     -------
@@ -384,6 +380,8 @@ def verify_part(path: Path, expected_case_ids: Collection[str] | None = None, *,
     if os.lstat(path).st_size == 0:
         return "empty (0 bytes)"
     try:
+        if schema is not None and not pq.read_schema(path).equals(schema):
+            return "not of the schema this version writes"
         part = pq.ParquetFile(path, read_dictionary=["case_id"])
         if rows is not None and part.metadata.num_rows != rows:
             return f"holds {part.metadata.num_rows} rows, expected {rows}"

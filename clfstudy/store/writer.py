@@ -1,0 +1,155 @@
+"""The batch writer: a worker's part files of one batch, written and committed under the session lock.
+
+The commit protocol (trajectory parts, then pairs, then the runs part as the batch's
+done marker, under the shared session lock and only while the session token is the
+writer's own) is described in :mod:`clfstudy.store`.  The trajectory writer options
+(:func:`trajectory_writer`) are also those of compaction, so that a compacted file is
+written exactly as its parts were.
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .directory import ResultsDir
+from .durable import (COMPRESSION, NOFOLLOW, STATISTICS_COLUMNS, dictionary_array, fsync_dir,
+                      parquet_writer, write_tmp)
+from .names import BATCH_METADATA_KEY
+from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
+
+__all__ = ["BatchWriter", "write_trajectory_part", "trajectory_writer", "ROW_GROUP_BYTES", "row_bytes"]
+
+ROW_GROUP_BYTES = 1 << 20
+"""Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
+one; about 8 nominal runs): a filtered read of one case decodes one row group per batch, and
+the footer of a compacted file stays small (about 140 row groups per 1000 nominal cases)."""
+
+
+def row_bytes() -> int:
+    """Uncompressed size of one trajectory row [bytes] (strings counted as 24)."""
+    return sum(8 if pa.types.is_floating(f.type) else 1 if pa.types.is_boolean(f.type) else 24
+               for f in TRAJECTORY_SCHEMA)
+
+
+def trajectory_writer(where: Any) -> pq.ParquetWriter:
+    """A :class:`pyarrow.parquet.ParquetWriter` of trajectories to ``where`` (a path or a binary
+    file): the store's codec, dictionaries and statistics (those of ``case_id`` prune filtered
+    reads)."""
+    return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, compression=COMPRESSION,
+                            use_dictionary=dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
+                            write_statistics=[c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names])
+
+
+def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int]) -> None:
+    """Write one model's trajectories of a batch to ``fh``: ``table`` holds whole runs of
+    ``lengths`` rows each, already sorted by ``case_id``; each row group holds whole runs,
+    about :data:`ROW_GROUP_BYTES` (at least one run)."""
+    rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes())
+    ends = np.cumsum(lengths)
+    with trajectory_writer(fh) as writer:
+        start = 0
+        while start < table.num_rows:
+            # the first run end at or after the target size: a run never spans two row groups
+            k = int(np.searchsorted(ends, start + rows_per_group))
+            stop = int(ends[min(k, len(ends) - 1)])
+            writer.write_table(table.slice(start, stop - start), row_group_size=stop - start)
+            start = stop
+
+
+class BatchWriter:
+    """Writes one batch's part files (used inside a worker).
+
+    The batch's trajectories are buffered (a batch is at most a few tens of cases) and
+    written per model sorted by ``case_id``, in row groups of whole cases
+    (:func:`write_trajectory_part`).  :meth:`commit` writes every part to a temp file,
+    then renames the trajectory parts, the pairs part and, last, the runs part.
+    """
+
+    def __init__(self, root: str | os.PathLike, bid: str, session: str, *,
+                 input_types: Mapping[str, pa.DataType] | None = None):
+        self.dir = ResultsDir(root)
+        self.bid = bid
+        self.session = session
+        self.input_types = dict(input_types or {})
+        self._trajectories: dict[str, list[tuple[str, Any]]] = {}
+        self.runs: list[dict] = []
+        self.pairs: list[dict] = []
+
+    def add(self, case_id: str, runs: Sequence[Mapping], pair: Mapping | None,
+            trajectories: Mapping[str, Any]) -> None:
+        """One case: its runs rows, its pair row (or None) and model -> RunResult."""
+        for model, result in trajectories.items():
+            if len(result.columns.get("t", ())):
+                self._trajectories.setdefault(model, []).append((case_id, result))
+        self.runs.extend(dict(r) for r in runs)
+        if pair is not None:
+            self.pairs.append(dict(pair))
+
+    def abort(self) -> None:
+        """Drop what was buffered (nothing is on disk before :meth:`commit`)."""
+        self._trajectories.clear()
+        self.runs, self.pairs = [], []
+
+    def commit(self) -> bool:
+        """Make the batch visible; ``False`` (and nothing written) if a newer run took over."""
+        staged: list[tuple[Path, Path]] = []
+        announced: dict = {"pairs": len(self.pairs), "trajectories": {}}
+        try:
+            for model in sorted(self._trajectories):
+                final = self.dir.trajectory_part(model, self.bid)
+                self.dir.make_dir(final.parent)  # never through a link
+                runs = sorted(self._trajectories[model], key=lambda run: run[0])
+                table = trajectories_table(runs, model=model)
+                announced["trajectories"][model] = table.num_rows
+                lengths = [len(result.columns["t"]) for _, result in runs]
+                staged.append((write_tmp(final, lambda fh: write_trajectory_part(fh, table, lengths)),
+                               final))
+            if self.pairs:
+                final = self.dir.pairs_part(self.bid)
+                staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
+                                           final), final))
+            final = self.dir.runs_part(self.bid)
+            runs = rows_to_table(self.runs, types=self.input_types)
+            # The done marker says what the batch's other parts hold, for the checks on resume.
+            runs = runs.replace_schema_metadata({**(runs.schema.metadata or {}),
+                                                 BATCH_METADATA_KEY: json.dumps(announced).encode()})
+            staged.append((self._stage(runs, final), final))
+            return self._replace_all(staged)
+        finally:
+            for tmp, _ in staged:
+                tmp.unlink(missing_ok=True)
+            self.abort()
+
+    def _stage(self, table: pa.Table, final: Path) -> Path:
+        return write_tmp(final, parquet_writer(table))
+
+    def _replace_all(self, staged: list[tuple[Path, Path]]) -> bool:
+        try:
+            fd = os.open(self.dir.session_path, os.O_RDONLY | NOFOLLOW)
+        except (FileNotFoundError, OSError):  # gone, or a link in its place: not our session
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH)
+            if os.read(fd, 64).decode() != self.session:
+                return False
+            for tmp, final in staged:
+                if final.parent != self.dir.parts:
+                    os.replace(tmp, final)
+            for d in sorted({final.parent for _, final in staged}):
+                if d != self.dir.parts:
+                    fsync_dir(d)  # the trajectories are durable before the done marker
+            for tmp, final in staged:
+                if final.parent == self.dir.parts:  # pairs, then runs (the done marker) last
+                    os.replace(tmp, final)
+            fsync_dir(self.dir.parts)
+            return True
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
