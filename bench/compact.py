@@ -1,4 +1,4 @@
-"""Benchmark: compaction by pyarrow against keeping the per-batch parts as the dataset.
+"""Benchmark: compaction by pyarrow against keeping the per-batch parts as the dataset (the store's choice).
 
 Usage::
 
@@ -9,11 +9,12 @@ nominal-length runs (629 samples each, both models) as the store writes them
 (:class:`clfstudy.store.BatchWriter`, the runner's batch plan for ``--jobs`` workers),
 then measures in one run, best of ``--repeats``:
 
-1. compaction by pyarrow (:func:`clfstudy.store.compact`: ``read_row_group`` ->
-   ``ParquetWriter.write_table``, the models in threads): its wall time, and per 1000
-   runs per model;
-2. what a reader pays with each layout (the parts as they are: no end step; or the
-   compacted files): ``pd.read_parquet(".../trajectories")``, a DuckDB aggregate over
+1. compaction by pyarrow (each model's parts joined into one file, ``read_row_group`` ->
+   ``ParquetWriter.write_table`` with the store's trajectory writer, the models in
+   threads), the alternative the store does not take: its wall time, and per 1000 runs
+   per model;
+2. what a reader pays with each layout (the parts as they are, which costs nothing at
+   the end of a study; or the compacted files): ``pd.read_parquet(".../trajectories")``, a DuckDB aggregate over
    every file and a pyarrow dataset filter on one case.
 
 Prints measured numbers and their ratios only; nothing is asserted.
@@ -74,6 +75,28 @@ def build(root: Path, n_cases: int, jobs: int) -> list[str]:
     return ids
 
 
+def join_by_pyarrow(root: Path, out: Path) -> None:
+    """Each model's parts under ``root`` joined, row group by row group, into ``out/<model>/data-0000.parquet``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import pyarrow.parquet as pq
+
+    from clfstudy.store.writer import trajectory_writer
+
+    def one(model_dir: Path) -> None:
+        (out / model_dir.name).mkdir(parents=True)
+        with trajectory_writer(str(out / model_dir.name / "data-0000.parquet")) as writer:
+            for part in sorted(model_dir.glob("part-*.parquet")):
+                source = pq.ParquetFile(part)
+                for g in range(source.metadata.num_row_groups):
+                    group = source.read_row_group(g)
+                    writer.write_table(group, row_group_size=group.num_rows)
+
+    dirs = sorted(d for d in (root / "trajectories").iterdir() if d.is_dir())
+    with ThreadPoolExecutor(max_workers=len(dirs)) as pool:
+        list(pool.map(one, dirs))
+
+
 def best(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
@@ -94,8 +117,6 @@ def main(argv=None) -> None:
     import pandas as pd
     import pyarrow.dataset as ds
 
-    from clfstudy import store
-
     with tempfile.TemporaryDirectory() as tmp:
         parts = Path(tmp) / "parts-layout"
         ids = build(parts, args.n_cases, args.jobs)
@@ -105,19 +126,12 @@ def main(argv=None) -> None:
               f"{size / 2**20:.0f} MiB of trajectories")
 
         compacted = Path(tmp) / "compacted-layout"
-        work = Path(tmp) / "work"
 
         def compact_once() -> None:
-            shutil.rmtree(work, ignore_errors=True)
-            shutil.copytree(parts, work)
-            t0 = time.perf_counter()
-            store.compact(store.ResultsDir(work))
-            compact_once.elapsed = min(getattr(compact_once, "elapsed", np.inf), time.perf_counter() - t0)
+            shutil.rmtree(compacted, ignore_errors=True)
+            join_by_pyarrow(parts, compacted / "trajectories")
 
-        for _ in range(args.repeats):
-            compact_once()
-        shutil.copytree(work, compacted)
-        t_compact = compact_once.elapsed
+        t_compact = best(compact_once, args.repeats)
         print(f"compaction by pyarrow (both models in threads): {t_compact:.3f} s, "
               f"{t_compact / (args.n_cases / 1000) / 2:.3f} s per 1000 runs per model")
 

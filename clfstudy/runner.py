@@ -598,13 +598,11 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         if mode == "overwrite":
             log.info("removing the old results in %s (--force)", results.root)
             results.wipe()
-        store.recover(results)  # an interrupted compaction, before anything reads the parts
+        store.recover(results)  # an interrupted end step, before anything reads the parts
         if study.refine is not None:  # the refinement rounds already run (a resumed study)
             cases = grow_refinement(study, results, cases)
             case_order = [c.case_id for c in cases]
         complete = bool(previous) and previous.get("status") == "complete"
-        if complete and results.parts.exists() and results.compacted_files():
-            store.compact(results)  # cut after the swap: finish it (the parts are not needed)
         if complete and store.is_compacted(results):
             problem = results.verify_complete(case_order, study.models, previous,
                                               pairs=bool(getattr(study, "adequacy", True)))
@@ -695,8 +693,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                 final["n_cases"] = len(cases)  # the grid's and the refinement's
                 results.write_manifest(final)
 
-            # the compacted files are written while the tables and the manifest are; the part
-            # files go only once the complete tables are durable
+            # the resume state (parts/) goes only once the complete tables are durable
             store.compact(results, concurrently=finish)
             counts = finished
             failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)

@@ -119,7 +119,7 @@ PART_FILES = {  # in an interrupted directory (the resume state)
 DONE_FILES = {  # in a completed, compacted directory
     "runs table": "runs.parquet",
     "pairs table": "pairs.parquet",
-    "trajectory file": "trajectories/full/data-0000.parquet",
+    "trajectory file": "trajectories/full/part-00000000.parquet",
     "units": "units.json",
     "manifest": "manifest.json",
     "study file": "study.yaml",

@@ -94,7 +94,7 @@ def test_layout_of_results_dir(done):
         "manifest.json", "pairs.parquet", "runs.parquet", "study.yaml", "trajectories", "units.json"]
     for model in MODELS:  # compacted: one file per model, parts/ removed
         assert sorted(p.name for p in (out / "trajectories" / model).iterdir()) == [
-            "data-0000.parquet"]
+            "part-00000000.parquet", "part-00000004.parquet"]
     text = (out / "study.yaml").read_text()
     assert text.startswith(study.source_text.rstrip("\n"))
     assert text.rstrip().endswith(f"# clfstudy study_hash: {study.study_hash}")
@@ -111,7 +111,7 @@ def test_layout_of_results_dir(done):
 
 def test_units_round_trip_through_parquet(done):
     _, out, _ = done
-    traj_schema = pq.read_schema(out / "trajectories" / "full" / "data-0000.parquet")
+    traj_schema = pq.read_schema(out / "trajectories" / "full" / "part-00000000.parquet")
     assert store.units(traj_schema) == TRAJECTORY_COLUMNS
     runs_units = store.units(pq.read_schema(out / "runs.parquet"))
     assert runs_units["t_final"] == "s"

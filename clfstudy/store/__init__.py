@@ -7,9 +7,10 @@ Layout of a results directory (the contract of study-and-results.md)::
     runs.parquet      one row per simulation (case x model), consolidated at the end
     pairs.parquet     one row per case (when the study has both models)
     units.json        column -> unit of runs, pairs and trajectories
-    trajectories/     one directory per model: <model>/part-<batch>.parquet (compacted
-                      to <model>/data-<k>.parquet when the study completes)
-    parts/            per-batch runs-<batch>.parquet and pairs-<batch>.parquet
+    trajectories/     one directory per model: <model>/part-<batch>.parquet, one file per
+                      batch (they stay as the dataset when the study completes)
+    parts/            per-batch runs-<batch>.parquet and pairs-<batch>.parquet (the resume
+                      state; removed when the study completes)
 
 A *batch* is a contiguous range of cases (in case order) written by one worker.
 Its id is the index of its first case, zero-padded, so that file names sort in
@@ -47,8 +48,8 @@ The store is a package split by job; this module re-exports the public names of
                                       overwrite, preparing a run
 :mod:`clfstudy.store.writer`          :class:`BatchWriter` (the worker side) and the trajectory
                                       writer options
-:mod:`clfstudy.store.compaction`      :func:`compact` (a few trajectory files per model, by
-                                      pyarrow) and :func:`recover`
+:mod:`clfstudy.store.compaction`      :func:`compact`, the end step of a completed study
+                                      (``parts/`` removed, the trajectory files kept)
 :mod:`clfstudy.store.reader`          :func:`load` and :class:`Results`, the reader side
 ====================================  ============================================================
 

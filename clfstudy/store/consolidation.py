@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 
 from ..trajectory import MODELS, STATUSES
 from .durable import ResultsError, write_parquet_atomic, write_text_atomic
-from .names import BATCH_METADATA_KEY, DATA_RE, PART_RE, read_text
+from .names import BATCH_METADATA_KEY, read_text
 from .scan import READ_THREADS
 from .tables import TRAJECTORY_SCHEMA, read_checked, units, verify_part, with_units
 
@@ -145,22 +145,19 @@ def _sorted(table: pa.Table, rank: Mapping[str, int], mrank: Mapping[str, int], 
 
 
 def trajectory_rows(rd: Any) -> dict[str, int]:
-    """Rows of the trajectories of ``rd`` per model, from the file footers (parts or compacted files)."""
-    rows: dict[str, int] = {}
-    for model_dir in rd.model_dirs(rd.trajectories):
-        files = [p for p in sorted(model_dir.iterdir()) if PART_RE.match(p.name) or DATA_RE.match(p.name)]
-        rows[model_dir.name] = sum(pq.ParquetFile(p).metadata.num_rows for p in files)
-    return rows
+    """Rows of the trajectories of ``rd`` per model, from the file footers."""
+    return {d.name: sum(pq.ParquetFile(p).metadata.num_rows for p in rd.trajectory_files(d.name))
+            for d in rd.model_dirs(rd.trajectories)}
 
 
 def verify_complete(rd: Any, case_order: Sequence[str], models: Sequence[str],
                     manifest: Mapping[str, Any], *, pairs: bool = True) -> str | None:
-    """What is wrong with the completed, compacted directory ``rd`` (``"path: reason"``), or ``None``.
+    """What is wrong with the completed directory ``rd`` (``"path: reason"``), or ``None``.
 
     ``runs.parquet`` must hold one row per (case, model) in case then model order,
     ``pairs.parquet`` one row per case (two models and ``pairs``: the adequacy metrics
-    on), and the compacted trajectory files of each model only the study's cases, in
-    the trajectory schema, as many rows as the manifest recorded (``trajectory_rows``).
+    on), and the trajectory files of each model only the study's cases, in the trajectory
+    schema, as many rows in all as the manifest recorded (``trajectory_rows``).
     A damaged ``units.json`` is rewritten from the tables.
     """
     order = [m for m in MODELS if m in models]
@@ -179,7 +176,7 @@ def verify_complete(rd: Any, case_order: Sequence[str], models: Sequence[str],
     expected = manifest.get("trajectory_rows") or {}
     for model in order:
         model_dir = rd.model_dir(model)
-        files = sorted(p for p in model_dir.iterdir() if DATA_RE.match(p.name)) if model_dir.is_dir() else []
+        files = rd.trajectory_files(model)
         total = 0
         for path in files:
             problem = verify_part(path, case_order, schema=TRAJECTORY_SCHEMA)

@@ -25,10 +25,9 @@ from ..trajectory import MODELS
 from . import consolidation, scan, tree
 from .durable import LOCK_FILE, NOFOLLOW, ResultsError, write_parquet_atomic, write_text_atomic
 from .manifest import format_problem, other_code, read_manifest, write_manifest
-from .names import (BOUNDARY_FILE, DATA_RE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE,
-                    OLD_PARTS_DIR, OLD_TRAJECTORIES_DIR, OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR,
-                    REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE, STAGING_DIR, STUDY_FILE,
-                    TRAJECTORIES_DIR, UNITS_FILE, is_store_file, read_text)
+from .names import (BOUNDARY_FILE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE, OLD_PARTS_DIR,
+                    OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE,
+                    SESSION_FILE, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, is_store_file, read_text)
 from .tables import entry_problem, with_units
 
 __all__ = ["ResultsDir", "ResumeState", "other_code"]
@@ -119,9 +118,12 @@ class ResultsDir:
                 if m:
                     yield m.group(1), m.group(2), path
 
-    def compacted_files(self) -> list[Path]:
-        """The compacted trajectory files (``trajectories/<model>/data-<k>.parquet``)."""
-        return [p for d in self.part_dirs()[1:] for p in sorted(d.iterdir()) if DATA_RE.match(p.name)]
+    def trajectory_files(self, model: str) -> list[Path]:
+        """The trajectory files of ``model`` (``trajectories/<model>/part-<batch>.parquet``), in batch order."""
+        d = self.model_dir(model)
+        if not d.is_dir() or d.is_symlink():
+            return []
+        return sorted(p for p in d.iterdir() if PART_RE.match(p.name) and p.name.startswith("part-"))
 
     # ---------------------------------------------------------------- reading state
     def read_manifest(self) -> dict | None:
@@ -198,21 +200,18 @@ class ResultsDir:
         return found
 
     def _owned_inner(self) -> Iterable[tuple[Path, bool]]:
-        """(path, is a directory) of the store's entries inside parts/ and trajectories/
-        (and the staging directories of compaction)."""
+        """(path, is a directory) of the store's entries inside parts/ and trajectories/."""
         for parts in (self.parts, self.root / OLD_PARTS_DIR):
             if parts.is_dir() and not parts.is_symlink():
                 for entry in os.scandir(parts):
                     if PART_RE.match(entry.name) or entry.name == SESSION_FILE:
                         yield Path(entry.path), False
-        for base in (self.trajectories, self.root / STAGING_DIR, self.root / OLD_TRAJECTORIES_DIR):
-            if not base.is_dir() or base.is_symlink():
-                continue
-            for model_dir in self.model_dirs(base):
+        if self.trajectories.is_dir() and not self.trajectories.is_symlink():
+            for model_dir in self.model_dirs(self.trajectories):
                 yield model_dir, True
                 if model_dir.is_dir() and not model_dir.is_symlink():
                     for sub in os.scandir(model_dir):
-                        if PART_RE.match(sub.name) or DATA_RE.match(sub.name):
+                        if PART_RE.match(sub.name):
                             yield Path(sub.path), False
 
     def check(self, study_hash: str, *, force: bool = False) -> str:
@@ -288,8 +287,7 @@ class ResultsDir:
 
         The top-level files (``study.yaml``, ``runs.parquet``, ``pairs.parquet``,
         ``units.json``, ``manifest.json`` last); in ``parts/`` and ``trajectories/<model>/``
-        (and the staging directories of compaction) the part and data files, the session
-        marker and temp files; in ``report/`` the files the manifest lists
+        the part files, the session marker and temp files; in ``report/`` the files the manifest lists
         (``report_files``).  A directory is removed only when that leaves it empty;
         anything else stays.
         """
@@ -298,7 +296,7 @@ class ResultsDir:
                         and "/" not in n and n not in ("", ".", "..")]
         plan: list[Path] = [self.root / n for n in (RUNS_FILE, PAIRS_FILE, UNITS_FILE, STUDY_FILE)]
         plan += [self.report / n for n in report_files]
-        bases = [self.trajectories, self.root / STAGING_DIR, self.root / OLD_TRAJECTORIES_DIR]
+        bases = [self.trajectories]
         dirs = [d for base in bases if base.is_dir() and not base.is_symlink()
                 for d in self.model_dirs(base)]
         dirs += [self.parts, self.root / OLD_PARTS_DIR]

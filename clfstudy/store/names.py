@@ -11,7 +11,7 @@ from .durable import LOCK_FILE, NOFOLLOW, TMP_SUFFIX
 
 __all__ = ["FORMAT_VERSION", "STUDY_FILE", "MANIFEST_FILE", "RUNS_FILE", "PAIRS_FILE", "TRAJECTORIES_DIR",
            "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SESSION_FILE",
-           "STAGING_DIR", "OLD_TRAJECTORIES_DIR", "OLD_PARTS_DIR", "DATA_PREFIX", "OWNED_ENTRIES",
+           "OLD_PARTS_DIR", "OWNED_ENTRIES",
            "STATUS_KILLED", "BATCH_METADATA_KEY", "HASH_COMMENT", "BATCH_ID_WIDTH", "batch_id",
            "is_store_file", "read_text"]
 
@@ -33,27 +33,22 @@ BOUNDARY_FILE = "boundary.parquet"
 SENSITIVITY_FILE = "sensitivity.parquet"
 """The sensitivity indices of a study with a ``sensitivity`` block (:mod:`clfstudy.sensitivity`)."""
 SESSION_FILE = ".session"
-STAGING_DIR = ".trajectories-compact"
-OLD_TRAJECTORIES_DIR = ".trajectories-old"
 OLD_PARTS_DIR = ".parts-old"
-DATA_PREFIX = "data-"
-"""Compacted files are ``<model>/data-<k>.parquet`` (part files are ``part-<batch>``)."""
+"""Where ``parts/`` goes to be removed at the end of a completed study."""
 
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
-                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, STAGING_DIR,
-                 OLD_TRAJECTORIES_DIR, OLD_PARTS_DIR)
+                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, OLD_PARTS_DIR)
 """What a results directory consists of.  ``force`` removes, inside these, only files the
 store wrote (known by name: see :meth:`clfstudy.store.ResultsDir.wipe`), and nothing else."""
-DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, STAGING_DIR, OLD_TRAJECTORIES_DIR, OLD_PARTS_DIR)
+DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, OLD_PARTS_DIR)
 FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE,
          LOCK_FILE)
 LOCK_RE = re.compile(r"^clfstudy run lock, pid \d+\n$")
 OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json)"
                         r"\.\d+-[0-9a-f]+" + re.escape(TMP_SUFFIX) + "$")
 PART_RE = re.compile(r"^(runs|pairs|part)-(\d+)\.parquet$")
-"""Part files: ``parts/runs-<batch>``, ``parts/pairs-<batch>``, ``trajectories/<model>/part-<batch>``."""
-DATA_RE = re.compile(r"^" + DATA_PREFIX + r"\d+\.parquet$")
-"""Compacted trajectory files (:func:`clfstudy.store.compact`)."""
+"""Part files: ``parts/runs-<batch>``, ``parts/pairs-<batch>``, ``trajectories/<model>/part-<batch>``
+(the trajectory parts stay: they are the dataset of a completed study)."""
 
 STATUS_KILLED = "killed"
 """Manifest status of a run that ended without recording its end (SIGKILL, crash, power cut):
@@ -74,8 +69,8 @@ def batch_id(first_index: int) -> str:
 
 def is_store_file(name: str) -> bool:
     """Whether ``name`` is a file name the store writes inside ``parts/`` or a model directory
-    (a part, a compacted file, the session marker or a temp file)."""
-    return bool(PART_RE.match(name) or DATA_RE.match(name)) or name == SESSION_FILE or \
+    (a part, the session marker or a temp file)."""
+    return bool(PART_RE.match(name)) or name == SESSION_FILE or \
         (name.startswith(".") and name.endswith(TMP_SUFFIX))
 
 

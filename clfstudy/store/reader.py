@@ -17,7 +17,7 @@ from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 from .directory import ResultsDir
 from .durable import ResultsError, RunLock
 from .manifest import format_problem
-from .names import DATA_PREFIX, MANIFEST_FILE, STATUS_KILLED, batch_id
+from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
 from .tables import TRAJECTORY_SCHEMA, units
 
 __all__ = ["Results", "load"]
@@ -99,18 +99,21 @@ class Results:
         return list(dict.fromkeys(self.runs["case_id"].tolist()))
 
     def _case_batches(self) -> dict[str, str]:
-        """case_id -> id of the batch (part files) that holds it."""
+        """case_id -> id of the batch (part files) that holds it (absent: no trajectory is stored)."""
         if self._batches is None:
             mapping: dict[str, str] = {}
             if self.complete:
                 # runs.parquet is in case order and holds every case: rank = case index,
-                # and a case lies in the batch with the largest id <= its index.
+                # and a case lies in the batch with the largest id <= its index (a batch
+                # without trajectory files has no samples to find)
                 ids = pq.read_table(self.dir.runs_path, columns=["case_id"]).column(
                     "case_id").to_pylist()
                 order = list(dict.fromkeys(ids))
-                starts = sorted(int(b) for k, b, _ in self.dir.part_files() if k == "runs")
+                starts = sorted({int(b) for _, b, _ in self.dir.part_files()})
                 for index, cid in enumerate(order):
-                    mapping[cid] = batch_id(starts[bisect.bisect_right(starts, index) - 1])
+                    k = bisect.bisect_right(starts, index) - 1
+                    if k >= 0:
+                        mapping[cid] = batch_id(starts[k])
             else:
                 for kind, bid, path in self.dir.part_files():
                     if kind == "runs":
@@ -130,8 +133,8 @@ class Results:
         case_id, model : str or sequence of str, optional
             Filters; ``None`` keeps all.  Only the files that hold the asked cases
             and models are opened (the batch of each case is known from the runs,
-            the model from the directory; in compacted files, the row groups are
-            chosen by their case_id statistics).
+            the model from the directory), and in them the row groups that hold the
+            cases (by their case_id statistics).
         columns : sequence of str, optional
             Trajectory columns to read (``case_id`` and ``model`` always lead).
 
@@ -176,14 +179,12 @@ class Results:
                                  f"stored in {self.path}; see .runs.case_id)")
             filt = ds.field("case_id").isin(ids) if filt is None else filt & ds.field(
                 "case_id").isin(ids)
-            # compacted files: the row groups are pruned by their case_id statistics
-            files = [str(p) for d in dirs if d.is_dir()
-                     for p in sorted(d.glob(f"{DATA_PREFIX}*.parquet"))]
-            if not files:  # part files: only those of the batches that hold the cases
-                batches = self._case_batches()
-                bids = sorted({batches[c] for c in ids if c in batches})
-                files = [str(p) for d in dirs for b in bids
-                         if (p := d / self.dir.trajectory_part("_", b).name).exists()]
+            # only the files of the batches that hold the cases; in them, the row groups are
+            # pruned by their case_id statistics
+            batches = self._case_batches()
+            bids = sorted({batches[c] for c in ids if c in batches})
+            files = [str(p) for d in dirs for b in bids
+                     if (p := d / self.dir.trajectory_part("_", b).name).exists()]
         table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
             columns=names, filter=filt)
         frame = _frame(table)

@@ -2,9 +2,7 @@
 
 The commit protocol (trajectory parts, then pairs, then the runs part as the batch's
 done marker, under the shared session lock and only while the session token is the
-writer's own) is described in :mod:`clfstudy.store`.  The trajectory writer options
-(:func:`trajectory_writer`) are also those of compaction, so that a compacted file is
-written exactly as its parts were.
+writer's own) is described in :mod:`clfstudy.store`.
 """
 from __future__ import annotations
 
@@ -28,8 +26,8 @@ __all__ = ["BatchWriter", "write_trajectory_part", "trajectory_writer", "ROW_GRO
 
 ROW_GROUP_BYTES = 1 << 20
 """Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
-one; about 8 nominal runs): a filtered read of one case decodes one row group per batch, and
-the footer of a compacted file stays small (about 140 row groups per 1000 nominal cases)."""
+one; about 8 nominal runs): a filtered read of one case decodes one row group of its batch's
+file."""
 
 
 def row_bytes() -> int:
@@ -41,7 +39,7 @@ def row_bytes() -> int:
 def trajectory_writer(where: Any) -> pq.ParquetWriter:
     """A :class:`pyarrow.parquet.ParquetWriter` of trajectories to ``where`` (a path or a binary
     file): the store's codec, dictionaries and statistics (those of ``case_id`` prune filtered
-    reads)."""
+    reads).  The only place where the options of a trajectory file are chosen."""
     return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, compression=COMPRESSION,
                             use_dictionary=dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
                             write_statistics=[c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names])
