@@ -40,7 +40,6 @@ The store is a package split by job; this module re-exports the public names of
 :mod:`clfstudy.store.names`           file and directory names, batch ids, the results format
                                       version
 :mod:`clfstudy.store.manifest`        the content of ``manifest.json``, reading and writing it
-:mod:`clfstudy.store.tree`            removing and moving the store's own files in a tree
 :mod:`clfstudy.store.scan`            the resume scan: finished batches, orphans, damaged parts
 :mod:`clfstudy.store.consolidation`   ``runs.parquet``, ``pairs.parquet`` and ``units.json``
                                       from the parts; the check of a completed directory
@@ -49,7 +48,8 @@ The store is a package split by job; this module re-exports the public names of
 :mod:`clfstudy.store.writer`          :class:`BatchWriter` (the worker side) and the trajectory
                                       writer options
 :mod:`clfstudy.store.compaction`      :func:`compact`, the end step of a completed study
-                                      (``parts/`` removed, the trajectory files kept)
+                                      (``parts/`` removed, the trajectory files kept), and
+                                      :func:`recover`
 :mod:`clfstudy.store.reader`          :func:`load` and :class:`Results`, the reader side
 ====================================  ============================================================
 

@@ -20,15 +20,51 @@ run of the same study.
 """
 from __future__ import annotations
 
+import logging
 import os
+from pathlib import Path
 from typing import Any
 
 from .directory import ResultsDir
 from .durable import fsync_dir
-from .names import OLD_PARTS_DIR
-from .tree import remove_owned_tree
+from .names import OLD_PARTS_DIR, is_store_file
+from .tables import entry_problem
 
-__all__ = ["compact", "recover", "is_compacted"]
+__all__ = ["compact", "recover", "is_compacted", "remove_owned_tree"]
+
+log = logging.getLogger("clfstudy")
+
+
+def remove_owned_tree(path: Path) -> bool:
+    """Remove the directory ``path`` of the store (``.parts-old/``):
+    its part, session and temp files, then every directory left empty.  Links and
+    files of other names are left, and so is their directory (a warning names it).
+
+    Returns
+    -------
+    bool
+        Whether ``path`` is gone.
+    """
+    if not os.path.lexists(path) or entry_problem(path, directory=True):
+        return not os.path.lexists(path)
+
+    def walk(d: Path) -> bool:
+        empty = True
+        for entry in os.scandir(d):
+            if entry.is_dir(follow_symlinks=False):
+                empty = walk(Path(entry.path)) and empty
+            elif entry.is_file(follow_symlinks=False) and is_store_file(entry.name):
+                os.unlink(entry.path)
+            else:
+                empty = False
+        if empty:
+            os.rmdir(d)
+        return empty
+
+    gone = walk(Path(path))
+    if not gone:
+        log.warning("kept %s: it holds files clfstudy did not write", path)
+    return gone
 
 
 def is_compacted(rd: ResultsDir) -> bool:

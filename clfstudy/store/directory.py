@@ -22,7 +22,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import pyarrow as pa
 
 from ..trajectory import MODELS
-from . import consolidation, scan, tree
+from . import consolidation, scan
 from .durable import LOCK_FILE, NOFOLLOW, ResultsError, write_parquet_atomic, write_text_atomic
 from .manifest import format_problem, other_code, read_manifest, write_manifest
 from .names import (BOUNDARY_FILE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE, OLD_PARTS_DIR,
@@ -417,9 +417,6 @@ class ResultsDir:
         path = self.root / name
         write_parquet_atomic(with_units(table), path)
         return path
-
-    remove_owned_tree = staticmethod(tree.remove_owned_tree)
-    move_foreign = staticmethod(tree.move_foreign)
 
 
 def _study_yaml_text(study: Any) -> str:
