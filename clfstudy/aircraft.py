@@ -190,6 +190,8 @@ class CaseParams:
     """The controller's beliefs; None: the plant's values throughout."""
     gust: Gust = Gust()
     turbulence: Turbulence = Turbulence()
+    method: str = "dop853"
+    """The integration method (``simulation.method``)."""
 
 
 STILL_GUST = Gust()
@@ -261,4 +263,5 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
         t_end=float(sim["t_end"]), dt_out=float(sim["dt_out"]),
         rtol=float(sim["rtol"]), atol=float(sim["atol"]),
         controller=controller, gust=gust or STILL_GUST, turbulence=turbulence or NO_TURBULENCE,
+        method=str(sim["method"]),
     )

@@ -1,10 +1,16 @@
-"""The compiled engine: adaptive Dormand-Prince 5(4) with dense output, and the run loop.
+"""The compiled engine: adaptive Runge-Kutta pairs with dense output, and the run loop.
 
-The integrator is written once, in numba, around :func:`clfstudy.control.closed_loop_rhs`.
-It steps with the 5th-order solution (local extrapolation), controls the 4th-order
-error estimate in the norm of scipy's ``RK45`` (RMS of ``err / (atol + rtol max(|y|, |y_new|))``),
-and samples the output grid ``t_k = k dt_out`` with the quartic continuous extension
-of Dormand and Prince (Shampine 1986; the coefficients of scipy's ``RK45.P``).
+The integrator is written once, in numba, around :func:`clfstudy.control.closed_loop_rhs`,
+with two methods (:data:`METHODS`): Hairer's DOP853 (8th order, :mod:`clfstudy.dop853`; the
+default) and Dormand-Prince 5(4) (``dp5``).  Both step with the higher-order solution (local
+extrapolation) and sample the output grid ``t_k = k dt_out`` with their continuous extension
+(DOP853: 7th order; DP5: the quartic of Dormand and Prince, Shampine 1986, the coefficients of
+scipy's ``RK45.P``).  DP5 controls its 4th-order estimate in the norm of scipy's ``RK45`` (RMS
+of ``err / (atol + rtol max(|y|, |y_new|))``), DOP853 Hairer's combined 5th/3rd-order norm.
+
+The limits of the controller (nozzle rate and position, stabilizer, the clamp of phi) put kinks
+into the right-hand side; each switch is located on the dense output and the step taken again to
+end there (:func:`switch_mode`, :func:`locate_switch`), so that no step straddles one.
 
 Thrust is piecewise constant: each constant segment is integrated on its own,
 starting and ending a step exactly on the step times, so a thrust step costs no
@@ -23,13 +29,19 @@ from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS
 from .aircraft import CaseParams, resolve
-from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
-                      N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind, control_law, initial_state)
-from .model import MODEL_CY_DM, N_STATE, param_vector, set_thrust, thrust_at
-from .trajectory import RunResult, SolverOptions
-from .wind import wind_series, wind_table
+from .control import (C_DM_CMD, C_DP_RATE_CMD, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind,
+                      control_law, initial_state)
+from .dop853 import ERROR_EXPONENT as DOP853_ERROR_EXPONENT
+from .dop853 import INTERPOLATOR_POWER as DOP853_POWER
+from .dop853 import N_STAGES as DOP853_STAGES
+from .dop853 import N_STAGES_EXTENDED as DOP853_STAGES_EXTENDED
+from .dop853 import dop853_dense, dop853_prepare_dense, dop853_step
+from .model import DM_MAX, DP_MAX, DP_RATE_MAX, MODEL_CY_DM, N_STATE, param_vector, set_thrust
+from .columns import N_COLUMNS, STATE_COLUMNS, columns_of, fill_columns, fill_states
+from .trajectory import OUTPUTS, RunResult, SolverOptions
+from .wind import wind_table
 
-# Dormand-Prince 5(4) tableau.
+# Dormand-Prince 5(4) tableau (the dp5 method).
 DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
 DP_A = np.array([
     [0.0, 0.0, 0.0, 0.0, 0.0],
@@ -51,7 +63,7 @@ DP_P = np.array([
     [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
 ])
 ERROR_EXPONENT = -1.0 / 5.0
-"""Step-size exponent, -1 / (error estimator order + 1)."""
+"""DP5's step-size exponent, -1 / (error estimator order + 1)."""
 SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
@@ -60,7 +72,18 @@ MAX_STEP = 1.0
 MAX_STEPS = 200_000
 """Step budget of one run (accepted plus rejected)."""
 BISECTION_ITERATIONS = 60
-"""Bisections of the dense output that locate an envelope crossing."""
+"""Bisections of the dense output that locate an envelope crossing (and at most a limit switch)."""
+EVENT_TIME_TOL = 1e-12
+"""Width [s] of the bracket that locates a limit switch (the step is retaken to its far end)."""
+MAX_SWITCH_LOCATES = 3
+"""Locations of a switch within one step (a retaken step that still changes mode twice is kept)."""
+
+# Methods.
+DP5, DOP853 = 0, 1
+METHODS = {"dop853": DOP853, "dp5": DP5}
+"""The registry of integration methods: ``simulation.method`` name -> kernel code."""
+DEFAULT_METHOD = "dop853"
+"""The default method, chosen by the work-precision measurement of ``bench/peers.py``."""
 
 # The flight envelope: leaving it ends a run as diverged.
 V_MIN = 10.0
@@ -214,40 +237,87 @@ def attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new, f_ne
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def step_factor(err, rejected):
-    """The factor of the next step size after an error estimate ``err`` (scipy's RK45 rule).
+def step_factor(err, rejected, exponent):
+    """The factor of the next step size after an error estimate ``err`` (scipy's rule).
 
-    Accepted (``err < 1``): grow by at most ``MAX_FACTOR``, not at all right after a
-    rejection; rejected: shrink by at least ``MIN_FACTOR`` (at once for a non-finite error).
+    ``exponent`` is the method's ``-1 / (estimator order + 1)``.  Accepted (``err < 1``):
+    grow by at most ``MAX_FACTOR``, not at all right after a rejection; rejected: shrink
+    by at least ``MIN_FACTOR`` (at once for a non-finite error).
     """
     if err < 1.0:
         if err == 0.0:
             factor = MAX_FACTOR
         else:
-            factor = min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+            factor = min(MAX_FACTOR, SAFETY * err ** exponent)
         if rejected:
             factor = min(1.0, factor)
         return factor
     if not math.isfinite(err):
         return MIN_FACTOR
-    return max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+    return max(MIN_FACTOR, SAFETY * err ** exponent)
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def emit_samples(y, K, t, h, t_stop, t_out, k, Y, tmp):
+def switch_mode(y, p, rec):
+    """Which branch of each limit the controller record ``rec`` at the state ``y`` is on.
+
+    The right-hand side is smooth inside one mode and has a kink (or, for the nozzle's
+    position limit, a jump of the rate) where the mode changes: the nozzle rate limit
+    (law (10) above +max, inside, below -max), the nozzle position limit (holding at
+    +dP_max, free, holding at -dP_max), the stabilizer limit and the clamp of phi.
+    Returns ``rate + 3 position + 9 stabilizer + 27 clamp`` (0 when no limit acts).
+    """
+    rate_cmd, rate_max = rec[C_DP_RATE_CMD], p[DP_RATE_MAX]
+    rate = 0 if -rate_max <= rate_cmd <= rate_max else (1 if rate_cmd > rate_max else 2)
+    applied = min(max(rate_cmd, -rate_max), rate_max)
+    dP_max = p[DP_MAX]
+    position = 1 if (y[5] >= dP_max and applied > 0.0) else (2 if (y[5] <= -dP_max and applied < 0.0) else 0)
+    dm_cmd, dm_max = rec[C_DM_CMD], p[DM_MAX]
+    stab = 0 if -dm_max <= dm_cmd <= dm_max else (1 if dm_cmd > dm_max else 2)
+    clamp = 1 if rec[C_INFEASIBLE] > 0.5 else 0
+    return rate + 3 * position + 9 * stab + 27 * clamp
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def position_hold(mode):
+    """The nozzle position limit a mode holds: +1 (at +dP_max), -1 (at -dP_max) or 0."""
+    position = (mode // 3) % 3
+    return 1 if position == 1 else (-1 if position == 2 else 0)
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work):
+    """Make the dense output of the step just taken ready; returns the evaluations it took."""
+    if method == DOP853:
+        dop853_prepare_dense(t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work)
+        return 3
+    return 0
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def dense_at(method, y, K, F, h, x, out):
+    """The dense output of the step ``(y, K or F, h)`` at the step fraction ``x``."""
+    if method == DOP853:
+        dop853_dense(y, F, x, out)
+    else:
+        _dense(y, K, h, x, out)
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def emit_samples(method, y, K, F, t, h, t_stop, t_out, k, Y, tmp):
     """Fill the output rows ``Y[k:]`` with ``t_out <= t_stop`` from the dense output of the step
     ``(t, y, K, h)`` alone (the samples before an envelope crossing).  Returns the next row to fill.
     """
     n_out = t_out.shape[0]
     while k < n_out and t_out[k] <= t_stop:
-        _dense(y, K, h, (t_out[k] - t) / h, tmp)
+        dense_at(method, y, K, F, h, (t_out[k] - t) / h, tmp)
         Y[k, :] = tmp
         k += 1
     return k
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def locate_crossing(y, K, t, h, env, tmp):
+def locate_crossing(method, y, K, F, t, h, env, tmp):
     """The time [s] the dense output of the step ``(t, y, K, h)`` leaves the envelope.
 
     Bisection (``BISECTION_ITERATIONS``) on the step fraction for the last inside point;
@@ -258,7 +328,7 @@ def locate_crossing(y, K, t, h, env, tmp):
     if env != NON_FINITE:
         for _ in range(BISECTION_ITERATIONS):
             mid = 0.5 * (lo + hi)
-            _dense(y, K, h, mid, tmp)
+            dense_at(method, y, K, F, h, mid, tmp)
             if envelope_code(tmp) == INSIDE:
                 lo = mid
             else:
@@ -266,8 +336,36 @@ def locate_crossing(y, K, t, h, env, tmp):
     return t + lo * h
 
 
+@njit(inline="always", **KERNEL_OPTIONS)
+def locate_switch(method, y, K, F, t, h, p, mode, mode_end, tmp, rec):
+    """The first step fraction at which the dense output of the step leaves ``mode``.
+
+    Bisection on the step fraction until the bracket is shorter than
+    :data:`EVENT_TIME_TOL`; returns ``(fraction, mode after the switch, evaluations)``,
+    the fraction on the far side of the switch.
+    """
+    lo, hi = 0.0, 1.0
+    after = mode_end
+    n_eval = 0
+    for _ in range(BISECTION_ITERATIONS):
+        if (hi - lo) * h <= EVENT_TIME_TOL:
+            break
+        mid = 0.5 * (lo + hi)
+        dense_at(method, y, K, F, h, mid, tmp)
+        control_law(t + mid * h, tmp, p, rec)
+        n_eval += 1
+        m = switch_mode(tmp, p, rec)
+        if m == mode:
+            lo = mid
+        else:
+            hi = mid
+            after = m
+    return hi, after, n_eval
+
+
 @njit(**KERNEL_OPTIONS)
-def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y, wind=None):
+def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_step, Y, wind=None,
+              method=DOP853):
     """Integrate the closed loop over ``[0, t_out[-1]]`` and sample it at ``t_out``.
 
     Parameters
@@ -285,7 +383,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     h_max : float
         Max-step guard [s].
     max_steps : int
-        Step budget (accepted plus rejected).
+        Step budget (accepted plus rejected, the retaken steps of the limit switches included).
     first_step : float
         First step of each thrust segment [s]; 0 selects it automatically (Hairer's rule).
     Y : ndarray (n_out, 6)
@@ -295,23 +393,37 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
         right-hand side call branches on ``wind is None``, which numba decides when it
         compiles: the still-air specialisation is the still-air closed loop alone (a wrapper
         function around the two calls cost 20 % per run, measured).
+    method : int, optional
+        ``DOP853`` (default) or ``DP5`` (:data:`METHODS`).
 
     Returns
     -------
     Integration
         The named record (code, n_filled, t_final, n_rhs, n_steps, n_rejected, envelope, h_last).
+
+    Notes
+    -----
+    A limit switch (:func:`switch_mode`) inside an accepted step is located on the step's
+    dense output, and the step is taken again, ending just past the switch, so that no step
+    straddles a kink of the right-hand side.  A step that puts the nozzle onto its position
+    limit ends with ``dP`` set exactly to the limit (the located point, within
+    :data:`EVENT_TIME_TOL`, is past it) and a fresh right-hand side there.
     """
     n = y0.shape[0]
     n_out = t_out.shape[0]
     t_end = t_out[n_out - 1]
+    exponent = DOP853_ERROR_EXPONENT if method == DOP853 else ERROR_EXPONENT
+    stage_evals = DOP853_STAGES if method == DOP853 else 6
     p = p0.copy()
     y = y0.copy()
     y_new = np.empty(n)
     y_stage = np.empty(n)
     f = np.empty(n)
     f_new = np.empty(n)
-    K = np.zeros((7, n))
+    K = np.zeros((DOP853_STAGES_EXTENDED, n))
+    F = np.zeros((DOP853_POWER, n))
     work = np.empty(N_CONTROL)
+    rec = np.empty(N_CONTROL)
     tmp = np.empty(n)
     scale = np.empty(n)
     err_vec = np.empty(n)
@@ -342,6 +454,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
         else:
             closed_loop_rhs_wind(t, y, p, wind, f, work)
         n_rhs += 1
+        mode = switch_mode(y, p, work)
         if first_step > 0.0:
             h = first_step
         else:
@@ -355,32 +468,62 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 h = t_seg_end - t
                 last = True
             rejected = False
+            switching = False  # the step is being taken again, to end just past a switch
+            mode_after = mode
+            locates = 0
             while True:
                 if h < min_step:
                     return Integration(STEP_COLLAPSE, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
                 if n_steps + n_rej >= max_steps:
                     return Integration(STEP_BUDGET, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
                 t_new = t_seg_end if last else t + h
-                err = attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
-                                   f_new, tmp, work, err_vec, scale)
-                n_rhs += 6
-                factor = step_factor(err, rejected)
-                if err < 1.0:
+                if method == DOP853:
+                    err = dop853_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
+                                      f_new, tmp, work, scale)
+                else:
+                    err = attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
+                                       f_new, tmp, work, err_vec, scale)
+                n_rhs += stage_evals
+                dense_ready = False
+                factor = step_factor(err, rejected, exponent)
+                if err >= 1.0:
+                    h *= factor
+                    last = False
+                    if t + h >= t_seg_end:
+                        h = t_seg_end - t
+                        last = True
+                    rejected = True
+                    switching = False
+                    n_rej += 1
+                    continue
+                env = envelope_code(y_new)
+                if env != INSIDE:
                     break
-                h *= factor
+                # work holds the controller record at (t_new, y_new): the step's last evaluation
+                mode_end = switch_mode(y_new, p, work)
+                if mode_end == mode or (switching and mode_end == mode_after) or locates >= MAX_SWITCH_LOCATES:
+                    break
+                n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work)
+                dense_ready = True
+                x_switch, after, n_eval = locate_switch(method, y, K, F, t, h, p, mode, mode_end, tmp, rec)
+                n_rhs += n_eval
+                locates += 1
+                if x_switch >= 1.0 or x_switch * h < min_step:
+                    mode_end = after
+                    break
+                h *= x_switch
                 last = False
-                if t + h >= t_seg_end:
-                    h = t_seg_end - t
-                    last = True
-                rejected = True
+                switching = True
+                mode_after = after
                 n_rej += 1
             n_steps += 1
 
-            env = envelope_code(y_new)
             if env != INSIDE:
                 # Keep the samples before the crossing (all from the dense output).
-                t_cross = locate_crossing(y, K, t, h, env, tmp)
-                k = emit_samples(y, K, t, h, t_cross, t_out, k, Y, tmp)
+                if not dense_ready:
+                    n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work)
+                t_cross = locate_crossing(method, y, K, F, t, h, env, tmp)
+                k = emit_samples(method, y, K, F, t, h, t_cross, t_out, k, Y, tmp)
                 return Integration(DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
 
             # The samples of an accepted step, written out here rather than by emit_samples:
@@ -389,24 +532,31 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 if t_out[k] == t_new:
                     Y[k, :] = y_new
                 else:
-                    _dense(y, K, h, (t_out[k] - t) / h, tmp)
+                    if not dense_ready:
+                        n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp,
+                                               work)
+                        dense_ready = True
+                    dense_at(method, y, K, F, h, (t_out[k] - t) / h, tmp)
                     Y[k, :] = tmp
                 k += 1
             t = t_new
             for i in range(n):
                 y[i] = y_new[i]
                 f[i] = f_new[i]
+            new_mode = mode_after if switching and mode_end == mode else mode_end
+            hold = position_hold(new_mode)
+            if hold != 0 and position_hold(mode) == 0:
+                # onto the nozzle's position limit: the rate jumps to 0 there; start on it exactly
+                y[5] = hold * p[DP_MAX]
+                if wind is None:
+                    closed_loop_rhs(t, y, p, f, work)
+                else:
+                    closed_loop_rhs_wind(t, y, p, wind, f, work)
+                n_rhs += 1
+                new_mode = switch_mode(y, p, work)
+            mode = new_mode
             h *= factor
     return Integration(OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
-
-
-@njit(**KERNEL_OPTIONS)
-def controller_outputs(p0, seg_t, seg_P, t_out, Y, n_filled, A):
-    """The controller record at each output sample (thrust right-continuous in t)."""
-    p = p0.copy()
-    for k in range(n_filled):
-        set_thrust(p, thrust_at(t_out[k], seg_t, seg_P))
-        control_law(t_out[k], Y[k], p, A[k])
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:
@@ -427,6 +577,15 @@ def as_params(case: Mapping | CaseParams | None) -> CaseParams:
     return resolve(case or {})
 
 
+def method_code(name: str) -> int:
+    """The kernel code of a method name of :data:`METHODS` (ValueError naming the choices)."""
+    try:
+        return METHODS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"simulation.method: unknown method {name!r}; expected one of "
+                         f"{', '.join(METHODS)}") from None
+
+
 class Flow(NamedTuple):
     """What :func:`flow` returns: the sampled states and the integrator's record."""
 
@@ -438,10 +597,11 @@ class Flow(NamedTuple):
 
 def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
          rtol: float, atol: float, h_max: float = MAX_STEP, max_steps: int = MAX_STEPS,
-         first_step: float = 0.0, wind: np.ndarray | None = None) -> Flow:
+         first_step: float = 0.0, wind: np.ndarray | None = None, method: str | None = None) -> Flow:
     """Integrate from ``y0`` and sample at ``t_out``: a :class:`Flow` ``(Y, result)``.
 
-    ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``).
+    ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``);
+    ``method``: a name of :data:`METHODS` (default: the case's ``simulation.method``).
     """
     p = param_vector(params, model)
     seg_t, seg_P = schedule_arrays(params)
@@ -449,14 +609,15 @@ def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
     Y = np.full((len(t_out), N_STATE), np.nan)
     out = integrate(p, seg_t, seg_P, np.asarray(y0, dtype=float), np.asarray(t_out, dtype=float),
                     float(rtol), float(atol), float(h_max), int(max_steps), float(first_step), Y,
-                    wind if wind.shape[0] else None)
+                    wind if wind.shape[0] else None, method_code(params.method if method is None else method))
     return Flow(Y, Integration(*out))
 
 
 def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
              rtol: float | None = None, atol: float | None = None,
              h_max: float = MAX_STEP, max_steps: int = MAX_STEPS, first_step: float = 0.0,
-             wind: np.ndarray | None = None) -> RunResult:
+             wind: np.ndarray | None = None, method: str | None = None,
+             outputs: str = "all") -> RunResult:
     """Simulate one closed loop on the case's output grid.
 
     Parameters
@@ -477,45 +638,65 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     wind : ndarray, optional
         The case's wind table (:func:`clfstudy.wind.wind_table`), to share one series
         between the two models of a case; default: built from the case.
+    method : {"dop853", "dp5"}, optional
+        Override the case's ``simulation.method`` (:data:`METHODS`).
+    outputs : {"all", "states"}
+        ``"all"`` (default): every column of :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`
+        (the controller evaluated again at each sample); ``"states"``: ``t`` and the six
+        states only.
 
     Returns
     -------
     RunResult
         Status ``completed``, ``diverged`` (trajectory kept up to the envelope
-        crossing) or ``solver_failed``; the trajectory columns of
-        :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`.
+        crossing) or ``solver_failed``; the trajectory columns.
     """
     if model not in MODEL_CY_DM:
         raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
+    if outputs not in OUTPUTS:
+        raise ValueError(f"outputs: unknown value {outputs!r}; expected one of {', '.join(OUTPUTS)}")
     params = as_params(case)
-    rtol = params.rtol if rtol is None else float(rtol)
-    atol = params.atol if atol is None else float(atol)
+    method = params.method if method is None else method
+    code = method_code(method)
+    solver = SolverOptions(rtol=params.rtol if rtol is None else float(rtol),
+                           atol=params.atol if atol is None else float(atol),
+                           h_max=float(h_max), max_steps=int(max_steps), first_step=float(first_step),
+                           method=method)
+    start = time.perf_counter()
     t_out = output_times(params.t_end, params.dt_out)
     y0 = initial_state(params)
-    start = time.perf_counter()
     wind = wind_table(params) if wind is None else wind
-    solver = SolverOptions(rtol=rtol, atol=atol, h_max=float(h_max), max_steps=int(max_steps),
-                           first_step=float(first_step))
-    Y, out = flow(params, model, y0, t_out, rtol=solver.rtol, atol=solver.atol,
-                  h_max=solver.h_max, max_steps=solver.max_steps, first_step=solver.first_step,
-                  wind=wind)
+    p = param_vector(params, model)
+    seg_t, seg_P = schedule_arrays(params)
+    n_out = t_out.shape[0]
+    Y = np.empty((n_out, N_STATE))
+    out = integrate(p, seg_t, seg_P, y0, t_out, solver.rtol, solver.atol, solver.h_max, solver.max_steps,
+                    solver.first_step, Y, wind if wind.shape[0] else None, code)
     wall = time.perf_counter() - start
-    code, n_filled, t_final, env, h_last = out.code, out.n_filled, out.t_final, out.envelope, out.h_last
-    if code == OK:
-        status, message = "completed", ""
-    elif code == DIVERGED:
-        status = "diverged"
-        message = f"left the envelope ({ENVELOPE_MESSAGES[env]}) at t = {t_final:.4f} s"
-    elif code == STEP_COLLAPSE:
-        status = "solver_failed"
-        message = f"step size collapsed to {h_last:.3g} s at t = {t_final:.4f} s"
+    n_filled = out[1]
+    if outputs == "states":
+        M = np.empty((len(STATE_COLUMNS), n_filled))
+        fill_states(t_out, Y, n_filled, M)
     else:
-        status = "solver_failed"
-        message = f"step budget of {max_steps} steps spent at t = {t_final:.4f} s"
-    columns = trajectory_columns(params, model, t_out[:n_filled], Y[:n_filled], wind=wind)
-    return RunResult(model=model, status=status, message=message, t_final=float(t_final),
-                     n_rhs=int(out.n_rhs), n_steps=int(out.n_steps), n_rejected=int(out.n_rejected),
+        M = np.empty((N_COLUMNS, n_filled))
+        fill_columns(p, seg_t, seg_P, t_out, Y, n_filled, wind, M)
+    columns = columns_of(M, n_filled, outputs=outputs)
+    status, message = run_status(Integration(*out), max_steps)
+    return RunResult(model=model, status=status, message=message, t_final=float(out[2]),
+                     n_rhs=int(out[3]), n_steps=int(out[4]), n_rejected=int(out[5]),
                      wall_s=wall, columns=columns, params=params, solver=solver)
+
+
+def run_status(out: Integration, max_steps: int) -> tuple[str, str]:
+    """The status and message of a run from its integration record."""
+    code, t_final, env, h_last = out.code, out.t_final, out.envelope, out.h_last
+    if code == OK:
+        return "completed", ""
+    if code == DIVERGED:
+        return "diverged", f"left the envelope ({ENVELOPE_MESSAGES[env]}) at t = {t_final:.4f} s"
+    if code == STEP_COLLAPSE:
+        return "solver_failed", f"step size collapsed to {h_last:.3g} s at t = {t_final:.4f} s"
+    return "solver_failed", f"step budget of {max_steps} steps spent at t = {t_final:.4f} s"
 
 
 def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndarray, *,
@@ -526,38 +707,12 @@ def trajectory_columns(params: CaseParams, model: str, t: np.ndarray, Y: np.ndar
     """
     p = param_vector(params, model)
     seg_t, seg_P = schedule_arrays(params)
-    A = np.empty((len(t), N_CONTROL))
-    controller_outputs(p, seg_t, seg_P, np.ascontiguousarray(t), np.ascontiguousarray(Y), len(t), A)
-    v, theta, alpha, q, h, dP = (Y[:, i].copy() for i in range(N_STATE))
     wind = wind_table(params) if wind is None else wind
-    if wind.shape[0] == 0:  # still air: the air-relative values are the state's, exactly
-        u_g, w_g, alpha_a, v_a = np.zeros(len(t)), np.zeros(len(t)), alpha.copy(), v.copy()
-    else:
-        W = np.empty((len(t), 2))
-        wind_series(np.ascontiguousarray(t, dtype=float), wind, W)
-        u_g, w_g = W[:, 0].copy(), W[:, 1].copy()
-        alpha_a, v_a = _air_relative_columns(v, alpha, u_g, w_g)
-    theta_ref = params.theta_m * (1.0 + np.sin(params.omega * t))
-    pitch = theta + alpha
-    e_theta = theta - theta_ref
-    e_pitch = pitch - params.pitch_ref
-    phi = A[:, C_PHI].copy()
-    return {
-        "t": np.asarray(t, dtype=float).copy(), "v": v, "theta": theta, "alpha": alpha, "q": q, "h": h,
-        "pitch": pitch, "dP": dP, "dm": A[:, C_DM].copy(), "dm_cmd": A[:, C_DM_CMD].copy(),
-        "dP_rate": A[:, C_DP_RATE].copy(), "theta_ref": theta_ref, "phi": phi,
-        "e_theta": e_theta, "e_alpha": alpha - phi, "e_pitch": e_pitch,
-        "e_q": q - params.a4 * e_pitch, "V_clf": e_theta ** 2 + e_pitch ** 2,
-        "infeasible": A[:, C_INFEASIBLE] > 0.5, "dm_limited": A[:, C_DM_LIMITED] > 0.5,
-        "dP_limited": A[:, C_DP_LIMITED] > 0.5,
-        "u_g": u_g, "w_g": w_g, "alpha_a": alpha_a, "v_a": v_a,
-    }
-
-
-def _air_relative_columns(v, alpha, u_g, w_g):
-    # as model.air_relative, vectorised; zero wind gives alpha + 0.0 and sqrt(v^2): alpha and v exactly
-    vx = v + u_g
-    return alpha + np.arctan2(w_g, vx), np.sqrt(vx * vx + w_g * w_g)
+    n = len(t)
+    M = np.empty((N_COLUMNS, n))
+    fill_columns(p, seg_t, seg_P, np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(Y, dtype=float),
+                 n, np.ascontiguousarray(wind, dtype=float), M)
+    return columns_of(M, n)
 
 
 def warm_up() -> float:

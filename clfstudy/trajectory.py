@@ -52,6 +52,8 @@ TRAJECTORY_COLUMNS: dict[str, str] = {
     "v_a": "m/s",
 }
 BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited")
+OUTPUTS = ("all", "states")
+"""What a simulation returns: every trajectory column, or time and the state alone."""
 
 
 class SolverOptions(NamedTuple):
@@ -67,6 +69,8 @@ class SolverOptions(NamedTuple):
     """Step budget (accepted plus rejected)."""
     first_step: float
     """First step of each thrust segment [s]; 0 chose it automatically."""
+    method: str = "dop853"
+    """The integration method (``dop853`` or ``dp5``, :data:`clfstudy.engine.METHODS`)."""
 
 
 @dataclass(frozen=True)
@@ -88,7 +92,8 @@ class RunResult:
     wall_s : float
         Wall-clock time of the integration [s].
     columns : mapping of str to ndarray, shape (n_samples,)
-        The trajectory, keys of :data:`TRAJECTORY_COLUMNS`; samples up to ``t_final``.
+        The trajectory, keys of :data:`TRAJECTORY_COLUMNS` (``t`` and the states alone for a
+        run made with ``outputs="states"``); samples up to ``t_final``.
     params : CaseParams or None
         The resolved case the run was computed with (None for a run that never started,
         such as an ``error`` run).  Not part of the stored tables.
@@ -122,4 +127,4 @@ class RunResult:
         """The trajectory as a :class:`pandas.DataFrame` (SI units, radians)."""
         import pandas as pd
 
-        return pd.DataFrame({name: self.columns[name] for name in TRAJECTORY_COLUMNS})
+        return pd.DataFrame({name: self.columns[name] for name in TRAJECTORY_COLUMNS if name in self.columns})
