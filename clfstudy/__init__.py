@@ -13,7 +13,8 @@ the study file, and is the function the command line calls):
 * :func:`load` — a results directory -> :class:`Results` (``.runs``, ``.pairs``,
   ``.trajectories(...)``, pandas frames with ``attrs["units"]``).
 
-and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
+and :func:`compiled_rhs` / :func:`rhs_arguments`, the closed loop's compiled right-hand side and
+its arguments for driving it with another integrator, and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4).
 
 Modules, in the order the data flow through them (YAML -> cases -> runs -> Parquet ->
@@ -30,7 +31,10 @@ entry points:
 * :mod:`.wind` — gusts and Dryden turbulence as a per-case table;
 * :mod:`.model` — the plant (1) with (2) or (3), the one force law :func:`~.model.path_rates`;
 * :mod:`.control` — phi, laws (10) and (12), the limits, the trim;
+* :mod:`.dop853` — the DOP853 method (its coefficients, step and dense output);
+* :mod:`.columns` — the trajectory columns of a run in one compiled pass;
 * :mod:`.engine` — the compiled integrator and the run loop;
+* :mod:`.rhs` — the compiled right-hand side and its arguments, for other integrators;
 * :mod:`.canonical` — the canonical error dynamics' Jacobian along a run;
 * :mod:`.reference` — the same equations through SciPy (an independent check);
 * :mod:`.adequacy` — the metrics of a pair of trajectories;
@@ -69,14 +73,17 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .runner import StudySummary
     from .store import Results
     from .study import Study
+    from .rhs import RhsArguments
     from .trajectory import RunResult
 
-__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum", "dryden"]
+__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum", "dryden",
+           "compiled_rhs", "rhs_arguments"]
 
 
 def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
              rtol: float | None = None, atol: float | None = None, max_steps: int | None = None,
-             h_max: float | None = None, first_step: float = 0.0) -> RunResult:
+             h_max: float | None = None, first_step: float = 0.0, method: str | None = None,
+             outputs: str = "all") -> RunResult:
     """Simulate one closed loop on the case's output grid ``t_k = k dt_out``.
 
     Parameters
@@ -98,6 +105,12 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
         Largest step [s]; default :data:`clfstudy.engine.MAX_STEP`.
     first_step : float
         First step of each thrust segment [s]; 0 chooses it automatically.
+    method : {"dop853", "dp5"}, optional
+        Override the case's ``simulation.method``: DOP853 (8th order, the default) or
+        Dormand-Prince 5(4).
+    outputs : {"all", "states"}
+        Every trajectory column (default), or ``t`` and the six states alone (no controller
+        columns: cheaper when only the states are needed).
 
     Returns
     -------
@@ -127,6 +140,12 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
             raise ValueError(f"{name}: expected a positive number, got {value!r}")
     if isinstance(first_step, bool) or not isinstance(first_step, (int, float)) or first_step < 0:
         raise ValueError(f"first_step: expected a number >= 0, got {first_step!r}")
+    if method is not None and method not in engine.METHODS:
+        near = difflib.get_close_matches(str(method), engine.METHODS, n=1)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise ValueError(f"method: unknown method {method!r}; {hint}Allowed: {', '.join(engine.METHODS)}")
+    if outputs not in ("all", "states"):
+        raise ValueError(f"outputs: expected 'all' or 'states', got {outputs!r}")
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
                                   or max_steps < 1):
         raise ValueError(f"max_steps: expected a positive whole number, got {max_steps!r}")
@@ -134,7 +153,65 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
     return engine.simulate(tree, model, rtol=rtol, atol=atol,
                            max_steps=engine.MAX_STEPS if max_steps is None else max_steps,
                            h_max=engine.MAX_STEP if h_max is None else h_max,
-                           first_step=first_step)
+                           first_step=first_step, method=method, outputs=outputs)
+
+
+def compiled_rhs() -> Any:
+    """The numba function ``f(t, y, p, dy, work)`` the engine integrates (still air, constant thrust).
+
+    Parameters
+    ----------
+    None
+
+    Returns
+    -------
+    numba dispatcher
+        ``f(t, y, p, dy, work)``: ``t`` [s], ``y`` and ``dy`` float64 arrays (6,) of the state
+        (``dy`` written), ``p`` the parameter vector and ``work`` the controller's scratch array,
+        both from :func:`rhs_arguments`.  Callable from Python, from numba code, or inside a
+        ``numba.cfunc``; see :func:`clfstudy.rhs.compiled_rhs`.
+    """
+    from .rhs import compiled_rhs as _compiled_rhs
+
+    return _compiled_rhs()
+
+
+def rhs_arguments(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full") -> RhsArguments:
+    """``(y0, p, work, t_out)`` of :func:`compiled_rhs` for a (partial) case tree.
+
+    Parameters
+    ----------
+    case : mapping, CaseParams or None
+        A partial case tree over the nominal data set, validated as :func:`simulate` takes it;
+        None: the nominal case.
+    model : {"simplified", "full"}
+        The plant.
+
+    Returns
+    -------
+    RhsArguments
+        ``y0`` (6,) the initial state, ``p`` the parameter vector, ``work`` the scratch array,
+        ``t_out`` the output times [s] (:func:`clfstudy.rhs.rhs_arguments`).
+
+    Raises
+    ------
+    ValueError
+        A case with wind or a thrust schedule (the message names the key and the fix).
+    """
+    from .rhs import rhs_arguments as _rhs_arguments
+
+    tree = case
+    if case is not None and not _is_params(case):
+        from .study import check_case
+
+        tree = check_case(case)
+    return _rhs_arguments(tree, model)
+
+
+def _is_params(case: Any) -> bool:
+    from .aircraft import CaseParams as _CaseParams
+
+    return isinstance(case, _CaseParams)
 
 
 def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None = None) -> Study:

@@ -117,20 +117,51 @@ def test_engine_matches_scipy_reference(model, engine):
     assert diff[:, 0].max() <= 1e-4  # v [m/s]
 
 
-def test_convergence_order_is_five():
+@pytest.mark.parametrize("method, steps, order", [
+    ("dp5", (0.125, 0.0625, 0.03125, 0.015625), 5),
+    ("dop853", (0.5, 0.25, 0.125, 0.0625), 8),
+])
+def test_convergence_order(method, steps, order):
     """Fixed steps (error control off, steps set by the max-step guard) on the closed loop whose
-    q_bar = q_bar0 exp(a3 t) is known exactly: the error falls as h^5."""
+    q_bar = q_bar0 exp(a3 t) is known exactly: the error falls as h^5 (dp5) and h^8 (dop853)."""
     case = dict(OFFSET_CASE, simulation={"t_end": 2.0, "dt_out": 0.5})
     pr = resolve(case)
-    steps = np.array([0.125, 0.0625, 0.03125, 0.015625])
     errors = []
     for h in steps:
-        run = simulate(case, "simplified", rtol=1e6, atol=1e6, h_max=h, first_step=h)
+        run = simulate(case, "simplified", rtol=1e6, atol=1e6, h_max=h, first_step=h, method=method)
         assert run.n_rejected == 0 and run.n_steps == round(2.0 / h)
         exact = run["e_q"][0] * np.exp(pr.a3 * run["t"])
         errors.append(np.max(np.abs(run["e_q"] - exact)))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert np.all(orders > 4.6) and np.all(orders < 5.6), orders
+    assert np.all(orders > order - 0.4) and np.all(orders < order + 0.6), orders
+
+
+def test_the_dop853_tableau_has_its_invariants():
+    """Consistency (rows of A sum to c), the weights sum to 1, the error weights E5, E3 sum to 0
+    and kill a constant, and the quadrature conditions sum b_i c_i^(q-1) = 1/q hold to order 8."""
+    from clfstudy import dop853 as d
+
+    np.testing.assert_allclose(d.A.sum(axis=1), d.C, atol=1e-14)
+    assert d.B.sum() == pytest.approx(1.0, abs=1e-14)
+    assert abs(d.E5.sum()) < 1e-14 and abs(d.E3.sum()) < 1e-14
+    c = d.C[:d.N_STAGES]
+    for q in range(1, 9):
+        assert (d.B * c ** (q - 1)).sum() == pytest.approx(1.0 / q, abs=1e-13), q
+
+
+@pytest.mark.parametrize("method", ["dop853", "dp5"])
+def test_the_nozzle_switch_is_located_and_the_run_reaches_the_tight_reference(method, tight_full):
+    """The full nominal run drives the nozzle onto its limit; with the switches located no step
+    straddles a kink, so the run at the default tolerance is within 1e-8 deg of a tight one."""
+    run = simulate(None, "full", method=method, rtol=1e-9, atol=1e-11)
+    err = np.degrees(np.abs(run["theta"] - tight_full["theta"]).max())
+    assert run["dP"].min() == -resolve({}).dP_max  # put exactly on the limit, held there
+    assert err < (1e-8 if method == "dop853" else 1e-7), err
+
+
+@pytest.fixture(scope="module")
+def tight_full():
+    return simulate(None, "full", method="dop853", rtol=1e-13, atol=1e-15)
 
 
 @pytest.fixture(scope="module")
