@@ -105,9 +105,9 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
         Largest step [s]; default :data:`clfstudy.engine.MAX_STEP`.
     first_step : float
         First step of each thrust segment [s]; 0 chooses it automatically.
-    method : {"dop853", "dp5"}, optional
-        Override the case's ``simulation.method``: DOP853 (8th order, the default) or
-        Dormand-Prince 5(4).
+    method : {"auto", "dop853", "dp5"}, optional
+        Override the case's ``simulation.method``: DOP853 (8th order), Dormand-Prince 5(4), or
+        auto (the default: DOP853, Dormand-Prince 5(4) in turbulence).
     outputs : {"all", "states"}
         Every trajectory column (default), or ``t`` and the six states alone (no controller
         columns: cheaper when only the states are needed).
@@ -140,10 +140,11 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
             raise ValueError(f"{name}: expected a positive number, got {value!r}")
     if isinstance(first_step, bool) or not isinstance(first_step, (int, float)) or first_step < 0:
         raise ValueError(f"first_step: expected a number >= 0, got {first_step!r}")
-    if method is not None and method not in engine.METHODS:
-        near = difflib.get_close_matches(str(method), engine.METHODS, n=1)
+    methods = ("auto", *engine.METHODS)
+    if method is not None and method not in methods:
+        near = difflib.get_close_matches(str(method), methods, n=1)
         hint = f"did you mean {near[0]!r}? " if near else ""
-        raise ValueError(f"method: unknown method {method!r}; {hint}Allowed: {', '.join(engine.METHODS)}")
+        raise ValueError(f"method: unknown method {method!r}; {hint}Allowed: {', '.join(methods)}")
     if outputs not in ("all", "states"):
         raise ValueError(f"outputs: expected 'all' or 'states', got {outputs!r}")
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)

@@ -190,8 +190,8 @@ class CaseParams:
     """The controller's beliefs; None: the plant's values throughout."""
     gust: Gust = Gust()
     turbulence: Turbulence = Turbulence()
-    method: str = "dop853"
-    """The integration method (``simulation.method``)."""
+    method: str = "auto"
+    """The integration method (``simulation.method``: auto, dop853 or dp5)."""
 
 
 STILL_GUST = Gust()

@@ -39,7 +39,7 @@ from .dop853 import dop853_dense, dop853_prepare_dense, dop853_step
 from .model import DM_MAX, DP_MAX, DP_RATE_MAX, MODEL_CY_DM, N_STATE, param_vector, set_thrust
 from .columns import N_COLUMNS, STATE_COLUMNS, columns_of, fill_columns, fill_states
 from .trajectory import OUTPUTS, RunResult, SolverOptions
-from .wind import wind_table
+from .wind import turbulence_settings, wind_table
 
 # Dormand-Prince 5(4) tableau (the dp5 method).
 DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -82,8 +82,11 @@ MAX_SWITCH_LOCATES = 3
 DP5, DOP853 = 0, 1
 METHODS = {"dop853": DOP853, "dp5": DP5}
 """The registry of integration methods: ``simulation.method`` name -> kernel code."""
-DEFAULT_METHOD = "dop853"
-"""The default method, chosen by the work-precision measurement of ``bench/peers.py``."""
+AUTO_RULE = "dop853 in still air and gusts, dp5 in turbulence"
+"""What ``simulation.method: auto`` (the default) takes, by the work-precision measurement of
+``bench/peers.py``: DOP853 is the faster at equal accuracy where the right-hand side is smooth
+between the segment boundaries; the turbulence's cubic spline has a jump of its third derivative
+at every knot, where the 8th-order pair rejects steps and Dormand-Prince 5(4) is the faster."""
 
 # The flight envelope: leaving it ends a run as diverged.
 V_MIN = 10.0
@@ -577,13 +580,37 @@ def as_params(case: Mapping | CaseParams | None) -> CaseParams:
     return resolve(case or {})
 
 
-def method_code(name: str) -> int:
-    """The kernel code of a method name of :data:`METHODS` (ValueError naming the choices)."""
-    try:
-        return METHODS[name]
-    except (KeyError, TypeError):
+def segment_arrays(params: CaseParams) -> tuple[np.ndarray, np.ndarray]:
+    """The integration segments: the thrust schedule with the gust's start and end added.
+
+    The 1 - cos gust has a kink in its rate at both ends; a segment boundary there keeps the
+    high-order method's accuracy (the thrust holds across an added boundary).
+    """
+    seg_t, seg_P = schedule_arrays(params)
+    g = params.gust
+    if (g.w_max == 0.0 and g.u_max == 0.0) or g.duration <= 0.0:
+        return seg_t, seg_P
+    times = [t for t in (g.t_start, g.t_start + g.duration) if 0.0 < t < params.t_end and t not in seg_t]
+    if not times:
+        return seg_t, seg_P
+    new_t = np.sort(np.concatenate([seg_t, times]))
+    index = np.searchsorted(seg_t, new_t, side="right") - 1
+    return new_t, seg_P[index]
+
+
+def resolved_method(params: CaseParams, method: str | None = None) -> str:
+    """The method a run uses: ``method``, else the case's ``simulation.method``, with ``auto``
+    resolved (:data:`AUTO_RULE`).  ValueError names the choices for an unknown name."""
+    name = params.method if method is None else method
+    if name == "auto":
+        tb = params.turbulence
+        sigma_u, sigma_w, _, _ = turbulence_settings(h=params.h0, sigma_u=tb.sigma_u, sigma_w=tb.sigma_w,
+                                                     intensity=tb.intensity, L_u=tb.L_u, L_w=tb.L_w)
+        return "dp5" if sigma_u > 0.0 or sigma_w > 0.0 else "dop853"
+    if name not in METHODS:
         raise ValueError(f"simulation.method: unknown method {name!r}; expected one of "
-                         f"{', '.join(METHODS)}") from None
+                         f"auto, {', '.join(METHODS)}")
+    return name
 
 
 class Flow(NamedTuple):
@@ -601,15 +628,15 @@ def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
     """Integrate from ``y0`` and sample at ``t_out``: a :class:`Flow` ``(Y, result)``.
 
     ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``);
-    ``method``: a name of :data:`METHODS` (default: the case's ``simulation.method``).
+    ``method``: ``auto`` or a name of :data:`METHODS` (default: the case's ``simulation.method``).
     """
     p = param_vector(params, model)
-    seg_t, seg_P = schedule_arrays(params)
+    seg_t, seg_P = segment_arrays(params)
     wind = wind_table(params) if wind is None else wind
     Y = np.full((len(t_out), N_STATE), np.nan)
     out = integrate(p, seg_t, seg_P, np.asarray(y0, dtype=float), np.asarray(t_out, dtype=float),
                     float(rtol), float(atol), float(h_max), int(max_steps), float(first_step), Y,
-                    wind if wind.shape[0] else None, method_code(params.method if method is None else method))
+                    wind if wind.shape[0] else None, METHODS[resolved_method(params, method)])
     return Flow(Y, Integration(*out))
 
 
@@ -638,8 +665,8 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     wind : ndarray, optional
         The case's wind table (:func:`clfstudy.wind.wind_table`), to share one series
         between the two models of a case; default: built from the case.
-    method : {"dop853", "dp5"}, optional
-        Override the case's ``simulation.method`` (:data:`METHODS`).
+    method : {"auto", "dop853", "dp5"}, optional
+        Override the case's ``simulation.method`` (:data:`METHODS`; ``auto``: :data:`AUTO_RULE`).
     outputs : {"all", "states"}
         ``"all"`` (default): every column of :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`
         (the controller evaluated again at each sample); ``"states"``: ``t`` and the six
@@ -656,8 +683,8 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     if outputs not in OUTPUTS:
         raise ValueError(f"outputs: unknown value {outputs!r}; expected one of {', '.join(OUTPUTS)}")
     params = as_params(case)
-    method = params.method if method is None else method
-    code = method_code(method)
+    method = resolved_method(params, method)
+    code = METHODS[method]
     solver = SolverOptions(rtol=params.rtol if rtol is None else float(rtol),
                            atol=params.atol if atol is None else float(atol),
                            h_max=float(h_max), max_steps=int(max_steps), first_step=float(first_step),
@@ -667,7 +694,7 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     y0 = initial_state(params)
     wind = wind_table(params) if wind is None else wind
     p = param_vector(params, model)
-    seg_t, seg_P = schedule_arrays(params)
+    seg_t, seg_P = segment_arrays(params)
     n_out = t_out.shape[0]
     Y = np.empty((n_out, N_STATE))
     out = integrate(p, seg_t, seg_P, y0, t_out, solver.rtol, solver.atol, solver.h_max, solver.max_steps,

@@ -173,8 +173,9 @@ def _rows() -> tuple[Leaf, ...]:
         L("simulation.dt_out", "positive", 0.05, "s", doc="spacing of the output samples"),
         L("simulation.rtol", "unit_open", 1.0e-8, doc="relative tolerance of the integrator"),
         L("simulation.atol", "positive", 1.0e-10, doc="absolute tolerance of the integrator"),
-        L("simulation.method", "choice", "dop853", choices=("dop853", "dp5"),
-          doc="integration method: DOP853 (8th order) or Dormand-Prince 5(4)"),
+        L("simulation.method", "choice", "auto", choices=("auto", "dop853", "dp5"),
+          doc="integration method: DOP853 (8th order), Dormand-Prince 5(4), or auto (DOP853, "
+              "Dormand-Prince 5(4) in turbulence)"),
     )
     # the tree's group order: aircraft, engine, atmosphere, controller, limits, ...
     return aircraft + engine + atmosphere + controller + rest

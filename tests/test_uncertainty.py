@@ -65,10 +65,12 @@ def test_scaled_plant_with_a_nominal_controller_flies_the_nominal_trajectory(mod
             "engine": {"thrust": n["engine"]["thrust"] * k}, "atmosphere": {"rho_scale": k},
             "controller": {"aircraft": {"mass": n["aircraft"]["mass"], "Izz": n["aircraft"]["Izz"]},
                            "engine": {"thrust": n["engine"]["thrust"]}, "atmosphere": {"rho_scale": 1.0}}}
-    scaled, nominal = simulate(case, model), simulate(None, model)
+    # tight tolerances: the two runs may locate the nozzle's limit switches a round-off apart and
+    # then take other steps, so they agree to the integration error, not the round-off
+    scaled, nominal = simulate(case, model, rtol=1e-10, atol=1e-12), simulate(None, model, rtol=1e-10, atol=1e-12)
     assert scaled.status == nominal.status == "completed"
     for name in ("theta", "alpha", "pitch", "dP", "dm"):
-        assert np.abs(scaled[name] - nominal[name]).max() <= 3e-10, name  # rad (round-off level)
+        assert np.abs(scaled[name] - nominal[name]).max() <= 3e-10, name  # rad
     assert np.abs(scaled["v"] - nominal["v"]).max() <= 1e-8  # m/s
     # the same case in the independent plain-Python implementation
     ref = simulate_reference(case, model, rtol=1e-11, atol=1e-13)
