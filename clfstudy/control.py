@@ -56,7 +56,7 @@ QSL_MIN = 1e-6
 N_CONTROL = 8
 
 
-@njit(**KERNEL_OPTIONS)
+@njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
 def theta_ref(t, p):
     """The theta reference theta_r(t) = theta_m (1 + sin(omega t)) and its first two
     derivatives [rad, rad/s, rad/s^2]."""
@@ -191,14 +191,14 @@ def simplified_rates(y, p):
     return _simplified_rates(y, p, density(y[4], p[B_RHO_SCALE]))
 
 
-@njit(**KERNEL_OPTIONS)
+@njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
 def _simplified_rates(y, p, rho):
     # The plant's force law with the beliefs and CY_dm = 0: the simplified model (3).
     return path_rates(y[0], y[1], y[2], y[5], rho, p[B_MASS], p[B_THRUST], p[B_S], p[B_CY_A], 0.0, 0.0,
                       math.sin(2.0 * y[2]), p[B_CX0], p[B_K])
 
 
-@njit(**KERNEL_OPTIONS)
+@njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
 def phi_terms(t, y, p, rho, drho):
     """phi and the partial derivatives of F at (t, state, phi).
 
@@ -237,7 +237,7 @@ def control_law(t, y, p, out):
     _control_law(t, y, p, rho, drho, out)
 
 
-@njit(**KERNEL_OPTIONS)
+@njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
 def _control_law(t, y, p, rho, drho, out):
     """Laws (10) and (12) with the limits, given the density and its slope.
 

@@ -153,7 +153,7 @@ def path_rates(v, theta, alpha, dP, rho, m, P, S, CY_a, CY_dm, dm, s2a, CX0, K):
     return dv, dtheta
 
 
-@njit(**KERNEL_OPTIONS)
+@njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
 def plant_rhs(y, p, rho, dm, dP_rate, dy):
     """Right-hand side of the plant (1) in still air for given controls; writes ``dy`` (6,).
 
@@ -188,7 +188,7 @@ def plant_rhs(y, p, rho, dm, dP_rate, dy):
     dy[5] = dP_rate
 
 
-@njit(**KERNEL_OPTIONS)
+@njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
 def plant_rhs_wind(y, p, rho, dm, dP_rate, dy, u_g, w_g):
     """:func:`plant_rhs` in the wind ``u_g`` (headwind), ``w_g`` (upward) [m/s], flight-path axes.
 

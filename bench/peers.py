@@ -1,0 +1,191 @@
+"""Work-precision benchmark: the engine's methods against the integrators a user would pick instead.
+
+Run:  python bench/peers.py [--rounds N] [--cpu K]
+
+One process pinned to one core (``os.sched_setaffinity``).  On the nominal case, both models,
+for rtol 1e-6 .. 1e-12 (atol = rtol / 100) it times, interleaved round by round (min over the
+rounds), each integrator on the same closed loop:
+
+* the engine, ``simulate(..., outputs="states")`` with ``method="dop853"`` and ``"dp5"``, and the
+  default ``simulate()`` (DOP853, every trajectory column);
+* SciPy's ``solve_ivp`` with ``RK45`` and ``DOP853`` around :func:`clfstudy.compiled_rhs`;
+* numbalsoda's ``dop853`` and ``lsoda`` on a ``numba.cfunc`` around the same function, when
+  numbalsoda is installed (optional, for this benchmark only: it builds from source with a
+  Fortran compiler, e.g. ``apt-get install gfortran cmake && pip install numbalsoda``).
+
+The error is the max |theta - theta_ref| over the output grid [deg] against the engine's DOP853 at
+rtol 1e-13 (its agreement with Dormand-Prince 5(4) at rtol 1e-12, an independent method, is
+printed).  Then the cost of one right-hand-side evaluation: the function as the engine calls it
+(numba arrays) against the same function through a ``cfunc`` on raw pointers (carray views), both
+called in a compiled loop over the states of a run.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+import numpy as np
+from numba import carray, cfunc, njit, types
+
+import clfstudy
+from clfstudy.control import N_CONTROL
+from clfstudy.model import N_PARAMS
+
+RTOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
+MODELS = ("simplified", "full")
+RHS = clfstudy.compiled_rhs()
+N = 6
+
+_rhs_sig = types.void(types.double, types.CPointer(types.double), types.CPointer(types.double),
+                      types.CPointer(types.double))
+
+
+@cfunc(_rhs_sig, cache=True)
+def rhs_cfunc(t, u, du, data):
+    """numbalsoda's signature around the engine's function: data = (p, work)."""
+    y = carray(u, (N,))
+    dy = carray(du, (N,))
+    d = carray(data, (N_PARAMS + N_CONTROL,))
+    RHS(t, y, d[:N_PARAMS], dy, d[N_PARAMS:])
+
+
+@njit(cache=True)
+def _loop_arrays(t, Y, p, work, repeats):
+    y = np.empty(N)
+    dy = np.empty(N)
+    acc = 0.0
+    for _ in range(repeats):
+        for k in range(t.shape[0]):
+            for i in range(N):
+                y[i] = Y[k, i]
+            RHS(t[k], y, p, dy, work)
+            acc += dy[0]
+    return acc
+
+
+_raw = rhs_cfunc.ctypes
+
+
+@njit  # not cached: it calls the cfunc through its address
+def _loop_raw(t, Y, data, repeats):
+    y = np.empty(N)
+    dy = np.empty(N)
+    acc = 0.0
+    for _ in range(repeats):
+        for k in range(t.shape[0]):
+            for i in range(N):
+                y[i] = Y[k, i]
+            _raw(t[k], y.ctypes, dy.ctypes, data.ctypes)
+            acc += dy[0]
+    return acc
+
+
+def theta_error_deg(theta, ref):
+    return float(np.degrees(np.abs(np.asarray(theta) - ref).max()))
+
+
+def solvers(model, rtol):
+    """name -> callable returning the theta samples of one run at this tolerance."""
+    atol = rtol / 100.0
+    y0, p, work, t_out = clfstudy.rhs_arguments(None, model)
+    data = np.concatenate([p, work])
+    out = {
+        "engine dop853 states": lambda: clfstudy.simulate(None, model, rtol=rtol, atol=atol, method="dop853",
+                                                          outputs="states")["theta"],
+        "engine dp5 states": lambda: clfstudy.simulate(None, model, rtol=rtol, atol=atol, method="dp5",
+                                                       outputs="states")["theta"],
+        "engine default simulate()": lambda: clfstudy.simulate(None, model, rtol=rtol, atol=atol)["theta"],
+    }
+    try:
+        import numbalsoda
+    except ImportError:
+        numbalsoda = None
+    if numbalsoda is not None:
+        address = rhs_cfunc.address
+        out["numbalsoda dop853"] = lambda: numbalsoda.dop853(address, y0, t_out, data=data, rtol=rtol,
+                                                             atol=atol)[0][:, 1]
+        out["numbalsoda lsoda"] = lambda: numbalsoda.lsoda(address, y0, t_out, data=data, rtol=rtol,
+                                                           atol=atol)[0][:, 1]
+    from scipy.integrate import solve_ivp
+    dy = np.empty(N)
+
+    def fun(t, y):
+        RHS(t, y, p, dy, work)
+        return dy.copy()
+
+    if rtol >= 1e-10:  # the Python-level right-hand side makes the tighter ones take seconds
+        out["scipy RK45"] = lambda: solve_ivp(fun, (0.0, t_out[-1]), y0, method="RK45", t_eval=t_out,
+                                              rtol=rtol, atol=atol).y[1]
+    out["scipy DOP853"] = lambda: solve_ivp(fun, (0.0, t_out[-1]), y0, method="DOP853", t_eval=t_out,
+                                            rtol=rtol, atol=atol).y[1]
+    return out
+
+
+def work_precision(rounds):
+    rows = []
+    for model in MODELS:
+        ref = clfstudy.simulate(None, model, rtol=1e-13, atol=1e-15, method="dop853")
+        other = clfstudy.simulate(None, model, rtol=1e-12, atol=1e-14, method="dp5")
+        print(f"{model}: reference DOP853 rtol 1e-13 against dp5 rtol 1e-12: "
+              f"{theta_error_deg(other['theta'], ref['theta']):.1e} deg")
+        for rtol in RTOLS:
+            runs = solvers(model, rtol)
+            best = {name: math.inf for name in runs}
+            err = {}
+            for name, run in runs.items():  # warm-up (compile) and the error
+                err[name] = theta_error_deg(run(), ref["theta"])
+            for _ in range(rounds):
+                for name, run in runs.items():
+                    start = time.perf_counter()
+                    run()
+                    best[name] = min(best[name], time.perf_counter() - start)
+            for name in runs:
+                rows.append((model, rtol, name, best[name] * 1e3, err[name]))
+    return rows
+
+
+def rhs_cost(rounds, repeats=5):
+    """Nanoseconds per evaluation: the engine's call (numba arrays) and the cfunc on raw pointers."""
+    run = clfstudy.simulate(None, "full")
+    t = np.ascontiguousarray(run["t"])
+    Y = np.ascontiguousarray(np.column_stack([run[k] for k in ("v", "theta", "alpha", "q", "h", "dP")]))
+    _, p, work, _ = clfstudy.rhs_arguments(None, "full")
+    data = np.concatenate([p, work])
+    _loop_arrays(t, Y, p, work, 1)
+    _loop_raw(t, Y, data, 1)
+    best_a = best_r = math.inf
+    n = repeats * len(t)
+    for _ in range(max(5 * rounds, 45)):  # short interleaved chunks, min taken: robust to a busy machine
+        start = time.perf_counter()
+        _loop_arrays(t, Y, p, work, repeats)
+        best_a = min(best_a, (time.perf_counter() - start) / n)
+        start = time.perf_counter()
+        _loop_raw(t, Y, data, repeats)
+        best_r = min(best_r, (time.perf_counter() - start) / n)
+    return best_a * 1e9, best_r * 1e9
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=9, help="interleaved rounds (min taken)")
+    parser.add_argument("--cpu", type=int, default=None, help="the core to pin to (default: the last allowed)")
+    args = parser.parse_args()
+    cpu = args.cpu if args.cpu is not None else max(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpu})
+    print(f"pinned to core {cpu}; {args.rounds} interleaved rounds, min taken")
+    rows = work_precision(args.rounds)
+    print()
+    print("| model | rtol | integrator | ms per run | max theta error [deg] |")
+    print("|---|---|---|---|---|")
+    for model, rtol, name, ms, err in rows:
+        print(f"| {model} | {rtol:.0e} | {name} | {ms:.3f} | {err:.1e} |")
+    engine_ns, raw_ns = rhs_cost(args.rounds)
+    print()
+    print(f"right-hand side per evaluation: {engine_ns:.0f} ns as the engine calls it, {raw_ns:.0f} ns through "
+          f"a cfunc on raw pointers (ratio {engine_ns / raw_ns:.3f})")
+
+
+if __name__ == "__main__":
+    main()
