@@ -105,8 +105,7 @@ def fill_columns(p0, seg_t, seg_P, t_out, Y, n, wind, M):
 def columns_of(M: np.ndarray, n: int, *, outputs: str = "all") -> dict:
     """The column dict of a run from the matrix :func:`fill_columns` wrote (rows are views).
 
-    ``outputs="states"``: only time and the state, taken from ``M`` (rows 0..6 of the state matrix
-    layout, see :func:`states_matrix`).
+    ``outputs="states"``: ``M`` is the matrix :func:`fill_states` wrote (time and the state).
     """
     names = STATE_COLUMNS if outputs == "states" else TRAJECTORY_COLUMNS
     out = {}

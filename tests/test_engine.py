@@ -329,3 +329,19 @@ def test_flow_returns_the_named_integration_record():
                   max_steps=7).result
     assert budget.code == STEP_BUDGET and budget.n_steps + budget.n_rejected == 7
     assert budget.h_last > 0.0 and budget.envelope == INSIDE
+
+
+def test_the_method_is_chosen_by_the_case_and_refused_when_unknown():
+    import clfstudy
+
+    short = {"simulation": {"t_end": 1.0}}
+    assert simulate(short, "full").solver.method == "dop853"  # auto in still air
+    turbulent = {**short, "atmosphere": {"turbulence": {"sigma_u": 0.5, "sigma_w": 0.5, "seed": 1}}}
+    assert simulate(turbulent, "full").solver.method == "dp5"  # auto in turbulence
+    chosen = simulate({"simulation": {"t_end": 1.0, "method": "dp5"}}, "full")
+    assert chosen.solver.method == "dp5"
+    assert chosen.n_rhs == simulate(short, "full", method="dp5").n_rhs
+    with pytest.raises(ValueError, match=r"method: unknown method 'dop85'; did you mean 'dop853'\?"):
+        clfstudy.simulate(short, "full", method="dop85")
+    with pytest.raises(ValueError, match=r"outputs: expected 'all' or 'states'"):
+        clfstudy.simulate(short, "full", outputs="controls")
