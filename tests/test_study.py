@@ -161,8 +161,8 @@ def test_simulation_section_applies_over_base_and_under_the_axes():
     s = parse_study("name: s\nbase: {simulation: {t_end: 10, rtol: 1.0e-6}}\n"
                     "simulation: {t_end: 20, atol: 1.0e-9}\ngrid: {simulation.rtol: [1.0e-5, 1.0e-7]}\n")
     assert [c.tree["simulation"] for c in s.cases] == [
-        {"t_end": 20.0, "dt_out": 0.05, "rtol": 1e-5, "atol": 1e-9},
-        {"t_end": 20.0, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-9}]
+        {"t_end": 20.0, "dt_out": 0.05, "rtol": 1e-5, "atol": 1e-9, "method": "auto"},
+        {"t_end": 20.0, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-9, "method": "auto"}]
 
 
 def test_inputs_hold_every_leaf_with_the_words_in_mode_columns():
@@ -171,7 +171,7 @@ def test_inputs_hold_every_leaf_with_the_words_in_mode_columns():
     assert list(case.inputs) == list(given.inputs)  # one set of columns for every study
     # every leaf (35 of the plant and the run, 10 of wind, 14 controller beliefs), the engine's
     # alternatives both, and a mode column per word-accepting leaf
-    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 63
+    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 64
     assert case.inputs["aircraft.mass"] == 9300.0
     assert case.inputs["initial.theta_deg"] is None  # resolved by the run (inputs.resolve_initial)
     assert case.inputs["initial.theta_deg_mode"] == "ref"
@@ -499,7 +499,8 @@ def test_load_study_with_overrides(tmp_path):
     path.write_text("name: o\nsimulation: {t_end: 31.4, rtol: 1.0e-7}\n")
     s = load_study(path, overrides={"simulation": {"t_end": 10.0}, "name": "o_short"})
     assert s.name == "o_short" and s.path == str(path)
-    assert s.cases[0].tree["simulation"] == {"t_end": 10.0, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-10}
+    assert s.cases[0].tree["simulation"] == {"t_end": 10.0, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-10,
+                                             "method": "auto"}
     # the stored text is the study that ran: the file, then the overrides
     assert s.source_text.startswith(path.read_text())
     assert "# overrides applied by the caller:" in s.source_text
@@ -529,7 +530,8 @@ def test_shipped_study_loads(name):
 
 def test_shipped_study_contents():
     quick = load_study(STUDIES / "quick.yaml")
-    assert quick.cases[0].tree["simulation"] == {"t_end": 31.4, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-9}
+    assert quick.cases[0].tree["simulation"] == {"t_end": 31.4, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-9,
+                                                 "method": "auto"}
     robust = load_study(STUDIES / "robust.yaml")
     assert [len(v) for v in robust.axes.values()] == [3, 3, 3, 4, 3]
     assert robust.cases[0].tree["simulation"]["rtol"] == 1e-7
