@@ -10,7 +10,8 @@ PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours
     ("_numba_cache", "aircraft"),
-    ("wind",), ("model",), ("control",), ("engine",), ("canonical", "reference", "zerodyn"),  # physics
+    ("wind",), ("model",), ("control",), ("dop853", "columns"), ("engine",),  # physics
+    ("rhs", "canonical", "reference", "zerodyn"),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
     ("pipeline",), ("store",), ("executors",), ("refine", "sensitivity"), ("runner",),  # running
