@@ -12,6 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 import numpy as np
+import pandas as pd
 import pypdf
 import pytest
 
@@ -294,3 +295,50 @@ def test_cell_table_equals_pandas_groupby():
     assert got["b1"].isna().any()
     with pytest.raises(ValueError, match="unknown aggregate 'median' for 'b1'"):
         cell_table(frame, b1=("b1", "median"))
+
+
+# ---------------------------------------------------------------- the answer first
+def test_first_page_and_index_lead_with_the_verdicts_and_the_outcome_table(quick):
+    out, paths = quick
+    pairs = store.load(out).pairs
+    first = _pdf(quick).pages[0].extract_text()
+    assert "does the design made on S hold on F" in first
+    for cls in ("hazard", "transfers", "conservative", "fails_on_both", "failed_run"):
+        assert cls in first, cls
+    assert first.index("hazard") < first.index("runs by status")  # the answer before the counts
+    assert "run outcomes, S (rows) x F (columns)" in first
+    counts = pairs["verdict"].astype(object).value_counts()
+    page = (out / "report" / "index.html").read_text(encoding="utf-8")
+    assert "Run outcomes: simplified (rows)" in page
+    for cls, k in counts.items():  # each class's count stands in its row of the page's table
+        assert f"<td class=\"t\">{cls}</td><td>{k}</td>" in page, cls
+    assert (out / "report" / "verdict_map.png").exists()
+
+
+def test_verdict_cells_are_the_class_shares_of_their_pairs():
+    from clfstudy.report.verdictmap import cell_fractions
+    frame = pd.DataFrame({"x": [0, 0, 0, 0, 1, 1, np.nan], "y": [0, 0, 0, 0, 0, 0, 0],
+                          "verdict": ["transfers", "hazard", "transfers", "fails_on_both", "hazard", "hazard",
+                                      "transfers"]})
+    cells = cell_fractions(frame)
+    first = cells[cells["x"] == 0]
+    assert list(first["verdict"]) == ["hazard", "transfers", "fails_on_both"]  # the class order
+    assert list(first["k"]) == [1, 2, 1] and set(first["n"]) == {4}
+    assert first["fraction"].sum() == pytest.approx(1.0)
+    second = cells[cells["x"] == 1]
+    assert list(second["verdict"]) == ["hazard"] and second["fraction"].iloc[0] == 1.0
+    assert cells["n"].groupby(cells["x"]).first().sum() == 6  # the unplaced pair is left out
+
+
+def test_tracking_shares_and_jaccard_along_an_axis():
+    from clfstudy.report.answer_along import along_values
+    pairs = pd.DataFrame({"engine.thrust": [1.0, 1.0, 2.0, 2.0, 3.0],
+                          "outcome_simplified": ["tracking", "tracking", "tracking", "lost", "lost"],
+                          "outcome_full": ["tracking", "lost", "lost", "tracking", "diverged"]})
+    table = along_values(pairs, "engine.thrust")
+    assert list(table["value"]) == [1.0, 2.0, 3.0] and list(table["n"]) == [2, 2, 1]
+    assert list(table["track_simplified"]) == [1.0, 0.5, 0.0]
+    assert list(table["track_full"]) == [0.5, 0.5, 0.0]
+    assert table["jaccard"].iloc[0] == pytest.approx(0.5)   # {a, b} vs {a}
+    assert table["jaccard"].iloc[1] == pytest.approx(0.0)   # disjoint sets
+    assert np.isnan(table["jaccard"].iloc[2])               # nobody tracks

@@ -37,6 +37,7 @@ from .format import (MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figu
                      hashable, is_number, fmt_num, truthy, verdict_text, worst_channel, PAGE_SIZE,
                      figure, flag_value, input_label, value_text)
 from .maps import run_outcomes
+from .verdicts import wilson_interval
 
 
 LOG_PANEL_DECADES = 8
@@ -273,23 +274,10 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
 SEED_COLUMN = "atmosphere.turbulence.seed"
 PERCENTILES = (5.0, 50.0, 95.0)
 """The envelope: lower, middle, upper percentile over the seeds [%]."""
-WILSON_Z = 1.959963984540054
-"""Normal quantile of the 95 % Wilson score interval."""
 MAX_GROUPS = 3
 """Groups in turbulence drawn on the envelope page (rows); the pass page shows every group."""
 ENVELOPE_QUANTITIES = (("e_theta", "e_theta = θ - θ_ref [deg]"), ("e_pitch", "e_pitch = pitch - pitch_ref [deg]"),
                        ("alpha", "α [deg]"), ("dP", "δP [deg]"))
-
-
-def wilson_interval(k: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n (0..1; (nan, nan) for n = 0)."""
-    if n <= 0:
-        return math.nan, math.nan
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _turbulent(ctx: ReportContext, case_ids: list[str]) -> bool:

@@ -18,7 +18,10 @@ import numpy as np
 from .. import adequacy
 from ..trajectory import STATUSES
 from ..version import __version__
+from .cases import seed_groups
 from .format import numeric_column, flag_value, fmt_num, verdict_text
+from .verdicts import (VERDICT_MEANINGS, adequacy_among_both_track, contingency, group_verdicts,
+                       verdict_distribution)
 
 __all__ = ["write_index"]
 
@@ -90,6 +93,35 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[Any]], *, sortable: bool
     return f"<table{cls}><thead><tr>{ths}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
+def _pct(x: float) -> str:
+    return "n/a" if not math.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def _answer(ctx: Any) -> str:
+    """The verdict distribution, the S x F outcome table and the classes per group of seeds."""
+    p = ctx.pairs
+    dist = verdict_distribution(p)
+    rows = [[r.verdict, r.count, _pct(r.fraction), f"{_pct(r.low)} – {_pct(r.high)}",
+             VERDICT_MEANINGS.get(r.verdict, "")] for r in dist.itertuples(index=False)]
+    k, judged, both = adequacy_among_both_track(p)
+    parts = ["<h3>Verdicts: does the design made on S hold on F, and did S predict it?</h3>"
+             + _table(["verdict", "pairs", "fraction", "95 % Wilson interval", "meaning"], rows),
+             f"<p>adequate among the pairs where both models track: {k} of {judged} judged"
+             + (f" ({both - judged} too few valid times to judge)" if both > judged else "") + "</p>"]
+    table = contingency(p)
+    parts.append("<h3>Run outcomes: simplified (rows) × full (columns)</h3>"
+                 + _table(["S \\ F", *table.columns], [[idx, *map(int, row)] for idx, row in table.iterrows()]))
+    groups = seed_groups(ctx)
+    if groups:
+        g = group_verdicts(p, groups)
+        g = g[g["k"] > 0]
+        parts.append("<h3>Verdicts per group of seeds</h3>" + _table(
+            ["group", "verdict", "pairs", "of", "fraction", "95 % Wilson interval"],
+            [[r.group, r.verdict, r.k, r.n, _pct(r.fraction), f"{_pct(r.low)} – {_pct(r.high)}"]
+             for r in g.itertuples(index=False)], left=2))
+    return "\n".join(parts)
+
+
 def _summary(ctx: Any) -> str:
     runs = ctx.runs
     parts = []
@@ -98,6 +130,8 @@ def _summary(ctx: Any) -> str:
         status = runs.loc[runs["model"].astype(object) == model, "status"].astype(object)
         rows.append([model] + [int((status == s).sum()) for s in STATUSES])
     parts.append("<h3>Runs by status</h3>" + _table(["model", *STATUSES], rows))
+    if ctx.has_pairs and "verdict" in ctx.pairs:
+        parts.insert(0, _answer(ctx))
     if ctx.has_pairs:
         p = ctx.pairs
         verdicts = [[v, int(flag_value(p, v).sum()), len(p)] for v in ("bounded", "equivalent", "adequate")]
@@ -126,12 +160,12 @@ def _cases(ctx: Any) -> str:
     if ctx.has_pairs:
         p = ctx.pairs
         b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
-        wanted = ["case_id", "adequate"] + [f"{c}_pass" for c in adequacy.CHECKS]
+        wanted = ["case_id", "adequate", "verdict"] + [f"{c}_pass" for c in adequacy.CHECKS]
         for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
-            pairs[rec["case_id"]] = (b1[i], b2[i], verdict_text(rec))
+            pairs[rec["case_id"]] = (b1[i], b2[i], str(rec.get("verdict", "")), verdict_text(rec))
     head = ["#", "case id"] + [ax.name for ax in axes] + [f"status {m}" for m in ctx.models]
     if pairs:
-        head += ["B1", "B2", "verdict"]
+        head += ["B1", "B2", "verdict", "adequacy"]
     labels = [dict(zip(ax.keys, ax.labels)) for ax in axes]
     columns = ["case_id"] + list(dict.fromkeys(c for ax in axes for c in ax.columns if c != "case_id"))
     rows = []
@@ -145,8 +179,8 @@ def _cases(ctx: Any) -> str:
             row.append((label, sort))
         row += [status.get((cid, m), "") for m in ctx.models]
         if pairs:
-            b1, b2, verdict = pairs.get(cid, (np.nan, np.nan, "no pair"))
-            row += [_number(b1), _number(b2), verdict]
+            b1, b2, verdict, adequate = pairs.get(cid, (np.nan, np.nan, "no pair", ""))
+            row += [_number(b1), _number(b2), verdict, adequate]
         rows.append(row)
     return _table(head, rows, sortable=True, left=2 + len(axes))
 

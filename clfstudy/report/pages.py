@@ -22,7 +22,9 @@ import numpy as np
 from .. import adequacy
 from ..trajectory import STATUSES, MODELS
 from ..version import __version__
+from .cases import seed_groups
 from .context import ReportContext
+from .verdicts import answer_lines, group_verdicts
 from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text, b3_max,
                      numeric_column, flag_value, fmt_num, verdict_text, worst_channel,
                      non_discriminating, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, RC,
@@ -32,6 +34,8 @@ from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_t
 
 SUMMARY_WORST = 8
 """Rows of the worst-pairs table of the summary."""
+SUMMARY_GROUPS = 4
+"""Groups of seeds whose verdict classes the summary page lists (more: index.html)."""
 
 
 # --------------------------------------------------------------------------- #
@@ -124,17 +128,40 @@ def _summary_worst(ctx: ReportContext) -> list[str]:
     return lines
 
 
+def _summary_answer(ctx: ReportContext) -> list[str]:
+    """The verdict distribution, the S x F outcome table and, with seeds, the classes per group."""
+    if not ctx.has_pairs or "verdict" not in ctx.pairs:
+        return []
+    lines = answer_lines(ctx.pairs)
+    groups = seed_groups(ctx)
+    if groups and len(groups) <= SUMMARY_GROUPS:
+        table = group_verdicts(ctx.pairs, groups)
+        lines += ["", "per group of seeds: share of each class [95 % Wilson interval]"]
+        for label, _ in groups:
+            lines += wrap_text(label, HALF_CHARS - 2, indent="  ")
+            sub = table[(table["group"] == label) & (table["k"] > 0)]
+            for row in sub.itertuples(index=False):
+                lines.append(f"    {row.verdict:<21}{row.k:>4}/{row.n:<4} "
+                             f"[{100 * row.low:.0f}-{100 * row.high:.0f} %]")
+    elif groups:
+        lines += ["", f"{len(groups)} groups of seeds: the classes per group are in index.html"]
+    return lines
+
+
 def fig_summary(ctx: ReportContext) -> Figure:
-    """Study, counts by status and verdict, checks, the worst pairs and the axes."""
+    """The answer first (verdicts, the S x F outcome table), then the study, checks and worst pairs."""
+    answer = _summary_answer(ctx)
+    left = answer + ([""] if answer else []) + _summary_study(ctx)
+    heading = "the answer: does the design made on S hold on F?" if answer else "study"
+    columns = [(heading, clip(left, n=len(left), width=HALF_CHARS))]
+    checks = _summary_checks(ctx)
+    if checks:
+        columns.append(("checks" if ctx.has_pairs else "case pages", clip(checks, width=HALF_CHARS)))
     worst = _summary_worst(ctx)
     bottom = None
     if worst:
         bottom = (f"worst pairs by B1 (top {min(SUMMARY_WORST, len(ctx.pairs))}), with their inputs",
                   clip(worst, n=3 * SUMMARY_WORST + 1, width=FULL_CHARS))
-    columns = [("study", clip(_summary_study(ctx), width=HALF_CHARS))]
-    checks = _summary_checks(ctx)
-    if checks:
-        columns.append(("checks" if ctx.has_pairs else "case pages", clip(checks, width=HALF_CHARS)))
     return text_page(f"clfstudy report: {ctx.name} — summary", columns, bottom)
 
 
