@@ -69,7 +69,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "refined"
         t0 = time.perf_counter()
-        summary = run_study(study, out, jobs=args.jobs, progress=False)
+        summary = run_study(study, out, jobs=args.jobs)
         wall_refined = time.perf_counter() - t0
         boundary = pd.read_parquet(out / "boundary.parquet")
         n_grid = len(study.cases)
@@ -88,7 +88,7 @@ def main() -> None:
                                       source="dense line")
             line_out = Path(tmp) / f"dense_{axis}"
             t0 = time.perf_counter()
-            run_study(line, line_out, jobs=args.jobs, progress=False)
+            run_study(line, line_out, jobs=args.jobs)
             measured_wall += time.perf_counter() - t0
             measured_cases += len(line.cases)
             runs = pd.read_parquet(line_out / "runs.parquet")

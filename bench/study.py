@@ -114,8 +114,7 @@ def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path, *, adequa
     with PeakRSS() as rss:
         start = time.perf_counter()
         study = load_study(path)
-        summary = run_study(study, workdir / (out or name), jobs=jobs, backend="loky",
-                            progress=False)
+        summary = run_study(study, workdir / (out or name), jobs=jobs, backend="loky")
         wall = time.perf_counter() - start
     fresh_workers()  # the workers exit and are reaped: their CPU time is counted
     return {"study": study, "summary": summary, "wall": wall, "rss": rss.peak,

@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import difflib
 import os
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from .version import __version__
 
@@ -165,7 +165,7 @@ def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None =
 
 def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | None = None, *,
               jobs: int | None = None, backend: str = "loky", scheduler: str | None = None,
-              force: bool = False, progress: bool | None = False) -> StudySummary:
+              force: bool = False, on_batch: Callable[[Any], Any] | None = None) -> StudySummary:
     """Run every case of a study and store the results (resuming finished cases).
 
     Parameters
@@ -182,9 +182,10 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
         The address of a running dask scheduler (``backend="dask"``).
     force : bool
         Delete the results of another study found in ``out_dir`` and start over.
-    progress : bool or None
-        False (default): silent; True: a progress bar; None: a bar on a terminal,
-        log lines otherwise.
+    on_batch : callable, optional
+        Called with a :class:`clfstudy.runner.Progress` at the start, after every batch and
+        when a refinement round adds cases (e.g. to draw a progress bar); the library
+        itself prints nothing.
 
     Returns
     -------
@@ -208,7 +209,7 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
         study = load_study(study)
     out = Path("results") / study.name if out_dir is None else Path(out_dir)
     return _run_study(study, out, jobs=jobs, backend=backend, scheduler=scheduler, force=force,
-                      progress=progress)
+                      on_batch=on_batch)
 
 
 def load(path: str | os.PathLike) -> Results:

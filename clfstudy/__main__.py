@@ -1,4 +1,13 @@
 """``python -m clfstudy``: the command line."""
-from .cli import main
+import sys
+
+try:
+    from .cli import main
+except KeyboardInterrupt:  # Ctrl-C while the command line itself loads: nothing started yet
+    import shlex
+
+    sys.stderr.write(f"clfstudy: interrupted before it started; nothing was written; resume "
+                     f"with: clfstudy {shlex.join(sys.argv[1:])}\n")
+    sys.exit(130)
 
 main()

@@ -166,7 +166,7 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
         "base": _without_nulls(tree), "models": list(study.models),
         "adequacy": {"enabled": study.adequacy, "tolerances": dict(study.tolerances),
                      "channels": list(study.channels)}}, source="rerun")
-    return run_study(one, out, backend="serial", progress=False)
+    return run_study(one, out, backend="serial")
 
 
 def show_case(results_dir: str | os.PathLike, case_id: str, *,

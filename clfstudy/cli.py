@@ -20,6 +20,7 @@ import errno
 import functools
 import json
 import logging
+import math
 import shlex
 import signal
 import sys
@@ -112,11 +113,12 @@ class _Main(click.Group):
     """The command group: maps what escapes a command to one line and an exit status."""
 
     def invoke(self, ctx: click.Context):
-        previous = signal.getsignal(signal.SIGTERM)
+        previous = {}
         try:
-            signal.signal(signal.SIGTERM, _terminate)  # as Ctrl-C: keep what is finished
+            for signum in _INTERRUPTS:  # SIGTERM as Ctrl-C: keep what is finished
+                previous[signum] = signal.signal(signum, _interrupt)
         except ValueError:  # not the main thread
-            previous = None
+            previous = {}
         try:
             return super().invoke(ctx)
         except (click.exceptions.Exit, click.ClickException, click.Abort):
@@ -131,12 +133,22 @@ class _Main(click.Group):
             click.echo(f"Error: {_printable(' '.join(message.split()))}", err=True)
             ctx.exit(code)
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
 
 
-def _terminate(signum, frame) -> None:
+_INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _interrupt(signum, frame) -> None:
+    """Ctrl-C or SIGTERM: a ``KeyboardInterrupt`` once; later signals are ignored while the
+    run stops its workers and records the interruption (a few seconds at most), so that a
+    second Ctrl-C cannot cut that short."""
+    for other in _INTERRUPTS:
+        signal.signal(other, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
 
 def _setup_logging(verbose: int, quiet: bool) -> None:
     logger = logging.getLogger("clfstudy")
@@ -219,47 +231,143 @@ def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
         raise
 
 
+PROGRESS_EVERY_FRACTION = 0.1
+"""Without a terminal, a progress line every this fraction of the cases."""
+
+
+class _ProgressView:
+    """Draws :class:`clfstudy.runner.Progress` events: a tqdm bar on a terminal, plain lines
+    otherwise (every :data:`PROGRESS_EVERY_FRACTION` of the cases, every batch with ``-v``),
+    nothing with ``-q``."""
+
+    def __init__(self, *, quiet: bool, verbose: bool, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.kind = None if quiet else ("bar" if tty else "lines")
+        self.verbose = verbose
+        self.bar = None
+        self.next_line = 0
+        self.step = 1
+
+    def __call__(self, event) -> None:
+        if self.kind == "bar":
+            self._draw_bar(event)
+        elif self.kind == "lines":
+            self._write_line(event)
+
+    def _draw_bar(self, event) -> None:
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=event.total, initial=event.done, unit="case", desc=event.name,
+                            file=self.stream, dynamic_ncols=True, smoothing=0.1)
+        if self.bar.total != event.total:
+            self.bar.total = event.total
+            self.bar.refresh()
+        self.bar.set_postfix(failed=event.failed, refresh=False)
+        self.bar.update(event.done - self.bar.n)
+
+    def _write_line(self, event) -> None:
+        if event.batch_cases == 0:  # the start, or a refinement round: the step follows the total
+            self.step = max(1, math.ceil(event.total * PROGRESS_EVERY_FRACTION))
+            self.next_line = max(self.next_line, event.done + self.step)
+            return
+        if not (self.verbose or event.done >= self.next_line or event.done == event.total):
+            return
+        while self.next_line <= event.done:
+            self.next_line += self.step
+        rate = (event.done - event.initial) / event.elapsed_s if event.elapsed_s > 0 else math.nan
+        eta = (event.total - event.done) / rate if rate > 0 else math.nan
+        print(f"{event.name}: {event.done}/{event.total} cases "
+              f"({100 * event.done / max(1, event.total):.0f} %), {event.failed} failed runs, "
+              f"{rate:.1f} cases/s, ETA {eta:.0f} s", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _resume_command(study: str, out: Path | None, jobs: int | None, backend: str, scheduler: str | None,
+                    no_report: bool, axes: tuple[str, ...]) -> str:
+    """The ``clfstudy run`` command that resumes an interrupted run (the same options)."""
+    again = ["clfstudy", "run", study] + (["--out", str(out)] if out is not None else [])
+    for flag, value in (("--jobs", jobs), ("--backend", backend if backend != "loky" else None),
+                        ("--scheduler", scheduler)):
+        if value is not None:
+            again += [flag, str(value)]
+    again += ["--no-report"] * no_report + [a for v in axes for a in ("--axes", v)]
+    return shlex.join(again)
+
+
 def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
          scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
          worker_timeout: float, as_json: bool) -> None:
-    from .executors import BACKENDS, WorkersUnavailable
+    from .executors import BACKENDS
+
+    assert backend in BACKENDS
+    summary, name = None, None
+    try:
+        the_study = _load_study(study)
+        name = the_study.name
+        axes_list = _split_axes(axes)
+        unknown = [a for a in axes_list or [] if a not in the_study.axes]
+        if unknown:
+            raise BadInput(f"--axes: {unknown} not among the study's axes {list(the_study.axes)}")
+        out = out if out is not None else Path("results") / the_study.name
+        summary, paths, report_s = _run_and_report(obj, the_study, out, jobs=jobs, backend=backend,
+                                                   scheduler=scheduler, force=force,
+                                                   no_report=no_report, axes=axes_list,
+                                                   worker_timeout=worker_timeout, as_json=as_json)
+    except KeyboardInterrupt:  # before the run held its directory, or in the report
+        summary = None
+    if summary is not None and not summary.interrupted:
+        if as_json:
+            _echo_json(_run_json(summary, paths, report_s))
+        sys.exit(summary.exit_code)
+    resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes)
+    if summary is not None and not as_json:
+        click.echo(summary.format())
+    where = f"in {out}" if out is not None else "(none yet)"
+    click.echo(f"interrupted: the finished batches are kept {where}; resume with: {resume}",
+               err=True)
+    if as_json:
+        payload = (_run_json(summary, [], 0.0, resume=resume) if summary is not None else
+                   {"study": name, "study_file": study, "status": "interrupted",
+                    "exit_code": EXIT_INTERRUPTED, "out_dir": str(out) if out else None,
+                    "resume": resume})
+        _echo_json(payload)
+    sys.exit(EXIT_INTERRUPTED)
+
+
+def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backend: str,
+                    scheduler: str | None, force: bool, no_report: bool, axes: list | None,
+                    worker_timeout: float, as_json: bool):
+    """Run the study with a progress view, then draw the report: (summary, report paths,
+    report seconds); an interrupted run returns at once (no report)."""
+    from .executors import WorkersUnavailable
     from .runner import RunOptionError, run_study
     from .store import ResultsError
     from .study import StudyError
 
-    assert backend in BACKENDS
-    the_study = _load_study(study)
-    axes_list = _split_axes(axes)
-    unknown = [a for a in axes_list or [] if a not in the_study.axes]
-    if unknown:
-        raise BadInput(f"--axes: {unknown} not among the study's axes {list(the_study.axes)}")
-    out = out if out is not None else Path("results") / the_study.name
+    view = _ProgressView(quiet=bool(obj["quiet"]), verbose=bool(obj["verbose"]))
     try:
         preload = None
         if not no_report:  # the plotting libraries are imported while the results are written
             from .report.build import preload
         summary = run_study(the_study, out, jobs=jobs, backend=backend, scheduler=scheduler,
-                            force=force, progress=False if obj["quiet"] else None,
-                            verbose=bool(obj["verbose"]), worker_timeout=worker_timeout,
+                            force=force, on_batch=view, worker_timeout=worker_timeout,
                             preload=preload)
     except (StudyError, ResultsError, RunOptionError) as exc:
         raise BadInput(str(exc)) from None
     except WorkersUnavailable as exc:
         raise EnvironmentFailure(str(exc)) from None
+    finally:
+        view.close()
+    if summary.interrupted:
+        return summary, [], 0.0
     if not as_json:
         click.echo(summary.format())
-    if summary.interrupted:
-        again = ["clfstudy", "run", study, "--out", str(out)]
-        for flag, value in (("--jobs", jobs), ("--backend", backend if backend != "loky" else None),
-                            ("--scheduler", scheduler)):
-            if value is not None:
-                again += [flag, str(value)]
-        again += ["--no-report"] * no_report + [a for v in axes for a in ("--axes", v)]
-        click.echo(f"interrupted: the finished batches are kept in {out}; resume with: "
-                   f"{shlex.join(again)}", err=True)
-        if as_json:
-            _echo_json(_run_json(summary, [], 0.0, resume=shlex.join(again)))
-        sys.exit(summary.exit_code)
     paths: list[Path] = []
     report_s = 0.0
     if not no_report:
@@ -267,15 +375,13 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
         from .store import ResultsDir
 
         start = time.perf_counter()
-        paths = build_report(out, axes=axes_list, study=the_study)
+        paths = build_report(out, axes=axes, study=the_study)
         report_s = time.perf_counter() - start
         ResultsDir(out).record_report(paths)
         if not as_json:
             for path in paths:
                 click.echo(f"  report: {path}")
-    if as_json:
-        _echo_json(_run_json(summary, paths, report_s))
-    sys.exit(summary.exit_code)
+    return summary, paths, report_s
 
 
 def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | None = None) -> dict:

@@ -1,11 +1,13 @@
 """The executors of a study's batches: one batch in a worker, and the backends that run them.
 
 :func:`run_batch` runs one :class:`BatchTask` where it lands (a loky worker, a dask worker
-or this process) and writes the batch's part files itself; the backends of
-:data:`EXECUTORS` (serial, loky, dask) take the tasks and yield a :class:`BatchReport` per
-batch as it finishes.  What a batch writes depends on its cases alone, never on which
-worker ran it.  :mod:`clfstudy.runner` plans the batches, drives an executor and keeps
-the manifest and the progress.
+or this process) and writes the batch's part files itself.  A backend of :data:`EXECUTORS`
+(serial, loky, dask) is a context manager held for a whole study: its workers (a loky pool,
+a dask cluster) start at its first batches and serve every later call of
+:meth:`Backend.run` (the rounds of boundary refinement), which yields a
+:class:`BatchReport` per batch as it finishes.  What a batch writes depends on its cases
+alone, never on which worker ran it.  :mod:`clfstudy.runner` plans the batches, holds a
+backend and keeps the manifest.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import logging
 import math
 import os
 import queue as _queue
-import sys
+import signal
 import threading
 import time
 from dataclasses import dataclass
@@ -24,8 +26,9 @@ from typing import Any, Callable, Iterator, Sequence
 from . import store
 from .trajectory import MODELS
 
-__all__ = ["BACKENDS", "EXECUTORS", "THREAD_ENV", "WORKER_TIMEOUT", "BatchTask", "BatchReport",
-           "WorkersUnavailable", "run_batch", "start_workers", "warm_parent"]
+__all__ = ["BACKENDS", "EXECUTORS", "THREAD_ENV", "WORKER_TIMEOUT", "Backend", "BatchTask",
+           "BatchReport", "DaskBackend", "LokyBackend", "SerialBackend", "WorkersUnavailable",
+           "make_backend", "run_batch"]
 
 log = logging.getLogger("clfstudy")
 
@@ -129,117 +132,143 @@ def run_batch(task: BatchTask) -> BatchReport:
 
 
 # --------------------------------------------------------------------------- backends
-def _serial(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
-    for task in tasks:
-        yield run_batch(task)
+class Backend:
+    """A way to run batches, held (``with``) for a whole study.
 
+    :meth:`run` may be called many times (the grid, then each round of boundary refinement);
+    the workers started by the first call serve the later ones.  Leaving the ``with`` block
+    stops them: politely after a normal end, at once (the batches in flight are lost, their
+    parts are never committed) after an exception or an interrupt.
 
-def _loky(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None) -> Iterator[BatchReport]:
-    """``jobs`` processes: ``jobs - 1`` loky workers and the parent itself take batches from
-    the front of the queue, in case order (the last ones are the small ones of the taper).
-
-    The parent loads every kernel first (:func:`warm_parent`); on Linux the workers are then
-    forked from it (:func:`start_workers`), so they start in milliseconds with the kernels
-    loaded, instead of spending about a second each importing and loading them.  Who runs a
-    batch does not change its parts (they are named by batch), so the results are the same as
-    with any other backend.
+    Parameters
+    ----------
+    jobs : int
+        Processes that run batches (for loky this process and ``jobs - 1`` workers).
     """
-    queue = collections.deque(tasks)
-    if jobs <= 1:
-        while queue:
-            yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
-        return
-    warm_parent(tasks)
-    executor = start_workers(jobs - 1)
-    # the workers' first batches are sent from here, before this process starts computing:
-    # the feeding thread would wait for the interpreter lock meanwhile
-    first = {executor.submit(run_batch, queue.popleft()) for _ in range(min(jobs - 1, len(queue)))}
-    reports: _queue.Queue = _queue.Queue()
-    stop = threading.Event()
-    worker_thread = threading.Thread(target=_loky_workers,
-                                     args=(queue, executor, jobs - 1, reports, stop, first),
-                                     name="clfstudy-loky", daemon=True)
-    worker_thread.start()
-    workers_done = False
-    try:
-        while queue:
-            try:
-                task = queue.popleft()  # in order, as the workers: the small batches come last
-            except IndexError:  # the workers took the last one
-                break
-            yield run_batch(dataclasses.replace(task, limit_threads=False))
-            while not workers_done and not reports.empty():
+
+    name = ""
+
+    def __init__(self, *, jobs: int = 1) -> None:
+        self.jobs = max(1, int(jobs))
+
+    def __enter__(self) -> "Backend":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(abort=exc_type is not None)
+
+    def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
+        """Run ``tasks``; a :class:`BatchReport` per batch as it finishes."""
+        raise NotImplementedError
+
+    def close(self, *, abort: bool = False) -> None:
+        """Stop the workers (killed when ``abort``); the backend can not run batches after it."""
+
+
+class SerialBackend(Backend):
+    """Every batch in this process, in order."""
+
+    name = "serial"
+
+    def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
+        for task in tasks:
+            yield run_batch(task)
+
+
+ORPHAN_POLL = 0.2
+"""Seconds between two looks of a loky worker at its parent (an orphan stops within this)."""
+EXIT_ORPHAN = 70
+"""Exit status of a loky worker that outlived its parent."""
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(ORPHAN_POLL)
+    os._exit(EXIT_ORPHAN)  # a half-written batch is never committed: the next run redoes it
+
+
+def _worker_init(parent_pid: int) -> None:
+    """First thing in a loky worker: the parent alone answers Ctrl-C and SIGTERM (it stops the
+    workers and records the interruption; a terminal sends the signal to every process of the
+    group), and a worker whose parent died stops (an orphan must not compute on)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if os.getppid() != parent_pid:  # the parent died while this worker started
+        os._exit(EXIT_ORPHAN)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), name="clfstudy-orphan-watch",
+                     daemon=True).start()
+
+
+class LokyBackend(Backend):
+    """``jobs - 1`` loky worker processes and this process take batches from the front of
+    the queue, in case order (the last ones are the small ones of the taper).
+
+    The pool starts at the first :meth:`run` that has work for a worker, with loky's own
+    start method (a fresh interpreter per worker: the caller is never forked), one thread
+    per worker (:data:`THREAD_ENV`), and serves every later :meth:`run`.  Who runs a batch
+    does not change its parts (they are named by batch), so the results are the same as with
+    any other backend.
+    """
+
+    name = "loky"
+
+    def __init__(self, *, jobs: int = 1) -> None:
+        super().__init__(jobs=jobs)
+        self._executor: Any = None
+
+    def _pool(self) -> Any:
+        if self._executor is None:
+            from joblib.externals.loky import ProcessPoolExecutor
+
+            self._executor = ProcessPoolExecutor(max_workers=self.jobs - 1, env=dict(THREAD_ENV),
+                                                 initializer=_worker_init,
+                                                 initargs=(os.getpid(),))
+        return self._executor
+
+    def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
+        queue = collections.deque(tasks)
+        n_workers = min(self.jobs - 1, len(queue) - 1)
+        if n_workers < 1:
+            while queue:
+                yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
+            return
+        executor = self._pool()
+        # the workers' first batches are sent from here, before this process starts computing:
+        # the feeding thread would wait for the interpreter lock meanwhile
+        first = {executor.submit(run_batch, queue.popleft()) for _ in range(n_workers)}
+        reports: _queue.Queue = _queue.Queue()
+        stop = threading.Event()
+        feeder = threading.Thread(target=_feed_workers,
+                                  args=(queue, executor, n_workers, reports, stop, first),
+                                  name="clfstudy-loky", daemon=True)
+        feeder.start()
+        workers_done = False
+        try:
+            while queue:
+                try:
+                    task = queue.popleft()  # in order, as the workers: the small batches come last
+                except IndexError:  # the workers took the last one
+                    break
+                yield run_batch(dataclasses.replace(task, limit_threads=False))
+                while not workers_done and not reports.empty():
+                    workers_done = (yield from _forward(reports.get()))
+            while not workers_done:
                 workers_done = (yield from _forward(reports.get()))
-        while not workers_done:
-            workers_done = (yield from _forward(reports.get()))
-    finally:
-        if not workers_done:  # interrupted or failed: stop feeding, stop the workers
-            stop.set()
-            queue.clear()
-            executor.shutdown(wait=False, kill_workers=True)
-        else:
-            executor.shutdown(wait=True)
+        finally:
+            if not workers_done:  # interrupted or failed: stop feeding, stop the workers
+                stop.set()
+                queue.clear()
+                self.close(abort=True)
+            feeder.join(timeout=FEEDER_JOIN_S)
+
+    def close(self, *, abort: bool = False) -> None:
+        executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.shutdown(wait=True, kill_workers=abort)
 
 
-def warm_parent(tasks: Sequence[BatchTask]) -> None:
-    """Load, in this process, what every batch needs before workers are forked from it: the
-    kernels of the default case function (not for a custom one), and pyarrow's pandas shim
-    (the first ``pa.array`` of a batch's tables imports pandas, about 0.3 s per process)."""
-    import pyarrow as pa
-
-    pa.array([0.0])
-    if any(t.case_fn is None for t in tasks):
-        from .pipeline import warm_up
-
-        warm_up(adequacy=any(t.adequacy for t in tasks if t.case_fn is None))
-
-
-FORK = sys.platform.startswith("linux")
-"""Whether loky workers are forked from the parent (Linux) rather than started afresh
-(elsewhere: fork is unsafe on macOS and absent on Windows)."""
-PR_SET_PDEATHSIG = 1
-"""``prctl`` option: the signal a process gets when its parent (the forking thread) ends."""
-
-
-def _worker_init() -> None:
-    """First thing in a forked worker: drop the parent's lock descriptors, and die with the
-    parent (a worker orphaned by a killed ``run`` must not compute on, or hold the lock)."""
-    store.drop_inherited_locks()
-    os.environ.update(THREAD_ENV)  # for a library that starts a thread pool in this worker
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-        if os.getppid() == 1:  # the parent died before the request took effect
-            os._exit(1)
-    except (OSError, AttributeError):  # no prctl: the worker stops when its queue breaks
-        pass
-
-
-def start_workers(n_workers: int) -> Any:
-    """A loky process pool of ``n_workers`` started now, from this (the main) thread.
-
-    On Linux the workers are forked (see :data:`FORK`); each one runs :func:`_worker_init`
-    first.  One thread per worker (:data:`THREAD_ENV`).  The caller shuts the pool down.
-    """
-    import warnings
-
-    from joblib.externals.loky import ProcessPoolExecutor
-    from joblib.externals.loky.backend.context import get_context
-
-    if not FORK:
-        return ProcessPoolExecutor(max_workers=n_workers, env=dict(THREAD_ENV))
-    with warnings.catch_warnings():  # loky warns that fork is unsafe in general; see FORK
-        warnings.simplefilter("ignore")
-        context = get_context("fork")
-    executor = ProcessPoolExecutor(max_workers=n_workers, context=context, initializer=_worker_init,
-                                   env=dict(THREAD_ENV))
-    # the first submission forks every worker, here: a worker dies with the thread that forked it
-    for future in [executor.submit(os.getpid) for _ in range(n_workers)]:
-        future.result()
-    return executor
-
+FEEDER_JOIN_S = 10.0
+"""Seconds to wait for the loky feeding thread once its pool is stopped."""
 
 _WORKERS_DONE = object()
 
@@ -254,9 +283,9 @@ def _forward(item: Any) -> Iterator[BatchReport]:
     return False
 
 
-def _loky_workers(queue: collections.deque, executor: Any, n_workers: int, reports: _queue.Queue,
+def _feed_workers(queue: collections.deque, executor: Any, n_workers: int, reports: _queue.Queue,
                   stop: threading.Event, pending: set) -> None:
-    """Feed batches from the front of ``queue`` to the ``n_workers`` processes of ``executor``
+    """Feed batches from the front of ``queue`` to ``n_workers`` processes of ``executor``
     (a thread), after the batches already ``pending``.  One batch is in flight per worker, so
     that the parent can still take any batch not yet started."""
     from concurrent.futures import FIRST_COMPLETED, wait
@@ -298,53 +327,95 @@ def _worker_count(client: Any) -> int:
         return 0
 
 
-def _dask(tasks: Sequence[BatchTask], jobs: int, scheduler: str | None, *,
-          worker_timeout: float = WORKER_TIMEOUT) -> Iterator[BatchReport]:
-    """Batches on a dask cluster; stops with :class:`WorkersUnavailable` when the cluster
-    has no worker for ``worker_timeout`` seconds (a line on the log meanwhile)."""
-    from distributed import Client, LocalCluster, wait
+class DaskBackend(Backend):
+    """Batches on a dask cluster: the one at ``scheduler``, or a local cluster of ``jobs``
+    single-threaded worker processes on 127.0.0.1 started at the first :meth:`run` and
+    kept until :meth:`close`.
 
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None, env=dict(THREAD_ENV))
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    futures = []
-    try:
-        futures = [client.submit(run_batch, t, key=f"clfstudy-batch-{t.session}-{t.bid}",
-                                 pure=False) for t in tasks]
-        pending = set(futures)
-        idle_since: float | None = None
-        while pending:
-            try:
-                done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
-            except TimeoutError:  # nothing finished within the poll
-                done = set()
-            for future in done:
-                yield future.result()
-                future.release()
-            if done or _worker_count(client):
-                idle_since = None
-                continue
-            now = time.perf_counter()
-            idle_since = now if idle_since is None else idle_since
-            waited = now - idle_since
-            if waited >= worker_timeout:
-                raise WorkersUnavailable(
-                    f"the dask cluster {scheduler or '(local)'} has had no worker for "
-                    f"{waited:.0f} s ({len(pending)} batches not run); start workers "
-                    f"(dask worker {scheduler or 'ADDRESS'}) or raise --worker-timeout, and "
-                    f"run the same command again to resume")
-            log.warning("waiting for dask workers: none connected to %s for %.0f s (giving up "
-                        "after %.0f s)", scheduler or "the local cluster", waited, worker_timeout)
-    finally:
-        if futures:
-            client.cancel(futures)
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    A :meth:`run` stops with :class:`WorkersUnavailable` when the cluster has had no worker
+    for ``worker_timeout`` seconds [s] (a line on the log meanwhile).
+    """
+
+    name = "dask"
+
+    def __init__(self, *, jobs: int = 1, scheduler: str | None = None,
+                 worker_timeout: float = WORKER_TIMEOUT) -> None:
+        super().__init__(jobs=jobs)
+        self.scheduler, self.worker_timeout = scheduler, worker_timeout
+        self._client: Any = None
+        self._cluster: Any = None
+
+    def _connect(self) -> Any:
+        if self._client is None:
+            from distributed import Client, LocalCluster
+
+            if self.scheduler is None:
+                self._cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1,
+                                             processes=True, host="127.0.0.1",
+                                             dashboard_address=None, env=dict(THREAD_ENV))
+                self._client = Client(self._cluster)
+            else:
+                self._client = Client(self.scheduler)
+        return self._client
+
+    def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
+        from distributed import wait
+
+        client = self._connect()
+        futures = []
+        finished = False
+        try:
+            futures = [client.submit(run_batch, t, key=f"clfstudy-batch-{t.session}-{t.bid}",
+                                     pure=False) for t in tasks]
+            pending = set(futures)
+            idle_since: float | None = None
+            while pending:
+                try:
+                    done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
+                except TimeoutError:  # nothing finished within the poll
+                    done = set()
+                for future in done:
+                    yield future.result()
+                    future.release()
+                if done or _worker_count(client):
+                    idle_since = None
+                    continue
+                now = time.perf_counter()
+                idle_since = now if idle_since is None else idle_since
+                waited = now - idle_since
+                if waited >= self.worker_timeout:
+                    where = self.scheduler or "(local)"
+                    raise WorkersUnavailable(
+                        f"the dask cluster {where} has had no worker for {waited:.0f} s "
+                        f"({len(pending)} batches not run); start workers (dask worker "
+                        f"{self.scheduler or 'ADDRESS'}) or raise --worker-timeout, and run the "
+                        f"same command again to resume")
+                log.warning("waiting for dask workers: none connected to %s for %.0f s (giving "
+                            "up after %.0f s)", self.scheduler or "the local cluster", waited,
+                            self.worker_timeout)
+            finished = True
+        finally:
+            if futures and not finished:
+                client.cancel(futures)
+
+    def close(self, *, abort: bool = False) -> None:
+        client, cluster = self._client, self._cluster
+        self._client = self._cluster = None
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
 
 
-EXECUTORS = {"serial": _serial, "loky": _loky, "dask": _dask}
+EXECUTORS = {"serial": SerialBackend, "loky": LokyBackend, "dask": DaskBackend}
+"""Backend classes by name (:data:`BACKENDS`)."""
+
+
+def make_backend(name: str, *, jobs: int, scheduler: str | None = None,
+                 worker_timeout: float = WORKER_TIMEOUT) -> Backend:
+    """The backend ``name`` of :data:`EXECUTORS` for ``jobs`` processes (not started yet)."""
+    if name == "dask":
+        return DaskBackend(jobs=jobs, scheduler=scheduler, worker_timeout=worker_timeout)
+    return EXECUTORS[name](jobs=jobs)

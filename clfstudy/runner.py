@@ -1,4 +1,4 @@
-"""Parallel execution of a study: batches, backends, resume, progress.
+"""The study loop: batches on one backend, resume, progress events, the manifest.
 
 The cases are cut, in case order, into batches on a fixed grid (batch ``k``
 holds the cases ``k*batch_size .. (k+1)*batch_size - 1`` that are not finished
@@ -24,22 +24,20 @@ killed by the next one).
 """
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from . import store
-from .executors import BACKENDS, EXECUTORS, WORKER_TIMEOUT, BatchTask
+from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
 from .trajectory import MODELS, STATUSES
 
-__all__ = ["run_study", "StudySummary", "RunOptionError", "default_batch_size", "plan_batches",
-           "batch_starts",
+__all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
+           "plan_batches", "batch_starts",
            "EnvironmentFailure", "check_study", "check_disk_space"]
 
 log = logging.getLogger("clfstudy")
@@ -54,8 +52,6 @@ of work, so little is lost to an interruption, and each batch costs a few fsyncs
 BATCHES_PER_WORKER = 4
 """Default full-size batches per worker: the taper (:func:`batch_starts`) balances the end, so a
 few are enough, and each batch costs its commit (a few fsyncs, four files)."""
-LOG_EVERY_FRACTION = 0.1
-"""Without a terminal, a progress line every this fraction of the cases."""
 
 
 class RunOptionError(ValueError):
@@ -110,54 +106,62 @@ def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> 
 
 
 # --------------------------------------------------------------------------- progress
-class _Progress:
-    """A tqdm bar on a terminal, plain lines otherwise, nothing when disabled."""
+@dataclass(frozen=True)
+class Progress:
+    """Where a study stands, given to ``run_study(on_batch=...)`` at the start, after each
+    batch and when a round of boundary refinement adds cases.
 
-    def __init__(self, name: str, total: int, initial: int, mode: bool | None, verbose: bool):
-        stream = sys.stderr
-        tty = bool(getattr(stream, "isatty", lambda: False)())
-        self.kind = None if mode is False else ("bar" if (mode is True or tty) else "lines")
-        self.name, self.total, self.done, self.failed = name, total, initial, 0
-        self.initial, self.verbose, self.stream = initial, verbose, stream
+    Attributes
+    ----------
+    name : str
+        The study's name.
+    done : int
+        Cases finished, those resumed from an earlier run included.
+    total : int
+        Cases of the study (grows with each refinement round).
+    initial : int
+        Cases already finished by an earlier run when this one started.
+    failed : int
+        Runs of this call that did not complete (diverged, solver_failed, error).
+    batch_cases : int
+        Cases of the batch just finished (0 at the start and when the total grows).
+    elapsed_s : float
+        Seconds since the batches started [s].
+    """
+
+    name: str
+    done: int
+    total: int
+    initial: int
+    failed: int
+    batch_cases: int
+    elapsed_s: float
+
+
+class _Tally:
+    """Counts the finished cases and failed runs; calls the caller's ``on_batch``."""
+
+    def __init__(self, name: str, total: int, initial: int, on_batch: Callable | None):
+        self.name, self.total, self.initial, self.done, self.failed = name, total, initial, initial, 0
+        self.on_batch = on_batch
         self.start = time.perf_counter()
-        step = max(1, math.ceil(total * LOG_EVERY_FRACTION))
-        self.next_line = initial + step
-        self.step = step
-        self.bar = None
-        if self.kind == "bar":
-            from tqdm import tqdm
+        self._emit(0)
 
-            self.bar = tqdm(total=total, initial=initial, unit="case", desc=name, file=stream,
-                            dynamic_ncols=True, smoothing=0.1)
-            self.bar.set_postfix(failed=0)
+    def _emit(self, batch_cases: int) -> None:
+        if self.on_batch is not None:
+            self.on_batch(Progress(name=self.name, done=self.done, total=self.total,
+                                   initial=self.initial, failed=self.failed,
+                                   batch_cases=batch_cases,
+                                   elapsed_s=time.perf_counter() - self.start))
 
     def update(self, n_cases: int, n_failed: int) -> None:
         self.done += n_cases
         self.failed += n_failed
-        if self.bar is not None:
-            self.bar.set_postfix(failed=self.failed, refresh=False)
-            self.bar.update(n_cases)
-        elif self.kind == "lines" and (self.verbose or self.done >= self.next_line
-                                       or self.done == self.total):
-            while self.next_line <= self.done:
-                self.next_line += self.step
-            elapsed = time.perf_counter() - self.start
-            rate = (self.done - self.initial) / elapsed if elapsed > 0 else float("nan")
-            eta = (self.total - self.done) / rate if rate > 0 else float("nan")
-            print(f"{self.name}: {self.done}/{self.total} cases "
-                  f"({100 * self.done / max(1, self.total):.0f} %), {self.failed} failed runs, "
-                  f"{rate:.1f} cases/s, ETA {eta:.0f} s", file=self.stream, flush=True)
+        self._emit(n_cases)
 
     def grow(self, n_cases: int) -> None:
-        """``n_cases`` more to do (a round of boundary refinement)."""
         self.total += n_cases
-        if self.bar is not None:
-            self.bar.total = self.total
-            self.bar.refresh()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self._emit(0)
 
 
 # --------------------------------------------------------------------------- summary
@@ -349,14 +353,10 @@ def _previous_manifest(results: Any) -> dict | None:
 _WORKER_DEATHS = ("TerminatedWorkerError", "BrokenProcessPool", "KilledWorker")
 
 
-def _execute(tasks: Sequence[BatchTask], backend: str, workers: int, scheduler: str | None,
-             results: Any, bar: Any, worker_timeout: float = WORKER_TIMEOUT) -> None:
+def _execute(tasks: Sequence[BatchTask], backend: Backend, results: Any, tally: _Tally) -> None:
     """Run ``tasks`` on ``backend``; a dead worker process becomes :class:`EnvironmentFailure`."""
-    executor = EXECUTORS[backend]
-    if backend == "dask":
-        executor = functools.partial(executor, worker_timeout=worker_timeout)
     try:
-        for report in executor(tasks, workers, scheduler):
+        for report in backend.run(tasks):
             if not report.committed:
                 raise store.ResultsError(
                     f"{results.root}: batch {report.bid} was refused (another run took "
@@ -364,7 +364,7 @@ def _execute(tasks: Sequence[BatchTask], backend: str, workers: int, scheduler: 
             failed = sum(s in FAILED_STATUSES for _, _, s in report.statuses)
             log.debug("batch %s: %d runs, %d failed, %.2f s", report.bid,
                       len(report.statuses), failed, report.wall_s)
-            bar.update(len({c for c, _, _ in report.statuses}), failed)
+            tally.update(len({c for c, _, _ in report.statuses}), failed)
     except Exception as exc:
         if type(exc).__name__ in _WORKER_DEATHS:
             raise EnvironmentFailure(
@@ -374,10 +374,10 @@ def _execute(tasks: Sequence[BatchTask], backend: str, workers: int, scheduler: 
         raise
 
 
-def _run_pending(cases, done, size, study, state, results, case_fn, types, backend, jobs,
-                 scheduler, bar, worker_timeout, session, case_order) -> tuple[bool, set]:
+def _run_pending(cases, done, size, study, state, results, case_fn, types, backend: Backend,
+                 tally: _Tally, session, case_order) -> set:
     """Run the cases not in ``done`` (rerunning batches found damaged, up to
-    :data:`REPAIR_ROUNDS` times); return (interrupted, the finished case ids)."""
+    :data:`REPAIR_ROUNDS` times); return the finished case ids."""
     damaged: list = []
     for attempt in range(REPAIR_ROUNDS + 1):
         batches = plan_batches(cases, done, size)
@@ -385,27 +385,24 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
                            session=state.session, cases=tuple(c for _, c in b),
                            models=tuple(study.models), tolerances=dict(study.tolerances),
                            channels=tuple(study.channels), case_fn=case_fn,
-                           input_types=types, limit_threads=backend != "serial",
+                           input_types=types, limit_threads=backend.name != "serial",
                            adequacy=bool(getattr(study, "adequacy", True)))
                  for b in batches]
         if not tasks:
-            return False, done
+            return done
         if attempt:
             log.warning("running %d batch(es) again whose parts were damaged during the run",
                         len(tasks))
-        workers = max(1, min(jobs, len(tasks)))
+        workers = max(1, min(backend.jobs, len(tasks)))
         session["jobs"] = max(session.get("jobs") or 0, workers) if attempt else workers
-        try:
-            _execute(tasks, backend, workers, scheduler, results, bar, worker_timeout)
-        except KeyboardInterrupt:
-            return True, done
+        _execute(tasks, backend, results, tally)
         done, damaged = results.rescan(case_order, study.models)
     # every round had work: unless the last one completed the study, give up
     if plan_batches(cases, done, size):
         raise EnvironmentFailure(
             f"{results.root}: parts written by this run were damaged again after "
             f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
-    return False, done
+    return done
 
 
 ROUND_BATCHES_PER_WORKER = 2
@@ -515,9 +512,8 @@ def check_study(study: Any) -> None:
 
 def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None,
               backend: str = "loky", scheduler: str | None = None, force: bool = False,
-              progress: bool | None = None, case_fn: Callable | None = None,
-              batch_size: int | None = None, verbose: bool = False,
-              worker_timeout: float = WORKER_TIMEOUT,
+              on_batch: Callable[[Progress], Any] | None = None, case_fn: Callable | None = None,
+              batch_size: int | None = None, worker_timeout: float = WORKER_TIMEOUT,
               preload: Callable[[], Any] | None = None) -> StudySummary:
     """Run every case of ``study`` and store the results in ``out_dir``.
 
@@ -539,9 +535,10 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         127.0.0.1.
     force : bool
         Start over when ``out_dir`` holds results of another study (they are deleted).
-    progress : bool or None
-        ``None``: a bar on a terminal, log lines otherwise; ``True``: a bar;
-        ``False``: silent.
+    on_batch : callable, optional
+        ``on_batch(progress)`` with a :class:`Progress` at the start, after every batch and
+        when a refinement round adds cases (called in this thread; the CLI draws its bar
+        with it).  Nothing is printed by the library itself.
     case_fn : callable, optional
         ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
         default :func:`clfstudy.pipeline.run_case`.  A study with ``adequacy: {enabled:
@@ -549,8 +546,6 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         workers (a module-level function).
     batch_size : int, optional
         Cases per task; default :func:`default_batch_size`.
-    verbose : bool
-        A progress line per batch (without a terminal) and more log detail.
     worker_timeout : float
         ``dask``: seconds without any worker (at the start or after losing them all)
         before the run stops with :class:`WorkersUnavailable` [s].
@@ -562,6 +557,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     Returns
     -------
     StudySummary
+        ``interrupted`` (exit code 130) after a ``KeyboardInterrupt`` (Ctrl-C, or SIGTERM
+        turned into one by the caller): the finished batches are kept and the manifest says
+        ``interrupted`` (``complete`` when the study had finished); the same call resumes.
 
     Raises
     ------
@@ -589,67 +587,145 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     results = store.ResultsDir(out_dir)
     mode = results.check(study.study_hash, force=force)  # refuse before writing anything
     cases = tuple(study.cases)
-    case_order = [c.case_id for c in cases]
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
         check_disk_space(results.root, cases, study.models)  # before anything is written
-    with store.RunLock(results.root):
-        mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock
-        previous = _previous_manifest(results) if mode == "resume" else None
-        if mode == "overwrite":
-            log.info("removing the old results in %s (--force)", results.root)
-            results.wipe()
-        store.recover(results)  # an interrupted compaction, before anything reads the parts
-        if study.refine is not None:  # the refinement rounds already run (a resumed study)
-            cases = grow_refinement(study, results, cases)
-            case_order = [c.case_id for c in cases]
-        complete = bool(previous) and previous.get("status") == "complete"
-        if complete and results.parts.exists() and results.compacted_files():
-            store.compact(results)  # cut after the swap: finish it (the parts are not needed)
-        if complete and store.is_compacted(results):
-            problem = results.verify_complete(case_order, study.models, previous,
-                                              pairs=bool(getattr(study, "adequacy", True)))
-            if problem is None:
-                # a completed study run again: nothing to do, nothing written (unless damaged)
-                results.ensure_study_yaml(study)
-                counts = dict(previous.get("counts") or {})
-                failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
-                return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
-                                    n_runs=len(cases) * len(study.models), n_skipped=len(cases),
-                                    counts=counts, wall_s=time.perf_counter() - t0,
-                                    exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
-                                    jobs=jobs)
-            # A completed study keeps no batches to re-run one by one: it runs again whole.
-            log.warning("%s; the study runs again from its first case", problem)
-            results.wipe()
-        manifest = store.new_manifest(study, previous=previous)
-        claimed = results.claim(manifest)  # a new directory is marked as ours first
-        started = claimed
-        size = batch_size or (default_batch_size(len(cases), jobs))
-        session = {"backend": backend, "jobs": jobs, "batch_size": size, "n_cases_resumed": 0}
-        bar = None
-        state = store.ResumeState(done_case_ids=frozenset(), n_orphans=0, session="")
-        n_skipped, interrupted = 0, False
-        t_compute = time.perf_counter()
+    record: dict = {"manifest": None, "complete": False}  # what this call has written
+    outcome: dict = {}
+    preloading = None
+    try:
+        with store.RunLock(results.root):
+            try:
+                noop = _locked_run(study, results, cases, record, outcome, t0=t0, force=force,
+                                   jobs=jobs, backend=backend, scheduler=scheduler,
+                                   case_fn=case_fn, batch_size=batch_size,
+                                   worker_timeout=worker_timeout, on_batch=on_batch)
+                if noop is not None:
+                    return noop
+                if preload is not None:
+                    preloading = _start_preload(preload)
+                _finish(study, results, outcome, record)
+            except KeyboardInterrupt:
+                outcome["interrupted"] = True
+                if not outcome.get("counts"):
+                    outcome["counts"] = _part_counts(results)
+                _record_interrupt(results, record, outcome.get("session") or {},
+                                  outcome["counts"])
+    finally:
+        if preloading is not None:
+            preloading.join()
+    t_end = time.perf_counter()
+    interrupted = bool(outcome.get("interrupted"))
+    counts = outcome.get("counts") or {}
+    if interrupted:
+        exit_code = EXIT_INTERRUPTED
+    else:
+        exit_code = EXIT_FAILED if sum(counts.get(s, 0) for s in FAILED_STATUSES) else EXIT_OK
+    session = outcome.get("session") or {}
+    t_compute = outcome.get("t_compute", t_end)
+    t_finish = outcome.get("t_finish", t_end)
+    phases = {"prepare_s": t_compute - t0, "compute_s": t_finish - t_compute, "finish_s": t_end - t_finish}
+    state = outcome.get("state")
+    final_cases = outcome.get("cases", cases)
+    return StudySummary(name=study.name, out_dir=results.root, n_cases=len(final_cases),
+                        n_runs=len(final_cases) * len(study.models),
+                        n_skipped=outcome.get("n_skipped", 0), counts=counts, wall_s=t_end - t0,
+                        exit_code=exit_code, interrupted=interrupted, backend=backend,
+                        jobs=session.get("jobs", jobs), batch_size=session.get("batch_size", 1),
+                        n_orphans=state.n_orphans if state is not None else 0,
+                        n_damaged=len(state.damaged) if state is not None else 0, phases=phases)
+
+
+def _part_counts(results: Any) -> dict:
+    try:
+        return results.part_counts()
+    except Exception as exc:  # noqa: BLE001 - the interrupt is the news, not this
+        log.debug("could not count the finished runs: %s", exc)
+        return {}
+
+
+def _record_interrupt(results: Any, record: dict, session: dict, counts: dict) -> None:
+    """The manifest after an interrupt: ``interrupted``, unless this call or an earlier one
+    recorded the study ``complete`` (an interrupted compaction or report leaves it so)."""
+    if record["complete"]:
+        return
+    manifest = record["manifest"]
+    if manifest is None:  # interrupted before this call wrote its manifest
         try:
-            state = results.begin(study, case_order, study.models)
-            n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
-            session["n_cases_resumed"] = n_skipped
-            if n_skipped or state.n_orphans:
-                log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
-                         results.root, n_skipped, len(cases), state.n_orphans)
-            pending = [c for c in cases if c.case_id not in state.done_case_ids]
-            check_disk_space(results.root, pending, study.models)
-            results.write_manifest(manifest)
-            started = True
-            types = store.input_types(cases)
-            bar = _Progress(study.name, len(cases), n_skipped, progress, verbose)
-            done = set(state.done_case_ids)
-            t_compute = time.perf_counter()
+            manifest = results.read_manifest()
+        except store.ResultsError:
+            manifest = None
+        if not manifest or manifest.get("status") in ("complete", "interrupted"):
+            return
+    _write_final(results, manifest, "interrupted", session, counts=counts)
+
+
+def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: dict, *, t0: float,
+                force: bool, jobs: int, backend: str, scheduler: str | None,
+                case_fn: Callable | None, batch_size: int | None, worker_timeout: float,
+                on_batch: Callable | None) -> StudySummary | None:
+    """The run with the lock held, up to the consolidation; a summary when there is nothing
+    to do (a completed study run again), else ``None`` with ``outcome`` filled in."""
+    case_order = [c.case_id for c in cases]
+    mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock
+    previous = _previous_manifest(results) if mode == "resume" else None
+    if mode == "overwrite":
+        log.info("removing the old results in %s (--force)", results.root)
+        results.wipe()
+    store.recover(results)  # an interrupted compaction, before anything reads the parts
+    if study.refine is not None:  # the refinement rounds already run (a resumed study)
+        cases = grow_refinement(study, results, cases)
+        case_order = [c.case_id for c in cases]
+    complete = bool(previous) and previous.get("status") == "complete"
+    record["complete"] = complete
+    if complete and results.parts.exists() and results.compacted_files():
+        store.compact(results)  # cut after the swap: finish it (the parts are not needed)
+    if complete and store.is_compacted(results):
+        problem = results.verify_complete(case_order, study.models, previous,
+                                          pairs=bool(getattr(study, "adequacy", True)))
+        if problem is None:
+            # a completed study run again: nothing to do, nothing written (unless damaged)
+            results.ensure_study_yaml(study)
+            counts = dict(previous.get("counts") or {})
+            failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
+            return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
+                                n_runs=len(cases) * len(study.models), n_skipped=len(cases),
+                                counts=counts, wall_s=time.perf_counter() - t0,
+                                exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
+                                jobs=jobs)
+        # A completed study keeps no batches to re-run one by one: it runs again whole.
+        log.warning("%s; the study runs again from its first case", problem)
+        results.wipe()
+        record["complete"] = False
+    manifest = store.new_manifest(study, previous=previous)
+    claimed = results.claim(manifest)  # a new directory is marked as ours first
+    if claimed:
+        record["manifest"] = manifest
+    size = batch_size or (default_batch_size(len(cases), jobs))
+    session = {"backend": backend, "jobs": jobs, "batch_size": size, "n_cases_resumed": 0}
+    outcome.update(session=session, cases=cases, case_order=case_order)
+    try:
+        state = results.begin(study, case_order, study.models)
+        outcome["state"] = state
+        n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
+        session["n_cases_resumed"] = outcome["n_skipped"] = n_skipped
+        if n_skipped or state.n_orphans:
+            log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
+                     results.root, n_skipped, len(cases), state.n_orphans)
+        pending = [c for c in cases if c.case_id not in state.done_case_ids]
+        check_disk_space(results.root, pending, study.models)
+        results.write_manifest(manifest)
+        record["manifest"] = manifest
+        types = store.input_types(cases)
+        done = set(state.done_case_ids)
+        outcome["t_compute"] = time.perf_counter()
+        tally = _Tally(study.name, len(cases), n_skipped, on_batch)
+        # one backend (one pool, one cluster) for the grid and every refinement round
+        with make_backend(backend, jobs=jobs, scheduler=scheduler,
+                          worker_timeout=worker_timeout) as executor:
             while True:  # the grid, then each round of boundary refinement (study.refine)
-                interrupted, done = _run_pending(cases, done, size, study, state, results, case_fn,
-                                                 types, backend, jobs, scheduler, bar, worker_timeout,
-                                                 session, case_order)
-                if interrupted or study.refine is None:
+                done = _run_pending(cases, done, size, study, state, results, case_fn, types,
+                                    executor, tally, session, case_order)
+                if study.refine is None:
                     break
                 grown = grow_refinement(study, results, cases, one_round=True)
                 if len(grown) == len(cases):
@@ -657,57 +733,48 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 check_disk_space(results.root, grown[len(cases):], study.models)
-                bar.grow(len(grown) - len(cases))
+                tally.grow(len(grown) - len(cases))
                 size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown
                 case_order[:] = [c.case_id for c in cases]
+                outcome["cases"] = cases
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        # A worker died (e.g. killed), the disk is full...: keep what is finished, and
+        # leave a manifest that says what happened (if it can still be written).
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(results.root)  # say where, when the system did not
+        if record["manifest"] is not None:
+            _write_final(results, manifest, "failed", session, reason=_one_line(exc))
+        raise
+    outcome["t_finish"] = time.perf_counter()
+    return None
+
+
+def _finish(study: Any, results: Any, outcome: dict, record: dict) -> None:
+    """Consolidate the parts into the tables, write the derived tables and the ``complete``
+    manifest, and compact the trajectories (the parts go once the tables are durable)."""
+    manifest, session = record["manifest"], outcome["session"]
+    cases, case_order = outcome["cases"], outcome["case_order"]
+    finished: dict = {}
+
+    def finish() -> None:
+        try:
+            finished.update(results.consolidate(case_order, model_order=MODELS))
+            write_derived(study, results, cases)
         except KeyboardInterrupt:
-            interrupted = True
-        except BaseException as exc:
-            # A worker died (e.g. killed), the disk is full...: keep what is finished, and
-            # leave a manifest that says what happened (if it can still be written).
-            if isinstance(exc, OSError) and exc.filename is None:
-                exc.filename = str(results.root)  # say where, when the system did not
-            if started:
-                _write_final(results, manifest, "failed", session, reason=_one_line(exc))
             raise
-        finally:
-            if bar is not None:
-                bar.close()
-        t_finish = time.perf_counter()
-        preloading = _start_preload(preload) if preload is not None and not interrupted else None
-        if interrupted:
-            counts = results.part_counts()
-            _write_final(results, manifest, "interrupted", session, counts=counts)
-            exit_code = EXIT_INTERRUPTED
-        else:
-            finished: dict = {}
+        except BaseException as exc:
+            _write_final(results, manifest, "failed", session, reason=_one_line(exc))
+            raise
+        final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
+        final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+        final["n_cases"] = len(cases)  # the grid's and the refinement's
+        results.write_manifest(final)
+        record["complete"] = True
 
-            def finish() -> None:
-                try:
-                    finished.update(results.consolidate(case_order, model_order=MODELS))
-                    write_derived(study, results, cases)
-                except BaseException as exc:
-                    _write_final(results, manifest, "failed", session, reason=_one_line(exc))
-                    raise
-                final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
-                final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
-                final["n_cases"] = len(cases)  # the grid's and the refinement's
-                results.write_manifest(final)
-
-            # the compacted files are written while the tables and the manifest are; the part
-            # files go only once the complete tables are durable
-            store.compact(results, concurrently=finish)
-            counts = finished
-            failed = sum(counts.get(s, 0) for s in FAILED_STATUSES)
-            exit_code = EXIT_FAILED if failed else EXIT_OK
-    if preloading is not None:
-        preloading.join()
-    workers = session["jobs"]
-    t_end = time.perf_counter()
-    phases = {"prepare_s": t_compute - t0, "compute_s": t_finish - t_compute, "finish_s": t_end - t_finish}
-    return StudySummary(name=study.name, out_dir=results.root, n_cases=len(cases),
-                        n_runs=len(cases) * len(study.models), n_skipped=n_skipped,
-                        counts=counts, wall_s=t_end - t0, exit_code=exit_code,
-                        interrupted=interrupted, backend=backend, jobs=workers, batch_size=size,
-                        n_orphans=state.n_orphans, n_damaged=len(state.damaged), phases=phases)
+    # the compacted files are written while the tables and the manifest are; the part
+    # files go only once the complete tables are durable
+    store.compact(results, concurrently=finish)
+    outcome["counts"] = finished

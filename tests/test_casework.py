@@ -26,7 +26,7 @@ refine: {target: tracking_simplified, axes: [engine.thrust], tolerance: {engine.
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("cw") / "edge"
-    run_study(parse_study(STUDY), out, backend="serial", progress=False)
+    run_study(parse_study(STUDY), out, backend="serial")
     return out
 
 

@@ -24,7 +24,7 @@ MASSES = (9200, 9250, 9300, 9350, 9400, 9450)  # 6 x 2 = 12 cases in 6 batches o
 
 
 def _run(study, out, **kw):
-    return run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+    return run_study(study, out, backend="serial", case_fn=_cases.fake_case,
                      batch_size=2, **kw)
 
 
@@ -93,7 +93,7 @@ def test_a_filter_opens_at_most_one_row_group_per_batch(compacted, monkeypatch, 
     n = len(_cases._result(study.cases[0], "full")["t"])
     monkeypatch.setattr(compaction, "ROW_GROUP_BYTES", n * row)  # one case per row group
     out = tmp_path / "r"
-    run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False, batch_size=4)
+    run_study(study, out, backend="serial", case_fn=_cases.fake_case, batch_size=4)
     path = out / "trajectories" / "full" / "data-0000.parquet"
     assert pq.ParquetFile(path).metadata.num_row_groups == len(study.cases)
     n_batches = -(-len(study.cases) // 4)

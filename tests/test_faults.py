@@ -46,8 +46,7 @@ def _same(a: Path, b: Path) -> None:
 
 
 def _run(study, out, **kw):
-    return run_study(study, out, backend="serial", batch_size=BATCH, case_fn=_cases.fake_case,
-                     progress=False, **kw)
+    return run_study(study, out, backend="serial", batch_size=BATCH, case_fn=_cases.fake_case, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +92,7 @@ def interrupted_ref(study, tmp_path_factory):
             raise KeyboardInterrupt
         return _cases.fake_case(case, **kw)
 
-    summary = run_study(study, out, backend="serial", batch_size=BATCH, case_fn=stop_at_4,
-                        progress=False)
+    summary = run_study(study, out, backend="serial", batch_size=BATCH, case_fn=stop_at_4)
     assert summary.interrupted
     return out
 
@@ -239,8 +237,7 @@ def test_a_damaged_part_found_at_the_end_of_the_run_is_repaired(study, reference
         return outcome
 
     with caplog.at_level(logging.WARNING, logger="clfstudy"):
-        summary = run_study(study, out, backend="serial", batch_size=BATCH, case_fn=saboteur,
-                            progress=False)
+        summary = run_study(study, out, backend="serial", batch_size=BATCH, case_fn=saboteur)
     assert hits == [4] and summary.exit_code == 1
     _same(reference, out)
     messages = [r.getMessage() for r in caplog.records]
@@ -337,7 +334,7 @@ def _kill_case_code(path: Path, out: Path, backend: str = "serial", jobs: int = 
     return ("import sys; from clfstudy.study import load_study; from clfstudy.runner import run_study; "
             "import _cases, _faults_helpers as h; "
             f"run_study(load_study({str(path)!r}), {str(out)!r}, backend={backend!r}, jobs={jobs}, "
-            f"batch_size={BATCH}, case_fn=h.{case_fn}, progress=False)")
+            f"batch_size={BATCH}, case_fn=h.{case_fn})")
 
 
 @pytest.mark.parametrize("at_case", [0, 3, 5])
@@ -396,7 +393,7 @@ def test_sigkill_of_a_worker_is_exit_3_then_resume(study, reference, tmp_path, m
     with pytest.raises(EnvironmentFailure, match=r"a worker process died \(TerminatedWorkerError: killed, "
                                                  r"or out of memory\); the finished batches are kept"):
         run_study(study, out, backend="loky", jobs=2, batch_size=1,
-                  case_fn=_faults_helpers.worker_killing_case, progress=False)
+                  case_fn=_faults_helpers.worker_killing_case)
     assert marker.exists()
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "failed"
@@ -445,7 +442,7 @@ def test_disk_full_is_exit_3_one_line_and_resumes_elsewhere(study, reference, tm
     assert json.loads((small / "x" / "manifest.json").read_text())["status"] == "failed"
     moved = tmp_path / "moved"
     shutil.copytree(small / "x", moved)  # the user frees space (here: moves the results)
-    run_study(study, moved, backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(study, moved, backend="serial", case_fn=_cases.fake_case)
     _same(reference, moved)
 
 

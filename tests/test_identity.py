@@ -83,7 +83,7 @@ def test_changed_modules_names_the_group_and_the_module():
 def fake_done(tmp_path):
     path = _cases.write_study(tmp_path, masses=(9200, 9300), thrusts=(45200,))
     out = tmp_path / "out"
-    summary = run_study(load_study(path), out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    summary = run_study(load_study(path), out, backend="serial", case_fn=_cases.fake_case)
     assert summary.counts["completed"] == 4
     return path, out
 
@@ -104,7 +104,7 @@ def test_unchanged_code_resumes_and_recomputes_nothing(fake_done):
         calls.append(case.case_id)
         return _cases.fake_case(case, **kwargs)
 
-    summary = run_study(load_study(path), out, backend="serial", case_fn=counting_case, progress=False)
+    summary = run_study(load_study(path), out, backend="serial", case_fn=counting_case)
     assert calls == [] and summary.counts["completed"] == 4
     after = _listing(out)
     assert {k: v for k, v in after.items() if k != "manifest.json"} == \
@@ -127,8 +127,7 @@ def test_resume_into_results_of_other_code_is_refused_with_the_module_named(fake
     assert f"computed by other {group} code (changed: {module})" in result.output
     assert "--force" in result.output
     assert _listing(out) == before  # nothing written
-    summary = run_study(load_study(path), out, backend="serial", case_fn=_cases.fake_case,
-                        progress=False, force=True)
+    summary = run_study(load_study(path), out, backend="serial", case_fn=_cases.fake_case, force=True)
     assert summary.counts["completed"] == 4
     assert json.loads(manifest_path.read_text())["code"] == version.code_record()
 
@@ -150,7 +149,7 @@ from clfstudy import _numba_cache, engine
 from clfstudy.runner import run_study
 from clfstudy.study import load_study
 study = load_study(sys.argv[1])
-summary = run_study(study, sys.argv[2], backend="serial", progress=False)
+summary = run_study(study, sys.argv[2], backend="serial")
 kernels = [engine.integrate, engine.closed_loop_rhs]
 print(json.dumps({
     "case_ids": [c.case_id for c in study.cases], "counts": summary.counts,
@@ -199,8 +198,7 @@ def test_error_rows_record_the_code_and_a_stopped_outcome(tmp_path):
     import pandas as pd
 
     path = _cases.write_study(tmp_path, masses=(_cases.FAIL_MASS,), thrusts=(_cases.FAIL_THRUST,))
-    run_study(load_study(path), tmp_path / "out", backend="serial", case_fn=_cases.flaky_case,
-              progress=False)
+    run_study(load_study(path), tmp_path / "out", backend="serial", case_fn=_cases.flaky_case)
     runs = pd.read_parquet(tmp_path / "out" / "runs.parquet")
     assert list(runs["status"]) == ["error", "error"]
     assert set(runs["outcome"]) == {"stopped"}

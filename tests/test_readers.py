@@ -37,7 +37,7 @@ def results(tmp_path_factory):
     out = {}
     for name in ("quick", "engine_failure"):
         study = load_study(STUDIES / f"{name}.yaml", overrides=SHORT)
-        run_study(study, root / name, jobs=1, backend="serial", progress=False)
+        run_study(study, root / name, jobs=1, backend="serial")
         out[name] = root / name
     return out
 
@@ -84,7 +84,7 @@ def test_missing_figures_are_null_in_every_tool(tmp_path):
     study = clfstudy.study.study_from_mapping({
         "name": "held", "base": {"initial": {"dP": -0.349}},
         "simulation": {"t_end": 12.0, "dt_out": 0.1}})
-    run_study(study, tmp_path / "held", backend="serial", progress=False)
+    run_study(study, tmp_path / "held", backend="serial")
     pairs = pq.read_table(tmp_path / "held" / "pairs.parquet")
     assert pairs.column("T3_n_times").to_pylist() == [0]
     assert pairs.column("reason").to_pylist() == ["T3: no valid time"]

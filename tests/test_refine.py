@@ -69,7 +69,7 @@ def test_refinement_brackets_the_threshold_found_by_dense_bisection(tmp_path):
             f"refine: {{target: tracking_simplified, axes: [engine.thrust], "
             f"tolerance: {{engine.thrust: {KNOWN_TOL}}}, max_cases: 200}}\n")
     study = parse_study(text)
-    summary = run_study(study, tmp_path / "known", backend="serial", progress=False)
+    summary = run_study(study, tmp_path / "known", backend="serial")
     assert summary.exit_code == 0
     boundary = pd.read_parquet(tmp_path / "known" / "boundary.parquet")
     assert len(boundary) == 1
@@ -98,7 +98,7 @@ def edge(tmp_path_factory):
 @pytest.fixture(scope="module")
 def edge_reference(edge, tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "edge"
-    run_study(edge, out, backend="serial", case_fn=_cases.threshold_case, progress=False)
+    run_study(edge, out, backend="serial", case_fn=_cases.threshold_case)
     return out
 
 
@@ -116,23 +116,31 @@ def test_every_crossing_of_a_known_boundary_is_located(edge_reference):
     assert runs["refine_round"].max() == 7
 
 
-def test_refinement_is_identical_across_serial_loky_dask(tmp_path):
-    # 3 rounds (1000 N to 125 N): each round of the dask backend starts a local cluster
+def test_refinement_on_dask_starts_one_cluster_and_equals_serial(tmp_path, monkeypatch):
+    """Every round of boundary refinement runs on the one local cluster of the study (3 rounds,
+    1000 N to 125 N), and the tables are those of the serial run."""
+    import distributed
+
+    started = []
+    real = distributed.LocalCluster
+
+    def counting_cluster(*args, **kwargs):
+        started.append(kwargs.get("n_workers"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "LocalCluster", counting_cluster)
     study = parse_study(_cases.refine_study_yaml(tolerance=125.0))
     ref = tmp_path / "serial"
-    run_study(study, ref, backend="serial", case_fn=_cases.threshold_case, progress=False)
-    run_study(study, tmp_path / "loky", backend="loky", jobs=2, batch_size=1,
-              case_fn=_cases.threshold_case, progress=False)
-    run_study(study, tmp_path / "dask", backend="dask", jobs=2, case_fn=_cases.threshold_case,
-              progress=False)
+    run_study(study, ref, backend="serial", case_fn=_cases.threshold_case)
+    run_study(study, tmp_path / "dask", backend="dask", jobs=2, case_fn=_cases.threshold_case)
     assert pd.read_parquet(ref / "runs.parquet")["refine_round"].max() == 3
-    _assert_same(ref, tmp_path / "loky")
+    assert started == [2]
     _assert_same(ref, tmp_path / "dask")
 
 
 def test_the_budget_stops_refinement(tmp_path):
     study = parse_study(_cases.refine_study_yaml(max_cases=5))
-    run_study(study, tmp_path / "b", backend="serial", case_fn=_cases.threshold_case, progress=False)
+    run_study(study, tmp_path / "b", backend="serial", case_fn=_cases.threshold_case)
     runs = pd.read_parquet(tmp_path / "b" / "runs.parquet")
     assert runs.loc[runs["refine_round"] > 0, "case_id"].nunique() == 5
     boundary = pd.read_parquet(tmp_path / "b" / "boundary.parquet")
@@ -146,7 +154,7 @@ def test_sigkill_in_the_middle_of_refinement_then_resume(edge, edge_reference, t
     out = tmp_path / "edge"
     code = ("import _cases; from clfstudy.study import load_study; from clfstudy.runner import "
             f"run_study; run_study(load_study({str(edge.path)!r}), {str(out)!r}, backend='loky', "
-            "jobs=2, batch_size=1, case_fn=_cases.slow_threshold_case, progress=False)")
+            "jobs=2, batch_size=1, case_fn=_cases.slow_threshold_case)")
     proc = subprocess.Popen([sys.executable, "-c", code], env={**SUBPROCESS_ENV,
                             _cases.SLEEP_ENV: "0.03"}, start_new_session=True)
     try:
@@ -161,7 +169,7 @@ def test_sigkill_in_the_middle_of_refinement_then_resume(edge, edge_reference, t
         assert after_parts <= n_done < 9 + 21
         assert not (out / "runs.parquet").exists()
         summary = run_study(edge, out, backend="loky", jobs=2, batch_size=1,
-                            case_fn=_cases.threshold_case, progress=False)
+                            case_fn=_cases.threshold_case)
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -174,8 +182,7 @@ def test_sigkill_in_the_middle_of_refinement_then_resume(edge, edge_reference, t
 
 def test_a_completed_refined_study_is_a_no_op(edge, edge_reference):
     before = (edge_reference / "runs.parquet").stat().st_mtime_ns
-    again = run_study(edge, edge_reference, backend="serial", case_fn=_cases.threshold_case,
-                      progress=False)
+    again = run_study(edge, edge_reference, backend="serial", case_fn=_cases.threshold_case)
     assert again.n_skipped == again.n_cases == 30
     assert (edge_reference / "runs.parquet").stat().st_mtime_ns == before
 
@@ -245,7 +252,7 @@ def test_a_sensitivity_study_writes_its_indices_and_figure(tmp_path):
             "engine.thrust: [44000, 46000]}}\nsimulation: {t_end: 1.0, dt_out: 0.05}\n"
             "sensitivity: {outputs: [B1]}\n")
     study = parse_study(text)
-    run_study(study, tmp_path / "s", backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(study, tmp_path / "s", backend="serial", case_fn=_cases.fake_case)
     table = pd.read_parquet(tmp_path / "s" / "sensitivity.parquet")
     assert list(table["input"]) == ["aircraft.mass", "engine.thrust"] and (table["n_rows"] == 32).all()
     ctx = make_context(clfstudy.load(tmp_path / "s"))

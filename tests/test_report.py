@@ -23,7 +23,7 @@ DROP = [[0, 45200], [2.0, 1000]]
 
 
 def _run(study, out: Path) -> Path:
-    run_study(study, out, jobs=1, backend="serial", progress=False)
+    run_study(study, out, jobs=1, backend="serial")
     return out
 
 
@@ -166,7 +166,7 @@ def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):
     out = _run(study, tmp_path / "off")
     assert store.load(out).pairs is None
     assert not (out / "pairs.parquet").exists()
-    again = run_study(study, out, jobs=1, backend="serial", progress=False)  # complete: a no-op
+    again = run_study(study, out, jobs=1, backend="serial")  # complete: a no-op
     assert again.n_skipped == len(study.cases) and not (out / "pairs.parquet").exists()
     names = [p.stem for p in build_report(out, formats=("png",), strict=True)]
     assert names == ["summary", "outcome_map", "case_nominal", "provenance"]

@@ -26,7 +26,7 @@ REQUIRE_ENV = "CLFSTUDY_REQUIRE_CHROMIUM"
 def drawn(tmp_path_factory):
     study = load_study(QUICK, overrides={"simulation": {"t_end": 5.0, "dt_out": 0.05}})
     out = tmp_path_factory.mktemp("html") / "quick"
-    run_study(study, out, jobs=1, backend="serial", progress=False)
+    run_study(study, out, jobs=1, backend="serial")
     return out, build_report(out, strict=True)
 
 

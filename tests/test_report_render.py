@@ -28,7 +28,7 @@ QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
 def quick_ctx(tmp_path_factory):
     study = load_study(QUICK, overrides={"simulation": {"t_end": 5.0, "dt_out": 0.05}})
     out = tmp_path_factory.mktemp("render") / "quick"
-    run_study(study, out, jobs=1, backend="serial", progress=False)
+    run_study(study, out, jobs=1, backend="serial")
     return make_context(store.load(out))
 
 
@@ -116,7 +116,7 @@ def gains_results(tmp_path_factory):
         "grid": {"gains": [{"a1": -0.5, "a2": -1, "a3": -2, "a4": -0.5}, {"a1": -1, "a2": -2, "a3": -4, "a4": -1}],
                  "engine.thrust": [45200, 45652], "aircraft.CY_dm": [0.0, 0.3]}})
     out = tmp_path_factory.mktemp("render") / "labels"
-    run_study(study, out, jobs=1, backend="serial", progress=False)
+    run_study(study, out, jobs=1, backend="serial")
     return store.load(out)
 
 

@@ -45,7 +45,7 @@ def quick(tmp_path_factory):
 def reference(quick, tmp_path_factory):
     """The uninterrupted serial run that every other run must reproduce."""
     out = tmp_path_factory.mktemp("ref") / "quick"
-    summary = run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    summary = run_study(quick, out, backend="serial", case_fn=_cases.fake_case)
     return out, summary
 
 
@@ -95,31 +95,28 @@ def test_summary_counts_and_exit_code(reference, quick):
 
 def test_all_completed_exit_code_zero(tmp_path):
     study = load_study(_cases.write_study(tmp_path, "light", masses=(9200, 9300)))
-    summary = run_study(study, tmp_path / "out", backend="serial", case_fn=_cases.fake_case,
-                        progress=False)
+    summary = run_study(study, tmp_path / "out", backend="serial", case_fn=_cases.fake_case)
     assert summary.exit_code == 0
     assert summary.counts["completed"] == 8
 
 
-def test_serial_loky_dask_are_bit_identical(reference, quick, tmp_path):
+def test_loky_equals_serial_in_case_order(reference, quick, tmp_path):
     ref, _ = reference
     loky = run_study(quick, tmp_path / "loky", backend="loky", jobs=2, batch_size=2,
-                     case_fn=_cases.fake_case, progress=False)
-    dask = run_study(quick, tmp_path / "dask", backend="dask", jobs=2,
-                     case_fn=_cases.fake_case, progress=False)
-    assert loky.counts == dask.counts
+                     case_fn=_cases.fake_case)
+    assert loky.counts == reference[1].counts
     _assert_same_results(ref, tmp_path / "loky")
-    _assert_same_results(ref, tmp_path / "dask")
     # the stored order is the case order too, not the order in which batches finished
     runs = pd.read_parquet(tmp_path / "loky" / "runs.parquet")
     assert runs["case_id"].tolist()[::2] == [c.case_id for c in quick.cases]
 
 
 def test_real_pipeline_serial_loky_dask_are_bit_identical(tmp_path):
+    """The one proof that the backends agree: the same tables, bit for bit, from each."""
     study = load_study(_cases.write_study(tmp_path, "real", masses=(9300,), thrusts=(45200, 44000)))
-    a = run_study(study, tmp_path / "a", backend="serial", progress=False)
-    b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1, progress=False)
-    c = run_study(study, tmp_path / "c", backend="dask", jobs=2, progress=False)
+    a = run_study(study, tmp_path / "a", backend="serial")
+    b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1)
+    c = run_study(study, tmp_path / "c", backend="dask", jobs=2)
     assert a.counts == b.counts == c.counts
     assert a.counts["completed"] == 4
     _assert_same_results(tmp_path / "a", tmp_path / "b")
@@ -134,13 +131,13 @@ def test_unresolvable_trim_is_refused_before_anything_is_written(tmp_path):
 
     study = load_study(_cases.write_study(tmp_path, "weak", masses=(9300,), thrusts=(1000,)))
     with pytest.raises(StudyError, match=r"weak.yaml: case 0 \(\w+\): initial.dP: trim has no solution"):
-        run_study(study, tmp_path / "never", backend="serial", progress=False)
+        run_study(study, tmp_path / "never", backend="serial")
     assert not (tmp_path / "never").exists()
 
 
 def test_exception_in_a_case_becomes_error_rows(quick, tmp_path):
     summary = run_study(quick, tmp_path / "x", backend="loky", jobs=2,
-                        case_fn=_cases.flaky_case, progress=False)
+                        case_fn=_cases.flaky_case)
     assert summary.exit_code == 1
     assert summary.counts == {"completed": 8, "diverged": 2, "solver_failed": 0, "error": 2}
     res = store.load(tmp_path / "x")
@@ -159,20 +156,18 @@ def test_resume_recomputes_only_unfinished_batches(reference, quick, tmp_path):
     out = tmp_path / "r"
     with pytest.MonkeyPatch.context() as mp:  # the parts as they are before the compaction
         mp.setattr(store, "compact", _cases.tables_only)
-        run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case,
-                  progress=False)
+        run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case)
     # a crash after batch 2's trajectory parts, before its runs part (the done marker)
     (out / "parts" / "runs-00000002.parquet").unlink()
     (out / "runs.parquet").unlink()
-    again = run_study(quick, out, backend="serial", batch_size=3, case_fn=_cases.fake_case,
-                      progress=False)
+    again = run_study(quick, out, backend="serial", batch_size=3, case_fn=_cases.fake_case)
     assert again.n_skipped == 4
     assert again.n_orphans == 3
     _assert_same_results(reference[0], out)
     manifest = json.loads((out / "manifest.json").read_text())
     assert len(manifest["sessions"]) == 2
     # everything done: a third run computes nothing
-    third = run_study(quick, out, backend="serial", case_fn=_cases.flaky_case, progress=False)
+    third = run_study(quick, out, backend="serial", case_fn=_cases.flaky_case)
     assert third.n_skipped == 6 and third.counts == again.counts
 
 
@@ -184,7 +179,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_results(tmp_path):
     code = ("import sys; from clfstudy.study import load_study; from clfstudy.runner import "
             "run_study; import _cases; "
             f"run_study(load_study({str(path)!r}), {str(out)!r}, backend='loky', jobs=2, "
-            "batch_size=2, case_fn=_cases.slow_case, progress=False)")
+            "batch_size=2, case_fn=_cases.slow_case)")
     proc = subprocess.Popen([sys.executable, "-c", code], env={**SUBPROCESS_ENV,
                             _cases.SLEEP_ENV: "0.05"}, start_new_session=True)
     try:
@@ -200,7 +195,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_results(tmp_path):
         assert not (out / "runs.parquet").exists()
         # again, at once: the killed run's workers may still be busy
         summary = run_study(study, out, backend="loky", jobs=2, batch_size=2,
-                            case_fn=_cases.fake_case, progress=False)
+                            case_fn=_cases.fake_case)
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # the killed run's leftover workers
@@ -209,7 +204,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_results(tmp_path):
     assert summary.n_skipped >= 2 * 3
     assert summary.n_cases == 40
     ref = tmp_path / "ref"
-    run_study(study, ref, backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(study, ref, backend="serial", case_fn=_cases.fake_case)
     _assert_same_results(ref, out)
     traj = pd.read_parquet(out / "trajectories")
     assert not traj.duplicated(["case_id", "model", "t"]).any()
@@ -226,12 +221,11 @@ def test_interrupt_keeps_finished_batches(reference, quick, tmp_path):
         return _cases.fake_case(case, **kw)
 
     out = tmp_path / "i"
-    summary = run_study(quick, out, backend="serial", batch_size=2, case_fn=interrupted_case,
-                        progress=False)
+    summary = run_study(quick, out, backend="serial", batch_size=2, case_fn=interrupted_case)
     assert summary.interrupted and summary.exit_code == 130
     assert summary.counts["completed"] == 4  # the first batch of two cases
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
-    again = run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    again = run_study(quick, out, backend="serial", case_fn=_cases.fake_case)
     assert again.n_skipped == 2 and not again.interrupted
     _assert_same_results(reference[0], out)
 
@@ -249,7 +243,7 @@ def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monk
                                           thrusts=(45000, 45200)))  # 16 cases, >= 3 s for one process
     out = tmp_path / "p"
     summary = run_study(study, out, backend="loky", jobs=2, batch_size=1,
-                        case_fn=_cases.parent_interrupting_case, progress=False)
+                        case_fn=_cases.parent_interrupting_case)
     assert (tmp_path / "worker-ran").exists()  # the worker was busy when the parent stopped
     assert summary.interrupted and summary.exit_code == 130
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
@@ -260,28 +254,26 @@ def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monk
             and p.status() != psutil.STATUS_ZOMBIE} <= before
     monkeypatch.delenv(_cases.PARENT_ENV)
     monkeypatch.setenv(_cases.SLEEP_ENV, "0")
-    again = run_study(study, out, backend="loky", jobs=2, batch_size=1, case_fn=_cases.slow_case,
-                      progress=False)
+    again = run_study(study, out, backend="loky", jobs=2, batch_size=1, case_fn=_cases.slow_case)
     assert not again.interrupted and again.n_skipped >= 1 and again.n_cases == 16
     ref = tmp_path / "ref"
-    run_study(study, ref, backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(study, ref, backend="serial", case_fn=_cases.fake_case)
     _assert_same_results(ref, out)
 
 
 def test_other_study_is_refused_and_force_starts_over(reference, tmp_path):
     out = tmp_path / "quick"
     first = load_study(_cases.write_study(tmp_path, "quick"))
-    run_study(first, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(first, out, backend="serial", case_fn=_cases.fake_case)
     before = (out / "manifest.json").read_text()
     (tmp_path / "b").mkdir()
     other = load_study(_cases.write_study(tmp_path / "b", "quick", masses=(9250,)))
     with pytest.raises(store.ResultsError,
                        match=rf"{re.escape(str(out))} was made by a different study \(hash {first.study_hash}"
                              r".*use --force to start over or --out to write elsewhere"):
-        run_study(other, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+        run_study(other, out, backend="serial", case_fn=_cases.fake_case)
     assert (out / "manifest.json").read_text() == before
-    summary = run_study(other, out, backend="serial", force=True, case_fn=_cases.fake_case,
-                        progress=False)
+    summary = run_study(other, out, backend="serial", force=True, case_fn=_cases.fake_case)
     assert summary.n_cases == 2 and summary.n_skipped == 0
     assert json.loads((out / "manifest.json").read_text())["study_hash"] == other.study_hash
     assert len(pd.read_parquet(out / "runs.parquet")) == 4
@@ -293,7 +285,7 @@ def test_not_a_results_dir_is_refused(quick, tmp_path):
     for force in (False, True):  # --force never makes a foreign directory ours
         with pytest.raises(store.ResultsError, match=r"is not empty and is not a clfstudy results "
                                                      r"directory \(it holds notes\.txt\); .*choose another --out$"):
-            run_study(quick, tmp_path, backend="serial", case_fn=_cases.fake_case, progress=False,
+            run_study(quick, tmp_path, backend="serial", case_fn=_cases.fake_case,
                       force=force)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
@@ -308,11 +300,11 @@ def test_lock_refuses_a_concurrent_run_and_dies_with_its_holder(quick, tmp_path)
         assert holder.stdout.readline().strip() == "locked"
         busy = rf"{re.escape(str(out))} is in use by another clfstudy run \(pid {holder.pid}\)"
         with pytest.raises(store.ResultsError, match=busy):
-            run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+            run_study(quick, out, backend="serial", case_fn=_cases.fake_case)
     finally:
         holder.kill()
         holder.wait()
-    summary = run_study(quick, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    summary = run_study(quick, out, backend="serial", case_fn=_cases.fake_case)
     assert summary.n_cases == 6
     assert not (out / ".lock").exists()
 
@@ -326,16 +318,38 @@ def test_lock_refuses_a_concurrent_run_and_dies_with_its_holder(quick, tmp_path)
 ])
 def test_bad_options_are_refused_before_anything_is_written(quick, tmp_path, kwargs, message):
     with pytest.raises(RunOptionError, match=message):
-        run_study(quick, tmp_path / "never", progress=False, **kwargs)
+        run_study(quick, tmp_path / "never", **kwargs)
     assert not (tmp_path / "never").exists()
 
 
-def test_progress_lines_without_a_terminal(quick, tmp_path, capsys):
-    run_study(quick, tmp_path / "p", backend="serial", batch_size=3, case_fn=_cases.fake_case,
-              progress=None)
-    err = capsys.readouterr().err
-    assert "quick: 3/6 cases (50 %), 0 failed runs" in err
-    assert "quick: 6/6 cases (100 %), 2 failed runs" in err
+def test_progress_events_count_every_case_and_failed_run(quick, tmp_path, capsys):
+    events = []
+    summary = run_study(quick, tmp_path / "p", backend="serial", batch_size=2,
+                        case_fn=_cases.fake_case, on_batch=events.append)
+    assert [e.done for e in events] == [0, 2, 4, 6]
+    assert [e.batch_cases for e in events] == [0, 2, 2, 2]
+    assert {e.total for e in events} == {6} and {e.name for e in events} == {"quick"}
+    assert events[-1].failed == summary.n_failed == 2
+    assert all(b.elapsed_s >= a.elapsed_s for a, b in zip(events, events[1:]))
+    out, err = capsys.readouterr()
+    assert out == "" and err == ""  # the library prints nothing
+
+
+def test_progress_of_a_resumed_run_starts_at_the_finished_cases(reference, quick, tmp_path):
+    out = tmp_path / "r"
+    calls = []
+
+    def stop_in_batch_3(case, **kw):
+        calls.append(case)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return _cases.fake_case(case, **kw)
+
+    assert run_study(quick, out, backend="serial", batch_size=2, case_fn=stop_in_batch_3).interrupted
+    events = []
+    run_study(quick, out, backend="serial", batch_size=2, case_fn=_cases.fake_case,
+              on_batch=events.append)
+    assert events[0].done == events[0].initial == 4 and events[-1].done == 6
 
 
 def test_dask_with_a_scheduler_address(reference, quick, tmp_path):
@@ -344,16 +358,9 @@ def test_dask_with_a_scheduler_address(reference, quick, tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster:
         summary = run_study(quick, tmp_path / "remote", backend="dask",
-                            scheduler=cluster.scheduler_address, case_fn=_cases.fake_case,
-                            progress=False)
+                            scheduler=cluster.scheduler_address, case_fn=_cases.fake_case)
     assert summary.jobs == 2  # the cluster's threads
     _assert_same_results(reference[0], tmp_path / "remote")
-
-
-def test_progress_bar(quick, tmp_path, capsys):
-    run_study(quick, tmp_path / "bar", backend="serial", case_fn=_cases.fake_case, progress=True)
-    err = capsys.readouterr().err
-    assert "quick: 100%" in err and "6/6" in err and "failed=2" in err
 
 
 def test_preload_runs_in_a_thread_after_the_batches_and_its_errors_are_not_raised(quick, tmp_path):
@@ -365,8 +372,7 @@ def test_preload_runs_in_a_thread_after_the_batches_and_its_errors_are_not_raise
         seen.append(threading.current_thread() is threading.main_thread())
         raise RuntimeError("an optimisation that failed")
 
-    summary = run_study(quick, tmp_path / "p", backend="serial", case_fn=_cases.fake_case,
-                        progress=False, preload=preload)
+    summary = run_study(quick, tmp_path / "p", backend="serial", case_fn=_cases.fake_case, preload=preload)
     assert seen == [False]  # called once, in a thread
     assert summary.exit_code == 1 and not summary.interrupted  # (quick has diverged runs)
     assert summary.counts["completed"] + summary.counts["diverged"] == summary.n_runs

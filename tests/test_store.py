@@ -30,7 +30,7 @@ def done(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("store")
     study = load_study(_cases.write_study(tmp))
     out = tmp / "results" / "quick"
-    summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+    summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case,
                         batch_size=4)
     return study, out, summary
 
@@ -43,7 +43,7 @@ def parts_state(tmp_path_factory):
     out = tmp / "results" / "quick"
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(store, "compact", _cases.tables_only)
-        summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+        summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case,
                             batch_size=4)
     return study, out, summary
 
@@ -281,7 +281,7 @@ def test_lock_refuses_a_second_holder_and_is_removed(tmp_path):
 def test_single_model_study_has_no_pairs(tmp_path):
     study = load_study(_cases.write_study(tmp_path, "one", models=["full"]))
     out = tmp_path / "one"
-    run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(study, out, backend="serial", case_fn=_cases.fake_case)
     assert not (out / "pairs.parquet").exists()
     res = store.load(out)
     assert res.pairs is None

@@ -344,9 +344,9 @@ def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path):
     from clfstudy.runner import run_study
 
     study = _seed_study(tmp_path)
-    a = run_study(study, tmp_path / "a", backend="serial", progress=False)
-    b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1, progress=False)
-    c = run_study(study, tmp_path / "c", backend="dask", jobs=2, progress=False)
+    a = run_study(study, tmp_path / "a", backend="serial")
+    b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1)
+    c = run_study(study, tmp_path / "c", backend="dask", jobs=2)
     assert a.counts == b.counts == c.counts
     frames = [store.load(tmp_path / x).trajectories(columns=["t", "u_g", "w_g", "theta"]) for x in "abc"]
     assert_frame_equal(frames[0], frames[1], check_exact=True)
@@ -374,7 +374,7 @@ def test_seed_pages_are_drawn_and_belief_axes_are_labelled(tmp_path):
     from clfstudy.runner import run_study
 
     study = _seed_study(tmp_path)
-    run_study(study, tmp_path / "r", backend="serial", progress=False)
+    run_study(study, tmp_path / "r", backend="serial")
     paths = build_report(tmp_path / "r", formats=("png",), strict=True)
     names = {p.stem for p in paths}
     assert {"seed_envelopes", "seed_pass"} <= names

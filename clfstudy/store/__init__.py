@@ -50,8 +50,7 @@ modules imports only modules above it in the table, and none imports this one.
 from __future__ import annotations
 
 # Re-exports (the names below are the store's API; see the table above).
-from .durable import (COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock,
-                      drop_inherited_locks)
+from .durable import COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock
 from .directory import (BATCH_ID_WIDTH, BOUNDARY_FILE, HASH_COMMENT, MANIFEST_FILE, OWNED_ENTRIES,
                         PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE,
                         STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, BatchWriter,
@@ -65,5 +64,5 @@ __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
-    "entry_problem", "drop_inherited_locks",
+    "entry_problem",
 ]

@@ -110,22 +110,6 @@ class ResultsError(ValueError):
 
 
 LOCK_FILE = ".lock"
-HELD_LOCKS: set[int] = set()
-"""Descriptors of the run locks this process holds; a forked worker closes its copies at once
-(:func:`drop_inherited_locks`), so that a worker outliving a killed parent never holds the lock."""
-
-
-def drop_inherited_locks() -> None:
-    """Close the copies of the parent's lock descriptors (called first in a forked worker; the
-    parent's own descriptors, and so its locks, are unaffected)."""
-    for fd in list(HELD_LOCKS):
-        try:
-            os.close(fd)
-        except OSError:
-            pass
-    HELD_LOCKS.clear()
-
-
 LOCK_TEXT = "clfstudy run lock, pid {pid}\n"
 """Content of ``.lock``: a lock file with other content is not ours and is never touched."""
 
@@ -184,7 +168,6 @@ class RunLock:
         os.ftruncate(fd, 0)
         os.write(fd, LOCK_TEXT.format(pid=os.getpid()).encode())
         self._fd = fd
-        HELD_LOCKS.add(fd)
         return self
 
     def release(self) -> None:
@@ -199,7 +182,6 @@ class RunLock:
         finally:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
             os.close(self._fd)
-            HELD_LOCKS.discard(self._fd)
             self._fd = None
 
     @staticmethod
