@@ -39,8 +39,9 @@ entry points:
   tables, their verification), :mod:`~.store.durable` (atomic writes, the run lock),
   :mod:`~.store.directory` (the directory, its manifest, the writer, compaction),
   :mod:`~.store.reader`;
-* :mod:`.executors` — one batch in a worker and the backends (serial, loky, dask);
-* :mod:`.runner` — the batches of a study, resume, the manifest, progress; :mod:`.refine`,
+* :mod:`.executors` — one batch in a worker and the backends (serial, loky, dask), each held
+  for a whole study; :mod:`.preload` — what the loky workers' fork server loads first;
+* :mod:`.runner` — the batches of a study, resume, the manifest, progress events; :mod:`.refine`,
   :mod:`.sensitivity` — boundary refinement and sensitivity over a study;
 * :mod:`.report` — the figures, the PDF and the HTML page: :mod:`~.report.format`,
   :mod:`~.report.context`, :mod:`~.report.maps`, :mod:`~.report.cases`, :mod:`~.report.pages`,

@@ -2,7 +2,7 @@
 import sys
 
 try:
-    from .cli import main
+    from .cli import entry
 except KeyboardInterrupt:  # Ctrl-C while the command line itself loads: nothing started yet
     import shlex
 
@@ -10,4 +10,4 @@ except KeyboardInterrupt:  # Ctrl-C while the command line itself loads: nothing
                      f"with: clfstudy {shlex.join(sys.argv[1:])}\n")
     sys.exit(130)
 
-main()
+entry()

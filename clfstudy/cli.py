@@ -112,6 +112,10 @@ def _classify(exc: BaseException) -> tuple[int, str]:
 class _Main(click.Group):
     """The command group: maps what escapes a command to one line and an exit status."""
 
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta[_ARGV] = list(args)  # the command line, for the resume hint of an early Ctrl-C
+        return super().parse_args(ctx, args)
+
     def invoke(self, ctx: click.Context):
         previous = {}
         try:
@@ -123,8 +127,11 @@ class _Main(click.Group):
             return super().invoke(ctx)
         except (click.exceptions.Exit, click.ClickException, click.Abort):
             raise
-        except KeyboardInterrupt:
-            click.echo("clfstudy: interrupted", err=True)
+        except KeyboardInterrupt:  # before a command could say more (``run`` does)
+            command_line = [a for a in ctx.meta.get(_ARGV, []) if a not in ("-v", "-q")]
+            again = (f"; resume with: clfstudy {shlex.join(command_line)}"
+                     if command_line[:1] == ["run"] else "")
+            click.echo(f"clfstudy: interrupted{again}", err=True)
             ctx.exit(EXIT_INTERRUPTED)
         except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
             code, message = _classify(exc)
@@ -134,10 +141,14 @@ class _Main(click.Group):
             ctx.exit(code)
         finally:
             for signum, handler in previous.items():
-                signal.signal(signum, handler)
+                # the program (entry) is ending: a late signal must not kill it by the signal
+                signal.signal(signum, signal.SIG_IGN if _AS_PROGRAM else handler)
 
 
 _INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
+_ARGV = "clfstudy.argv"
+_AS_PROGRAM = False
+"""Set by :func:`entry`: this process is the ``clfstudy`` program, not a caller of :func:`main`."""
 
 
 def _interrupt(signum, frame) -> None:
@@ -235,7 +246,7 @@ PROGRESS_EVERY_FRACTION = 0.1
 """Without a terminal, a progress line every this fraction of the cases."""
 
 
-class _ProgressView:
+class ProgressView:
     """Draws :class:`clfstudy.runner.Progress` events: a tqdm bar on a terminal, plain lines
     otherwise (every :data:`PROGRESS_EVERY_FRACTION` of the cases, every batch with ``-v``),
     nothing with ``-q``."""
@@ -303,9 +314,6 @@ def _resume_command(study: str, out: Path | None, jobs: int | None, backend: str
 def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
          scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
          worker_timeout: float, as_json: bool) -> None:
-    from .executors import BACKENDS
-
-    assert backend in BACKENDS
     summary, name = None, None
     try:
         the_study = _load_study(study)
@@ -328,9 +336,14 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
     resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes)
     if summary is not None and not as_json:
         click.echo(summary.format())
-    where = f"in {out}" if out is not None else "(none yet)"
-    click.echo(f"interrupted: the finished batches are kept {where}; resume with: {resume}",
-               err=True)
+    from .store import MANIFEST_FILE
+
+    if summary is not None or (out is not None and (out / MANIFEST_FILE).exists()):
+        click.echo(f"interrupted: the finished batches are kept in {out}; resume with: {resume}",
+                   err=True)
+    else:
+        click.echo(f"interrupted before the run started (nothing written); resume with: {resume}",
+                   err=True)
     if as_json:
         payload = (_run_json(summary, [], 0.0, resume=resume) if summary is not None else
                    {"study": name, "study_file": study, "status": "interrupted",
@@ -350,7 +363,7 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
     from .store import ResultsError
     from .study import StudyError
 
-    view = _ProgressView(quiet=bool(obj["quiet"]), verbose=bool(obj["verbose"]))
+    view = ProgressView(quiet=bool(obj["quiet"]), verbose=bool(obj["verbose"]))
     try:
         preload = None
         if not no_report:  # the plotting libraries are imported while the results are written
@@ -560,5 +573,14 @@ def schema(out: Path | None) -> None:
         click.echo(str(out))
 
 
-if __name__ == "__main__":
+def entry() -> None:
+    """The ``clfstudy`` program (the console script and ``python -m clfstudy``): :func:`main`,
+    after which Ctrl-C and SIGTERM are ignored while the interpreter shuts down (the command has
+    finished and said how; a late signal must not end the process by the signal instead)."""
+    global _AS_PROGRAM
+    _AS_PROGRAM = True
     main()
+
+
+if __name__ == "__main__":
+    entry()

@@ -182,32 +182,73 @@ EXIT_ORPHAN = 70
 
 
 def _watch_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
+    # a worker's parent is the fork server, which outlives the run: watch the run itself
+    while True:
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            os._exit(EXIT_ORPHAN)  # a half-written batch is never committed: the next run redoes it
+        except PermissionError:  # the pid is another user's process now: ours is gone
+            os._exit(EXIT_ORPHAN)
         time.sleep(ORPHAN_POLL)
-    os._exit(EXIT_ORPHAN)  # a half-written batch is never committed: the next run redoes it
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""The signals that stop a run: the parent's to answer (it stops the workers and records the
+interruption), although a terminal sends Ctrl-C to every process of the group."""
+
+
+def _hold_stop_signals() -> None:
+    """Hold :data:`STOP_SIGNALS` back in this (our own, non-main) thread for good: a process
+    it starts inherits the block (the fork server, and so every worker forked from it), so a
+    worker never sees Ctrl-C, not even while it starts (loky starts its resource tracker the
+    same way).  Python answers a signal in the main thread whatever this thread blocks."""
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
 
 
 def _worker_init(parent_pid: int) -> None:
-    """First thing in a loky worker: the parent alone answers Ctrl-C and SIGTERM (it stops the
-    workers and records the interruption; a terminal sends the signal to every process of the
-    group), and a worker whose parent died stops (an orphan must not compute on)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    if os.getppid() != parent_pid:  # the parent died while this worker started
-        os._exit(EXIT_ORPHAN)
+    """First thing in a loky worker: ignore :data:`STOP_SIGNALS` (then drop the block it was
+    started with, see :func:`_hold_stop_signals`), and stop when the run's process
+    ``parent_pid`` is gone (an orphan must not compute on)."""
+    os.environ.update(THREAD_ENV)  # (the fork server has them already; a spawned worker not)
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="clfstudy-orphan-watch",
                      daemon=True).start()
 
 
-class LokyBackend(Backend):
-    """``jobs - 1`` loky worker processes and this process take batches from the front of
-    the queue, in case order (the last ones are the small ones of the taper).
+PRELOAD_MODULE = "clfstudy.preload"
+"""What the fork server imports before it forks a worker (:mod:`clfstudy.preload`)."""
 
-    The pool starts at the first :meth:`run` that has work for a worker, with loky's own
-    start method (a fresh interpreter per worker: the caller is never forked), one thread
-    per worker (:data:`THREAD_ENV`), and serves every later :meth:`run`.  Who runs a batch
-    does not change its parts (they are named by batch), so the results are the same as with
-    any other backend.
+
+def _worker_context() -> Any:
+    """The multiprocessing context of the loky backend's workers: ``forkserver`` where there
+    is one (a fork of a single-threaded server that has the kernels loaded), else ``spawn``."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    # (once the server runs, it keeps what it loaded)
+    context.set_forkserver_preload(["joblib.externals.loky.process_executor", PRELOAD_MODULE])
+    return context
+
+
+class LokyBackend(Backend):
+    """``jobs - 1`` worker processes (a loky pool) and this process take batches from the
+    front of the queue, in case order (the last ones are the small ones of the taper).
+
+    The pool starts at the first :meth:`run` that has work for a worker and serves every
+    later :meth:`run`.  Its workers are forked by multiprocessing's fork server
+    (:func:`_worker_context`), never from the caller: the server is a fresh interpreter
+    that has loaded the kernels once (:mod:`clfstudy.preload`), so a worker starts in
+    milliseconds, with one thread (:data:`THREAD_ENV`).  A worker ignores Ctrl-C (the
+    parent stops the pool) and stops within :data:`ORPHAN_POLL` seconds when the run's
+    process is gone.  Who runs a batch does not change its parts (they are named by
+    batch), so the results are the same as with any other backend.
     """
 
     name = "loky"
@@ -220,7 +261,8 @@ class LokyBackend(Backend):
         if self._executor is None:
             from joblib.externals.loky import ProcessPoolExecutor
 
-            self._executor = ProcessPoolExecutor(max_workers=self.jobs - 1, env=dict(THREAD_ENV),
+            self._executor = ProcessPoolExecutor(max_workers=self.jobs - 1,
+                                                 context=_worker_context(),
                                                  initializer=_worker_init,
                                                  initargs=(os.getpid(),))
         return self._executor
@@ -233,13 +275,12 @@ class LokyBackend(Backend):
                 yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
             return
         executor = self._pool()
-        # the workers' first batches are sent from here, before this process starts computing:
-        # the feeding thread would wait for the interpreter lock meanwhile
-        first = {executor.submit(run_batch, queue.popleft()) for _ in range(n_workers)}
         reports: _queue.Queue = _queue.Queue()
         stop = threading.Event()
+        # the workers are fed from a thread (which also starts them): the main thread, which
+        # Ctrl-C interrupts, never waits for a process to start
         feeder = threading.Thread(target=_feed_workers,
-                                  args=(queue, executor, n_workers, reports, stop, first),
+                                  args=(queue, executor, n_workers, reports, stop),
                                   name="clfstudy-loky", daemon=True)
         feeder.start()
         workers_done = False
@@ -284,12 +325,14 @@ def _forward(item: Any) -> Iterator[BatchReport]:
 
 
 def _feed_workers(queue: collections.deque, executor: Any, n_workers: int, reports: _queue.Queue,
-                  stop: threading.Event, pending: set) -> None:
+                  stop: threading.Event) -> None:
     """Feed batches from the front of ``queue`` to ``n_workers`` processes of ``executor``
-    (a thread), after the batches already ``pending``.  One batch is in flight per worker, so
-    that the parent can still take any batch not yet started."""
+    (a thread; its first submission starts the workers).  One batch is in flight per worker,
+    so that the parent can still take any batch not yet started."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
+    _hold_stop_signals()
+    pending: set = set()
     try:
         while True:
             while not stop.is_set() and len(pending) < n_workers:

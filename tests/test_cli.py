@@ -205,28 +205,74 @@ def test_terminal_escapes_in_the_description_are_not_echoed_raw(cli, tmp_path):
 
 def test_sigterm_is_an_interrupt_exit_130(tmp_path):
     """SIGTERM is handled as Ctrl-C: the finished batches are kept, the manifest says
-    interrupted, exit 130 (run in a subprocess: a real signal)."""
+    interrupted, exit 130 (run in a subprocess: a real signal, the real pipeline)."""
     import os
     import signal
     import subprocess
     import time
 
-    path = _cases.write_study(tmp_path, "term", masses=list(range(9200, 9400, 25)))
+    path = _cases.write_study(tmp_path, "term", masses=list(range(9200, 9400, 10)),
+                              thrusts=(45000, 45100, 45200))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[1]),
-                                                        str(Path(__file__).parent)]),
-           _cases.SLEEP_ENV: "0.1"}
-    code = ("import sys, types, _cases; m = types.ModuleType('clfstudy.pipeline'); "
-            "m.run_case = _cases.slow_case; m.check_initial_states = lambda cases: None; "
-            "sys.modules['clfstudy.pipeline'] = m; from clfstudy.cli import main; "
-            f"main(['run', {str(path)!r}, '--out', {str(tmp_path / 'o')!r}, '--backend', 'serial', "
-            "'--no-report'])")
-    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
+                                                        str(Path(__file__).parent)])}
+    proc = subprocess.Popen([sys.executable, "-m", "clfstudy", "run", str(path), "--out",
+                             str(tmp_path / "o"), "--backend", "serial", "--no-report"],
+                            env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
     while not list((tmp_path / "o" / "parts").glob("runs-*.parquet")):
         assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.02)
+        time.sleep(0.01)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted: the finished batches are kept" in err
+    assert "Traceback" not in err
     assert json.loads((tmp_path / "o" / "manifest.json").read_text())["status"] == "interrupted"
+
+
+class _Terminal:
+    """A stream that says it is a terminal (for the progress bar)."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        self.text += text
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_the_progress_bar_on_a_terminal_follows_the_run(tmp_path):
+    from clfstudy.cli import ProgressView
+    from clfstudy.runner import run_study
+    from clfstudy.study import load_study
+
+    terminal = _Terminal()
+    view = ProgressView(quiet=False, verbose=False, stream=terminal)
+    run_study(load_study(_cases.write_study(tmp_path)), tmp_path / "bar", backend="serial",
+              case_fn=_cases.fake_case, on_batch=view)
+    view.close()
+    assert "quick: 100%" in terminal.text and "6/6" in terminal.text and "failed=2" in terminal.text
+
+
+def test_quiet_draws_nothing_and_verbose_a_line_per_batch(tmp_path):
+    from clfstudy.cli import ProgressView
+    from clfstudy.runner import run_study
+    from clfstudy.study import load_study
+
+    study = load_study(_cases.write_study(tmp_path))
+    quiet, verbose = _Terminal(), _Terminal()
+    verbose.isatty = lambda: False
+    run_study(study, tmp_path / "q", backend="serial", batch_size=1, case_fn=_cases.fake_case,
+              on_batch=ProgressView(quiet=True, verbose=False, stream=quiet))
+    run_study(study, tmp_path / "v", backend="serial", batch_size=1, case_fn=_cases.fake_case,
+              on_batch=ProgressView(quiet=False, verbose=True, stream=verbose))
+    assert quiet.text == ""
+    lines = verbose.text.splitlines()
+    assert [line.split(" cases")[0] for line in lines] == [f"quick: {k}/6" for k in range(1, 7)]
+    assert lines[-1].startswith("quick: 6/6 cases (100 %), 2 failed runs")
