@@ -79,15 +79,25 @@ PARENT_ENV = "CLFSTUDY_TEST_PARENT_PID"
 MARKER_ENV = "CLFSTUDY_TEST_MARKER"
 
 
+WAIT_S = 120.0
+"""How long :func:`parent_interrupting_case` waits in the parent for a worker [s]."""
+_worker_cases = 0
+
+
 def parent_interrupting_case(case, *, models, tolerances, channels) -> Outcome:
-    """:func:`slow_case`; in a worker it also touches the file ``$CLFSTUDY_TEST_MARKER``, and in
-    the process whose pid is ``$CLFSTUDY_TEST_PARENT_PID`` (the parent, which runs batches
-    itself with loky) it raises KeyboardInterrupt (Ctrl-C) once that file exists."""
+    """:func:`slow_case`; a worker touches the file ``$CLFSTUDY_TEST_MARKER`` when it starts its
+    second case (its first batch is committed by then, with one case per batch), and the process
+    whose pid is ``$CLFSTUDY_TEST_PARENT_PID`` (the parent, which runs batches itself with loky)
+    waits for that file, then raises KeyboardInterrupt (Ctrl-C)."""
+    global _worker_cases
     marker = os.environ[MARKER_ENV]
     if str(os.getpid()) == os.environ.get(PARENT_ENV):
-        if os.path.exists(marker):
-            raise KeyboardInterrupt
-    else:
+        deadline = time.monotonic() + WAIT_S
+        while not os.path.exists(marker) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        raise KeyboardInterrupt
+    _worker_cases += 1
+    if _worker_cases >= 2:
         open(marker, "a").close()
     return slow_case(case, models=models, tolerances=tolerances, channels=channels)
 

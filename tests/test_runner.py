@@ -25,6 +25,8 @@ from clfstudy.runner import (TAPER_BATCHES, RunOptionError, batch_starts,  # noq
 from clfstudy.study import load_study  # noqa: E402
 
 ROOT = HERE.parent
+HELPER_PROCESSES = ("multiprocessing.forkserver", "resource_tracker")
+"""Command-line marks of the processes multiprocessing and loky keep for a process's pools."""
 SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(HERE)])}
 
 
@@ -247,11 +249,17 @@ def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monk
     assert (tmp_path / "worker-ran").exists()  # the worker was busy when the parent stopped
     assert summary.interrupted and summary.exit_code == 130
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
-    # the worker was stopped too: no process of this run outlives it
-    psutil.wait_procs([p for p in psutil.Process().children(recursive=True) if p.pid not in before],
-                      timeout=10)
-    assert {p.pid for p in psutil.Process().children(recursive=True) if p.is_running()
-            and p.status() != psutil.STATUS_ZOMBIE} <= before
+    # the worker was stopped too: no process of this run outlives it (multiprocessing's fork
+    # server and resource trackers stay, by design, for the next pool of this process)
+
+    def workers() -> list:  # (a worker is a child of the fork server, which is our child)
+        helpers = {p.pid for p in psutil.Process().children()
+                   if any(helper in " ".join(p.cmdline()) for helper in HELPER_PROCESSES)}
+        return [p for p in psutil.Process().children(recursive=True)
+                if p.pid not in before and p.pid not in helpers]
+
+    psutil.wait_procs(workers(), timeout=10)
+    assert [p.pid for p in workers() if p.is_running() and p.status() != psutil.STATUS_ZOMBIE] == []
     monkeypatch.delenv(_cases.PARENT_ENV)
     monkeypatch.setenv(_cases.SLEEP_ENV, "0")
     again = run_study(study, out, backend="loky", jobs=2, batch_size=1, case_fn=_cases.slow_case)
