@@ -336,9 +336,11 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
     resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes)
     if summary is not None and not as_json:
         click.echo(summary.format())
-    from .store import MANIFEST_FILE
-
-    if summary is not None or (out is not None and (out / MANIFEST_FILE).exists()):
+    # nothing is imported here: the interrupt may have cut an import (numpy's, pyarrow's) short,
+    # and the store is loaded only once the run has started
+    manifest_file = getattr(sys.modules.get("clfstudy.store"), "MANIFEST_FILE", None)
+    if summary is not None or (out is not None and manifest_file is not None
+                               and (out / manifest_file).exists()):
         click.echo(f"interrupted: the finished batches are kept in {out}; resume with: {resume}",
                    err=True)
     else:
