@@ -4,7 +4,9 @@ equal to those of the uninterrupted run.
 
 The moments are drawn (seeded) over the whole length of an uninterrupted run of the same
 study on this machine: start-up, kernel loading, the first batches, writing, consolidation
-and the report.  ``CLFSTUDY_INTERRUPT_TRIES`` (default 10) and ``CLFSTUDY_INTERRUPT_SEED``
+and the report; not within the interpreter's own start (:data:`PYTHON_START_S`: a signal
+before clfstudy's code runs ends the process as Python does, with ``KeyboardInterrupt``).
+``CLFSTUDY_INTERRUPT_TRIES`` (default 10) and ``CLFSTUDY_INTERRUPT_SEED``
 set how many and which; e.g. ``CLFSTUDY_INTERRUPT_TRIES=60 pytest tests/test_interrupt.py``.
 """
 from __future__ import annotations
@@ -33,6 +35,9 @@ SEED = int(os.environ.get("CLFSTUDY_INTERRUPT_SEED", "17"))
 OVERSHOOT = 1.1
 """Moments are drawn up to this multiple of the uninterrupted run's length (a few land after
 its end: a finished run must stay finished)."""
+PYTHON_START_S = 0.15
+"""The earliest moment drawn [s]: Python's start-up, before ``python -m clfstudy`` runs any of
+clfstudy's code (about 0.05-0.1 s on an idle machine)."""
 ALARMS = ("Traceback", "Fatal Python error", "Segmentation fault", "core dumped", "Error:")
 GROUP_GONE_S = 15.0
 """Seconds within which every process of the interrupted run (workers, fork server) is gone."""
@@ -84,7 +89,7 @@ def test_a_signal_at_a_random_moment_is_clean_and_the_run_resumes(study_file, re
     out = tmp_path / "ctrlc"
     proc = subprocess.Popen(_command(study_file, out), env=ENV, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(fraction * length)
+    time.sleep(max(PYTHON_START_S, fraction * length))
     sent = proc.poll() is None
     if sent:
         os.killpg(proc.pid, signum)  # as a terminal does: every process of the group
