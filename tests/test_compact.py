@@ -29,7 +29,7 @@ MASSES = (9200, 9250, 9300, 9350, 9400, 9450)  # 6 x 2 = 12 cases in 6 batches o
 
 
 def _run(study, out, **kw):
-    return run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+    return run_study(study, out, backend="serial", case_fn=_cases.fake_case,
                      batch_size=2, **kw)
 
 

@@ -33,7 +33,7 @@ def quick(tmp_path_factory):
     """studies/quick.yaml on a 5 s horizon (4 cases), and its report in every format."""
     study = load_study(QUICK, overrides={"simulation": {"t_end": 5.0, "dt_out": 0.05}})
     out = tmp_path_factory.mktemp("output") / "quick"
-    run_study(study, out, jobs=1, backend="serial", progress=False)
+    run_study(study, out, jobs=1, backend="serial")
     paths = build_report(out, formats=("pdf", "png", "svg", "html"), strict=True)
     return out, paths
 
@@ -218,7 +218,7 @@ def gains_results(tmp_path_factory):
         "grid": {"gains": [{"a1": -0.5, "a2": -1, "a3": -2, "a4": -0.5}, {"a1": -1, "a2": -2, "a3": -4, "a4": -1}],
                  "engine.thrust": [45200, 45652], "aircraft.CY_dm": [0.0, 0.3]}})
     out = tmp_path_factory.mktemp("output") / "labels"
-    run_study(study, out, jobs=1, backend="serial", progress=False)
+    run_study(study, out, jobs=1, backend="serial")
     return store.load(out)
 
 

@@ -28,7 +28,7 @@ def done(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("store")
     study = load_study(_cases.write_study(tmp))
     out = tmp / "results" / "quick"
-    summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+    summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case,
                         batch_size=4)
     return study, out, summary
 
@@ -41,7 +41,7 @@ def parts_state(tmp_path_factory):
     out = tmp / "results" / "quick"
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(store, "compact", _cases.tables_only)
-        summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False,
+        summary = run_study(study, out, backend="serial", case_fn=_cases.fake_case,
                             batch_size=4)
     return study, out, summary
 
@@ -283,7 +283,7 @@ def test_lock_refuses_a_second_holder_and_is_removed(tmp_path):
 def test_single_model_study_has_no_pairs(tmp_path):
     study = load_study(_cases.write_study(tmp_path, "one", models=["full"]))
     out = tmp_path / "one"
-    run_study(study, out, backend="serial", case_fn=_cases.fake_case, progress=False)
+    run_study(study, out, backend="serial", case_fn=_cases.fake_case)
     assert not (out / "pairs.parquet").exists()
     res = store.load(out)
     assert res.pairs is None
@@ -312,13 +312,13 @@ def test_results_of_another_format_version_are_refused_not_converted(done, tmp_p
     message = (rf"holds results of {what} \(this clfstudy \S+ reads and writes results format "
                rf"{store.FORMAT_VERSION}\); results are never converted")
     with pytest.raises(store.ResultsError, match=message + ": use --force to compute them again"):
-        run_study(study, copy, backend="serial", case_fn=_cases.fake_case, progress=False)
+        run_study(study, copy, backend="serial", case_fn=_cases.fake_case)
     with pytest.raises(store.ResultsError, match=message + r": compute them again with `clfstudy run"):
         store.load(copy)
     result = CliRunner().invoke(main, ["report", str(copy)])
     assert result.exit_code == 2 and "results are never converted" in result.output
     assert {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()} == before  # nothing written
-    summary = run_study(study, copy, backend="serial", case_fn=_cases.fake_case, progress=False,
+    summary = run_study(study, copy, backend="serial", case_fn=_cases.fake_case,
                         force=True)
     assert summary.n_skipped == 0 and store.load(copy).manifest["format"] == store.FORMAT_VERSION
     for x, y in zip(_cases.tables(out), _cases.tables(copy)):

@@ -62,8 +62,7 @@ refused with a message, never converted.
 from __future__ import annotations
 
 # Re-exports (the names below are the store's API; see the table above).
-from .durable import (COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock,
-                      drop_inherited_locks)
+from .durable import COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock
 from .names import (BATCH_ID_WIDTH, BOUNDARY_FILE, FORMAT_VERSION, HASH_COMMENT, MANIFEST_FILE,
                     OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE,
                     SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
@@ -79,5 +78,5 @@ __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
-    "entry_problem", "drop_inherited_locks",
+    "entry_problem",
 ]
