@@ -7,6 +7,7 @@ It touches no disk (the runner's workers write what it returns).
 from __future__ import annotations
 
 import math
+import time
 import traceback
 from dataclasses import dataclass
 from typing import Mapping, Sequence
@@ -18,7 +19,7 @@ from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
 from .canonical import spectra_at
 from .zerodyn import zero_dynamics_at
-from .engine import simulate
+from .engine import simulate, warm_up as warm_up_engine
 from .inputs import resolve_initial
 from .runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
 from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
@@ -218,3 +219,27 @@ def check_initial_states(cases) -> None:
             initial_state(resolve(case.tree))
         except TrimError as error:
             raise ValueError(f"case {case.index} ({case.case_id}): {error}") from None
+
+
+@dataclass(frozen=True)
+class _WarmUpCase:
+    case_id: str
+    tree: dict
+    inputs: dict
+
+
+WARM_UP_TREE = {"simulation": {"t_end": 1.0, "dt_out": 0.05}}
+"""A short nominal case whose run loads every kernel of :func:`run_case`."""
+
+
+def warm_up(adequacy: bool = True) -> float:
+    """Load (from numba's cache, or compile) every kernel :func:`run_case` uses: the engine's
+    (still air and turbulence), the canonical spectrum's and the metrics'.  Returns seconds.
+
+    The loky backend's fork server runs it (:mod:`clfstudy.preload`), so that every worker
+    starts with the kernels loaded.
+    """
+    start = time.perf_counter()
+    warm_up_engine()
+    run_case(_WarmUpCase("warm-up", WARM_UP_TREE, {}), adequacy=adequacy)
+    return time.perf_counter() - start

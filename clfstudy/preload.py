@@ -14,9 +14,9 @@ from .executors import THREAD_ENV
 
 os.environ.update(THREAD_ENV)
 
-try:
-    from .pipeline import warm_up
+from .pipeline import warm_up  # noqa: E402 - after the thread limits
 
+try:
     warm_up()
 except Exception:  # noqa: BLE001 - an optimisation: a worker loads what it needs on its own
     pass
