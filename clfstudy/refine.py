@@ -44,17 +44,44 @@ def target_values(spec: RefineSpec, runs: pd.DataFrame, pairs: pd.DataFrame | No
 
 
 def _leaf(axis: str) -> tuple[str, str]:
-    group, key = axis.split(".")
+    """``(group, key)`` of an axis as the case tree holds it: the group's sub-groups are flat
+    (``controller.aircraft.mass`` -> ``("controller", "aircraft.mass")``)."""
+    group, key = axis.split(".", 1)
     return group, key
+
+
+def _value(tree: Mapping, axis: str) -> Any:
+    group, key = _leaf(axis)
+    return tree[group][key]
+
+
+def _replaced(tree: Mapping, axis: str, value: Any) -> dict:
+    """A copy of ``tree`` with the axis's leaf set to ``value`` (``_DROP``: removed)."""
+    group, key = _leaf(axis)
+    out = {g: dict(sub) for g, sub in tree.items()}
+    if value is _DROP:
+        out[group].pop(key, None)
+    else:
+        out[group][key] = value
+    return out
+
+
+_DROP = object()
 
 
 def line_key(tree: Mapping, axis: str) -> str:
     """The case tree without the axis's leaf, as canonical JSON: cases with the same key
     lie on one line along ``axis``."""
-    group, key = _leaf(axis)
-    rest = {g: ({k: v for k, v in sub.items() if k != key} if g == group else sub)
-            for g, sub in tree.items()}
-    return json.dumps(rest, sort_keys=True, separators=(",", ":"))
+    return json.dumps(_replaced(tree, axis, _DROP), sort_keys=True, separators=(",", ":"))
+
+
+def _unit(axis: str) -> str:
+    from .study import LEAVES
+
+    node: Any = LEAVES
+    for key in axis.split("."):
+        node = node[key]
+    return node.unit or "1"
 
 
 def _lines(cases: Sequence[Any], spec: RefineSpec) -> dict[tuple[str, str], list]:
@@ -70,8 +97,7 @@ def _lines(cases: Sequence[Any], spec: RefineSpec) -> dict[tuple[str, str], list
         for axis in spec.axes:
             key = (axis, line_key(case.tree, axis))
             if key in grid_keys:
-                group, leaf = _leaf(axis)
-                lines.setdefault(key, []).append((float(case.tree[group][leaf]), case))
+                lines.setdefault(key, []).append((float(_value(case.tree, axis)), case))
     # line order: axis in spec order, then the first grid case's position; values ascending
     first = {}
     for key, members in lines.items():
@@ -123,9 +149,7 @@ def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, Any]], sp
         mid = 0.5 * (lo + hi)
         if not lo < mid < hi:  # the bracket is as narrow as floats go
             continue
-        group, leaf = _leaf(axis)
-        tree = {g: dict(sub) for g, sub in c_lo.tree.items()}
-        tree[group][leaf] = mid
+        tree = _replaced(c_lo.tree, axis, mid)
         text = json.dumps(tree, sort_keys=True)
         if text not in seen:
             seen.add(text)
@@ -146,16 +170,15 @@ def boundary_rows(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]]
     the target (or its class) at each end, whether the bracket is within tolerance, the two cases, and
     the fixed inputs of the line (every input column of the lower case, the axis's own
     column null)."""
-    from .study import LEAVES, REFINE_ROUND
+    from .study import REFINE_ROUND
 
     lines = _lines(cases, spec)
     rows = []
     for name, axis, lo, hi, c_lo, c_hi in _brackets(cases, values, spec):
         targets = values[name]
-        group, leaf = _leaf(axis)
         fixed = {k: v for k, v in c_lo.inputs.items() if k != REFINE_ROUND}
         fixed[axis] = None
-        rows.append({"axis": axis, "axis_unit": LEAVES[group][leaf].unit or "1", "lo": lo, "hi": hi,
+        rows.append({"axis": axis, "axis_unit": _unit(axis), "lo": lo, "hi": hi,
                      "width": hi - lo, "tolerance": spec.tolerance[axis],
                      "converged": bool(hi - lo <= spec.tolerance[axis]), "target": name,
                      **_ends(name, targets[c_lo.case_id], targets[c_hi.case_id]),

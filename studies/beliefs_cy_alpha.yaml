@@ -1,13 +1,17 @@
-# Belief error in the controller's lift slope CY_alpha: 161 cases along one line, the plant nominal.
+# Belief error in the controller's lift slope CY_alpha, located by refine: the plant nominal.
 name: beliefs_cy_alpha
 description: >-
   How far may the controller's belief of the lift slope CY_alpha be off (the plant
-  nominal: 2.0) before a model stops tracking over one period
-  (31.4 s)?  The belief runs from 1.96 to 2.04 (-2 % to +2 %) every 0.0005 (0.025 %); the
-  limit on each side is the last belief at which tracking_simplified
-  (tracking_full) holds.  studies/beliefs_mass.yaml, beliefs_thrust.yaml and
-  beliefs_cy_alpha.yaml vary one belief each.
+  nominal: 2.0 1/rad) before a model stops tracking over one period (31.4 s)?
+  Three grid beliefs (1.96, 2.0, 2.04), then boundary refinement of
+  tracking_simplified and tracking_full along the belief to 0.0001 1/rad: each
+  model's limit on each side is in boundary.parquet.
 grid:
-  controller.aircraft.CY_alpha: [1.9600, 1.9605, 1.9610, 1.9615, 1.9620, 1.9625, 1.9630, 1.9635, 1.9640, 1.9645, 1.9650, 1.9655, 1.9660, 1.9665, 1.9670, 1.9675, 1.9680, 1.9685, 1.9690, 1.9695, 1.9700, 1.9705, 1.9710, 1.9715, 1.9720, 1.9725, 1.9730, 1.9735, 1.9740, 1.9745, 1.9750, 1.9755, 1.9760, 1.9765, 1.9770, 1.9775, 1.9780, 1.9785, 1.9790, 1.9795, 1.9800, 1.9805, 1.9810, 1.9815, 1.9820, 1.9825, 1.9830, 1.9835, 1.9840, 1.9845, 1.9850, 1.9855, 1.9860, 1.9865, 1.9870, 1.9875, 1.9880, 1.9885, 1.9890, 1.9895, 1.9900, 1.9905, 1.9910, 1.9915, 1.9920, 1.9925, 1.9930, 1.9935, 1.9940, 1.9945, 1.9950, 1.9955, 1.9960, 1.9965, 1.9970, 1.9975, 1.9980, 1.9985, 1.9990, 1.9995, 2.0000, 2.0005, 2.0010, 2.0015, 2.0020, 2.0025, 2.0030, 2.0035, 2.0040, 2.0045, 2.0050, 2.0055, 2.0060, 2.0065, 2.0070, 2.0075, 2.0080, 2.0085, 2.0090, 2.0095, 2.0100, 2.0105, 2.0110, 2.0115, 2.0120, 2.0125, 2.0130, 2.0135, 2.0140, 2.0145, 2.0150, 2.0155, 2.0160, 2.0165, 2.0170, 2.0175, 2.0180, 2.0185, 2.0190, 2.0195, 2.0200, 2.0205, 2.0210, 2.0215, 2.0220, 2.0225, 2.0230, 2.0235, 2.0240, 2.0245, 2.0250, 2.0255, 2.0260, 2.0265, 2.0270, 2.0275, 2.0280, 2.0285, 2.0290, 2.0295, 2.0300, 2.0305, 2.0310, 2.0315, 2.0320, 2.0325, 2.0330, 2.0335, 2.0340, 2.0345, 2.0350, 2.0355, 2.0360, 2.0365, 2.0370, 2.0375, 2.0380, 2.0385, 2.0390, 2.0395, 2.0400]  # 
+  controller.aircraft.CY_alpha: [1.96, 2.0, 2.04]  # [1/rad]
 models: [simplified, full]
 simulation: {t_end: 31.4, dt_out: 0.05, rtol: 1.0e-7, atol: 1.0e-9}
+refine:
+  target: [tracking_simplified, tracking_full]
+  axes: [controller.aircraft.CY_alpha]
+  tolerance: {controller.aircraft.CY_alpha: 0.0001}
+  max_cases: 200

@@ -1,13 +1,17 @@
-# Belief error in the controller's mass: 141 cases along one line, the plant nominal.
+# Belief error in the controller's mass, located by refine: the plant nominal.
 name: beliefs_mass
 description: >-
   How far may the controller's belief of the mass be off (the plant
-  nominal: 9300 kg) before a model stops tracking over one period
-  (31.4 s)?  The belief runs from 9160 to 9440 kg (-1.5 % to +1.5 %) every 2 kg (0.022 %); the
-  limit on each side is the last belief at which tracking_simplified
-  (tracking_full) holds.  studies/beliefs_mass.yaml, beliefs_thrust.yaml and
-  beliefs_cy_alpha.yaml vary one belief each.
+  nominal: 9300 kg) before a model stops tracking over one period (31.4 s)?
+  Three grid beliefs (9160.0, 9300.0, 9440.0), then boundary refinement of
+  tracking_simplified and tracking_full along the belief to 0.5 kg: each
+  model's limit on each side is in boundary.parquet.
 grid:
-  controller.aircraft.mass: [9160.0, 9162.0, 9164.0, 9166.0, 9168.0, 9170.0, 9172.0, 9174.0, 9176.0, 9178.0, 9180.0, 9182.0, 9184.0, 9186.0, 9188.0, 9190.0, 9192.0, 9194.0, 9196.0, 9198.0, 9200.0, 9202.0, 9204.0, 9206.0, 9208.0, 9210.0, 9212.0, 9214.0, 9216.0, 9218.0, 9220.0, 9222.0, 9224.0, 9226.0, 9228.0, 9230.0, 9232.0, 9234.0, 9236.0, 9238.0, 9240.0, 9242.0, 9244.0, 9246.0, 9248.0, 9250.0, 9252.0, 9254.0, 9256.0, 9258.0, 9260.0, 9262.0, 9264.0, 9266.0, 9268.0, 9270.0, 9272.0, 9274.0, 9276.0, 9278.0, 9280.0, 9282.0, 9284.0, 9286.0, 9288.0, 9290.0, 9292.0, 9294.0, 9296.0, 9298.0, 9300.0, 9302.0, 9304.0, 9306.0, 9308.0, 9310.0, 9312.0, 9314.0, 9316.0, 9318.0, 9320.0, 9322.0, 9324.0, 9326.0, 9328.0, 9330.0, 9332.0, 9334.0, 9336.0, 9338.0, 9340.0, 9342.0, 9344.0, 9346.0, 9348.0, 9350.0, 9352.0, 9354.0, 9356.0, 9358.0, 9360.0, 9362.0, 9364.0, 9366.0, 9368.0, 9370.0, 9372.0, 9374.0, 9376.0, 9378.0, 9380.0, 9382.0, 9384.0, 9386.0, 9388.0, 9390.0, 9392.0, 9394.0, 9396.0, 9398.0, 9400.0, 9402.0, 9404.0, 9406.0, 9408.0, 9410.0, 9412.0, 9414.0, 9416.0, 9418.0, 9420.0, 9422.0, 9424.0, 9426.0, 9428.0, 9430.0, 9432.0, 9434.0, 9436.0, 9438.0, 9440.0]  # [kg]
+  controller.aircraft.mass: [9160.0, 9300.0, 9440.0]  # [kg]
 models: [simplified, full]
 simulation: {t_end: 31.4, dt_out: 0.05, rtol: 1.0e-7, atol: 1.0e-9}
+refine:
+  target: [tracking_simplified, tracking_full]
+  axes: [controller.aircraft.mass]
+  tolerance: {controller.aircraft.mass: 0.5}
+  max_cases: 200

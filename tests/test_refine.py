@@ -310,3 +310,35 @@ def test_validate_names_the_refinement():
     assert got.exit_code == 0, got.output
     assert ("refine: tracking_simplified, tracking_full along engine.thrust to 5, aircraft.mass to 1; "
             "then up to 2000 refinement cases") in got.output
+
+
+def _belief_tracks(mass: float) -> bool:
+    """S tracks over one period when the controller believes ``mass`` (the plant nominal)."""
+    run = clfstudy.simulate({"controller": {"aircraft": {"mass": mass}}}, model="simplified")
+    tol = si_tolerances(DEFAULT_TOLERANCES)
+    return tracking_outcome(run.columns, status=run.status, t_start=0.0, t_end=31.4,
+                            tol_theta=tol["theta"], tol_pitch=tol["pitch"]) == "tracking"
+
+
+def test_refinement_along_a_nested_belief_axis(tmp_path):
+    lo, hi = 9300.0, 9400.0
+    assert _belief_tracks(lo) and not _belief_tracks(hi)
+    a, b = lo, hi  # the belief limit to 0.25 kg, straight from simulate
+    while b - a > 0.25:
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if _belief_tracks(mid) else (a, mid)
+    limit = 0.5 * (a + b)
+    text = (f"name: belief\ngrid: {{controller.aircraft.mass: [{lo}, {hi}]}}\n"
+            "refine: {target: tracking_simplified, axes: [controller.aircraft.mass], "
+            "tolerance: {controller.aircraft.mass: 1.0}, max_cases: 50}\n")
+    summary = run_study(parse_study(text), tmp_path / "belief", backend="serial")
+    assert summary.exit_code == 0
+    boundary = pd.read_parquet(tmp_path / "belief" / "boundary.parquet")
+    assert len(boundary) == 1
+    row = boundary.iloc[0]
+    assert row["axis"] == "controller.aircraft.mass" and row["axis_unit"] == "kg"
+    assert row["converged"] and row["hi"] - row["lo"] <= 1.0
+    assert row["lo"] - 0.25 <= limit <= row["hi"] + 0.25, (row["lo"], limit, row["hi"])
+    assert row["target_lo"] and not row["target_hi"]
+    runs = pd.read_parquet(tmp_path / "belief" / "runs.parquet")
+    assert runs["refine_round"].max() == max_cases_per_crossing(hi - lo, 1.0)

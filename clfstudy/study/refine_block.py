@@ -135,7 +135,7 @@ def _numeric_grid_axes(grid: Any, shown: Mapping) -> list[str]:
     out = []
     for key in grid:
         values = shown.get(key)
-        if isinstance(key, str) and key.count(".") == 1 and key != "engine.schedule" and values \
+        if isinstance(key, str) and key.count(".") >= 1 and key != "engine.schedule" and values \
                 and len(values) >= 2 and all(isinstance(v, float) for v in values):
             out.append(key)
     return out
