@@ -208,10 +208,13 @@ def _hold_stop_signals() -> None:
         signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
 
 
-def _worker_init(parent_pid: int) -> None:
-    """First thing in a loky worker: ignore :data:`STOP_SIGNALS` (then drop the block it was
-    started with, see :func:`_hold_stop_signals`), and stop when the run's process
-    ``parent_pid`` is gone (an orphan must not compute on)."""
+def _worker_init(parent_pid: int, environ: dict) -> None:
+    """First thing in a loky worker: take the run's environment ``environ`` (the fork server
+    was started with the environment of the first pool of this process, not this one's), ignore
+    :data:`STOP_SIGNALS` (then drop the block it was started with, see
+    :func:`_hold_stop_signals`), and stop when the run's process ``parent_pid`` is gone (an
+    orphan must not compute on)."""
+    os.environ.update(environ)
     os.environ.update(THREAD_ENV)  # (the fork server has them already; a spawned worker not)
     for signum in STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
@@ -265,7 +268,7 @@ class LokyBackend(Backend):
             self._executor = ProcessPoolExecutor(max_workers=self.jobs - 1,
                                                  context=_worker_context(),
                                                  initializer=_worker_init,
-                                                 initargs=(os.getpid(),))
+                                                 initargs=(os.getpid(), dict(os.environ)))
         return self._executor
 
     def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
