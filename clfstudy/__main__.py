@@ -1,5 +1,10 @@
 """``python -m clfstudy``: the command line."""
+import signal
 import sys
+
+# From the first line on, SIGTERM stops the program as Ctrl-C does (until the command line
+# installs its own handlers): a KeyboardInterrupt, not the default instant death.
+signal.signal(signal.SIGTERM, signal.default_int_handler)
 
 try:
     from .cli import entry

@@ -4,8 +4,9 @@ equal to those of the uninterrupted run.
 
 The moments are drawn (seeded) over the whole length of an uninterrupted run of the same
 study on this machine: start-up, kernel loading, the first batches, writing, consolidation
-and the report; not within the interpreter's own start (:data:`PYTHON_START_S`: a signal
-before clfstudy's code runs ends the process as Python does, with ``KeyboardInterrupt``).
+and the report, each counted from the moment the process catches SIGTERM (``python -m clfstudy``
+does from its first line; a signal within the interpreter's own start, before that, ends the
+process as Python does).
 ``CLFSTUDY_INTERRUPT_TRIES`` (default 10) and ``CLFSTUDY_INTERRUPT_SEED``
 set how many and which; e.g. ``CLFSTUDY_INTERRUPT_TRIES=60 pytest tests/test_interrupt.py``.
 """
@@ -35,9 +36,6 @@ SEED = int(os.environ.get("CLFSTUDY_INTERRUPT_SEED", "17"))
 OVERSHOOT = 1.1
 """Moments are drawn up to this multiple of the uninterrupted run's length (a few land after
 its end: a finished run must stay finished)."""
-PYTHON_START_S = 0.15
-"""The earliest moment drawn [s]: Python's start-up, before ``python -m clfstudy`` runs any of
-clfstudy's code (about 0.05-0.1 s on an idle machine)."""
 ALARMS = ("Traceback", "Fatal Python error", "Segmentation fault", "core dumped", "Error:")
 GROUP_GONE_S = 15.0
 """Seconds within which every process of the interrupted run (workers, fork server) is gone."""
@@ -65,6 +63,23 @@ def reference(study_file, tmp_path_factory) -> tuple[Path, float]:
     return out, time.monotonic() - start
 
 
+def _wait_for_clfstudy_code(pid: int, timeout: float = 30.0) -> float:
+    """Wait until the process catches SIGTERM (``python -m clfstudy`` does from its first line;
+    the interpreter alone does not), read from ``/proc/<pid>/status``; seconds waited."""
+    start = time.monotonic()
+    status = Path(f"/proc/{pid}/status")
+    while time.monotonic() - start < timeout and status.exists():
+        try:
+            caught = next((int(line.split()[1], 16) for line in status.read_text().splitlines()
+                           if line.startswith("SigCgt:")), 0)
+        except (OSError, StopIteration, ValueError):
+            break
+        if caught & (1 << (signal.SIGTERM - 1)):
+            break
+        time.sleep(0.002)
+    return time.monotonic() - start
+
+
 def _wait_for_group_to_end(pgid: int) -> bool:
     deadline = time.monotonic() + GROUP_GONE_S
     while time.monotonic() < deadline:
@@ -89,7 +104,8 @@ def test_a_signal_at_a_random_moment_is_clean_and_the_run_resumes(study_file, re
     out = tmp_path / "ctrlc"
     proc = subprocess.Popen(_command(study_file, out), env=ENV, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(max(PYTHON_START_S, fraction * length))
+    waited = _wait_for_clfstudy_code(proc.pid)  # Python's own start-up is not clfstudy's to handle
+    time.sleep(max(fraction * length - waited, 0.0))
     sent = proc.poll() is None
     if sent:
         os.killpg(proc.pid, signum)  # as a terminal does: every process of the group
