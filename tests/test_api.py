@@ -1,4 +1,4 @@
-"""The public API: validated inputs with the study file's messages, types, docs, README examples."""
+"""The public API: validated inputs with the study file's messages, types, docs (the README's examples: tests/test_docs.py)."""
 from __future__ import annotations
 
 import inspect
@@ -71,31 +71,3 @@ def test_public_functions_are_typed_and_documented(name):
 def test_package_ships_py_typed():
     assert (Path(clfstudy.__file__).parent / "py.typed").is_file()
     assert '"py.typed"' in (ROOT / "pyproject.toml").read_text()
-
-
-def _python_blocks(text: str) -> list[str]:
-    return re.findall(r"```python\n(.*?)```", text, re.S)
-
-
-def test_readme_python_examples_run_and_print_what_they_say(tmp_path, monkeypatch):
-    """Every ```python block of the README, in order, in one namespace; a ``print(...)``
-    line's trailing comment is the output it must print."""
-    monkeypatch.chdir(tmp_path)
-    # the tutorial reads results/quick, which its shell block makes with `clfstudy run`
-    clfstudy.run_study(ROOT / "studies" / "quick.yaml", "results/quick", backend="serial")
-    printed: list[tuple[str, str]] = []
-
-    def check(expected: str, *args) -> None:
-        printed.append((" ".join(str(a) for a in args), expected))
-
-    namespace: dict = {"__check__": check}
-    blocks = _python_blocks((ROOT / "README.md").read_text(encoding="utf-8"))
-    assert len(blocks) >= 2
-    for block in blocks:
-        code = re.sub(r"^(\s*)print\((.*)\)\s+#\s*(.+?)\s*$",
-                      lambda m: f"{m.group(1)}__check__({m.group(3)!r}, {m.group(2)})",
-                      block, flags=re.M)
-        exec(compile(code, "README.md", "exec"), namespace)
-    assert printed, "no checked print in the README"
-    for got, expected in printed:
-        assert got == expected
