@@ -30,6 +30,10 @@ TRAJECTORY_MEANINGS = {
     "e_theta": "`theta - theta_ref`", "e_alpha": "`alpha - phi`",
     "e_pitch": "`pitch - pitch_ref`", "e_q": "`q - a4 e_pitch`",
     "V_clf": "canonical Lyapunov function `e_theta^2 + e_pitch^2`",
+    "u_g": "wind along the flight path, positive as a headwind (0 in still air)",
+    "w_g": "wind perpendicular to the path in the vertical plane, positive upward (0 in still air)",
+    "alpha_a": "aerodynamic angle of attack `alpha + atan2(w_g, v + u_g)` (alpha in still air)",
+    "v_a": "airspeed relative to the air `sqrt((v + u_g)^2 + w_g^2)` (v in still air)",
     "infeasible": "(5) had no root on the branch (phi clamped)",
     "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active",
 }
