@@ -56,6 +56,20 @@ def numeric_axes(ctx: ReportContext) -> list:
     return out
 
 
+def axis_page(ctx: ReportContext, index: int) -> tuple[Any, str, np.ndarray] | None:
+    """``(axis, its column, the axis value of every pair)`` of the ``index``-th numeric axis
+    page (NaN where a pair has no number); None without pairs or without such an axis."""
+    if not ctx.has_pairs:
+        return None
+    axes = numeric_axes(ctx)[:MAX_AXIS_PAGES]
+    if index >= len(axes):
+        return None
+    axis = axes[index]
+    col = axis.columns[0]
+    x = np.array([float(v) if is_number(v) else np.nan for v in ctx.pairs[col].map(hashable)])
+    return axis, col, x
+
+
 def _spectra(cell: Any) -> np.ndarray:
     """A stored list of per-time eigenvalue lists -> array (n_times, 4)."""
     if cell is None or (isinstance(cell, float) and np.isnan(cell)):
@@ -110,16 +124,11 @@ def _eigen_panel(ax, p: pd.DataFrame, x: np.ndarray, values: np.ndarray, model: 
 
 def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     """Pass fraction of each check, and the canonical eigenvalues of S and F, along one axis."""
-    if not ctx.has_pairs:
+    page = axis_page(ctx, index)
+    if page is None:
         return None
-    axes = numeric_axes(ctx)[:MAX_AXIS_PAGES]
-    if index >= len(axes):
-        return None
-    axis = axes[index]
-    col = axis.columns[0]
+    axis, col, x = page
     p = ctx.pairs
-    x = p[col].map(hashable).to_numpy(dtype=object)
-    x = np.array([float(v) if is_number(v) else np.nan for v in x])
     values = np.array(sorted({v for v in x if np.isfinite(v)}))
     label = f"{input_label(col)} [{unit_label(col)}]"
     quiet = set(non_discriminating(p))

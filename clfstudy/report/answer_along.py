@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from ..trajectory import MODELS
-from .along import MAX_AXIS_PAGES, numeric_axes
+from .along import axis_page
 from .context import ReportContext
 from .format import MODEL_COLORS, PAGE_SIZE, fmt_num, hashable, input_label, is_number, unit_label
 from .verdictmap import OTHER_COLOR, VERDICT_COLORS
@@ -56,15 +56,11 @@ def _quantiles(pairs: pd.DataFrame, x: np.ndarray, values: np.ndarray, column: s
 
 def fig_answer_along(ctx: ReportContext, index: int = 0) -> Figure | None:
     """Tracking sets, verdict shares, zero dynamics and loss times along one numeric axis."""
-    if not ctx.has_pairs or "verdict" not in ctx.pairs:
+    page = axis_page(ctx, index) if ctx.has_pairs and "verdict" in ctx.pairs else None
+    if page is None:
         return None
-    axes = numeric_axes(ctx)[:MAX_AXIS_PAGES]
-    if index >= len(axes):
-        return None
-    axis = axes[index]
-    col = axis.columns[0]
+    axis, col, x = page
     p = ctx.pairs
-    x = np.array([float(v) if is_number(v) else np.nan for v in p[col].map(hashable)])
     table = along_values(p, col)
     values = table["value"].to_numpy()
     label = f"{input_label(col)} [{unit_label(col)}]"
