@@ -37,7 +37,7 @@ from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code versio
 from .aircraft import CaseParams
 from .control import (C_DM_LIMITED, C_DP_LIMITED, C_INFEASIBLE, N_CONTROL, closed_loop_rhs, phi_terms,
                       theta_ref)
-from .model import (A4, B_RHO_SCALE, MODEL_CY_DM, N_STATE, PITCH_REF, density_and_slope, param_vector,
+from .model import (A4, B_RHO_SCALE, N_STATE, PITCH_REF, density_and_slope, param_vector,
                     set_thrust, thrust_at)
 
 CONTROLLED_INDEX = np.array([1, 2, 3, 5])
@@ -270,16 +270,9 @@ def canonical_spectrum(case: Mapping | CaseParams | None, model: str,
         For an unknown model, or a time that is not finite or outside ``[0, t_end]``.
     """
     from .control import initial_state
-    from .engine import as_params, flow
+    from .engine import case_times, flow
 
-    if model not in MODEL_CY_DM:
-        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
-    params = as_params(case)
-    t = np.asarray(times, dtype=float).reshape(-1)
-    bad = ~np.isfinite(t) | (t < 0.0) | (t > params.t_end)
-    if bad.any():
-        raise ValueError(f"times must be finite and within [0, t_end = {params.t_end:g}] s; "
-                         f"got {float(t[bad][0]):g}")
+    params, t = case_times(case, model, times)
     out = np.full((len(t), 4), np.nan + 0j, dtype=complex)
     if not len(t):
         return out

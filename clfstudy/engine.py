@@ -580,6 +580,27 @@ def as_params(case: Mapping | CaseParams | None) -> CaseParams:
     return resolve(case or {})
 
 
+def case_times(case: Mapping | CaseParams | None, model: str,
+               times) -> tuple[CaseParams, np.ndarray]:
+    """The resolved case and ``times`` as a float array, checked for a function evaluated along
+    one run (the canonical spectrum, the zero dynamics).
+
+    Raises
+    ------
+    ValueError
+        For an unknown model, or a time that is not finite or outside ``[0, t_end]``.
+    """
+    if model not in MODEL_CY_DM:
+        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
+    params = as_params(case)
+    t = np.asarray(times, dtype=float).reshape(-1)
+    bad = ~np.isfinite(t) | (t < 0.0) | (t > params.t_end)
+    if bad.any():
+        raise ValueError(f"times must be finite and within [0, t_end = {params.t_end:g}] s; "
+                         f"got {float(t[bad][0]):g}")
+    return params, t
+
+
 def segment_arrays(params: CaseParams) -> tuple[np.ndarray, np.ndarray]:
     """The integration segments: the thrust schedule with the gust's start and end added.
 

@@ -214,16 +214,9 @@ def zero_dynamics(case: Mapping | CaseParams | None, model: str,
         For an unknown model, or a time that is not finite or outside ``[0, t_end]``.
     """
     from .control import initial_state
-    from .engine import as_params, flow
+    from .engine import case_times, flow
 
-    if model not in MODEL_CY_DM:
-        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
-    params = as_params(case)
-    t = np.asarray(times, dtype=float).reshape(-1)
-    bad = ~np.isfinite(t) | (t < 0.0) | (t > params.t_end)
-    if bad.any():
-        raise ValueError(f"times must be finite and within [0, t_end = {params.t_end:g}] s; "
-                         f"got {float(t[bad][0]):g}")
+    params, t = case_times(case, model, times)
     out = np.full(len(t), np.nan)
     if not len(t):
         return out
