@@ -1,0 +1,75 @@
+"""``clfstudy validate`` and ``clfstudy schema``: check a study file; print the study file's JSON Schema."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from .base import AXES_SHOWN, BadInput, echo_json, global_options, read_study_file, printable, main
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (name, counts, hash, axes) on stdout.")
+@global_options
+def validate(study: str, as_json: bool) -> None:
+    """Check and expand STUDY (every case's trim too, as run does); print its cases, runs and axes."""
+    from ..runner import check_study
+    from ..study import StudyError, load_study
+
+    if as_json:
+        try:
+            s = load_study(study)
+            check_study(s)
+        except StudyError as exc:  # still one JSON object on stdout, and the message on stderr
+            echo_json({"path": study, "valid": False, "error": str(exc)})
+            raise BadInput(str(exc)) from None
+        echo_json({"study": s.name, "description": s.description, "path": study, "valid": True,
+                    "n_cases": len(s.cases), "models": list(s.models),
+                    "n_runs": len(s.cases) * len(s.models), "study_hash": s.study_hash,
+                    "axes": {name: {"n_values": len(list(v)), "values": list(v)}
+                             for name, v in s.axes.items()},
+                    **({"refine": s.refine.as_dict()} if s.refine is not None else {}),
+                    **({"sensitivity": {**s.sensitivity.as_dict(), "inputs": list(s.sensitivity.names)}}
+                       if s.sensitivity is not None else {})})
+        return
+    s = read_study_file(study)
+    try:
+        check_study(s)
+    except StudyError as exc:
+        raise BadInput(str(exc)) from None
+    click.echo(f"study: {s.name}" + (f" - {printable(s.description)}" if s.description else ""))
+    click.echo(f"cases: {len(s.cases)}")
+    click.echo(f"models: {', '.join(s.models)}")
+    click.echo(f"runs: {len(s.cases) * len(s.models)}")
+    click.echo(f"study hash: {s.study_hash}")
+    click.echo(f"axes: {len(s.axes)}" + ("" if s.axes else " (the base case only)"))
+    for name, values in s.axes.items():
+        values = list(values)
+        shown = printable(", ".join(str(v) for v in values[:AXES_SHOWN]))
+        more = f", ... ({len(values) - AXES_SHOWN} more)" if len(values) > AXES_SHOWN else ""
+        click.echo(f"  {name} ({len(values)}): {shown}{more}")
+    if s.refine is not None:
+        tol = ", ".join(f"{a} to {t:g}" for a, t in s.refine.tolerance.items())
+        click.echo(f"refine: {', '.join(s.refine.targets)} along {tol}; then up to "
+                   f"{s.refine.max_cases} refinement cases")
+    if s.sensitivity is not None:
+        click.echo(f"sensitivity ({s.sensitivity.method}): {', '.join(s.sensitivity.outputs)} over "
+                   f"{', '.join(s.sensitivity.names)}")
+
+
+@main.command()
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the schema to this file instead of stdout.")
+@global_options
+def schema(out: Path | None) -> None:
+    """Print the JSON Schema of a study file (for editors: validation and completion)."""
+    from ..docgen import schema_text
+
+    text = schema_text()
+    if out is None:
+        click.echo(text, nl=False)
+    else:
+        out.write_text(text, encoding="utf-8")
+        click.echo(str(out))

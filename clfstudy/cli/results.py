@@ -1,0 +1,95 @@
+"""``clfstudy report``, ``rerun`` and ``show``: work on a results directory."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from .base import BadInput, global_options, split_axes, main
+
+
+@main.command()
+@click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--axes", multiple=True, metavar="A,B", help="Axes of the report's figures.")
+@click.option("--format", "formats", multiple=True, metavar="F,G",
+              help="What to write: any of pdf, png, svg, html, comma-separated or repeated "
+                   "[default: pdf,png,html].")
+@click.option("--force", is_flag=True, help="Redraw even if the results and options are unchanged.")
+@global_options
+def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], force: bool) -> None:
+    """(Re)draw the report of RESULTS_DIR from the stored results."""
+    from ..report import build_report
+    from ..report.build import DEFAULT_FORMATS
+    from ..store import ResultsDir, ResultsError, load
+
+    chosen = [f.strip().lower() for v in formats for f in v.split(",") if f.strip()] or DEFAULT_FORMATS
+    try:
+        load(results_dir)
+        ResultsDir(results_dir).check_entries()  # the report is never written through a link
+        paths = build_report(results_dir, axes=split_axes(axes), formats=chosen, force=force)
+    except (ResultsError, ValueError) as exc:
+        message = str(exc)
+        if message.startswith("formats: "):  # the library names its keyword; here it is --format
+            message = "--format: " + message[len("formats: "):]
+        raise BadInput(message) from None
+    ResultsDir(results_dir).record_report(paths)
+    for path in paths:
+        click.echo(str(path))
+
+
+@main.command()
+@click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("case_id")
+@click.option("--dt-out", type=click.FloatRange(min=0, min_open=True), metavar="S",
+              help="Output step of the rerun [s] (t_end must stay a whole number of it).")
+@click.option("--rtol", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True), metavar="R",
+              help="Relative tolerance of the rerun (atol scaled alike).")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
+              help="A new results directory for the rerun [default: in memory, a summary only].")
+@global_options
+def rerun(results_dir: Path, case_id: str, dt_out: float | None, rtol: float | None,
+          out: Path | None) -> None:
+    """Run case CASE_ID of RESULTS_DIR again (e.g. at a finer --dt-out or a tighter --rtol)."""
+    from ..casework import CaseNotFound, rerun_case
+    from ..store import ResultsError
+    from ..study import StudyError
+
+    try:
+        outcome = rerun_case(results_dir, case_id, dt_out=dt_out, rtol=rtol, out=out)
+    except (CaseNotFound, ResultsError, StudyError) as exc:
+        raise BadInput(str(exc)) from None
+    if out is not None:
+        click.echo(outcome.format())
+        sys.exit(outcome.exit_code)
+    for row in outcome.runs:
+        click.echo(f"{row['model']}: {row['status']}, t_final {row['t_final']:.4g} s, "
+                   f"max |e_theta| {row['max_abs_e_theta']:.4g} rad, {len(outcome.trajectories[row['model']])} "
+                   f"samples")
+    if outcome.pair is not None:
+        click.echo("pair: " + ", ".join(f"{k} {outcome.pair.get(k)}" for k in ("bounded", "equivalent",
+                                                                              "adequate")))
+
+
+@main.command()
+@click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("case_id")
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
+              help="The file, .png, .pdf or .svg [default: RESULTS_DIR/report/case-CASE_ID.png].")
+@global_options
+def show(results_dir: Path, case_id: str, out: Path | None) -> None:
+    """Draw the case page of CASE_ID of RESULTS_DIR to a PNG, PDF or SVG file (prints where)."""
+    from ..casework import CaseNotFound, show_case
+    from ..store import ResultsDir, ResultsError
+
+    try:
+        if out is None:
+            ResultsDir(results_dir).check_entries()  # never written through a link
+        path = show_case(results_dir, case_id, out=out)
+    except (CaseNotFound, ResultsError) as exc:
+        raise BadInput(str(exc)) from None
+    except ValueError as exc:  # the suffix of --out (checked before anything is drawn)
+        raise BadInput(f"--{exc}") from None
+    if out is None:
+        ResultsDir(results_dir).record_report([path])
+    click.echo(str(path))

@@ -1,0 +1,235 @@
+"""``clfstudy run``: run a study with a progress view, then draw its report."""
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, echo_json, global_options,
+                   read_study_file, split_axes, main)
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
+              help="Results directory [default: results/<name>/].")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), help="Processes that run cases (loky: this one and N-1 workers) [default: all cores].")
+@click.option("--backend", type=click.Choice(["loky", "dask", "serial"]), default="loky",
+              show_default=True)
+@click.option("--scheduler", metavar="ADDRESS", help="A running dask scheduler (with --backend dask).")
+@click.option("--force", is_flag=True, help="Delete results of another study in --out and start over.")
+@click.option("--no-report", is_flag=True, help="Do not draw the report.")
+@click.option("--axes", multiple=True, metavar="A,B", help="Axes of the report's figures.")
+@click.option("--worker-timeout", type=click.FloatRange(min=0, min_open=True), default=60.0,
+              show_default=True, metavar="SECONDS",
+              help="With dask: give up (exit 3) when the cluster has no worker this long.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (counts, paths, timings, verdicts) on stdout.")
+@global_options
+@click.pass_obj
+def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
+        scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
+        worker_timeout: float, as_json: bool) -> None:
+    """Run every case of STUDY (resuming finished ones), store the results, draw the report."""
+    try:
+        _run(obj, study, out, jobs, backend, scheduler, force, no_report, axes, worker_timeout,
+             as_json)
+    except click.ClickException as exc:
+        if as_json:  # still one JSON object on stdout (the message goes to stderr too)
+            echo_json({"study_file": study, "status": "failed", "exit_code": exc.exit_code,
+                        "error": exc.format_message()})
+        raise
+
+
+PROGRESS_EVERY_FRACTION = 0.1
+"""Without a terminal, a progress line every this fraction of the cases."""
+
+
+class ProgressView:
+    """Draws :class:`clfstudy.runner.Progress` events: a tqdm bar on a terminal, plain lines
+    otherwise (every :data:`PROGRESS_EVERY_FRACTION` of the cases, every batch with ``-v``),
+    nothing with ``-q``."""
+
+    def __init__(self, *, quiet: bool, verbose: bool, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.kind = None if quiet else ("bar" if tty else "lines")
+        self.verbose = verbose
+        self.bar = None
+        self.next_line = 0
+        self.step = 1
+
+    def __call__(self, event) -> None:
+        if self.kind == "bar":
+            self._draw_bar(event)
+        elif self.kind == "lines":
+            self._write_line(event)
+
+    def _draw_bar(self, event) -> None:
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=event.total, initial=event.done, unit="case", desc=event.name,
+                            file=self.stream, dynamic_ncols=True, smoothing=0.1)
+        if self.bar.total != event.total:
+            self.bar.total = event.total
+            self.bar.refresh()
+        self.bar.set_postfix(failed=event.failed, refresh=False)
+        self.bar.update(event.done - self.bar.n)
+
+    def _write_line(self, event) -> None:
+        if event.batch_cases == 0:  # the start, or a refinement round: the step follows the total
+            self.step = max(1, math.ceil(event.total * PROGRESS_EVERY_FRACTION))
+            self.next_line = max(self.next_line, event.done + self.step)
+            return
+        if not (self.verbose or event.done >= self.next_line or event.done == event.total):
+            return
+        while self.next_line <= event.done:
+            self.next_line += self.step
+        rate = (event.done - event.initial) / event.elapsed_s if event.elapsed_s > 0 else math.nan
+        eta = (event.total - event.done) / rate if rate > 0 else math.nan
+        print(f"{event.name}: {event.done}/{event.total} cases "
+              f"({100 * event.done / max(1, event.total):.0f} %), {event.failed} failed runs, "
+              f"{rate:.1f} cases/s, ETA {eta:.0f} s", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _resume_command(study: str, out: Path | None, jobs: int | None, backend: str, scheduler: str | None,
+                    no_report: bool, axes: tuple[str, ...]) -> str:
+    """The ``clfstudy run`` command that resumes an interrupted run (the same options)."""
+    again = ["clfstudy", "run", study] + (["--out", str(out)] if out is not None else [])
+    for flag, value in (("--jobs", jobs), ("--backend", backend if backend != "loky" else None),
+                        ("--scheduler", scheduler)):
+        if value is not None:
+            again += [flag, str(value)]
+    again += ["--no-report"] * no_report + [a for v in axes for a in ("--axes", v)]
+    return shlex.join(again)
+
+
+def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
+         scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
+         worker_timeout: float, as_json: bool) -> None:
+    summary, name = None, None
+    try:
+        the_study = read_study_file(study)
+        name = the_study.name
+        axes_list = split_axes(axes)
+        unknown = [a for a in axes_list or [] if a not in the_study.axes]
+        if unknown:
+            raise BadInput(f"--axes: {unknown} not among the study's axes {list(the_study.axes)}")
+        out = out if out is not None else Path("results") / the_study.name
+        summary, paths, report_s = _run_and_report(obj, the_study, out, jobs=jobs, backend=backend,
+                                                   scheduler=scheduler, force=force,
+                                                   no_report=no_report, axes=axes_list,
+                                                   worker_timeout=worker_timeout, as_json=as_json)
+    except KeyboardInterrupt:  # before the run held its directory, or in the report
+        summary = None
+    if summary is not None and not summary.interrupted:
+        if as_json:
+            echo_json(_run_json(summary, paths, report_s))
+        sys.exit(summary.exit_code)
+    resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes)
+    if summary is not None and not as_json:
+        click.echo(summary.format())
+    # nothing is imported here: the interrupt may have cut an import (numpy's, pyarrow's) short,
+    # and the store is loaded only once the run has started
+    manifest_file = getattr(sys.modules.get("clfstudy.store"), "MANIFEST_FILE", None)
+    if summary is not None or (out is not None and manifest_file is not None
+                               and (out / manifest_file).exists()):
+        click.echo(f"interrupted: the finished batches are kept in {out}; resume with: {resume}",
+                   err=True)
+    else:
+        click.echo(f"interrupted before the run started (nothing written); resume with: {resume}",
+                   err=True)
+    if as_json:
+        payload = (_run_json(summary, [], 0.0, resume=resume) if summary is not None else
+                   {"study": name, "study_file": study, "status": "interrupted",
+                    "exit_code": EXIT_INTERRUPTED, "out_dir": str(out) if out else None,
+                    "resume": resume})
+        echo_json(payload)
+    sys.exit(EXIT_INTERRUPTED)
+
+
+def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backend: str,
+                    scheduler: str | None, force: bool, no_report: bool, axes: list | None,
+                    worker_timeout: float, as_json: bool):
+    """Run the study with a progress view, then draw the report: (summary, report paths,
+    report seconds); an interrupted run returns at once (no report)."""
+    from ..executors import WorkersUnavailable
+    from ..runner import RunOptionError, run_study
+    from ..store import ResultsError
+    from ..study import StudyError
+
+    view = ProgressView(quiet=bool(obj["quiet"]), verbose=bool(obj["verbose"]))
+    try:
+        preload = None
+        if not no_report:  # the plotting libraries are imported while the results are written
+            from ..report.build import preload
+        summary = run_study(the_study, out, jobs=jobs, backend=backend, scheduler=scheduler,
+                            force=force, on_batch=view, worker_timeout=worker_timeout,
+                            preload=preload)
+    except (StudyError, ResultsError, RunOptionError) as exc:
+        raise BadInput(str(exc)) from None
+    except WorkersUnavailable as exc:
+        raise EnvironmentFailure(str(exc)) from None
+    finally:
+        view.close()
+    if summary.interrupted:
+        return summary, [], 0.0
+    if not as_json:
+        click.echo(summary.format())
+    paths: list[Path] = []
+    report_s = 0.0
+    if not no_report:
+        from ..report import build_report
+        from ..store import ResultsDir
+
+        start = time.perf_counter()
+        paths = build_report(out, axes=axes, study=the_study)
+        report_s = time.perf_counter() - start
+        ResultsDir(out).record_report(paths)
+        if not as_json:
+            for path in paths:
+                click.echo(f"  report: {path}")
+    return summary, paths, report_s
+
+
+def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | None = None) -> dict:
+    """What ``run --json`` prints: counts, paths, timings and the verdict summary."""
+    from .. import store
+
+    root = Path(summary.out_dir)
+    verdicts = None
+    pairs = root / store.PAIRS_FILE
+    if pairs.exists() and not summary.interrupted:
+        import pyarrow.parquet as pq
+
+        names = [n for n in ("bounded", "equivalent", "adequate")
+                 if n in pq.read_schema(pairs).names]
+        table = pq.read_table(pairs, columns=names)
+        verdicts = {"pairs": table.num_rows,
+                    **{n: sum(bool(v) for v in table.column(n).to_pylist()) for n in names}}
+    files = {"study": root / store.STUDY_FILE, "manifest": root / store.MANIFEST_FILE,
+             "runs": root / store.RUNS_FILE, "pairs": pairs, "units": root / store.UNITS_FILE,
+             "trajectories": root / store.TRAJECTORIES_DIR, "boundary": root / store.BOUNDARY_FILE,
+             "sensitivity": root / store.SENSITIVITY_FILE}
+    return {
+        "study": summary.name, "status": "interrupted" if summary.interrupted else "complete",
+        "exit_code": summary.exit_code, "out_dir": str(root),
+        "n_cases": summary.n_cases, "n_runs": summary.n_runs, "n_cases_resumed": summary.n_skipped,
+        "counts": dict(summary.counts), "n_failed": summary.n_failed, "verdicts": verdicts,
+        "files": {k: str(v) for k, v in files.items() if v.exists()},
+        "report": [str(p) for p in report_paths],
+        "timings": {"run_s": round(summary.wall_s, 3), "report_s": round(report_s, 3),
+                    **{k: round(v, 3) for k, v in (summary.phases or {}).items()}},
+        "backend": summary.backend, "jobs": summary.jobs, "batch_size": summary.batch_size,
+        **({"resume": resume} if resume else {}),
+    }
