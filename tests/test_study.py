@@ -502,10 +502,10 @@ def test_load_study_with_overrides(tmp_path):
     assert s.name == "o_short" and s.path == str(path)
     assert s.cases[0].tree["simulation"] == {"t_end": 10.0, "dt_out": 0.05, "rtol": 1e-7, "atol": 1e-10,
                                              "method": "auto"}
-    # the stored text is the study that ran: the file, then the overrides
-    assert s.source_text.startswith(path.read_text())
-    assert "# overrides applied by the caller:" in s.source_text
-    assert "t_end: 10.0" in s.source_text.splitlines()[-1]
+    # the stored text is the merged study: parsed again, it is the same study
+    again = parse_study(s.source_text)
+    assert again.study_hash == s.study_hash and again.name == "o_short"
+    assert "simulation={t_end: 10.0} (from overrides)" in s.source_text
     with pytest.raises(StudyError, match=r"simulation\.t_end \(from overrides\): got -1"):
         load_study(path, overrides={"simulation": {"t_end": -1}})
 

@@ -79,7 +79,10 @@ def _loads_or_refuses(text: str) -> None:
             result = parse_study(text, source="drawn.yaml")
         except StudyError as exc:
             message = str(exc)
-            assert message.startswith("drawn.yaml: ") and len(message) < 2000, message
+            # every problem is said (in file order), each in a bounded line
+            assert message.startswith("drawn.yaml: "), message
+            assert exc.messages and all(m.startswith("drawn.yaml: ") and len(m) < 2000
+                                        for m in exc.messages), message
         else:
             assert isinstance(result, Study) and 1 <= len(result.cases) <= CASE_LIMIT
 

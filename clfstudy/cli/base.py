@@ -155,11 +155,11 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
     logger.propagate = False
 
 
-def read_study_file(path: str):
+def read_study_file(path: str, overrides: tuple[str, ...] = ()):
     from ..study import StudyError, load_study
 
     try:
-        return load_study(path)
+        return load_study(path, overrides=list(overrides), overrides_from="the command line")
     except StudyError as exc:
         raise BadInput(str(exc)) from None
 

@@ -15,6 +15,7 @@ from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, echo_json, gl
 
 @main.command()
 @click.argument("study", type=click.Path(dir_okay=False))
+@click.argument("overrides", nargs=-1, metavar="[PATH=VALUE]...")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Results directory [default: results/<name>/].")
 @click.option("--jobs", "-j", type=click.IntRange(min=1), help="Processes that run cases (loky: this one and N-1 workers) [default: all cores].")
@@ -31,10 +32,15 @@ from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, echo_json, gl
               help="Print one JSON object (counts, paths, timings, verdicts) on stdout.")
 @global_options
 @click.pass_obj
-def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
-        scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
+def run(obj: dict, study: str, overrides: tuple[str, ...], out: Path | None, jobs: int | None,
+        backend: str, scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
         worker_timeout: float, as_json: bool) -> None:
-    """Run every case of STUDY (resuming finished ones), store the results, draw the report."""
+    """Run every case of STUDY (resuming finished ones), store the results, draw the report.
+
+    PATH=VALUE overrides the study (VALUE is YAML): a number or mapping sets that input for every
+    case (aircraft.CY_dm=0.5), a list makes its grid axis (engine.thrust=[44748, 45652]).
+    """
+    obj = {**obj, "overrides": overrides}
     try:
         _run(obj, study, out, jobs, backend, scheduler, force, no_report, axes, worker_timeout,
              as_json)
@@ -103,9 +109,9 @@ class ProgressView:
 
 
 def _resume_command(study: str, out: Path | None, jobs: int | None, backend: str, scheduler: str | None,
-                    no_report: bool, axes: tuple[str, ...]) -> str:
+                    no_report: bool, axes: tuple[str, ...], overrides: tuple[str, ...] = ()) -> str:
     """The ``clfstudy run`` command that resumes an interrupted run (the same options)."""
-    again = ["clfstudy", "run", study] + (["--out", str(out)] if out is not None else [])
+    again = ["clfstudy", "run", study, *overrides] + (["--out", str(out)] if out is not None else [])
     for flag, value in (("--jobs", jobs), ("--backend", backend if backend != "loky" else None),
                         ("--scheduler", scheduler)):
         if value is not None:
@@ -119,8 +125,11 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
          worker_timeout: float, as_json: bool) -> None:
     summary, name = None, None
     try:
-        the_study = read_study_file(study)
+        the_study = read_study_file(study, obj.get("overrides", ()))
         name = the_study.name
+        if not obj["quiet"]:
+            for warning in the_study.warnings:
+                click.echo(f"warning: {warning}", err=True)
         axes_list = split_axes(axes)
         unknown = [a for a in axes_list or [] if a not in the_study.axes]
         if unknown:
@@ -136,7 +145,7 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
         if as_json:
             echo_json(_run_json(summary, paths, report_s))
         sys.exit(summary.exit_code)
-    resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes)
+    resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes, obj.get("overrides", ()))
     if summary is not None and not as_json:
         click.echo(summary.format())
     # nothing is imported here: the interrupt may have cut an import (numpy's, pyarrow's) short,

@@ -31,8 +31,13 @@ Modules, each importing only those above it:
 * :mod:`.cases` — :class:`Case`, :class:`Study`, the id rule;
 * :mod:`.axes` — ``grid``, ``zip``, ``sample``, ``seeds``;
 * :mod:`.sections` — the table of top-level sections and their checks;
-* :mod:`.yamlread` — safe reading of a study file;
-* :mod:`.expand` — the entry points: a file, text or mapping -> a :class:`Study`.
+* :mod:`.yamlread` — safe reading of a study file (the YAML 1.2 core schema's scalars);
+* :mod:`.generators` — ``{linspace: [start, stop, num]}`` where a list of numbers goes;
+* :mod:`.failure` — ``engine.failure: {t, fraction}`` and the thrust schedule it makes;
+* :mod:`.overrides` — ``PATH=VALUE`` settings merged into the study before it is checked;
+* :mod:`.notices` — warnings for inputs that do nothing;
+* :mod:`.expand` — the entry points: a file, text or mapping -> a :class:`Study`;
+* :mod:`.views` — the resolved study and the inputs that vary, for people.
 """
 from __future__ import annotations
 
@@ -43,6 +48,12 @@ from .axes import SAMPLE_KEYS, SAMPLE_METHODS, SEEDS_KEYS
 from .cases import REFINE_ROUND, Case, Study, format_bytes, make_case, output_bytes, samples_per_run
 from .casetree import CASE_SCHEMA, LEAVES, SEED_LEAF
 from .expand import check_case, load_study, parse_study, study_from_mapping
+from .failure import FAILURE_DOCS, FAILURE_KEYS
+from .generators import GENERATORS, LINSPACE
+from .notices import FRACTION_LIKE_THRUST
+from .overrides import Override, apply_overrides, overrides_from, parse_override
+from .views import resolved_study, varying_inputs
+from .yamlread import dump_yaml
 from .limits import (BYTES_PER_SAMPLE, ID_HEX_DIGITS, MAX_CASES, MAX_DEPTH, MAX_INTEGER_DIGITS,
                      MAX_NAME_LENGTH, MAX_OUTPUT_BYTES, MAX_SAMPLES_PER_RUN, MAX_STUDY_BYTES,
                      NAME_PATTERN)
@@ -56,5 +67,7 @@ __all__ = [
     "LEAVES", "REFINE_ROUND", "make_case", "format_bytes", "output_bytes", "samples_per_run",
     "describe", "is_int", "real", "BYTES_PER_SAMPLE", "ID_HEX_DIGITS", "MAX_CASES", "MAX_DEPTH",
     "MAX_INTEGER_DIGITS", "MAX_NAME_LENGTH", "MAX_OUTPUT_BYTES", "MAX_SAMPLES_PER_RUN",
-    "MAX_STUDY_BYTES", "NAME_PATTERN",
+    "MAX_STUDY_BYTES", "NAME_PATTERN", "FAILURE_DOCS", "FAILURE_KEYS", "GENERATORS", "LINSPACE",
+    "FRACTION_LIKE_THRUST", "Override", "apply_overrides", "overrides_from", "parse_override",
+    "resolved_study", "varying_inputs", "dump_yaml",
 ]

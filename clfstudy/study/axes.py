@@ -7,13 +7,16 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from clfstudy.aircraft import ENGINE_ALTERNATIVES, merge_case
+from clfstudy.aircraft import ENGINE_ALTERNATIVES, flat_group, merge_case
 
-from .casetree import SEED_LEAF, check_axis_value, check_leaf, check_path
+from .casetree import CASE_SCHEMA, SEED_LEAF, check_axis_value, check_leaf, check_path, plain
 from . import limits
 from .cases import canonical
 from .messages import Context, describe, fmt_path, is_int
+from .failure import FAILURE, FAILURE_LEAVES, failure_count, failure_lists
+from .generators import expand_numbers, generated_length, is_generator
 from .sensitivity_block import check_design_size, design
+from .yamlread import flow_yaml
 
 __all__ = ["SAMPLE_METHODS", "SAMPLE_KEYS", "SEEDS_KEYS", "Axis", "grid_axes", "zip_axis", "sample_axis",
            "seeds_axis", "count_cases", "check_list", "claim"]
@@ -35,7 +38,8 @@ def _conflict(a: tuple[str, str | None], b: tuple[str, str | None]) -> bool:
         return False
     if a[1] is None or b[1] is None or a[1] == b[1]:
         return True
-    return a[0] == "engine" and {a[1], b[1]} == set(ENGINE_ALTERNATIVES)
+    return a[0] == "engine" and ({a[1], b[1]} == set(ENGINE_ALTERNATIVES)
+                                 or ("schedule" in (a[1], b[1]) and bool({a[1], b[1]} & set(FAILURE_LEAVES))))
 
 
 @dataclass(frozen=True)
@@ -70,18 +74,50 @@ def grid_axes(ctx: Context, grid: Any, claimed: list) -> tuple[list[Axis], dict]
     if not isinstance(grid, Mapping):
         ctx.fail(("grid",), f"expected a mapping of dotted path -> list of values, got {describe(grid)}; "
                             f"write e.g. grid: {{aircraft.mass: [9207, 9300, 9393]}}")
-    axes, shown = [], {}
+    axes: list[Axis] = []
+    shown: dict = {}
     for key, raw in grid.items():
-        ypath = ("grid", key)
-        target = check_path(ctx, ypath, key)
-        claim(ctx, ypath, target, claimed)
-        items = check_list(ctx, ypath, raw, key)
-        values = [check_axis_value(ctx, ypath + (i,), target, v) for i, v in enumerate(items)]
-        _no_repeats(ctx, ypath, [canonical(_resolved_axis_value(target, v)) for v in values])
-        axes.append(Axis([[(target, _resolved_axis_value(target, v), ypath + (i,))]
-                           for i, v in enumerate(values)]))
-        shown[key] = values
+        ctx.check(_grid_axis, ctx, key, raw, claimed, axes, shown)
     return axes, shown
+
+
+def _grid_axis(ctx: Context, key: Any, raw: Any, claimed: list, axes: list, shown: dict) -> None:
+    """One entry of ``grid``: its axis (or axes, for ``engine.failure``) appended to ``axes``."""
+    ypath = ("grid", key)
+    if key == f"engine.{FAILURE}":
+        _failure_axes(ctx, ypath, raw, claimed, axes, shown)
+        return
+    if isinstance(key, str) and "." not in key and isinstance(raw, Mapping) and key in CASE_SCHEMA \
+            and not is_generator(raw):
+        _nested_grid(ctx, ypath, key, raw)
+    target = check_path(ctx, ypath, key)
+    claim(ctx, ypath, target, claimed)
+    items = check_list(ctx, ypath, expand_numbers(ctx, ypath, raw), key)
+    values = [ctx.check(check_axis_value, ctx, ypath + (i,), target, v) for i, v in enumerate(items)]
+    if any(v is None for v in values):  # a value failed its check (kept): no axis to build
+        return
+    _no_repeats(ctx, ypath, [canonical(_resolved_axis_value(target, v)) for v in values])
+    axes.append(Axis([[(target, _resolved_axis_value(target, v), ypath + (i,))]
+                      for i, v in enumerate(values)]))
+    shown[key] = values
+
+
+def _nested_grid(ctx: Context, ypath: tuple, group: str, raw: Mapping) -> None:
+    """Fail for ``grid: {aircraft: {mass: [...]}}`` with the dotted paths it meant."""
+    meant = [f"{group}.{sub}: {flow_yaml(plain(value))}" for sub, value in flat_group(group, raw).items()]
+    ctx.fail(ypath, f"a grid key is the dotted path of the input that varies, not a group of them; "
+                    f"write grid: {{{', '.join(meant) or group + '.<key>: [...]'}}}")
+
+
+def _failure_axes(ctx: Context, ypath: tuple, raw: Any, claimed: list, axes: list, shown: dict) -> None:
+    """``engine.failure: {t: [...], fraction: [...]}``: an axis per listed key (a number: fixed)."""
+    for key, values, listed in failure_lists(ctx, ypath, raw):
+        target = ("engine", f"{FAILURE}.{key}")
+        claim(ctx, ypath, target, claimed)
+        kpath = ypath + (key,)
+        axes.append(Axis([[(target, v, kpath + ((i,) if listed else ()))] for i, v in enumerate(values)]))
+        if listed:
+            shown[f"engine.{FAILURE}.{key}"] = values
 
 
 def claim(ctx: Context, ypath: tuple, target: tuple, claimed: list) -> None:
@@ -108,9 +144,12 @@ def zip_axis(ctx: Context, zipped: Any, claimed: list) -> tuple[list[Axis], dict
     columns, first = {}, None
     for key, raw in zipped.items():
         ypath = ("zip", key)
+        if key == f"engine.{FAILURE}":
+            ctx.fail(ypath, f"engine.failure is a grid of its own (t x fraction); put it under grid: "
+                            f"grid: {{engine.failure: {{t: [8, 16], fraction: [0.75, 0.5]}}}}")
         target = check_path(ctx, ypath, key)
         claim(ctx, ypath, target, claimed)
-        items = check_list(ctx, ypath, raw, key)
+        items = check_list(ctx, ypath, expand_numbers(ctx, ypath, raw), key)
         if first is None:
             first = (key, len(items))
         elif len(items) != first[1]:
@@ -178,6 +217,7 @@ def sample_axis(ctx: Context, sample: Any, claimed: list) -> tuple[list[Axis], d
         kpath = rpath + (key,)
         target = check_path(ctx, kpath, key, leaf_only=True)
         claim(ctx, kpath, target, claimed)
+        bounds = expand_numbers(ctx, kpath, bounds)
         if not isinstance(bounds, (list, tuple)) or len(bounds) != 2:
             ctx.fail(kpath, f"expected [low, high], got {describe(bounds)}; write e.g. [9200, 9400]")
         lo, hi = (check_leaf(ctx, kpath + (i,), *target, b, numbers_only=True) for i, b in enumerate(bounds))
@@ -238,10 +278,13 @@ def count_cases(ctx: Context, data: Mapping) -> int:
     """
     factors: list[int] = []
     grid, zipped, sample = data.get("grid"), data.get("zip"), data.get("sample")
+    def length(value: Any) -> int:
+        return len(value) if isinstance(value, (list, tuple)) else generated_length(value) or 0
+
     if isinstance(grid, Mapping):
-        factors += [len(v) for v in grid.values() if isinstance(v, (list, tuple))]
+        factors += [failure_count(v) if k == f"engine.{FAILURE}" else length(v) for k, v in grid.items()]
     if isinstance(zipped, Mapping):
-        factors += [len(v) for v in zipped.values() if isinstance(v, (list, tuple))][:1]
+        factors += [length(v) for v in zipped.values() if length(v)][:1]
     if isinstance(sample, Mapping) and is_int(sample.get("n")) and sample["n"] > 0:
         if sample["n"] > limits.MAX_CASES:
             ctx.fail(("sample", "n"), f"{describe(sample['n'])} points is more than the {limits.MAX_CASES} "

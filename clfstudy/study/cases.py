@@ -77,7 +77,7 @@ class Study:
     name, description : str
         From the study file; ``name`` matches ``[A-Za-z0-9_-]+``.
     source_text : str
-        The YAML as given.
+        The YAML as given; with overrides, the merged study as YAML (what ``study.yaml`` stores).
     path : str or None
         The file it came from, if any.
     cases : tuple of Case
@@ -106,6 +106,10 @@ class Study:
     adequacy : bool
         ``adequacy.enabled``: False runs the models without the adequacy metrics (no
         ``pairs.parquet``).
+    warnings : tuple of str
+        Inputs that do nothing (a thrust step or a gust at or after ``t_end``, turbulence seeds
+        without turbulence, a thrust step below 1 % of the initial thrust), one line each in
+        file order; the study runs as it is (the CLI prints them, the library does not).
     """
 
     name: str
@@ -121,6 +125,7 @@ class Study:
     adequacy: bool = True
     refine: Any = None
     sensitivity: Any = None
+    warnings: tuple[str, ...] = ()
 
     def __hash__(self) -> int:
         return hash(self.study_hash)

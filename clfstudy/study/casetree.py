@@ -16,6 +16,7 @@ from clfstudy.aircraft import ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat
 from clfstudy.leaves import RULES, Leaf, group_table, nested_table
 from clfstudy.wind import WindError, turbulence_settings
 
+from .failure import FAILURE, check_failure, has_failure
 from .limits import MAX_SAMPLES_PER_RUN, WHOLE_RATIO_RTOL
 from .messages import Context, describe, is_real, real
 
@@ -127,21 +128,32 @@ def check_group(ctx: Context, path: tuple, group: str, value: Any) -> dict:
         first = next(iter(NOMINAL_CASE[group]))
         ctx.fail(path, f"expected a mapping of {group} keys, got {describe(value)}; "
                        f"write e.g. {{{first}: {_example(group, first)}}}")
-    allowed = tuple(CASE_SCHEMA[group])
-    out = {}
+    allowed = tuple(CASE_SCHEMA[group]) + ((FAILURE,) if group == "engine" else ())
+    out: dict = {}
     for key, item in flat_group(group, value).items():
-        where = path + tuple(str(key).split("."))
-        if key in SUBGROUPS.get(group, ()):
-            first = next(k for k in allowed if k.startswith(f"{key}."))
-            ctx.fail(where, f"{group}.{key} is a group of keys, got {describe(item)}; write e.g. "
-                            f"{key}: {{{first.split('.', 1)[1]}: {_example(group, first)}}}")
-        if key not in CASE_SCHEMA[group]:
-            not_a_belief(ctx, where, group, key)
-            ctx.unknown(where, key, allowed)
-        out[key] = check_leaf(ctx, where, group, key, item)
+        ctx.check(_check_key, ctx, path, group, key, item, allowed, out)
     if group == "engine" and all(k in out for k in ENGINE_ALTERNATIVES):
         ctx.fail(path, "give either engine.thrust or engine.schedule, not both; remove one of them")
+    if group == "engine" and "schedule" in out and has_failure(out):
+        ctx.fail(path + (FAILURE,), "engine.failure makes the thrust schedule, so it cannot go beside "
+                                    "engine.schedule; remove one of them")
     return out
+
+
+def _check_key(ctx: Context, path: tuple, group: str, key: Any, item: Any, allowed: tuple, out: dict) -> None:
+    """Check one key of a group mapping and put its value (or values) into ``out``."""
+    where = path + tuple(str(key).split("."))
+    if group == "engine" and key == FAILURE:
+        out.update(check_failure(ctx, where, item))
+        return
+    if key in SUBGROUPS.get(group, ()):
+        first = next(k for k in allowed if k.startswith(f"{key}."))
+        ctx.fail(where, f"{group}.{key} is a group of keys, got {describe(item)}; write e.g. "
+                        f"{key}: {{{first.split('.', 1)[1]}: {_example(group, first)}}}")
+    if key not in CASE_SCHEMA[group]:
+        not_a_belief(ctx, where, group, key)
+        ctx.unknown(where, key, allowed)
+    out[key] = check_leaf(ctx, where, group, key, item)
 
 
 def not_a_belief(ctx: Context, path: tuple, group: str, key: str) -> None:
@@ -159,8 +171,9 @@ def check_tree(ctx: Context, path: tuple, value: Any) -> dict:
     out = {}
     for group, sub in value.items():
         if group not in CASE_SCHEMA:
-            ctx.unknown(path + (group,), group, tuple(CASE_SCHEMA), what="group")
-        out[group] = check_group(ctx, path + (group,), group, sub)
+            ctx.check(ctx.unknown, path + (group,), group, tuple(CASE_SCHEMA), what="group")
+            continue
+        out[group] = ctx.check(check_group, ctx, path + (group,), group, sub, default={})
     return out
 
 

@@ -5,9 +5,8 @@ import itertools
 import math
 from typing import Any, Mapping
 
-import yaml
-
 from clfstudy.aircraft import NOMINAL_CASE, merge_case
+from clfstudy.trajectory import MODELS
 
 from .axes import Axis, count_cases, grid_axes, sample_axis, seeds_axis, zip_axis
 from .cases import (REFINE_ROUND, Case, Study, canonical, flatten_inputs, format_bytes, output_bytes,
@@ -19,7 +18,11 @@ from .messages import Context, StudyError, describe, fmt_path
 from .refine_block import check_refine
 from .sections import TOP_LEVEL_KEYS, check_adequacy, check_models, check_name, top_level_message
 from .sensitivity_block import check_sensitivity
-from .yamlread import deep_merge, load_yaml, read_study_file
+from .failure import FAILURE_LEAVES, has_failure, resolve_failure
+from .notices import Notices, failure_values
+from .overrides import PYTHON, apply_overrides, merged_text
+from .overrides import overrides_from as overrides_from_value
+from .yamlread import dump_yaml, load_yaml, read_study_file
 
 __all__ = ["study_from_mapping", "check_case", "parse_study", "load_study", "build"]
 
@@ -74,8 +77,10 @@ def check_case(case: Mapping[str, Any] | None, *, source: str = "case") -> dict:
     """
     ctx = Context(source)
     given = check_tree(ctx, (), {} if case is None else case)
+    ctx.raise_problems()
     tree = floatify(merge_case(given))
-    origins = {f"{g}.{k}": (g, k) for g, sub in given.items() for k in sub}
+    tree["engine"] = resolve_failure(tree["engine"])
+    origins = {f"{g}.{k}": (g, *k.split(".")) for g, sub in given.items() for k in sub}
     check_case_tree(ctx, 0, tree, origins)
     return tree
 
@@ -103,18 +108,24 @@ def parse_study(text: str, *, source: str = "<string>") -> Study:
     return build(data, Context(source, lines), source_text=text, path=None)
 
 
-def load_study(path, *, overrides: dict | None = None) -> Study:
+def load_study(path, *, overrides=None, overrides_from: str = PYTHON) -> Study:
     """Read, validate and expand a study file.
 
     Parameters
     ----------
     path : str or os.PathLike
         The YAML study file.
-    overrides : mapping, optional
-        Merged over the file's top-level mapping before validation: a mapping
-        merges key by key (recursively), anything else replaces, e.g.
-        ``{"simulation": {"t_end": 10.0}}`` or ``{"name": "robust_short"}``.
-        Errors in overridden entries say ``(from overrides)``.
+    overrides : mapping or sequence of str, optional
+        Settings applied to the file's study before it is checked, by the rules of
+        :mod:`clfstudy.study.overrides` (those of ``clfstudy run STUDY PATH=VALUE``): a mapping of
+        dotted path -> value (``{"aircraft.CY_dm": 0.5}``, ``{"engine.thrust": [44748, 45652]}``,
+        ``{"simulation": {"t_end": 10.0}}``, ``{"models": ["full"]}``), or ``"PATH=VALUE"`` texts
+        (VALUE read as YAML).  A number, word or mapping sets the input for every case and
+        removes the axes over it; a list makes or replaces its grid axis.  The study's
+        :attr:`Study.source_text` is then the merged study (what ``study.yaml`` stores).
+    overrides_from : str, optional
+        How messages name the origin of the overrides (``"overrides"``; the CLI says
+        ``"the command line"``).
 
     Returns
     -------
@@ -123,77 +134,44 @@ def load_study(path, *, overrides: dict | None = None) -> Study:
     Raises
     ------
     StudyError
-        When the file is missing or unreadable, is not UTF-8 YAML, or the study is invalid.
+        When the file is missing or unreadable, is not UTF-8 YAML, or the study is invalid (every
+        problem found, in file order; a problem of an override names it).
     """
     source = str(path)
     text = read_study_file(path, source)
     data, lines = load_yaml(text, source)
-    overridden: set = set()
+    labels: dict = {}
     if overrides:
+        items = overrides_from_value(overrides, origin=overrides_from)
         if not isinstance(data, Mapping):
             Context(source).fail((), top_level_message(data))
-        if not isinstance(overrides, Mapping):
-            raise StudyError(f"{source}: overrides must be a mapping, got {describe(overrides)}")
-        data = deep_merge(data, overrides, (), overridden)
-        # the stored study must be the one that ran: the file text, then what overrode it
-        text = text.rstrip("\n") + "\n# overrides applied by the caller:\n# " + \
-            yaml.safe_dump(overrides, default_flow_style=True, sort_keys=False).strip() + "\n"
-    return build(data, Context(source, lines, overridden), source_text=text, path=source)
+        data, labels = apply_overrides(data, items)
+        text = merged_text(data, source, items)  # the stored study is the one that ran
+    return build(data, Context(source, lines, labels), source_text=text, path=source)
 
 
 # ---------------------------------------------------------------- building
 def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Study:
-    """Validate a parsed study mapping and expand it to its cases (the work of every entry point)."""
+    """Validate a parsed study mapping and expand it to its cases (the work of every entry point).
+
+    Every problem of the mapping is collected and raised at once, in file order (one
+    :class:`StudyError`); the checks of the expanded cases follow when there is none.
+    """
     if not isinstance(data, Mapping):
         ctx.fail((), top_level_message(data))
-    for key in data:
-        if key not in TOP_LEVEL_KEYS:
-            if key in NOMINAL_CASE:  # a case group at the top level: it belongs under base
-                ctx.fail((key,), f"{key!r} is a case group, not a study key; put it under base "
-                                 f"(base: {{{key}: {{...}}}}) or vary it in grid (grid: {{{key}.<key>: "
-                                 f"[...]}}). Study keys: {', '.join(TOP_LEVEL_KEYS)}")
-            ctx.unknown((key,), key, TOP_LEVEL_KEYS)
-    name = check_name(ctx, data)
-    description = data.get("description")
-    if description is None:
-        description = ""
-    if not isinstance(description, str):
-        ctx.fail(("description",), f"expected text, got {describe(description)}; write e.g. "
-                                   f"description: \"mass robustness\"")
-    models = check_models(ctx, data.get("models"))
-    tolerances, channels, adequacy = check_adequacy(ctx, data.get("adequacy"))
-
-    base = check_tree(ctx, ("base",), data.get("base") or {})
-    base_tree = merge_case(base)
-    origins = {f"{g}.{k}": ("base", g, k) for g, sub in base.items() for k in sub}
-    simulation = data.get("simulation")
-    if simulation is not None:
-        sim = check_group(ctx, ("simulation",), "simulation", simulation)
-        base_tree = merge_case({"simulation": sim}, base=base_tree)
-        origins.update({f"simulation.{k}": ("simulation", k) for k in sim})
-
-    count_cases(ctx, data)  # before any value of an axis is validated or expanded
-    claimed: list = []
-    axes: list[Axis] = []
-    shown: dict = {}
-    for section in (grid_axes(ctx, data.get("grid"), claimed), zip_axis(ctx, data.get("zip"), claimed),
-                    sample_axis(ctx, data.get("sample"), claimed), seeds_axis(ctx, data.get("seeds"), claimed)):
-        axes.extend(section[0])
-        shown.update(section[1])
-
-    refine_spec = sensitivity_spec = None
-    if data.get("refine") is not None:
-        refine_spec = check_refine(ctx, data["refine"], grid=data.get("grid"), shown=shown,
-                                   models=models, pairs=adequacy)
-    if data.get("sensitivity") is not None:
-        sensitivity_spec = check_sensitivity(ctx, data["sensitivity"], sample=data.get("sample"),
-                                             others=bool(data.get("grid") or data.get("zip")),
-                                             models=models, pairs=adequacy)
+    try:
+        parts = _check_sections(data, ctx)
+    except StudyError as exc:  # a check that stops the others: kept with those found before it
+        ctx.keep(exc)
+    ctx.raise_problems()
+    (name, description, models, tolerances, channels, adequacy, base_tree, origins, axes, shown,
+     refine_spec, sensitivity_spec, failure) = parts
     n_cases = math.prod(len(axis.values) for axis in axes)
     if n_cases > limits.MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {limits.MAX_CASES}; "
                      f"reduce the axes or sample.n")
     cases, seen = [], {}
+    notes = Notices(ctx)
     for index, combo in enumerate(itertools.product(*(axis.values for axis in axes))):
         assignments = [a for value in combo for a in value]
         tree, case_origins = _resolve(base_tree, origins, assignments)
@@ -208,6 +186,9 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
         inputs = flatten_inputs(tree)
         if refine_spec is not None:
             inputs[REFINE_ROUND] = 0  # a grid case
+        if failure:  # the failure's own values beside the schedule they made (axes of the report)
+            inputs.update({f"engine.{k}": v for k, v in failure_values(assignments, base_tree).items()})
+        notes.case(tree, case_origins)
         cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=inputs), assignments))
 
     case_list = tuple(case for case, _ in cases)
@@ -225,12 +206,83 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
         identity["sensitivity"] = sensitivity_spec.as_dict()
     study_hash = short_hash(identity)
     if not source_text:
-        source_text = yaml.safe_dump(plain(data), sort_keys=False)
+        source_text = dump_yaml(plain(data))
     return Study(name=name, description=description, source_text=source_text, path=path,
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
                  channels=channels, study_hash=study_hash, adequacy=adequacy,
                  refine=refine_spec,
-                 sensitivity=sensitivity_spec)
+                 sensitivity=sensitivity_spec, warnings=notes.warnings(data))
+
+
+def _check_sections(data: Mapping, ctx: Context) -> tuple:
+    """The checks of every section of a study mapping, each problem kept and the next check run."""
+    for key in data:
+        if key not in TOP_LEVEL_KEYS:
+            ctx.check(_unknown_section, ctx, key)
+    name = ctx.check(check_name, ctx, data, default="")
+    description = data.get("description")
+    if description is None:
+        description = ""
+    if not isinstance(description, str):
+        ctx.check(ctx.fail, ("description",), f"expected text, got {describe(description)}; write e.g. "
+                                              f"description: \"mass robustness\"")
+    models = ctx.check(check_models, ctx, data.get("models"), default=tuple(MODELS))
+    tolerances, channels, adequacy = ctx.check(check_adequacy, ctx, data.get("adequacy"),
+                                               default=({}, (), True))
+
+    base = ctx.check(check_tree, ctx, ("base",), data.get("base") or {}, default={})
+    base_tree = merge_case(base)
+    origins = {f"{g}.{k}": ("base", g, *k.split(".")) for g, sub in base.items() for k in sub}
+    simulation = data.get("simulation")
+    if simulation is not None:
+        sim = ctx.check(check_group, ctx, ("simulation",), "simulation", simulation, default={})
+        base_tree = merge_case({"simulation": sim}, base=base_tree)
+        origins.update({f"simulation.{k}": ("simulation", k) for k in sim})
+
+    count_cases(ctx, data)  # before any value of an axis is validated or expanded
+    claimed: list = []
+    axes: list[Axis] = []
+    shown: dict = {}
+    for section, check in (("grid", grid_axes), ("zip", zip_axis), ("sample", sample_axis),
+                           ("seeds", seeds_axis)):
+        found = ctx.check(check, ctx, data.get(section), claimed, default=([], {}))
+        axes.extend(found[0])
+        shown.update(found[1])
+    failure = has_failure(base_tree["engine"]) or any(t[1] in FAILURE_LEAVES for t, _ in claimed
+                                                      if t[0] == "engine")
+    ctx.check(_failure_beside_schedule, ctx, base_tree, origins, claimed)
+
+    refine_spec = sensitivity_spec = None
+    if data.get("refine") is not None:
+        refine_spec = ctx.check(check_refine, ctx, data["refine"], grid=data.get("grid"), shown=shown,
+                                models=models, pairs=adequacy)
+    if data.get("sensitivity") is not None:
+        sensitivity_spec = ctx.check(check_sensitivity, ctx, data["sensitivity"], sample=data.get("sample"),
+                                     others=bool(data.get("grid") or data.get("zip")),
+                                     models=models, pairs=adequacy)
+    return (name, description, models, tolerances, channels, adequacy, base_tree, origins, axes, shown,
+            refine_spec, sensitivity_spec, failure)
+
+
+def _unknown_section(ctx: Context, key: Any) -> None:
+    if key in NOMINAL_CASE:  # a case group at the top level: it belongs under base
+        ctx.fail((key,), f"{key!r} is a case group, not a study key; put it under base "
+                         f"(base: {{{key}: {{...}}}}) or vary it in grid (grid: {{{key}.<key>: "
+                         f"[...]}}). Study keys: {', '.join(TOP_LEVEL_KEYS)}")
+    ctx.unknown((key,), key, TOP_LEVEL_KEYS)
+
+
+def _failure_beside_schedule(ctx: Context, base_tree: dict, origins: dict, claimed: list) -> None:
+    """Refuse ``engine.failure`` beside an explicit ``engine.schedule`` (in ``base`` or on an axis)."""
+    failures = [where for t, where in claimed if t[0] == "engine" and t[1] in FAILURE_LEAVES]
+    schedules = [where for t, where in claimed if t == ("engine", "schedule")]
+    if has_failure(base_tree["engine"]):
+        failures.append(origins.get("engine.failure.t", ("base", "engine", "failure"))[:3])
+    if "schedule" in base_tree["engine"]:
+        schedules.append(origins.get("engine.schedule", ("base", "engine", "schedule")))
+    if failures and schedules:
+        ctx.fail(failures[0], f"engine.failure makes the thrust schedule of every case, so it cannot go "
+                              f"beside engine.schedule ({fmt_path(schedules[0])}); remove one of them")
 
 
 def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, dict]:
@@ -247,7 +299,13 @@ def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, d
             partial.setdefault(group, {})[key] = value
             case_origins[f"{group}.{key}"] = where
     tree = merge_case(partial, base={**base_tree, **replaced}, deep=False)
-    return floatify(tree), case_origins  # (floatify copies every container)
+    tree = floatify(tree)  # (floatify copies every container)
+    if has_failure(tree["engine"]):
+        tree["engine"] = resolve_failure(tree["engine"])
+        where = case_origins.get("engine.failure.t") or case_origins.get("engine.failure.fraction")
+        if where is not None:
+            case_origins["engine.schedule"] = where
+    return tree, case_origins
 
 
 def _differences(first: list, second: list) -> str:

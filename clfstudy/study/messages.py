@@ -5,17 +5,13 @@ import difflib
 import math
 import numbers
 import reprlib
-from typing import Any, Mapping, NoReturn
+from typing import Any, Callable, Mapping, NoReturn
 
 import numpy as np
 
 from .limits import MAX_INTEGER_DIGITS
 
 __all__ = ["StudyError", "Context", "fmt_path", "describe", "is_real", "is_int", "real"]
-
-
-class StudyError(ValueError):
-    """A study that cannot be run: the message names the YAML path and the fix."""
 
 
 def fmt_path(path: tuple) -> str:
@@ -60,20 +56,75 @@ def describe(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
-class Context:
-    """Where a study came from: prefixes messages and maps paths to lines."""
+class StudyError(ValueError):
+    """A study that cannot be run: the message names the YAML path and the fix.
 
-    def __init__(self, source: str, lines: dict | None = None, overridden: set | None = None):
+    Attributes
+    ----------
+    messages : tuple of str
+        Every problem found, in file order (one line each); the message is the one problem,
+        or a count followed by them all.
+    """
+
+    def __init__(self, message: str, *, messages: tuple[str, ...] | None = None):
+        super().__init__(message)
+        self.messages = tuple(messages) if messages else (message,)
+
+
+class _Problem(StudyError):
+    """One problem found by :meth:`Context.fail`, with the line it is at (0: none known)."""
+
+    def __init__(self, message: str, line: int):
+        super().__init__(message)
+        self.line = line
+
+
+class Context:
+    """Where a study came from: prefixes messages, maps paths to lines, and collects problems.
+
+    Parameters
+    ----------
+    source : str
+        Prefix of every message (a file name).
+    lines : dict, optional
+        ``{path tuple: line}`` of the YAML document.
+    overridden : mapping, optional
+        ``{path tuple: label}`` of the paths an override set: a message about such a path (or
+        below it) names the override (e.g. ``aircraft.CY_dm=x (from the command line)``)
+        instead of a line.
+    """
+
+    def __init__(self, source: str, lines: dict | None = None, overridden: Mapping | None = None):
         self.source = source
         self.lines = lines or {}
-        self.overridden = overridden or set()
+        self.overridden = dict(overridden or {})
+        self.problems: list[_Problem] = []
+
+    def _override(self, path: tuple) -> tuple[tuple, str] | None:
+        for cut in range(len(path), 0, -1):
+            if path[:cut] in self.overridden:
+                return path[:cut], self.overridden[path[:cut]]
+        return None
+
+    def line(self, path: tuple) -> int:
+        """The line of ``path`` (or of the nearest path above it); 0 when none is known,
+        -1 when an override set it."""
+        if self._override(path) is not None:
+            return -1
+        for cut in range(len(path), 0, -1):
+            if path[:cut] in self.lines:
+                return self.lines[path[:cut]]
+        return 0
 
     def where(self, path: tuple) -> str:
-        """The message prefix of ``path``: the path, with its line or ``(from overrides)``."""
+        """The message prefix of ``path``: the path, with its line or the override that set it."""
         if not path:
             return ""
-        if any(path[:len(p)] == p for p in self.overridden):
-            return f"{fmt_path(path)} (from overrides): "
+        found = self._override(path)
+        if found is not None:
+            top, label = found
+            rest = fmt_path(path[len(top):]) if len(path) > len(top) else ""
+            return f"{label}{', at ' + rest if rest else ''}: "
         for cut in range(len(path), 0, -1):
             if path[:cut] in self.lines:
                 return f"{fmt_path(path)} (line {self.lines[path[:cut]]}): "
@@ -81,13 +132,42 @@ class Context:
 
     def fail(self, path: tuple, message: str) -> NoReturn:
         """Raise :class:`StudyError` for ``path`` with ``message``."""
-        raise StudyError(f"{self.source}: {self.where(path)}{message}")
+        raise _Problem(f"{self.source}: {self.where(path)}{message}", self.line(path))
 
     def unknown(self, path: tuple, key: Any, allowed: tuple | list, what: str = "key") -> NoReturn:
         """Fail for an unknown ``key``, naming the nearest allowed one and every allowed one."""
         near = difflib.get_close_matches(str(key), list(allowed), n=1)
         hint = f"did you mean {near[0]!r}? " if near else ""
         self.fail(path, f"unknown {what} {key!r}; {hint}Allowed: {', '.join(allowed)}")
+
+    def check(self, check: Callable[..., Any], *args: Any, default: Any = None, **kwargs: Any) -> Any:
+        """``check(*args, **kwargs)``; a problem it raises is kept (:meth:`raise_problems`)
+        and ``default`` returned instead, so that the checks after it still run."""
+        try:
+            return check(*args, **kwargs)
+        except _Problem as exc:
+            self.problems.append(exc)
+            return default
+
+    def keep(self, exc: StudyError) -> None:
+        """Keep a problem raised outside :meth:`check`."""
+        self.problems.append(exc if isinstance(exc, _Problem) else _Problem(str(exc), 0))
+
+    def raise_problems(self) -> None:
+        """Raise one :class:`StudyError` with every problem kept so far, in file order
+        (the overrides first); nothing when there is none."""
+        if not self.problems:
+            return
+        seen, ordered = set(), []
+        for exc in sorted(self.problems, key=lambda e: e.line):  # stable: same line, found order
+            if str(exc) not in seen:
+                seen.add(str(exc))
+                ordered.append(str(exc))
+        self.problems.clear()
+        if len(ordered) == 1:
+            raise StudyError(ordered[0])
+        raise StudyError(f"{self.source}: {len(ordered)} problems, in file order:\n" + "\n".join(ordered),
+                         messages=tuple(ordered))
 
 
 def is_real(value: Any) -> bool:

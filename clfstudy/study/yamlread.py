@@ -13,7 +13,7 @@ from . import limits
 from .limits import MAX_DEPTH, MAX_INTEGER_DIGITS, MAX_STUDY_BYTES
 from .messages import StudyError, describe, fmt_path
 
-__all__ = ["read_study_file", "load_yaml", "deep_merge"]
+__all__ = ["read_study_file", "load_yaml", "deep_merge", "dump_yaml", "flow_yaml", "read_value"]
 
 _FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
                (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
@@ -73,14 +73,71 @@ _BaseLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when pres
 
 
 class _StudyLoader(_BaseLoader):
-    """The safe loader, also reading ``1e-7`` (no dot) as a float, as YAML 1.2 does."""
+    """The safe loader with the YAML 1.2 core schema's plain scalars: ``1e-7`` is a float,
+    ``010`` is ten, ``0o17`` octal; ``yes``, ``on``, ``1_000`` and ``1:30`` are text."""
 
 
-_StudyLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-_StudyLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
+_CORE_SCHEMA = (  # YAML 1.2.2, section 10.3.2 (the core schema's tag resolution)
+    ("tag:yaml.org,2002:bool", r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
+    ("tag:yaml.org,2002:int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$", "-+0123456789"),
+    ("tag:yaml.org,2002:float", r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+                                r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$", "-+.0123456789"),
+)
+_REPLACED = {tag for tag, _, _ in _CORE_SCHEMA}
+_StudyLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag not in _REPLACED]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+for _tag, _pattern, _first in _CORE_SCHEMA:
+    _StudyLoader.add_implicit_resolver(_tag, re.compile(_pattern), list(_first))
+
+
+def _construct_int(loader, node) -> int:
+    """A YAML 1.2 integer: decimal (leading zeros included), ``0o`` octal or ``0x`` hex."""
+    text = loader.construct_scalar(node)
+    body = text.lstrip("+-")
+    sign = -1 if text.startswith("-") else 1
+    try:
+        if body[:2] in ("0o", "0x"):
+            return sign * int(body[2:], 8 if body[1] == "o" else 16)
+        return sign * int(body, 10)
+    except ValueError:  # an explicit !!int of another form: PyYAML's reading
+        return yaml.constructor.SafeConstructor.construct_yaml_int(loader, node)
+
+
+_StudyLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+
+
+class _StudyDumper(yaml.SafeDumper):
+    """The safe dumper, quoting exactly the text that :class:`_StudyLoader` would not read as text."""
+
+
+_StudyDumper.yaml_implicit_resolvers = {k: list(v) for k, v in _StudyLoader.yaml_implicit_resolvers.items()}
+
+
+def dump_yaml(data: Any) -> str:
+    """``data`` as YAML that the study reader reads back to equal values (lists of scalars on one line)."""
+    return yaml.dump(data, Dumper=_StudyDumper, sort_keys=False, default_flow_style=None,
+                     allow_unicode=True, width=100)
+
+
+def flow_yaml(value: Any) -> str:
+    """``value`` as YAML on one line (``{t: [8, 16], fraction: 0.5}``), as it would be given on a command line."""
+    return yaml.dump(value, Dumper=_StudyDumper, default_flow_style=True, width=10 ** 6,
+                     allow_unicode=True).strip().removesuffix("...").strip()
+
+
+def read_value(text: str, source: str) -> Any:
+    """One YAML value (the ``VALUE`` of ``PATH=VALUE``), read as a study file's values are."""
+    try:
+        _check_shape(text, source)
+        loader = _StudyLoader(text)
+        try:
+            return loader.get_single_data()
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as exc:
+        raise _yaml_failure(exc, source) from None
+
 
 _LONG_INTEGER = re.compile(r"[-+]?[0-9_]{%d,}" % (MAX_INTEGER_DIGITS + 1))
 _OPEN_EVENTS = (yaml.MappingStartEvent, yaml.SequenceStartEvent)
