@@ -72,7 +72,7 @@ def failure_lists(ctx: Context, path: tuple, value: Any) -> list[tuple[str, list
     ``listed`` False for a single number (a fixed value, not an axis)."""
     value = _mapping(ctx, path, value, _GRID_EXAMPLE)
     out = []
-    for key in FAILURE_KEYS:
+    for key in value:  # in the order given: the first key is the slower axis
         kpath = path + (key,)
         raw = expand_numbers(ctx, kpath, value[key])
         if isinstance(raw, (list, tuple)):
