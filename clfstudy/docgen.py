@@ -109,10 +109,12 @@ def study_keys_table() -> str:
     what = {
         "name": ("required", "names `results/<name>/`; letters, digits, `_` and `-`"),
         "description": ("empty", "free text, shown in the report"),
-        "base": ("nominal case", "a partial case tree (the groups below) over the nominal case"),
-        "grid": ("none", "dotted path (or a whole group) -> non-empty list of values; the "
-                         "cartesian product, the first axis slowest"),
-        "zip": ("none", "dotted paths -> equal-length lists, varied together (one axis)"),
+        "base": ("nominal case", "a partial case tree (the groups below) over the nominal case; "
+                                 "`engine: {failure: {t, fraction}}` for one thrust failure"),
+        "grid": ("none", "dotted path (or a whole group) -> non-empty list of values (numbers also "
+                         "as `{linspace: [start, stop, num]}`); the cartesian product, the first axis "
+                         "slowest; `engine.failure: {t: [...], fraction: [...]}` a grid of thrust failures"),
+        "zip": ("none", "dotted paths -> equal-length lists (or `linspace`), varied together (one axis)"),
         "sample": ("none", f"`method` ({', '.join(study.SAMPLE_METHODS)}), `n` (1..{study.MAX_CASES}), "
                            f"`seed` (>= 0), `ranges` (dotted path of a number -> [low, high])"),
         "seeds": ("none", "`n` (>= 1) or `{n, first}` (first >= 0, default 1): an axis over "
@@ -163,6 +165,12 @@ def case_tree_table() -> str:
         default = None if leaf.default is ABSENT else leaf.default
         shown = _value(default) if default is not None else leaf.default_text
         lines.append(_row(f"`{name}`", unit, shown, allowed, leaf.doc, columns))
+        if name == "engine.schedule":  # the failure beside the schedule it makes
+            for key, (unit, doc) in study.FAILURE_DOCS.items():
+                lines.append(_row(f"`engine.failure.{key}`", unit or "-", "", doc,
+                                  "with the other key, a thrust failure: the schedule [[0, P], [t, "
+                                  "fraction P]] (instead of engine.schedule)",
+                                  f"`engine.schedule`, and `engine.failure.{key}` in a study with one"))
     return "\n".join(lines)
 
 

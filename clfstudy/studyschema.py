@@ -75,8 +75,38 @@ def _tree_schema(table: Mapping, prefix: tuple = ()) -> dict:
         props[key] = _tree_schema(item, path) if isinstance(item, Mapping) else leaf_schema(path, item)
     out: dict = {"type": "object", "properties": props, "additionalProperties": False}
     if prefix == ("engine",) and {"thrust", "schedule"} <= set(props):
-        out["not"] = {"required": ["thrust", "schedule"]}  # alternatives
+        props["failure"] = _failure_schema(lists=False)
+        out["not"] = {"anyOf": [{"required": ["thrust", "schedule"]},  # alternatives
+                                {"required": ["failure", "schedule"]}]}
     return out
+
+
+def _linspace_schema() -> dict:
+    """``{linspace: [start, stop, num]}``: a list of numbers by its ends and length."""
+    from .study import LINSPACE
+
+    return {"type": "object", "additionalProperties": False, "required": [LINSPACE],
+            "properties": {LINSPACE: {"type": "array", "minItems": 3, "maxItems": 3,
+                                      "prefixItems": [{"type": "number"}, {"type": "number"},
+                                                      {"type": "integer", "minimum": 1}]}},
+            "description": "num numbers from start to stop, both included, evenly spaced (numpy.linspace)"}
+
+
+def _failure_schema(*, lists: bool) -> dict:
+    """``engine.failure: {t, fraction}``: one failure, or (``lists``) the grid over t x fraction."""
+    from .study import FAILURE_DOCS
+
+    bounds = {"t": {"type": "number", "exclusiveMinimum": 0},
+              "fraction": {"type": "number", "exclusiveMinimum": 0, "maximum": 1}}
+    props = {}
+    for key, (unit, doc) in FAILURE_DOCS.items():
+        one = {**bounds[key], "description": f"engine.failure.{key} [{unit or '-'}]: {doc}"}
+        props[key] = {"anyOf": [one, {"type": "array", "minItems": 1, "items": bounds[key]},
+                                _linspace_schema()]} if lists else one
+    return {"type": "object", "additionalProperties": False, "required": list(FAILURE_DOCS),
+            "properties": props,
+            "description": "a thrust step at t to fraction x engine.thrust (the schedule "
+                           "[[0, P], [t, fraction P]]); not beside engine.schedule"}
 
 
 def _axis_schemas(table: Mapping) -> tuple[dict, dict]:
@@ -93,9 +123,11 @@ def _axis_schemas(table: Mapping) -> tuple[dict, dict]:
         one = leaf_schema(path, leaf)
         values[name] = {"type": "array", "minItems": 1, "items": one}
         if getattr(leaf, "rule", "") in _RULE_BOUNDS:
+            values[name] = {"anyOf": [values[name], _linspace_schema()]}
             ranges[name] = {"type": "array", "minItems": 2, "maxItems": 2,
                             "items": {"type": "number"},
                             "description": f"{name}: [low, high], low < high"}
+    values["engine.failure"] = _failure_schema(lists=True)
     return values, ranges
 
 

@@ -138,6 +138,14 @@ def test_a_failure_sweep_has_the_ids_of_the_same_schedules_written_by_hand():
     assert {c.tree["engine"]["schedule"][1][1] / c.tree["engine"]["schedule"][0][1] for c in cli.cases} == {0.5}
 
 
+def test_the_shipped_failure_sweep_meets_the_hand_written_schedules():
+    sweep = load_study(STUDIES / "failure_sweep.yaml")
+    by_hand = load_study(STUDIES / "engine_failure.yaml")  # its CY_dm 0.3 is the nominal one
+    nominal = [c.case_id for c in sweep.cases if c.inputs["engine.thrust"] == 45200.0]
+    assert len(nominal) == 8
+    assert set(nominal) == {c.case_id for c in by_hand.cases if c.inputs["aircraft.CY_dm"] == 0.3}
+
+
 def test_a_failure_beside_a_schedule_is_refused():
     with pytest.raises(StudyError, match=r"grid\.engine\.failure \(line 4\): engine\.failure makes the thrust "
                                          r"schedule of every case, so it cannot go beside engine\.schedule"):

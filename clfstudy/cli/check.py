@@ -8,9 +8,30 @@ import click
 from .base import AXES_SHOWN, BadInput, echo_json, global_options, read_study_file, printable, main
 
 
+def override_paths() -> list[str]:
+    """Every PATH of ``PATH=VALUE``: the case tree's leaves and groups, ``engine.failure``, the study's
+    top-level keys and the keys of its sections (from the tables the validator reads)."""
+    from ..study import CASE_SCHEMA, SECTIONS
+
+    paths = [g for g in CASE_SCHEMA] + [f"{g}.{k}" for g, sub in CASE_SCHEMA.items() for k in sub]
+    paths.append("engine.failure")
+    for section in SECTIONS:
+        if section.key not in ("base", "grid", "zip") and section.key not in CASE_SCHEMA:
+            paths.append(section.key)
+            paths += [f"{section.key}.{k}" for k in section.keys]
+    return sorted(set(paths))
+
+
+def complete_override(ctx, param, incomplete: str) -> list:
+    """Shell completion of ``PATH=VALUE``: the paths that start with what is typed, each with its ``=``."""
+    from click.shell_completion import CompletionItem
+
+    return [CompletionItem(f"{p}=") for p in override_paths() if p.startswith(incomplete)]
+
+
 @main.command()
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.argument("overrides", nargs=-1, metavar="[PATH=VALUE]...")
+@click.argument("overrides", nargs=-1, metavar="[PATH=VALUE]...", shell_complete=complete_override)
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object (name, counts, hash, axes) on stdout.")
 @click.option("--show", is_flag=True, help="Print the resolved study (overrides applied) as YAML.")

@@ -9,13 +9,14 @@ from pathlib import Path
 
 import click
 
+from .check import complete_override
 from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, echo_json, global_options,
                    read_study_file, split_axes, main)
 
 
 @main.command()
 @click.argument("study", type=click.Path(dir_okay=False))
-@click.argument("overrides", nargs=-1, metavar="[PATH=VALUE]...")
+@click.argument("overrides", nargs=-1, metavar="[PATH=VALUE]...", shell_complete=complete_override)
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Results directory [default: results/<name>/].")
 @click.option("--jobs", "-j", type=click.IntRange(min=1), help="Processes that run cases (loky: this one and N-1 workers) [default: all cores].")
