@@ -213,16 +213,20 @@ def _is_params(case: Any) -> bool:
     return isinstance(case, _CaseParams)
 
 
-def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None = None) -> Study:
+def load_study(path: str | os.PathLike, *,
+               overrides: Mapping[str, Any] | Sequence[str] | None = None) -> Study:
     """Read, validate and expand a study file (YAML).
 
     Parameters
     ----------
     path : str or os.PathLike
         The study file.
-    overrides : mapping, optional
-        Merged over the file's top level before validation (a mapping merges key by
-        key), e.g. ``{"simulation": {"t_end": 10.0}}``.
+    overrides : mapping or sequence of str, optional
+        Applied before validation with the rules of ``clfstudy run STUDY PATH=VALUE``: dotted
+        path -> value (``{"aircraft.CY_dm": 0.5}`` sets it for every case and removes its axis,
+        ``{"engine.thrust": [44748, 45652]}`` makes an axis, ``{"simulation": {"t_end": 10.0}}``
+        merges key by key), or ``"PATH=VALUE"`` texts.  ``Study.source_text`` is then the merged
+        study (what the results directory's ``study.yaml`` stores).
 
     Returns
     -------

@@ -246,3 +246,27 @@ def test_run_with_an_override_then_its_stored_study_resumes_with_nothing_to_do(c
                               "--no-report"])
     assert again.exit_code == 0, again.output + again.stderr
     assert "(3 cases resumed)" in again.output
+
+
+def test_validate_json_carries_the_cases_the_resolved_study_and_every_error(cli, tmp_path):
+    import json
+
+    result = cli.invoke(main, ["validate", str(QUICK), "aircraft.CY_dm=0.5", "--json", "--cases", "--show"])
+    payload = json.loads(result.stdout)
+    assert payload["n_cases"] == 2 and payload["resolved"]["base"] == {"aircraft": {"CY_dm": 0.5}}
+    assert [c["inputs"] for c in payload["cases"]] == [{"engine.thrust": 45200.0}, {"engine.thrust": 45652.0}]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nmodels: [ful]\ngrid: {engine.thrust: [-1]}\n")
+    failed = cli.invoke(main, ["validate", str(bad), "--json"])
+    assert failed.exit_code == 2
+    assert len(json.loads(failed.stdout)["errors"]) == 2
+
+
+def test_completion_offers_the_paths_of_overrides(cli):
+    def complete(words):
+        env = {"_CLFSTUDY_COMPLETE": "bash_complete", "COMP_WORDS": words, "COMP_CWORD": "3"}
+        return cli.invoke(main, [], prog_name="clfstudy", env=env).output.split()
+
+    assert complete("clfstudy run s.yaml engine.fa") == ["plain,engine.failure="]
+    assert "plain,aircraft.CY_dm=" in complete("clfstudy validate s.yaml aircraft.C")
+    assert "plain,adequacy.channels=" in complete("clfstudy run s.yaml adequacy.")

@@ -256,6 +256,10 @@ def _check_sections(data: Mapping, ctx: Context) -> tuple:
     if data.get("refine") is not None:
         refine_spec = ctx.check(check_refine, ctx, data["refine"], grid=data.get("grid"), shown=shown,
                                 models=models, pairs=adequacy)
+        if failure and refine_spec is not None and "engine.thrust" in refine_spec.axes:
+            ctx.check(ctx.fail, ("refine", "axes"), "cannot refine along engine.thrust in a study with "
+                                                    "engine.failure (each case's thrust is inside its "
+                                                    "schedule); refine along another axis")
     if data.get("sensitivity") is not None:
         sensitivity_spec = ctx.check(check_sensitivity, ctx, data["sensitivity"], sample=data.get("sample"),
                                      others=bool(data.get("grid") or data.get("zip")),
