@@ -71,6 +71,10 @@ def test_top_level_settings_are_set_not_swept():
     s = load_study(QUICK, overrides=["models=[full]", "adequacy.channels=[theta, q]", "name=q2"])
     assert s.models == ("full",) and s.channels == ("theta", "q") and s.name == "q2"
     assert len(s.cases) == 4
+    # any section's key is set the same way (a section a later version adds included)
+    assert load_study(QUICK, overrides=["adequacy.enabled=false"]).adequacy is False
+    with pytest.raises(StudyError, match=r"outputs\.every=2 \(from the command line\): unknown key 'outputs'"):
+        load_study(QUICK, overrides=["outputs.every=2"], overrides_from="the command line")
 
 
 def test_a_schedule_override_is_one_value_and_a_list_of_schedules_an_axis():

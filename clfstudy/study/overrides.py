@@ -156,9 +156,10 @@ class _Merge:
     def set_path(self, path: tuple, value: Any, label: str) -> None:
         """Set ``value`` at the nested ``path`` of the study mapping (a mapping merges key by key)."""
         node = self.data
-        for part in path[:-1]:
+        for i, part in enumerate(path[:-1]):
             if not isinstance(node.get(part), dict):
                 node[part] = {}
+                self.labels.setdefault(path[:i + 1], label)  # made by the override: its messages name it
             node = node[part]
         if isinstance(value, Mapping) and isinstance(node.get(path[-1]), dict):
             for key, item in value.items():
