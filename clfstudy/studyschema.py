@@ -81,6 +81,10 @@ def _tree_schema(table: Mapping, prefix: tuple = ()) -> dict:
     return out
 
 
+LINSPACE_REF = {"$ref": "#/$defs/linspace"}
+"""Where a list of numbers goes, the schema also accepts this (the generator, defined once)."""
+
+
 def _linspace_schema() -> dict:
     """``{linspace: [start, stop, num]}``: a list of numbers by its ends and length."""
     from .study import LINSPACE
@@ -102,7 +106,7 @@ def _failure_schema(*, lists: bool) -> dict:
     for key, (unit, doc) in FAILURE_DOCS.items():
         one = {**bounds[key], "description": f"engine.failure.{key} [{unit or '-'}]: {doc}"}
         props[key] = {"anyOf": [one, {"type": "array", "minItems": 1, "items": bounds[key]},
-                                _linspace_schema()]} if lists else one
+                                LINSPACE_REF]} if lists else one
     return {"type": "object", "additionalProperties": False, "required": list(FAILURE_DOCS),
             "properties": props,
             "description": "a thrust step at t to fraction x engine.thrust (the schedule "
@@ -123,7 +127,7 @@ def _axis_schemas(table: Mapping) -> tuple[dict, dict]:
         one = leaf_schema(path, leaf)
         values[name] = {"type": "array", "minItems": 1, "items": one}
         if getattr(leaf, "rule", "") in _RULE_BOUNDS:
-            values[name] = {"anyOf": [values[name], _linspace_schema()]}
+            values[name] = {"anyOf": [values[name], LINSPACE_REF]}
             ranges[name] = {"type": "array", "minItems": 2, "maxItems": 2,
                             "items": {"type": "number"},
                             "description": f"{name}: [low, high], low < high"}
@@ -194,4 +198,4 @@ def study_schema() -> dict:
              for key in study.TOP_LEVEL_KEYS}
     return {"$schema": DIALECT, "$id": SCHEMA_ID, "title": "clfstudy study file",
             "type": "object", "required": ["name"], "properties": props,
-            "additionalProperties": False}
+            "additionalProperties": False, "$defs": {"linspace": _linspace_schema()}}
