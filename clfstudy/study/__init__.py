@@ -51,7 +51,7 @@ from .expand import check_case, load_study, parse_study, study_from_mapping
 from .failure import FAILURE_DOCS, FAILURE_KEYS
 from .generators import GENERATORS, LINSPACE
 from .notices import FRACTION_LIKE_THRUST
-from .overrides import Override, apply_overrides, overrides_from, parse_override
+from .overrides import Override, apply_overrides, as_overrides, parse_override
 from .views import resolved_study, varying_inputs
 from .yamlread import dump_yaml
 from .limits import (BYTES_PER_SAMPLE, ID_HEX_DIGITS, MAX_CASES, MAX_DEPTH, MAX_INTEGER_DIGITS,
@@ -68,6 +68,6 @@ __all__ = [
     "describe", "is_int", "real", "BYTES_PER_SAMPLE", "ID_HEX_DIGITS", "MAX_CASES", "MAX_DEPTH",
     "MAX_INTEGER_DIGITS", "MAX_NAME_LENGTH", "MAX_OUTPUT_BYTES", "MAX_SAMPLES_PER_RUN",
     "MAX_STUDY_BYTES", "NAME_PATTERN", "FAILURE_DOCS", "FAILURE_KEYS", "GENERATORS", "LINSPACE",
-    "FRACTION_LIKE_THRUST", "Override", "apply_overrides", "overrides_from", "parse_override",
+    "FRACTION_LIKE_THRUST", "Override", "apply_overrides", "as_overrides", "parse_override",
     "resolved_study", "varying_inputs", "dump_yaml",
 ]

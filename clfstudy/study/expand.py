@@ -21,7 +21,7 @@ from .sensitivity_block import check_sensitivity
 from .failure import FAILURE_LEAVES, has_failure, resolve_failure
 from .notices import Notices, failure_values
 from .overrides import PYTHON, apply_overrides, merged_text
-from .overrides import overrides_from as overrides_from_value
+from .overrides import as_overrides
 from .yamlread import dump_yaml, load_yaml, read_study_file
 
 __all__ = ["study_from_mapping", "check_case", "parse_study", "load_study", "build"]
@@ -142,7 +142,7 @@ def load_study(path, *, overrides=None, overrides_from: str = PYTHON) -> Study:
     data, lines = load_yaml(text, source)
     labels: dict = {}
     if overrides:
-        items = overrides_from_value(overrides, origin=overrides_from)
+        items = as_overrides(overrides, origin=overrides_from)
         if not isinstance(data, Mapping):
             Context(source).fail((), top_level_message(data))
         data, labels = apply_overrides(data, items)

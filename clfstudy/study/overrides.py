@@ -26,7 +26,7 @@ from .generators import is_generator
 from .messages import StudyError, describe
 from .yamlread import dump_yaml, flow_yaml, read_value
 
-__all__ = ["Override", "parse_override", "overrides_from", "apply_overrides", "merged_text"]
+__all__ = ["Override", "parse_override", "as_overrides", "apply_overrides", "merged_text"]
 
 COMMAND_LINE = "the command line"
 """Where the overrides of the CLI come from (named in messages)."""
@@ -70,7 +70,7 @@ def parse_override(text: str, *, origin: str = COMMAND_LINE) -> Override:
     return Override(path=path, value=read_value(raw, label), label=label, origin=origin)
 
 
-def overrides_from(value: Any, *, origin: str = PYTHON) -> list[Override]:
+def as_overrides(value: Any, *, origin: str = PYTHON) -> list[Override]:
     """The overrides of a mapping (``{path: value}``, paths dotted or nested) or of a sequence of
     ``"PATH=VALUE"`` strings."""
     if isinstance(value, Mapping):
