@@ -145,8 +145,8 @@ def zip_axis(ctx: Context, zipped: Any, claimed: list) -> tuple[list[Axis], dict
     for key, raw in zipped.items():
         ypath = ("zip", key)
         if key == f"engine.{FAILURE}":
-            ctx.fail(ypath, f"engine.failure is a grid of its own (t x fraction); put it under grid: "
-                            f"grid: {{engine.failure: {{t: [8, 16], fraction: [0.75, 0.5]}}}}")
+            ctx.fail(ypath, "engine.failure is a grid of its own (t x fraction); put it under grid: "
+                            "grid: {engine.failure: {t: [8, 16], fraction: [0.75, 0.5]}}")
         target = check_path(ctx, ypath, key)
         claim(ctx, ypath, target, claimed)
         items = check_list(ctx, ypath, expand_numbers(ctx, ypath, raw), key)

@@ -1,11 +1,10 @@
 """Safe reading of a study file: a bounded regular file, the safe YAML loader, the shape guards, the lines."""
 from __future__ import annotations
 
-import copy
 import os
 import re
 import stat
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -13,7 +12,7 @@ from . import limits
 from .limits import MAX_DEPTH, MAX_INTEGER_DIGITS, MAX_STUDY_BYTES
 from .messages import StudyError, describe, fmt_path
 
-__all__ = ["read_study_file", "load_yaml", "deep_merge", "dump_yaml", "flow_yaml", "read_value"]
+__all__ = ["read_study_file", "load_yaml", "dump_yaml", "flow_yaml", "read_value"]
 
 _FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
                (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
@@ -297,16 +296,3 @@ def _line_map(loader, node, path: tuple, out: dict, source: str, visited: set) -
         for i, item in enumerate(node.value):
             out[path + (i,)] = item.start_mark.line + 1
             _line_map(loader, item, path + (i,), out, source, visited)
-
-
-def deep_merge(data: Mapping, overrides: Mapping, path: tuple, touched: set) -> dict:
-    """``data`` with ``overrides`` merged key by key (recursively for mappings); the paths replaced
-    are added to ``touched``."""
-    out = dict(data)
-    for key, value in overrides.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = deep_merge(out[key], value, path + (key,), touched)
-        else:
-            out[key] = copy.deepcopy(value)
-            touched.add(path + (key,))
-    return out
