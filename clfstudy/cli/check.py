@@ -41,7 +41,7 @@ def complete_override(ctx, param, incomplete: str) -> list:
 def validate(study: str, overrides: tuple[str, ...], as_json: bool, show: bool, list_cases: bool) -> None:
     """Check and expand STUDY (every case's trim too, as run does); print its cases, runs and axes.
 
-    PATH=VALUE overrides the study as in ``clfstudy run``. Warnings (inputs that do nothing) go to
+    PATH=VALUE overrides the study as in clfstudy run. Warnings (inputs that do nothing) go to
     stderr; they do not change the exit status.
     """
     from ..runner import check_study
