@@ -156,6 +156,14 @@ def study_schema() -> dict:
         "description": "sensitivity indices of a sobol or morris sample",
         "properties": {"outputs": {"type": "array", "minItems": 1, "uniqueItems": True,
                                    "items": {"enum": output_names(MODELS)}}}}
+    from .study.output_block import TRAJECTORY_CHOICES
+
+    known["output"] = {
+        "type": "object", "additionalProperties": False,
+        "description": "which trajectory samples are stored; what is not stored is computed again "
+                       "when read",
+        "properties": {"trajectories": {"enum": list(TRAJECTORY_CHOICES), "default": "all"},
+                       "every": {"type": "integer", "minimum": 1, "default": 1}}}
     known["adequacy"]["additionalProperties"] = not set(study.ADEQUACY_KEYS) <= set(
         known["adequacy"]["properties"])
     props = {key: known.get(key, {"description": f"{key} (see the study-file reference)"})

@@ -26,8 +26,8 @@ Modules, each importing only those above it:
 * :mod:`.messages` — :class:`StudyError` and the messages (YAML path, line, what came);
 * :mod:`.casetree` — the checks of a case tree, driven by the table of inputs
   (:mod:`clfstudy.leaves`);
-* :mod:`.sensitivity_block`, :mod:`.refine_block` — the ``sensitivity`` and ``refine``
-  blocks (and the SALib designs of ``sample``);
+* :mod:`.sensitivity_block`, :mod:`.refine_block`, :mod:`.output_block` — the ``sensitivity``,
+  ``refine`` and ``output`` blocks (and the SALib designs of ``sample``);
 * :mod:`.cases` — :class:`Case`, :class:`Study`, the id rule;
 * :mod:`.axes` — ``grid``, ``zip``, ``sample``, ``seeds``;
 * :mod:`.sections` — the table of top-level sections and their checks;
@@ -47,6 +47,7 @@ from .limits import (BYTES_PER_SAMPLE, ID_HEX_DIGITS, MAX_CASES, MAX_DEPTH, MAX_
                      MAX_NAME_LENGTH, MAX_OUTPUT_BYTES, MAX_SAMPLES_PER_RUN, MAX_STUDY_BYTES,
                      NAME_PATTERN)
 from .messages import StudyError, describe, is_int, real
+from .output_block import OUTPUT_KEYS, OutputSpec
 from .sections import ADEQUACY_KEYS, CHANNELS, SECTIONS, TOP_LEVEL_KEYS
 
 __all__ = [
@@ -56,5 +57,5 @@ __all__ = [
     "LEAVES", "REFINE_ROUND", "make_case", "format_bytes", "output_bytes", "samples_per_run",
     "describe", "is_int", "real", "BYTES_PER_SAMPLE", "ID_HEX_DIGITS", "MAX_CASES", "MAX_DEPTH",
     "MAX_INTEGER_DIGITS", "MAX_NAME_LENGTH", "MAX_OUTPUT_BYTES", "MAX_SAMPLES_PER_RUN",
-    "MAX_STUDY_BYTES", "NAME_PATTERN",
+    "MAX_STUDY_BYTES", "NAME_PATTERN", "OUTPUT_KEYS", "OutputSpec",
 ]

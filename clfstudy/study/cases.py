@@ -10,6 +10,7 @@ from clfstudy.inputs import flatten
 
 from .casetree import CASE_SCHEMA, floatify, plain
 from .limits import BYTES_PER_SAMPLE, ID_HEX_DIGITS
+from .output_block import OutputSpec
 
 __all__ = ["Case", "Study", "REFINE_ROUND", "make_case", "canonical", "short_hash", "flatten_inputs",
            "format_bytes", "samples_per_run", "output_bytes"]
@@ -106,6 +107,9 @@ class Study:
     adequacy : bool
         ``adequacy.enabled``: False runs the models without the adequacy metrics (no
         ``pairs.parquet``).
+    output : clfstudy.study.output_block.OutputSpec
+        The ``output`` block: which trajectory samples are stored (not part of the study hash:
+        the same study with another ``output`` has the same cases and results).
     """
 
     name: str
@@ -121,6 +125,7 @@ class Study:
     adequacy: bool = True
     refine: Any = None
     sensitivity: Any = None
+    output: OutputSpec = OutputSpec()
 
     def __hash__(self) -> int:
         return hash(self.study_hash)
@@ -159,8 +164,14 @@ def samples_per_run(case: Case) -> int:
     return int(round(sim["t_end"] / sim["dt_out"])) + 1
 
 
-def output_bytes(cases, models) -> int:
+def output_bytes(cases, models, *, output: OutputSpec | None = None) -> int:
     """Estimated size of the trajectories of ``cases`` x ``models`` on disk [bytes]
-    (:data:`BYTES_PER_SAMPLE` per output sample, an upper estimate)."""
-    return sum(samples_per_run(c) for c in cases) * len(models) * BYTES_PER_SAMPLE
+    (:data:`BYTES_PER_SAMPLE` per stored output sample, an upper estimate; ``output``: the
+    study's ``output`` block, default every sample)."""
+    output = output or OutputSpec()
+    if output.trajectories == "none":
+        return 0
+    every = output.every
+    # every every-th sample, the first and the last: ceil((n - 1) / every) + 1
+    return sum(-(-(samples_per_run(c) - 1) // every) + 1 for c in cases) * len(models) * BYTES_PER_SAMPLE
 

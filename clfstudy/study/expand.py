@@ -16,6 +16,7 @@ from . import limits
 from .casetree import CASE_SCHEMA, check_case_tree, check_group, check_tree, floatify, plain
 from .limits import BYTES_PER_SAMPLE
 from .messages import Context, StudyError, describe, fmt_path
+from .output_block import check_output
 from .refine_block import check_refine
 from .sections import TOP_LEVEL_KEYS, check_adequacy, check_models, check_name, top_level_message
 from .sensitivity_block import check_sensitivity
@@ -162,6 +163,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
                                    f"description: \"mass robustness\"")
     models = check_models(ctx, data.get("models"))
     tolerances, channels, adequacy = check_adequacy(ctx, data.get("adequacy"))
+    output = check_output(ctx, data.get("output"))  # not part of the study hash
 
     base = check_tree(ctx, ("base",), data.get("base") or {})
     base_tree = merge_case(base)
@@ -211,7 +213,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
         cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=inputs), assignments))
 
     case_list = tuple(case for case, _ in cases)
-    size = output_bytes(case_list, models)
+    size = output_bytes(case_list, models, output=output)
     if size > limits.MAX_OUTPUT_BYTES:
         ctx.fail((), f"the study would write about {format_bytes(size)} of trajectories "
                      f"({len(case_list)} cases x {len(models)} models x their output samples x "
@@ -230,7 +232,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
                  channels=channels, study_hash=study_hash, adequacy=adequacy,
                  refine=refine_spec,
-                 sensitivity=sensitivity_spec)
+                 sensitivity=sensitivity_spec, output=output)
 
 
 def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, dict]:

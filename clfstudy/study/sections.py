@@ -15,6 +15,7 @@ from clfstudy.trajectory import MODELS
 from .axes import SAMPLE_KEYS, SEEDS_KEYS, check_list
 from .limits import MAX_NAME_LENGTH, NAME_PATTERN
 from .messages import Context, describe, real
+from .output_block import OUTPUT_KEYS
 from .refine_block import REFINE_KEYS
 from .sensitivity_block import SENSITIVITY_KEYS
 
@@ -61,6 +62,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("adequacy", "tolerances, verdict channels, whether the metrics run", keys=ADEQUACY_KEYS),
     Section("refine", "boundary refinement after the grid", keys=REFINE_KEYS),
     Section("sensitivity", "sensitivity indices of a sobol or morris sample", keys=SENSITIVITY_KEYS),
+    Section("output", "which trajectory samples are stored (all, none, every K-th)", keys=OUTPUT_KEYS),
 )
 """The table of top-level sections, in the order of the study-file reference; the unknown-key
 check, the JSON Schema (:mod:`clfstudy.studyschema`) and the reference page read it."""
