@@ -13,7 +13,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["study_cases", "find_case", "rerun_case", "show_case", "CaseNotFound"]
+from .store.recompute import tree_from_inputs  # noqa: F401 - part of this module's API
+
+__all__ = ["study_cases", "find_case", "rerun_case", "show_case", "CaseNotFound", "tree_from_inputs"]
 
 
 class CaseNotFound(ValueError):
@@ -42,33 +44,6 @@ def study_cases(results_dir: str | os.PathLike) -> tuple:
     if study.refine is not None:
         cases = grow_refinement(study, ResultsDir(results_dir), cases)
     return study, cases
-
-
-def tree_from_inputs(row: dict) -> dict:
-    """The case tree of a stored row's flat inputs (a word-given leaf from its ``_mode``;
-    a thrust schedule replaces the thrust)."""
-    import math
-
-    from .inputs import GIVEN, MODE_SUFFIX, leaves
-    from .study import LEAVES
-
-    tree: dict = {}
-    for path, leaf in leaves(LEAVES):
-        name = ".".join(path)
-        value, mode = row.get(name), row.get(name + MODE_SUFFIX)
-        if isinstance(mode, str) and mode != GIVEN:
-            value = mode
-        if value is None or (isinstance(value, float) and math.isnan(value)):
-            continue
-        if hasattr(value, "tolist"):
-            value = value.tolist()
-        node = tree
-        for part in path[:-1]:
-            node = node.setdefault(part, {})
-        node[path[-1]] = [list(step) for step in value] if getattr(leaf, "rule", "") == "schedule" else value
-    if tree.get("engine", {}).get("schedule"):
-        tree["engine"].pop("thrust", None)
-    return tree
 
 
 def _without_nulls(tree: dict) -> dict:

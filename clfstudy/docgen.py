@@ -41,6 +41,8 @@ TRAJECTORY_MEANINGS = {
 RUN_MEANINGS = {
     "status": "completed, diverged, solver_failed or error",
     "message": "why a run did not complete (null when it did)",
+    "method": "the integration method the run used (`simulation.method` with `auto` resolved; null for a run "
+              "that never started)",
     "t_final": "time the integration reached (the envelope crossing for diverged)",
     "n_rhs": "right-hand-side evaluations", "n_steps": "accepted steps",
     "n_rejected": "rejected steps", "wall_s": "wall-clock time of the integration",

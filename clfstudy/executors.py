@@ -54,6 +54,7 @@ class BatchTask:
     input_types: dict
     limit_threads: bool = True
     adequacy: bool = True
+    output: Any = None  # the study's output block: which samples the writer keeps
 
 
 @dataclass(frozen=True)
@@ -118,7 +119,8 @@ def run_batch(task: BatchTask) -> BatchReport:
     case_fn = task.case_fn
     if case_fn is None:
         from .pipeline import run_case as case_fn
-    writer = store.BatchWriter(task.root, task.bid, task.session, input_types=task.input_types)
+    writer = store.BatchWriter(task.root, task.bid, task.session, input_types=task.input_types,
+                               output=task.output)
     statuses = []
     try:
         for case in task.cases:

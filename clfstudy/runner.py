@@ -386,7 +386,8 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
                            models=tuple(study.models), tolerances=dict(study.tolerances),
                            channels=tuple(study.channels), case_fn=case_fn,
                            input_types=types, limit_threads=backend.name != "serial",
-                           adequacy=bool(getattr(study, "adequacy", True)))
+                           adequacy=bool(getattr(study, "adequacy", True)),
+                           output=getattr(study, "output", None))
                  for b in batches]
         if not tasks:
             return done
@@ -581,7 +582,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
         jobs = _cluster_size(scheduler)
     results = store.ResultsDir(out_dir)
-    mode = results.check(study.study_hash, force=force)  # refuse before writing anything
+    mode = results.check(study.study_hash, force=force,  # refuse before writing anything
+                         output=getattr(study, "output", None))
     cases = tuple(study.cases)
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
         check_disk_space(results.root, cases, study.models)  # before anything is written
@@ -662,7 +664,8 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
     """The run with the lock held, up to the consolidation; a summary when there is nothing
     to do (a completed study run again), else ``None`` with ``outcome`` filled in."""
     case_order = [c.case_id for c in cases]
-    mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock
+    mode = results.check(study.study_hash, force=force,  # again, now that we hold the lock
+                         output=getattr(study, "output", None))
     previous = _previous_manifest(results) if mode == "resume" else None
     if mode == "overwrite":
         log.info("removing the old results in %s (--force)", results.root)

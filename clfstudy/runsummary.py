@@ -26,7 +26,10 @@ def run_summary(run: RunResult) -> dict:
         return float(fn(values)) if n else math.nan
 
     return {
-        "status": run.status, "message": run.message, "t_final": run.t_final, "n_rhs": run.n_rhs,
+        "status": run.status, "message": run.message,
+        # the integration method used (auto resolved; checked before samples are computed again)
+        "method": run.solver.method if run.solver is not None else None,
+        "t_final": run.t_final, "n_rhs": run.n_rhs,
         "n_steps": run.n_steps, "n_rejected": run.n_rejected, "wall_s": run.wall_s,
         "max_abs_e_theta": stat(np.abs(run["e_theta"]), np.max),
         "final_abs_e_theta": stat(np.abs(run["e_theta"]), lambda x: x[-1]),

@@ -24,7 +24,8 @@ import pyarrow as pa
 from ..trajectory import MODELS
 from . import consolidation, scan
 from .durable import LOCK_FILE, NOFOLLOW, ResultsError, write_parquet_atomic, write_text_atomic
-from .manifest import format_problem, other_code, read_manifest, write_manifest
+from .manifest import (format_problem, other_code, output_of, read_manifest, stored_output,
+                       write_manifest)
 from .names import (BOUNDARY_FILE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE, OLD_PARTS_DIR,
                     OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE,
                     SESSION_FILE, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, is_store_file, read_text)
@@ -214,7 +215,7 @@ class ResultsDir:
                         if PART_RE.match(sub.name):
                             yield Path(sub.path), False
 
-    def check(self, study_hash: str, *, force: bool = False) -> str:
+    def check(self, study_hash: str, *, force: bool = False, output: Any = None) -> str:
         """Decide, without writing, what a run of the study ``study_hash`` does here.
 
         Returns ``"new"`` (absent or empty directory), ``"resume"`` (same study) or
@@ -226,8 +227,10 @@ class ResultsDir:
             The path is not a directory (or lies under a file); the directory is not
             empty and not a clfstudy results directory (``force`` does not change that);
             it holds another study's results, results of another results format or of
-            other kernel or metric code, and ``force`` is false; or one of the names the
-            store owns holds a symbolic link or the wrong kind of entry.
+            other kernel or metric code, or stored with another ``output`` (the study's
+            ``output`` block, :class:`clfstudy.study.OutputSpec`; None: the default), and
+            ``force`` is false; or one of the names the store owns holds a symbolic link or
+            the wrong kind of entry.
         """
         root = self.root
         if not root.exists():
@@ -264,6 +267,13 @@ class ResultsDir:
                     f"{root} holds this study's results computed by other {changed}; resuming would "
                     f"mix them with results of this code: use --force to compute them again or --out "
                     f"to write elsewhere")
+            old, new = output_of(manifest), stored_output(output)
+            if manifest is not None and old != new:
+                raise ResultsError(
+                    f"{root} holds this study's results stored with output: {_flow(old)}, and this "
+                    f"run asks for output: {_flow(new)}; a study keeps one output: run it with "
+                    f"output: {_flow(old)} to resume, or use --force to compute it again with the "
+                    f"new one, or --out to write elsewhere")
             return "resume"
         raise ResultsError(
             f"{root} was made by a different study (hash {stored}, this study {study_hash}); "
@@ -425,3 +435,8 @@ def _study_yaml_text(study: Any) -> str:
     body = "\n".join(lines).rstrip("\n")
     return (f"{body}\n\n# clfstudy: the hash of the resolved cases (compared on resume)\n"
             f"{HASH_COMMENT} {study.study_hash}\n")
+
+
+def _flow(output: Mapping) -> str:
+    """An ``output`` entry as the study file writes it: ``{trajectories: all, every: 1}``."""
+    return "{" + ", ".join(f"{k}: {v}" for k, v in output.items()) + "}"

@@ -13,7 +13,26 @@ from .durable import NOFOLLOW, ResultsError, write_text_atomic
 from .names import FORMAT_VERSION, read_text
 
 __all__ = ["versions", "new_manifest", "finish_manifest", "read_manifest", "write_manifest",
-           "other_code", "format_problem"]
+           "other_code", "format_problem", "stored_output", "output_of"]
+
+DEFAULT_OUTPUT = {"trajectories": "all", "every": 1}
+"""The ``output`` of a study without an ``output`` block (every sample stored)."""
+
+
+def stored_output(output: Any) -> dict:
+    """The manifest's ``output`` entry of a study's ``output`` block
+    (:class:`clfstudy.study.OutputSpec`; None: the default)."""
+    if output is None:
+        return dict(DEFAULT_OUTPUT)
+    return {"trajectories": str(output.trajectories), "every": int(output.every)}
+
+
+def output_of(manifest: Mapping[str, Any] | None) -> dict:
+    """The ``output`` a results directory was run with (a manifest without one: the default)."""
+    found = manifest.get("output") if isinstance(manifest, Mapping) else None
+    if not isinstance(found, Mapping):
+        return dict(DEFAULT_OUTPUT)
+    return {**DEFAULT_OUTPUT, **{k: found[k] for k in DEFAULT_OUTPUT if k in found}}
 
 
 def _now() -> str:
@@ -57,6 +76,8 @@ def new_manifest(study: Any, *, previous: Mapping[str, Any] | None = None) -> di
         "adequacy": bool(getattr(study, "adequacy", True)),
         # sections whose readers need the study itself (its specs and cases)
         "sections": [s for s in ("refine", "sensitivity") if getattr(study, s, None) is not None],
+        # which trajectory samples are stored (output_of reads it; absent: all of them)
+        "output": stored_output(getattr(study, "output", None)),
         "n_cases": len(study.cases),
         "n_runs": len(study.cases) * len(study.models),
         "status": "running",

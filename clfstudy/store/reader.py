@@ -8,6 +8,7 @@ from __future__ import annotations
 import bisect
 import difflib
 import os
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -16,7 +17,7 @@ import pyarrow.parquet as pq
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 from .directory import ResultsDir
 from .durable import ResultsError, RunLock
-from .manifest import format_problem
+from .manifest import format_problem, output_of
 from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
 from .tables import TRAJECTORY_SCHEMA, units
 
@@ -60,6 +61,13 @@ class Results:
         self._runs = None
         self._pairs: Any = ...
         self._batches: dict[str, str] | None = None
+        self._cases: dict | None = None
+
+    @property
+    def output(self) -> dict:
+        """The study's ``output``: ``{"trajectories": "all" | "none", "every": K}`` (which
+        samples are stored; see :meth:`trajectories`)."""
+        return output_of(self.manifest)
 
     @property
     def complete(self) -> bool:
@@ -128,6 +136,14 @@ class Results:
                      columns: Sequence[str] | None = None):
         """Trajectory rows of the given case(s) and model(s) as a DataFrame.
 
+        A study run with ``output: {trajectories: none}`` stores no samples: the samples of
+        the cases asked for by ``case_id`` are computed again, bit for bit those an ``all``
+        study stores (:mod:`clfstudy.store.recompute`; refused with
+        :class:`clfstudy.store.recompute.RecomputeRefused` when the running code differs from
+        the recorded one), and without ``case_id`` the frame is empty, with a
+        :class:`UserWarning` and ``attrs["note"]`` that say why.  A study with ``every: K``
+        returns the samples it stored (every K-th, the first and the last).
+
         Parameters
         ----------
         case_id, model : str or sequence of str, optional
@@ -149,6 +165,9 @@ class Results:
         ------
         ValueError
             An unknown column or model, or a case id that is not stored here.
+        clfstudy.store.recompute.RecomputeRefused
+            Samples to compute again (``trajectories: none``) with other code than the
+            recorded one.
         """
         import pyarrow.dataset as ds
 
@@ -166,7 +185,15 @@ class Results:
                 raise ValueError(f"unknown model(s) {bad}; expected some of {list(MODELS)}")
         filt = None if models is None else ds.field("model").isin(models)
         dirs = [self.dir.model_dir(m) for m in (models or MODELS)]
-        if case_id is None:
+        stored = self.output["trajectories"] != "none"
+        note = ""
+        if case_id is None and not stored:
+            note = (f"{self.path}: this study stores no trajectories (output: {{trajectories: none}}); "
+                    f"ask for cases by id, trajectories(case_id=...), and their samples are computed "
+                    f"again")
+            warnings.warn(note, UserWarning, stacklevel=2)
+            files: list[str] = []
+        elif case_id is None:
             files = [str(p) for d in dirs if d.is_dir() for p in sorted(d.glob("*.parquet"))]
         else:
             ids = [case_id] if isinstance(case_id, str) else list(case_id)
@@ -179,15 +206,25 @@ class Results:
                                  f"stored in {self.path}; see .runs.case_id)")
             filt = ds.field("case_id").isin(ids) if filt is None else filt & ds.field(
                 "case_id").isin(ids)
-            # only the files of the batches that hold the cases; in them, the row groups are
-            # pruned by their case_id statistics
-            batches = self._case_batches()
-            bids = sorted({batches[c] for c in ids if c in batches})
-            files = [str(p) for d in dirs for b in bids
-                     if (p := d / self.dir.trajectory_part("_", b).name).exists()]
-        table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
-            columns=names, filter=filt)
+            if stored:
+                # only the files of the batches that hold the cases; in them, the row groups
+                # are pruned by their case_id statistics
+                batches = self._case_batches()
+                bids = sorted({batches[c] for c in ids if c in batches})
+                files = [str(p) for d in dirs for b in bids
+                         if (p := d / self.dir.trajectory_part("_", b).name).exists()]
+        if case_id is not None and not stored:
+            from .recompute import recompute_trajectories
+
+            table = recompute_trajectories(self.manifest, self.runs, list(dict.fromkeys(ids)), models,
+                                           cases=self._study_cases, where=str(self.path))
+            table = table.select(names)
+        else:
+            table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
+                columns=names, filter=filt)
         frame = _frame(table)
+        if note:
+            frame.attrs["note"] = note
         if len(frame) > 1 and not isinstance(case_id, str):  # one case's rows are in order already
             import numpy as np
             import pandas as pd
@@ -198,6 +235,20 @@ class Results:
             frame = frame.iloc[np.lexsort((t, cases, models))].reset_index(drop=True)
             frame.attrs["units"] = units(table.schema)
         return frame
+
+    def _study_cases(self) -> dict:
+        """case_id -> case of the stored study file (parsed once, when first needed)."""
+        if self._cases is None:
+            from ..study import StudyError, parse_study
+            from .names import STUDY_FILE, read_text
+
+            path = self.path / STUDY_FILE
+            try:
+                study = parse_study(read_text(path), source=str(path))
+            except (OSError, ValueError, StudyError):
+                study = None
+            self._cases = {c.case_id: c for c in study.cases} if study is not None else {}
+        return self._cases
 
     def __repr__(self) -> str:
         m = self.manifest

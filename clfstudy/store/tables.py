@@ -277,7 +277,7 @@ def _column(values: list, kind: pa.DataType | None) -> pa.Array:
 # none of these that is null throughout is float64.
 _EXACT_TYPES: dict[str, pa.DataType] = {
     "case_id": pa.string(), "model": pa.string(), "status": pa.string(), "message": pa.string(),
-    "reason": pa.string(), "outcome": pa.string(), "kernel_hash": pa.string(), "metric_hash": pa.string(),
+    "reason": pa.string(), "outcome": pa.string(), "method": pa.string(), "kernel_hash": pa.string(), "metric_hash": pa.string(),
     "t_final": pa.float64(), "wall_s": pa.float64(),
     "n_rhs": pa.int64(), "n_steps": pa.int64(), "n_rejected": pa.int64(),
     # T3's lists (native nested Arrow lists: per compared time the four eigenvalues)

@@ -6,6 +6,7 @@ writer's own) is described in :mod:`clfstudy.store`.
 """
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import json
 import os
@@ -22,7 +23,7 @@ from .durable import (COMPRESSION, NOFOLLOW, STATISTICS_COLUMNS, dictionary_arra
 from .names import BATCH_METADATA_KEY
 from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
 
-__all__ = ["BatchWriter", "write_trajectory_part", "trajectory_writer", "ROW_GROUP_BYTES", "row_bytes"]
+__all__ = ["BatchWriter", "stored_run", "write_trajectory_part", "trajectory_writer", "ROW_GROUP_BYTES", "row_bytes"]
 
 ROW_GROUP_BYTES = 1 << 20
 """Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
@@ -43,6 +44,23 @@ def trajectory_writer(where: Any) -> pq.ParquetWriter:
     return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, compression=COMPRESSION,
                             use_dictionary=dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
                             write_statistics=[c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names])
+
+
+def stored_run(result: Any, output: Any) -> Any:
+    """What of a run (a :class:`~clfstudy.trajectory.RunResult`) a study with ``output``
+    stores: None with ``trajectories: none``, else the run with the samples
+    :func:`clfstudy.study.output_block.kept_samples` keeps (the same run with ``every: 1``)."""
+    if output is None:
+        return result
+    if output.trajectories == "none":
+        return None
+    if output.every == 1:
+        return result
+    from ..study.output_block import kept_samples
+
+    index = kept_samples(len(result.columns.get("t", ())), output.every)
+    return dataclasses.replace(result, columns={name: np.asarray(values)[index]
+                                                for name, values in result.columns.items()})
 
 
 def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int]) -> None:
@@ -66,13 +84,16 @@ class BatchWriter:
 
     The batch's trajectories are buffered (a batch is at most a few tens of cases) and
     written per model sorted by ``case_id``, in row groups of whole cases
-    (:func:`write_trajectory_part`).  :meth:`commit` writes every part to a temp file,
+    (:func:`write_trajectory_part`); ``output`` (the study's ``output`` block,
+    :class:`clfstudy.study.OutputSpec`; None: every sample) says which samples are kept
+    (:func:`stored_run`).  :meth:`commit` writes every part to a temp file,
     then renames the trajectory parts, the pairs part and, last, the runs part.
     """
 
     def __init__(self, root: str | os.PathLike, bid: str, session: str, *,
-                 input_types: Mapping[str, pa.DataType] | None = None):
+                 input_types: Mapping[str, pa.DataType] | None = None, output: Any = None):
         self.dir = ResultsDir(root)
+        self.output = output
         self.bid = bid
         self.session = session
         self.input_types = dict(input_types or {})
@@ -84,7 +105,8 @@ class BatchWriter:
             trajectories: Mapping[str, Any]) -> None:
         """One case: its runs rows, its pair row (or None) and model -> RunResult."""
         for model, result in trajectories.items():
-            if len(result.columns.get("t", ())):
+            result = stored_run(result, self.output)
+            if result is not None and len(result.columns.get("t", ())):
                 self._trajectories.setdefault(model, []).append((case_id, result))
         self.runs.extend(dict(r) for r in runs)
         if pair is not None:
