@@ -5,6 +5,8 @@ of boundary refinement found again from the stored tables); :func:`rerun_case` r
 of them again, e.g. at a finer output step or a tighter tolerance, in memory or into a
 new results directory of its own; :func:`show_case` draws its case page (the report's
 page for one case) to a PNG, PDF or SVG file.  The CLI's ``rerun`` and ``show`` call these.
+A study that stores no trajectories (``output: {trajectories: none}``) is shown and run again
+the same way: the samples of the case are computed again (:mod:`clfstudy.store.recompute`).
 """
 from __future__ import annotations
 
@@ -165,6 +167,9 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         ``out`` has another suffix (checked before anything is read or drawn).
     CaseNotFound
         ``case_id`` is not a case of ``results_dir``.
+    clfstudy.store.recompute.RecomputeRefused
+        A study that stores no trajectories (``output: {trajectories: none}``), whose case
+        samples are computed again, read with other code than the recorded one.
     """
     from .report.output import FILE_FORMATS, save_figure
     from .store import load
@@ -180,6 +185,10 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         hint = f"did you mean {near[0]!r}? " if near else ""
         raise CaseNotFound(f"{results_dir}: no case {case_id!r}; {hint}the study has {len(ids)} "
                            f"cases (their ids are the case_id column of runs.parquet)")
+    if results.output["trajectories"] == "none":
+        # its samples are computed again to be drawn: refused here, with the reason, when the
+        # running code would not give the same bits (the page would only say they are missing)
+        results.trajectories(case_id=case_id, columns=["t"])
     import matplotlib
 
     from .report import make_context

@@ -23,7 +23,7 @@ from .durable import (COMPRESSION, NOFOLLOW, STATISTICS_COLUMNS, dictionary_arra
 from .names import BATCH_METADATA_KEY
 from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
 
-__all__ = ["BatchWriter", "stored_run", "write_trajectory_part", "trajectory_writer", "ROW_GROUP_BYTES", "row_bytes"]
+__all__ = ["BatchWriter", "stored_run", "write_trajectory_part", "trajectory_writer", "TRAJECTORY_OPTIONS", "ROW_GROUP_BYTES", "row_bytes"]
 
 ROW_GROUP_BYTES = 1 << 20
 """Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
@@ -37,13 +37,22 @@ def row_bytes() -> int:
                for f in TRAJECTORY_SCHEMA)
 
 
-def trajectory_writer(where: Any) -> pq.ParquetWriter:
+def _trajectory_options() -> dict:
+    return {"compression": COMPRESSION,
+            "use_dictionary": dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
+            "write_statistics": [c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names]}
+
+
+TRAJECTORY_OPTIONS: dict = _trajectory_options()
+"""The :class:`pyarrow.parquet.ParquetWriter` options of a trajectory file: the store's codec,
+dictionaries and statistics (those of ``case_id`` prune filtered reads).  The only place where
+they are chosen (``bench/encoding.py`` measures the alternatives)."""
+
+
+def trajectory_writer(where: Any, *, options: Mapping[str, Any] | None = None) -> pq.ParquetWriter:
     """A :class:`pyarrow.parquet.ParquetWriter` of trajectories to ``where`` (a path or a binary
-    file): the store's codec, dictionaries and statistics (those of ``case_id`` prune filtered
-    reads).  The only place where the options of a trajectory file are chosen."""
-    return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, compression=COMPRESSION,
-                            use_dictionary=dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
-                            write_statistics=[c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names])
+    file) with :data:`TRAJECTORY_OPTIONS` (``options``: others, for a measurement)."""
+    return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, **dict(TRAJECTORY_OPTIONS if options is None else options))
 
 
 def stored_run(result: Any, output: Any) -> Any:
@@ -63,13 +72,14 @@ def stored_run(result: Any, output: Any) -> Any:
                                                 for name, values in result.columns.items()})
 
 
-def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int]) -> None:
+def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int], *,
+                          options: Mapping[str, Any] | None = None) -> None:
     """Write one model's trajectories of a batch to ``fh``: ``table`` holds whole runs of
     ``lengths`` rows each, already sorted by ``case_id``; each row group holds whole runs,
-    about :data:`ROW_GROUP_BYTES` (at least one run)."""
+    about :data:`ROW_GROUP_BYTES` (at least one run).  ``options``: as :func:`trajectory_writer`."""
     rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes())
     ends = np.cumsum(lengths)
-    with trajectory_writer(fh) as writer:
+    with (trajectory_writer(fh) if options is None else trajectory_writer(fh, options=options)) as writer:
         start = 0
         while start < table.num_rows:
             # the first run end at or after the target size: a run never spans two row groups
