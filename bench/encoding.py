@@ -11,8 +11,8 @@ store's batch writer does, and writes one batch file per model to memory with
 :func:`clfstudy.store.writer.write_trajectory_part` under each candidate's
 :class:`pyarrow.parquet.ParquetWriter` options (codecs and levels, byte-stream-split
 floats, dictionary-encoded ``case_id`` / ``model``).  For each: bytes per stored run,
-write CPU per run (``time.process_time``, best of ``--repeats``), and both as ratios to
-the store's options.  Every candidate's files are read back by pandas, pyarrow, polars
+write CPU per run and read CPU per run (``pyarrow.parquet.read_table``; ``time.process_time``,
+best of ``--repeats``), and each as a ratio to the store's options.  Every candidate's files are read back by pandas, pyarrow, polars
 and DuckDB and compared with the table written (a candidate a reader cannot read is
 marked).
 
@@ -75,8 +75,8 @@ def candidates() -> dict:
         return o
 
     return {
-        "store (now)": dict(TRAJECTORY_OPTIONS),
-        "lz4": opts("lz4"),
+        "store": dict(TRAJECTORY_OPTIONS),
+        "lz4, plain floats": opts("lz4"),
         "lz4, case_id/model plain": opts("lz4", dictionary=False),
         "snappy": opts("snappy"),
         "zstd 1": opts("zstd", level=1),
@@ -84,6 +84,7 @@ def candidates() -> dict:
         "zstd 9": opts("zstd", level=9),
         "none + bss": opts("none", bss=True),
         "lz4 + bss": opts("lz4", bss=True),
+        "lz4 + bss, case_id/model plain": opts("lz4", bss=True, dictionary=False),
         "snappy + bss": opts("snappy", bss=True),
         "zstd 1 + bss": opts("zstd", level=1, bss=True),
         "zstd 3 + bss": opts("zstd", level=3, bss=True),
@@ -133,6 +134,8 @@ def main(argv=None) -> None:
     parser.add_argument("--n-cases", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
+    import pyarrow.parquet as pq
+
     start = time.perf_counter()
     data = trajectories(args.n_cases)
     n_runs = sum(len(lengths) for _, lengths in data.values())
@@ -147,12 +150,20 @@ def main(argv=None) -> None:
             files = write(data, options)
             best = min(best, time.process_time() - t0)
         size = sum(len(b) for b in files)
-        rows.append((name, size / n_runs, best / n_runs, readers_agree(data, files)))
-    base_bytes, base_cpu = rows[0][1], rows[0][2]
-    print(f"{'options':28s} {'kB/run':>8s} {'ratio':>6s} {'ms CPU/run':>10s} {'ratio':>6s}  readers")
-    for name, per_run, cpu, problem in rows:
-        print(f"{name:28s} {per_run / 1e3:8.1f} {per_run / base_bytes:6.2f} {cpu * 1e3:10.3f} "
-              f"{cpu / base_cpu:6.2f}  {problem or 'all four read it'}")
+        read = float("inf")
+        for _ in range(args.repeats):
+            t0 = time.process_time()
+            for blob in files:
+                pq.read_table(io.BytesIO(blob))
+            read = min(read, time.process_time() - t0)
+        rows.append((name, size / n_runs, best / n_runs, read / n_runs, readers_agree(data, files)))
+    base_bytes, base_cpu, base_read = rows[0][1], rows[0][2], rows[0][3]
+    print(f"{'options':28s} {'kB/run':>8s} {'ratio':>6s} {'write ms CPU/run':>16s} {'ratio':>6s} "
+          f"{'read ms CPU/run':>15s} {'ratio':>6s}  readers")
+    for name, per_run, cpu, read, problem in rows:
+        print(f"{name:28s} {per_run / 1e3:8.1f} {per_run / base_bytes:6.2f} {cpu * 1e3:16.3f} "
+              f"{cpu / base_cpu:6.2f} {read * 1e3:15.3f} {read / base_read:6.2f}  "
+              f"{problem or 'all four read it'}")
 
 
 if __name__ == "__main__":

@@ -184,3 +184,29 @@ def test_no_values_packed_into_text(results):
                     assert not bad, (name, field.name, bad[:2])
     pairs = pq.read_schema(results["engine_failure"] / "pairs.parquet")
     assert any(pa.types.is_list(f.type) for f in pairs if f.name != "engine.schedule")
+
+
+def _same(a: pd.Series, b: pd.Series) -> bool:
+    """Equal values, nulls (None, NaN, NA) at the same places."""
+    a, b = a.astype(object), b.astype(object)
+    return a.where(a.notna(), None).tolist() == b.where(b.notna(), None).tolist()
+
+
+def test_every_trajectory_file_reads_alike_in_the_four_readers(results):
+    """Each file of the store's encoding (byte-stream-split floats) holds every documented
+    column, and pandas, pyarrow, polars and DuckDB read the same values from it."""
+    names = ["case_id", "model", *TRAJECTORY_COLUMNS]
+    files = [p for d in results.values() for p in sorted((d / "trajectories").rglob("*.parquet"))]
+    assert len(files) >= 4
+    for path in files:
+        meta = pq.ParquetFile(path).metadata
+        theta = meta.schema.names.index("theta")
+        assert "BYTE_STREAM_SPLIT" in meta.row_group(0).column(theta).encodings
+        arrow = pq.read_table(path).to_pandas()
+        frames = {"pandas": pd.read_parquet(path), "polars": pl.read_parquet(path).to_pandas(),
+                  "duckdb": duckdb.sql(f"SELECT * FROM read_parquet('{path}')").df()}
+        assert list(arrow.columns) == names and len(arrow) == meta.num_rows > 0
+        for tool, frame in frames.items():
+            assert list(frame.columns) == names, tool
+            bad = [c for c in names if not _same(frame[c], arrow[c])]
+            assert bad == [], (tool, path.name, bad)

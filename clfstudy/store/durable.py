@@ -21,8 +21,9 @@ import pyarrow.parquet as pq
 
 
 COMPRESSION = "lz4"
-"""Parquet codec: trajectories are float samples that no codec shrinks much (zstd: -8 %
-against lz4), so the faster one wins (lz4 writes in about half zstd's time)."""
+"""Parquet codec of every file: float samples shrink little under any codec (zstd saves a few
+per cent more than lz4 for more write CPU), so the faster one wins; the trajectory files also
+split their floats' bytes (:data:`clfstudy.store.writer.TRAJECTORY_OPTIONS`)."""
 DICTIONARY_COLUMNS = ["case_id", "model", "status", "message"]
 """Columns worth dictionary encoding (few distinct values); for the float columns of a
 trajectory it would cost more than half of the write time and make the files larger."""

@@ -40,13 +40,21 @@ def row_bytes() -> int:
 def _trajectory_options() -> dict:
     return {"compression": COMPRESSION,
             "use_dictionary": dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
+            "use_byte_stream_split": [f.name for f in TRAJECTORY_SCHEMA if pa.types.is_floating(f.type)],
             "write_statistics": [c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names]}
 
 
 TRAJECTORY_OPTIONS: dict = _trajectory_options()
 """The :class:`pyarrow.parquet.ParquetWriter` options of a trajectory file: the store's codec,
-dictionaries and statistics (those of ``case_id`` prune filtered reads).  The only place where
-they are chosen (``bench/encoding.py`` measures the alternatives)."""
+dictionaries and statistics (those of ``case_id`` prune filtered reads), and the float columns
+byte-stream split.  The only place where they are chosen.
+
+Chosen by ``bench/encoding.py`` (bytes and write CPU per stored run together): splitting a
+float's eight bytes into eight streams puts the slowly varying sign, exponent and leading
+mantissa bytes of a smooth trajectory side by side, where lz4 finds them; that makes a run
+about 0.8x the bytes of plain floats for about 1.1x the write CPU, while zstd (levels 1 to 9)
+saves at most 0.02x more for 1.3x to 3x the CPU.  Dictionaries on ``case_id`` and ``model``
+cost and save nothing measurable; they stay for the readers that keep them."""
 
 
 def trajectory_writer(where: Any, *, options: Mapping[str, Any] | None = None) -> pq.ParquetWriter:
