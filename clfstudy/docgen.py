@@ -131,6 +131,9 @@ def study_keys_table() -> str:
         "sensitivity": ("none", "`outputs` (run figures with the model as suffix, e.g. "
                                 "`track_error_full`, `zero_dynamics_max_simplified`, numeric pair "
                                 "columns); needs `sample.method` sobol or morris; see Sensitivity"),
+        "output": ("all samples", "`trajectories` (`all` or `none`: runs, pairs and the report only, the "
+                                  "samples computed again when read) and `every` (>= 1, with `all`: every "
+                                  "K-th sample, the first and last kept); see What is stored"),
     }
     lines = [_row("key", "default", "what"), _row("---", "---", "---")]
     for key in study.TOP_LEVEL_KEYS:
