@@ -290,14 +290,16 @@ class EnvironmentFailure(RuntimeError):
     study's fault.  Finished batches are kept: run the same command again to resume."""
 
 
-def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str]) -> None:
+def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
+                     output: Any = None) -> None:
     """Refuse (:class:`clfstudy.store.ResultsError`) when the trajectories of ``cases`` would not
-    fit in the free space of the file system of ``root`` (its nearest existing ancestor)."""
+    fit in the free space of the file system of ``root`` (its nearest existing ancestor);
+    ``output``: the study's ``output`` block (what is stored)."""
     import shutil
 
     from .study import format_bytes, output_bytes
 
-    need = output_bytes(cases, models) * DISK_MARGIN
+    need = output_bytes(cases, models, output=output) * DISK_MARGIN
     where = Path(root)
     while not where.exists() and where != where.parent:
         where = where.parent
@@ -586,7 +588,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                          output=getattr(study, "output", None))
     cases = tuple(study.cases)
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
-        check_disk_space(results.root, cases, study.models)  # before anything is written
+        # before anything is written
+        check_disk_space(results.root, cases, study.models, output=getattr(study, "output", None))
     record: dict = {"manifest": None, "complete": False}  # what this call has written
     outcome: dict = {}
     preloading = None
@@ -709,7 +712,7 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
             log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
                      results.root, n_skipped, len(cases), state.n_orphans)
         pending = [c for c in cases if c.case_id not in state.done_case_ids]
-        check_disk_space(results.root, pending, study.models)
+        check_disk_space(results.root, pending, study.models, output=getattr(study, "output", None))
         results.write_manifest(manifest)
         record["manifest"] = manifest
         types = store.input_types(cases)
@@ -729,7 +732,8 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
                     break
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
-                check_disk_space(results.root, grown[len(cases):], study.models)
+                check_disk_space(results.root, grown[len(cases):], study.models,
+                                 output=getattr(study, "output", None))
                 tally.grow(len(grown) - len(cases))
                 size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown
