@@ -73,6 +73,17 @@ def test_output_changes_neither_the_case_ids_nor_the_study_hash():
     assert _study("output: {trajectories: none}\n").output == OutputSpec("none", 1)
 
 
+def test_output_is_also_an_override(tmp_path):
+    from clfstudy.study import load_study
+
+    path = tmp_path / "s.yaml"
+    path.write_text(STUDY)
+    study = load_study(path, overrides={"output": {"trajectories": "none"}})
+    assert study.output == OutputSpec("none", 1)
+    with pytest.raises(StudyError, match=r"output\.every \(from overrides\): .*positive whole number"):
+        load_study(path, overrides={"output": {"every": -1}})
+
+
 @pytest.mark.parametrize("n, every", [(1, 1), (2, 5), (81, 1), (81, 7), (81, 8), (81, 80), (81, 200)])
 def test_kept_samples_are_every_kth_with_the_first_and_the_last(n, every):
     kept = kept_samples(n, every)
