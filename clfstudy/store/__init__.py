@@ -50,6 +50,9 @@ The store is a package split by job; this module re-exports the public names of
 :mod:`clfstudy.store.compaction`      :func:`compact`, the end step of a completed study
                                       (``parts/`` removed, the trajectory files kept), and
                                       :func:`recover`
+:mod:`clfstudy.store.recompute`       the trajectories a study did not store (``output:
+                                      {trajectories: none}``), computed again once the running
+                                      code is checked to be the recorded one
 :mod:`clfstudy.store.reader`          :func:`load` and :class:`Results`, the reader side
 ====================================  ============================================================
 
