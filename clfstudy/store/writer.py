@@ -52,8 +52,9 @@ byte-stream split.  The only place where they are chosen.
 Chosen by ``bench/encoding.py`` (bytes and write CPU per stored run together): splitting a
 float's eight bytes into eight streams puts the slowly varying sign, exponent and leading
 mantissa bytes of a smooth trajectory side by side, where lz4 finds them; that makes a run
-about 0.8x the bytes of plain floats for about 1.1x the write CPU, while zstd (levels 1 to 9)
-saves at most 0.02x more for 1.3x to 3x the CPU.  Dictionaries on ``case_id`` and ``model``
+0.79x the bytes of plain floats (67 against 85 kB per nominal run) for the same write CPU
+within the measurement's spread (0.6x to 1.1x), while zstd (levels 1 to 9) saves at most 0.02x
+more for 1.3x to 3x the write CPU.  Dictionaries on ``case_id`` and ``model``
 cost and save nothing measurable; they stay for the readers that keep them."""
 
 
