@@ -41,6 +41,8 @@ TRAJECTORY_MEANINGS = {
 RUN_MEANINGS = {
     "status": "completed, diverged, solver_failed or error",
     "message": "why a run did not complete (null when it did)",
+    "method": "the integration method the run used (`simulation.method` with `auto` resolved; null for a run "
+              "that never started)",
     "t_final": "time the integration reached (the envelope crossing for diverged)",
     "n_rhs": "right-hand-side evaluations", "n_steps": "accepted steps",
     "n_rejected": "rejected steps", "wall_s": "wall-clock time of the integration",
@@ -131,6 +133,9 @@ def study_keys_table() -> str:
         "sensitivity": ("none", "`outputs` (run figures with the model as suffix, e.g. "
                                 "`track_error_full`, `zero_dynamics_max_simplified`, numeric pair "
                                 "columns); needs `sample.method` sobol or morris; see Sensitivity"),
+        "output": ("all samples", "`trajectories` (`all` or `none`: runs, pairs and the report only, the "
+                                  "samples computed again when read) and `every` (>= 1, with `all`: every "
+                                  "K-th sample, the first and last kept); see What is stored"),
     }
     lines = [_row("key", "default", "what"), _row("---", "---", "---")]
     for key in study.TOP_LEVEL_KEYS:

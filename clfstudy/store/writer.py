@@ -6,6 +6,7 @@ writer's own) is described in :mod:`clfstudy.store`.
 """
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import json
 import os
@@ -22,7 +23,7 @@ from .durable import (COMPRESSION, NOFOLLOW, STATISTICS_COLUMNS, dictionary_arra
 from .names import BATCH_METADATA_KEY
 from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
 
-__all__ = ["BatchWriter", "write_trajectory_part", "trajectory_writer", "ROW_GROUP_BYTES", "row_bytes"]
+__all__ = ["BatchWriter", "stored_run", "write_trajectory_part", "trajectory_writer", "TRAJECTORY_OPTIONS", "ROW_GROUP_BYTES", "row_bytes"]
 
 ROW_GROUP_BYTES = 1 << 20
 """Target uncompressed size of a row group of a trajectory part [bytes] (whole cases, at least
@@ -36,22 +37,58 @@ def row_bytes() -> int:
                for f in TRAJECTORY_SCHEMA)
 
 
-def trajectory_writer(where: Any) -> pq.ParquetWriter:
+def _trajectory_options() -> dict:
+    return {"compression": COMPRESSION,
+            "use_dictionary": dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
+            "use_byte_stream_split": [f.name for f in TRAJECTORY_SCHEMA if pa.types.is_floating(f.type)],
+            "write_statistics": [c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names]}
+
+
+TRAJECTORY_OPTIONS: dict = _trajectory_options()
+"""The :class:`pyarrow.parquet.ParquetWriter` options of a trajectory file: the store's codec,
+dictionaries and statistics (those of ``case_id`` prune filtered reads), and the float columns
+byte-stream split.  The only place where they are chosen.
+
+Chosen by ``bench/encoding.py`` (bytes and write CPU per stored run together): splitting a
+float's eight bytes into eight streams puts the slowly varying sign, exponent and leading
+mantissa bytes of a smooth trajectory side by side, where lz4 finds them; that makes a run
+0.79x the bytes of plain floats (67 against 85 kB per nominal run) for the same write CPU
+within the measurement's spread (0.6x to 1.1x), while zstd (levels 1 to 9) saves at most 0.02x
+more for 1.3x to 3x the write CPU.  Dictionaries on ``case_id`` and ``model``
+cost and save nothing measurable; they stay for the readers that keep them."""
+
+
+def trajectory_writer(where: Any, *, options: Mapping[str, Any] | None = None) -> pq.ParquetWriter:
     """A :class:`pyarrow.parquet.ParquetWriter` of trajectories to ``where`` (a path or a binary
-    file): the store's codec, dictionaries and statistics (those of ``case_id`` prune filtered
-    reads).  The only place where the options of a trajectory file are chosen."""
-    return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, compression=COMPRESSION,
-                            use_dictionary=dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
-                            write_statistics=[c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names])
+    file) with :data:`TRAJECTORY_OPTIONS` (``options``: others, for a measurement)."""
+    return pq.ParquetWriter(where, TRAJECTORY_SCHEMA, **dict(TRAJECTORY_OPTIONS if options is None else options))
 
 
-def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int]) -> None:
+def stored_run(result: Any, output: Any) -> Any:
+    """What of a run (a :class:`~clfstudy.trajectory.RunResult`) a study with ``output``
+    stores: None with ``trajectories: none``, else the run with the samples
+    :func:`clfstudy.study.output_block.kept_samples` keeps (the same run with ``every: 1``)."""
+    if output is None:
+        return result
+    if output.trajectories == "none":
+        return None
+    if output.every == 1:
+        return result
+    from ..study.output_block import kept_samples
+
+    index = kept_samples(len(result.columns.get("t", ())), output.every)
+    return dataclasses.replace(result, columns={name: np.asarray(values)[index]
+                                                for name, values in result.columns.items()})
+
+
+def write_trajectory_part(fh: Any, table: pa.Table, lengths: Sequence[int], *,
+                          options: Mapping[str, Any] | None = None) -> None:
     """Write one model's trajectories of a batch to ``fh``: ``table`` holds whole runs of
     ``lengths`` rows each, already sorted by ``case_id``; each row group holds whole runs,
-    about :data:`ROW_GROUP_BYTES` (at least one run)."""
+    about :data:`ROW_GROUP_BYTES` (at least one run).  ``options``: as :func:`trajectory_writer`."""
     rows_per_group = max(1, ROW_GROUP_BYTES // row_bytes())
     ends = np.cumsum(lengths)
-    with trajectory_writer(fh) as writer:
+    with (trajectory_writer(fh) if options is None else trajectory_writer(fh, options=options)) as writer:
         start = 0
         while start < table.num_rows:
             # the first run end at or after the target size: a run never spans two row groups
@@ -66,13 +103,16 @@ class BatchWriter:
 
     The batch's trajectories are buffered (a batch is at most a few tens of cases) and
     written per model sorted by ``case_id``, in row groups of whole cases
-    (:func:`write_trajectory_part`).  :meth:`commit` writes every part to a temp file,
+    (:func:`write_trajectory_part`); ``output`` (the study's ``output`` block,
+    :class:`clfstudy.study.OutputSpec`; None: every sample) says which samples are kept
+    (:func:`stored_run`).  :meth:`commit` writes every part to a temp file,
     then renames the trajectory parts, the pairs part and, last, the runs part.
     """
 
     def __init__(self, root: str | os.PathLike, bid: str, session: str, *,
-                 input_types: Mapping[str, pa.DataType] | None = None):
+                 input_types: Mapping[str, pa.DataType] | None = None, output: Any = None):
         self.dir = ResultsDir(root)
+        self.output = output
         self.bid = bid
         self.session = session
         self.input_types = dict(input_types or {})
@@ -84,7 +124,8 @@ class BatchWriter:
             trajectories: Mapping[str, Any]) -> None:
         """One case: its runs rows, its pair row (or None) and model -> RunResult."""
         for model, result in trajectories.items():
-            if len(result.columns.get("t", ())):
+            result = stored_run(result, self.output)
+            if result is not None and len(result.columns.get("t", ())):
                 self._trajectories.setdefault(model, []).append((case_id, result))
         self.runs.extend(dict(r) for r in runs)
         if pair is not None:

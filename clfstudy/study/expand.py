@@ -15,6 +15,7 @@ from . import limits
 from .casetree import CASE_SCHEMA, check_case_tree, check_group, check_tree, floatify, plain
 from .limits import BYTES_PER_SAMPLE
 from .messages import Context, StudyError, describe, fmt_path
+from .output_block import OutputSpec, check_output
 from .refine_block import check_refine
 from .sections import TOP_LEVEL_KEYS, check_adequacy, check_models, check_name, top_level_message
 from .sensitivity_block import check_sensitivity
@@ -164,8 +165,8 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
     except StudyError as exc:  # a check that stops the others: kept with those found before it
         ctx.keep(exc)
     ctx.raise_problems()
-    (name, description, models, tolerances, channels, adequacy, base_tree, origins, axes, shown,
-     refine_spec, sensitivity_spec, failure) = parts
+    (name, description, models, tolerances, channels, adequacy, output, base_tree, origins, axes,
+     shown, refine_spec, sensitivity_spec, failure) = parts
     n_cases = math.prod(len(axis.values) for axis in axes)
     if n_cases > limits.MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {limits.MAX_CASES}; "
@@ -192,7 +193,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
         cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=inputs), assignments))
 
     case_list = tuple(case for case, _ in cases)
-    size = output_bytes(case_list, models)
+    size = output_bytes(case_list, models, output=output)
     if size > limits.MAX_OUTPUT_BYTES:
         ctx.fail((), f"the study would write about {format_bytes(size)} of trajectories "
                      f"({len(case_list)} cases x {len(models)} models x their output samples x "
@@ -211,7 +212,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
                  channels=channels, study_hash=study_hash, adequacy=adequacy,
                  refine=refine_spec,
-                 sensitivity=sensitivity_spec, warnings=notes.warnings(data))
+                 sensitivity=sensitivity_spec, warnings=notes.warnings(data), output=output)
 
 
 def _check_sections(data: Mapping, ctx: Context) -> tuple:
@@ -229,6 +230,7 @@ def _check_sections(data: Mapping, ctx: Context) -> tuple:
     models = ctx.check(check_models, ctx, data.get("models"), default=tuple(MODELS))
     tolerances, channels, adequacy = ctx.check(check_adequacy, ctx, data.get("adequacy"),
                                                default=({}, (), True))
+    output = ctx.check(check_output, ctx, data.get("output"), default=OutputSpec())  # not hashed
 
     base = ctx.check(check_tree, ctx, ("base",), data.get("base") or {}, default={})
     base_tree = merge_case(base)
@@ -264,8 +266,8 @@ def _check_sections(data: Mapping, ctx: Context) -> tuple:
         sensitivity_spec = ctx.check(check_sensitivity, ctx, data["sensitivity"], sample=data.get("sample"),
                                      others=bool(data.get("grid") or data.get("zip")),
                                      models=models, pairs=adequacy)
-    return (name, description, models, tolerances, channels, adequacy, base_tree, origins, axes, shown,
-            refine_spec, sensitivity_spec, failure)
+    return (name, description, models, tolerances, channels, adequacy, output, base_tree, origins,
+            axes, shown, refine_spec, sensitivity_spec, failure)
 
 
 def _unknown_section(ctx: Context, key: Any) -> None:
