@@ -8,6 +8,8 @@ The library in four calls (each validates its input with the rules and messages 
 the study file, and is the function the command line calls):
 
 * :func:`simulate` — one closed loop of a (partial) case tree -> a :class:`RunResult`;
+* :func:`run_pair` — what a study computes for one case (both runs, their rows, the pair's
+  metrics and verdict), in memory;
 * :func:`load_study` — a study file -> a validated, expanded :class:`Study`;
 * :func:`run_study` — every case of a study, stored in a results directory;
 * :func:`load` — a results directory -> :class:`Results` (``.runs``, ``.pairs``,
@@ -68,13 +70,14 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     import numpy as np
 
     from .aircraft import CaseParams
+    from .pipeline import CaseOutcome
     from .runner import StudySummary
     from .store import Results
     from .study import Study
     from .rhs import RhsArguments
     from .trajectory import RunResult
 
-__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum",
+__all__ = ["__version__", "simulate", "run_pair", "load_study", "run_study", "load", "canonical_spectrum",
            "zero_dynamics", "dryden", "compiled_rhs", "rhs_arguments"]
 
 
@@ -211,6 +214,67 @@ def _is_params(case: Any) -> bool:
     from .aircraft import CaseParams as _CaseParams
 
     return isinstance(case, _CaseParams)
+
+
+def run_pair(case: Mapping[str, Any] | None = None, *, tolerances: Mapping[str, float] | None = None,
+             channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
+    """Both runs of one case, their rows and the pair's metrics and verdict, in memory.
+
+    This is the computation a study does for each of its cases (the same function,
+    :func:`clfstudy.pipeline.run_case`, on the case a study file's ``base`` would give), so
+    its rows equal the rows a one-case study stores; nothing is written.
+
+    Parameters
+    ----------
+    case : mapping or None
+        A partial case tree over the nominal data set, as :func:`simulate` takes it
+        (validated with the study file's rules); None: the nominal case.
+    tolerances : mapping, optional
+        Adequacy tolerances over the defaults, as a study file's ``adequacy.tolerances``
+        (e.g. ``{"theta_deg": 1.5}``, in each tolerance's unit).
+    channels : sequence of str, optional
+        The verdict channels, as ``adequacy.channels``; default the study's default.
+    adequacy : bool
+        False runs both models without the adequacy metrics (no pair row), as a study with
+        ``adequacy: {enabled: false}``.
+
+    Returns
+    -------
+    clfstudy.pipeline.CaseOutcome
+        ``case_id`` (the id a study gives this case), ``runs`` (one row of runs.parquet per
+        model, a dict), ``pair`` (the row of pairs.parquet, with ``verdict``; None when
+        ``adequacy`` is False), ``trajectories`` (model -> :class:`RunResult`) and
+        ``verdict``.  A run that fails is a row with its status and message, never an
+        exception.
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid case tree, tolerance or channel (the message names the key and the fix).
+
+    Examples
+    --------
+    >>> import clfstudy
+    >>> out = clfstudy.run_pair({"aircraft": {"CY_dm": 0.3}})
+    >>> [row["model"] for row in out.runs]
+    ['simplified', 'full']
+    >>> out.verdict in clfstudy.adequacy.VERDICTS
+    True
+    """
+    from .pipeline import run_case
+    from .study import check_case, make_case
+    from .study.messages import Context
+    from .study.sections import check_adequacy
+    from .trajectory import MODELS
+
+    settings: dict[str, Any] = {"enabled": adequacy}
+    if tolerances is not None:
+        settings["tolerances"] = tolerances
+    if channels is not None:
+        settings["channels"] = channels
+    tols, chans, enabled = check_adequacy(Context("run_pair"), settings)
+    return run_case(make_case(check_case(case), 0), models=MODELS, tolerances=tols,
+                    channels=chans, adequacy=enabled)
 
 
 def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None = None) -> Study:

@@ -48,6 +48,11 @@ class CaseOutcome:
     pair: dict | None
     trajectories: dict
 
+    @property
+    def verdict(self) -> str | None:
+        """The pair's verdict (:data:`clfstudy.adequacy.VERDICTS`); None without a pair row."""
+        return None if self.pair is None else self.pair.get("verdict")
+
 
 def _failed_run(model: str, error: BaseException) -> RunResult:
     columns = {name: np.empty(0, dtype=bool if unit == "bool" else float)
