@@ -10,7 +10,7 @@ import pytest
 
 import clfstudy
 from clfstudy.runner import run_study
-from clfstudy.study import StudyError, parse_study
+from clfstudy.study import StudyError, make_case, output_bytes, parse_study, study_from_mapping
 
 SHORT = {"simulation": {"t_end": 4.0, "dt_out": 0.05}}
 TIMING_COLUMNS = ("wall_s",)
@@ -73,3 +73,92 @@ def test_run_pair_tolerances_change_the_verdict_figures_only():
     tight = clfstudy.run_pair(SHORT, tolerances={"theta_deg": 1e-6})
     assert loose.pair["B1_theta"] < tight.pair["B1_theta"]
     assert [r["t_final"] for r in loose.runs] == [r["t_final"] for r in tight.runs]
+
+
+# --------------------------------------------------------------------------- cases built on demand
+VARIED = """name: varied
+simulation: {t_end: 2.0, dt_out: 0.1}
+grid:
+  aircraft.mass: [9200, 9300]
+  simulation.t_end: [1.0, 2.0, 3.0]
+  gains: [{a1: -1.0}, {a1: -1.5}]
+zip:
+  engine.schedule: [[[0, 40000], [1, 45000]], [[0, 41000], [1, 46000]]]
+seeds: {n: 2}
+"""
+
+
+def test_cases_built_on_demand_are_the_study_file_cases():
+    study = parse_study(VARIED)
+    assert len(study.cases) == 2 * 3 * 2 * 2 * 2
+    for case in study.cases:
+        # make_case is the id rule applied to a finished tree (floatify, flatten, hash)
+        assert make_case(case.tree, case.index) == case
+    first, again = study.cases[5], study.cases[5]
+    assert first == again and first.tree is not again.tree
+    again.tree["engine"]["schedule"][0][1] = -1.0  # a tree is the caller's own copy
+    assert study.cases[5] == first and first.tree["engine"]["schedule"][0][1] != -1.0
+    assert study.cases[-1] == study.cases[len(study.cases) - 1]
+    assert list(study.cases[2:4]) == [study.cases[2], study.cases[3]]
+
+
+def test_output_budget_from_the_axes_equals_the_cases_sum(monkeypatch):
+    from clfstudy.study import limits
+
+    study = parse_study(VARIED)
+    exact = output_bytes(study.cases, study.models)
+    monkeypatch.setattr(limits, "MAX_OUTPUT_BYTES", exact)
+    assert parse_study(VARIED).study_hash == study.study_hash
+    monkeypatch.setattr(limits, "MAX_OUTPUT_BYTES", exact - 1)
+    with pytest.raises(StudyError, match=r"the study would write about .* of trajectories \(48 cases"):
+        parse_study(VARIED)
+
+
+MILLION_SECONDS = 5.0
+"""Seconds a 10^6-case study may take to be refused (measured: under 1 s on a shared machine)."""
+MILLION_BYTES = 20 * 1024 ** 2
+"""Python memory (tracemalloc's peak) a 10^6-case study may take to be refused."""
+
+
+def _grid(n_mass: int, n_chord: int, **simulation) -> dict:
+    return {"name": "big", "simulation": simulation,
+            "grid": {"aircraft.mass": [9000 + i * 0.01 for i in range(n_mass)],
+                     "aircraft.chord": [1.0 + i * 1e-4 for i in range(n_chord)]}}
+
+
+def test_a_million_cases_are_refused_from_the_axes_in_bounded_time_and_memory():
+    import time
+    import tracemalloc
+
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        with pytest.raises(StudyError, match=r"1000000 cases x 2 models .* more than the .* limit"):
+            study_from_mapping(_grid(1000, 1000))
+        seconds = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert seconds < MILLION_SECONDS and peak < MILLION_BYTES
+
+
+BYTES_PER_CASE = 400
+"""Python memory a validated study may hold per case [bytes] (its id, the set that refuses
+repeats): 10^6 cases validate within 400 MB."""
+
+
+def test_validation_holds_ids_not_case_trees():
+    import tracemalloc
+
+    sizes = []
+    for n_mass in (10, 40):  # 1,000 and 4,000 cases
+        tracemalloc.start()
+        try:
+            study = study_from_mapping(_grid(n_mass, 100, t_end=1.0, dt_out=0.5))
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert len(study.cases) == n_mass * 100
+        sizes.append(peak)
+    # the growth from 1,000 to 4,000 cases is the per-case cost; a case tree is several kB
+    assert (sizes[1] - sizes[0]) / 3000 < BYTES_PER_CASE

@@ -4,7 +4,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from clfstudy.inputs import flatten
 
@@ -80,7 +80,7 @@ class Study:
         The YAML as given.
     path : str or None
         The file it came from, if any.
-    cases : tuple of Case
+    cases : sequence of Case
         In expansion order: grid axes in given order (the first slowest), then
         the zip axis, then the sample points, then the ``seeds`` (fastest).
     axes : dict
@@ -112,7 +112,7 @@ class Study:
     description: str
     source_text: str
     path: str | None
-    cases: tuple[Case, ...]
+    cases: Sequence[Case]
     axes: dict
     models: tuple[str, ...]
     tolerances: dict

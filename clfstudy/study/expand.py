@@ -1,7 +1,6 @@
 """The entry points: a study file, YAML text or mapping -> a validated, expanded :class:`Study`."""
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any, Mapping
 
@@ -10,8 +9,8 @@ import yaml
 from clfstudy.aircraft import NOMINAL_CASE, merge_case
 
 from .axes import Axis, count_cases, grid_axes, sample_axis, seeds_axis, zip_axis
-from .cases import (REFINE_ROUND, Case, Study, canonical, flatten_inputs, format_bytes, output_bytes,
-                    short_hash)
+from .caselist import CaseList, samples_along_axes
+from .cases import Study, format_bytes, short_hash
 from . import limits
 from .casetree import CASE_SCHEMA, check_case_tree, check_group, check_tree, floatify, plain
 from .limits import BYTES_PER_SAMPLE
@@ -193,31 +192,16 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
     if n_cases > limits.MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {limits.MAX_CASES}; "
                      f"reduce the axes or sample.n")
-    cases, seen = [], {}
-    for index, combo in enumerate(itertools.product(*(axis.values for axis in axes))):
-        assignments = [a for value in combo for a in value]
-        tree, case_origins = _resolve(base_tree, origins, assignments)
-        check_case_tree(ctx, index, tree, case_origins)
-        text = canonical(tree)
-        if text in seen:
-            ctx.fail((), f"cases {seen[text]} and {index} resolve to the same case tree "
-                         f"({_differences(cases[seen[text]][1], assignments)}); "
-                         f"remove the values that repeat the other case")
-        seen[text] = index
-        case_id = short_hash({"tree": tree})  # the case alone: the same id in every code version
-        inputs = flatten_inputs(tree)
-        if refine_spec is not None:
-            inputs[REFINE_ROUND] = 0  # a grid case
-        cases.append((Case(case_id=case_id, index=index, tree=tree, inputs=inputs), assignments))
-
-    case_list = tuple(case for case, _ in cases)
-    size = output_bytes(case_list, models)
+    # the output budget from the axes alone: refused before any case is built
+    size = samples_along_axes(base_tree, axes) * len(models) * BYTES_PER_SAMPLE
     if size > limits.MAX_OUTPUT_BYTES:
         ctx.fail((), f"the study would write about {format_bytes(size)} of trajectories "
-                     f"({len(case_list)} cases x {len(models)} models x their output samples x "
+                     f"({n_cases} cases x {len(models)} models x their output samples x "
                      f"{BYTES_PER_SAMPLE} bytes), more than the {format_bytes(limits.MAX_OUTPUT_BYTES)} limit; "
                      f"use fewer cases or a larger simulation.dt_out")
-    identity = {"case_ids": [c.case_id for c in case_list], "models": list(models),
+    case_ids = _validate_cases(ctx, base_tree, origins, axes)
+    case_list = CaseList(base_tree, axes, case_ids, refine=refine_spec is not None)
+    identity = {"case_ids": list(case_ids), "models": list(models),
                 "tolerances": tolerances, "channels": list(channels), "adequacy": adequacy}
     if refine_spec is not None:  # (absent otherwise: the hashes of other studies are unchanged)
         identity["refine"] = refine_spec.as_dict()
@@ -233,21 +217,28 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
                  sensitivity=sensitivity_spec)
 
 
-def _resolve(base_tree: dict, origins: dict, assignments: list) -> tuple[dict, dict]:
-    """Apply a case's axis values over the base tree; also say where each leaf came from."""
-    replaced, partial = {}, {}
-    case_origins = dict(origins)
-    for (group, key), value, where in assignments:
-        if key is None:
-            replaced[group] = value
-            for k in CASE_SCHEMA[group]:
-                case_origins.pop(f"{group}.{k}", None)
-            case_origins.update({f"{group}.{k}": where for k in value})  # the item names them all
-        else:
-            partial.setdefault(group, {})[key] = value
-            case_origins[f"{group}.{key}"] = where
-    tree = merge_case(partial, base={**base_tree, **replaced}, deep=False)
-    return floatify(tree), case_origins  # (floatify copies every container)
+def _validate_cases(ctx: Context, base_tree: dict, origins: dict, axes: list) -> tuple:
+    """Check every case of the product of ``axes`` in one pass and return their ids.
+
+    Each case tree is built, checked and hashed, then dropped: the pass holds the ids
+    alone (and a set of them, to refuse two cases with the same tree), about 200 bytes per
+    case, whatever the size of a tree.
+    """
+    builder = CaseList(base_tree, axes, ("",) * math.prod(len(a.values) for a in axes))
+    case_ids: list[str] = []
+    seen: set[str] = set()
+    for index, assignments in enumerate(builder.all_assignments()):
+        tree, case_origins = builder.resolve(assignments, origins)
+        check_case_tree(ctx, index, tree, case_origins)
+        case_id = short_hash({"tree": tree})  # the case alone: the same id in every code version
+        if case_id in seen:  # the same tree (the id is the hash of its canonical text)
+            first = case_ids.index(case_id)
+            ctx.fail((), f"cases {first} and {index} resolve to the same case tree "
+                         f"({_differences(builder.assignments(first), assignments)}); "
+                         f"remove the values that repeat the other case")
+        seen.add(case_id)
+        case_ids.append(case_id)
+    return tuple(case_ids)
 
 
 def _differences(first: list, second: list) -> str:
