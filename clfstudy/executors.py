@@ -1,7 +1,8 @@
 """The executors of a study's batches: one batch in a worker, and the backends that run them.
 
-:func:`run_batch` runs one :class:`BatchTask` where it lands (a loky worker, a dask worker
-or this process) and writes the batch's part files itself.  A backend of :data:`EXECUTORS`
+:func:`run_batch` runs one :class:`BatchTask` where it lands (a loky worker or this process)
+and writes the batch's part files itself; on dask a worker only computes the batch
+(:func:`compute_batch`) and this process writes it (:func:`write_batch`).  A backend of :data:`EXECUTORS`
 (serial, loky, dask) is a context manager held for a whole study: its workers (a loky pool,
 a dask cluster) start at its first batches and serve every later call of
 :meth:`Backend.run` (the rounds of boundary refinement), which yields a
@@ -11,7 +12,6 @@ backend and keeps the manifest.
 """
 from __future__ import annotations
 
-import collections
 import dataclasses
 import logging
 import math
@@ -27,7 +27,7 @@ from . import store
 from .trajectory import MODELS
 
 __all__ = ["BACKENDS", "EXECUTORS", "THREAD_ENV", "WORKER_TIMEOUT", "Backend", "BatchTask",
-           "BatchReport", "DaskBackend", "LokyBackend", "SerialBackend", "WorkersUnavailable",
+           "BatchReport", "BatchOutcome", "TaskQueue", "compute_batch", "write_batch", "DaskBackend", "LokyBackend", "SerialBackend", "WorkersUnavailable",
            "make_backend", "run_batch"]
 
 log = logging.getLogger("clfstudy")
@@ -110,26 +110,83 @@ def _run_case(case_fn: Callable, case: Any, task: BatchTask):
         return _error_outcome(case, task.models, exc, time.perf_counter() - start, task.adequacy)
 
 
-def run_batch(task: BatchTask) -> BatchReport:
-    """Run one batch and write its parts (executed in a worker)."""
+@dataclass(frozen=True)
+class BatchOutcome:
+    """What a batch computed, not yet written: ``(case_id, runs, pair, trajectories)`` per
+    case, in the batch's order (what a dask worker sends back to the client)."""
+
+    bid: str
+    cases: tuple
+    wall_s: float
+
+
+def compute_batch(task: BatchTask) -> BatchOutcome:
+    """Run the case function on every case of one batch; nothing is written (executed where
+    the batch lands: a dask worker opens no file of the results directory)."""
     if task.limit_threads:
         _limit_threads()
     start = time.perf_counter()
     case_fn = task.case_fn
     if case_fn is None:
         from .pipeline import run_case as case_fn
+    cases = []
+    for case in task.cases:
+        runs, pair, trajectories = _run_case(case_fn, case, task)
+        cases.append((case.case_id, runs, pair, trajectories))
+    return BatchOutcome(bid=task.bid, cases=tuple(cases), wall_s=time.perf_counter() - start)
+
+
+def write_batch(task: BatchTask, outcome: BatchOutcome) -> BatchReport:
+    """Write and commit the parts of one computed batch (:class:`clfstudy.store.BatchWriter`)."""
+    start = time.perf_counter()
     writer = store.BatchWriter(task.root, task.bid, task.session, input_types=task.input_types)
     statuses = []
     try:
-        for case in task.cases:
-            runs, pair, trajectories = _run_case(case_fn, case, task)
-            writer.add(case.case_id, runs, pair, trajectories)
-            statuses.extend((case.case_id, r.get("model"), r.get("status")) for r in runs)
+        for case_id, runs, pair, trajectories in outcome.cases:
+            writer.add(case_id, runs, pair, trajectories)
+            statuses.extend((case_id, r.get("model"), r.get("status")) for r in runs)
         committed = writer.commit()
     finally:
         writer.abort()
     return BatchReport(bid=task.bid, statuses=tuple(statuses), committed=committed,
-                       wall_s=time.perf_counter() - start)
+                       wall_s=outcome.wall_s + time.perf_counter() - start)
+
+
+def run_batch(task: BatchTask) -> BatchReport:
+    """Run one batch and write its parts where it runs (a loky worker, or this process)."""
+    return write_batch(task, compute_batch(task))
+
+
+class TaskQueue:
+    """The batches of a run, taken from the front by several threads, built as they are taken.
+
+    Parameters
+    ----------
+    tasks : iterable of BatchTask
+        Typically a generator: a task (and its cases) is built when it is taken, so the
+        parent never holds every case of a study.
+    """
+
+    def __init__(self, tasks: Any) -> None:
+        self._tasks = iter(tasks)
+        self._lock = threading.Lock()
+        self._closed = False
+
+    def popleft(self) -> BatchTask:
+        """The next task; ``IndexError`` when there is none (or after :meth:`clear`)."""
+        with self._lock:
+            if self._closed:
+                raise IndexError("no batch left")
+            try:
+                return next(self._tasks)
+            except StopIteration:
+                self._closed = True
+                raise IndexError("no batch left") from None
+
+    def clear(self) -> None:
+        """Take no more tasks."""
+        with self._lock:
+            self._closed = True
 
 
 # --------------------------------------------------------------------------- backends
@@ -272,11 +329,11 @@ class LokyBackend(Backend):
         return self._executor
 
     def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
-        queue = collections.deque(tasks)
-        n_workers = min(self.jobs - 1, len(queue) - 1)
+        queue = TaskQueue(tasks)
+        n_workers = min(self.jobs - 1, len(tasks) - 1)
         if n_workers < 1:
-            while queue:
-                yield run_batch(dataclasses.replace(queue.popleft(), limit_threads=False))
+            for task in iter(_take(queue), None):
+                yield run_batch(dataclasses.replace(task, limit_threads=False))
             return
         executor = self._pool()
         reports: _queue.Queue = _queue.Queue()
@@ -289,11 +346,8 @@ class LokyBackend(Backend):
         feeder.start()
         workers_done = False
         try:
-            while queue:
-                try:
-                    task = queue.popleft()  # in order, as the workers: the small batches come last
-                except IndexError:  # the workers took the last one
-                    break
+            # in order, as the workers: the small batches come last
+            for task in iter(_take(queue), None):
                 yield run_batch(dataclasses.replace(task, limit_threads=False))
                 while not workers_done and not reports.empty():
                     workers_done = (yield from _forward(reports.get()))
@@ -328,7 +382,17 @@ def _forward(item: Any) -> Iterator[BatchReport]:
     return False
 
 
-def _feed_workers(queue: collections.deque, executor: Any, n_workers: int, reports: _queue.Queue,
+def _take(queue: TaskQueue) -> Callable[[], BatchTask | None]:
+    """``queue.popleft`` returning None once it is empty (for ``iter(callable, None)``)."""
+    def take() -> BatchTask | None:
+        try:
+            return queue.popleft()
+        except IndexError:
+            return None
+    return take
+
+
+def _feed_workers(queue: TaskQueue, executor: Any, n_workers: int, reports: _queue.Queue,
                   stop: threading.Event) -> None:
     """Feed batches from the front of ``queue`` to ``n_workers`` processes of ``executor``
     (a thread; its first submission starts the workers).  One batch is in flight per worker,
@@ -363,6 +427,12 @@ WORKER_POLL = 2.0
 """Seconds between two looks at the dask cluster's workers while waiting."""
 
 
+IN_FLIGHT_PER_WORKER = 2
+"""Batches sent to the dask cluster per worker thread ahead of the client's writes: enough to
+keep every worker busy while the client writes a batch, few enough that the client holds
+little."""
+
+
 class WorkersUnavailable(RuntimeError):
     """The dask cluster had no worker for longer than the timeout (an environment failure)."""
 
@@ -378,6 +448,11 @@ class DaskBackend(Backend):
     """Batches on a dask cluster: the one at ``scheduler``, or a local cluster of ``jobs``
     single-threaded worker processes on 127.0.0.1 started at the first :meth:`run` and
     kept until :meth:`close`.
+
+    A worker computes a batch (:func:`compute_batch`) and sends its rows and trajectories
+    back; this process (the client) writes and commits its parts (:func:`write_batch`), so
+    the workers open nothing under the results directory and need no shared file system.
+    A batch lost with its worker is computed again by dask on another one.
 
     A :meth:`run` stops with :class:`WorkersUnavailable` when the cluster has had no worker
     for ``worker_timeout`` seconds [s] (a line on the log meanwhile).
@@ -409,21 +484,37 @@ class DaskBackend(Backend):
         from distributed import wait
 
         client = self._connect()
-        futures = []
+        queue = iter(tasks)
+        in_flight: dict = {}  # future -> its task, in submission order
+        window = IN_FLIGHT_PER_WORKER * self.jobs + 1
+
+        def submit_more() -> None:
+            # a bounded number of batches at the cluster: the client holds at most that many
+            # computed batches and builds the cases of a batch when it sends it
+            while len(in_flight) < window:
+                task = next(queue, None)
+                if task is None:
+                    return
+                future = client.submit(compute_batch, task, pure=False,
+                                       key=f"clfstudy-batch-{task.session}-{task.bid}")
+                in_flight[future] = task
+
         finished = False
         try:
-            futures = [client.submit(run_batch, t, key=f"clfstudy-batch-{t.session}-{t.bid}",
-                                     pure=False) for t in tasks]
-            pending = set(futures)
+            submit_more()
             idle_since: float | None = None
-            while pending:
+            while in_flight:
                 try:
-                    done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
+                    done, _ = wait(list(in_flight), timeout=WORKER_POLL,
+                                   return_when="FIRST_COMPLETED")
                 except TimeoutError:  # nothing finished within the poll
                     done = set()
-                for future in done:
-                    yield future.result()
+                for future in [f for f in in_flight if f in done]:  # in submission order
+                    task = in_flight.pop(future)
+                    outcome = future.result()
                     future.release()
+                    yield write_batch(task, outcome)  # here, in the client: workers write nothing
+                submit_more()
                 if done or _worker_count(client):
                     idle_since = None
                     continue
@@ -434,7 +525,7 @@ class DaskBackend(Backend):
                     where = self.scheduler or "(local)"
                     raise WorkersUnavailable(
                         f"the dask cluster {where} has had no worker for {waited:.0f} s "
-                        f"({len(pending)} batches not run); start workers (dask worker "
+                        f"({len(in_flight)} batches not run); start workers (dask worker "
                         f"{self.scheduler or 'ADDRESS'}) or raise --worker-timeout, and run the "
                         f"same command again to resume")
                 log.warning("waiting for dask workers: none connected to %s for %.0f s (giving "
@@ -442,8 +533,8 @@ class DaskBackend(Backend):
                             self.worker_timeout)
             finished = True
         finally:
-            if futures and not finished:
-                client.cancel(futures)
+            if in_flight and not finished:
+                client.cancel(list(in_flight))
 
     def close(self, *, abort: bool = False) -> None:
         client, cluster = self._client, self._cluster

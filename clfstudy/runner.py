@@ -37,8 +37,8 @@ from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backen
 from .trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
-           "plan_batches", "batch_starts",
-           "EnvironmentFailure", "check_study", "check_disk_space"]
+           "plan_batches", "plan_ranges", "case_ids", "batch_starts",
+           "EnvironmentFailure", "check_study", "check_disk_space", "disk_need"]
 
 log = logging.getLogger("clfstudy")
 
@@ -78,6 +78,31 @@ def batch_starts(n_cases: int, batch_size: int) -> set[int]:
         return set(range(0, n_cases, batch_size))
     cut = max(0, (n_cases - TAPER_BATCHES * batch_size) // batch_size * batch_size)
     return set(range(0, cut, batch_size)) | set(range(cut, n_cases, small))
+
+
+def plan_ranges(case_ids: Sequence[str], done: Iterable[str], batch_size: int) -> list[range]:
+    """The positions of the pending cases cut into batches (:func:`plan_batches` on the ids
+    alone: no case is built)."""
+    done = set(done)
+    starts = batch_starts(len(case_ids), batch_size)
+    batches: list[range] = []
+    first = None
+    for pos, case_id in enumerate(case_ids):
+        if case_id in done or (pos in starts and first is not None):
+            if first is not None:
+                batches.append(range(first, pos))
+            first = None
+        if case_id not in done and first is None:
+            first = pos
+    if first is not None:
+        batches.append(range(first, len(case_ids)))
+    return batches
+
+
+def case_ids(cases: Sequence[Any]) -> list[str]:
+    """The ids of ``cases`` in order (a study's lazy case list gives them without building a case)."""
+    ids = getattr(cases, "case_ids", None)
+    return list(ids) if ids is not None else [c.case_id for c in cases]
 
 
 def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> list[list[Any]]:
@@ -290,14 +315,61 @@ class EnvironmentFailure(RuntimeError):
     study's fault.  Finished batches are kept: run the same command again to resume."""
 
 
-def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str]) -> None:
-    """Refuse (:class:`clfstudy.store.ResultsError`) when the trajectories of ``cases`` would not
-    fit in the free space of the file system of ``root`` (its nearest existing ancestor)."""
+TABLE_BYTES_PER_CASE = 8 * 1024
+"""Bytes of runs and pairs rows per case, counted twice: the batches' parts and the
+consolidated ``runs.parquet`` / ``pairs.parquet`` exist together at the end of a run (the
+rows' uncompressed size: 2 runs of about 100 columns and a pair of about 250, 8 bytes each)."""
+FILE_BYTES_PER_BATCH = 256 * 1024
+"""Bytes of the part files of one batch beyond their rows (a Parquet footer with the schema
+and units of every column, per file: about 60 kB for a pairs part, 30 kB for a runs part,
+10 kB per trajectory part, measured)."""
+FINISH_BYTES = 1024 * 1024
+"""Bytes the end phase writes beyond the rows (runs.parquet, pairs.parquet, units.json and
+the manifest, their footers)."""
+
+
+def _samples(cases: Sequence[Any], positions: Iterable[int]) -> int:
+    from .study import samples_per_run
+
+    per_run = getattr(cases, "samples_per_run", None)  # a study's lazy list: no case built
+    if per_run is not None:
+        return sum(per_run(p) for p in positions)
+    return sum(samples_per_run(cases[p]) for p in positions)
+
+
+def disk_need(cases: Sequence[Any], models: Sequence[str], *, positions: Iterable[int] | None = None,
+              batch_size: int = MAX_BATCH_SIZE) -> int:
+    """The peak bytes a run of ``cases`` (those at ``positions``, default all) adds to its
+    results directory: the trajectories (:func:`clfstudy.study.output_bytes`), the batches'
+    runs and pairs parts, and the consolidated tables written beside them at the end.
+
+    Returns
+    -------
+    int
+        Bytes [B], without the margin :data:`DISK_MARGIN`.
+    """
+    from .study import BYTES_PER_SAMPLE
+
+    positions = range(len(cases)) if positions is None else list(positions)
+    n_cases = len(positions)
+    if not n_cases:
+        return 0
+    n_batches = math.ceil(n_cases / max(1, batch_size)) + TAPER_BATCHES * TAPER_FACTOR
+    return (_samples(cases, positions) * len(models) * BYTES_PER_SAMPLE
+            + n_cases * TABLE_BYTES_PER_CASE + n_batches * FILE_BYTES_PER_BATCH + FINISH_BYTES)
+
+
+def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
+                     positions: Iterable[int] | None = None, batch_size: int = MAX_BATCH_SIZE) -> None:
+    """Refuse (:class:`clfstudy.store.ResultsError`) when the peak a run of ``cases`` (those at
+    ``positions``) reaches (:func:`disk_need`) would not fit in the free space of the file
+    system of ``root`` (its nearest existing ancestor)."""
     import shutil
 
-    from .study import format_bytes, output_bytes
+    from .study import format_bytes
 
-    need = output_bytes(cases, models) * DISK_MARGIN
+    positions = range(len(cases)) if positions is None else list(positions)
+    need = disk_need(cases, models, positions=positions, batch_size=batch_size) * DISK_MARGIN
     where = Path(root)
     while not where.exists() and where != where.parent:
         where = where.parent
@@ -307,9 +379,10 @@ def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str]) ->
         return  # cannot tell: the writes will say so
     if need > free:
         raise store.ResultsError(
-            f"{root}: the study needs about {format_bytes(need)} for its trajectories "
-            f"({len(cases)} cases to run, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free "
-            f"on that file system; free some space or choose another --out")
+            f"{root}: the study needs about {format_bytes(need)} for its results "
+            f"({len(positions)} cases to run: trajectories, tables and the end phase's copy of "
+            f"the tables, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free on that "
+            f"file system; free some space or choose another --out")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -374,20 +447,36 @@ def _execute(tasks: Sequence[BatchTask], backend: Backend, results: Any, tally: 
         raise
 
 
+class _Tasks(Sequence):
+    """The tasks of a round, each built (with its cases) when it is taken."""
+
+    def __init__(self, ranges: list[range], make: Callable[[range], BatchTask]) -> None:
+        self.ranges, self.make = ranges, make
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+    def __getitem__(self, index: int) -> BatchTask:  # type: ignore[override]
+        return self.make(self.ranges[index])
+
+
 def _run_pending(cases, done, size, study, state, results, case_fn, types, backend: Backend,
                  tally: _Tally, session, case_order) -> set:
     """Run the cases not in ``done`` (rerunning batches found damaged, up to
     :data:`REPAIR_ROUNDS` times); return the finished case ids."""
     damaged: list = []
+    root = str(results.root.resolve())
+    adequacy = bool(getattr(study, "adequacy", True))
+
+    def make(positions: range) -> BatchTask:
+        return BatchTask(root=root, bid=store.batch_id(positions.start), session=state.session,
+                         cases=tuple(cases[p] for p in positions), models=tuple(study.models),
+                         tolerances=dict(study.tolerances), channels=tuple(study.channels),
+                         case_fn=case_fn, input_types=types,
+                         limit_threads=backend.name != "serial", adequacy=adequacy)
+
     for attempt in range(REPAIR_ROUNDS + 1):
-        batches = plan_batches(cases, done, size)
-        tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
-                           session=state.session, cases=tuple(c for _, c in b),
-                           models=tuple(study.models), tolerances=dict(study.tolerances),
-                           channels=tuple(study.channels), case_fn=case_fn,
-                           input_types=types, limit_threads=backend.name != "serial",
-                           adequacy=bool(getattr(study, "adequacy", True)))
-                 for b in batches]
+        tasks = _Tasks(plan_ranges(case_order, done, size), make)
         if not tasks:
             return done
         if attempt:
@@ -398,7 +487,7 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
         _execute(tasks, backend, results, tally)
         done, damaged = results.rescan(case_order, study.models)
     # every round had work: unless the last one completed the study, give up
-    if plan_batches(cases, done, size):
+    if plan_ranges(case_order, done, size):
         raise EnvironmentFailure(
             f"{results.root}: parts written by this run were damaged again after "
             f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
@@ -582,7 +671,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         jobs = _cluster_size(scheduler)
     results = store.ResultsDir(out_dir)
     mode = results.check(study.study_hash, force=force)  # refuse before writing anything
-    cases = tuple(study.cases)
+    cases = study.cases  # (a study's cases are built when a batch is sent)
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
         check_disk_space(results.root, cases, study.models)  # before anything is written
     record: dict = {"manifest": None, "complete": False}  # what this call has written
@@ -655,13 +744,13 @@ def _record_interrupt(results: Any, record: dict, session: dict, counts: dict) -
     _write_final(results, manifest, "interrupted", session, counts=counts)
 
 
-def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: dict, *, t0: float,
+def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, outcome: dict, *, t0: float,
                 force: bool, jobs: int, backend: str, scheduler: str | None,
                 case_fn: Callable | None, batch_size: int | None, worker_timeout: float,
                 on_batch: Callable | None) -> StudySummary | None:
     """The run with the lock held, up to the consolidation; a summary when there is nothing
     to do (a completed study run again), else ``None`` with ``outcome`` filled in."""
-    case_order = [c.case_id for c in cases]
+    case_order = case_ids(cases)
     mode = results.check(study.study_hash, force=force)  # again, now that we hold the lock
     previous = _previous_manifest(results) if mode == "resume" else None
     if mode == "overwrite":
@@ -670,7 +759,7 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
     store.recover(results)  # an interrupted end step, before anything reads the parts
     if study.refine is not None:  # the refinement rounds already run (a resumed study)
         cases = grow_refinement(study, results, cases)
-        case_order = [c.case_id for c in cases]
+        case_order = case_ids(cases)
     complete = bool(previous) and previous.get("status") == "complete"
     record["complete"] = complete
     if complete and store.is_compacted(results):
@@ -700,16 +789,18 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
     try:
         state = results.begin(study, case_order, study.models)
         outcome["state"] = state
-        n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
+        n_skipped = sum(c in state.done_case_ids for c in case_order)
         session["n_cases_resumed"] = outcome["n_skipped"] = n_skipped
         if n_skipped or state.n_orphans:
             log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
                      results.root, n_skipped, len(cases), state.n_orphans)
-        pending = [c for c in cases if c.case_id not in state.done_case_ids]
-        check_disk_space(results.root, pending, study.models)
+        pending = [p for p, c in enumerate(case_order) if c not in state.done_case_ids]
+        check_disk_space(results.root, cases, study.models, positions=pending, batch_size=size)
         results.write_manifest(manifest)
         record["manifest"] = manifest
-        types = store.input_types(cases)
+        # a study's lazy list: every case has the same input columns (the leaf table's, and
+        # refine_round); other cases are typed over all of them
+        types = store.input_types(cases[:1] if hasattr(cases, "case_ids") else cases)
         done = set(state.done_case_ids)
         outcome["t_compute"] = time.perf_counter()
         tally = _Tally(study.name, len(cases), n_skipped, on_batch)
@@ -726,7 +817,8 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
                     break
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
-                check_disk_space(results.root, grown[len(cases):], study.models)
+                check_disk_space(results.root, grown, study.models,
+                                 positions=range(len(cases), len(grown)))
                 tally.grow(len(grown) - len(cases))
                 size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown

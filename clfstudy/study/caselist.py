@@ -171,6 +171,21 @@ class CaseList(Sequence):
             digits.append(digit)
         return [a for axis, d in zip(self._axes, reversed(digits)) for a in axis.values[d]]
 
+    def samples_per_run(self, index: int) -> int:
+        """Output samples of one run of case ``index``, round(t_end / dt_out) + 1, from its
+        axis values (no tree built)."""
+        sim = self._base["simulation"]
+        t_end, dt_out = sim["t_end"], sim["dt_out"]
+        for (group, key), value, _ in self.assignments(index):
+            if group == "simulation":
+                if key is None:
+                    t_end, dt_out = value.get("t_end", t_end), value.get("dt_out", dt_out)
+                elif key == "t_end":
+                    t_end = value
+                elif key == "dt_out":
+                    dt_out = value
+        return int(round(t_end / dt_out)) + 1
+
     def tree(self, index: int) -> dict:
         """The case tree of case ``index``."""
         return self.resolve(self.assignments(index), {})[0]
