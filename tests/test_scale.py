@@ -162,3 +162,49 @@ def test_validation_holds_ids_not_case_trees():
         sizes.append(peak)
     # the growth from 1,000 to 4,000 cases is the per-case cost; a case tree is several kB
     assert (sizes[1] - sizes[0]) / 3000 < BYTES_PER_CASE
+
+
+# --------------------------------------------------------------------------- D2: free space
+def _bytes_under(root) -> int:
+    import os
+
+    return sum(os.path.getsize(os.path.join(d, f)) for d, _, files in os.walk(root) for f in files)
+
+
+@pytest.mark.parametrize("batch_size", [1, 4])
+def test_free_space_check_covers_the_peak_of_the_end_phase(tmp_path, monkeypatch, batch_size):
+    from clfstudy import store
+    from clfstudy.runner import DISK_MARGIN, disk_need
+
+    peak = []
+    consolidate = store.ResultsDir.consolidate
+
+    def measured(self, *args, **kwargs):
+        out = consolidate(self, *args, **kwargs)
+        peak.append(_bytes_under(self.root))  # parts, their consolidated tables, trajectories
+        return out
+
+    monkeypatch.setattr(store.ResultsDir, "consolidate", measured)
+    study = parse_study("name: d2\nsimulation: {t_end: 2.0, dt_out: 0.05}\n"
+                        "grid: {aircraft.mass: [9200, 9250, 9300, 9350, 9400, 9450, 9500, 9550]}\n")
+    run_study(study, tmp_path / "d2", backend="serial", batch_size=batch_size)
+    need = disk_need(study.cases, study.models, batch_size=batch_size)
+    assert peak and need >= peak[0]
+    # the trajectories alone (what the check asked for) are well below what the run wrote
+    assert output_bytes(study.cases, study.models) * DISK_MARGIN < peak[0]
+    assert need < 20 * peak[0]  # an estimate, not a refusal of every study
+
+
+def test_free_space_refusal_names_the_directory_and_the_fix(tmp_path, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    from clfstudy import store
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda where: usage(10 ** 9, 10 ** 9, 10 ** 5))
+    study = parse_study("name: full\nsimulation: {t_end: 2.0, dt_out: 0.05}\n")
+    with pytest.raises(store.ResultsError, match=r"full: the study needs about .* for its results "
+                                                 r"\(1 cases to run.*free some space or choose another --out"):
+        run_study(study, tmp_path / "full", backend="serial")
+    assert not (tmp_path / "full").exists()
