@@ -73,7 +73,7 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .pipeline import CaseOutcome
     from .runner import StudySummary
     from .store import Results
-    from .study import Study
+    from .study import Case, Study
     from .rhs import RhsArguments
     from .trajectory import RunResult
 
@@ -216,7 +216,7 @@ def _is_params(case: Any) -> bool:
     return isinstance(case, _CaseParams)
 
 
-def run_pair(case: Mapping[str, Any] | None = None, *, tolerances: Mapping[str, float] | None = None,
+def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mapping[str, float] | None = None,
              channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
     """Both runs of one case, their rows and the pair's metrics and verdict, in memory.
 
@@ -226,9 +226,10 @@ def run_pair(case: Mapping[str, Any] | None = None, *, tolerances: Mapping[str, 
 
     Parameters
     ----------
-    case : mapping or None
+    case : mapping, clfstudy.study.Case or None
         A partial case tree over the nominal data set, as :func:`simulate` takes it
-        (validated with the study file's rules); None: the nominal case.
+        (validated with the study file's rules); None: the nominal case.  A case of a
+        study (``study.cases[i]``, already validated) is run as it is.
     tolerances : mapping, optional
         Adequacy tolerances over the defaults, as a study file's ``adequacy.tolerances``
         (e.g. ``{"theta_deg": 1.5}``, in each tolerance's unit).
@@ -262,6 +263,7 @@ def run_pair(case: Mapping[str, Any] | None = None, *, tolerances: Mapping[str, 
     True
     """
     from .pipeline import run_case
+    from .study import Case as _Case
     from .study import check_case, make_case
     from .study.messages import Context
     from .study.sections import check_adequacy
@@ -273,8 +275,8 @@ def run_pair(case: Mapping[str, Any] | None = None, *, tolerances: Mapping[str, 
     if channels is not None:
         settings["channels"] = channels
     tols, chans, enabled = check_adequacy(Context("run_pair"), settings)
-    return run_case(make_case(check_case(case), 0), models=MODELS, tolerances=tols,
-                    channels=chans, adequacy=enabled)
+    one = case if isinstance(case, _Case) else make_case(check_case(case), 0)
+    return run_case(one, models=MODELS, tolerances=tols, channels=chans, adequacy=enabled)
 
 
 def load_study(path: str | os.PathLike, *, overrides: Mapping[str, Any] | None = None) -> Study:

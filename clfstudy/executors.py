@@ -54,6 +54,9 @@ class BatchTask:
     input_types: dict
     limit_threads: bool = True
     adequacy: bool = True
+    trajectories: bool = True
+    """False: the study stores no trajectories (``output: {trajectories: none}``), so a batch
+    sends none back from a dask worker."""
 
 
 @dataclass(frozen=True)
@@ -132,7 +135,7 @@ def compute_batch(task: BatchTask) -> BatchOutcome:
     cases = []
     for case in task.cases:
         runs, pair, trajectories = _run_case(case_fn, case, task)
-        cases.append((case.case_id, runs, pair, trajectories))
+        cases.append((case.case_id, runs, pair, trajectories if task.trajectories else {}))
     return BatchOutcome(bid=task.bid, cases=tuple(cases), wall_s=time.perf_counter() - start)
 
 

@@ -2,10 +2,14 @@
 
 The cases are cut, in case order, into batches on a fixed grid (batch ``k``
 holds the cases ``k*batch_size .. (k+1)*batch_size - 1`` that are not finished
-yet, split where a finished case interrupts them).  One batch is one task: the
-worker runs the case function on each case and writes the batch's part files
-itself (:class:`clfstudy.store.BatchWriter`); the parent only receives the
-statuses, so its memory does not grow with the study.  What a batch writes
+yet, split where a finished case interrupts them).  The batches are planned on the
+case ids alone and a batch's cases are built when it is sent (a study's cases are
+rebuilt from its axes, :class:`clfstudy.study.caselist.CaseList`), so the parent
+never holds every case.  One batch is one task: a loky worker runs the case
+function on each case and writes the batch's part files itself
+(:class:`clfstudy.store.BatchWriter`) and the parent only receives the statuses;
+a dask worker sends the batch's rows back and the parent writes them, so the
+workers need no shared disk.  What a batch writes
 depends on its cases alone, never on which worker ran it or when, so every
 backend and every number of jobs gives the same tables.
 
@@ -38,7 +42,8 @@ from .trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
            "plan_batches", "plan_ranges", "case_ids", "batch_starts",
-           "EnvironmentFailure", "check_study", "check_disk_space", "disk_need"]
+           "EnvironmentFailure", "check_study", "check_disk_space", "disk_need",
+           "stores_trajectories"]
 
 log = logging.getLogger("clfstudy")
 
@@ -460,6 +465,14 @@ class _Tasks(Sequence):
         return self.make(self.ranges[index])
 
 
+def stores_trajectories(study: Any) -> bool:
+    """Whether ``study`` stores its trajectories (False for ``output: {trajectories: none}``)."""
+    output = getattr(study, "output", None)
+    choice = output.get("trajectories") if isinstance(output, dict) else \
+        getattr(output, "trajectories", None)
+    return choice != "none"
+
+
 def _run_pending(cases, done, size, study, state, results, case_fn, types, backend: Backend,
                  tally: _Tally, session, case_order) -> set:
     """Run the cases not in ``done`` (rerunning batches found damaged, up to
@@ -467,13 +480,15 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
     damaged: list = []
     root = str(results.root.resolve())
     adequacy = bool(getattr(study, "adequacy", True))
+    trajectories = stores_trajectories(study)
 
     def make(positions: range) -> BatchTask:
         return BatchTask(root=root, bid=store.batch_id(positions.start), session=state.session,
                          cases=tuple(cases[p] for p in positions), models=tuple(study.models),
                          tolerances=dict(study.tolerances), channels=tuple(study.channels),
                          case_fn=case_fn, input_types=types,
-                         limit_threads=backend.name != "serial", adequacy=adequacy)
+                         limit_threads=backend.name != "serial", adequacy=adequacy,
+                         trajectories=trajectories)
 
     for attempt in range(REPAIR_ROUNDS + 1):
         tasks = _Tasks(plan_ranges(case_order, done, size), make)
@@ -615,9 +630,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         scheduler: the cluster's threads).
     backend : {"loky", "dask", "serial"}
     scheduler : str, optional
-        Address of a running dask scheduler (``backend="dask"``); workers must
-        see ``out_dir`` (shared file system).  Default: a local cluster on
-        127.0.0.1.
+        Address of a running dask scheduler (``backend="dask"``): the workers compute
+        the batches and this process writes them, so the workers need no access to
+        ``out_dir``.  Default: a local cluster on 127.0.0.1.
     force : bool
         Start over when ``out_dir`` holds results of another study (they are deleted).
     on_batch : callable, optional

@@ -46,6 +46,9 @@ def test_run_pair_rows_equal_the_stored_rows_of_a_one_case_study(tmp_path):
     study = parse_study(text)
     out = clfstudy.run_pair(case)
     assert out.case_id == study.cases[0].case_id
+    same = clfstudy.run_pair(study.cases[0])  # a study's case, as it is
+    assert [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in same.runs] == \
+        [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in out.runs]
     run_study(study, tmp_path / "one", backend="serial")
     res = clfstudy.load(tmp_path / "one")
     assert [r["model"] for r in out.runs] == list(res.runs["model"])
