@@ -74,9 +74,12 @@ def study_text(name: str, n_cases: int, *, trajectories: str | None) -> str:
 
 def run_whole_study(path: Path, out: Path, jobs: int) -> dict:
     """Load, validate and expand ``path``, then run it (loky, no report): wall times, peak RSS."""
-    from clfstudy.runner import run_study
+    from clfstudy.runner import check_study, run_study
     from clfstudy.study import load_study
 
+    start = time.perf_counter()
+    check_study(load_study(path))  # the trim of every case, as run_study checks it first
+    checked = time.perf_counter() - start
     fresh_workers()
     with PeakRSS() as rss:
         start = time.perf_counter()
@@ -86,7 +89,7 @@ def run_whole_study(path: Path, out: Path, jobs: int) -> dict:
         wall = time.perf_counter() - start
     fresh_workers()
     return {"study": study, "summary": summary, "wall": wall, "load": loaded - start,
-            "rss": rss.peak, "rate": summary.n_cases / wall}
+            "check": checked - (loaded - start), "rss": rss.peak, "rate": summary.n_cases / wall}
 
 
 def _pairs(cases: list, tolerances: dict, channels: tuple) -> int:
@@ -157,7 +160,8 @@ def main(argv=None) -> None:
             s = runs[name]["summary"]
             print(f"study {name}: {s.n_cases} cases ({' x '.join(map(str, grid_shape(n)))}), "
                   f"batch size {s.batch_size}: {runs[name]['wall']:.1f} s -> "
-                  f"{runs[name]['rate']:.1f} cases/s; load+validate+expand {runs[name]['load']:.2f} s; "
+                  f"{runs[name]['rate']:.1f} cases/s; load+validate+expand {runs[name]['load']:.2f} s, "
+                  f"trim checks {runs[name]['check']:.2f} s; "
                   f"phases " + ", ".join(f"{k} {v:.1f} s" for k, v in (s.phases or {}).items())
                   + f"; peak RSS {runs[name]['rss'] / 2**20:.0f} MiB")
         limits = {}
@@ -179,8 +183,9 @@ def main(argv=None) -> None:
     print(f"4. clfstudy report, {big} / {small} cases ({label}): {reports['big_none']:.1f} / "
           f"{reports['small_none']:.1f} s = {reports['big_none'] / reports['small_none']:.2f} "
           f"(target <= 1.5)")
-    print(f"5. load+validate+expand {big} cases: {b['load']:.2f} s of {b['wall']:.1f} s = "
-          f"{100 * b['load'] / b['wall']:.1f} % (target <= 5 %)")
+    head = b["load"] + b["check"]
+    print(f"5. load+validate+expand {big} cases, every trim checked: {head:.2f} s of {b['wall']:.1f} s "
+          f"= {100 * head / b['wall']:.1f} % (target <= 5 %; {b['load']:.2f} s without the trims)")
     if not math.isfinite(ratio):
         print("  (a peak RSS was not measured)")
 

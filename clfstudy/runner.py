@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from . import store
+from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
 from .trajectory import MODELS, STATUSES
 
@@ -112,27 +113,12 @@ def case_ids(cases: Sequence[Any]) -> list[str]:
 
 def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> list[list[Any]]:
     """Pending cases cut into batches of consecutive cases on the fixed grid of
-    :func:`batch_starts`.
+    :func:`batch_starts`: ``[(position, case), ...]`` per batch.
 
     Each batch is a contiguous range of case positions holding no finished case,
     so part files (named by a batch's first position) sort in case order.
     """
-    done = set(done)
-    starts = batch_starts(len(cases), batch_size)
-    batches: list[list[Any]] = []
-    current: list[Any] = []
-    for pos, case in enumerate(cases):
-        if case.case_id in done or (pos in starts and current):
-            if current:
-                batches.append(current)
-            current = []
-        if case.case_id not in done:
-            current.append((pos, case))
-    if current:
-        batches.append(current)
-    return batches
-
-
+    return [[(p, cases[p]) for p in r] for r in plan_ranges(case_ids(cases), done, batch_size)]
 
 
 # --------------------------------------------------------------------------- progress
@@ -281,19 +267,6 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
     return max(1, joblib.cpu_count())
 
 
-def _check_cases(study: Any) -> None:
-    """What the pipeline can check before the first job (every trim has a solution)."""
-    from .pipeline import check_initial_states
-    from .study import StudyError
-
-    try:
-        check_initial_states(study.cases)
-    except StudyError:
-        raise
-    except ValueError as exc:
-        raise StudyError(f"{study.path or study.name}: {exc}") from None
-
-
 SCHEDULER_TIMEOUT = 30
 """Seconds to wait for a dask scheduler to answer."""
 
@@ -311,8 +284,6 @@ def _cluster_size(scheduler: str) -> int:
 
 REPAIR_ROUNDS = 2
 """Times a run recomputes batches whose parts it finds damaged after writing them."""
-DISK_MARGIN = 1.1
-"""Free space asked for, relative to the estimated size of the trajectories still to write."""
 
 
 class EnvironmentFailure(RuntimeError):
@@ -320,74 +291,9 @@ class EnvironmentFailure(RuntimeError):
     study's fault.  Finished batches are kept: run the same command again to resume."""
 
 
-TABLE_BYTES_PER_CASE = 8 * 1024
-"""Bytes of runs and pairs rows per case, counted twice: the batches' parts and the
-consolidated ``runs.parquet`` / ``pairs.parquet`` exist together at the end of a run (the
-rows' uncompressed size: 2 runs of about 100 columns and a pair of about 250, 8 bytes each)."""
-FILE_BYTES_PER_BATCH = 256 * 1024
-"""Bytes of the part files of one batch beyond their rows (a Parquet footer with the schema
-and units of every column, per file: about 60 kB for a pairs part, 30 kB for a runs part,
-10 kB per trajectory part, measured)."""
-FINISH_BYTES = 1024 * 1024
-"""Bytes the end phase writes beyond the rows (runs.parquet, pairs.parquet, units.json and
-the manifest, their footers)."""
-
-
-def _samples(cases: Sequence[Any], positions: Iterable[int]) -> int:
-    from .study import samples_per_run
-
-    per_run = getattr(cases, "samples_per_run", None)  # a study's lazy list: no case built
-    if per_run is not None:
-        return sum(per_run(p) for p in positions)
-    return sum(samples_per_run(cases[p]) for p in positions)
-
-
-def disk_need(cases: Sequence[Any], models: Sequence[str], *, positions: Iterable[int] | None = None,
-              batch_size: int = MAX_BATCH_SIZE) -> int:
-    """The peak bytes a run of ``cases`` (those at ``positions``, default all) adds to its
-    results directory: the trajectories (:func:`clfstudy.study.output_bytes`), the batches'
-    runs and pairs parts, and the consolidated tables written beside them at the end.
-
-    Returns
-    -------
-    int
-        Bytes [B], without the margin :data:`DISK_MARGIN`.
-    """
-    from .study import BYTES_PER_SAMPLE
-
-    positions = range(len(cases)) if positions is None else list(positions)
-    n_cases = len(positions)
-    if not n_cases:
-        return 0
-    n_batches = math.ceil(n_cases / max(1, batch_size)) + TAPER_BATCHES * TAPER_FACTOR
-    return (_samples(cases, positions) * len(models) * BYTES_PER_SAMPLE
-            + n_cases * TABLE_BYTES_PER_CASE + n_batches * FILE_BYTES_PER_BATCH + FINISH_BYTES)
-
-
-def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
-                     positions: Iterable[int] | None = None, batch_size: int = MAX_BATCH_SIZE) -> None:
-    """Refuse (:class:`clfstudy.store.ResultsError`) when the peak a run of ``cases`` (those at
-    ``positions``) reaches (:func:`disk_need`) would not fit in the free space of the file
-    system of ``root`` (its nearest existing ancestor)."""
-    import shutil
-
-    from .study import format_bytes
-
-    positions = range(len(cases)) if positions is None else list(positions)
-    need = disk_need(cases, models, positions=positions, batch_size=batch_size) * DISK_MARGIN
-    where = Path(root)
-    while not where.exists() and where != where.parent:
-        where = where.parent
-    try:
-        free = shutil.disk_usage(where).free
-    except OSError:
-        return  # cannot tell: the writes will say so
-    if need > free:
-        raise store.ResultsError(
-            f"{root}: the study needs about {format_bytes(need)} for its results "
-            f"({len(positions)} cases to run: trajectories, tables and the end phase's copy of "
-            f"the tables, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free on that "
-            f"file system; free some space or choose another --out")
+def _n_batches(n_cases: int, batch_size: int) -> int:
+    """At most how many batches ``n_cases`` pending cases make (the taper's small ones included)."""
+    return math.ceil(n_cases / max(1, batch_size)) + TAPER_BATCHES * TAPER_FACTOR
 
 
 def _one_line(exc: BaseException) -> str:
@@ -519,8 +425,6 @@ def _round_batch_size(n_cases: int, jobs: int) -> int:
     return max(1, min(MAX_BATCH_SIZE, math.ceil(n_cases / (max(1, jobs) * ROUND_BATCHES_PER_WORKER))))
 
 
-
-
 def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
                     one_round: bool = False) -> tuple:
     """``cases`` followed by the rounds of boundary refinement that the finished cases
@@ -607,7 +511,15 @@ def _start_preload(preload: Callable[[], Any]) -> Any:
 def check_study(study: Any) -> None:
     """What the pipeline can check before the first job (every trim has a solution);
     :class:`clfstudy.study.StudyError` naming the first case that fails."""
-    _check_cases(study)
+    from .pipeline import check_initial_states
+    from .study import StudyError
+
+    try:
+        check_initial_states(study.cases)
+    except StudyError:
+        raise
+    except ValueError as exc:
+        raise StudyError(f"{study.path or study.name}: {exc}") from None
 
 
 def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None,
@@ -680,7 +592,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                              f"{worker_timeout!r}")
     jobs = _check_options(study, jobs, backend, scheduler, case_fn, batch_size)
     if case_fn is None:
-        _check_cases(study)
+        check_study(study)
     t0 = time.perf_counter()
     if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
         jobs = _cluster_size(scheduler)
@@ -688,7 +600,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     mode = results.check(study.study_hash, force=force)  # refuse before writing anything
     cases = study.cases  # (a study's cases are built when a batch is sent)
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
-        check_disk_space(results.root, cases, study.models)  # before anything is written
+        check_disk_space(results.root, cases, study.models,  # before anything is written
+                         n_batches=_n_batches(len(cases), batch_size or default_batch_size(len(cases), jobs)))
     record: dict = {"manifest": None, "complete": False}  # what this call has written
     outcome: dict = {}
     preloading = None
@@ -810,7 +723,8 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
             log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
                      results.root, n_skipped, len(cases), state.n_orphans)
         pending = [p for p, c in enumerate(case_order) if c not in state.done_case_ids]
-        check_disk_space(results.root, cases, study.models, positions=pending, batch_size=size)
+        check_disk_space(results.root, cases, study.models, positions=pending,
+                         n_batches=_n_batches(len(pending), size))
         results.write_manifest(manifest)
         record["manifest"] = manifest
         # a study's lazy list: every case has the same input columns (the leaf table's, and
@@ -833,7 +747,8 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 check_disk_space(results.root, grown, study.models,
-                                 positions=range(len(cases), len(grown)))
+                                 positions=range(len(cases), len(grown)),
+                                 n_batches=_n_batches(len(grown) - len(cases), size))
                 tally.grow(len(grown) - len(cases))
                 size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown

@@ -2,6 +2,7 @@
 scheduler and workers started as separate processes; the tables equal the serial run's."""
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -114,34 +115,58 @@ EXTERNAL_TIMEOUT_S = 60
 (about 15 s on a quiet machine)."""
 
 
-def test_external_scheduler_and_workers_write_nothing_and_match_serial(study, reference, guarded,
-                                                                       tmp_path):
+@contextlib.contextmanager
+def _external_cluster(tmp_path: Path, n_workers: int = 2):
+    """``dask scheduler`` and ``dask worker --nworkers n_workers`` as separate processes;
+    yields the scheduler's address once every worker is connected."""
     from distributed import Client
 
-    start = time.perf_counter()
     dask = str(Path(sys.executable).with_name("dask"))
     scheduler_file = tmp_path / "scheduler.json"
-    env = {**os.environ}
     scheduler = _start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                        "--scheduler-file", str(scheduler_file)], env)
+                        "--scheduler-file", str(scheduler_file)], dict(os.environ))
     worker = None
     try:
-        for _ in range(200):
+        for _ in range(300):
             if scheduler_file.exists() and scheduler_file.stat().st_size:
                 break
             time.sleep(0.1)
-        worker = _start([dask, "worker", "--scheduler-file", str(scheduler_file), "--nworkers", "2",
-                         "--nthreads", "1", "--no-dashboard", "--local-directory",
-                         str(tmp_path / "workers")], env)
+        worker = _start([dask, "worker", "--scheduler-file", str(scheduler_file), "--nworkers",
+                         str(n_workers), "--nthreads", "1", "--no-dashboard", "--local-directory",
+                         str(tmp_path / "workers")], dict(os.environ))
         with Client(scheduler_file=str(scheduler_file), timeout=30) as client:
-            client.wait_for_workers(2, timeout=EXTERNAL_TIMEOUT_S)
-            address = client.scheduler.address
-        summary = run_study(study, guarded, backend="dask", scheduler=address, batch_size=2,
-                            case_fn=guarded_case)
+            client.wait_for_workers(n_workers, timeout=EXTERNAL_TIMEOUT_S)
+            yield client.scheduler.address, client
     finally:
         if worker is not None:
             _stop(worker)
         _stop(scheduler)
+
+
+def test_external_scheduler_and_workers_write_nothing_and_match_serial(study, reference, guarded,
+                                                                       tmp_path):
+    start = time.perf_counter()
+    with _external_cluster(tmp_path) as (address, _):
+        summary = run_study(study, guarded, backend="dask", scheduler=address, batch_size=2,
+                            case_fn=guarded_case)
     assert summary.jobs == 2 and summary.counts.get("error", 0) == 0
     _assert_same(reference, guarded)
     assert time.perf_counter() - start < EXTERNAL_TIMEOUT_S
+
+
+def test_a_worker_killed_mid_study_loses_nothing(study, reference, guarded, tmp_path, monkeypatch):
+    monkeypatch.setenv(_cases.SLEEP_ENV, "0.3")
+    killed: list = []
+    with _external_cluster(tmp_path) as (address, client):
+        pids = sorted(client.run(os.getpid).values())  # the worker processes (their nannies restart them)
+
+        def kill_one(progress) -> None:
+            if progress.batch_cases and not killed:
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(progress.done)
+
+        summary = run_study(study, guarded, backend="dask", scheduler=address, batch_size=1,
+                            case_fn=_cases.slow_case, on_batch=kill_one)
+    assert killed and killed[0] < summary.n_cases  # killed while batches were left
+    assert summary.exit_code in (0, 1) and summary.counts.get("error", 0) == 0
+    _assert_same(reference, guarded)

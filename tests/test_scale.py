@@ -177,7 +177,7 @@ def _bytes_under(root) -> int:
 @pytest.mark.parametrize("batch_size", [1, 4])
 def test_free_space_check_covers_the_peak_of_the_end_phase(tmp_path, monkeypatch, batch_size):
     from clfstudy import store
-    from clfstudy.runner import DISK_MARGIN, disk_need
+    from clfstudy.budget import DISK_MARGIN, disk_need
 
     peak = []
     consolidate = store.ResultsDir.consolidate
@@ -191,7 +191,7 @@ def test_free_space_check_covers_the_peak_of_the_end_phase(tmp_path, monkeypatch
     study = parse_study("name: d2\nsimulation: {t_end: 2.0, dt_out: 0.05}\n"
                         "grid: {aircraft.mass: [9200, 9250, 9300, 9350, 9400, 9450, 9500, 9550]}\n")
     run_study(study, tmp_path / "d2", backend="serial", batch_size=batch_size)
-    need = disk_need(study.cases, study.models, batch_size=batch_size)
+    need = disk_need(study.cases, study.models, n_batches=math.ceil(8 / batch_size))
     assert peak and need >= peak[0]
     # the trajectories alone (what the check asked for) are well below what the run wrote
     assert output_bytes(study.cases, study.models) * DISK_MARGIN < peak[0]
