@@ -211,3 +211,24 @@ def test_free_space_refusal_names_the_directory_and_the_fix(tmp_path, monkeypatc
                                                  r"\(1 cases to run.*free some space or choose another --out"):
         run_study(study, tmp_path / "full", backend="serial")
     assert not (tmp_path / "full").exists()
+
+
+@pytest.mark.parametrize("command, hint", [("validate", "use a smaller study"),
+                                           ("run", "use fewer --jobs or a smaller study")])
+def test_out_of_memory_message_fits_the_command(tmp_path, monkeypatch, command, hint):
+    from click.testing import CliRunner
+
+    import clfstudy.study
+    from clfstudy.cli import main
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError()
+
+    path = tmp_path / "s.yaml"
+    path.write_text("name: s\n")
+    monkeypatch.setattr(clfstudy.study, "load_study", no_memory)
+    result = CliRunner().invoke(main, [command, str(path)])
+    assert result.exit_code == 3
+    assert f"out of memory; {hint}" in result.output
+    if command == "validate":
+        assert "--jobs" not in result.output

@@ -70,8 +70,8 @@ def printable(text: str) -> str:
                    if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp") else ch for ch in str(text))
 
 
-def _classify(exc: BaseException) -> tuple[int, str]:
-    """(exit status, one line) for an exception that escaped a command."""
+def _classify(exc: BaseException, command: str | None = None) -> tuple[int, str]:
+    """(exit status, one line) for an exception that escaped ``command``."""
     from ..runner import EnvironmentFailure as RunnerFailure
 
     if isinstance(exc, OSError):
@@ -84,7 +84,8 @@ def _classify(exc: BaseException) -> tuple[int, str]:
     if isinstance(exc, RunnerFailure):
         return EXIT_ENVIRONMENT, str(exc)
     if isinstance(exc, MemoryError):
-        return EXIT_ENVIRONMENT, "out of memory; use fewer --jobs or a smaller study"
+        hint = "fewer --jobs or a smaller study" if command == "run" else "a smaller study"
+        return EXIT_ENVIRONMENT, f"out of memory; use {hint}"
     if isinstance(exc, RecursionError):
         return EXIT_BAD_INPUT, "the input is nested too deeply"
     return EXIT_ENVIRONMENT, (f"internal error ({type(exc).__name__}: {exc}); rerun with -v for the "
@@ -116,7 +117,7 @@ class _Main(click.Group):
             click.echo(f"clfstudy: interrupted{again}", err=True)
             ctx.exit(EXIT_INTERRUPTED)
         except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
-            code, message = _classify(exc)
+            code, message = _classify(exc, ctx.invoked_subcommand)
             if (ctx.obj or {}).get("verbose"):
                 traceback.print_exc(file=sys.stderr)
             click.echo(f"Error: {printable(' '.join(message.split()))}", err=True)
