@@ -2,10 +2,14 @@
 
 The cases are cut, in case order, into batches on a fixed grid (batch ``k``
 holds the cases ``k*batch_size .. (k+1)*batch_size - 1`` that are not finished
-yet, split where a finished case interrupts them).  One batch is one task: the
-worker runs the case function on each case and writes the batch's part files
-itself (:class:`clfstudy.store.BatchWriter`); the parent only receives the
-statuses, so its memory does not grow with the study.  What a batch writes
+yet, split where a finished case interrupts them).  The batches are planned on the
+case ids alone and a batch's cases are built when it is sent (a study's cases are
+rebuilt from its axes, :class:`clfstudy.study.caselist.CaseList`), so the parent
+never holds every case.  One batch is one task: a loky worker runs the case
+function on each case and writes the batch's part files itself
+(:class:`clfstudy.store.BatchWriter`) and the parent only receives the statuses;
+a dask worker sends the batch's rows back and the parent writes them, so the
+workers need no shared disk.  What a batch writes
 depends on its cases alone, never on which worker ran it or when, so every
 backend and every number of jobs gives the same tables.
 
@@ -33,12 +37,14 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from . import store
+from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
 from .trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
-           "plan_batches", "batch_starts",
-           "EnvironmentFailure", "check_study", "check_disk_space"]
+           "plan_batches", "plan_ranges", "case_ids", "batch_starts",
+           "EnvironmentFailure", "check_study", "check_disk_space", "disk_need",
+           "stores_trajectories"]
 
 log = logging.getLogger("clfstudy")
 
@@ -80,29 +86,39 @@ def batch_starts(n_cases: int, batch_size: int) -> set[int]:
     return set(range(0, cut, batch_size)) | set(range(cut, n_cases, small))
 
 
+def plan_ranges(case_ids: Sequence[str], done: Iterable[str], batch_size: int) -> list[range]:
+    """The positions of the pending cases cut into batches (:func:`plan_batches` on the ids
+    alone: no case is built)."""
+    done = set(done)
+    starts = batch_starts(len(case_ids), batch_size)
+    batches: list[range] = []
+    first = None
+    for pos, case_id in enumerate(case_ids):
+        if case_id in done or (pos in starts and first is not None):
+            if first is not None:
+                batches.append(range(first, pos))
+            first = None
+        if case_id not in done and first is None:
+            first = pos
+    if first is not None:
+        batches.append(range(first, len(case_ids)))
+    return batches
+
+
+def case_ids(cases: Sequence[Any]) -> list[str]:
+    """The ids of ``cases`` in order (a study's lazy case list gives them without building a case)."""
+    ids = getattr(cases, "case_ids", None)
+    return list(ids) if ids is not None else [c.case_id for c in cases]
+
+
 def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> list[list[Any]]:
     """Pending cases cut into batches of consecutive cases on the fixed grid of
-    :func:`batch_starts`.
+    :func:`batch_starts`: ``[(position, case), ...]`` per batch.
 
     Each batch is a contiguous range of case positions holding no finished case,
     so part files (named by a batch's first position) sort in case order.
     """
-    done = set(done)
-    starts = batch_starts(len(cases), batch_size)
-    batches: list[list[Any]] = []
-    current: list[Any] = []
-    for pos, case in enumerate(cases):
-        if case.case_id in done or (pos in starts and current):
-            if current:
-                batches.append(current)
-            current = []
-        if case.case_id not in done:
-            current.append((pos, case))
-    if current:
-        batches.append(current)
-    return batches
-
-
+    return [[(p, cases[p]) for p in r] for r in plan_ranges(case_ids(cases), done, batch_size)]
 
 
 # --------------------------------------------------------------------------- progress
@@ -251,19 +267,6 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
     return max(1, joblib.cpu_count())
 
 
-def _check_cases(study: Any) -> None:
-    """What the pipeline can check before the first job (every trim has a solution)."""
-    from .pipeline import check_initial_states
-    from .study import StudyError
-
-    try:
-        check_initial_states(study.cases)
-    except StudyError:
-        raise
-    except ValueError as exc:
-        raise StudyError(f"{study.path or study.name}: {exc}") from None
-
-
 SCHEDULER_TIMEOUT = 30
 """Seconds to wait for a dask scheduler to answer."""
 
@@ -281,8 +284,6 @@ def _cluster_size(scheduler: str) -> int:
 
 REPAIR_ROUNDS = 2
 """Times a run recomputes batches whose parts it finds damaged after writing them."""
-DISK_MARGIN = 1.1
-"""Free space asked for, relative to the estimated size of the trajectories still to write."""
 
 
 class EnvironmentFailure(RuntimeError):
@@ -290,28 +291,9 @@ class EnvironmentFailure(RuntimeError):
     study's fault.  Finished batches are kept: run the same command again to resume."""
 
 
-def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
-                     output: Any = None) -> None:
-    """Refuse (:class:`clfstudy.store.ResultsError`) when the trajectories of ``cases`` would not
-    fit in the free space of the file system of ``root`` (its nearest existing ancestor);
-    ``output``: the study's ``output`` block (what is stored)."""
-    import shutil
-
-    from .study import format_bytes, output_bytes
-
-    need = output_bytes(cases, models, output=output) * DISK_MARGIN
-    where = Path(root)
-    while not where.exists() and where != where.parent:
-        where = where.parent
-    try:
-        free = shutil.disk_usage(where).free
-    except OSError:
-        return  # cannot tell: the writes will say so
-    if need > free:
-        raise store.ResultsError(
-            f"{root}: the study needs about {format_bytes(need)} for its trajectories "
-            f"({len(cases)} cases to run, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free "
-            f"on that file system; free some space or choose another --out")
+def _n_batches(n_cases: int, batch_size: int) -> int:
+    """At most how many batches ``n_cases`` pending cases make (the taper's small ones included)."""
+    return math.ceil(n_cases / max(1, batch_size)) + TAPER_BATCHES * TAPER_FACTOR
 
 
 def _one_line(exc: BaseException) -> str:
@@ -376,21 +358,46 @@ def _execute(tasks: Sequence[BatchTask], backend: Backend, results: Any, tally: 
         raise
 
 
+class _Tasks(Sequence):
+    """The tasks of a round, each built (with its cases) when it is taken."""
+
+    def __init__(self, ranges: list[range], make: Callable[[range], BatchTask]) -> None:
+        self.ranges, self.make = ranges, make
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+    def __getitem__(self, index: int) -> BatchTask:  # type: ignore[override]
+        return self.make(self.ranges[index])
+
+
+def stores_trajectories(study: Any) -> bool:
+    """Whether ``study`` stores its trajectories (False for ``output: {trajectories: none}``)."""
+    output = getattr(study, "output", None)
+    choice = output.get("trajectories") if isinstance(output, dict) else \
+        getattr(output, "trajectories", None)
+    return choice != "none"
+
+
 def _run_pending(cases, done, size, study, state, results, case_fn, types, backend: Backend,
                  tally: _Tally, session, case_order) -> set:
     """Run the cases not in ``done`` (rerunning batches found damaged, up to
     :data:`REPAIR_ROUNDS` times); return the finished case ids."""
     damaged: list = []
+    root = str(results.root.resolve())
+    adequacy = bool(getattr(study, "adequacy", True))
+    trajectories = stores_trajectories(study)
+
+    def make(positions: range) -> BatchTask:
+        return BatchTask(root=root, bid=store.batch_id(positions.start), session=state.session,
+                         cases=tuple(cases[p] for p in positions), models=tuple(study.models),
+                         tolerances=dict(study.tolerances), channels=tuple(study.channels),
+                         case_fn=case_fn, input_types=types,
+                         limit_threads=backend.name != "serial", adequacy=adequacy,
+                         trajectories=trajectories, output=getattr(study, "output", None))
+
     for attempt in range(REPAIR_ROUNDS + 1):
-        batches = plan_batches(cases, done, size)
-        tasks = [BatchTask(root=str(results.root.resolve()), bid=store.batch_id(b[0][0]),
-                           session=state.session, cases=tuple(c for _, c in b),
-                           models=tuple(study.models), tolerances=dict(study.tolerances),
-                           channels=tuple(study.channels), case_fn=case_fn,
-                           input_types=types, limit_threads=backend.name != "serial",
-                           adequacy=bool(getattr(study, "adequacy", True)),
-                           output=getattr(study, "output", None))
-                 for b in batches]
+        tasks = _Tasks(plan_ranges(case_order, done, size), make)
         if not tasks:
             return done
         if attempt:
@@ -401,7 +408,7 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
         _execute(tasks, backend, results, tally)
         done, damaged = results.rescan(case_order, study.models)
     # every round had work: unless the last one completed the study, give up
-    if plan_batches(cases, done, size):
+    if plan_ranges(case_order, done, size):
         raise EnvironmentFailure(
             f"{results.root}: parts written by this run were damaged again after "
             f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
@@ -416,8 +423,6 @@ each batch costs its commit (a few fsyncs) and its verification in every later r
 def _round_batch_size(n_cases: int, jobs: int) -> int:
     """Cases per batch in a round of ``n_cases`` refinement cases."""
     return max(1, min(MAX_BATCH_SIZE, math.ceil(n_cases / (max(1, jobs) * ROUND_BATCHES_PER_WORKER))))
-
-
 
 
 def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
@@ -506,7 +511,15 @@ def _start_preload(preload: Callable[[], Any]) -> Any:
 def check_study(study: Any) -> None:
     """What the pipeline can check before the first job (every trim has a solution);
     :class:`clfstudy.study.StudyError` naming the first case that fails."""
-    _check_cases(study)
+    from .pipeline import check_initial_states
+    from .study import StudyError
+
+    try:
+        check_initial_states(study.cases)
+    except StudyError:
+        raise
+    except ValueError as exc:
+        raise StudyError(f"{study.path or study.name}: {exc}") from None
 
 
 def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None,
@@ -529,9 +542,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         scheduler: the cluster's threads).
     backend : {"loky", "dask", "serial"}
     scheduler : str, optional
-        Address of a running dask scheduler (``backend="dask"``); workers must
-        see ``out_dir`` (shared file system).  Default: a local cluster on
-        127.0.0.1.
+        Address of a running dask scheduler (``backend="dask"``): the workers compute
+        the batches and this process writes them, so the workers need no access to
+        ``out_dir``.  Default: a local cluster on 127.0.0.1.
     force : bool
         Start over when ``out_dir`` holds results of another study (they are deleted).
     on_batch : callable, optional
@@ -579,17 +592,18 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                              f"{worker_timeout!r}")
     jobs = _check_options(study, jobs, backend, scheduler, case_fn, batch_size)
     if case_fn is None:
-        _check_cases(study)
+        check_study(study)
     t0 = time.perf_counter()
     if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
         jobs = _cluster_size(scheduler)
     results = store.ResultsDir(out_dir)
     mode = results.check(study.study_hash, force=force,  # refuse before writing anything
                          output=getattr(study, "output", None))
-    cases = tuple(study.cases)
+    cases = study.cases  # (a study's cases are built when a batch is sent)
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
-        # before anything is written
-        check_disk_space(results.root, cases, study.models, output=getattr(study, "output", None))
+        check_disk_space(results.root, cases, study.models,  # before anything is written
+                         n_batches=_n_batches(len(cases), batch_size or default_batch_size(len(cases), jobs)),
+                         output=getattr(study, "output", None))
     record: dict = {"manifest": None, "complete": False}  # what this call has written
     outcome: dict = {}
     preloading = None
@@ -660,13 +674,13 @@ def _record_interrupt(results: Any, record: dict, session: dict, counts: dict) -
     _write_final(results, manifest, "interrupted", session, counts=counts)
 
 
-def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: dict, *, t0: float,
+def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, outcome: dict, *, t0: float,
                 force: bool, jobs: int, backend: str, scheduler: str | None,
                 case_fn: Callable | None, batch_size: int | None, worker_timeout: float,
                 on_batch: Callable | None) -> StudySummary | None:
     """The run with the lock held, up to the consolidation; a summary when there is nothing
     to do (a completed study run again), else ``None`` with ``outcome`` filled in."""
-    case_order = [c.case_id for c in cases]
+    case_order = case_ids(cases)
     mode = results.check(study.study_hash, force=force,  # again, now that we hold the lock
                          output=getattr(study, "output", None))
     previous = _previous_manifest(results) if mode == "resume" else None
@@ -676,7 +690,7 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
     store.recover(results)  # an interrupted end step, before anything reads the parts
     if study.refine is not None:  # the refinement rounds already run (a resumed study)
         cases = grow_refinement(study, results, cases)
-        case_order = [c.case_id for c in cases]
+        case_order = case_ids(cases)
     complete = bool(previous) and previous.get("status") == "complete"
     record["complete"] = complete
     if complete and store.is_compacted(results):
@@ -706,16 +720,19 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
     try:
         state = results.begin(study, case_order, study.models)
         outcome["state"] = state
-        n_skipped = sum(c.case_id in state.done_case_ids for c in cases)
+        n_skipped = sum(c in state.done_case_ids for c in case_order)
         session["n_cases_resumed"] = outcome["n_skipped"] = n_skipped
         if n_skipped or state.n_orphans:
             log.info("resuming %s: %d of %d cases already done, %d orphan parts removed",
                      results.root, n_skipped, len(cases), state.n_orphans)
-        pending = [c for c in cases if c.case_id not in state.done_case_ids]
-        check_disk_space(results.root, pending, study.models, output=getattr(study, "output", None))
+        pending = [p for p, c in enumerate(case_order) if c not in state.done_case_ids]
+        check_disk_space(results.root, cases, study.models, positions=pending,
+                         n_batches=_n_batches(len(pending), size), output=getattr(study, "output", None))
         results.write_manifest(manifest)
         record["manifest"] = manifest
-        types = store.input_types(cases)
+        # a study's lazy list: every case has the same input columns (the leaf table's, and
+        # refine_round); other cases are typed over all of them
+        types = store.input_types(cases[:1] if hasattr(cases, "case_ids") else cases)
         done = set(state.done_case_ids)
         outcome["t_compute"] = time.perf_counter()
         tally = _Tally(study.name, len(cases), n_skipped, on_batch)
@@ -732,7 +749,9 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
                     break
                 log.info("boundary refinement: round %d, %d cases",
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
-                check_disk_space(results.root, grown[len(cases):], study.models,
+                check_disk_space(results.root, grown, study.models,
+                                 positions=range(len(cases), len(grown)),
+                                 n_batches=_n_batches(len(grown) - len(cases), size),
                                  output=getattr(study, "output", None))
                 tally.grow(len(grown) - len(cases))
                 size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)

@@ -45,7 +45,8 @@ from clfstudy.adequacy import DEFAULT_CHANNELS, DEFAULT_TOLERANCES
 from clfstudy.leaves import RULES
 
 from .axes import SAMPLE_KEYS, SAMPLE_METHODS, SEEDS_KEYS
-from .cases import REFINE_ROUND, Case, Study, format_bytes, make_case, output_bytes, samples_per_run
+from .cases import (REFINE_ROUND, Case, Study, format_bytes, make_case, output_bytes, samples_per_run,
+                    stored_samples)
 from .casetree import CASE_SCHEMA, LEAVES, SEED_LEAF
 from .expand import check_case, load_study, parse_study, study_from_mapping
 from .failure import FAILURE_DOCS, FAILURE_KEYS
@@ -65,7 +66,7 @@ __all__ = [
     "CHANNELS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "SAMPLE_METHODS", "SAMPLE_KEYS", "SEEDS_KEYS",
     "SEED_LEAF", "ADEQUACY_KEYS", "SECTIONS", "TOP_LEVEL_KEYS", "RULES", "CASE_SCHEMA",
     "Case", "Study", "StudyError", "load_study", "parse_study", "study_from_mapping", "check_case",
-    "LEAVES", "REFINE_ROUND", "make_case", "format_bytes", "output_bytes", "samples_per_run",
+    "LEAVES", "REFINE_ROUND", "make_case", "format_bytes", "output_bytes", "samples_per_run", "stored_samples",
     "describe", "is_int", "real", "BYTES_PER_SAMPLE", "ID_HEX_DIGITS", "MAX_CASES", "MAX_DEPTH",
     "MAX_INTEGER_DIGITS", "MAX_NAME_LENGTH", "MAX_OUTPUT_BYTES", "MAX_SAMPLES_PER_RUN",
     "MAX_STUDY_BYTES", "NAME_PATTERN", "FAILURE_DOCS", "FAILURE_KEYS", "GENERATORS", "LINSPACE",

@@ -4,7 +4,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 from clfstudy.inputs import flatten
 
@@ -81,7 +81,7 @@ class Study:
         The YAML as given; with overrides, the merged study as YAML (what ``study.yaml`` stores).
     path : str or None
         The file it came from, if any.
-    cases : tuple of Case
+    cases : sequence of Case
         In expansion order: grid axes in given order (the first slowest), then
         the zip axis, then the sample points, then the ``seeds`` (fastest).
     axes : dict
@@ -120,7 +120,7 @@ class Study:
     description: str
     source_text: str
     path: str | None
-    cases: tuple[Case, ...]
+    cases: Sequence[Case]
     axes: dict
     models: tuple[str, ...]
     tolerances: dict
@@ -169,14 +169,18 @@ def samples_per_run(case: Case) -> int:
     return int(round(sim["t_end"] / sim["dt_out"])) + 1
 
 
+def stored_samples(n: int, output: OutputSpec | None = None) -> int:
+    """Stored samples of a run of ``n`` output samples under the study's ``output`` block: all,
+    none, or every ``every``-th with the first and the last (ceil((n - 1) / every) + 1)."""
+    output = output or OutputSpec()
+    if output.trajectories == "none":
+        return 0
+    return -(-(n - 1) // output.every) + 1 if n > 1 else n
+
+
 def output_bytes(cases, models, *, output: OutputSpec | None = None) -> int:
     """Estimated size of the trajectories of ``cases`` x ``models`` on disk [bytes]
     (:data:`BYTES_PER_SAMPLE` per stored output sample, an upper estimate; ``output``: the
     study's ``output`` block, default every sample)."""
-    output = output or OutputSpec()
-    if output.trajectories == "none":
-        return 0
-    every = output.every
-    # every every-th sample, the first and the last: ceil((n - 1) / every) + 1
-    return sum(-(-(samples_per_run(c) - 1) // every) + 1 for c in cases) * len(models) * BYTES_PER_SAMPLE
+    return sum(stored_samples(samples_per_run(c), output) for c in cases) * len(models) * BYTES_PER_SAMPLE
 
