@@ -190,8 +190,11 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         ``out`` has another suffix (checked before anything is read or drawn).
     CaseNotFound
         ``case_id`` is not a case of ``results_dir``.
+    clfstudy.store.ResultsError
+        The default file only: a run holds the directory's lock, or a link lies on the way
+        (``report/`` or the directory itself).  A link at ``out`` is replaced, never its target.
     """
-    from .report.output import FILE_FORMATS, save_figure
+    from .report.output import FILE_FORMATS
     from .store import load
 
     if out is not None and Path(out).suffix.lower().lstrip(".") not in FILE_FORMATS:
@@ -205,14 +208,27 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         hint = f"did you mean {near[0]!r}? " if near else ""
         raise CaseNotFound(f"{results_dir}: no case {case_id!r}; {hint}the study has {len(ids)} "
                            f"cases (their ids are the case_id column of runs.parquet)")
+    if out is not None:  # a file of the user's: a link there is replaced, never its target
+        return _draw_case(results, case_id, Path(out))
+    # report/case-<id>.png: a file of the results directory, drawn under its lock (shared, as
+    # a report) inside the directory, no link on the way, and listed in the manifest
+    rd = results.dir
+    with rd.reporting() as study_hash:
+        path = _draw_case(results, case_id, rd.report / f"case-{case_id}.png", root=rd.root)
+        rd.record_report([path], study_hash=study_hash)
+    return path
+
+
+def _draw_case(results: Any, case_id: str, path: Path, *, root: Path | None = None) -> Path:
+    """Draw the case page of ``case_id`` to ``path`` (:func:`clfstudy.report.output.save_figure`)."""
     import matplotlib
 
     from .report import make_context
     from .report.cases import fig_case
     from .report.format import RC
+    from .report.output import save_figure
 
-    path = Path(out) if out is not None else Path(results.path) / "report" / f"case-{case_id}.png"
     ctx = make_context(results)
     with matplotlib.rc_context(RC):
         fig = fig_case(ctx, "shown", case_id=case_id)
-        return save_figure(fig, path)
+        return save_figure(fig, path, root=root)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .base import BadInput, global_options, split_axes, main
+from .base import BadInput, global_options, main, printable, split_axes
 
 
 @main.command()
@@ -33,9 +33,8 @@ def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], f
         if message.startswith("formats: "):  # the library names its keyword; here it is --format
             message = "--format: " + message[len("formats: "):]
         raise BadInput(message) from None
-    ResultsDir(results_dir).record_report(paths)
-    for path in paths:
-        click.echo(str(path))
+    for path in paths:  # (build_report listed them in the manifest)
+        click.echo(printable(str(path)))
 
 
 @main.command()
@@ -80,16 +79,12 @@ def rerun(results_dir: Path, case_id: str, dt_out: float | None, rtol: float | N
 def show(results_dir: Path, case_id: str, out: Path | None) -> None:
     """Draw the case page of CASE_ID of RESULTS_DIR to a PNG, PDF or SVG file (prints where)."""
     from ..casework import CaseNotFound, show_case
-    from ..store import ResultsDir, ResultsError
+    from ..store import ResultsError
 
     try:
-        if out is None:
-            ResultsDir(results_dir).check_entries()  # never written through a link
         path = show_case(results_dir, case_id, out=out)
     except (CaseNotFound, ResultsError) as exc:
         raise BadInput(str(exc)) from None
     except ValueError as exc:  # the suffix of --out (checked before anything is drawn)
         raise BadInput(f"--{exc}") from None
-    if out is None:
-        ResultsDir(results_dir).record_report([path])
-    click.echo(str(path))
+    click.echo(printable(str(path)))

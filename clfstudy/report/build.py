@@ -48,7 +48,7 @@ def source_hash() -> str:
 
 PDF_NAME = "report.pdf"
 HTML_NAME = "index.html"
-KEY_FILE = ".report-key"
+KEY_FILE = store.REPORT_KEY_FILE
 """Hidden file of the report directory: what the report was drawn from.  A report whose key
 matches (same results, axes, formats and report code) is not drawn again."""
 
@@ -80,7 +80,18 @@ def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence
         if path.exists():
             st = path.stat()
             parts[name] = [st.st_size, st.st_mtime_ns]
+    # the trajectories (and parts) the case pages are drawn from: every file's size and time
+    rd = store.ResultsDir(results_dir)
+    parts["files"] = sorted([str(p.relative_to(results_dir)), *_stamp(p)] for _, _, p in rd.part_files())
     return json.dumps(parts, sort_keys=True, default=str)
+
+
+def _stamp(path: Path) -> list[int]:
+    try:
+        st = path.stat()
+    except OSError:
+        return [-1, -1]
+    return [st.st_size, st.st_mtime_ns]
 
 
 def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
@@ -142,8 +153,19 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
 
     formats = _check_formats(formats)
     results = store.load(results_dir)
-    out_dir = Path(results.path) / store.REPORT_DIR
-    key = _report_key(Path(results.path), axes, formats)
+    # the directory's lock, shared: reports side by side, never beside a run's writes
+    with results.dir.reporting() as study_hash:
+        paths = _build(results, axes=axes, formats=formats, strict=strict, force=force, study=study)
+        results.dir.record_report(paths, study_hash=study_hash)
+    return paths
+
+
+def _build(results: Any, *, axes: Sequence[str] | None, formats: Sequence[str], strict: bool,
+           force: bool, study: Any) -> list[Path]:
+    """:func:`build_report` once the lock is held."""
+    root = Path(results.path)
+    out_dir = root / store.REPORT_DIR
+    key = _report_key(root, axes, formats)
     if not force and (same := _unchanged(out_dir, key)) is not None:
         # the same results, axes and formats were drawn (and the axes validated) already
         log.info("report of %s unchanged: not redrawn", results.path)
@@ -155,9 +177,9 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
 
     ctx = make_context(results, axes=axes, study=study)
     ctx.preload(list(ctx.roles.values()))  # the case pages' trajectories, read once
-    out_dir.mkdir(parents=True, exist_ok=True)
+    store.ResultsDir(root).make_dir(out_dir)
     (out_dir / KEY_FILE).unlink(missing_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
+    tmp = Path(tempfile.mkdtemp(prefix=f"{store.REPORT_TMP_PREFIX}{os.getpid()}-", dir=out_dir))
     try:
         drawn = draw_figures(
             ctx, registry.FIGURES, tmp, formats=[f for f in formats if f != "html"],
@@ -174,14 +196,15 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
             write_index(ctx, drawn.png, tmp / HTML_NAME)
             produced.append(HTML_NAME)
         for fname in produced:
+            store.check_inside(out_dir / fname, root)  # report/ is no link (a rename replaces a file's)
             os.replace(tmp / fname, out_dir / fname)
         for kind in ("png", "svg"):
             if kind in formats:
                 for name in registry.FIGURES:
                     if name not in drawn.names:
                         (out_dir / f"{name}.{kind}").unlink(missing_ok=True)
-        (out_dir / KEY_FILE).write_text(json.dumps({"key": key, "files": produced}),
-                                        encoding="utf-8")
+        store.write_bytes_atomic(json.dumps({"key": key, "files": produced}).encode(),
+                                 out_dir / KEY_FILE, root=root)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return [out_dir / f for f in produced]

@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import adequacy
 from ..trajectory import STATUSES
+from ..store import write_bytes_atomic
 from ..version import __version__
 from .cases import seed_groups
 from .format import numeric_column, flag_value, fmt_num, verdict_text
@@ -228,4 +229,4 @@ directory; <code>report.pdf</code> has the same pages.</p>
 <script>{_SCRIPT}</script>
 </body></html>
 """
-    path.write_text(page, encoding="utf-8")
+    write_bytes_atomic(page.encode("utf-8"), path)  # a new file, never through a link

@@ -13,13 +13,13 @@ import io
 import logging
 import os
 from pathlib import Path
-import tempfile
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import matplotlib
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
+from ..store import atomic_file, check_inside, write_bytes_atomic
 from .format import PAGE_SIZE, PNG_DPI, RC, figure, note
 
 __all__ = ["FILE_FORMATS", "SAVE_RC", "DrawnFigures", "draw_figures", "save_figure"]
@@ -104,7 +104,8 @@ def draw_figures(ctx: Any, figures: Mapping[str, Callable[[Any], Figure | None]]
     pngs: dict[str, bytes] = {}
     # The PDF's fonts are embedded when it is closed: inside the settings, as the drawing.
     with matplotlib.rc_context({**RC, **SAVE_RC}), ExitStack() as stack:
-        pdf = (stack.enter_context(PdfPages(out / pdf_name, metadata=dict(metadata or {})))
+        pdf = (stack.enter_context(PdfPages(stack.enter_context(atomic_file(out / pdf_name)),
+                                            metadata=dict(metadata or {})))
                if "pdf" in formats else None)
         for name, make in figures.items():
             try:
@@ -121,25 +122,38 @@ def draw_figures(ctx: Any, figures: Mapping[str, Callable[[Any], Figure | None]]
             if "png" in formats or keep_png:
                 data = _png_bytes(fig)
                 if "png" in formats:
-                    (out / f"{name}.png").write_bytes(data)
+                    write_bytes_atomic(data, out / f"{name}.png")
                 if keep_png:
                     pngs[name] = data
             if "svg" in formats:
-                fig.savefig(out / f"{name}.svg", format="svg")
+                with atomic_file(out / f"{name}.svg") as fh:
+                    fig.savefig(fh, format="svg")
             names.append(name)
     return DrawnFigures(names, pngs)
 
 
-def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike, *, root: str | os.PathLike | None = None) -> Path:
     """Save one figure to ``path`` in the format its suffix names (:data:`FILE_FORMATS`).
 
-    The file is written beside ``path`` under a temporary name and moved into place (an
-    interrupted save leaves no half-written file).
+    The file is written beside ``path`` under a new temporary name and moved into place
+    (:func:`clfstudy.store.atomic_file`: an interrupted save leaves no half-written file, and a
+    symbolic link at ``path`` is replaced, never written through).
+
+    Parameters
+    ----------
+    fig : Figure
+    path : path
+        The file; its suffix names the format.
+    root : path, optional
+        The directory the file must lie in, with no link on the way (e.g. the results
+        directory of ``report/case-<id>.png``).
 
     Raises
     ------
     ValueError
         The suffix is not one of ``.png``, ``.pdf``, ``.svg``.
+    clfstudy.store.ResultsError
+        ``path`` is not inside ``root`` or a link lies on the way.
     """
     path = Path(path)
     kind = path.suffix.lower().lstrip(".")
@@ -147,13 +161,9 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
         raise ValueError(f"{path}: cannot tell the format from the suffix "
                          f"{path.suffix or '(none)'!r}; name the file with one of "
                          f"{', '.join('.' + f for f in FILE_FORMATS)}")
+    if root is not None:
+        check_inside(path, root)  # before a directory is made
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh, matplotlib.rc_context({**RC, **SAVE_RC}):
-            fig.savefig(fh, format=kind, **({"dpi": PNG_DPI} if kind == "png" else {}))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, root=root) as fh, matplotlib.rc_context({**RC, **SAVE_RC}):
+        fig.savefig(fh, format=kind, **({"dpi": PNG_DPI} if kind == "png" else {}))
     return path

@@ -62,10 +62,11 @@ refused with a message, never converted.
 from __future__ import annotations
 
 # Re-exports (the names below are the store's API; see the table above).
-from .durable import COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock
+from .durable import (COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock, atomic_file,
+                      check_inside, write_bytes_atomic, write_file_atomic)
 from .names import (BATCH_ID_WIDTH, BOUNDARY_FILE, FORMAT_VERSION, HASH_COMMENT, MANIFEST_FILE,
-                    OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE,
-                    SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
+                    OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, REPORT_KEY_FILE, REPORT_TMP_PREFIX,
+                    RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
 from .manifest import finish_manifest, new_manifest, versions
 from .directory import ResultsDir, ResumeState
 from .writer import BatchWriter
@@ -78,5 +79,5 @@ __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
-    "entry_problem",
+    "entry_problem", "atomic_file", "check_inside", "write_file_atomic", "write_bytes_atomic",
 ]

@@ -9,6 +9,7 @@ consolidation (:mod:`~clfstudy.store.consolidation`) and the manifest
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 import errno
 import fcntl
@@ -17,16 +18,18 @@ import os
 from pathlib import Path
 import secrets
 import stat
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import pyarrow as pa
 
 from ..trajectory import MODELS
 from . import consolidation, scan
-from .durable import LOCK_FILE, NOFOLLOW, ResultsError, write_parquet_atomic, write_text_atomic
+from .durable import (LOCK_FILE, NOFOLLOW, ManifestLock, ResultsError, RunLock, write_parquet_atomic,
+                      write_text_atomic)
 from .manifest import format_problem, other_code, read_manifest, write_manifest
 from .names import (BOUNDARY_FILE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE, OLD_PARTS_DIR,
-                    OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR, REPORT_DIR, RUNS_FILE, SENSITIVITY_FILE,
+                    OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR, REPORT_DIR, REPORT_KEY_FILE,
+                    REPORT_TMP_PREFIX, RUNS_FILE, SENSITIVITY_FILE,
                     SESSION_FILE, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, is_store_file, read_text)
 from .tables import entry_problem, with_units
 
@@ -295,7 +298,8 @@ class ResultsDir:
         report_files = [n for n in manifest.get("report_files", []) if isinstance(n, str)
                         and "/" not in n and n not in ("", ".", "..")]
         plan: list[Path] = [self.root / n for n in (RUNS_FILE, PAIRS_FILE, UNITS_FILE, STUDY_FILE)]
-        plan += [self.report / n for n in report_files]
+        plan += [self.report / n for n in report_files + [REPORT_KEY_FILE]]
+        self.remove_report_temps(every=True)
         bases = [self.trajectories]
         dirs = [d for base in bases if base.is_dir() and not base.is_symlink()
                 for d in self.model_dirs(base)]
@@ -318,15 +322,86 @@ class ResultsDir:
             log.warning("kept %s: they hold files clfstudy did not write", ", ".join(map(str, kept)))
         self.manifest_path.unlink(missing_ok=True)
 
-    def record_report(self, paths: Iterable[os.PathLike | str]) -> None:
-        """List the report's files in the manifest (so that ``--force`` knows them as ours)."""
-        manifest = self.read_manifest()
-        if manifest is None:
-            return
-        names = [Path(p).name for p in paths if Path(p).parent.resolve() == self.report.resolve()]
-        known = [n for n in manifest.get("report_files", []) if isinstance(n, str)]
-        manifest["report_files"] = sorted(set(known) | set(names))
-        self.write_manifest(manifest)
+    @contextmanager
+    def reporting(self) -> Iterator[str | None]:
+        """Hold the directory's lock shared while a report or a case page is drawn into it.
+
+        Reports may draw side by side; never while a run holds the lock (refused at once),
+        and a run waits for them.  Inside: the owned names are checked (no link, no wrong
+        kind of entry) and the temp directories of reports that were killed are removed.
+
+        Yields
+        ------
+        str or None
+            The study hash of the results (:meth:`record_report` checks it again).
+
+        Raises
+        ------
+        ResultsError
+            A run holds the lock, or an owned name holds a link or the wrong kind of entry.
+        """
+        with RunLock(self.root, shared=True):
+            self.check_entries()
+            self.remove_report_temps()
+            yield self.stored_hash()
+
+    def remove_report_temps(self, *, every: bool = False) -> list[Path]:
+        """Remove the temp directories of reports in ``report/`` whose process is gone (``every``:
+        all of them; for a run, which holds the lock exclusively).  Only their files and links
+        are removed (never followed), and a directory only when that leaves it empty.
+
+        Returns
+        -------
+        list of Path
+            The directories removed.
+        """
+        removed: list[Path] = []
+        if entry_problem(self.report, directory=True) is not None or not self.report.is_dir():
+            return removed
+        for entry in os.scandir(self.report):
+            if not entry.name.startswith(REPORT_TMP_PREFIX) or entry.name == REPORT_KEY_FILE \
+                    or not entry.is_dir(follow_symlinks=False):
+                continue
+            pid = entry.name[len(REPORT_TMP_PREFIX):].split("-", 1)[0]
+            if not every and pid.isdigit() and _alive(int(pid)):
+                continue
+            for sub in os.scandir(entry.path):
+                if not sub.is_dir(follow_symlinks=False):
+                    os.unlink(sub.path)
+            try:
+                os.rmdir(entry.path)
+                removed.append(Path(entry.path))
+            except OSError:
+                log.warning("kept %s: it holds directories clfstudy did not write", entry.path)
+        return removed
+
+    def record_report(self, paths: Iterable[os.PathLike | str], *, study_hash: str | None = None) -> None:
+        """List the report's files in the manifest (so that ``--force`` knows them as ours).
+
+        The manifest is changed under :class:`~clfstudy.store.durable.ManifestLock` (reports
+        beside each other never lose each other's files); the caller holds the directory's
+        lock (:meth:`reporting`), so no run writes the manifest meanwhile.  Nothing is written
+        when every file is listed already.
+
+        Raises
+        ------
+        ResultsError
+            ``study_hash`` given and the directory now holds another study's results.
+        """
+        names = [Path(p).name for p in paths
+                 if os.path.abspath(Path(p).parent) == os.path.abspath(self.report)]
+        with ManifestLock(self.root):
+            manifest = self.read_manifest()
+            if manifest is None:
+                return
+            if study_hash is not None and manifest.get("study_hash") != study_hash:
+                raise ResultsError(f"{self.root} now holds the results of another study; the report "
+                                   f"was not recorded: draw it again")
+            known = [n for n in manifest.get("report_files", []) if isinstance(n, str)]
+            if set(names) <= set(known):
+                return
+            manifest["report_files"] = sorted(set(known) | set(names))
+            self.write_manifest(manifest)
 
     def claim(self, manifest: Mapping[str, Any]) -> bool:
         """Write ``manifest.json`` if there is none (it marks the directory as ours before
@@ -361,6 +436,7 @@ class ResultsDir:
         """
         for d in (self.parts, self.trajectories):
             self.make_dir(d)
+        self.remove_report_temps(every=True)  # of killed reports (this run holds the lock)
         self.ensure_study_yaml(study)  # absent, or damaged: it is ours to rewrite
         session = secrets.token_hex(8)
         with _SessionLock(self.session_path) as fd:  # waits for commits in flight of stray workers
@@ -417,6 +493,17 @@ class ResultsDir:
         path = self.root / name
         write_parquet_atomic(with_units(table), path)
         return path
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (signal 0)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
 
 
 def _study_yaml_text(study: Any) -> str:

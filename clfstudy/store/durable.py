@@ -8,13 +8,16 @@ are package-internal.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 import errno
 import fcntl
+import logging
 import os
 from pathlib import Path
 import secrets
 import stat
-from typing import Any
+import time
+from typing import IO, Any, Iterator
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -30,6 +33,8 @@ STATISTICS_COLUMNS = ["case_id", "model", "t", "status"]
 """Columns whose row-group statistics are written (the readers' filters prune by case id);
 statistics of every float column of a trajectory would cost a third of the write time."""
 TMP_SUFFIX = ".tmp"
+
+log = logging.getLogger("clfstudy")
 
 
 def fsync_dir(path: Path) -> None:
@@ -83,6 +88,93 @@ def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
     fsync_dir(final.parent)
 
 
+def check_inside(path: Path, root: Path) -> None:
+    """Refuse ``path`` unless it lies in the directory ``root`` with no symbolic link on the way.
+
+    Every component of ``path.parent`` below ``root`` (``root`` itself included) must be a
+    directory, not a link; the file itself may be absent or a link (a rename replaces a link,
+    never its target).
+
+    Raises
+    ------
+    ResultsError
+        A link or another kind of entry on the way, or ``path`` outside ``root``.
+    """
+    root, path = Path(os.path.abspath(root)), Path(os.path.abspath(path))
+    try:
+        inner = path.parent.relative_to(root)
+    except ValueError:
+        raise ResultsError(f"{path} is outside {root}; clfstudy writes only into the directory it "
+                           f"owns") from None
+    here = root
+    for part in ("",) + inner.parts:
+        here = here / part if part else here
+        try:
+            info = os.lstat(here)
+        except FileNotFoundError:
+            return  # created by the caller (a directory of its own)
+        if stat.S_ISLNK(info.st_mode):
+            raise ResultsError(f"{here} is a symbolic link (clfstudy never follows links in a results "
+                               f"directory); remove it or choose another --out")
+        if not stat.S_ISDIR(info.st_mode):
+            raise ResultsError(f"{here} is not a directory (clfstudy writes a directory there); "
+                               f"remove it or choose another --out")
+
+
+@contextmanager
+def atomic_file(final: str | os.PathLike, *, root: str | os.PathLike | None = None,
+                text: bool = False) -> Iterator[IO]:
+    """An open file whose content replaces ``final`` when the block ends: the one rule of every
+    file clfstudy writes.
+
+    The content goes to a new hidden temp file beside ``final`` (``O_CREAT | O_EXCL |
+    O_NOFOLLOW``: never an existing file, never through a link), is fsynced and renamed over
+    ``final`` (a link there is replaced, never its target); the directory is fsynced.  With
+    ``root``, ``final`` must lie in that directory with no link on the way
+    (:func:`check_inside`), checked before anything is written.  If the block raises, the
+    temp file is removed and ``final`` is left as it was.
+
+    Parameters
+    ----------
+    final : path
+        The file.
+    root : path, optional
+        The directory the writer owns (e.g. a results directory).
+    text : bool
+        Open the temp file in text mode (UTF-8), else binary.
+
+    Yields
+    ------
+    file object
+    """
+    final = Path(final)
+    if root is not None:
+        check_inside(final, Path(root))
+    tmp = _tmp_path(final)
+    try:
+        with _open_new(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, final)
+    finally:
+        tmp.unlink(missing_ok=True)
+    fsync_dir(final.parent)
+
+
+def write_file_atomic(final: str | os.PathLike, write: Any, *, root: str | os.PathLike | None = None,
+                      text: bool = False) -> Path:
+    """:func:`atomic_file` filled by ``write(fh)``; returns ``final`` as a Path."""
+    with atomic_file(final, root=root, text=text) as fh:
+        write(fh)
+    return Path(final)
+
+
+def write_bytes_atomic(data: bytes, final: str | os.PathLike, *, root: str | os.PathLike | None = None) -> Path:
+    """:func:`write_file_atomic` of the bytes ``data``."""
+    return write_file_atomic(final, lambda fh: fh.write(data), root=root)
+
+
 def parquet_writer(table: pa.Table):
     def write(fh) -> None:
         pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=dictionary_array(table),
@@ -103,54 +195,97 @@ class ResultsError(ValueError):
     """A results directory cannot be used as asked (other study, busy, corrupt, missing)."""
 
 
+REPORT_WAIT_S = 600.0
+"""How long a run waits for reports (shared holders of the lock) to finish [s]."""
+WAIT_POLL_S = 0.05
+"""Interval of that wait [s]."""
 LOCK_FILE = ".lock"
 LOCK_TEXT = "clfstudy run lock, pid {pid}\n"
 """Content of ``.lock``: a lock file with other content is not ours and is never touched."""
 
 
 class RunLock:
-    """Exclusive lock of a results directory for one ``run`` (``<dir>/.lock`` holding the pid).
+    """The lock of a results directory (``<dir>/.lock``): exclusive for a ``run``, shared for a report.
 
     ``fcntl.flock`` on an open descriptor: a killed process releases it with its
-    descriptors, so a stale ``.lock`` file never blocks.  The file is removed on
-    release.  It is opened with ``O_NOFOLLOW`` and must be a regular file: a link in
-    its place is refused, never followed.  The caller decides first that the
-    directory is ours (:meth:`clfstudy.store.ResultsDir.check`), so a ``.lock`` that
-    is not ours is never truncated.
+    descriptors, so a stale ``.lock`` file never blocks.  A run holds it exclusively (the
+    file then holds its pid); ``report`` and ``show`` hold it shared, so that reports may
+    draw side by side but never while a run writes the directory.  A run that finds only
+    reports holding it waits for them (at most :data:`REPORT_WAIT_S`); a report that finds
+    a run holding it is refused.  The file is removed on release by the last holder.  It is
+    opened with ``O_NOFOLLOW`` and must be a regular file: a link in its place is refused,
+    never followed.  The caller decides first that the directory is ours
+    (:meth:`clfstudy.store.ResultsDir.check`), so a ``.lock`` that is not ours is never
+    truncated.
+
+    Parameters
+    ----------
+    root : path
+        The results directory.
+    shared : bool
+        Take the lock shared (a report) instead of exclusive (a run).
+    wait_s : float, optional
+        How long an exclusive taker waits for reports to finish [s]; default
+        :data:`REPORT_WAIT_S`.
     """
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, *, shared: bool = False, wait_s: float | None = None):
         self.path = Path(root) / LOCK_FILE
+        self.shared = shared
+        self.wait_s = REPORT_WAIT_S if wait_s is None else float(wait_s)
         self._fd: int | None = None
 
+    def _open(self) -> int:
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
+                         0o644)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise ResultsError(f"{self.path} is a symbolic link (clfstudy never follows links in "
+                                   f"a results directory); remove it or choose another --out") from None
+            raise
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise ResultsError(f"{self.path} is not a regular file; remove it or choose another --out")
+        return fd
+
+    def _busy(self, fd: int) -> ResultsError:
+        try:
+            text = os.read(fd, 64).decode(errors="replace").strip()
+            pid = text.rsplit(" ", 1)[-1] if text else "?"
+        finally:
+            os.close(fd)
+        if self.shared:
+            return ResultsError(
+                f"{self.path.parent} is in use by a clfstudy run (pid {pid}); wait for it to finish "
+                f"(a report is drawn from finished results), or draw a case elsewhere with show --out")
+        return ResultsError(
+            f"{self.path.parent} is in use by another clfstudy run (pid {pid}); wait for it "
+            f"to finish or write elsewhere with --out")
+
     def acquire(self) -> "RunLock":
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if not self.shared:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        elif not self.path.parent.is_dir():
+            raise ResultsError(f"{self.path.parent}: no such results directory")
+        deadline = time.monotonic() + self.wait_s
+        waited = False
         while True:
+            fd = self._open()
             try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
-                             0o644)
-            except OSError as exc:
-                if exc.errno == errno.ELOOP:
-                    raise ResultsError(f"{self.path} is a symbolic link (clfstudy never follows links in "
-                                       f"a results directory); remove it or choose another --out") from None
-                raise
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
-                os.close(fd)
-                raise ResultsError(f"{self.path} is not a regular file; remove it or choose another --out")
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, (fcntl.LOCK_SH if self.shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
             except OSError as exc:
                 if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                     os.close(fd)
                     raise
-                try:
-                    text = os.read(fd, 64).decode(errors="replace").strip()
-                    pid = text.rsplit(" ", 1)[-1] if text else "?"
-                finally:
-                    os.close(fd)
-                raise ResultsError(
-                    f"{self.path.parent} is in use by another clfstudy run (pid {pid}); wait for it "
-                    f"to finish or write elsewhere with --out") from None
+                if self.shared or not _only_shared(fd) or time.monotonic() > deadline:
+                    raise self._busy(fd) from None
+                os.close(fd)  # only reports hold it: they take seconds, the run waits for them
+                if not waited:
+                    log.info("%s: waiting for a report to finish", self.path.parent)
+                    waited = True
+                time.sleep(WAIT_POLL_S)
+                continue
             # The previous holder may have unlinked the file between our open and flock.
             try:
                 same = os.path.samestat(os.fstat(fd), os.lstat(self.path))
@@ -159,8 +294,9 @@ class RunLock:
             if same:
                 break
             os.close(fd)
-        os.ftruncate(fd, 0)
-        os.write(fd, LOCK_TEXT.format(pid=os.getpid()).encode())
+        if not self.shared:
+            os.ftruncate(fd, 0)
+            os.write(fd, LOCK_TEXT.format(pid=os.getpid()).encode())
         self._fd = fd
         return self
 
@@ -168,8 +304,14 @@ class RunLock:
         if self._fd is None:
             return
         try:
+            last = True
+            if self.shared:  # the last reader removes the file: it alone can take it exclusively
+                try:
+                    fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    last = False
             try:  # only our own file: never one that replaced it meanwhile
-                if os.path.samestat(os.fstat(self._fd), os.lstat(self.path)):
+                if last and os.path.samestat(os.fstat(self._fd), os.lstat(self.path)):
                     self.path.unlink()
             except FileNotFoundError:
                 pass
@@ -203,3 +345,37 @@ class RunLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def _only_shared(fd: int) -> bool:
+    """Whether the lock on ``fd``'s file, which we could not take exclusively, is held shared
+    only (reports): we can take it shared for an instant."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    return True
+
+
+class ManifestLock:
+    """An exclusive ``flock`` of the results directory itself, held while a report changes the
+    manifest (two reports, each holding the :class:`RunLock` shared, never interleave their
+    read-modify-write).  Nothing is created: the directory's own descriptor is locked."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        self._fd: int | None = None
+
+    def __enter__(self) -> "ManifestLock":
+        fd = os.open(self.root, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | NOFOLLOW
+                     | getattr(os, "O_CLOEXEC", 0))
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None

@@ -11,7 +11,7 @@ from .durable import LOCK_FILE, NOFOLLOW, TMP_SUFFIX
 
 __all__ = ["FORMAT_VERSION", "STUDY_FILE", "MANIFEST_FILE", "RUNS_FILE", "PAIRS_FILE", "TRAJECTORIES_DIR",
            "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SESSION_FILE",
-           "OLD_PARTS_DIR", "OWNED_ENTRIES",
+           "OLD_PARTS_DIR", "OWNED_ENTRIES", "REPORT_KEY_FILE", "REPORT_TMP_PREFIX",
            "STATUS_KILLED", "BATCH_METADATA_KEY", "HASH_COMMENT", "BATCH_ID_WIDTH", "batch_id",
            "is_store_file", "read_text"]
 
@@ -35,6 +35,11 @@ SENSITIVITY_FILE = "sensitivity.parquet"
 SESSION_FILE = ".session"
 OLD_PARTS_DIR = ".parts-old"
 """Where ``parts/`` goes to be removed at the end of a completed study."""
+REPORT_KEY_FILE = ".report-key"
+"""Hidden file of ``report/``: what the report was drawn from (the report's own)."""
+REPORT_TMP_PREFIX = ".report-"
+"""Prefix of the temp directories in ``report/`` where a report is drawn
+(``.report-<pid>-<random>``); those of a process that is gone are removed."""
 
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
                  REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, OLD_PARTS_DIR)
