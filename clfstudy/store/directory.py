@@ -390,6 +390,8 @@ class ResultsDir:
         """
         names = [Path(p).name for p in paths
                  if os.path.abspath(Path(p).parent) == os.path.abspath(self.report)]
+        if not names or entry_problem(self.report, directory=True) or not self.report.is_dir():
+            return
         with ManifestLock(self.root):
             manifest = self.read_manifest()
             if manifest is None:

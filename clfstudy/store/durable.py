@@ -268,6 +268,13 @@ class RunLock:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         elif not self.path.parent.is_dir():
             raise ResultsError(f"{self.path.parent}: no such results directory")
+        # The gate (the directory's own flock), held while taking the lock: a run waiting for
+        # reports keeps new reports out, so that a stream of reports cannot starve it.
+        with _DirFlock(self.path.parent):
+            self._fd = self._take()
+        return self
+
+    def _take(self) -> int:
         deadline = time.monotonic() + self.wait_s
         waited = False
         while True:
@@ -297,8 +304,7 @@ class RunLock:
         if not self.shared:
             os.ftruncate(fd, 0)
             os.write(fd, LOCK_TEXT.format(pid=os.getpid()).encode())
-        self._fd = fd
-        return self
+        return fd
 
     def release(self) -> None:
         if self._fd is None:
@@ -358,19 +364,21 @@ def _only_shared(fd: int) -> bool:
     return True
 
 
-class ManifestLock:
-    """An exclusive ``flock`` of the results directory itself, held while a report changes the
-    manifest (two reports, each holding the :class:`RunLock` shared, never interleave their
-    read-modify-write).  Nothing is created: the directory's own descriptor is locked."""
+class _DirFlock:
+    """An exclusive ``flock`` of a directory's own descriptor (nothing is created), blocking."""
 
-    def __init__(self, root: Path):
-        self.root = Path(root)
+    def __init__(self, path: Path):
+        self.path = Path(path)
         self._fd: int | None = None
 
-    def __enter__(self) -> "ManifestLock":
-        fd = os.open(self.root, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | NOFOLLOW
+    def __enter__(self) -> "_DirFlock":
+        fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | NOFOLLOW
                      | getattr(os, "O_CLOEXEC", 0))
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except BaseException:
+            os.close(fd)
+            raise
         self._fd = fd
         return self
 
@@ -379,3 +387,12 @@ class ManifestLock:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
             os.close(self._fd)
             self._fd = None
+
+
+class ManifestLock(_DirFlock):
+    """Held while a report changes the manifest: an exclusive ``flock`` of ``report/`` itself,
+    so that two reports (each holding the :class:`RunLock` shared) never interleave their
+    read-modify-write.  (The results directory's own flock is the gate of :class:`RunLock`.)"""
+
+    def __init__(self, root: Path):
+        super().__init__(Path(root) / "report")

@@ -64,6 +64,9 @@ def new_manifest(study: Any, *, previous: Mapping[str, Any] | None = None) -> di
         "finished": None,
         "sessions": list(previous.get("sessions", [])) + [{"started": _now(), "pid": os.getpid()}],
         "counts": previous.get("counts", {}),
+        # the report's files stay the tool's own across a resume (``--force`` removes them)
+        **({"report_files": list(previous["report_files"])}
+           if isinstance(previous.get("report_files"), list) else {}),
     }
 
 

@@ -1,0 +1,246 @@
+"""Fault injection, second pass: links planted at every file the report and ``show`` write,
+writers beside a run (the lock), killed reports, damaged and foreign tables, bounded reading,
+and the errors the CLI prints for them.
+
+The study is the tiny one of ``tests/test_faults.py`` (6 cases, 2 models, the fake case
+function of ``_cases``).  The report's figures are cut to one cheap page (``provenance``)
+where a test is about where the report's files go, not what they show.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+
+HERE = Path(__file__).parent
+import _cases  # noqa: E402
+
+from clfstudy import store  # noqa: E402
+from clfstudy.casework import show_case  # noqa: E402
+from clfstudy.cli import main  # noqa: E402
+from clfstudy.report import build_report, registry  # noqa: E402
+from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.study import load_study  # noqa: E402
+
+BATCH = 2
+SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)])}
+VICTIM_TEXT = "someone else's file\n"
+
+
+def _run(study, out, **kw):
+    return run_study(study, out, backend="serial", batch_size=BATCH, case_fn=_cases.fake_case, **kw)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    return load_study(_cases.write_study(tmp_path_factory.mktemp("study")))
+
+
+@pytest.fixture(scope="module")
+def reference(study, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "quick"
+    _run(study, out)
+    return out
+
+
+@pytest.fixture
+def finished(reference, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(reference, out, symlinks=True)
+    return out
+
+
+@pytest.fixture
+def one_page(monkeypatch):
+    """The report cut to its provenance page (where the files go is the question here)."""
+    monkeypatch.setattr(registry, "FIGURES", {"provenance": registry.FIGURES["provenance"]})
+
+
+def _case(out: Path) -> str:
+    return pq.read_table(out / "runs.parquet", columns=["case_id"]).column("case_id")[0].as_py()
+
+
+def _victim(tmp_path: Path) -> Path:
+    victim = tmp_path / "victim.txt"
+    victim.write_text(VICTIM_TEXT)
+    return victim
+
+
+# --------------------------------------------------------------------------- links (D1)
+REPORT_NAMES = ("report.pdf", "provenance.png", "index.html", ".report-key")
+
+
+def test_links_at_the_report_files_are_replaced_never_their_targets(finished, tmp_path, one_page):
+    (finished / "report").mkdir()
+    victim = _victim(tmp_path)
+    for name in REPORT_NAMES:
+        (finished / "report" / name).symlink_to(victim)
+    paths = build_report(finished, force=True)
+    assert victim.read_text() == VICTIM_TEXT
+    assert [n for n in REPORT_NAMES if (finished / "report" / n).is_symlink()] == []
+    assert {p.name for p in paths} == {"report.pdf", "provenance.png", "index.html"}
+
+
+def test_a_report_directory_that_is_a_link_is_refused_by_report_and_show(finished, tmp_path, one_page):
+    elsewhere = tmp_path / "home"
+    elsewhere.mkdir()
+    (finished / "report").symlink_to(elsewhere)
+    with pytest.raises(store.ResultsError, match=r"report is a symbolic link"):
+        build_report(finished)
+    with pytest.raises(store.ResultsError, match=r"report is a symbolic link"):
+        show_case(finished, _case(finished))
+    assert list(elsewhere.iterdir()) == []  # nothing written where the link points
+
+
+def test_show_replaces_a_link_at_its_file_never_the_target(finished, tmp_path):
+    case = _case(finished)
+    (finished / "report").mkdir()
+    victim = _victim(tmp_path)
+    planted = finished / "report" / f"case-{case}.png"
+    planted.symlink_to(victim)
+    user = tmp_path / "mine.png"
+    user.symlink_to(victim)
+    assert show_case(finished, case) == planted
+    assert show_case(finished, case, out=user) == user
+    assert victim.read_text() == VICTIM_TEXT
+    for path in (planted, user):
+        assert not path.is_symlink() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    manifest = json.loads((finished / "manifest.json").read_text())
+    assert f"case-{case}.png" in manifest["report_files"]
+
+
+def test_check_inside_refuses_a_path_outside_or_through_a_link(tmp_path):
+    root = tmp_path / "root"
+    (root / "sub").mkdir(parents=True)
+    (root / "link").symlink_to(tmp_path)
+    store.check_inside(root / "sub" / "f.png", root)  # inside, no link: accepted
+    store.check_inside(root / "new" / "f.png", root)  # a directory still to be made
+    with pytest.raises(store.ResultsError, match="outside"):
+        store.check_inside(tmp_path / "f.png", root)
+    with pytest.raises(store.ResultsError, match="outside"):
+        store.check_inside(root / ".." / "f.png", root)
+    with pytest.raises(store.ResultsError, match="link is a symbolic link"):
+        store.write_bytes_atomic(b"x", root / "link" / "f.png", root=root)
+    assert not (tmp_path / "f.png").exists()
+
+
+# --------------------------------------------------------------------------- the lock (D3)
+def test_a_report_or_show_beside_a_run_is_refused_and_the_manifest_untouched(finished, one_page):
+    before = (finished / "manifest.json").read_bytes()
+    with store.RunLock(finished):
+        with pytest.raises(store.ResultsError, match="in use by a clfstudy run"):
+            build_report(finished)
+        with pytest.raises(store.ResultsError, match="in use by a clfstudy run"):
+            show_case(finished, _case(finished))
+    assert (finished / "manifest.json").read_bytes() == before
+    assert not (finished / "report").exists()
+
+
+def test_reports_share_the_lock_and_a_run_waits_for_them(study, finished):
+    order = []
+    with store.RunLock(finished, shared=True), store.RunLock(finished, shared=True):
+        def later():
+            time.sleep(0.3)
+            order.append("reports done")
+        waiter = threading.Thread(target=later)
+        waiter.start()
+        with pytest.raises(store.ResultsError, match="in use"):  # no wait asked: refused
+            store.RunLock(finished, wait_s=0).acquire()
+        waiter.join()
+    with store.RunLock(finished, wait_s=5):
+        order.append("run")
+    assert order == ["reports done", "run"]
+    assert not (finished / ".lock").exists()  # the last holder removed it
+
+
+def test_a_report_is_never_recorded_in_the_results_of_another_study(finished):
+    (finished / "report").mkdir()
+    with pytest.raises(store.ResultsError, match="another study"):
+        store.ResultsDir(finished).record_report([finished / "report" / "x.png"], study_hash="0" * 16)
+
+
+@pytest.fixture(scope="module")
+def interrupted_ref(study, tmp_path_factory):
+    """Results interrupted (Ctrl-C) at case 4: two batches committed, the third to run."""
+    out = tmp_path_factory.mktemp("interrupted") / "quick"
+
+    def stop_at_4(case, **kw):
+        if case.index == 4:
+            raise KeyboardInterrupt
+        return _cases.fake_case(case, **kw)
+
+    assert run_study(study, out, backend="serial", batch_size=BATCH, case_fn=stop_at_4).interrupted
+    return out
+
+
+def test_run_and_show_side_by_side_end_complete(study, interrupted_ref, tmp_path):
+    """A stress loop: what ``report`` and ``show`` do to the manifest (take the lock shared, list
+    their files) again and again while a run resumes and writes its manifest; the run's final
+    ``complete`` survives every time; then a real ``show`` lists its page."""
+    case = pq.read_table(interrupted_ref / "parts" / "runs-00000000.parquet").column("case_id")[0].as_py()
+    for attempt in range(6):
+        out = tmp_path / f"out{attempt}"
+        shutil.copytree(interrupted_ref, out, symlinks=True)
+        stop = threading.Event()
+        outcomes = []
+
+        def shows():
+            rd = store.ResultsDir(out)
+            (out / "report").mkdir(exist_ok=True)
+            n = 0
+            while not stop.is_set():
+                try:
+                    with rd.reporting() as study_hash:
+                        n += 1
+                        rd.record_report([rd.report / f"page-{n}.png"], study_hash=study_hash)
+                    outcomes.append(n)
+                except store.ResultsError as exc:
+                    assert "in use by a clfstudy run" in str(exc)
+
+        thread = threading.Thread(target=shows)
+        thread.start()
+        try:
+            time.sleep(0.02 * attempt)
+            _run(study, out)
+        finally:
+            stop.set()
+            thread.join()
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["status"] == "complete" and store.load(out).complete
+        assert {f"page-{n}.png" for n in outcomes} <= set(manifest["report_files"])  # none lost
+    show_case(out, case)
+    assert f"case-{case}.png" in json.loads((out / "manifest.json").read_text())["report_files"]
+
+
+# --------------------------------------------------------------------------- killed reports (D6)
+def test_a_killed_reports_temp_directory_is_removed_and_report_key_is_ours(study, finished, caplog):
+    report = finished / "report"
+    report.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = report / f".report-{dead.pid}-abcd"
+    stale.mkdir()
+    (stale / "summary.png").write_bytes(b"half")
+    old = report / ".report-k9q2"  # an older naming, no pid: stale too
+    old.mkdir()
+    live = report / f".report-{os.getpid()}-live"  # a report of a live process: kept
+    live.mkdir()
+    store.ResultsDir(finished).remove_report_temps()
+    assert not stale.exists() and not old.exists() and live.exists()
+    live.rmdir()
+    (report / ".report-key").write_text("{}")
+    stale.mkdir()
+    with caplog.at_level("WARNING", logger="clfstudy"):
+        _run(study, finished, force=True)
+    assert not report.exists()  # --force: report/ held only the tool's own files
+    assert "foreign" not in caplog.text and "did not write" not in caplog.text
