@@ -244,3 +244,124 @@ def test_a_killed_reports_temp_directory_is_removed_and_report_key_is_ours(study
         _run(study, finished, force=True)
     assert not report.exists()  # --force: report/ held only the tool's own files
     assert "foreign" not in caplog.text and "did not write" not in caplog.text
+
+
+# --------------------------------------------------------------------------- states and tables (D7, D9, D10, D11)
+@pytest.fixture(scope="module")
+def uncompacted_ref(study, interrupted_ref, tmp_path_factory, ):
+    """Killed after the tables and the ``complete`` manifest, before ``parts/`` went."""
+    import clfstudy.runner as runner
+
+    out = tmp_path_factory.mktemp("uncompacted") / "quick"
+    shutil.copytree(interrupted_ref, out, symlinks=True)
+    mp = pytest.MonkeyPatch()
+    mp.setattr(runner.store, "compact", _cases.tables_only)
+    try:
+        _run(study, out)
+    finally:
+        mp.undo()
+    assert (out / "parts").is_dir() and (out / "runs.parquet").exists()
+    return out
+
+
+@pytest.mark.parametrize("state", ["complete, parts kept", "tables written, manifest running",
+                                   "runs table written, no pairs table", "removing parts"])
+def test_every_state_the_end_phase_leaves_reads_as_the_finished_results(
+        reference, uncompacted_ref, tmp_path, state):
+    out = tmp_path / "out"
+    shutil.copytree(uncompacted_ref, out, symlinks=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    if state != "complete, parts kept":
+        manifest["status"] = "running"  # killed before the manifest said complete
+    if state == "runs table written, no pairs table":
+        (out / "pairs.parquet").unlink()
+    if state == "removing parts":
+        manifest["status"] = "complete"
+        (out / "parts").rename(out / ".parts-old")
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    got, want = store.load(out), store.load(reference)
+    assert got.manifest["status"] == ("complete" if "complete" in state or state == "removing parts"
+                                      else "killed")
+    cols = ["case_id", "model", "status", "t_final"]
+    assert got.runs[cols].equals(want.runs[cols])
+    assert got.pairs["case_id"].tolist() == want.pairs["case_id"].tolist()
+    for case in want.case_ids()[::2]:
+        assert got.trajectories(case_id=case).equals(want.trajectories(case_id=case))
+
+
+def test_the_report_key_covers_the_trajectories(finished, monkeypatch):
+    drawn = []
+
+    page_fn = registry.FIGURES["provenance"]
+    monkeypatch.setattr(registry, "FIGURES", {"provenance": lambda ctx: (drawn.append(1), page_fn(ctx))[1]})
+    build_report(finished, formats=["png"])
+    build_report(finished, formats=["png"])
+    assert len(drawn) == 1  # unchanged: not redrawn
+    part = next((finished / "trajectories" / "full").iterdir())
+    data = part.read_bytes()
+    part.unlink()
+    part.write_bytes(data)  # a trajectory file replaced (e.g. a directory repaired by a run)
+    os.utime(part, ns=(time.time_ns(), time.time_ns() + 10**9))
+    build_report(finished, formats=["png"])
+    assert len(drawn) == 2
+
+
+def _no_samples(case, **kw):
+    outcome = _cases.fake_case(case, **kw)
+    return _cases.Outcome(outcome.case_id, outcome.runs, outcome.pair, {})
+
+
+def test_a_study_without_samples_reads_as_empty_frames(study, tmp_path):
+    out = tmp_path / "empty"
+    run_study(study, out, backend="serial", batch_size=BATCH, case_fn=_no_samples)
+    results = store.load(out)
+    case = results.case_ids()[0]
+    for frame in (results.trajectories(case_id=case), results.trajectories(),
+                  results.trajectories(case_id=[case], model="full", columns=["t", "theta"])):
+        assert len(frame) == 0 and "t" in frame.columns
+
+
+def _foreign(path: Path) -> None:
+    pq.write_table(pa.table({"x": [1, 2, 3]}), path)
+
+
+@pytest.mark.parametrize("name, fault", [("runs.parquet", "garbage"), ("pairs.parquet", "garbage"),
+                                         ("pairs.parquet", "foreign"), ("runs.parquet", "foreign"),
+                                         ("pairs.parquet", "runs table"), ("runs.parquet", "fewer rows")])
+def test_damaged_or_foreign_tables_are_the_tools_own_error(finished, name, fault):
+    path = finished / name
+    if fault == "garbage":
+        path.write_bytes(b"PAR1" + os.urandom(300) + b"PAR1")
+    elif fault == "foreign":
+        _foreign(path)
+    elif fault == "runs table":
+        shutil.copy(finished / "runs.parquet", path)
+    else:
+        pq.write_table(pq.read_table(path).slice(0, 3), path)
+    results = store.load(finished)
+    with pytest.raises(store.ResultsError, match=rf"{name} is damaged .*run the same command again"):
+        results.runs if name == "runs.parquet" else results.pairs
+
+
+def test_the_cli_says_damaged_exit_2_for_a_foreign_table(finished):
+    _foreign(finished / "pairs.parquet")
+    for args in (["report", str(finished)], ["show", str(finished), _case(finished)]):
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 2, result.output
+        assert "pairs.parquet is damaged" in result.stderr and "internal error" not in result.stderr
+        assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_trajectory_file_declaring_more_rows_than_stored_is_refused(finished):
+    results = store.load(finished)
+    case = results.case_ids()[0]
+    part = finished / "trajectories" / "full" / "part-00000000.parquet"  # the first case's
+    n = 200_000  # a small file (constant columns) that would decode to many rows
+    pq.write_table(pa.table({f.name: pa.repeat(pa.scalar(case if f.name == "case_id" else "full"
+                                                          if f.name == "model" else None, f.type), n)
+                             for f in store.TRAJECTORY_SCHEMA}), part)
+    assert part.stat().st_size < 2 * 1024 * 1024
+    with pytest.raises(store.ResultsError, match=r"declares 200000 rows; .* at most \d+ here"):
+        store.load(finished).trajectories(case_id=case)
+    with pytest.raises(store.ResultsError, match="declares 200000 rows"):
+        store.load(finished).trajectories()

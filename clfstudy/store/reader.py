@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
@@ -18,7 +19,7 @@ from .directory import ResultsDir
 from .durable import ResultsError, RunLock
 from .manifest import format_problem
 from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
-from .tables import TRAJECTORY_SCHEMA, units
+from .tables import TRAJECTORY_SCHEMA, entry_problem, units
 
 __all__ = ["Results", "load"]
 
@@ -80,13 +81,76 @@ class Results:
 
     def _table(self, path: Path, kind: str):
         if path.exists() and self.complete:
-            return _frame(pq.read_table(path))
+            return _frame(self._read_table(path, kind))
         table = self.dir.read_parts(kind) if self.dir.parts.is_dir() else None
         if table is None:
             if kind == "pairs":
                 return None
             raise ResultsError(f"{self.path}: no runs stored yet")
         return _frame(table)
+
+    def _damaged(self, path: Path, what: str) -> ResultsError:
+        return ResultsError(f"{path} is damaged ({what}); run the same command again (`clfstudy run "
+                            f"STUDY.yaml --out {self.path}` recomputes what is damaged) or choose "
+                            f"another --out")
+
+    def _read_table(self, path: Path, kind: str):
+        """``runs.parquet`` or ``pairs.parquet``, checked first against the manifest: a Parquet
+        footer, the key columns, at most the rows the manifest records (read bounded)."""
+        problem = entry_problem(path)
+        if problem:
+            raise ResultsError(f"{path} {problem}; remove it or choose another --out")
+        try:
+            meta = pq.read_metadata(path)
+            names = set(meta.schema.names)
+        except (pa.ArrowException, OSError) as exc:
+            raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") from None
+        missing = [c for c in KEY_COLUMNS[kind] if c not in names]
+        if missing:
+            raise self._damaged(path, f"no column {', '.join(missing)}: not a {kind} table of clfstudy")
+        expected = _count(self.manifest.get("n_runs" if kind == "runs" else "n_cases"))
+        if expected is not None and meta.num_rows != expected:
+            raise self._damaged(path, f"{meta.num_rows} rows where the manifest records {expected}")
+        try:
+            table = pq.read_table(path)
+        except (pa.ArrowException, OSError) as exc:
+            raise self._damaged(path, str(exc).splitlines()[0][:120]) from None
+        for column in KEY_COLUMNS[kind]:
+            if not pa.types.is_string(table.schema.field(column).type) and \
+                    not pa.types.is_dictionary(table.schema.field(column).type):
+                raise self._damaged(path, f"column {column} is {table.schema.field(column).type}, "
+                                          f"not text")
+        return table
+
+    def _row_limit(self, model: str) -> int:
+        """The most trajectory rows of ``model`` these results can hold: what the manifest
+        records of a complete study, else every run at the sample cap."""
+        recorded = _count((self.manifest.get("trajectory_rows") or {}).get(model)) \
+            if isinstance(self.manifest.get("trajectory_rows"), dict) else None
+        if recorded is not None and self.manifest.get("status") == "complete":
+            return recorded
+        from ..study.limits import MAX_SAMPLES_PER_RUN
+
+        n_cases = _count(self.manifest.get("n_cases")) or 0
+        return n_cases * MAX_SAMPLES_PER_RUN
+
+    def _bounded(self, files: list[str]) -> None:
+        """Refuse trajectory files that declare more rows than these results can hold (their
+        footers, read before any row: a damaged or planted file never fills the memory)."""
+        declared: dict[str, int] = {}
+        for name in files:
+            path = Path(name)
+            try:
+                rows = pq.read_metadata(path).num_rows
+            except (pa.ArrowException, OSError) as exc:
+                raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") \
+                    from None
+            model = path.parent.name
+            declared[model] = declared.get(model, 0) + rows
+            limit = self._row_limit(model)
+            if declared[model] > limit:
+                raise self._damaged(path, f"declares {rows} rows; the trajectories of {model} hold at "
+                                          f"most {limit} here")
 
     def dataset(self) -> pyarrow.dataset.Dataset:
         """The trajectories as a :class:`pyarrow.dataset.Dataset` (every file of ``trajectories/``)."""
@@ -185,8 +249,18 @@ class Results:
             bids = sorted({batches[c] for c in ids if c in batches})
             files = [str(p) for d in dirs for b in bids
                      if (p := d / self.dir.trajectory_part("_", b).name).exists()]
-        table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
-            columns=names, filter=filt)
+        files = [f for f in files if entry_problem(Path(f)) is None]  # never through a link
+        self._bounded(files)
+        if not files:  # no samples stored (e.g. every run diverged at t = 0): empty frames
+            table = TRAJECTORY_SCHEMA.empty_table().select(names)
+        else:
+            try:
+                table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
+                    columns=names, filter=filt)
+            except (pa.ArrowException, OSError) as exc:
+                raise ResultsError(f"{self.path}: a trajectory file is damaged "
+                                   f"({str(exc).splitlines()[0][:160]}); run the same command again "
+                                   f"or choose another --out") from None
         frame = _frame(table)
         if len(frame) > 1 and not isinstance(case_id, str):  # one case's rows are in order already
             import numpy as np
@@ -203,6 +277,17 @@ class Results:
         m = self.manifest
         return (f"<Results {m.get('study')!r} at {self.path}: {m.get('n_cases')} cases, "
                 f"status {m.get('status')}, counts {m.get('counts')}>")
+
+
+KEY_COLUMNS = {"runs": ("case_id", "model", "status"), "pairs": ("case_id",)}
+"""Columns a stored table must have (text), checked before it is read."""
+
+
+def _count(value: Any) -> int | None:
+    """A count recorded in the manifest, ``None`` when it is not a whole number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        return None
+    return value
 
 
 def _frame(table):
