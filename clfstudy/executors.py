@@ -421,8 +421,14 @@ class DaskBackend(Backend):
                     done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
                 except TimeoutError:  # nothing finished within the poll
                     done = set()
+                except _lost_types() as exc:
+                    raise self._lost(exc) from None
                 for future in done:
-                    yield future.result()
+                    try:
+                        report = future.result()
+                    except _lost_types() as exc:  # the scheduler or a worker went away
+                        raise self._lost(exc) from None
+                    yield report
                     future.release()
                 if done or _worker_count(client):
                     idle_since = None
@@ -443,17 +449,46 @@ class DaskBackend(Backend):
             finished = True
         finally:
             if futures and not finished:
-                client.cancel(futures)
+                try:
+                    client.cancel(futures)
+                except Exception as exc:  # noqa: BLE001 - a lost scheduler: nothing to cancel
+                    log.debug("could not cancel the dask batches: %s", exc)
+
+    def _lost(self, exc: BaseException) -> "WorkersUnavailable":
+        where = self.scheduler or "(local)"
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+        return WorkersUnavailable(f"the dask cluster {where} lost the run ({detail}); check the "
+                                  f"scheduler and its workers, then run the same command again to "
+                                  f"resume (finished batches are kept)")
 
     def close(self, *, abort: bool = False) -> None:
         client, cluster = self._client, self._cluster
         self._client = self._cluster = None
         try:
             if client is not None:
-                client.close()
+                try:
+                    client.close(timeout=CLOSE_TIMEOUT)
+                except Exception as exc:  # noqa: BLE001 - a lost scheduler: the run says so
+                    log.debug("could not close the dask client: %s", exc)
         finally:
             if cluster is not None:
                 cluster.close()
+
+
+CLOSE_TIMEOUT = 10
+"""Seconds to wait for the dask client to close (the scheduler may be gone)."""
+
+
+def _lost_types() -> tuple:
+    """The exceptions of a dask scheduler or worker that went away mid-run: the connection
+    closed, a worker killed (``KilledWorker``), the batches cancelled by a restarted scheduler."""
+    import asyncio
+    import concurrent.futures
+
+    from distributed import KilledWorker
+    from distributed.comm.core import CommClosedError
+
+    return (KilledWorker, CommClosedError, asyncio.CancelledError, concurrent.futures.CancelledError)
 
 
 EXECUTORS = {"serial": SerialBackend, "loky": LokyBackend, "dask": DaskBackend}

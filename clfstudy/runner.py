@@ -232,6 +232,9 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
                              f"not {backend!r}")
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise RunOptionError(f"jobs must be a positive integer or None (all cores), got {jobs!r}")
+    if jobs is not None and jobs > MAX_JOBS:
+        raise RunOptionError(f"jobs: {jobs} processes is more than {MAX_JOBS}; give at most the "
+                             f"number of cores (or omit --jobs for all of them)")
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int)
                                    or batch_size < 1):
         raise RunOptionError(f"batch_size must be a positive integer or None, got {batch_size!r}")
@@ -264,6 +267,8 @@ def _check_cases(study: Any) -> None:
         raise StudyError(f"{study.path or study.name}: {exc}") from None
 
 
+MAX_JOBS = 4096
+"""The most processes a run starts (``jobs``)."""
 SCHEDULER_TIMEOUT = 30
 """Seconds to wait for a dask scheduler to answer."""
 
@@ -578,8 +583,10 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     if case_fn is None:
         _check_cases(study)
     t0 = time.perf_counter()
-    if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
-        jobs = _cluster_size(scheduler)
+    if scheduler is not None:  # unreachable: a bad option, before anything is written
+        size = _cluster_size(scheduler)
+        if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
+            jobs = size
     results = store.ResultsDir(out_dir)
     mode = results.check(study.study_hash, force=force)  # refuse before writing anything
     cases = tuple(study.cases)
@@ -737,7 +744,7 @@ def _locked_run(study: Any, results: Any, cases: tuple, record: dict, outcome: d
     except BaseException as exc:
         # A worker died (e.g. killed), the disk is full...: keep what is finished, and
         # leave a manifest that says what happened (if it can still be written).
-        if isinstance(exc, OSError) and exc.filename is None:
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
             exc.filename = str(results.root)  # say where, when the system did not
         if record["manifest"] is not None:
             _write_final(results, manifest, "failed", session, reason=_one_line(exc))

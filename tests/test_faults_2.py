@@ -365,3 +365,103 @@ def test_a_trajectory_file_declaring_more_rows_than_stored_is_refused(finished):
         store.load(finished).trajectories(case_id=case)
     with pytest.raises(store.ResultsError, match="declares 200000 rows"):
         store.load(finished).trajectories()
+
+
+# --------------------------------------------------------------------------- errors (D5, D8)
+def test_a_message_only_oserror_keeps_its_message(study, tmp_path, monkeypatch):
+    import clfstudy.runner as runner
+
+    def boom(*args, **kwargs):
+        raise OSError("R")  # a library's OSError: a message, no errno, no file
+
+    monkeypatch.setattr(runner, "_run_pending", boom)
+    result = CliRunner().invoke(main, ["run", study.path, "--out", str(tmp_path / "o"), "--backend",
+                                       "serial", "--no-report"])
+    assert result.exit_code == 3
+    assert result.stderr.startswith("Error: R; ") and "Errno" not in result.stderr
+
+
+@pytest.mark.parametrize("jobs", [[], ["--jobs", "2"]])
+def test_an_unreachable_scheduler_is_a_bad_option_and_nothing_is_written(study, tmp_path, monkeypatch,
+                                                                          jobs):
+    import clfstudy.runner as runner
+
+    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 0.5)
+    out = tmp_path / "o"
+    result = CliRunner().invoke(main, ["run", study.path, "--out", str(out), "--backend", "dask",
+                                       "--scheduler", "tcp://127.0.0.1:1", "--no-report", *jobs])
+    assert result.exit_code == 2, result.output
+    assert "cannot reach the dask scheduler 'tcp://127.0.0.1:1'" in result.stderr
+    assert not out.exists()
+
+
+def test_jobs_beyond_any_machine_are_refused(study, tmp_path):
+    out = tmp_path / "o"
+    result = CliRunner().invoke(main, ["run", study.path, "--out", str(out), "--backend", "serial",
+                                       "--jobs", str(10**22), "--no-report"])
+    assert result.exit_code == 2
+    assert "is more than 4096" in result.stderr and not out.exists()
+
+
+@pytest.mark.skipif(not os.environ.get("CLFSTUDY_SLOW_TESTS"), reason="about 45 s (the dask client's "
+                    "reconnection attempts); set CLFSTUDY_SLOW_TESTS=1 to run it")
+def test_a_scheduler_lost_mid_run_is_an_environment_failure(study, tmp_path, monkeypatch):
+    """The CLI prints a :class:`WorkersUnavailable` as one line, exit 3 (as for no worker)."""
+    from distributed import LocalCluster
+
+    from clfstudy.executors import WorkersUnavailable
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    monkeypatch.setenv(_cases.SLEEP_ENV, "0.3")
+    out = tmp_path / "o"
+
+    def close_when_started():
+        deadline = time.monotonic() + 60
+        while not list(out.glob("parts/runs-*.parquet")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        cluster.scheduler.loop.add_callback(cluster.scheduler.close)
+
+    killer = threading.Thread(target=close_when_started, daemon=True)
+    killer.start()
+    try:
+        with pytest.raises(WorkersUnavailable) as info:
+            run_study(study, out, backend="dask", scheduler=cluster.scheduler_address,
+                      batch_size=1, case_fn=_cases.slow_case, worker_timeout=30)
+    finally:
+        killer.join()
+        cluster.close()
+    line = str(info.value)
+    assert "lost the run" in line and "run the same command again" in line and "\n" not in line
+    assert json.loads((out / "manifest.json").read_text())["status"] == "failed"
+
+
+# --------------------------------------------------------------------------- interrupted (D12)
+@pytest.mark.parametrize("where", ["consolidate", "trajectory_rows", "write_table", "compact"])
+def test_an_interrupt_in_the_end_phase_leaves_interrupted_then_resumes(study, reference, interrupted_ref,
+                                                                     tmp_path, monkeypatch, where):
+    """Ctrl-C or SIGTERM (the CLI's handler raises KeyboardInterrupt) at each step of the end phase."""
+    import clfstudy.runner as runner
+
+    out = tmp_path / "out"
+    shutil.copytree(interrupted_ref, out, symlinks=True)
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    if where == "compact":
+        real = runner.store.compact
+        monkeypatch.setattr(runner.store, "compact", lambda rd, concurrently=None: (
+            concurrently(), interrupt()) if concurrently else interrupt())
+    elif where == "write_table":  # the derived tables: the first thing written after the parts
+        monkeypatch.setattr(runner, "write_derived", interrupt)
+    else:
+        monkeypatch.setattr(store.ResultsDir, where, interrupt)
+    summary = _run(study, out)
+    assert summary.interrupted and summary.exit_code == 130
+    status = json.loads((out / "manifest.json").read_text())["status"]
+    assert status == ("complete" if where == "compact" else "interrupted")
+    monkeypatch.undo()
+    assert not _run(study, out).interrupted
+    for x, y in zip(_cases.tables(out), _cases.tables(reference)):
+        assert (x is None and y is None) or x.equals(y)

@@ -74,6 +74,9 @@ def _classify(exc: BaseException) -> tuple[int, str]:
     """(exit status, one line) for an exception that escaped a command."""
     from ..runner import EnvironmentFailure as RunnerFailure
 
+    if isinstance(exc, OSError) and exc.errno is None:  # a library's message-only OSError
+        text = " ".join(str(a) for a in exc.args) or type(exc).__name__
+        return EXIT_ENVIRONMENT, f"{text}; fix it and run the same command again"
     if isinstance(exc, OSError):
         where = exc.filename if exc.filename is not None else ""
         what = _ENVIRONMENT_ERRNOS.get(exc.errno) or exc.strerror or str(exc)
