@@ -447,8 +447,8 @@ def test_too_little_free_space_is_refused_before_anything_runs(study, tmp_path, 
     small.mkdir()
     _mount("-t", "tmpfs", "-o", "size=64k", "tmpfs", str(small))
     mounted.append(small)
-    with pytest.raises(store.ResultsError, match=r"x: the study needs about 138\.5 kB for its trajectories "
-                                                 r"\(6 cases to run, x1\.1 margin\) but only \d+\.\d kB is free"):
+    with pytest.raises(store.ResultsError, match=r"x: the study needs about 135\.3 KiB for its trajectories "
+                                                 r"\(6 cases to run, x1\.1 margin\) but only \d+\.\d KiB is free"):
         _run(study, small / "x")
     assert list(small.iterdir()) == []
 

@@ -431,15 +431,15 @@ def test_a_study_file_over_the_size_cap_is_refused_before_parsing(tmp_path):
     values = ", ".join(str(9000 + i % 1000 + i / 1e6) for i in range(950_000))  # about 12 MB
     path.write_text(f"name: huge\ngrid:\n  aircraft.mass: [{values}]\n")
     assert path.stat().st_size > 12e6
-    with pytest.raises(StudyError, match=r"huge\.yaml: the file has 1\d\.\d MB, more than the 10\.5 MB a "
+    with pytest.raises(StudyError, match=r"huge\.yaml: the file has 1\d\.\d MiB, more than the 10\.0 MiB a "
                                          r"study file may have"):
         load_study(path)
 
 
 def test_output_budget_is_checked_before_running(monkeypatch):
     monkeypatch.setattr(study_limits, "MAX_OUTPUT_BYTES", 10_000_000)
-    with pytest.raises(StudyError, match=r"the study would write about 32\.2 MB of trajectories \(100 cases x "
-                                         r"2 models x their output samples x 256 bytes\), more than the 10\.0 MB"):
+    with pytest.raises(StudyError, match=r"the study would write about 30\.7 MiB of trajectories \(100 cases x "
+                                         r"2 models x their output samples x 256 bytes\), more than the 9\.5 MiB"):
         parse_study("name: a\nsimulation: {t_end: 31.4, dt_out: 0.05}\n"
                     "grid: {aircraft.mass: [" + ", ".join(str(9000 + i) for i in range(100)) + "]}\n")
     s = parse_study("name: a\nsimulation: {t_end: 1.0, dt_out: 0.05}\n")

@@ -12,6 +12,7 @@ from contextlib import ExitStack
 import io
 import logging
 import os
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
@@ -103,7 +104,10 @@ def draw_figures(ctx: Any, figures: Mapping[str, Callable[[Any], Figure | None]]
     names: list[str] = []
     pngs: dict[str, bytes] = {}
     # The PDF's fonts are embedded when it is closed: inside the settings, as the drawing.
-    with matplotlib.rc_context({**RC, **SAVE_RC}), ExitStack() as stack:
+    # Warnings of the drawing are logged (one line each), never printed with source paths.
+    with warnings.catch_warnings(record=True) as caught, matplotlib.rc_context({**RC, **SAVE_RC}), \
+            ExitStack() as stack:
+        warnings.simplefilter("always")
         pdf = (stack.enter_context(PdfPages(stack.enter_context(atomic_file(out / pdf_name)),
                                             metadata=dict(metadata or {})))
                if "pdf" in formats else None)
@@ -113,7 +117,10 @@ def draw_figures(ctx: Any, figures: Mapping[str, Callable[[Any], Figure | None]]
             except Exception as exc:  # noqa: BLE001 - one broken figure keeps the others
                 if strict:
                     raise RuntimeError(f"figure {name} failed: {type(exc).__name__}: {exc}") from exc
-                log.exception("figure %s failed", name)
+                # one line (the figure's page says it too); the traceback only with -v
+                log.warning("figure %s could not be drawn: %s: %s", name, type(exc).__name__,
+                            " ".join(str(exc).split())[:200])
+                log.debug("figure %s failed", name, exc_info=True)
                 fig = _error_page(name, exc)
             if fig is None:
                 continue
@@ -129,7 +136,19 @@ def draw_figures(ctx: Any, figures: Mapping[str, Callable[[Any], Figure | None]]
                 with atomic_file(out / f"{name}.svg") as fh:
                     fig.savefig(fh, format="svg")
             names.append(name)
+    _log_warnings(caught)
     return DrawnFigures(names, pngs)
+
+
+def _log_warnings(caught: list) -> None:
+    """The warnings of the drawing (matplotlib's, numpy's...) as one line each on the clfstudy
+    logger (debug: they concern the drawing, not the results), without source paths."""
+    seen = set()
+    for w in caught:
+        line = f"{w.category.__name__}: {' '.join(str(w.message).split())[:200]}"
+        if line not in seen:
+            seen.add(line)
+            log.debug("while drawing the report: %s", line)
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, *, root: str | os.PathLike | None = None) -> Path:

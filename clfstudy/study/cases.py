@@ -145,12 +145,12 @@ def make_case(tree: Mapping[str, Any], index: int, *, extra: Mapping[str, Any] |
 
 
 def format_bytes(n: float) -> str:
-    """``n`` bytes as text with a decimal unit (``"3.2 MB"``)."""
-    for unit in ("B", "kB", "MB", "GB"):
-        if abs(n) < 1000:
+    """``n`` bytes as text in binary units, as the limits are stated (``"3.2 MiB"``, ``"50.0 GiB"``)."""
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if abs(n) < 1024:
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1000
-    return f"{n:.1f} TB"
+        n /= 1024
+    return f"{n:.1f} TiB"
 
 
 def samples_per_run(case: Case) -> int:

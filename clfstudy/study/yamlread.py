@@ -43,8 +43,9 @@ def read_study_file(path, source: str) -> str:
                 raise StudyError(f"{source}: is a directory, not a study file; give the path of a .yaml file")
             raise StudyError(f"{source}: is {kind}, not a regular file; give the path of a .yaml file")
         if info.st_size > MAX_STUDY_BYTES:
-            raise StudyError(f"{source}: the file has {info.st_size / 1e6:.1f} MB, more than the "
-                             f"{MAX_STUDY_BYTES / 1e6:.1f} MB a study file may have; describe the cases "
+            mib = 1024 * 1024  # binary units, as the limit is stated
+            raise StudyError(f"{source}: the file has {info.st_size / mib:.1f} MiB, more than the "
+                             f"{MAX_STUDY_BYTES / mib:.1f} MiB a study file may have; describe the cases "
                              f"with fewer values (grid axes multiply; sample: draws n points)")
         os.set_blocking(fd, True)
         chunks, size = [], 0
