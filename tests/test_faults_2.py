@@ -465,3 +465,31 @@ def test_an_interrupt_in_the_end_phase_leaves_interrupted_then_resumes(study, re
     assert not _run(study, out).interrupted
     for x, y in zip(_cases.tables(out), _cases.tables(reference)):
         assert (x is None and y is None) or x.equals(y)
+
+
+# --------------------------------------------------------------------------- cosmetic
+def test_a_write_error_names_the_file_not_its_temp(tmp_path):
+    final = tmp_path / ("x" * 240)  # its temp name (".<name>.<pid>-<hex>.tmp") is over 255 bytes
+    with pytest.raises(OSError) as info:
+        store.write_bytes_atomic(b"data", final, root=tmp_path)
+    assert info.value.filename == str(final)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_drawing_warnings_are_logged_not_printed(finished, tmp_path, caplog):
+    import warnings
+
+    from matplotlib.figure import Figure
+
+    from clfstudy.report.output import draw_figures
+
+    def warns(ctx):
+        warnings.warn("a drawing warning from /some/source/path.py", UserWarning)
+        return Figure()
+
+    with warnings.catch_warnings(record=True) as escaped, caplog.at_level("DEBUG", logger="clfstudy"):
+        warnings.simplefilter("always")
+        drawn = draw_figures(None, {"w": warns}, tmp_path, formats=["png"])
+    assert drawn.names == ["w"] and (tmp_path / "w.png").exists()
+    assert escaped == []
+    assert "UserWarning: a drawing warning" in caplog.text

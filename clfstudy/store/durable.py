@@ -66,15 +66,18 @@ def _open_new(path: Path, mode: str, **kwargs: Any):
 
 
 def write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
-    """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path."""
+    """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path.
+    An error names ``final`` (the file being written), not the temp file."""
     tmp = _tmp_path(final)
     try:
         with _open_new(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            _name_final(exc, tmp, final)
         raise
     return tmp
 
@@ -83,6 +86,9 @@ def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
     tmp = write_tmp(final, write, text=text)
     try:
         os.replace(tmp, final)
+    except OSError as exc:
+        _name_final(exc, tmp, final)
+        raise
     finally:
         tmp.unlink(missing_ok=True)
     fsync_dir(final.parent)
@@ -157,9 +163,20 @@ def atomic_file(final: str | os.PathLike, *, root: str | os.PathLike | None = No
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, final)
+    except OSError as exc:
+        _name_final(exc, tmp, final)
+        raise
     finally:
         tmp.unlink(missing_ok=True)
     fsync_dir(final.parent)
+
+
+def _name_final(exc: OSError, tmp: Path, final: Path) -> None:
+    """Let an error of the temp file name the file being written (the user's, not ours)."""
+    if exc.filename is not None and str(exc.filename) == str(tmp):
+        exc.filename = str(final)
+    if getattr(exc, "filename2", None) is not None and str(exc.filename2) == str(final):
+        exc.filename2 = None
 
 
 def write_file_atomic(final: str | os.PathLike, write: Any, *, root: str | os.PathLike | None = None,
@@ -243,6 +260,9 @@ class RunLock:
             if exc.errno == errno.ELOOP:
                 raise ResultsError(f"{self.path} is a symbolic link (clfstudy never follows links in "
                                    f"a results directory); remove it or choose another --out") from None
+            if self.shared and exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+                # a report cannot be written here: say so of the report, not of the lock
+                raise OSError(exc.errno, exc.strerror, str(self.path.parent / "report")) from None
             raise
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             os.close(fd)
