@@ -123,8 +123,10 @@ def test_check_inside_refuses_a_path_outside_or_through_a_link(tmp_path):
     root = tmp_path / "root"
     (root / "sub").mkdir(parents=True)
     (root / "link").symlink_to(tmp_path)
+    (tmp_path / "user-link").symlink_to(root)
     store.check_inside(root / "sub" / "f.png", root)  # inside, no link: accepted
     store.check_inside(root / "new" / "f.png", root)  # a directory still to be made
+    store.check_inside(tmp_path / "user-link" / "f.png", tmp_path / "user-link")  # root: the user's
     with pytest.raises(store.ResultsError, match="outside"):
         store.check_inside(tmp_path / "f.png", root)
     with pytest.raises(store.ResultsError, match="outside"):

@@ -97,8 +97,8 @@ def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
 def check_inside(path: Path, root: Path) -> None:
     """Refuse ``path`` unless it lies in the directory ``root`` with no symbolic link on the way.
 
-    Every component of ``path.parent`` below ``root`` (``root`` itself included) must be a
-    directory, not a link; the file itself may be absent or a link (a rename replaces a link,
+    Every component of ``path.parent`` below ``root`` must be a directory, not a link (``root``
+    itself is the user's choice and may be one); the file itself may be absent or a link (a rename replaces a link,
     never its target).
 
     Raises
@@ -112,9 +112,9 @@ def check_inside(path: Path, root: Path) -> None:
     except ValueError:
         raise ResultsError(f"{path} is outside {root}; clfstudy writes only into the directory it "
                            f"owns") from None
-    here = root
-    for part in ("",) + inner.parts:
-        here = here / part if part else here
+    here = root  # (root itself may be a user's link: the user chose it)
+    for part in inner.parts:
+        here = here / part
         try:
             info = os.lstat(here)
         except FileNotFoundError:
@@ -387,13 +387,14 @@ def _only_shared(fd: int) -> bool:
 class _DirFlock:
     """An exclusive ``flock`` of a directory's own descriptor (nothing is created), blocking."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, *, follow: bool = True):
         self.path = Path(path)
+        self.follow = follow
         self._fd: int | None = None
 
     def __enter__(self) -> "_DirFlock":
-        fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | NOFOLLOW
-                     | getattr(os, "O_CLOEXEC", 0))
+        fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)
+                     | (0 if self.follow else NOFOLLOW) | getattr(os, "O_CLOEXEC", 0))
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
         except BaseException:
@@ -415,4 +416,4 @@ class ManifestLock(_DirFlock):
     read-modify-write.  (The results directory's own flock is the gate of :class:`RunLock`.)"""
 
     def __init__(self, root: Path):
-        super().__init__(Path(root) / "report")
+        super().__init__(Path(root) / "report", follow=False)
