@@ -452,7 +452,6 @@ def test_an_interrupt_in_the_end_phase_leaves_interrupted_then_resumes(study, re
         raise KeyboardInterrupt
 
     if where == "compact":
-        real = runner.store.compact
         monkeypatch.setattr(runner.store, "compact", lambda rd, concurrently=None: (
             concurrently(), interrupt()) if concurrently else interrupt())
     elif where == "write_table":  # the derived tables: the first thing written after the parts
