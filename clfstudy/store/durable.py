@@ -75,7 +75,7 @@ def write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
     except BaseException as exc:
-        tmp.unlink(missing_ok=True)
+        _discard(tmp)
         if isinstance(exc, OSError):
             _name_final(exc, tmp, final)
         raise
@@ -90,7 +90,7 @@ def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
         _name_final(exc, tmp, final)
         raise
     finally:
-        tmp.unlink(missing_ok=True)
+        _discard(tmp)
     fsync_dir(final.parent)
 
 
@@ -167,8 +167,16 @@ def atomic_file(final: str | os.PathLike, *, root: str | os.PathLike | None = No
         _name_final(exc, tmp, final)
         raise
     finally:
-        tmp.unlink(missing_ok=True)
+        _discard(tmp)
     fsync_dir(final.parent)
+
+
+def _discard(tmp: Path) -> None:
+    """Remove a temp file if it is there (an error here must not hide the one being raised)."""
+    try:
+        os.unlink(tmp)
+    except OSError:
+        pass
 
 
 def _name_final(exc: OSError, tmp: Path, final: Path) -> None:
