@@ -248,6 +248,9 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
                              f"not {backend!r}")
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise RunOptionError(f"jobs must be a positive integer or None (all cores), got {jobs!r}")
+    if jobs is not None and jobs > MAX_JOBS:
+        raise RunOptionError(f"jobs: {jobs} processes is more than {MAX_JOBS}; give at most the "
+                             f"number of cores (or omit --jobs for all of them)")
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int)
                                    or batch_size < 1):
         raise RunOptionError(f"batch_size must be a positive integer or None, got {batch_size!r}")
@@ -267,6 +270,8 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
     return max(1, joblib.cpu_count())
 
 
+MAX_JOBS = 4096
+"""The most processes a run starts (``jobs``)."""
 SCHEDULER_TIMEOUT = 30
 """Seconds to wait for a dask scheduler to answer."""
 
@@ -594,8 +599,10 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     if case_fn is None:
         check_study(study)
     t0 = time.perf_counter()
-    if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
-        jobs = _cluster_size(scheduler)
+    if scheduler is not None:  # unreachable: a bad option, before anything is written
+        size = _cluster_size(scheduler)
+        if jobs == 0:  # dask with a scheduler: the cluster's size sets the batch size
+            jobs = size
     results = store.ResultsDir(out_dir)
     mode = results.check(study.study_hash, force=force,  # refuse before writing anything
                          output=getattr(study, "output", None))
@@ -763,7 +770,7 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
     except BaseException as exc:
         # A worker died (e.g. killed), the disk is full...: keep what is finished, and
         # leave a manifest that says what happened (if it can still be written).
-        if isinstance(exc, OSError) and exc.filename is None:
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
             exc.filename = str(results.root)  # say where, when the system did not
         if record["manifest"] is not None:
             _write_final(results, manifest, "failed", session, reason=_one_line(exc))
@@ -791,6 +798,7 @@ def _finish(study: Any, results: Any, outcome: dict, record: dict) -> None:
         final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
         final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
         final["n_cases"] = len(cases)  # the grid's and the refinement's
+        final["n_runs"] = len(cases) * len(study.models)  # (the readers check the tables' rows)
         results.write_manifest(final)
         record["complete"] = True
 

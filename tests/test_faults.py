@@ -426,6 +426,11 @@ def mounted(tmp_path):
 def test_disk_full_is_exit_3_one_line_and_resumes_elsewhere(study, reference, tmp_path, mounted,
                                                            monkeypatch):
     _use_fake_pipeline(monkeypatch)
+    import clfstudy.runner
+
+    # the disk fills after the up-front free-space check (another process writes there): the
+    # check itself is tested on its own (test_too_little_free_space_*, tests/test_scale.py), here the writes meet the full disk
+    monkeypatch.setattr(clfstudy.runner, "check_disk_space", lambda *args, **kwargs: None)
     small = tmp_path / "small"
     small.mkdir()
     _mount("-t", "tmpfs", "-o", "size=150k", "tmpfs", str(small))
@@ -447,8 +452,9 @@ def test_too_little_free_space_is_refused_before_anything_runs(study, tmp_path, 
     small.mkdir()
     _mount("-t", "tmpfs", "-o", "size=64k", "tmpfs", str(small))
     mounted.append(small)
-    with pytest.raises(store.ResultsError, match=r"x: the study needs about 138\.5 kB for its trajectories "
-                                                 r"\(6 cases to run, x1\.1 margin\) but only \d+\.\d kB is free"):
+    with pytest.raises(store.ResultsError, match=r"x: the study needs about \d+\.\d MiB for its results "
+                                                 r"\(6 cases to run: trajectories, tables and the end "
+                                                 r"phase's copy of the tables, x1\.1 margin\) but only \d+\.\d KiB is free"):
         _run(study, small / "x")
     assert list(small.iterdir()) == []
 
