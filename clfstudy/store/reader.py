@@ -108,7 +108,12 @@ class Results:
         missing = [c for c in KEY_COLUMNS[kind] if c not in names]
         if missing:
             raise self._damaged(path, f"no column {', '.join(missing)}: not a {kind} table of clfstudy")
-        expected = _count(self.manifest.get("n_runs" if kind == "runs" else "n_cases"))
+        # (n_cases is the final count, refinement rounds included; runs: one per case and model)
+        expected = _count(self.manifest.get("n_cases"))
+        models = self.manifest.get("models")
+        if kind == "runs":
+            expected = expected * len(models) if expected is not None and isinstance(models, list) \
+                and models else None
         if expected is not None and meta.num_rows != expected:
             raise self._damaged(path, f"{meta.num_rows} rows where the manifest records {expected}")
         try:
