@@ -113,3 +113,12 @@ KERNEL_OPTIONS = {"cache": True, "error_model": "numpy", "nogil": True}
 """Options of every compiled kernel: cached on disk; numpy's error model (a division by
 zero gives inf/nan, which the guards keep out of the state, instead of raising); the GIL
 released, so that kernels may run in threads."""
+
+
+
+def cache_is_cold() -> bool:
+    """Whether the kernels of this code version will be compiled rather than loaded: no
+    writable cache directory, or one (kernels or metrics) that holds no numba index yet (the
+    first use after an install or after an edit of the kernel code)."""
+    return not all(d and next(Path(d).rglob("*.nbi"), None) is not None
+                   for d in (CACHE_DIR, METRIC_CACHE_DIR))

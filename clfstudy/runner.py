@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from . import store
+from .shortrepr import clip
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
 from .trajectory import MODELS, STATUSES
 
@@ -43,7 +44,9 @@ __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_b
 log = logging.getLogger("clfstudy")
 
 FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
-"""Run statuses that make the exit code 1."""
+"""Run statuses other than ``completed`` (counted as ``n_failed``)."""
+RUN_FAILURES = ("solver_failed", "error")
+"""Run statuses that make the exit code 1; a ``diverged`` run is a result (exit code 0)."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 MAX_BATCH_SIZE = 64
@@ -178,7 +181,9 @@ class StudySummary:
     wall_s : float
         Wall-clock time of this call [s].
     exit_code : int
-        0 all completed, 1 some run not completed, 130 interrupted.
+        130 interrupted, 1 when some run failed (:data:`RUN_FAILURES`: ``solver_failed`` or
+        ``error``), else 0 (``diverged`` runs included); derived from ``counts`` and
+        ``interrupted`` when the summary is made.
     """
 
     name: str
@@ -200,19 +205,29 @@ class StudySummary:
     ``compute_s`` (loading the kernels, starting the workers, the batches, the final check
     of the parts) and ``finish_s`` (runs.parquet, pairs.parquet, compaction)."""
 
+    def __post_init__(self) -> None:  # one definition of the exit code, whatever the caller passed
+        failed = sum(self.counts.get(s, 0) for s in RUN_FAILURES)
+        self.exit_code = EXIT_INTERRUPTED if self.interrupted else EXIT_FAILED if failed else EXIT_OK
+
     @property
     def n_failed(self) -> int:
         return sum(self.counts.get(s, 0) for s in FAILED_STATUSES)
 
-    def format(self) -> str:
-        """A human-readable summary (what the CLI prints)."""
+    def format(self, *, wall_s: float | None = None, report_s: float | None = None,
+               report: Sequence[Any] = (), brief: bool = False) -> str:
+        """A human-readable summary (what the CLI prints): ``wall_s`` the time to say (the
+        caller's whole command; default this call's) [s], ``report_s`` the report's share of it
+        [s], ``report`` its files (a line each), ``brief`` the first line alone (``run -q``)."""
         counts = ", ".join(f"{s} {n}" for s, n in self.counts.items() if n) or "no runs"
         state = "interrupted" if self.interrupted else "done"
+        seconds = self.wall_s if wall_s is None else wall_s
+        share = f", the report {report_s:.1f} s" if report_s is not None else ""
         lines = [f"study {self.name!r} {state}: {self.n_cases} cases, {self.n_runs} runs "
-                 f"({self.n_skipped} cases resumed) in {self.wall_s:.1f} s "
-                 f"[{self.backend}, {self.jobs} jobs]",
-                 f"  runs by status: {counts}",
-                 f"  results: {self.out_dir}"]
+                 f"({self.n_skipped} cases resumed) in {seconds:.1f} s{share} "
+                 f"[{self.backend}, {self.jobs} jobs]; runs by status: {counts}"]
+        if brief:
+            return lines[0]
+        lines += [f"  results: {self.out_dir}"] + [f"  report: {path}" for path in report]
         if not self.interrupted:
             lines += ["  read them with:",
                       f"    import clfstudy; r = clfstudy.load({str(self.out_dir)!r})",
@@ -220,6 +235,12 @@ class StudySummary:
                       f"    pandas.read_parquet({str(self.out_dir / 'runs.parquet')!r})",
                       f"    pandas.read_parquet({str(self.out_dir / 'trajectories')!r})"]
         return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{s} {n}" for s, n in self.counts.items() if n) or "no runs"
+        return clip(f"<StudySummary {self.name!r} {'interrupted' if self.interrupted else 'done'}: "
+                    f"{self.n_cases} cases, {counts}, {self.wall_s:.1f} s, exit code "
+                    f"{self.exit_code}, in {str(self.out_dir)!r}>")
 
 
 # --------------------------------------------------------------------------- entry point

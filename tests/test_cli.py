@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -98,16 +99,29 @@ def test_run_writes_results_and_prints_summary(cli, tmp_path, fake_pipeline):
     assert again.exit_code == 0
     assert "(4 cases resumed)" in again.output
     assert again.stderr == ""  # -q: no progress
+    assert again.output.count("\n") == 1  # -q: one summary line, no "read them with"
 
 
-def test_failed_runs_exit_1(cli, tmp_path, fake_pipeline):
+def test_diverged_runs_are_results_exit_0_strict_1(cli, tmp_path, fake_pipeline):
     path = _cases.write_study(tmp_path)  # mass 9400 diverges in the fake
-    result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report",
-                               "--out", "elsewhere"])
-    assert result.exit_code == 1
+    args = ["run", str(path), "--backend", "serial", "--no-report", "--out", "elsewhere"]
+    result = cli.invoke(main, args)
+    assert result.exit_code == 0, result.output + result.stderr  # the physics studied
     assert "runs by status: completed 10, diverged 2" in result.output
     assert json.loads((tmp_path / "elsewhere" / "manifest.json").read_text())["counts"][
         "diverged"] == 2
+    strict = cli.invoke(main, args + ["--strict"])  # a no-op resume, held to --strict
+    assert strict.exit_code == 1 and "(6 cases resumed)" in strict.output
+    assert cli.invoke(main, args).exit_code == 0  # and the no-op resume without it
+
+
+def test_failed_runs_exit_1(cli, tmp_path, monkeypatch):
+    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.flaky_case)  # one case raises
+    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
+    path = _cases.write_study(tmp_path)
+    result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report"])
+    assert result.exit_code == 1, result.output + result.stderr
+    assert "error 2" in result.output
 
 
 def test_other_study_in_out_dir_exit_2_unchanged(cli, tmp_path, fake_pipeline):
@@ -136,6 +150,11 @@ def test_run_end_to_end_with_the_report(cli, tmp_path):
     result = cli.invoke(main, ["run", str(path), "--jobs", "2"])
     assert result.exit_code == 0, result.output + result.stderr
     assert "  report: results/real/report/report.pdf" in result.output.splitlines()
+    assert "drawing the report (2 cases) ..." in result.stderr.splitlines()  # said as it starts
+    # the summary's time is the command's: the report's share is in it, and said
+    head = next(line for line in result.output.splitlines() if line.startswith("study 'real' done"))
+    total, share = (float(x) for x in re.search(r" in ([\d.]+) s, the report ([\d.]+) s", head).groups())
+    assert 0 < share <= total
     assert (tmp_path / "results" / "real" / "report" / "report.pdf").stat().st_size > 0
     bad = cli.invoke(main, ["report", "results/real", "--axes", "aircraft.mas"])
     assert bad.exit_code == 2
@@ -272,3 +291,15 @@ def test_quiet_draws_nothing_and_verbose_a_line_per_batch(tmp_path):
     lines = verbose.text.splitlines()
     assert [line.split(" cases")[0] for line in lines] == [f"quick: {k}/6" for k in range(1, 7)]
     assert lines[-1].startswith("quick: 6/6 cases (100 %), 2 failed runs")
+
+
+def test_first_use_says_the_kernels_compile_before_it_starts(cli, tmp_path, fake_pipeline, monkeypatch):
+    monkeypatch.setattr("clfstudy._numba_cache.cache_is_cold", lambda: True)
+    path = _cases.write_study(tmp_path, masses=(9200,))
+    result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report"])
+    assert result.exit_code == 0, result.output + result.stderr
+    first = result.stderr.splitlines()[0]  # before the progress of the first case
+    assert first.startswith("compiling the simulation kernels (once per installed version; about ")
+    quiet = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report", "-q",
+                              "--out", "other"])
+    assert quiet.exit_code == 0 and quiet.stderr == ""

@@ -162,7 +162,7 @@ def test_a_damaged_resume_state_is_repaired_to_the_uninterrupted_results(
         study, reference, interrupted, kind, fault, caplog):
     _damage(interrupted / PART_FILES[kind], fault, victim=Path("/nonexistent"))
     summary = _run(study, interrupted)
-    assert summary.exit_code == 1 and summary.n_cases == 6  # the fake diverges two runs
+    assert summary.exit_code == 0 and summary.n_cases == 6  # the fake diverges two runs: results
     _check_complete(study, reference, interrupted)
     lines = [r.getMessage() for r in caplog.records if "runs again" in r.getMessage()]
     if kind in PARTS:
@@ -181,7 +181,7 @@ def test_a_damaged_completed_directory_is_repaired_to_the_uninterrupted_results(
         study, reference, finished, kind, fault, caplog):
     _damage(finished / DONE_FILES[kind], fault, victim=Path("/nonexistent"))
     summary = _run(study, finished)
-    assert summary.exit_code == 1 and summary.n_cases == 6
+    assert summary.exit_code == 0 and summary.n_cases == 6
     _check_complete(study, reference, finished)
     if kind in ("runs table", "pairs table", "trajectory file"):
         # nothing to trust batch by batch in a compacted directory: the study runs again
@@ -236,7 +236,7 @@ def test_a_damaged_part_found_at_the_end_of_the_run_is_repaired(study, reference
 
     with caplog.at_level(logging.WARNING, logger="clfstudy"):
         summary = run_study(study, out, backend="serial", batch_size=BATCH, case_fn=saboteur)
-    assert hits == [4] and summary.exit_code == 1
+    assert hits == [4] and summary.exit_code == 0
     _same(reference, out)
     messages = [r.getMessage() for r in caplog.records]
     assert any("pairs-00000002.parquet is damaged" in m for m in messages)
@@ -253,7 +253,7 @@ def test_overlapping_and_foreign_parts_are_dropped_not_duplicated(study, referen
     with caplog.at_level(logging.WARNING, logger="clfstudy"):
         summary = _run(study, finished)
     _same(reference, finished)
-    assert summary.exit_code == 1
+    assert summary.exit_code == 0
     messages = [r.getMessage() for r in caplog.records]
     assert any("runs-00000001.parquet is damaged (overlaps the batch before it" in m for m in messages)
     assert any("runs-00000006.parquet is damaged (holds cases that are not the study's cases at its "
@@ -398,7 +398,7 @@ def test_sigkill_of_a_worker_is_exit_3_then_resume(study, reference, tmp_path, m
     assert "TerminatedWorkerError" in manifest["sessions"][-1]["reason"]
     summary = _run(study, out)
     _same(reference, out)
-    assert summary.exit_code == 1
+    assert summary.exit_code == 0
 
 
 # --------------------------------------------------------------------------- the environment

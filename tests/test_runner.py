@@ -89,7 +89,7 @@ def test_summary_counts_and_exit_code(reference, quick):
     out, summary = reference
     assert summary.n_cases == 6 and summary.n_runs == 12 and summary.n_skipped == 0
     assert summary.counts == {"completed": 10, "diverged": 2, "solver_failed": 0, "error": 0}
-    assert summary.exit_code == 1  # diverged counts as failed
+    assert summary.exit_code == 0  # diverged runs are results, not failures
     assert summary.n_failed == 2
     assert "runs by status: completed 10, diverged 2" in summary.format()
 
@@ -381,5 +381,5 @@ def test_preload_runs_in_a_thread_after_the_batches_and_its_errors_are_not_raise
 
     summary = run_study(quick, tmp_path / "p", backend="serial", case_fn=_cases.fake_case, preload=preload)
     assert seen == [False]  # called once, in a thread
-    assert summary.exit_code == 1 and not summary.interrupted  # (quick has diverged runs)
+    assert summary.exit_code == 0 and not summary.interrupted  # (diverged runs are results)
     assert summary.counts["completed"] + summary.counts["diverged"] == summary.n_runs

@@ -3,11 +3,14 @@ from __future__ import annotations
 
 import errno
 import functools
+import io
 import json
 import logging
+import os
 import shlex
 import signal
 import sys
+import time
 import traceback
 import unicodedata
 
@@ -18,6 +21,9 @@ from ..version import __version__
 EXIT_BAD_INPUT = 2
 EXIT_ENVIRONMENT = 3
 EXIT_INTERRUPTED = 130
+EXIT_CLOSED_PIPE = 141
+"""A printing command whose reader went away (``clfstudy validate X | head -1``): the status of
+a process ended by SIGPIPE, without a message."""
 _ENVIRONMENT_ERRNOS = {
     errno.ENOSPC: "no space left on the device (disk full)",
     errno.EDQUOT: "disk quota exceeded",
@@ -47,7 +53,7 @@ class EnvironmentFailure(click.ClickException):
 def global_options(command):
     """``-v`` / ``-q`` on a subcommand too (``clfstudy run STUDY -q``), adding to the group's."""
     @click.option("-v", "--verbose", "sub_verbose", count=True, help="More detail (a line per batch).")
-    @click.option("-q", "--quiet", "sub_quiet", is_flag=True, help="Only errors and the summary; no progress.")
+    @click.option("-q", "--quiet", "sub_quiet", is_flag=True, help="Only errors and one summary line; no progress.")
     @functools.wraps(command)
     def wrapper(*args, sub_verbose: int = 0, sub_quiet: bool = False, **kwargs):
         ctx = click.get_current_context()
@@ -60,8 +66,44 @@ def global_options(command):
     return wrapper
 
 
+def echo(message: str = "", *, err: bool = False, nl: bool = True) -> None:
+    """:func:`click.echo` that survives a closed pipe: once the reader of stdout (or stderr) has
+    gone, the rest of that stream's output is dropped and the command goes on (a closed pipe
+    never stops a run)."""
+    name = "stderr" if err else "stdout"
+    if name in _CLOSED:
+        return
+    try:
+        click.echo(message, err=err, nl=nl)
+    except BrokenPipeError:
+        drop_stream(name)
+
+
+_CLOSED: set[str] = set()
+"""The standard streams whose reader has gone (their output is dropped)."""
+
+
+def drop_stream(name: str) -> None:
+    """Send what is still written to ``sys.<name>`` to the null device (its reader has gone), so
+    that neither a later write nor the flush at exit raises or prints a message."""
+    _CLOSED.add(name)
+    stream = getattr(sys, name)
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, stream.fileno())
+        os.close(null)
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        pass  # not a file descriptor (a test's capture): the flag alone drops the output
+
+
+def closed_pipe(exc: BaseException) -> bool:
+    """Whether ``exc`` is a write to a pipe whose reader has gone (EPIPE)."""
+    return isinstance(exc, BrokenPipeError) or (isinstance(exc, OSError)
+                                                and exc.errno == errno.EPIPE)
+
+
 def echo_json(payload: dict) -> None:
-    click.echo(json.dumps(payload, indent=2, default=str))
+    echo(json.dumps(payload, indent=2, default=str))
 
 
 def printable(text: str) -> str:
@@ -113,13 +155,16 @@ class _Main(click.Group):
             command_line = [a for a in ctx.meta.get(_ARGV, []) if a not in ("-v", "-q")]
             again = (f"; resume with: clfstudy {shlex.join(command_line)}"
                      if command_line[:1] == ["run"] else "")
-            click.echo(f"clfstudy: interrupted{again}", err=True)
+            echo(f"clfstudy: interrupted{again}", err=True)
             ctx.exit(EXIT_INTERRUPTED)
         except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
+            if closed_pipe(exc):  # the reader has gone (| head): end quietly, as by SIGPIPE
+                drop_stream("stdout")
+                ctx.exit(EXIT_CLOSED_PIPE)
             code, message = _classify(exc)
             if (ctx.obj or {}).get("verbose"):
                 traceback.print_exc(file=sys.stderr)
-            click.echo(f"Error: {printable(' '.join(message.split()))}", err=True)
+            echo(f"Error: {printable(' '.join(message.split()))}", err=True)
             ctx.exit(code)
         finally:
             for signum, handler in previous.items():
@@ -184,12 +229,13 @@ def split_axes(values: tuple[str, ...]) -> list[str] | None:
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="clfstudy")
 @click.option("-v", "--verbose", count=True, help="More detail (a line per batch).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors and the summary; no progress.")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors and one summary line; no progress.")
 @click.pass_context
 def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Batch studies of the CLF tracking controller: simplified vs full model adequacy."""
     _setup_logging(verbose, quiet)
-    ctx.obj = {"verbose": verbose, "quiet": quiet}
+    _CLOSED.clear()  # a new command (several may run in one process: tests, notebooks)
+    ctx.obj = {"verbose": verbose, "quiet": quiet, "t0": time.perf_counter()}
 
 
 def entry() -> None:

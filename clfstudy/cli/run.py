@@ -9,8 +9,8 @@ from pathlib import Path
 
 import click
 
-from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, echo_json, global_options,
-                   read_study_file, split_axes, main)
+from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, closed_pipe, drop_stream, echo,
+                   echo_json, global_options, read_study_file, split_axes, main)
 
 
 @main.command()
@@ -27,14 +27,21 @@ from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, echo_json, gl
 @click.option("--worker-timeout", type=click.FloatRange(min=0, min_open=True), default=60.0,
               show_default=True, metavar="SECONDS",
               help="With dask: give up (exit 3) when the cluster has no worker this long.")
+@click.option("--strict", is_flag=True,
+              help="Exit 1 also when a run diverged or lost tracking (by default those are results, exit 0).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object (counts, paths, timings, verdicts) on stdout.")
 @global_options
 @click.pass_obj
 def run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
         scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
-        worker_timeout: float, as_json: bool) -> None:
-    """Run every case of STUDY (resuming finished ones), store the results, draw the report."""
+        worker_timeout: float, strict: bool, as_json: bool) -> None:
+    """Run every case of STUDY (resuming finished ones), store the results, draw the report.
+
+    Exit status 0 when every run completed or ended as a result of the physics (diverged, lost
+    tracking; with --strict those give 1 too), 1 when some run failed (solver_failed, error).
+    """
+    obj["strict"] = strict
     try:
         _run(obj, study, out, jobs, backend, scheduler, force, no_report, axes, worker_timeout,
              as_json)
@@ -64,10 +71,17 @@ class ProgressView:
         self.step = 1
 
     def __call__(self, event) -> None:
-        if self.kind == "bar":
-            self._draw_bar(event)
-        elif self.kind == "lines":
-            self._write_line(event)
+        try:
+            if self.kind == "bar":
+                self._draw_bar(event)
+            elif self.kind == "lines":
+                self._write_line(event)
+        except OSError as exc:
+            if not closed_pipe(exc):
+                raise
+            self.kind = None  # the reader has gone: progress is not worth a study
+            if self.stream is sys.stderr:
+                drop_stream("stderr")
 
     def _draw_bar(self, event) -> None:
         if self.bar is None:
@@ -98,12 +112,20 @@ class ProgressView:
 
     def close(self) -> None:
         if self.bar is not None:
-            self.bar.close()
+            try:
+                self.bar.close()
+            except OSError as exc:
+                if not closed_pipe(exc):
+                    raise
             self.bar = None
 
 
+COMPILE_S = 20
+"""Rough time to compile the kernels once on a quiet machine [s] (what the first use says)."""
+
+
 def _resume_command(study: str, out: Path | None, jobs: int | None, backend: str, scheduler: str | None,
-                    no_report: bool, axes: tuple[str, ...]) -> str:
+                    no_report: bool, axes: tuple[str, ...], strict: bool = False) -> str:
     """The ``clfstudy run`` command that resumes an interrupted run (the same options)."""
     again = ["clfstudy", "run", study] + (["--out", str(out)] if out is not None else [])
     for flag, value in (("--jobs", jobs), ("--backend", backend if backend != "loky" else None),
@@ -111,13 +133,14 @@ def _resume_command(study: str, out: Path | None, jobs: int | None, backend: str
         if value is not None:
             again += [flag, str(value)]
     again += ["--no-report"] * no_report + [a for v in axes for a in ("--axes", v)]
+    again += ["--strict"] * strict
     return shlex.join(again)
 
 
 def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str,
          scheduler: str | None, force: bool, no_report: bool, axes: tuple[str, ...],
          worker_timeout: float, as_json: bool) -> None:
-    summary, name = None, None
+    summary, name, paths, report_s = None, None, [], 0.0
     try:
         the_study = read_study_file(study)
         name = the_study.name
@@ -132,30 +155,69 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
                                                    worker_timeout=worker_timeout, as_json=as_json)
     except KeyboardInterrupt:  # before the run held its directory, or in the report
         summary = None
+    total_s = time.perf_counter() - obj.get("t0", time.perf_counter())
     if summary is not None and not summary.interrupted:
+        code = _exit_code(summary, strict=obj.get("strict", False))
         if as_json:
-            echo_json(_run_json(summary, paths, report_s))
-        sys.exit(summary.exit_code)
-    resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes)
+            echo_json(_run_json(summary, paths, report_s, total_s=total_s, exit_code=code))
+        else:
+            echo(summary.format(wall_s=total_s, report_s=report_s if paths else None,
+                                report=paths, brief=bool(obj["quiet"])))
+        sys.exit(code)
+    resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes,
+                             strict=obj.get("strict", False))
     if summary is not None and not as_json:
-        click.echo(summary.format())
+        echo(summary.format(wall_s=total_s, brief=bool(obj["quiet"])))
     # nothing is imported here: the interrupt may have cut an import (numpy's, pyarrow's) short,
     # and the store is loaded only once the run has started
     manifest_file = getattr(sys.modules.get("clfstudy.store"), "MANIFEST_FILE", None)
     if summary is not None or (out is not None and manifest_file is not None
                                and (out / manifest_file).exists()):
-        click.echo(f"interrupted: the finished batches are kept in {out}; resume with: {resume}",
-                   err=True)
+        echo(f"interrupted: the finished batches are kept in {out}; resume with: {resume}",
+             err=True)
     else:
-        click.echo(f"interrupted before the run started (nothing written); resume with: {resume}",
-                   err=True)
+        echo(f"interrupted before the run started (nothing written); resume with: {resume}",
+             err=True)
     if as_json:
-        payload = (_run_json(summary, [], 0.0, resume=resume) if summary is not None else
+        payload = (_run_json(summary, [], 0.0, total_s=total_s, resume=resume)
+                   if summary is not None else
                    {"study": name, "study_file": study, "status": "interrupted",
                     "exit_code": EXIT_INTERRUPTED, "out_dir": str(out) if out else None,
                     "resume": resume})
         echo_json(payload)
     sys.exit(EXIT_INTERRUPTED)
+
+
+def _exit_code(summary, *, strict: bool) -> int:
+    """The summary's exit code; with ``--strict`` also 1 when a run diverged or lost tracking
+    (the ``outcome`` column of runs.parquet)."""
+    if summary.exit_code or not strict:
+        return summary.exit_code
+    if summary.counts.get("diverged", 0):
+        return 1
+    from .. import store
+
+    runs = Path(summary.out_dir) / store.RUNS_FILE
+    if runs.exists():
+        import pyarrow.parquet as pq
+
+        if "outcome" in pq.read_schema(runs).names:
+            outcomes = pq.read_table(runs, columns=["outcome"]).column("outcome").to_pylist()
+            if any(o in ("lost", "diverged") for o in outcomes):
+                return 1
+    return 0
+
+
+def _say_compiling(quiet: bool) -> None:
+    """Before the first run of a code version: the kernels compile once (else a long silence)."""
+    if quiet:
+        return
+    from .._numba_cache import cache_is_cold
+
+    if cache_is_cold():
+        echo(f"compiling the simulation kernels (once per installed version; about {COMPILE_S} s on "
+             f"a quiet machine, longer on a busy one; later runs load them in about a second) ...",
+             err=True)
 
 
 def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backend: str,
@@ -168,11 +230,13 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
     from ..store import ResultsError
     from ..study import StudyError
 
-    view = ProgressView(quiet=bool(obj["quiet"]), verbose=bool(obj["verbose"]))
+    quiet = bool(obj["quiet"])
+    view = ProgressView(quiet=quiet, verbose=bool(obj["verbose"]))
     try:
         preload = None
         if not no_report:  # the plotting libraries are imported while the results are written
             from ..report.build import preload
+        _say_compiling(quiet or as_json)
         summary = run_study(the_study, out, jobs=jobs, backend=backend, scheduler=scheduler,
                             force=force, on_batch=view, worker_timeout=worker_timeout,
                             preload=preload)
@@ -182,27 +246,22 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
         raise EnvironmentFailure(str(exc)) from None
     finally:
         view.close()
-    if summary.interrupted:
+    if summary.interrupted or no_report:
         return summary, [], 0.0
-    if not as_json:
-        click.echo(summary.format())
-    paths: list[Path] = []
-    report_s = 0.0
-    if not no_report:
-        from ..report import build_report
-        from ..store import ResultsDir
+    from ..report import build_report
+    from ..store import ResultsDir
 
-        start = time.perf_counter()
-        paths = build_report(out, axes=axes, study=the_study)
-        report_s = time.perf_counter() - start
-        ResultsDir(out).record_report(paths)
-        if not as_json:
-            for path in paths:
-                click.echo(f"  report: {path}")
+    if not (quiet or as_json):
+        echo(f"drawing the report ({summary.n_cases} cases) ...", err=True)
+    start = time.perf_counter()
+    paths = build_report(out, axes=axes, study=the_study)
+    report_s = time.perf_counter() - start
+    ResultsDir(out).record_report(paths)
     return summary, paths, report_s
 
 
-def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | None = None) -> dict:
+def _run_json(summary, report_paths: list[Path], report_s: float, *, total_s: float,
+              exit_code: int | None = None, resume: str | None = None) -> dict:
     """What ``run --json`` prints: counts, paths, timings and the verdict summary."""
     from .. import store
 
@@ -223,12 +282,13 @@ def _run_json(summary, report_paths: list[Path], report_s: float, resume: str | 
              "sensitivity": root / store.SENSITIVITY_FILE}
     return {
         "study": summary.name, "status": "interrupted" if summary.interrupted else "complete",
-        "exit_code": summary.exit_code, "out_dir": str(root),
+        "exit_code": summary.exit_code if exit_code is None else exit_code, "out_dir": str(root),
         "n_cases": summary.n_cases, "n_runs": summary.n_runs, "n_cases_resumed": summary.n_skipped,
         "counts": dict(summary.counts), "n_failed": summary.n_failed, "verdicts": verdicts,
         "files": {k: str(v) for k, v in files.items() if v.exists()},
         "report": [str(p) for p in report_paths],
-        "timings": {"run_s": round(summary.wall_s, 3), "report_s": round(report_s, 3),
+        "timings": {"total_s": round(total_s, 3), "run_s": round(summary.wall_s, 3),
+                    "report_s": round(report_s, 3),
                     **{k: round(v, 3) for k, v in (summary.phases or {}).items()}},
         "backend": summary.backend, "jobs": summary.jobs, "batch_size": summary.batch_size,
         **({"resume": resume} if resume else {}),
