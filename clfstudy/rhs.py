@@ -25,6 +25,12 @@ class RhsArguments(NamedTuple):
     t_out: np.ndarray
     """The case's output times [s], ``t_k = k dt_out``."""
 
+    def __repr__(self) -> str:
+        t = self.t_out
+        span = f" from {t[0]:g} to {t[-1]:g} s" if len(t) else ""
+        return (f"<RhsArguments y0 {tuple(self.y0.shape)}, p {tuple(self.p.shape)}, work "
+                f"{tuple(self.work.shape)}, t_out {tuple(t.shape)}{span}>")
+
 
 def compiled_rhs() -> Any:
     """The numba function ``f(t, y, p, dy, work)`` of the closed loop in still air, one thrust segment.

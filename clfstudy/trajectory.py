@@ -10,6 +10,8 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
+from .shortrepr import clip
+
 STATE_NAMES = ("v", "theta", "alpha", "q", "h", "dP")
 """The state vector ``y`` of every kernel, in order [m/s, rad, rad, rad/s, m, rad]."""
 
@@ -125,7 +127,46 @@ class RunResult:
         return self.columns[name]
 
     def to_pandas(self):
-        """The trajectory as a :class:`pandas.DataFrame` (SI units, radians)."""
+        """The trajectory as a :class:`pandas.DataFrame` (SI units, radians).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per output time, the columns of :data:`TRAJECTORY_COLUMNS` the run holds;
+            ``attrs["units"]`` the unit of every column (the units of the stored tables and
+            of :func:`clfstudy.load`'s frames).
+        """
         import pandas as pd
 
-        return pd.DataFrame({name: self.columns[name] for name in TRAJECTORY_COLUMNS if name in self.columns})
+        names = [name for name in TRAJECTORY_COLUMNS if name in self.columns]
+        frame = pd.DataFrame({name: self.columns[name] for name in names})
+        frame.attrs["units"] = {name: TRAJECTORY_COLUMNS[name] for name in names}
+        return frame
+
+    def __repr__(self) -> str:
+        solver = (f", {self.solver.method} rtol {self.solver.rtol:g} atol {self.solver.atol:g}"
+                  if self.solver is not None else "")
+        message = f"; {self.message!r}" if self.message else ""
+        return clip(f"<RunResult {self.model} {self.status}: t_final {self.t_final:g} s, "
+                    f"{len(self)} samples, {self.n_rhs} rhs evaluations, {self.n_steps} steps "
+                    f"({self.n_rejected} rejected), {self.wall_s:.3g} s{solver}{message}>")
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the status, the solver's figures and the final state."""
+        from html import escape
+
+        rows = [("model", self.model), ("status", self.status), ("message", self.message or "-"),
+                ("t_final [s]", f"{self.t_final:g}"), ("samples", len(self)),
+                ("rhs evaluations", self.n_rhs),
+                ("steps (rejected)", f"{self.n_steps} ({self.n_rejected})"),
+                ("wall time [s]", f"{self.wall_s:.3g}")]
+        if self.solver is not None:
+            rows.append(("solver", f"{self.solver.method}, rtol {self.solver.rtol:g}, "
+                                   f"atol {self.solver.atol:g}"))
+        if len(self):
+            final = ", ".join(f"{n} {float(self.columns[n][-1]):.4g} {TRAJECTORY_COLUMNS[n]}"
+                              for n in STATE_NAMES if n in self.columns)
+            rows.append(("final state", final))
+        body = "".join(f"<tr><th style='text-align:left'>{escape(str(k))}</th>"
+                       f"<td style='text-align:left'>{escape(str(v))}</td></tr>" for k, v in rows)
+        return f"<table><caption>RunResult</caption>{body}</table>"

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import pyarrow.parquet as pq
 
+from ..shortrepr import clip
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 from .directory import ResultsDir
 from .durable import ResultsError, RunLock
@@ -201,9 +202,83 @@ class Results:
 
     def __repr__(self) -> str:
         m = self.manifest
-        return (f"<Results {m.get('study')!r} at {self.path}: {m.get('n_cases')} cases, "
-                f"status {m.get('status')}, counts {m.get('counts')}>")
+        return clip(f"<Results {m.get('study')!r} at {str(self.path)!r}: {m.get('n_cases')} cases, "
+                    f"status {m.get('status')}, counts {m.get('counts')}>")
 
+    def verdicts(self) -> dict:
+        """How many cases got each verdict: ``pairs.verdict`` (else ``adequate``); empty for a
+        single-model study or before any pair is stored."""
+        try:
+            pairs = self.pairs
+        except ResultsError:
+            return {}
+        if pairs is None or not len(pairs):
+            return {}
+        column = "verdict" if "verdict" in pairs else "adequate" if "adequate" in pairs else None
+        if column is None:
+            return {}
+        counts = pairs[column].astype(object).where(pairs[column].notna(), "null").value_counts()
+        return {f"{column}={k}" if column == "adequate" else str(k): int(n)
+                for k, n in counts.items()}
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the study, its counts by status and its verdict distribution."""
+        from html import escape
+
+        m = self.manifest
+        counts = ", ".join(f"{s} {n}" for s, n in (m.get("counts") or {}).items() if n) or "none yet"
+        verdicts = ", ".join(f"{k} {n}" for k, n in self.verdicts().items()) or "-"
+        rows = [("study", m.get("study")), ("description", m.get("description") or "-"),
+                ("path", str(self.path)), ("status", m.get("status")),
+                ("cases", m.get("n_cases")), ("models", ", ".join(m.get("models") or [])),
+                ("axes", ", ".join(m.get("axes") or []) or "-"),
+                ("runs by status", counts), ("verdicts", verdicts)]
+        body = "".join(f"<tr><th style='text-align:left'>{escape(str(k))}</th>"
+                       f"<td style='text-align:left'>{escape(str(v))}</td></tr>" for k, v in rows)
+        return f"<table><caption>clfstudy results</caption>{body}</table>"
+
+    def to_xarray(self, columns: Sequence[str] | None = None):
+        """The trajectories of a grid study as an :class:`xarray.Dataset`.
+
+        Parameters
+        ----------
+        columns : sequence of str, optional
+            Trajectory columns to include (default every column but ``t``).
+
+        Returns
+        -------
+        xarray.Dataset
+            One variable per column, dims ``(*axes, "model", "t")``: the study's axes in their
+            order (a leaf axis with numbers has its values as coordinates, any other axis the
+            positions 0..n-1 and ``attrs["labels"]``), the models, and the output times [s].
+            NaN past the end of a run that stopped early (flags as 1.0 / 0.0);
+            ``attrs["units"]`` on every variable; ``case_id`` a coordinate over the axes.
+
+        Raises
+        ------
+        ImportError
+            Without xarray (``pip install 'clfstudy[xarray]'``).
+        ValueError
+            For a study that is not a full grid (samples, refinement) or an unknown column.
+        """
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ImportError("Results.to_xarray needs xarray, an optional dependency: "
+                              "pip install 'clfstudy[xarray]' (or pip install xarray)") from None
+        from .gridview import grid_arrays
+
+        names = [c for c in (columns or TRAJECTORY_COLUMNS) if c != "t"]
+        frame = self.trajectories(columns=["t", *names])
+        grid = grid_arrays(self.runs, frame, axes=list(self.manifest.get("axes") or []),
+                           sections=list(self.manifest.get("sections") or []),
+                           models=list(self.manifest.get("models") or MODELS), columns=names)
+        units_of = frame.attrs.get("units", {})
+        data = {name: (grid.dims, grid.values[name], {"units": units_of.get(name, "")})
+                for name in names}
+        coords = {**grid.coords, "t": ("t", grid.t, {"units": "s"})}
+        return xr.Dataset(data, coords=coords,
+                          attrs={"study": str(self.manifest.get("study")), "path": str(self.path)})
 
 def _frame(table):
     """A pandas frame of an Arrow table, with ``attrs["units"]`` (column -> unit)."""

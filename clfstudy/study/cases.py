@@ -8,6 +8,8 @@ from typing import Any, Mapping
 
 from clfstudy.inputs import flatten
 
+from ..shortrepr import clip, listing
+
 from .casetree import CASE_SCHEMA, floatify, plain
 from .limits import BYTES_PER_SAMPLE, ID_HEX_DIGITS
 
@@ -67,6 +69,10 @@ class Case:
     def __hash__(self) -> int:
         return hash(self.case_id)
 
+    def __repr__(self) -> str:
+        inputs = listing((f"{k}={v!r}" for k, v in self.inputs.items()), budget=500)
+        return clip(f"<Case {self.index} {self.case_id}: {inputs}>")
+
 
 @dataclass(frozen=True)
 class Study:
@@ -124,6 +130,12 @@ class Study:
 
     def __hash__(self) -> int:
         return hash(self.study_hash)
+
+    def __repr__(self) -> str:
+        axes = listing(f"{name} ({len(list(values))})" for name, values in self.axes.items())
+        return clip(f"<Study {self.name!r}: {len(self.cases)} cases x {len(self.models)} models "
+                    f"({', '.join(self.models)}), axes: {axes or 'none (the base case)'}; "
+                    f"hash {self.study_hash}>")
 
 
 def make_case(tree: Mapping[str, Any], index: int, *, extra: Mapping[str, Any] | None = None) -> Case:
