@@ -11,9 +11,10 @@ the study file, and is the function the command line calls):
 * :func:`load_study` — a study file -> a validated, expanded :class:`Study`;
 * :func:`run_study` — every case of a study, stored in a results directory;
 * :func:`load` — a results directory -> :class:`Results` (``.runs``, ``.pairs``,
-  ``.trajectories(...)``, pandas frames with ``attrs["units"]``).
+  ``.trajectories(...)``, pandas frames with ``attrs["units"]``, ``.to_xarray()``,
+  ``.plot_case(case_id)``).
 
-and :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
+and :func:`diff`, two results directories compared case by case, :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4),
 :func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run, and
 :func:`compiled_rhs` / :func:`rhs_arguments`, the closed loop's compiled right-hand side and
@@ -23,7 +24,7 @@ Modules, in layers: each imports only modules of the layers above it, function-l
 imports included; the one exception is this package's own functions above, the entry
 points, which load the module they call.
 
-* vocabulary — :mod:`.version` (the package version, the kernel and metric hashes of the
+* vocabulary — :mod:`.shortrepr` (the reprs' length rule), :mod:`.version` (the package version, the kernel and metric hashes of the
   code), :mod:`.trajectory` (the state order, the model names, :class:`RunResult`),
   :mod:`.leaves` (the table of inputs: one row per leaf of the case tree);
 * physics — :mod:`.aircraft` (the nominal case and the parameter record :class:`CaseParams`),
@@ -46,7 +47,8 @@ points, which load the module they call.
   loads first), :mod:`.refine` and :mod:`.sensitivity` (boundary refinement and sensitivity
   over a study's tables), :mod:`.runner` (the batches of a study, resume, the manifest, progress events);
 * output — :mod:`.report` (the figures, the PDF and the HTML page), :mod:`.casework` (one
-  stored case again: rerun, show), :mod:`.docgen` (the generated reference tables of
+  stored case again: rerun, show), :mod:`.notebook` (the results that draw a case's page),
+  :mod:`.diff` (two results directories compared), :mod:`.docgen` (the generated reference tables of
   docs/), :mod:`.cli` (the commands).
 
 Example
@@ -69,13 +71,16 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
 
     from .aircraft import CaseParams
     from .runner import StudySummary
-    from .store import Results
+    from .notebook import StudyResults
     from .study import Study
     from .rhs import RhsArguments
     from .trajectory import RunResult
 
-__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "canonical_spectrum",
+__all__ = ["__version__", "simulate", "load_study", "run_study", "load", "diff", "canonical_spectrum",
            "zero_dynamics", "dryden", "compiled_rhs", "rhs_arguments"]
+
+# bound here, first, so that importing the module clfstudy.diff later cannot replace the function
+from .diff import diff  # noqa: E402 - light: numpy and the store load when it is called
 
 
 def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "full", *,
@@ -288,7 +293,7 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
                       on_batch=on_batch)
 
 
-def load(path: str | os.PathLike) -> Results:
+def load(path: str | os.PathLike) -> StudyResults:
     """Open a results directory.
 
     Parameters
@@ -298,19 +303,21 @@ def load(path: str | os.PathLike) -> Results:
 
     Returns
     -------
-    Results
-        ``.runs`` (one row per run), ``.pairs`` (one row per case, or None for a
-        single-model study), ``.manifest``, ``.trajectories(case_id=..., model=...,
-        columns=...)``; every frame has ``attrs["units"]`` (column -> unit).
+    clfstudy.notebook.StudyResults
+        A :class:`clfstudy.store.Results`: ``.runs`` (one row per run), ``.pairs`` (one row
+        per case, or None for a single-model study), ``.manifest``, ``.trajectories(case_id=...,
+        model=..., columns=...)``, every frame with ``attrs["units"]`` (column -> unit);
+        ``.to_xarray()`` (a grid study's trajectories on its axes, with xarray installed) and
+        ``.plot_case(case_id)`` (the report's case page as a matplotlib Figure).
 
     Raises
     ------
     clfstudy.store.ResultsError
         ``path`` is not a results directory.
     """
-    from .store import load as _load
+    from .notebook import StudyResults
 
-    return _load(path)
+    return StudyResults(path)
 
 
 def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,

@@ -8,14 +8,15 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("version", "trajectory", "leaves"),              # vocabulary: no import of ours
+    ("shortrepr",),                                   # the reprs' length rule
+    ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
     ("_numba_cache", "aircraft"),
     ("wind",), ("model",), ("control",), ("dop853", "columns"), ("engine",),  # physics
     ("rhs", "canonical", "reference", "zerodyn"),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
     ("pipeline",), ("store",), ("executors",), ("preload",), ("refine", "sensitivity"), ("runner",),  # running
-    ("report",), ("casework",), ("docgen",), ("cli",), ("__main__",),  # output
+    ("report",), ("casework",), ("notebook", "diff"), ("docgen",), ("cli",), ("__main__",),  # output
     ("__init__",),                                    # the package's entry points
 )
 """The layer order, first to last: a module imports only modules of earlier layers (a
