@@ -271,7 +271,8 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
     Returns
     -------
     StudySummary
-        ``counts`` by status, ``exit_code`` (0 all completed, 1 some not), ``out_dir``.
+        ``counts`` by status, ``exit_code`` (1 when a run failed: solver_failed or error; 0
+        otherwise, diverged runs included), ``out_dir``.
 
     Raises
     ------
