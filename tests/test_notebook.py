@@ -11,6 +11,7 @@ import pytest
 import _cases
 
 import clfstudy
+from clfstudy.aircraft import resolve
 from clfstudy.runner import run_study
 from clfstudy.shortrepr import REPR_CHARS
 from clfstudy.study import load_study
@@ -40,6 +41,9 @@ def test_reprs_of_public_objects_are_short(fake_results):
         text = repr(obj)
         assert 0 < len(text) <= REPR_CHARS, (name, len(text))
         assert text.startswith(f"<{name}"), text[:80]
+    # a resolved case (the dataclass's own repr), with the controller's beliefs: the longest shipped
+    beliefs = load_study(ROOT / "studies" / "beliefs_mass.yaml").cases[-1]
+    assert len(repr(resolve(beliefs.tree))) <= REPR_CHARS
     assert "324 cases x 2 models" in repr(robust)
     assert f"{robust.cases[-1].case_id}" in repr(robust.cases[-1])
     # every object the public functions return is covered, or is numpy's own (arrays)
