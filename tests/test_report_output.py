@@ -60,7 +60,7 @@ def test_pdf_text_is_selectable_with_the_study_name_case_ids_and_tables(quick):
     for case_id in store.load(out).pairs["case_id"]:  # the summary's table of the worst pairs
         assert case_id in pages[0], case_id
     assert "runs by status" in pages[0] and "completed" in pages[0]
-    assert "aircraft.CY_dm" in text and "case_nominal" in text
+    assert "aircraft.CY_dm" in text and "Case page: the nominal case" in text
 
 
 def test_pdf_fonts_are_embedded(quick):

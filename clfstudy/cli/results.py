@@ -16,8 +16,12 @@ from .base import BadInput, global_options, split_axes, main
               help="What to write: any of pdf, png, svg, html, comma-separated or repeated "
                    "[default: pdf,png,html].")
 @click.option("--force", is_flag=True, help="Redraw even if the results and options are unchanged.")
+@click.option("--out", "out", type=click.Path(path_type=Path), metavar="OTHER",
+              help="Draw into OTHER (new, empty or an earlier report's) instead of RESULTS_DIR/report; "
+                   "RESULTS_DIR is read under its lock and left unchanged.")
 @global_options
-def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], force: bool) -> None:
+def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], force: bool,
+           out: Path | None) -> None:
     """(Re)draw the report of RESULTS_DIR from the stored results."""
     from ..report import build_report
     from ..report.build import DEFAULT_FORMATS
@@ -27,13 +31,15 @@ def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], f
     try:
         load(results_dir)
         ResultsDir(results_dir).check_entries()  # the report is never written through a link
-        paths = build_report(results_dir, axes=split_axes(axes), formats=chosen, force=force)
+        paths = build_report(results_dir, axes=split_axes(axes), formats=chosen, force=force, out=out)
     except (ResultsError, ValueError) as exc:
         message = str(exc)
-        if message.startswith("formats: "):  # the library names its keyword; here it is --format
-            message = "--format: " + message[len("formats: "):]
+        for word, option in (("formats: ", "--format: "), ("out: ", "--out: ")):
+            if message.startswith(word):  # the library names its keyword; here it is the option
+                message = option + message[len(word):]
         raise BadInput(message) from None
-    ResultsDir(results_dir).record_report(paths)
+    if out is None:  # a report drawn elsewhere writes nothing into RESULTS_DIR
+        ResultsDir(results_dir).record_report(paths)
     for path in paths:
         click.echo(str(path))
 

@@ -8,19 +8,23 @@ report costs Python's start-up and the store, not the plotting libraries.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+import errno
 import hashlib
 import json
 import logging
 import os
 from pathlib import Path
+import re
 import shutil
 import tempfile
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 from .. import store
 from ..version import __version__
 
-__all__ = ["FORMATS", "DEFAULT_FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash", "preload"]
+__all__ = ["FORMATS", "DEFAULT_FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash",
+           "preload", "is_report_dir", "check_out"]
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +57,78 @@ KEY_FILE = ".report-key"
 matches (same results, axes, formats and report code) is not drawn again."""
 
 
+_REPORT_ENTRY = re.compile(r"^(?:[A-Za-z0-9_-]+\.(?:png|svg)|\.report-[A-Za-z0-9_]+)$")
+"""Names the report writes beside :data:`PDF_NAME`, :data:`HTML_NAME` and :data:`KEY_FILE`: a
+figure's PNG or SVG, a temporary directory of a drawing that was interrupted."""
+_READ_ONLY = (errno.EACCES, errno.EPERM, errno.EROFS)
+
+
+def is_report_dir(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a directory of a report drawn by this tool: a readable :data:`KEY_FILE`
+    and nothing but the report's own files (never a link)."""
+    path = Path(path)
+    if path.is_symlink() or not path.is_dir():
+        return False
+    try:
+        stored = json.loads((path / KEY_FILE).read_text(encoding="utf-8"))
+        names = os.listdir(path)
+    except (OSError, ValueError):
+        return False
+    if not isinstance(stored, dict) or "key" not in stored or not isinstance(stored.get("files"), list):
+        return False
+    return all(n in (PDF_NAME, HTML_NAME, KEY_FILE) or _REPORT_ENTRY.match(n) for n in names)
+
+
+def check_out(results_dir: str | os.PathLike, out: str | os.PathLike) -> Path:
+    """The directory a report of ``results_dir`` may be drawn into instead of its ``report/``.
+
+    ``out`` must not exist yet (it is created when the drawing starts), be an empty directory,
+    or be a directory of an earlier report (:func:`is_report_dir`); it must lie outside
+    ``results_dir``, which the report never writes to.
+
+    Raises
+    ------
+    ValueError
+        Naming ``out`` and what to give instead.
+    """
+    target = Path(out)
+    source = Path(results_dir).resolve()
+    where = target.resolve()
+    if where == source or source in where.parents:
+        raise ValueError(f"out: {out} is inside the results directory {results_dir}, which a report "
+                         f"drawn elsewhere never writes to; give a directory outside it, or leave out "
+                         f"--out to draw into {Path(results_dir) / store.REPORT_DIR}")
+    if target.is_symlink():
+        raise ValueError(f"out: {out} is a symbolic link (never followed); give a new directory")
+    if target.exists():
+        if not target.is_dir():
+            raise ValueError(f"out: {out} is not a directory; give a new directory or an earlier "
+                             f"report's")
+        if any(target.iterdir()) and not is_report_dir(target):
+            raise ValueError(f"out: {out} holds files that are not a clfstudy report (no {KEY_FILE}); "
+                             f"give a new directory, an empty one, or an earlier report's")
+    return target
+
+
+@contextmanager
+def _read_lock(results_dir: Path) -> Iterator[None]:
+    """The results directory's run lock, held while its tables and trajectories are read (no run
+    starts or writes meanwhile).  A directory nobody may write to is read without it: no run can
+    take its lock there either."""
+    try:
+        lock = store.RunLock(results_dir).acquire()
+    except OSError as exc:
+        if isinstance(exc, store.ResultsError) or exc.errno not in _READ_ONLY:
+            raise
+        log.info("%s is read-only: read without its lock", results_dir)
+        yield
+        return
+    try:
+        yield
+    finally:
+        lock.release()
+
+
 def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
     if isinstance(formats, str):
         formats = (formats,)
@@ -64,10 +140,12 @@ def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
     return out
 
 
-def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence[str]) -> str:
-
+def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence[str], *,
+                source: bool = False) -> str:
     parts: dict = {"version": __version__, "code": source_hash(), "axes": list(axes or []),
                    "formats": list(formats)}
+    if source:  # a report drawn elsewhere: which results it shows
+        parts["source"] = str(results_dir.resolve())
     try:  # what the results are; not the manifest's other entries (e.g. the report's files)
         manifest = json.loads((results_dir / store.MANIFEST_FILE).read_text(encoding="utf-8"))
         parts["results"] = {k: manifest.get(k) for k in
@@ -97,7 +175,8 @@ def _unchanged(out_dir: Path, key: str) -> list[Path] | None:
 
 def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None = None,
                  formats: Sequence[str] = DEFAULT_FORMATS, strict: bool = False,
-                 force: bool = False, study: Any = None) -> list[Path]:
+                 force: bool = False, study: Any = None,
+                 out: str | os.PathLike | None = None) -> list[Path]:
     """Draw the report of a results directory.
 
     The figures are drawn one after the other in this process (:mod:`.output`).
@@ -120,6 +199,12 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     study : clfstudy.study.Study, optional
         The study of the results, when the caller has it (spares parsing ``study.yaml``
         again); ignored unless its hash is the one of the results.
+    out : path, optional
+        Draw into this directory instead of ``results_dir/report`` (e.g. with other
+        ``axes``, keeping the first report): a new directory (created), an empty one or an
+        earlier report's (:func:`check_out`), outside ``results_dir``.  The results are then
+        read under their run lock (:class:`clfstudy.store.RunLock`: no run writes meanwhile)
+        and nothing is written into ``results_dir``.
 
     Returns
     -------
@@ -133,17 +218,32 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     Raises
     ------
     ValueError
-        Unknown ``axes`` or ``formats``.
+        Unknown ``axes`` or ``formats``; an ``out`` that is not a new, empty or report directory.
     clfstudy.store.ResultsError
-        ``results_dir`` is not a results directory or holds no runs.
+        ``results_dir`` is not a results directory or holds no runs; with ``out``, a run
+        holds its lock.
     RuntimeError
         With ``strict``, a figure that failed.
     """
 
     formats = _check_formats(formats)
+    if out is None:
+        return _draw(results_dir, None, axes=axes, formats=formats, strict=strict, force=force,
+                     study=study)
+    target = check_out(results_dir, out)
+    if not store.ResultsDir(results_dir).owned():
+        store.load(results_dir)  # says why it is not a results directory; the lock would make it one
+    with _read_lock(Path(results_dir)):
+        return _draw(results_dir, target, axes=axes, formats=formats, strict=strict, force=force,
+                     study=study)
+
+
+def _draw(results_dir: str | os.PathLike, target: Path | None, *, axes: Sequence[str] | None,
+          formats: tuple[str, ...], strict: bool, force: bool, study: Any) -> list[Path]:
+    """:func:`build_report` into ``target`` (None: the results' ``report/``)."""
     results = store.load(results_dir)
-    out_dir = Path(results.path) / store.REPORT_DIR
-    key = _report_key(Path(results.path), axes, formats)
+    out_dir = Path(results.path) / store.REPORT_DIR if target is None else target
+    key = _report_key(Path(results.path), axes, formats, source=target is not None)
     if not force and (same := _unchanged(out_dir, key)) is not None:
         # the same results, axes and formats were drawn (and the axes validated) already
         log.info("report of %s unchanged: not redrawn", results.path)
@@ -156,7 +256,9 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
     ctx = make_context(results, axes=axes, study=study)
     ctx.preload(list(ctx.roles.values()))  # the case pages' trajectories, read once
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / KEY_FILE).unlink(missing_ok=True)
+    # no key while drawing (an interrupted drawing is drawn again), but still the mark of a
+    # report directory, so that --out accepts it next time
+    (out_dir / KEY_FILE).write_text(json.dumps({"key": None, "files": []}), encoding="utf-8")
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
     try:
         drawn = draw_figures(
@@ -171,7 +273,7 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
             if kind in formats:
                 produced += [f"{n}.{kind}" for n in drawn.names]
         if "html" in formats:
-            write_index(ctx, drawn.png, tmp / HTML_NAME)
+            write_index(ctx, drawn.png, tmp / HTML_NAME, png_files="png" in formats)
             produced.append(HTML_NAME)
         for fname in produced:
             os.replace(tmp / fname, out_dir / fname)

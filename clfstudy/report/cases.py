@@ -36,6 +36,7 @@ from .format import (MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figu
                      note, text_block, text_page, wrap_text, FLAT_NOMINAL, b3_max, numeric_column,
                      hashable, is_number, fmt_num, truthy, verdict_text, worst_channel, PAGE_SIZE,
                      figure, flag_value, input_label, value_text)
+from .casemarks import MARKER_STYLES, alpha_a_panel, case_events, draw_markers, thrust_panel, wind_panel
 from .maps import run_outcomes
 from .verdicts import wilson_interval
 
@@ -48,6 +49,15 @@ _DEG = 180.0 / math.pi
 _CASE_MOSAIC = [["theta", "pitch", "alpha", "v", "h"],
                 ["dm", "dP", "e_theta", "e_pitch", "V_clf"],
                 ["phase_e", "phase_aq", "info", "info", "info"]]
+_TIME_PANELS = ("theta", "pitch", "alpha", "v", "h", "dm", "dP", "e_theta", "e_pitch", "V_clf")
+EVENT_ROW_HEIGHT = 1.3
+"""A case page with a thrust or wind row is this many times :data:`PAGE_SIZE`'s height."""
+
+
+def _event_row(names: list[str]) -> list[str]:
+    """The mosaic row of the event panels: the five columns shared out, wider panels first."""
+    n, width = len(names), len(_CASE_MOSAIC[0])
+    return [name for i, name in enumerate(names) for _ in range(width // n + (i < width % n))]
 
 
 def _model_frames(traj: pd.DataFrame) -> dict[str, pd.DataFrame]:
@@ -142,7 +152,7 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
     lines = []
     also = [r for r, c in ctx.roles.items() if c == case_id and r != role]
     if also:
-        lines.append("also: " + ", ".join(f"case_{r}" for r in also))
+        lines.append("also the page of " + ", ".join(ROLES[r] for r in also if r in ROLES))
     for rec in runs.to_dict("records"):
         model, status = rec.get("model"), rec.get("status")
         t_final = hashable(rec.get("t_final"))
@@ -183,17 +193,20 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
         return None
     row = ctx.case_row(case_id)
     frames = _model_frames(ctx.trajectories(case_id))
-    title = f"case_{role}: {ROLES.get(role, 'the case asked for')}"
+    title = f"Case page: {ROLES.get(role, 'the case asked for')}"
     if role == "nominal" and not ctx.nominal_exact:
         title += " (no case has all-nominal inputs: the first case)"
     title = f"{title} — case {case_id}\n" + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160))
     if not frames:
         return text_page(title, [("no trajectory stored for this case: runs and metrics",
                                    _case_info(ctx, case_id, role))])
-    fig = fixed_figure(PAGE_SIZE, title_lines=title.count("\n") + 1, legend=True,
+    events = case_events(row, ctx.runs[ctx.runs["case_id"] == case_id])
+    extra = (["thrust"] if events.scheduled else []) + (["wind", "alpha_a"] if events.windy else [])
+    size = (PAGE_SIZE[0], PAGE_SIZE[1] * (EVENT_ROW_HEIGHT if extra else 1.0))
+    fig = fixed_figure(size, title_lines=title.count("\n") + 1, legend=True,
                         left=0.05, wspace=0.42, hspace=0.5)
-    axd = fig.subplot_mosaic(_CASE_MOSAIC)
-    fig.suptitle(title, y=1.0 - 0.12 / PAGE_SIZE[1], va="top")
+    axd = fig.subplot_mosaic(_CASE_MOSAIC + ([_event_row(extra)] if extra else []))
+    fig.suptitle(title, y=1.0 - 0.12 / size[1], va="top")
     text_block(axd["info"], _case_info(ctx, case_id, role), "runs and metrics")
 
     t_end = numeric_column(pd.DataFrame([row]), "simulation.t_end")[0] if row else np.nan
@@ -239,10 +252,17 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     _log_panel(axd["V_clf"], frames, "V_clf", 1.0)
     axd["V_clf"].set_ylabel("V = e_θ² + e_pitch² [rad²]")
     axd["V_clf"].set_title("Lyapunov function V (log)")
-    for name in ("theta", "pitch", "alpha", "v", "h", "dm", "dP", "e_theta", "e_pitch", "V_clf"):
+    if "thrust" in axd:
+        thrust_panel(axd["thrust"], events, float(t_end))
+    if "wind" in axd:
+        wind_panel(axd["wind"], frames)
+        alpha_a_panel(axd["alpha_a"], frames)
+    labelled = next((n for n in ("thrust", "wind") if n in axd), "theta")
+    for name in (*_TIME_PANELS, *extra):
         axd[name].set_xlabel("t [s]")
         if np.isfinite(t_end):
             axd[name].set_xlim(0.0, float(t_end))
+        draw_markers(axd[name], events, labels=name == labelled)
     ax = axd["phase_e"]
     _plot_models(ax, frames, "e_theta", "e_pitch", xs=_DEG, ys=_DEG, start=True)
     ax.plot([0], [0], "+", color="k", ms=12, mew=2)
@@ -263,6 +283,12 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     handles += [Line2D([], [], label="reference (θ_ref, pitch_ref)", **COMMAND_STYLE),
                 Line2D([], [], ls="", marker="o", mfc="w", mec="0.3", label="start (phase plots)"),
                 Patch(fc="#f3c9c9", label="beyond the actuator limit")]
+    if events.steps:
+        handles.append(Line2D([], [], label="thrust step", **MARKER_STYLES["thrust step"]))
+    if events.gust is not None:
+        handles.append(Patch(fc=MARKER_STYLES["gust window"]["color"], alpha=0.25, label="gust window"))
+    if events.first_limit:
+        handles.append(Line2D([], [], label="first limit onset", **{**MARKER_STYLES["first limit"], "color": "0.3"}))
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
                bbox_to_anchor=(0.5, 0.0))
     return fig

@@ -243,7 +243,7 @@ def varying_columns(cases: pd.DataFrame) -> list[str]:
     return [c for c in cases.columns if "." in c and len(set(axis_codes(cases[c]).tolist())) > 1]
 
 
-def _is_nominal(column: str, value: Any) -> bool:
+def is_nominal(column: str, value: Any) -> bool:
     """Whether an input value is the nominal one (a constant schedule = the nominal thrust)."""
     if column == "engine.schedule":
         value = hashable(value)
@@ -280,7 +280,7 @@ def nominal_case(cases: pd.DataFrame, varying: Sequence[str] | None = None) -> t
         return None, False
     varying = varying_columns(cases) if varying is None else list(varying)
     for row in cases[["case_id", *[c for c in varying if c in cases and c != "case_id"]]].to_dict("records"):
-        if all(_is_nominal(c, row.get(c)) for c in varying):
+        if all(is_nominal(c, row.get(c)) for c in varying):
             return row["case_id"], True
     return cases["case_id"].iloc[0], False
 
@@ -544,7 +544,7 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None,
     roles = select_cases(runs, pairs, varying=varying)
     # the nominal role is the first all-nominal case, else the first case: check that one
     row = cases[cases["case_id"] == roles["nominal"]].iloc[0] if "nominal" in roles else {}
-    exact = bool(len(row)) and all(_is_nominal(c, row.get(c)) for c in
+    exact = bool(len(row)) and all(is_nominal(c, row.get(c)) for c in
                                    (varying_columns(cases) if varying is None else varying))
     models = tuple(m for m in MODELS if "model" in runs and (runs["model"].astype(object) == m).any())
     return ReportContext(

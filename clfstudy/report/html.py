@@ -1,9 +1,11 @@
 """``report/index.html``: one static, self-contained page of the report.
 
-The summary tables, every figure (the PNG drawings, embedded as data URIs so the page is
-one file that needs no network) and a per-case table a reader sorts by clicking a column
-heading.  A few lines of plain JavaScript sort the table and flag an image that did not
-load (``data-images`` on the page root says how many loaded); no framework, no request.
+The summary tables, every figure with its caption in words (the PNG drawings, embedded as
+data URIs so the page is one file that needs no network) and a per-case table: the axes'
+values, each model's outcome, the pair's verdict columns and links to the case's pages.  A
+few lines of plain JavaScript sort the table by a click on a column heading, filter its rows
+by the words typed into a box, and flag an image that did not load (``data-images`` on the
+page root says how many loaded); no framework, no request.
 """
 from __future__ import annotations
 
@@ -19,7 +21,8 @@ from .. import adequacy
 from ..trajectory import STATUSES
 from ..version import __version__
 from .cases import seed_groups
-from .format import numeric_column, flag_value, fmt_num, verdict_text
+from .format import numeric_column, flag_value, fmt_num, hashable
+from .registry import caption
 from .verdicts import (VERDICT_MEANINGS, adequacy_among_both_track, contingency, group_verdicts,
                        verdict_distribution)
 
@@ -33,7 +36,7 @@ text-align:right}th{background:#f3f3f3}td.t,th.t{text-align:left}
 table.sortable th{cursor:pointer}table.sortable th:after{content:" \\2195";color:#999}
 figure{margin:1em 0 2em}figure img{max-width:100%;border:1px solid #ddd}
 .broken{outline:3px solid #b22222}#warn{color:#b22222;font-weight:bold}
-nav a{margin-right:1em}
+nav a{margin-right:1em}#filter{width:30em;padding:.3em;margin:.3em 0}td a{margin-right:.5em}
 """
 
 _SCRIPT = """
@@ -58,6 +61,19 @@ _SCRIPT = """
       });
     });
   });
+  var box = document.getElementById("filter");
+  if (box) {
+    box.addEventListener("input", function () {
+      var words = box.value.toLowerCase().split(/\\s+/).filter(Boolean), shown = 0;
+      var rows = document.querySelectorAll("#cases tbody tr");
+      rows.forEach(function (row) {
+        var text = row.textContent.toLowerCase();
+        var keep = words.every(function (w) { return text.indexOf(w) >= 0; });
+        row.style.display = keep ? "" : "none"; if (keep) shown += 1;
+      });
+      document.getElementById("shown").textContent = shown + " of " + rows.length + " cases shown";
+    });
+  }
   window.addEventListener("load", function () {
     var images = document.querySelectorAll("img"), ok = 0;
     images.forEach(function (img) {
@@ -76,6 +92,10 @@ def _e(value: Any) -> str:
     return html.escape(str(value), quote=True)
 
 
+class _Markup(str):
+    """A table cell that is HTML already (links), not text to escape."""
+
+
 def _table(head: Sequence[str], rows: Sequence[Sequence[Any]], *, sortable: bool = False,
            left: int = 1) -> str:
     cls = ' class="sortable"' if sortable else ""
@@ -87,8 +107,9 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[Any]], *, sortable: bool
         for i, cell in enumerate(row):
             text, sort = cell if isinstance(cell, tuple) else (cell, None)
             attr = f' data-v="{_e(sort)}"' if sort is not None else ""
-            cells.append(f'<td class="t"{attr}>{_e(text)}</td>' if i < left
-                         else f"<td{attr}>{_e(text)}</td>")
+            body_html = text if isinstance(text, _Markup) else _e(text)
+            cells.append(f'<td class="t"{attr}>{body_html}</td>' if i < left
+                         else f"<td{attr}>{body_html}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table{cls}><thead><tr>{ths}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
@@ -151,21 +172,45 @@ def _number(value: Any) -> tuple[str, float | str]:
     return (fmt_num(x, 3), x if math.isfinite(x) else "")
 
 
-def _cases(ctx: Any) -> str:
+VERDICT_FLAGS = ("bounded", "equivalent", "adequate")
+"""The pair's verdict flags shown in the case table (yes / no)."""
+
+
+def _flag(value: Any) -> str:
+    value = hashable(value)
+    return "n/a" if value is None else ("yes" if bool(value) else "no")
+
+
+def _page_links(ctx: Any, drawn: Sequence[str], files: bool) -> dict[str, list[tuple[str, str]]]:
+    """Case id -> ``(role, href)`` of each drawn case page it fills: the PNG file, else the figure."""
+    out: dict[str, list[tuple[str, str]]] = {}
+    for role, cid in ctx.roles.items():
+        name = f"case_{role}"
+        if name in drawn:
+            out.setdefault(cid, []).append((role, f"{name}.png" if files else f"#{name}"))
+    return out
+
+
+def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
     axes = list(ctx.axes.values())
     status = {(c, m): s for c, m, s in zip(ctx.runs["case_id"].astype(object),
                                            ctx.runs["model"].astype(object),
                                            ctx.runs["status"].astype(object))}
-    pairs = {}
+    pairs: dict[str, dict] = {}
+    outcomes = False
     if ctx.has_pairs:
         p = ctx.pairs
         b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
-        wanted = ["case_id", "adequate", "verdict"] + [f"{c}_pass" for c in adequacy.CHECKS]
+        outcomes = all(f"outcome_{m}" in p for m in ctx.models)
+        wanted = ["case_id", "transfer", "verdict", *VERDICT_FLAGS, *[f"outcome_{m}" for m in ctx.models]]
         for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
-            pairs[rec["case_id"]] = (b1[i], b2[i], str(rec.get("verdict", "")), verdict_text(rec))
-    head = ["#", "case id"] + [ax.name for ax in axes] + [f"status {m}" for m in ctx.models]
+            pairs[rec["case_id"]] = {**rec, "B1": b1[i], "B2": b2[i]}
+    per_model = [f"outcome {m}" if outcomes else f"status {m}" for m in ctx.models]
+    head = ["#", "case id"] + [ax.name for ax in axes] + per_model
     if pairs:
-        head += ["B1", "B2", "verdict", "adequacy"]
+        head += ["transfer", "verdict", *VERDICT_FLAGS, "B1", "B2"]
+    head.append("pages")
+    links = _page_links(ctx, drawn, files)
     labels = [dict(zip(ax.keys, ax.labels)) for ax in axes]
     columns = ["case_id"] + list(dict.fromkeys(c for ax in axes for c in ax.columns if c != "case_id"))
     rows = []
@@ -177,15 +222,25 @@ def _cases(ctx: Any) -> str:
             label = label_of.get(key, "n/a")
             sort = key if isinstance(key, (int, float)) and not isinstance(key, bool) else label
             row.append((label, sort))
-        row += [status.get((cid, m), "") for m in ctx.models]
+        pair = pairs.get(cid)
+        if outcomes:
+            row += [str((pair or {}).get(f"outcome_{m}") or "no pair") for m in ctx.models]
+        else:
+            row += [status.get((cid, m), "") for m in ctx.models]
         if pairs:
-            b1, b2, verdict, adequate = pairs.get(cid, (np.nan, np.nan, "no pair", ""))
-            row += [_number(b1), _number(b2), verdict, adequate]
+            if pair is None:
+                row += ["no pair", "no pair", *["n/a"] * len(VERDICT_FLAGS), _number(np.nan), _number(np.nan)]
+            else:
+                row += [str(pair.get("transfer") or "n/a"), str(pair.get("verdict") or "n/a"),
+                        *[_flag(pair.get(f)) for f in VERDICT_FLAGS], _number(pair["B1"]), _number(pair["B2"])]
+        mine = links.get(cid, [])
+        row.append((_Markup(" ".join(f'<a href="{_e(href)}">{_e(role.replace("_", " "))}</a>'
+                                     for role, href in mine)), " ".join(r for r, _ in mine)))
         rows.append(row)
     return _table(head, rows, sortable=True, left=2 + len(axes))
 
 
-def write_index(ctx: Any, images: Mapping[str, bytes], path: Path) -> None:
+def write_index(ctx: Any, images: Mapping[str, bytes], path: Path, *, png_files: bool = False) -> None:
     """Write the page ``path``.
 
     Parameters
@@ -196,14 +251,19 @@ def write_index(ctx: Any, images: Mapping[str, bytes], path: Path) -> None:
         Figure name -> its PNG drawing, in page order (each embedded as a data URI).
     path : Path
         The HTML file to write.
+    png_files : bool
+        Whether each figure is also a file ``<name>.png`` beside ``path`` (the case table then
+        links to those files; otherwise to the figures on the page).
     """
     figures = []
     for name, png in images.items():
         data = base64.b64encode(png).decode("ascii")
-        figures.append(f'<figure id="{_e(name)}"><img alt="{_e(name)}" '
-                       f'src="data:image/png;base64,{data}"><figcaption>{_e(name)}'
+        words = caption(ctx, name)
+        figures.append(f'<figure id="{_e(name)}"><img alt="{_e(words)}" '
+                       f'src="data:image/png;base64,{data}"><figcaption>{_e(words)}'
                        f"</figcaption></figure>")
-    nav = " ".join(f'<a href="#{_e(name)}">{_e(name)}</a>' for name in images)
+    nav = "<ol>" + "".join(f'<li><a href="#{_e(name)}">{_e(caption(ctx, name))}</a></li>'
+                           for name in images) + "</ol>"
     title = f"clfstudy report: {ctx.name}"
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{_e(title)}</title>
@@ -223,8 +283,10 @@ directory; <code>report.pdf</code> has the same pages.</p>
 <nav>{nav}</nav>
 {''.join(figures)}
 <h2>Cases</h2>
-<p>Click a column heading to sort.</p>
-{_cases(ctx)}
+<p>Click a column heading to sort; type words to show only the cases whose row has them all.</p>
+<input id="filter" type="search" placeholder="filter the cases, e.g. adequate 9300" aria-label="filter the cases">
+<span id="shown">{len(ctx.cases)} of {len(ctx.cases)} cases shown</span>
+<div id="cases">{_cases(ctx, list(images), files=png_files)}</div>
 <script>{_SCRIPT}</script>
 </body></html>
 """

@@ -106,7 +106,7 @@ def _summary_checks(ctx: ReportContext) -> list[str]:
         if ctx.has_pairs:
             lines.append("case pages:")
         for role, cid in ctx.roles.items():
-            lines.append(f"  case_{role:<17} {cid}")
+            lines.append(f"  {role.replace('_', ' '):<17} {cid}")
     return lines
 
 

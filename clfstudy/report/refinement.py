@@ -117,7 +117,7 @@ def fig_boundary_map(ctx: ReportContext) -> Figure | None:
     axs[0].legend(loc="best", fontsize=8, framealpha=0.85)
     others = [a for a in ctx.axes if a not in (x, y)]
     note = f" (other inputs overlaid: {', '.join(others)})" if others else ""
-    fig.suptitle(f"boundary_map: where the refine targets change, over {x}" + (f" x {y}" if y else "")
+    fig.suptitle(f"Boundary map: where the refine targets change, over {x}" + (f" x {y}" if y else "")
                  + note)
     return fig
 
@@ -159,7 +159,7 @@ def fig_boundary_axes(ctx: ReportContext) -> Figure | None:
         else:
             ax.text(0.5, 0.5, "no crossing found along this axis", transform=ax.transAxes,
                     ha="center", color=NEUTRAL_COLOR)
-    fig.suptitle("boundary_axes: the located boundary along each refine axis (midpoint, bracket as bar)")
+    fig.suptitle("The located boundary along each refine axis (midpoint, bracket as bar)")
     return fig
 
 
@@ -200,5 +200,5 @@ def fig_sensitivity(ctx: ReportContext) -> Figure | None:
         ax.set_axis_off()
     axs[0].legend(loc="lower right", fontsize=8)
     method = "Sobol' (Saltelli)" if sobol else "Morris"
-    fig.suptitle(f"sensitivity: the inputs ranked per output, {method}, {len(study.cases)} cases")
+    fig.suptitle(f"Sensitivity: the inputs ranked per output, {method}, {len(study.cases)} cases")
     return fig

@@ -1,4 +1,5 @@
-"""The registry of the report's figures: name -> function(ctx) -> Figure or None, in page order."""
+"""The registry of the report's figures: name -> function(ctx) -> Figure or None, in page order, and
+each figure's caption in words (:func:`caption`)."""
 from __future__ import annotations
 
 from functools import partial
@@ -6,16 +7,17 @@ from typing import Callable
 
 from matplotlib.figure import Figure
 
-from .along import MAX_AXIS_PAGES, fig_along_axis
+from .along import MAX_AXIS_PAGES, fig_along_axis, numeric_axes
 from .cases import fig_case, fig_seed_envelopes, fig_seed_pass
 from .context import ROLES, ReportContext
 from .answer_along import fig_answer_along
 from .maps import fig_adequacy_map, fig_outcome_map
+from .overlay import fig_overlay
 from .pages import fig_provenance, fig_summary, fig_distributions, fig_topology
 from .refinement import fig_boundary_axes, fig_boundary_map, fig_sensitivity
 from .verdictmap import fig_verdict_map
 
-__all__ = ["FIGURES"]
+__all__ = ["FIGURES", "CAPTIONS", "caption"]
 
 
 FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
@@ -27,6 +29,7 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
     "boundary_axes": fig_boundary_axes,
     "sensitivity": fig_sensitivity,
     **{f"case_{role}": partial(fig_case, role=role) for role in ROLES},
+    **{f"overlay_{k + 1}": partial(fig_overlay, index=k) for k in range(MAX_AXIS_PAGES)},
     "distributions": fig_distributions,
     "topology": fig_topology,
     **{f"answer_along_{k + 1}": partial(fig_answer_along, index=k) for k in range(MAX_AXIS_PAGES)},
@@ -37,3 +40,49 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
 }
 """Registry of figures, in page order: name -> function(ctx) -> Figure or None (not
 applicable).  The name is the PNG's (``report/<name>.png``)."""
+
+CAPTIONS: dict[str, str] = {
+    "summary": "Summary: runs by status, the verdicts, each check's passes, the worst pairs and the axes",
+    "verdict_map": "Verdict classes of the pairs over the study's axes",
+    "adequacy_map": "Adequacy map: the tolerance-box figure B1 (colour) and the verdict (hatching) over the axes",
+    "outcome_map": "Outcome map: tracking, lost, diverged or failed runs of each model over the axes",
+    "boundary_map": "Boundary map: where the refine targets change, with the located crossings",
+    "boundary_axes": "The located boundary along each refine axis",
+    "sensitivity": "Sensitivity: the inputs ranked per output",
+    "distributions": "Distributions of the bounded-difference figures B1 to B4 over the pairs, with their pass limits",
+    "topology": "Topological equivalence: the canonical spectra of S and F, their margins and shift, "
+                "and the internal dynamics",
+    "seed_envelopes": "Percentile envelopes over the turbulence seeds, per group and model",
+    "seed_pass": "Tracking and adequacy fractions over the turbulence seeds, with 95 % Wilson intervals",
+    "provenance": "Provenance: the study file, versions, hashes and times",
+}
+"""The caption of each figure of fixed name; the case and per-axis pages are named by
+:func:`caption` with their case or axis."""
+
+_AXIS_CAPTIONS = {
+    "overlay_": "Trajectories along {axis}: θ, pitch, δP and δm of S and F over time, one line per value",
+    "answer_along_": "Does the design hold along {axis}? Tracking of S and F, the verdicts and the zero dynamics",
+    "along_axis_": "Adequacy checks and canonical eigenvalues along {axis}",
+}
+
+
+def caption(ctx: ReportContext, name: str) -> str:
+    """The caption in words of figure ``name`` (a key of :data:`FIGURES`) of this report.
+
+    Case pages name their role and case id, per-axis pages their axis (the
+    ``index``-th of :func:`~.along.numeric_axes`, as the figure draws it).
+    """
+    if name in CAPTIONS:
+        return CAPTIONS[name]
+    if name.startswith("case_") and name[len("case_"):] in ROLES:
+        role = name[len("case_"):]
+        words = ROLES[role]
+        case_id = ctx.roles.get(role)
+        return f"Case page: {words}" + (f" (case {case_id})" if case_id else "")
+    for prefix, text in _AXIS_CAPTIONS.items():
+        if name.startswith(prefix) and name[len(prefix):].isdigit():
+            index = int(name[len(prefix):]) - 1
+            axes = numeric_axes(ctx)[:MAX_AXIS_PAGES]
+            axis = axes[index].label if 0 <= index < len(axes) else "a numeric axis"
+            return text.format(axis=axis)
+    return name.replace("_", " ")
