@@ -24,7 +24,8 @@ from .. import adequacy
 from ..trajectory import MODELS
 from .along import MAX_AXIS_PAGES, numeric_axes
 from .context import Axis, ReportContext, is_nominal
-from .format import COMMAND_STYLE, MODEL_STYLES, PAGE_SIZE, fit_title, fmt_num, hashable, is_number
+from .format import (COMMAND_STYLE, MODEL_STYLES, PAGE_SIZE, fit_title, fixed_figure, fmt_num, hashable,
+                     is_number)
 
 __all__ = ["OVERLAY_QUANTITIES", "OVERLAY_CMAP", "fixed_keys", "overlay_cases", "fig_overlay"]
 
@@ -112,8 +113,11 @@ def fig_overlay(ctx: ReportContext, index: int = 0) -> Figure | None:
     si = adequacy.si_tolerances(ctx.tolerances)
     tol = {c: si[c] * _DEG for c in ("theta", "pitch") if c in si}  # [deg]
 
-    fig = Figure(figsize=PAGE_SIZE, layout="constrained")
+    # fixed margins (a layout engine measures every tick label again and again): two title
+    # lines, the legend row below, the colour bar at the right
+    fig = fixed_figure(PAGE_SIZE, title_lines=2, legend=True, left=0.05, right=0.89, wspace=0.3, hspace=0.3)
     grid = np.atleast_2d(fig.subplots(len(models), len(OVERLAY_QUANTITIES), squeeze=False, sharex=True))
+    box = fig.subplotpars
     for r, model in enumerate(models):
         for c, (col, ylabel, what) in enumerate(OVERLAY_QUANTITIES):
             ax = grid[r, c]
@@ -145,8 +149,8 @@ def fig_overlay(ctx: ReportContext, index: int = 0) -> Figure | None:
             if limit is not None:
                 for s in (1, -1):
                     ax.axhline(s * limit, color="#b22222", lw=1.0, ls="-.")
-    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=grid, location="right",
-                       shrink=0.9, aspect=40)
+    cax = fig.add_axes((0.915, box.bottom, 0.012, box.top - box.bottom))
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=cax)
     bar.set_label(axis.title)
     if len(values) <= 15:
         bar.set_ticks(values, labels=[axis.labels[axis.keys.index(k)] for k, _ in drawn])
@@ -156,9 +160,9 @@ def fig_overlay(ctx: ReportContext, index: int = 0) -> Figure | None:
     handles += [Line2D([], [], label="θ_ref", **COMMAND_STYLE),
                 Line2D([], [], color="#b22222", ls="-.", label="actuator limit"),
                 Line2D([], [], ls="", marker="x", color="0.3", label="run ended early")]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False, bbox_to_anchor=(0.5, 0.0))
     fig.suptitle(fit_title(fig, f"Trajectories along {axis.label}: θ, pitch, δP and δm of S and F, "
                                 f"one line per value ({len(drawn)} of {len(axis.keys)}, "
                                 f"{fmt_num(values.min())} to {fmt_num(values.max())})\n"
-                                f"the other axes held at: {held}"))
+                                f"the other axes held at: {held}"), y=1.0 - 0.12 / PAGE_SIZE[1], va="top")
     return fig
