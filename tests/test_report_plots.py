@@ -152,6 +152,38 @@ def test_overlay_holds_the_other_axes_at_their_nominal_value_else_the_first():
     assert {ctx.case_row(c)["engine.thrust"] for _, c in overlay_cases(ctx, cy)} == {40000.0}
 
 
+class _Trajectories:
+    """A results stand-in that serves synthetic trajectories and records which cases were read."""
+
+    def __init__(self, cases: pd.DataFrame):
+        self.cases, self.read = cases, []
+
+    def trajectories(self, case_id, columns=None):
+        ids = [case_id] if isinstance(case_id, str) else list(case_id)
+        self.read += ids
+        t = np.linspace(0.0, 1.0, 5)
+        frames = [pd.DataFrame({"case_id": cid, "model": m, "t": t, "theta": t * k, "pitch": 0.87 + 0 * t,
+                                "dP": -t * k, "dm": 0 * t})
+                  for cid, k in zip(ids, np.arange(len(ids)) + 1.0) for m in MODELS]
+        return pd.concat(frames, ignore_index=True)
+
+
+def test_overlay_of_a_long_axis_reads_and_draws_a_bounded_number_of_cases():
+    from clfstudy.report.overlay import MAX_LINES, fig_overlay
+
+    ctx = _grid_context({"aircraft.mass": list(np.linspace(9000.0, 9600.0, 30))})
+    ctx.results = _Trajectories(ctx.cases)
+    ctx.runs = pd.DataFrame({"case_id": np.repeat(ctx.cases["case_id"].to_numpy(), 2),
+                             "model": MODELS * len(ctx.cases), "status": "completed"})
+    fig = fig_overlay(ctx, index=0)
+    read = set(ctx.results.read)
+    assert len(read) == MAX_LINES  # only the cases drawn are read, each once
+    masses = sorted(ctx.case_row(c)["aircraft.mass"] for c in read)
+    assert masses[0] == 9000.0 and masses[-1] == 9600.0  # both ends of the axis
+    panel = next(ax for ax in fig.axes if ax.get_title() == f"nozzle δP, {MODELS[0]} model")
+    assert len([ln for ln in panel.get_lines() if ln.get_label().startswith("aircraft.mass")]) == MAX_LINES
+
+
 # ---------------------------------------------------------------- captions, PDF, HTML
 def test_pdf_pages_and_html_captions_are_words(failure, failure_report):
     pdf = next(p for p in failure_report if p.suffix == ".pdf")

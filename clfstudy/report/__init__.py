@@ -4,7 +4,7 @@
 :class:`ReportContext` (the tables, the study's axes, the cases of the case pages) and
 draws the figures of the registry :data:`FIGURES` in order: one page of
 ``report/report.pdf``, one ``report/<name>.png`` (and ``.svg`` when asked) per figure, and
-``report/index.html``.  A figure function takes the context and returns a
+``report/index.html`` (or the same files in another directory, ``out=``).  A figure function takes the context and returns a
 :class:`matplotlib.figure.Figure`, or None when it does not apply (no pairs in a
 single-model study, no axes in a one-case study, a case role no case fills); it never
 writes anything.
@@ -19,7 +19,11 @@ The figures, in page order:
   ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
   plane, the boundary along each refine axis, the inputs ranked per output;
 * ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
-  inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`);
+  inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`), with a thrust
+  P(t) panel for a scheduled thrust, wind panels for a gust or turbulence, and markers of
+  the thrust steps, the gust window and the first limit onset;
+* ``overlay_<k>`` — for each numeric axis (at most four): theta, pitch, dP and dm of S and F
+  over time, one line per value of the axis, the other axes at their nominal or first value;
 * ``distributions`` — histograms of B1..B4 with their pass limits;
 * ``topology`` — T4 (largest Re of the canonical spectrum) of S against F, T3 margins and
   spectral shift, the internal (v, h) dynamics;
@@ -45,9 +49,12 @@ The modules, each importing only those above it:
 * :mod:`.refinement` — the boundary and sensitivity pages;
 * :mod:`.maps` — the adequacy and outcome maps;
 * :mod:`.along` — the checks and spectra along a numeric axis;
+* :mod:`.casemarks` — the events of a case (thrust steps, gust window, first limit onset) as
+  markers, and the thrust and wind panels;
 * :mod:`.cases` — the case pages and the seed Monte Carlo pages;
+* :mod:`.overlay` — the trajectories of one case per value of a numeric axis;
 * :mod:`.pages` — the text and statistics pages (summary, provenance, distributions, topology);
-* :mod:`.registry` — the registry :data:`FIGURES`;
+* :mod:`.registry` — the registry :data:`FIGURES` and each figure's caption in words;
 * :mod:`.output` — each figure saved as a PDF page, PNG and SVG by matplotlib, serially;
 * :mod:`.html` — ``report/index.html``;
 * :mod:`.build` — :func:`build_report`: the unchanged-report short cut (the store only), then

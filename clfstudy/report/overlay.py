@@ -4,8 +4,8 @@ One page per numeric axis (:func:`~.along.numeric_axes`, at most :data:`~.along.
 a row per model (S above F), a column per quantity, one line per value of the axis coloured
 by a colour map over the values (the colour bar names them).  The other axes are held at
 their nominal value (:func:`~.context.is_nominal`) when the study has it, else at their first
-value (:func:`overlay_cases`), so a page draws one case per value and reads only those cases'
-trajectories (:meth:`~.context.ReportContext.trajectories`).  A run that did not complete ends
+value (:func:`overlay_cases`), so a page draws one case per value (at most :data:`MAX_LINES`) and
+reads only those cases' trajectories (:meth:`~.context.ReportContext.trajectories`).  A run that did not complete ends
 in a cross.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ from .context import Axis, ReportContext, is_nominal
 from .format import (COMMAND_STYLE, MODEL_STYLES, PAGE_SIZE, fit_title, fixed_figure, fmt_num, hashable,
                      is_number)
 
-__all__ = ["OVERLAY_QUANTITIES", "OVERLAY_CMAP", "fixed_keys", "overlay_cases", "fig_overlay"]
+__all__ = ["OVERLAY_QUANTITIES", "OVERLAY_CMAP", "MAX_LINES", "fixed_keys", "overlay_cases", "fig_overlay"]
 
 _DEG = 180.0 / math.pi
 
@@ -37,6 +37,9 @@ OVERLAY_QUANTITIES = (("theta", "θ [deg]", "pitch attitude θ"), ("pitch", "pit
 OVERLAY_CMAP = "viridis"
 """Colour map over the values of the axis (low values dark)."""
 LIMIT_KEYS = {"dP": "limits.dP_max_deg", "dm": "limits.dm_max_deg"}
+MAX_LINES = 12
+"""Values of an axis drawn at most (evenly spread over its values, both ends included): a page
+reads and draws at most this many cases, however many values the axis has."""
 
 
 def fixed_keys(ctx: ReportContext, axis: Axis) -> dict[str, Any]:
@@ -102,6 +105,8 @@ def fig_overlay(ctx: ReportContext, index: int = 0) -> Figure | None:
     drawn = [(k, cid) for k, cid in overlay_cases(ctx, axis) if is_number(k)]
     if len(drawn) < 2:
         return None
+    if len(drawn) > MAX_LINES:
+        drawn = [drawn[i] for i in np.unique(np.linspace(0, len(drawn) - 1, MAX_LINES).round().astype(int))]
     ids = [cid for _, cid in drawn]
     ctx.preload(ids)
     values = np.array([float(k) for k, _ in drawn])
