@@ -2,7 +2,10 @@
 
 A ``case_<role>`` page (:func:`fig_case`) has twelve panels: the tracked and other states, the
 actuators with their limits shaded, the tracking errors and the Lyapunov function on log
-scales, two phase plots, and a block of the runs' statuses and the pair's metrics and verdict.
+scales, two phase plots, and a block of the runs' statuses and the pair's metrics and verdict;
+a fourth row shows the thrust P(t) of a scheduled thrust and the wind of a gust or turbulence,
+and every time panel marks the thrust steps, the gust window and the first limit onset
+(:mod:`.casemarks`).
 
 The Monte Carlo pages over turbulence seeds, ``seed_envelopes`` and ``seed_pass``, apply when
 the study varies ``atmosphere.turbulence.seed`` (a ``seeds`` axis or a grid of seeds). The
