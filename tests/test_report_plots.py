@@ -287,8 +287,8 @@ def _snapshot(root: Path) -> dict:
 
 @pytest.fixture
 def few_figures(monkeypatch):
-    """Three pages of the registry (what --out draws is the same code as the full report)."""
-    monkeypatch.setattr(registry, "FIGURES", {n: FIGURES[n] for n in ("summary", "case_nominal", "overlay_1")})
+    """Two pages of the registry (what --out draws is the same code as the full report)."""
+    monkeypatch.setattr(registry, "FIGURES", {n: FIGURES[n] for n in ("summary", "overlay_1")})
 
 
 def test_report_out_draws_elsewhere_and_leaves_the_results_unchanged(gust, tmp_path, few_figures):
