@@ -76,8 +76,8 @@ def test_quick_report_files_pages_and_names(quick):
     assert pdf == out / "report.pdf" and paths[-1] == out / "index.html"
     names = [p.stem for p in pngs]
     assert names == expected_names(quick, applicable={
-        "summary", "verdict_map", "adequacy_map", "outcome_map", "distributions", "topology",
-        "answer_along_1", "answer_along_2", "along_axis_1", "along_axis_2", "provenance"})
+        "summary", "verdict_map", "adequacy_map", "outcome_map", "overlay_1", "overlay_2",
+        "distributions", "topology", "answer_along_1", "answer_along_2", "along_axis_1", "along_axis_2", "provenance"})
     assert "case_nominal" in names
     assert pdf_pages(pdf) == len(pngs)
     for png in pngs:
@@ -141,7 +141,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
                   tmp_path / "single")
     assert store.load(single).pairs is None
     names = [p.stem for p in build_report(single, formats=("png",), strict=True)]
-    assert names == ["summary", "outcome_map", "case_nominal", "provenance"]
+    assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "provenance"]
 
 
 def test_along_axis_flags_checks_that_did_not_discriminate(quick):
@@ -170,7 +170,7 @@ def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):
     again = run_study(study, out, jobs=1, backend="serial")  # complete: a no-op
     assert again.n_skipped == len(study.cases) and not (out / "pairs.parquet").exists()
     names = [p.stem for p in build_report(out, formats=("png",), strict=True)]
-    assert names == ["summary", "outcome_map", "case_nominal", "provenance"]
+    assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "provenance"]
 
 
 # ---------------------------------------------------------------- the case roles
