@@ -249,10 +249,14 @@ def dop853_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new, f_new
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def dop853_prepare_dense(t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work):
+def dop853_prepare_dense(t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work, pin, pin_value):
     """The coefficients ``F`` (7, n) of the continuous extension of the step just taken.
 
     Three more right-hand-side evaluations (stages 13 to 15); ``K`` holds the step's stages.
+    ``pin``: the index of a state component held at ``pin_value`` over the step (the nozzle on
+    its position limit), or -1.  The extra stages use the step's last stages, whose held
+    component may move by a rounding error past a limit where the right-hand side jumps;
+    the pinned component keeps them on the held branch.
     """
     n = y.shape[0]
     for s in range(N_STAGES + 1, N_STAGES_EXTENDED):
@@ -261,6 +265,8 @@ def dop853_prepare_dense(t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, wor
             for j in range(s):
                 acc += A[s, j] * K[j, i]
             y_stage[i] = y[i] + h * acc
+        if pin >= 0:
+            y_stage[pin] = pin_value
         if wind is None:
             closed_loop_rhs(t + C[s] * h, y_stage, p, tmp, work)
         else:

@@ -10,7 +10,10 @@ of ``err / (atol + rtol max(|y|, |y_new|))``), DOP853 Hairer's combined 5th/3rd-
 
 The limits of the controller (nozzle rate and position, stabilizer, the clamp of phi) put kinks
 into the right-hand side; each switch is located on the dense output and the step taken again to
-end there (:func:`switch_mode`, :func:`locate_switch`), so that no step straddles one.
+end there (:func:`switch_mode`, :func:`locate_switch`), so that no step straddles one.  A DOP853
+step that fails its error test across a switch is cut at the switch predicted on the previous
+step's dense output continued past its end (:func:`switch_ahead`) instead of being shrunk by
+the error control until it passes.
 
 Thrust is piecewise constant: each constant segment is integrated on its own,
 starting and ending a step exactly on the step times, so a thrust step costs no
@@ -75,6 +78,10 @@ BISECTION_ITERATIONS = 60
 """Bisections of the dense output that locate an envelope crossing (and at most a limit switch)."""
 EVENT_TIME_TOL = 1e-12
 """Width [s] of the bracket that locates a limit switch (the step is retaken to its far end)."""
+AHEAD_SWITCH_TOL = 1e-7
+"""Width [s] of the bracket that predicts a switch inside a step that failed its error test,
+on the previous step's dense output continued past its end; the step is taken to the far end,
+and the switch is then located to :data:`EVENT_TIME_TOL` in that step if it is accepted."""
 MAX_SWITCH_LOCATES = 3
 """Locations of a switch within one step (a retaken step that still changes mode twice is kept)."""
 
@@ -261,7 +268,7 @@ def step_factor(err, rejected, exponent):
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def switch_mode(y, p, rec):
+def switch_mode(y, p, rec, hold):
     """Which branch of each limit the controller record ``rec`` at the state ``y`` is on.
 
     The right-hand side is smooth inside one mode and has a kink (or, for the nozzle's
@@ -269,12 +276,22 @@ def switch_mode(y, p, rec):
     (law (10) above +max, inside, below -max), the nozzle position limit (holding at
     +dP_max, free, holding at -dP_max), the stabilizer limit and the clamp of phi.
     Returns ``rate + 3 position + 9 stabilizer + 27 clamp`` (0 when no limit acts).
+
+    ``hold`` (:func:`position_hold`): the position limit the run holds the nozzle at (+1, -1)
+    or 0.  While it holds, dP stays exactly on the limit and only the sign of the commanded
+    rate ends the hold; a dense output's dP, which the stages past the end of the hold move
+    by rounding-level amounts, is not looked at.
     """
     rate_cmd, rate_max = rec[C_DP_RATE_CMD], p[DP_RATE_MAX]
     rate = 0 if -rate_max <= rate_cmd <= rate_max else (1 if rate_cmd > rate_max else 2)
     applied = min(max(rate_cmd, -rate_max), rate_max)
     dP_max = p[DP_MAX]
-    position = 1 if (y[5] >= dP_max and applied > 0.0) else (2 if (y[5] <= -dP_max and applied < 0.0) else 0)
+    if hold == 1:
+        position = 1 if applied > 0.0 else 0
+    elif hold == -1:
+        position = 2 if applied < 0.0 else 0
+    else:
+        position = 1 if (y[5] >= dP_max and applied > 0.0) else (2 if (y[5] <= -dP_max and applied < 0.0) else 0)
     dm_cmd, dm_max = rec[C_DM_CMD], p[DM_MAX]
     stab = 0 if -dm_max <= dm_cmd <= dm_max else (1 if dm_cmd > dm_max else 2)
     clamp = 1 if rec[C_INFEASIBLE] > 0.5 else 0
@@ -289,38 +306,50 @@ def position_hold(mode):
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work):
-    """Make the dense output of the step just taken ready; returns the evaluations it took."""
+def prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work, hold):
+    """Make the dense output of the step just taken ready; returns the evaluations it took.
+
+    ``hold`` (:func:`position_hold`) of the step's mode: dP is held on that limit.
+    """
     if method == DOP853:
-        dop853_prepare_dense(t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work)
+        dop853_prepare_dense(t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work, 5 if hold != 0 else -1,
+                             hold * p[DP_MAX])
         return 3
     return 0
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def dense_at(method, y, K, F, h, x, out):
-    """The dense output of the step ``(y, K or F, h)`` at the step fraction ``x``."""
+def dense_at(method, y, K, F, h, x, out, hold, dP_max):
+    """The dense output of the step ``(y, K or F, h)`` at the step fraction ``x``.
+
+    ``hold`` (:func:`position_hold`) of the step's mode: while the nozzle holds at a position
+    limit, dP is that limit (``hold * dP_max`` [rad]) exactly.  The continuous extension's dP
+    is not: DOP853's extra stages put dP a rounding error past the limit, where the rate is
+    the commanded one instead of 0 (the jump of the position limit).
+    """
     if method == DOP853:
         dop853_dense(y, F, x, out)
     else:
         _dense(y, K, h, x, out)
+    if hold != 0:
+        out[5] = hold * dP_max
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def emit_samples(method, y, K, F, t, h, t_stop, t_out, k, Y, tmp):
+def emit_samples(method, y, K, F, t, h, t_stop, t_out, k, Y, tmp, hold, dP_max):
     """Fill the output rows ``Y[k:]`` with ``t_out <= t_stop`` from the dense output of the step
     ``(t, y, K, h)`` alone (the samples before an envelope crossing).  Returns the next row to fill.
     """
     n_out = t_out.shape[0]
     while k < n_out and t_out[k] <= t_stop:
-        dense_at(method, y, K, F, h, (t_out[k] - t) / h, tmp)
+        dense_at(method, y, K, F, h, (t_out[k] - t) / h, tmp, hold, dP_max)
         Y[k, :] = tmp
         k += 1
     return k
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def locate_crossing(method, y, K, F, t, h, env, tmp):
+def locate_crossing(method, y, K, F, t, h, env, tmp, hold, dP_max):
     """The time [s] the dense output of the step ``(t, y, K, h)`` leaves the envelope.
 
     Bisection (``BISECTION_ITERATIONS``) on the step fraction for the last inside point;
@@ -331,7 +360,7 @@ def locate_crossing(method, y, K, F, t, h, env, tmp):
     if env != NON_FINITE:
         for _ in range(BISECTION_ITERATIONS):
             mid = 0.5 * (lo + hi)
-            dense_at(method, y, K, F, h, mid, tmp)
+            dense_at(method, y, K, F, h, mid, tmp, hold, dP_max)
             if envelope_code(tmp) == INSIDE:
                 lo = mid
             else:
@@ -340,30 +369,59 @@ def locate_crossing(method, y, K, F, t, h, env, tmp):
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def locate_switch(method, y, K, F, t, h, p, mode, mode_end, tmp, rec):
+def locate_switch(method, y, K, F, t, h, p, mode, mode_end, tmp, rec, time_tol):
     """The first step fraction at which the dense output of the step leaves ``mode``.
 
-    Bisection on the step fraction until the bracket is shorter than
-    :data:`EVENT_TIME_TOL`; returns ``(fraction, mode after the switch, evaluations)``,
-    the fraction on the far side of the switch.
+    Bisection on the step fraction until the bracket is shorter than ``time_tol`` [s];
+    returns ``(fraction, mode after the switch, evaluations)``, the fraction on the far
+    side of the switch.
     """
     lo, hi = 0.0, 1.0
     after = mode_end
     n_eval = 0
     for _ in range(BISECTION_ITERATIONS):
-        if (hi - lo) * h <= EVENT_TIME_TOL:
+        if (hi - lo) * h <= time_tol:
             break
         mid = 0.5 * (lo + hi)
-        dense_at(method, y, K, F, h, mid, tmp)
+        dense_at(method, y, K, F, h, mid, tmp, position_hold(mode), p[DP_MAX])
         control_law(t + mid * h, tmp, p, rec)
         n_eval += 1
-        m = switch_mode(tmp, p, rec)
+        m = switch_mode(tmp, p, rec, position_hold(mode))
         if m == mode:
             lo = mid
         else:
             hi = mid
             after = m
     return hi, after, n_eval
+
+
+@njit(inline="always", **KERNEL_OPTIONS)
+def switch_ahead(method, y, K, F, t, h, t_end, p, mode, tmp, rec):
+    """The time [s] of the first switch out of ``mode`` before ``t_end``, on the dense output of
+    the step ``(t, y, K or F, h)`` continued past its end (which is in ``mode``).
+
+    Bisection on the step fraction in ``[1, (t_end - t) / h]`` to a bracket of
+    :data:`AHEAD_SWITCH_TOL`; returns ``(time on the far side, evaluations)``, the time
+    ``inf`` when the continued output stays in ``mode``.
+    """
+    lo, hi = 1.0, (t_end - t) / h
+    dense_at(method, y, K, F, h, hi, tmp, position_hold(mode), p[DP_MAX])
+    control_law(t_end, tmp, p, rec)
+    n_eval = 1
+    if switch_mode(tmp, p, rec, position_hold(mode)) == mode:
+        return math.inf, n_eval
+    for _ in range(BISECTION_ITERATIONS):
+        if (hi - lo) * h <= AHEAD_SWITCH_TOL:
+            break
+        mid = 0.5 * (lo + hi)
+        dense_at(method, y, K, F, h, mid, tmp, position_hold(mode), p[DP_MAX])
+        control_law(t + mid * h, tmp, p, rec)
+        n_eval += 1
+        if switch_mode(tmp, p, rec, position_hold(mode)) == mode:
+            lo = mid
+        else:
+            hi = mid
+    return t + hi * h, n_eval
 
 
 @njit(**KERNEL_OPTIONS)
@@ -408,7 +466,9 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     -----
     A limit switch (:func:`switch_mode`) inside an accepted step is located on the step's
     dense output, and the step is taken again, ending just past the switch, so that no step
-    straddles a kink of the right-hand side.  A step that puts the nozzle onto its position
+    straddles a kink of the right-hand side; a DOP853 step whose error test fails with a switch
+    inside is first cut at the switch predicted by :func:`switch_ahead`.  A step that puts the
+    nozzle onto its position
     limit ends with ``dP`` set exactly to the limit (the located point, within
     :data:`EVENT_TIME_TOL`, is past it) and a fresh right-hand side there.
     """
@@ -428,6 +488,9 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     work = np.empty(N_CONTROL)
     rec = np.empty(N_CONTROL)
     tmp = np.empty(n)
+    y_old = np.empty(n)
+    h_old = 0.0
+    prev_dense = False
     scale = np.empty(n)
     err_vec = np.empty(n)
     n_rhs = 0
@@ -457,7 +520,8 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
         else:
             closed_loop_rhs_wind(t, y, p, wind, f, work)
         n_rhs += 1
-        mode = switch_mode(y, p, work)
+        mode = switch_mode(y, p, work, 0)
+        prev_dense = False
         if first_step > 0.0:
             h = first_step
         else:
@@ -490,6 +554,24 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 dense_ready = False
                 factor = step_factor(err, rejected, exponent)
                 if err >= 1.0:
+                    # A step across a limit switch fails its error test at the kink, again and again
+                    # as it shrinks towards it: locate the switch on this step's dense output at once
+                    # and take the step to it instead (the retaken step is error-tested as any).
+                    # This step's own dense output is spoilt by the kink; the previous step's, on the
+                    # smooth side, is continued past its end (the first switch is ahead).
+                    if (prev_dense and locates < MAX_SWITCH_LOCATES
+                            and switch_mode(y_new, p, work, position_hold(mode)) != mode):
+                        t_switch, n_eval = switch_ahead(method, y_old, K, F, t - h_old, h_old, t + h, p,
+                                                        mode, tmp, rec)
+                        n_rhs += n_eval
+                        locates += 1
+                        if t_switch < t + h and t_switch - t >= min_step:
+                            h = t_switch - t
+                            last = False
+                            rejected = True
+                            switching = False
+                            n_rej += 1
+                            continue
                     h *= factor
                     last = False
                     if t + h >= t_seg_end:
@@ -503,12 +585,14 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 if env != INSIDE:
                     break
                 # work holds the controller record at (t_new, y_new): the step's last evaluation
-                mode_end = switch_mode(y_new, p, work)
+                mode_end = switch_mode(y_new, p, work, position_hold(mode))
                 if mode_end == mode or (switching and mode_end == mode_after) or locates >= MAX_SWITCH_LOCATES:
                     break
-                n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work)
+                n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work,
+                                       position_hold(mode))
                 dense_ready = True
-                x_switch, after, n_eval = locate_switch(method, y, K, F, t, h, p, mode, mode_end, tmp, rec)
+                x_switch, after, n_eval = locate_switch(method, y, K, F, t, h, p, mode, mode_end, tmp, rec,
+                                                        EVENT_TIME_TOL)
                 n_rhs += n_eval
                 locates += 1
                 if x_switch >= 1.0 or x_switch * h < min_step:
@@ -524,9 +608,10 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
             if env != INSIDE:
                 # Keep the samples before the crossing (all from the dense output).
                 if not dense_ready:
-                    n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work)
-                t_cross = locate_crossing(method, y, K, F, t, h, env, tmp)
-                k = emit_samples(method, y, K, F, t, h, t_cross, t_out, k, Y, tmp)
+                    n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work,
+                                       position_hold(mode))
+                t_cross = locate_crossing(method, y, K, F, t, h, env, tmp, position_hold(mode), p[DP_MAX])
+                k = emit_samples(method, y, K, F, t, h, t_cross, t_out, k, Y, tmp, position_hold(mode), p[DP_MAX])
                 return Integration(DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
 
             # The samples of an accepted step, written out here rather than by emit_samples:
@@ -537,16 +622,24 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 else:
                     if not dense_ready:
                         n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp,
-                                               work)
+                                               work, position_hold(mode))
                         dense_ready = True
-                    dense_at(method, y, K, F, h, (t_out[k] - t) / h, tmp)
+                    dense_at(method, y, K, F, h, (t_out[k] - t) / h, tmp, position_hold(mode), p[DP_MAX])
                     Y[k, :] = tmp
                 k += 1
+            new_mode = mode_after if switching and mode_end == mode else mode_end
+            at_switch = new_mode != mode
+            # keep this step's dense output, to look past its end for a switch if the next step fails
+            # (DP5's quartic continued past the step predicts a switch too poorly to cut a step there)
+            prev_dense = dense_ready and method == DOP853 and not at_switch
+            if prev_dense:
+                h_old = h
+                for i in range(n):
+                    y_old[i] = y[i]
             t = t_new
             for i in range(n):
                 y[i] = y_new[i]
                 f[i] = f_new[i]
-            new_mode = mode_after if switching and mode_end == mode else mode_end
             hold = position_hold(new_mode)
             if hold != 0 and position_hold(mode) == 0:
                 # onto the nozzle's position limit: the rate jumps to 0 there; start on it exactly
@@ -556,7 +649,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 else:
                     closed_loop_rhs_wind(t, y, p, wind, f, work)
                 n_rhs += 1
-                new_mode = switch_mode(y, p, work)
+                new_mode = switch_mode(y, p, work, 0)
             mode = new_mode
             h *= factor
     return Integration(OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
