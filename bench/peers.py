@@ -30,6 +30,7 @@ import numpy as np
 from numba import carray, cfunc, njit, types
 
 import clfstudy
+from clfstudy.aircraft import resolve
 from clfstudy.control import N_CONTROL
 from clfstudy.model import N_PARAMS
 
@@ -49,6 +50,16 @@ def rhs_cfunc(t, u, du, data):
     dy = carray(du, (N,))
     d = carray(data, (N_PARAMS + N_CONTROL,))
     RHS(t, y, d[:N_PARAMS], dy, d[N_PARAMS:])
+
+
+@cfunc(_rhs_sig, cache=True)
+def counting_cfunc(t, u, du, data):
+    """:func:`rhs_cfunc` that also counts its calls in ``data[-1]`` (data = (p, work, count))."""
+    y = carray(u, (N,))
+    dy = carray(du, (N,))
+    d = carray(data, (N_PARAMS + N_CONTROL + 1,))
+    d[N_PARAMS + N_CONTROL] += 1.0
+    RHS(t, y, d[:N_PARAMS], dy, d[N_PARAMS:N_PARAMS + N_CONTROL])
 
 
 @njit(cache=True)
@@ -86,17 +97,28 @@ def theta_error_deg(theta, ref):
     return float(np.degrees(np.abs(np.asarray(theta) - ref).max()))
 
 
+NOMINAL = resolve({})
+"""The nominal case, resolved once: a :class:`clfstudy.aircraft.CaseParams` is taken as it is, as the
+peers take the arguments :func:`clfstudy.rhs_arguments` built once (validating a case tree costs
+about 0.25 ms a call, measured by :func:`python_overhead`)."""
+
+
 def solvers(model, rtol):
-    """name -> callable returning the theta samples of one run at this tolerance."""
+    """name -> callable returning ``(theta samples, evaluations or None)`` of one run at this tolerance,
+    and name -> the same run counting its evaluations, where the timed one cannot count them."""
     atol = rtol / 100.0
+    counts = {}
     y0, p, work, t_out = clfstudy.rhs_arguments(None, model)
     data = np.concatenate([p, work])
+    case = NOMINAL
+    def engine(**options):
+        run = clfstudy.simulate(case, model, rtol=rtol, atol=atol, **options)
+        return run["theta"], run.n_rhs
+
     out = {
-        "engine dop853 states": lambda: clfstudy.simulate(None, model, rtol=rtol, atol=atol, method="dop853",
-                                                          outputs="states")["theta"],
-        "engine dp5 states": lambda: clfstudy.simulate(None, model, rtol=rtol, atol=atol, method="dp5",
-                                                       outputs="states")["theta"],
-        "engine default simulate()": lambda: clfstudy.simulate(None, model, rtol=rtol, atol=atol)["theta"],
+        "engine dop853 states": lambda: engine(method="dop853", outputs="states"),
+        "engine dp5 states": lambda: engine(method="dp5", outputs="states"),
+        "engine default simulate()": lambda: engine(),
     }
     try:
         import numbalsoda
@@ -104,10 +126,20 @@ def solvers(model, rtol):
         numbalsoda = None
     if numbalsoda is not None:
         address = rhs_cfunc.address
-        out["numbalsoda dop853"] = lambda: numbalsoda.dop853(address, y0, t_out, data=data, rtol=rtol,
-                                                             atol=atol)[0][:, 1]
-        out["numbalsoda lsoda"] = lambda: numbalsoda.lsoda(address, y0, t_out, data=data, rtol=rtol,
-                                                           atol=atol)[0][:, 1]
+        counted = np.concatenate([data, [0.0]])
+
+        def peer(solve):
+            counted[-1] = 0.0  # the counting cfunc's tally, read after the run (not timed: see below)
+            theta = solve(counting_cfunc.address, y0, t_out, data=counted, rtol=rtol, atol=atol)[0][:, 1]
+            return theta, int(counted[-1])
+
+        # timed on the plain cfunc; the error and the evaluations from the counting one (same bits)
+        out["numbalsoda dop853"] = lambda: (numbalsoda.dop853(address, y0, t_out, data=data, rtol=rtol,
+                                                              atol=atol)[0][:, 1], None)
+        out["numbalsoda lsoda"] = lambda: (numbalsoda.lsoda(address, y0, t_out, data=data, rtol=rtol,
+                                                            atol=atol)[0][:, 1], None)
+        counts["numbalsoda dop853"] = lambda: peer(numbalsoda.dop853)
+        counts["numbalsoda lsoda"] = lambda: peer(numbalsoda.lsoda)
     from scipy.integrate import solve_ivp
     dy = np.empty(N)
 
@@ -115,12 +147,14 @@ def solvers(model, rtol):
         RHS(t, y, p, dy, work)
         return dy.copy()
 
+    def scipy(method):
+        sol = solve_ivp(fun, (0.0, t_out[-1]), y0, method=method, t_eval=t_out, rtol=rtol, atol=atol)
+        return sol.y[1], sol.nfev
+
     if rtol >= 1e-10:  # the Python-level right-hand side makes the tighter ones take seconds
-        out["scipy RK45"] = lambda: solve_ivp(fun, (0.0, t_out[-1]), y0, method="RK45", t_eval=t_out,
-                                              rtol=rtol, atol=atol).y[1]
-    out["scipy DOP853"] = lambda: solve_ivp(fun, (0.0, t_out[-1]), y0, method="DOP853", t_eval=t_out,
-                                            rtol=rtol, atol=atol).y[1]
-    return out
+        out["scipy RK45"] = lambda: scipy("RK45")
+    out["scipy DOP853"] = lambda: scipy("DOP853")
+    return out, counts
 
 
 def work_precision(rounds):
@@ -131,18 +165,19 @@ def work_precision(rounds):
         print(f"{model}: reference DOP853 rtol 1e-13 against dp5 rtol 1e-12: "
               f"{theta_error_deg(other['theta'], ref['theta']):.1e} deg")
         for rtol in RTOLS:
-            runs = solvers(model, rtol)
+            runs, counting = solvers(model, rtol)
             best = {name: math.inf for name in runs}
-            err = {}
-            for name, run in runs.items():  # warm-up (compile) and the error
-                err[name] = theta_error_deg(run(), ref["theta"])
+            err, evals = {}, {}
+            for name, run in runs.items():  # warm-up (compile), the error and the evaluations
+                theta, evals[name] = counting[name]() if name in counting else run()
+                err[name] = theta_error_deg(theta, ref["theta"])
             for _ in range(rounds):
                 for name, run in runs.items():
                     start = time.perf_counter()
                     run()
                     best[name] = min(best[name], time.perf_counter() - start)
             for name in runs:
-                rows.append((model, rtol, name, best[name] * 1e3, err[name]))
+                rows.append((model, rtol, name, best[name] * 1e3, err[name], evals[name]))
     return rows
 
 
@@ -167,6 +202,39 @@ def rhs_cost(rounds, repeats=5):
     return best_a * 1e9, best_r * 1e9
 
 
+def python_overhead(rounds=300):
+    """Microseconds of Python around one call, on a run of one output step (t_end = dt_out = 1 ms):
+    ``simulate`` on a resolved case (both output forms), the compiled integration alone on the
+    same run, and the validation of a case tree (``simulate(None)`` does it on every call)."""
+    from clfstudy import engine
+    from clfstudy.model import N_STATE, param_vector
+    from clfstudy.study import check_case
+
+    short = resolve({"simulation": {"t_end": 1e-3, "dt_out": 1e-3}})
+    p = param_vector(short, "full")
+    seg_t, seg_P = engine.segment_arrays(short)
+    y0 = clfstudy.rhs_arguments(short, "full").y0
+    t_out = engine.output_times(short.t_end, short.dt_out)
+    Y = np.empty((len(t_out), N_STATE))
+    calls = {
+        "empty Python call": lambda: None,
+        "compiled integration alone": lambda: engine.integrate(p, seg_t, seg_P, y0, t_out, 1e-8, 1e-10, 1.0,
+                                                               1000, 0.0, Y, None, engine.DOP853),
+        "simulate(case, outputs='states')": lambda: clfstudy.simulate(short, "full", outputs="states"),
+        "simulate(case)": lambda: clfstudy.simulate(short, "full"),
+        "validating a case tree": lambda: check_case(None),
+    }
+    best = {name: math.inf for name in calls}
+    for call in calls.values():
+        call()
+    for _ in range(rounds):
+        for name, call in calls.items():
+            start = time.perf_counter()
+            call()
+            best[name] = min(best[name], time.perf_counter() - start)
+    return {name: value * 1e6 for name, value in best.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=9, help="interleaved rounds (min taken)")
@@ -177,10 +245,18 @@ def main() -> None:
     print(f"pinned to core {cpu}; {args.rounds} interleaved rounds, min taken")
     rows = work_precision(args.rounds)
     print()
-    print("| model | rtol | integrator | ms per run | max theta error [deg] |")
-    print("|---|---|---|---|---|")
-    for model, rtol, name, ms, err in rows:
-        print(f"| {model} | {rtol:.0e} | {name} | {ms:.3f} | {err:.1e} |")
+    print("| model | rtol | integrator | ms per run | max theta error [deg] | evaluations |")
+    print("|---|---|---|---|---|---|")
+    for model, rtol, name, ms, err, n in rows:
+        print(f"| {model} | {rtol:.0e} | {name} | {ms:.3f} | {err:.1e} | {n} |")
+    us = python_overhead()
+    print()
+    print("Python around one call (one output step), min of 300 interleaved rounds: "
+          + ", ".join(f"{name} {value:.1f} us" for name, value in us.items()))
+    kernel = us["compiled integration alone"]
+    states, full = us["simulate(case, outputs='states')"], us["simulate(case)"]
+    print(f"simulate minus the compiled integration: states {states - kernel:.1f} us, "
+          f"all columns {full - kernel:.1f} us")
     engine_ns, raw_ns = rhs_cost(args.rounds)
     print()
     print(f"right-hand side per evaluation: {engine_ns:.0f} ns as the engine calls it, {raw_ns:.0f} ns through "
