@@ -39,34 +39,12 @@ from .dop853 import INTERPOLATOR_POWER as DOP853_POWER
 from .dop853 import N_STAGES as DOP853_STAGES
 from .dop853 import N_STAGES_EXTENDED as DOP853_STAGES_EXTENDED
 from .dop853 import dop853_dense, dop853_prepare_dense, dop853_step
+from .dp5 import ERROR_EXPONENT, dp5_dense, dp5_step, rms_scaled
 from .model import DM_MAX, DP_MAX, DP_RATE_MAX, MODEL_CY_DM, N_STATE, param_vector, set_thrust
 from .columns import N_COLUMNS, STATE_COLUMNS, columns_of, fill_columns, fill_states
 from .trajectory import OUTPUTS, RunResult, SolverOptions
 from .wind import turbulence_settings, wind_table
 
-# Dormand-Prince 5(4) tableau (the dp5 method).
-DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
-DP_A = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0],
-    [1 / 5, 0.0, 0.0, 0.0, 0.0],
-    [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
-    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
-    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
-    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
-])
-DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
-DP_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
-DP_P = np.array([
-    [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
-    [0.0, 0.0, 0.0, 0.0],
-    [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
-    [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
-    [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
-    [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
-    [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
-])
-ERROR_EXPONENT = -1.0 / 5.0
-"""DP5's step-size exponent, -1 / (error estimator order + 1)."""
 SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
@@ -132,38 +110,14 @@ def envelope_code(y):
 
 
 @njit(**KERNEL_OPTIONS)
-def _rms_scaled(x, scale):
-    s = 0.0
-    for i in range(x.shape[0]):
-        r = x[i] / scale[i]
-        s += r * r
-    return math.sqrt(s / x.shape[0])
-
-
-@njit(**KERNEL_OPTIONS)
-def _dense(y_old, K, h, x, out):
-    # y(t_old + x h) = y_old + h * K^T P [x, x^2, x^3, x^4]
-    x2 = x * x
-    x3 = x2 * x
-    x4 = x3 * x
-    for i in range(y_old.shape[0]):
-        acc = 0.0
-        for s in range(7):
-            ks = K[s, i]
-            if ks != 0.0:
-                acc += ks * (DP_P[s, 0] * x + DP_P[s, 1] * x2 + DP_P[s, 2] * x3 + DP_P[s, 3] * x4)
-        out[i] = y_old[i] + h * acc
-
-
-@njit(**KERNEL_OPTIONS)
 def _initial_step(t, y, f, p, wind, rtol, atol, work, tmp_y, tmp_f):
     # Hairer, Norsett & Wanner, II.4 (as scipy's select_initial_step).
     n = y.shape[0]
     scale = np.empty(n)
     for i in range(n):
         scale[i] = atol + abs(y[i]) * rtol
-    d0 = _rms_scaled(y, scale)
-    d1 = _rms_scaled(f, scale)
+    d0 = rms_scaled(y, scale)
+    d1 = rms_scaled(f, scale)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     for i in range(n):
         tmp_y[i] = y[i] + h0 * f[i]
@@ -173,7 +127,7 @@ def _initial_step(t, y, f, p, wind, rtol, atol, work, tmp_y, tmp_f):
         closed_loop_rhs_wind(t + h0, tmp_y, p, wind, tmp_f, work)
     for i in range(n):
         tmp_y[i] = tmp_f[i] - f[i]
-    d2 = _rms_scaled(tmp_y, scale) / h0
+    d2 = rms_scaled(tmp_y, scale) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
@@ -200,50 +154,6 @@ class Integration(NamedTuple):
     """The envelope code of the state that ended a ``DIVERGED`` run (``INSIDE`` otherwise)."""
     h_last: float
     """The last step size [s] (the collapsed one for ``STEP_COLLAPSE``)."""
-
-
-@njit(inline="always", **KERNEL_OPTIONS)
-def attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new, f_new, tmp, work,
-                 err_vec, scale):
-    """One Dormand-Prince 5(4) step of size ``h`` from ``(t, y)`` with ``f = rhs(t, y)``.
-
-    Fills the stages ``K`` (row 6 is ``f_new = rhs(t_new, y_new)``, first same as last),
-    the 5th-order solution ``y_new`` and returns the scaled RMS error estimate (accept
-    when < 1).  Six right-hand-side evaluations; ``t_new`` [s] is the end of the step
-    (passed in so that the last step of a segment ends exactly on its end time).
-    """
-    n = y.shape[0]
-    for i in range(n):
-        K[0, i] = f[i]
-    for s in range(1, 6):
-        for i in range(n):
-            acc = 0.0
-            for j in range(s):
-                acc += DP_A[s, j] * K[j, i]
-            y_stage[i] = y[i] + h * acc
-        if wind is None:
-            closed_loop_rhs(t + DP_C[s] * h, y_stage, p, tmp, work)
-        else:
-            closed_loop_rhs_wind(t + DP_C[s] * h, y_stage, p, wind, tmp, work)
-        for i in range(n):
-            K[s, i] = tmp[i]
-    for i in range(n):
-        acc = 0.0
-        for j in range(6):
-            acc += DP_B[j] * K[j, i]
-        y_new[i] = y[i] + h * acc
-    if wind is None:
-        closed_loop_rhs(t_new, y_new, p, f_new, work)
-    else:
-        closed_loop_rhs_wind(t_new, y_new, p, wind, f_new, work)
-    for i in range(n):
-        K[6, i] = f_new[i]
-        acc = 0.0
-        for j in range(7):
-            acc += DP_E[j] * K[j, i]
-        err_vec[i] = h * acc
-        scale[i] = atol + max(abs(y[i]), abs(y_new[i])) * rtol
-    return _rms_scaled(err_vec, scale)
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
@@ -330,7 +240,7 @@ def dense_at(method, y, K, F, h, x, out, hold, dP_max):
     if method == DOP853:
         dop853_dense(y, F, x, out)
     else:
-        _dense(y, K, h, x, out)
+        dp5_dense(y, K, h, x, out)
     if hold != 0:
         out[5] = hold * dP_max
 
@@ -548,8 +458,8 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                     err = dop853_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
                                       f_new, tmp, work, scale)
                 else:
-                    err = attempt_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
-                                       f_new, tmp, work, err_vec, scale)
+                    err = dp5_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
+                                   f_new, tmp, work, err_vec, scale)
                 n_rhs += stage_evals
                 dense_ready = False
                 factor = step_factor(err, rejected, exponent)

@@ -31,7 +31,7 @@ __all__ = ["__version__", "KERNEL_MODULES", "METRIC_MODULES", "CODE_GROUPS", "mo
 
 KERNEL_MODULES = ("leaves.py", "aircraft.py", "model.py", "control.py", "engine.py", "wind.py",
                   "canonical.py", "trajectory.py", "_numba_cache.py",
-                  "dop853.py", "columns.py")
+                  "dop853.py", "dp5.py", "columns.py")
 """Modules (relative to the package) whose source defines what a run computes."""
 METRIC_MODULES = ("pipeline.py", "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
                   "adequacy/topology.py", "adequacy/outcome.py", "zerodyn.py", "runsummary.py")

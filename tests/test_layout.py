@@ -10,7 +10,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours
     ("_numba_cache", "aircraft"),
-    ("wind",), ("model",), ("control",), ("dop853", "columns"), ("engine",),  # physics
+    ("wind",), ("model",), ("control",), ("dop853", "dp5", "columns"), ("engine",),  # physics
     ("rhs", "canonical", "reference", "zerodyn"),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
