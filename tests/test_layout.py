@@ -11,7 +11,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("shortrepr",),                                   # the reprs' length rule
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
     ("_numba_cache", "aircraft"),
-    ("wind",), ("model",), ("control",), ("dop853", "columns"), ("engine",),  # physics
+    ("wind",), ("model",), ("control",), ("dop853", "dp5", "columns"), ("engine",),  # physics
     ("rhs", "canonical", "reference", "zerodyn"),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
