@@ -130,6 +130,16 @@ def write_study(directory, name: str = "quick", **kwargs):
     return path
 
 
+def copy_results(results_dir, directory):
+    """A copy of the results directory ``results_dir`` as ``directory/<its name>`` (files and
+    their times as they are), for a test that writes into it; return the copy's path."""
+    import shutil
+    from pathlib import Path
+
+    src = Path(results_dir)
+    return Path(shutil.copytree(src, Path(directory) / src.name))
+
+
 WALL_COLUMNS = ("wall_s",)
 """Columns that measure time and so differ between any two runs."""
 

@@ -1,7 +1,14 @@
-"""The test session's shared set-up: the compiled kernels, loaded (or compiled) once, first."""
+"""The test session's shared set-up: the compiled kernels, loaded (or compiled) once, first,
+and the results of studies that several test files read, run once per session."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
+
+QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
+QUICK_5S = {"t_end": 5.0, "dt_out": 0.05}
+"""The horizon and output step [s] of :func:`quick_5s`."""
 
 _WARM_UP_S: list[float] = []
 
@@ -22,6 +29,27 @@ def compiled_kernels() -> float:
     seconds = warm_up()
     _WARM_UP_S.append(seconds)
     return seconds
+
+
+@pytest.fixture(scope="session")
+def quick_5s(tmp_path_factory, compiled_kernels) -> Path:
+    """studies/quick.yaml on a 5 s horizon (4 cases, both models, all completed), run once per
+    session (serial, the real pipeline) for the test files that read it.  Nothing may write
+    into it: a test that adds to a results directory (a report) works on a copy
+    (:func:`_cases.copy_results`).
+
+    Returns
+    -------
+    Path
+        The results directory.
+    """
+    from clfstudy.runner import run_study
+    from clfstudy.study import load_study
+
+    study = load_study(QUICK, overrides={"simulation": QUICK_5S})
+    out = tmp_path_factory.mktemp("quick-5s") / "quick"
+    run_study(study, out, jobs=1, backend="serial")
+    return out
 
 
 def pytest_terminal_summary(terminalreporter) -> None:

@@ -10,6 +10,7 @@ import pandas as pd
 import pypdf
 import pytest
 
+import _cases
 from clfstudy import report, store
 from clfstudy.report import FIGURES, ROLES, build_report, find_axes, select_cases
 from clfstudy.report.context import nominal_case
@@ -48,10 +49,10 @@ def expected_names(results_dir: Path, *, applicable: set[str]) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    """studies/quick.yaml on a 5 s horizon: 4 cases, both models, all completed."""
-    study = load_study(QUICK, overrides={"simulation": SHORT})
-    return _run(study, tmp_path_factory.mktemp("report") / "quick")
+def quick(quick_5s, tmp_path_factory):
+    """studies/quick.yaml on a 5 s horizon: 4 cases, both models, all completed (a copy of the
+    session's run: the tests draw into it)."""
+    return _cases.copy_results(quick_5s, tmp_path_factory.mktemp("report"))
 
 
 @pytest.fixture(scope="module")

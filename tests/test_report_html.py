@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+import _cases
 from clfstudy import report, store
 from clfstudy.report import FIGURES, build_report, registry
 from clfstudy.runner import run_study
@@ -22,10 +23,9 @@ REQUIRE_ENV = "CLFSTUDY_REQUIRE_CHROMIUM"
 
 
 @pytest.fixture(scope="module")
-def drawn(tmp_path_factory):
-    study = load_study(QUICK, overrides={"simulation": {"t_end": 5.0, "dt_out": 0.05}})
-    out = tmp_path_factory.mktemp("html") / "quick"
-    run_study(study, out, jobs=1, backend="serial")
+def drawn(quick_5s, tmp_path_factory):
+    """studies/quick.yaml on a 5 s horizon (a copy of the session's run) and its report."""
+    out = _cases.copy_results(quick_5s, tmp_path_factory.mktemp("html"))
     return out, build_report(out, strict=True)
 
 

@@ -16,6 +16,7 @@ import pandas as pd
 import pypdf
 import pytest
 
+import _cases
 from clfstudy import store
 from clfstudy.cli import main
 from clfstudy.report import FIGURES, build_report, make_context
@@ -29,11 +30,10 @@ PT_PER_IN = 72.0
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    """studies/quick.yaml on a 5 s horizon (4 cases), and its report in every format."""
-    study = load_study(QUICK, overrides={"simulation": {"t_end": 5.0, "dt_out": 0.05}})
-    out = tmp_path_factory.mktemp("output") / "quick"
-    run_study(study, out, jobs=1, backend="serial")
+def quick(quick_5s, tmp_path_factory):
+    """studies/quick.yaml on a 5 s horizon (4 cases; a copy of the session's run), and its
+    report in every format."""
+    out = _cases.copy_results(quick_5s, tmp_path_factory.mktemp("output"))
     paths = build_report(out, formats=("pdf", "png", "svg", "html"), strict=True)
     return out, paths
 
