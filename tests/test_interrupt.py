@@ -1,23 +1,42 @@
-"""Ctrl-C at random moments of ``python -m clfstudy run``: exit 130 with the resume line, a
-truthful manifest, nothing alarming on stderr, no process left behind, and the resumed tables
-equal to those of the uninterrupted run.
+"""Ctrl-C (SIGINT) or SIGTERM in every phase of ``python -m clfstudy run``: exit 130 with the
+resume line, a truthful manifest, nothing alarming on stderr, no process left behind, and the
+resumed tables equal to those of an uninterrupted run.
 
-The moments are drawn (seeded) over the whole length of an uninterrupted run of the same
-study on this machine: start-up, kernel loading, the first batches, writing, consolidation
-and the report, each counted from the moment the process catches SIGTERM (``python -m clfstudy``
-does from its first line; a signal within the interpreter's own start, before that, ends the
-process as Python does).
-``CLFSTUDY_INTERRUPT_TRIES`` (default 10) and ``CLFSTUDY_INTERRUPT_SEED``
-set how many and which; e.g. ``CLFSTUDY_INTERRUPT_TRIES=60 pytest tests/test_interrupt.py``.
+The moments are chosen by what the run announces, watched in its own output as it comes: the
+process catching SIGTERM (``python -m clfstudy`` does from its first line; a signal within the
+interpreter's own start, before that, ends the process as Python does), each progress line (a
+batch committed), the summary on stdout (the tables consolidated and compacted, the manifest
+``complete``), the report's ``report:`` lines (the report written).  A first watched run, sent
+SIGINT at its first ``report:`` line, gives the times between these announcements; every other
+trial waits for one announcement in its own run, then for a fraction of that gap to the next:
+
+====================  ========  =============================================================
+after                 fraction  the phase hit
+====================  ========  =============================================================
+start                 0         imports, reading the study, before the run takes its directory
+start                 0.5       the pool's start-up, the workers' kernel loading, first cases
+first batch           0         a batch committed, the next ones being computed and written
+last batch            0         every batch committed: the consolidation starting
+last batch            0.5       consolidation, the complete manifest, compaction of the parts
+summary               0         the report starting (the results complete)
+summary               0.5       drawing the report's pages
+report                0         the report recorded, the program ending (the first run)
+====================  ========  =============================================================
+
+``CLFSTUDY_INTERRUPT_TRIES`` (default 0) adds that many moments drawn (seeded by
+``CLFSTUDY_INTERRUPT_SEED``) over the whole length of the first run, e.g.
+``CLFSTUDY_INTERRUPT_TRIES=60 pytest tests/test_interrupt.py`` for the long randomized sweep.
 """
 from __future__ import annotations
 
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -31,53 +50,115 @@ import _cases  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
-TRIES = int(os.environ.get("CLFSTUDY_INTERRUPT_TRIES", "10"))
+TRIES = int(os.environ.get("CLFSTUDY_INTERRUPT_TRIES", "0"))
 SEED = int(os.environ.get("CLFSTUDY_INTERRUPT_SEED", "17"))
 OVERSHOOT = 1.1
-"""Moments are drawn up to this multiple of the uninterrupted run's length (a few land after
+"""Random moments are drawn up to this multiple of the first run's length (a few land after
 its end: a finished run must stay finished)."""
 ALARMS = ("Traceback", "Fatal Python error", "Segmentation fault", "core dumped", "Error:")
 GROUP_GONE_S = 15.0
 """Seconds within which every process of the interrupted run (workers, fork server) is gone."""
+ANNOUNCE_TIMEOUT_S = 600.0
+"""Longest wait for one announcement of a run [s] (a loaded machine)."""
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)])}
+
+ANNOUNCEMENTS = ("start", "first batch", "last batch", "summary", "report")
+"""What a run announces, in order (see :meth:`Watched.announced`)."""
+PROGRESS = re.compile(r"^\S+: (\d+)/(\d+) cases ")
+"""A progress line on stderr (a line per batch: the study has fewer cases than ten)."""
 
 
 def _command(study: Path, out: Path) -> list[str]:
     return [sys.executable, "-m", "clfstudy", "run", str(study), "--out", str(out), "--jobs", "2"]
 
 
-@pytest.fixture(scope="module")
-def study_file(tmp_path_factory) -> Path:
-    return _cases.write_study(tmp_path_factory.mktemp("interrupt"), "ctrlc",
-                              masses=(9200, 9300, 9400), thrusts=(45000, 45200))
+class Watched:
+    """``python -m clfstudy run`` in a process group of its own, its stdout and stderr read line
+    by line as they come; each announcement timed [s] from the process's start."""
 
+    def __init__(self, command: list[str]):
+        self.t0 = time.monotonic()
+        self.proc = subprocess.Popen(command, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, start_new_session=True)
+        self.times: dict[str, float] = {}
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self.changed = threading.Condition()
+        self.readers = [threading.Thread(target=self._read, args=(stream, lines), daemon=True)
+                        for stream, lines in ((self.proc.stdout, self.out), (self.proc.stderr, self.err))]
+        for reader in self.readers:
+            reader.start()
 
-@pytest.fixture(scope="module")
-def reference(study_file, tmp_path_factory) -> tuple[Path, float]:
-    """The uninterrupted run (with its report) and how long it took [s]."""
-    out = tmp_path_factory.mktemp("reference") / "ctrlc"
-    start = time.monotonic()
-    done = subprocess.run(_command(study_file, out), env=ENV, capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode == 0, done.stderr
-    return out, time.monotonic() - start
+    def _read(self, stream, lines: list[str]) -> None:
+        for line in stream:
+            with self.changed:
+                lines.append(line)
+                for name in self.announced(line):
+                    self.times.setdefault(name, time.monotonic() - self.t0)
+                self.changed.notify_all()
+        with self.changed:
+            self.changed.notify_all()
 
+    @staticmethod
+    def announced(line: str) -> list[str]:
+        """The announcements a line of output makes."""
+        progress = PROGRESS.match(line)
+        if progress:
+            done, total = int(progress.group(1)), int(progress.group(2))
+            return ["first batch"] + ["last batch"] * (done == total)
+        if line.startswith("study '") and " done: " in line:
+            return ["summary"]
+        return ["report"] if line.startswith("  report: ") else []
 
-def _wait_for_clfstudy_code(pid: int, timeout: float = 30.0) -> float:
-    """Wait until the process catches SIGTERM (``python -m clfstudy`` does from its first line;
-    the interpreter alone does not), read from ``/proc/<pid>/status``; seconds waited."""
-    start = time.monotonic()
-    status = Path(f"/proc/{pid}/status")
-    while time.monotonic() - start < timeout and status.exists():
+    def wait_for_start(self, timeout: float = 30.0) -> None:
+        """Wait until the process catches SIGTERM (``python -m clfstudy`` does from its first
+        line; the interpreter alone does not), read from ``/proc/<pid>/status``."""
+        status = Path(f"/proc/{self.proc.pid}/status")
+        while time.monotonic() - self.t0 < timeout and status.exists():
+            try:
+                caught = next((int(line.split()[1], 16) for line in status.read_text().splitlines()
+                               if line.startswith("SigCgt:")), 0)
+            except (OSError, StopIteration, ValueError):
+                break
+            if caught & (1 << (signal.SIGTERM - 1)):
+                break
+            time.sleep(0.002)
+        self.times.setdefault("start", time.monotonic() - self.t0)
+
+    def wait_for(self, name: str) -> bool:
+        """Wait until the run announces ``name`` (True) or its output ends (False)."""
+        if name == "start":
+            self.wait_for_start()
+            return True
+        deadline = time.monotonic() + ANNOUNCE_TIMEOUT_S
+        with self.changed:
+            while name not in self.times and any(r.is_alive() for r in self.readers):
+                assert time.monotonic() < deadline, f"no {name!r} in {ANNOUNCE_TIMEOUT_S} s"
+                self.changed.wait(0.05)
+            return name in self.times
+
+    def signal(self, signum: int) -> bool:
+        """Send ``signum`` to every process of the group, as a terminal does; False when the
+        run had ended already."""
+        if self.proc.poll() is not None:
+            return False
         try:
-            caught = next((int(line.split()[1], 16) for line in status.read_text().splitlines()
-                           if line.startswith("SigCgt:")), 0)
-        except (OSError, StopIteration, ValueError):
-            break
-        if caught & (1 << (signal.SIGTERM - 1)):
-            break
-        time.sleep(0.002)
-    return time.monotonic() - start
+            os.killpg(self.proc.pid, signum)
+        except ProcessLookupError:  # ended (with every process of its group) just now
+            return False
+        return True
+
+    def finish(self) -> tuple[int, str, bool]:
+        """(exit status, stderr, whether every process of the group is gone in time)."""
+        try:
+            self.proc.wait(timeout=300)
+        finally:
+            gone = _wait_for_group_to_end(self.proc.pid)
+            if not gone:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+        for reader in self.readers:
+            reader.join(timeout=30)
+        return self.proc.returncode, "".join(self.err), gone
 
 
 def _wait_for_group_to_end(pgid: int) -> bool:
@@ -91,45 +172,108 @@ def _wait_for_group_to_end(pgid: int) -> bool:
     return False
 
 
+def _check_interrupted(study_file: Path, out: Path, expected, ended: tuple[int, str, bool],
+                       sent: bool, statuses: tuple = (None, "interrupted", "complete")) -> None:
+    """The checks of every trial on how its run ``ended`` (:meth:`Watched.finish`): the
+    processes gone, a clean stderr, the exit status and the manifest that the moment allows
+    (``statuses``), then the resume reaching ``expected``."""
+    returncode, err, gone = ended
+    assert gone, "a process of the interrupted run outlived it"
+    assert not [a for a in ALARMS if a in err], err
+    manifest = out / "manifest.json"
+    status = json.loads(manifest.read_text())["status"] if manifest.exists() else None
+    if returncode == 0:  # finished: not signalled, or the signal came as the program ended
+        assert status == "complete" and "interrupted" not in err, err
+    else:
+        assert sent and returncode == 130, err
+        assert "resume with: clfstudy run" in err, err
+        assert status in statuses, (status, statuses)
+        if status is None:  # stopped before the run took the directory: nothing of it written
+            assert "nothing written" in err, err
+            assert not (out / "parts").exists()
+    resumed = run_study(load_study(study_file), out, backend="serial")
+    assert not resumed.interrupted and resumed.exit_code == 0
+    for x, y in zip(expected, _cases.tables(out)):
+        assert_frame_equal(x, y, check_exact=True)
+
+
+@pytest.fixture(scope="module")
+def study_file(tmp_path_factory) -> Path:
+    """Six cases along one axis: six batches over two processes, and a report of fewer pages
+    (no maps) than a two-axis grid's, which every trial after the summary draws."""
+    return _cases.write_study(tmp_path_factory.mktemp("interrupt"), "ctrlc", masses=(9300,),
+                              thrusts=(45000, 45100, 45200, 45300, 45400, 45500))
+
+
+@pytest.fixture(scope="module")
+def expected(study_file, tmp_path_factory):
+    """The tables of an uninterrupted run (serial, in this process: the backends agree bit for
+    bit, tests/test_runner.py)."""
+    out = tmp_path_factory.mktemp("reference") / "ctrlc"
+    summary = run_study(load_study(study_file), out, backend="serial")
+    assert summary.exit_code == 0 and not summary.interrupted
+    return _cases.tables(out)
+
+
+@pytest.fixture(scope="module")
+def first_run(study_file, tmp_path_factory) -> dict:
+    """The first watched run, sent SIGINT at its first ``report:`` line (the program ending):
+    its directory, whether the signal was sent, how it ended, and the times of its
+    announcements [s from its start]."""
+    out = tmp_path_factory.mktemp("first") / "ctrlc"
+    run = Watched(_command(study_file, out))
+    run.wait_for_start()
+    sent = run.signal(signal.SIGINT) if run.wait_for("report") else False
+    times = dict(run.times)
+    return {"out": out, "sent": sent, "ended": run.finish(), "times": times}
+
+
+def test_a_signal_as_the_run_ends_is_clean(study_file, expected, first_run):
+    times = first_run["times"]
+    assert list(times) == list(ANNOUNCEMENTS), times  # every announcement, in order
+    _check_interrupted(study_file, first_run["out"], expected, first_run["ended"], first_run["sent"],
+                       statuses=("complete",))
+
+
+PHASES = [  # (after, fraction of the gap to the next announcement, signal, manifest allowed)
+    ("start", 0.0, signal.SIGINT, (None, "interrupted")),
+    ("start", 0.5, signal.SIGTERM, (None, "interrupted")),
+    ("first batch", 0.0, signal.SIGINT, ("interrupted",)),
+    ("last batch", 0.0, signal.SIGTERM, ("interrupted", "complete")),
+    ("last batch", 0.5, signal.SIGINT, ("interrupted", "complete")),
+    ("summary", 0.0, signal.SIGINT, ("complete",)),
+    ("summary", 0.5, signal.SIGTERM, ("complete",)),
+]
+
+
+@pytest.mark.parametrize("after, fraction, signum, statuses", PHASES,
+                         ids=[f"{s.name}-after-{a.replace(' ', '-')}+{f:.1f}" for a, f, s, _ in PHASES])
+def test_a_signal_in_every_phase_is_clean_and_the_run_resumes(study_file, expected, first_run, tmp_path,
+                                                              after, fraction, signum, statuses):
+    times = first_run["times"]
+    gap = times[ANNOUNCEMENTS[ANNOUNCEMENTS.index(after) + 1]] - times[after]
+    out = tmp_path / "ctrlc"
+    run = Watched(_command(study_file, out))
+    run.wait_for_start()  # Python's own start-up is not clfstudy's to handle
+    announced = run.wait_for(after)
+    time.sleep(fraction * gap)
+    sent = run.signal(signum) if announced else False
+    _check_interrupted(study_file, out, expected, run.finish(), sent, statuses=statuses)
+
+
 _rng = random.Random(SEED)
 MOMENTS = [(round(_rng.uniform(0.0, OVERSHOOT), 3), signal.SIGTERM if k % 3 == 2 else signal.SIGINT)
            for k in range(TRIES)]
 
 
-@pytest.mark.parametrize("fraction, signum", MOMENTS,
-                         ids=[f"{k}-{s.name}-at-{f:.3f}" for k, (f, s) in enumerate(MOMENTS)])
-def test_a_signal_at_a_random_moment_is_clean_and_the_run_resumes(study_file, reference, tmp_path,
-                                                                   fraction, signum):
-    ref, length = reference
+@pytest.mark.skipif(not MOMENTS, reason="the randomized sweep: set CLFSTUDY_INTERRUPT_TRIES")
+@pytest.mark.parametrize("fraction, signum", MOMENTS or [(0.0, signal.SIGINT)],
+                         ids=[f"{k}-{s.name}-at-{f:.3f}" for k, (f, s) in enumerate(MOMENTS)] or None)
+def test_a_signal_at_a_random_moment_is_clean_and_the_run_resumes(study_file, expected, first_run,
+                                                                   tmp_path, fraction, signum):
     out = tmp_path / "ctrlc"
-    proc = subprocess.Popen(_command(study_file, out), env=ENV, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    waited = _wait_for_clfstudy_code(proc.pid)  # Python's own start-up is not clfstudy's to handle
-    time.sleep(max(fraction * length - waited, 0.0))
-    sent = proc.poll() is None
-    if sent:
-        os.killpg(proc.pid, signum)  # as a terminal does: every process of the group
-    try:
-        _, err = proc.communicate(timeout=300)
-    finally:
-        gone = _wait_for_group_to_end(proc.pid)
-        if not gone:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert gone, "a process of the interrupted run outlived it"
-    assert not [a for a in ALARMS if a in err], err
-    manifest = out / "manifest.json"
-    status = json.loads(manifest.read_text())["status"] if manifest.exists() else None
-    if proc.returncode == 0:  # finished: not signalled, or the signal came as the program ended
-        assert status == "complete" and "interrupted" not in err, err
-    else:
-        assert sent and proc.returncode == 130, err
-        assert "resume with: clfstudy run" in err, err
-        if status is None:  # stopped before the run took the directory: nothing of it written
-            assert "nothing written" in err, err
-            assert not (out / "parts").exists()
-        else:
-            assert status in ("interrupted", "complete"), status
-    resumed = run_study(load_study(study_file), out, backend="serial")
-    assert not resumed.interrupted and resumed.exit_code == 0
-    for x, y in zip(_cases.tables(ref), _cases.tables(out)):
-        assert_frame_equal(x, y, check_exact=True)
+    run = Watched(_command(study_file, out))
+    run.wait_for_start()
+    time.sleep(max(fraction * first_run["times"]["report"] - run.times["start"], 0.0))
+    sent = run.signal(signum)
+    _check_interrupted(study_file, out, expected, run.finish(), sent)
