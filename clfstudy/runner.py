@@ -29,15 +29,17 @@ killed by the next one).
 from __future__ import annotations
 
 import logging
-import math
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 from . import store
 from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
+from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORKER,  # noqa: F401
+                      TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
+                      default_batch_size, plan_batches, plan_ranges, round_batch_size)
 from .shortrepr import clip
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
 from .trajectory import MODELS, STATUSES
@@ -55,73 +57,8 @@ RUN_FAILURES = ("solver_failed", "error")
 """Run statuses that make the exit code 1; a ``diverged`` run is a result (exit code 0)."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
-MAX_BATCH_SIZE = 64
-"""Upper bound of the default batch size [cases] (a batch of 64 cases is well under a second
-of work, so little is lost to an interruption, and each batch costs a few fsyncs)."""
-BATCHES_PER_WORKER = 4
-"""Default full-size batches per worker: the taper (:func:`batch_starts`) balances the end, so a
-few are enough, and each batch costs its commit (a few fsyncs, four files)."""
-
-
 class RunOptionError(ValueError):
     """An option of :func:`run_study` is invalid (raised before anything runs)."""
-
-
-# --------------------------------------------------------------------------- batches
-def default_batch_size(n_cases: int, jobs: int) -> int:
-    """``max(1, min(MAX_BATCH_SIZE, n_cases // (jobs * BATCHES_PER_WORKER)))``."""
-    return max(1, min(MAX_BATCH_SIZE, n_cases // (max(1, jobs) * BATCHES_PER_WORKER)))
-
-
-TAPER_BATCHES = 2
-"""The last ``TAPER_BATCHES * batch_size`` cases run in batches of a quarter of the size (when
-that is 2 cases or more), so that the processes run out of work at about the same time."""
-TAPER_FACTOR = 4
-
-
-def batch_starts(n_cases: int, batch_size: int) -> set[int]:
-    """The case positions where a batch starts: every ``batch_size`` cases, then (the taper)
-    every ``batch_size // TAPER_FACTOR`` for the last ``TAPER_BATCHES`` batches' worth."""
-    small = batch_size // TAPER_FACTOR
-    if small < 2:
-        return set(range(0, n_cases, batch_size))
-    cut = max(0, (n_cases - TAPER_BATCHES * batch_size) // batch_size * batch_size)
-    return set(range(0, cut, batch_size)) | set(range(cut, n_cases, small))
-
-
-def plan_ranges(case_ids: Sequence[str], done: Iterable[str], batch_size: int) -> list[range]:
-    """The positions of the pending cases cut into batches (:func:`plan_batches` on the ids
-    alone: no case is built)."""
-    done = set(done)
-    starts = batch_starts(len(case_ids), batch_size)
-    batches: list[range] = []
-    first = None
-    for pos, case_id in enumerate(case_ids):
-        if case_id in done or (pos in starts and first is not None):
-            if first is not None:
-                batches.append(range(first, pos))
-            first = None
-        if case_id not in done and first is None:
-            first = pos
-    if first is not None:
-        batches.append(range(first, len(case_ids)))
-    return batches
-
-
-def case_ids(cases: Sequence[Any]) -> list[str]:
-    """The ids of ``cases`` in order (a study's lazy case list gives them without building a case)."""
-    ids = getattr(cases, "case_ids", None)
-    return list(ids) if ids is not None else [c.case_id for c in cases]
-
-
-def plan_batches(cases: Sequence[Any], done: Iterable[str], batch_size: int) -> list[list[Any]]:
-    """Pending cases cut into batches of consecutive cases on the fixed grid of
-    :func:`batch_starts`: ``[(position, case), ...]`` per batch.
-
-    Each batch is a contiguous range of case positions holding no finished case,
-    so part files (named by a batch's first position) sort in case order.
-    """
-    return [[(p, cases[p]) for p in r] for r in plan_ranges(case_ids(cases), done, batch_size)]
 
 
 # --------------------------------------------------------------------------- progress
@@ -317,11 +254,6 @@ class EnvironmentFailure(RuntimeError):
     study's fault.  Finished batches are kept: run the same command again to resume."""
 
 
-def _n_batches(n_cases: int, batch_size: int) -> int:
-    """At most how many batches ``n_cases`` pending cases make (the taper's small ones included)."""
-    return math.ceil(n_cases / max(1, batch_size)) + TAPER_BATCHES * TAPER_FACTOR
-
-
 def _one_line(exc: BaseException) -> str:
     text = f"{type(exc).__name__}: {exc}".splitlines()
     return text[0] if text else type(exc).__name__
@@ -384,19 +316,6 @@ def _execute(tasks: Sequence[BatchTask], backend: Backend, results: Any, tally: 
         raise
 
 
-class _Tasks(Sequence):
-    """The tasks of a round, each built (with its cases) when it is taken."""
-
-    def __init__(self, ranges: list[range], make: Callable[[range], BatchTask]) -> None:
-        self.ranges, self.make = ranges, make
-
-    def __len__(self) -> int:
-        return len(self.ranges)
-
-    def __getitem__(self, index: int) -> BatchTask:  # type: ignore[override]
-        return self.make(self.ranges[index])
-
-
 def stores_trajectories(study: Any) -> bool:
     """Whether ``study`` stores its trajectories (False for ``output: {trajectories: none}``)."""
     output = getattr(study, "output", None)
@@ -423,7 +342,7 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
                          trajectories=trajectories, output=getattr(study, "output", None))
 
     for attempt in range(REPAIR_ROUNDS + 1):
-        tasks = _Tasks(plan_ranges(case_order, done, size), make)
+        tasks = Tasks(plan_ranges(case_order, done, size), make)
         if not tasks:
             return done
         if attempt:
@@ -439,16 +358,6 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
             f"{results.root}: parts written by this run were damaged again after "
             f"{REPAIR_ROUNDS} repairs ({damaged[0] if damaged else '?'}); check the disk")
     return done
-
-
-ROUND_BATCHES_PER_WORKER = 2
-"""Batches per worker of a round of boundary refinement: a round is small (tens of cases), and
-each batch costs its commit (a few fsyncs) and its verification in every later round."""
-
-
-def _round_batch_size(n_cases: int, jobs: int) -> int:
-    """Cases per batch in a round of ``n_cases`` refinement cases."""
-    return max(1, min(MAX_BATCH_SIZE, math.ceil(n_cases / (max(1, jobs) * ROUND_BATCHES_PER_WORKER))))
 
 
 def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
@@ -630,7 +539,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     cases = study.cases  # (a study's cases are built when a batch is sent)
     if mode == "new":  # (a resumed or --force run is checked once the old parts are known)
         check_disk_space(results.root, cases, study.models,  # before anything is written
-                         n_batches=_n_batches(len(cases), batch_size or default_batch_size(len(cases), jobs)),
+                         n_batches=batch_count(len(cases), batch_size or default_batch_size(len(cases), jobs)),
                          output=getattr(study, "output", None))
     record: dict = {"manifest": None, "complete": False}  # what this call has written
     outcome: dict = {}
@@ -755,7 +664,7 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
                      results.root, n_skipped, len(cases), state.n_orphans)
         pending = [p for p, c in enumerate(case_order) if c not in state.done_case_ids]
         check_disk_space(results.root, cases, study.models, positions=pending,
-                         n_batches=_n_batches(len(pending), size), output=getattr(study, "output", None))
+                         n_batches=batch_count(len(pending), size), output=getattr(study, "output", None))
         results.write_manifest(manifest)
         record["manifest"] = manifest
         # a study's lazy list: every case has the same input columns (the leaf table's, and
@@ -779,10 +688,10 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
                          grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 check_disk_space(results.root, grown, study.models,
                                  positions=range(len(cases), len(grown)),
-                                 n_batches=_n_batches(len(grown) - len(cases), size),
+                                 n_batches=batch_count(len(grown) - len(cases), size),
                                  output=getattr(study, "output", None))
                 tally.grow(len(grown) - len(cases))
-                size = batch_size or _round_batch_size(len(grown) - len(cases), jobs)
+                size = batch_size or round_batch_size(len(grown) - len(cases), jobs)
                 cases = grown
                 case_order[:] = [c.case_id for c in cases]
                 outcome["cases"] = cases

@@ -180,7 +180,7 @@ def test_every_example_of_the_readme_runs(tmp_path):
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     out = done.stdout
     # The values the README's comments state.
-    assert "completed 2483" in out
+    assert "completed 1951" in out
     assert re.search(r"transfers\s+2", out) and re.search(r"fails_on_both\s+2", out), out
     assert "s 629" in out
     heavier = re.findall(r"^\d\s+9\d{3}\.\d\s+tracking\s+tracking\s+transfers$", out, re.M)

@@ -15,7 +15,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("rhs", "canonical", "reference", "zerodyn"),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
-    ("pipeline",), ("store",), ("executors", "budget"), ("preload",), ("refine", "sensitivity"), ("runner",),  # running
+    ("pipeline",), ("store",), ("executors", "budget", "batches"), ("preload",), ("refine", "sensitivity"), ("runner",),  # running
     ("report",), ("casework",), ("notebook", "diff"), ("docgen",), ("cli",), ("__main__",),  # output
     ("__init__",),                                    # the package's entry points
 )

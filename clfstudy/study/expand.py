@@ -11,7 +11,7 @@ from .axes import Axis, count_cases, grid_axes, sample_axis, seeds_axis, zip_axi
 from .caselist import CaseList, samples_along_axes
 from .cases import Study, format_bytes, short_hash
 from . import limits
-from .casetree import CASE_SCHEMA, check_case_tree, check_group, check_tree, floatify, plain
+from .casetree import check_case_tree, check_group, check_tree, floatify, plain
 from .limits import BYTES_PER_SAMPLE
 from .messages import Context, StudyError, describe, fmt_path
 from .output_block import OutputSpec, check_output
@@ -19,7 +19,7 @@ from .refine_block import check_refine
 from .sections import TOP_LEVEL_KEYS, check_adequacy, check_models, check_name, top_level_message
 from .sensitivity_block import check_sensitivity
 from .failure import FAILURE_LEAVES, has_failure, resolve_failure
-from .notices import Notices, failure_values
+from .notices import Notices
 from .overrides import PYTHON, apply_overrides, merged_text
 from .overrides import as_overrides
 from .yamlread import dump_yaml, load_yaml, read_study_file
