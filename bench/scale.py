@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/scale.py [--jobs 2] [--quick] [--all-everywhere]
+    python bench/scale.py [--jobs 2] [--quick]
 
 Prints, in one run on ``--jobs`` cores (default 2), the five figures of a large study:
 
@@ -19,9 +19,7 @@ Prints, in one run on ``--jobs`` cores (default 2), the five figures of a large 
 5. loading, validating and expanding the 20,000 cases as a share of the study's wall
    time (target <= 5 %).
 
-``--quick`` runs 2,000 and 200 cases instead of 20,000 and 2,000.  ``--all-everywhere``
-leaves the ``output`` key out of every study file (every study stores all trajectories):
-for a clfstudy whose study files do not know ``output`` yet.  Prints measured numbers only;
+``--quick`` runs 2,000 and 200 cases instead of 20,000 and 2,000.  Prints measured numbers only;
 nothing is asserted.  The machine's other load changes every figure: run it when quiet.
 """
 from __future__ import annotations
@@ -137,13 +135,10 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="2,000 and 200 cases")
-    parser.add_argument("--all-everywhere", action="store_true",
-                        help="no output key in the study files: every study stores all trajectories")
     args = parser.parse_args(argv)
     big, small = (2_000, 200) if args.quick else (20_000, 2_000)
     jobs = args.jobs
-    none = None if args.all_everywhere else "none"
-    label = "all (--all-everywhere)" if args.all_everywhere else "none"
+    none = label = "none"
 
     from clfstudy.pipeline import warm_up
 

@@ -21,6 +21,7 @@ from .canonical import spectra_at
 from .zerodyn import zero_dynamics_at
 from .engine import simulate, warm_up as warm_up_engine
 from .inputs import resolve_initial
+from .shortrepr import clip
 from .runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
 from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
 from .version import kernel_hash, metric_hash
@@ -52,6 +53,11 @@ class CaseOutcome:
     def verdict(self) -> str | None:
         """The pair's verdict (:data:`clfstudy.adequacy.VERDICTS`); None without a pair row."""
         return None if self.pair is None else self.pair.get("verdict")
+
+    def __repr__(self) -> str:
+        runs = ", ".join(f"{r.get('model')} {r.get('status')}" for r in self.runs)
+        verdict = "" if self.pair is None else f"; verdict {self.verdict}"
+        return clip(f"<CaseOutcome {self.case_id}: {runs}{verdict}>")
 
 
 def _failed_run(model: str, error: BaseException) -> RunResult:

@@ -36,7 +36,7 @@ def test_reprs_of_public_objects_are_short(fake_results):
     results = clfstudy.load(out)
     objects = {"Study": robust, "Case": robust.cases[-1], "StudySummary": summary,
                "Results": results, "RunResult": run, "RhsArguments": clfstudy.rhs_arguments(SHORT),
-               "StudyDiff": clfstudy.diff(out, out)}
+               "StudyDiff": clfstudy.diff(out, out), "CaseOutcome": clfstudy.run_pair(SHORT)}
     for name, obj in objects.items():
         text = repr(obj)
         assert 0 < len(text) <= REPR_CHARS, (name, len(text))
@@ -48,7 +48,8 @@ def test_reprs_of_public_objects_are_short(fake_results):
     assert f"{robust.cases[-1].case_id}" in repr(robust.cases[-1])
     # every object the public functions return is covered, or is numpy's own (arrays)
     returned = {"simulate": "RunResult", "load_study": "Study", "run_study": "StudySummary",
-                "load": "StudyResults", "diff": "StudyDiff", "rhs_arguments": "RhsArguments"}
+                "load": "StudyResults", "diff": "StudyDiff", "rhs_arguments": "RhsArguments",
+                "run_pair": "CaseOutcome"}
     for fn in clfstudy.__all__[1:]:
         annotation = str(clfstudy.__dict__[fn].__annotations__.get("return", ""))
         assert fn in returned or "ndarray" in annotation or fn == "compiled_rhs" or \

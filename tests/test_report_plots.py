@@ -330,13 +330,19 @@ def test_report_out_refuses_anything_but_a_new_empty_or_report_directory(gust, t
 
 def test_report_out_reads_the_results_under_their_lock(gust, tmp_path, monkeypatch):
     seen = []
-    monkeypatch.setattr(registry, "FIGURES", {"probe": lambda ctx: seen.append(store.RunLock.held(gust)),
-                                              "case_nominal": FIGURES["case_nominal"]})
+    def probe(ctx) -> None:  # could a run take the results now? (it would wait, here 0 s)
+        try:
+            store.RunLock(gust, wait_s=0).acquire().release()
+            seen.append(False)
+        except store.ResultsError:
+            seen.append(True)
+
+    monkeypatch.setattr(registry, "FIGURES", {"probe": probe, "case_nominal": FIGURES["case_nominal"]})
     build_report(gust, out=tmp_path / "locked", formats=("pdf",), strict=True)
-    assert seen == [True]  # held while the figures read the trajectories
+    assert seen == [True]  # held (shared, as by a report) while the figures read the trajectories
     assert not store.RunLock.held(gust)
     with store.RunLock(gust):  # a run in progress: refused, nothing drawn
-        with pytest.raises(store.ResultsError, match="in use by another clfstudy run"):
+        with pytest.raises(store.ResultsError, match="in use by a clfstudy run"):
             build_report(gust, out=tmp_path / "busy", formats=("pdf",))
     assert not (tmp_path / "busy").exists()
 

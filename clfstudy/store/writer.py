@@ -18,7 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .directory import ResultsDir
-from .durable import (COMPRESSION, NOFOLLOW, STATISTICS_COLUMNS, dictionary_array, fsync_dir,
+from .durable import (COMPRESSION, DICTIONARY_COLUMNS, NOFOLLOW, STATISTICS_COLUMNS, fsync_dir,
                       parquet_writer, write_tmp)
 from .names import BATCH_METADATA_KEY
 from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
@@ -39,7 +39,7 @@ def row_bytes() -> int:
 
 def _trajectory_options() -> dict:
     return {"compression": COMPRESSION,
-            "use_dictionary": dictionary_array(TRAJECTORY_SCHEMA.empty_table()),
+            "use_dictionary": [n for n in DICTIONARY_COLUMNS if n in TRAJECTORY_SCHEMA.names],
             "use_byte_stream_split": [f.name for f in TRAJECTORY_SCHEMA if pa.types.is_floating(f.type)],
             "write_statistics": [c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names]}
 
