@@ -80,7 +80,8 @@ def find_case(results_dir: str | os.PathLike, case_id: str) -> tuple:
             return study, case
     runs_path = Path(results_dir) / RUNS_FILE
     if runs_path.exists():
-        runs = pd.read_parquet(runs_path, filters=[("case_id", "==", str(case_id))])
+        runs = pd.read_parquet(runs_path, filters=[("case_id", "==", str(case_id))],
+                               page_checksum_verification=True)
         if len(runs):
             row = {k: (None if v is pd.NA else v) for k, v in runs.iloc[0].to_dict().items()}
             return study, make_case(check_case(tree_from_inputs(row), source="stored case"), 0)

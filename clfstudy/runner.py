@@ -397,8 +397,9 @@ def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
         return
     import pandas as pd
 
-    runs = pd.read_parquet(results.runs_path)
-    pairs = pd.read_parquet(results.pairs_path) if results.pairs_path.exists() else None
+    runs = pd.read_parquet(results.runs_path, page_checksum_verification=True)
+    pairs = pd.read_parquet(results.pairs_path, page_checksum_verification=True) \
+        if results.pairs_path.exists() else None
     if study.refine is not None:
         from .refine import boundary_rows, target_values
 
@@ -727,6 +728,7 @@ def _finish(study: Any, results: Any, outcome: dict, record: dict) -> None:
             raise
         final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
         final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+        final["digests"] = results.digests()  # every byte of every file, checked on a rerun
         final["n_cases"] = len(cases)  # the grid's and the refinement's
         final["n_runs"] = len(cases) * len(study.models)  # (the readers check the tables' rows)
         results.write_manifest(final)

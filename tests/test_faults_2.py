@@ -230,16 +230,17 @@ def test_a_killed_reports_temp_directory_is_removed_and_report_key_is_ours(study
     report.mkdir()
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    stale = report / f".report-{dead.pid}-abcd"
+    stale = report / f".report-{dead.pid}-abcd_123"  # tempfile.mkdtemp's eight characters
     stale.mkdir()
     (stale / "summary.png").write_bytes(b"half")
-    old = report / ".report-k9q2"  # an older naming, no pid: stale too
-    old.mkdir()
-    live = report / f".report-{os.getpid()}-live"  # a report of a live process: kept
+    users = report / ".report-k9q2"  # not the tool's name (issue 32, R3): kept
+    users.mkdir()
+    live = report / f".report-{os.getpid()}-live5678"  # a report of a live process: kept
     live.mkdir()
     store.ResultsDir(finished).remove_report_temps()
-    assert not stale.exists() and not old.exists() and live.exists()
+    assert not stale.exists() and users.exists() and live.exists()
     live.rmdir()
+    users.rmdir()
     (report / ".report-key").write_text("{}")
     stale.mkdir()
     with caplog.at_level("WARNING", logger="clfstudy"):

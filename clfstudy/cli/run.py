@@ -211,7 +211,8 @@ def _exit_code(summary, *, strict: bool) -> int:
         import pyarrow.parquet as pq
 
         if "outcome" in pq.read_schema(runs).names:
-            outcomes = pq.read_table(runs, columns=["outcome"]).column("outcome").to_pylist()
+            outcomes = pq.read_table(runs, columns=["outcome"], page_checksum_verification=True) \
+                .column("outcome").to_pylist()
             if any(o in ("lost", "diverged") for o in outcomes):
                 return 1
     return 0
@@ -282,7 +283,7 @@ def _run_json(summary, report_paths: list[Path], report_s: float, *, total_s: fl
 
         names = [n for n in ("bounded", "equivalent", "adequate")
                  if n in pq.read_schema(pairs).names]
-        table = pq.read_table(pairs, columns=names)
+        table = pq.read_table(pairs, columns=names, page_checksum_verification=True)
         verdicts = {"pairs": table.num_rows,
                     **{n: sum(bool(v) for v in table.column(n).to_pylist()) for n in names}}
     files = {"study": root / store.STUDY_FILE, "manifest": root / store.MANIFEST_FILE,

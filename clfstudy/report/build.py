@@ -57,9 +57,10 @@ KEY_FILE = store.REPORT_KEY_FILE
 matches (same results, axes, formats and report code) is not drawn again."""
 
 
-_REPORT_ENTRY = re.compile(r"^(?:[A-Za-z0-9_-]+\.(?:png|svg)|\.report-[A-Za-z0-9_]+)$")
+_REPORT_ENTRY = re.compile(r"^[A-Za-z0-9_-]+\.(?:png|svg)$")
 """Names the report writes beside :data:`PDF_NAME`, :data:`HTML_NAME` and :data:`KEY_FILE`: a
-figure's PNG or SVG, a temporary directory of a drawing that was interrupted."""
+figure's PNG or SVG; and the temp names of a drawing that was interrupted
+(:data:`clfstudy.store.names.REPORT_TMP_RE`, :data:`~clfstudy.store.names.REPORT_FILE_TMP_RE`)."""
 _READ_ONLY = (errno.EACCES, errno.EPERM, errno.EROFS)
 
 
@@ -76,7 +77,8 @@ def is_report_dir(path: str | os.PathLike) -> bool:
         return False
     if not isinstance(stored, dict) or "key" not in stored or not isinstance(stored.get("files"), list):
         return False
-    return all(n in (PDF_NAME, HTML_NAME, KEY_FILE) or _REPORT_ENTRY.match(n) for n in names)
+    return all(n in (PDF_NAME, HTML_NAME, KEY_FILE) or _REPORT_ENTRY.match(n)
+               or store.REPORT_TMP_RE.match(n) or store.REPORT_FILE_TMP_RE.match(n) for n in names)
 
 
 def check_out(results_dir: str | os.PathLike, out: str | os.PathLike) -> Path:
@@ -284,6 +286,7 @@ def _build(results: Any, out_dir: Path, root: Path, *, axes: Sequence[str] | Non
     ctx.preload(list(ctx.roles.values()))  # the case pages' trajectories, read once
     if elsewhere:
         out_dir.mkdir(parents=True, exist_ok=True)
+        store.remove_report_temps(out_dir)  # those of a report killed there
     else:
         store.ResultsDir(root).make_dir(out_dir)
     # no key while drawing (an interrupted drawing is drawn again), but still the mark of a

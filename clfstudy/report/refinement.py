@@ -36,7 +36,7 @@ def _table(ctx: ReportContext, name: str) -> pd.DataFrame | None:
     path = Path(ctx.results.path) / name
     if not path.exists():
         return None
-    return pd.read_parquet(path)
+    return pd.read_parquet(path, page_checksum_verification=True)
 
 
 def _title(column: str) -> str:

@@ -35,6 +35,8 @@ The store is a package split by job; this module re-exports the public names of
 ====================================  ============================================================
 :mod:`clfstudy.store.durable`         durable atomic file writes, the Parquet write options, and
                                       :class:`RunLock` (one run at a time per directory)
+:mod:`clfstudy.store.integrity`       page checksums verified on read, file and schema digests,
+                                      footers bounded before decoding
 :mod:`clfstudy.store.tables`          column units, the Arrow tables of the part files, and the
                                       checks of a part file or an entry before it is trusted
 :mod:`clfstudy.store.names`           file and directory names, batch ids, the results format
@@ -68,10 +70,11 @@ from __future__ import annotations
 from .durable import (COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, RunLock, atomic_file,
                       check_inside, write_bytes_atomic, write_file_atomic)
 from .names import (BATCH_ID_WIDTH, BOUNDARY_FILE, FORMAT_VERSION, HASH_COMMENT, MANIFEST_FILE,
-                    OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, REPORT_KEY_FILE, REPORT_TMP_PREFIX,
+                    OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, REPORT_FILE_TMP_RE, REPORT_KEY_FILE,
+                    REPORT_TMP_PREFIX, REPORT_TMP_RE,
                     RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
 from .manifest import finish_manifest, new_manifest, versions
-from .directory import ResultsDir, ResumeState
+from .directory import ResultsDir, ResumeState, remove_report_temps
 from .writer import BatchWriter
 from .compaction import compact, is_compacted, recover
 from .reader import Results, load
@@ -83,4 +86,5 @@ __all__ = [
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
     "entry_problem", "atomic_file", "check_inside", "write_file_atomic", "write_bytes_atomic",
+    "remove_report_temps", "REPORT_TMP_RE", "REPORT_FILE_TMP_RE",
 ]

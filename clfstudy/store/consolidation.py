@@ -13,12 +13,13 @@ import pyarrow.parquet as pq
 
 from ..trajectory import MODELS, STATUSES
 from .durable import ResultsError, write_parquet_atomic, write_text_atomic
+from .integrity import VERIFY_PAGES, digest_problem, file_digest, recorded
 from .names import BATCH_METADATA_KEY, read_text
 from .scan import READ_THREADS
 from .tables import TRAJECTORY_SCHEMA, read_checked, units, verify_part, with_units
 
 __all__ = ["part_counts", "read_parts", "read_finished", "consolidate", "trajectory_rows",
-           "verify_complete"]
+           "verify_complete", "digests", "batch_digests"]
 
 log = logging.getLogger("clfstudy")
 
@@ -73,7 +74,8 @@ def read_finished(rd: Any, runs_columns: Sequence[str], pairs_columns: Sequence[
         for path in paths:
             try:
                 names = pq.read_schema(path).names
-                frames.append(pq.read_table(path, columns=[c for c in columns if c in names]))
+                frames.append(pq.read_table(path, columns=[c for c in columns if c in names],
+                                            **VERIFY_PAGES))
             except (pa.ArrowException, OSError, ValueError):
                 continue
         if not frames:
@@ -144,6 +146,33 @@ def _sorted(table: pa.Table, rank: Mapping[str, int], mrank: Mapping[str, int], 
     return table.take(pa.array(order))
 
 
+def batch_digests(rd: Any) -> dict[str, str]:
+    """The digests of the trajectory files the batches' runs parts record, by the file's path in
+    ``rd`` (``trajectories/<model>/part-<batch>.parquet``); a runs part that cannot be read
+    records none (its batch is found damaged and runs again)."""
+    found: dict[str, str] = {}
+    for kind, bid, path in rd.part_files():
+        if kind != "runs":
+            continue
+        try:
+            announced = json.loads((pq.read_schema(path).metadata or {})[BATCH_METADATA_KEY])
+            for key, digest in (announced.get("digests") or {}).items():
+                kind_, _, model = key.partition(":")
+                if kind_ == "part" and model in MODELS and isinstance(digest, str):
+                    found[rd.trajectory_part(model, bid).relative_to(rd.root).as_posix()] = digest
+        except (pa.ArrowException, OSError, ValueError, KeyError, TypeError, AttributeError):
+            continue
+    return found
+
+
+def digests(rd: Any) -> dict[str, str]:
+    """The digests of a completed directory's files, for its manifest: ``runs.parquet``,
+    ``pairs.parquet`` (hashed now, just written) and every trajectory file (as its batch
+    recorded it when it was committed)."""
+    found = {p.name: file_digest(p) for p in (rd.runs_path, rd.pairs_path) if p.exists()}
+    return {**found, **batch_digests(rd)}
+
+
 def trajectory_rows(rd: Any) -> dict[str, int]:
     """Rows of the trajectories of ``rd`` per model, from the file footers."""
     return {d.name: sum(pq.ParquetFile(p).metadata.num_rows for p in rd.trajectory_files(d.name))
@@ -161,16 +190,25 @@ def verify_complete(rd: Any, case_order: Sequence[str], models: Sequence[str],
     A damaged ``units.json`` is rewritten from the tables.
     """
     order = [m for m in MODELS if m in models]
-    problem = verify_part(rd.runs_path, case_order, rows=len(case_order) * len(order))
+    recorded_digests = manifest.get("digests")
+    if not isinstance(recorded_digests, Mapping):
+        return (f"{rd.root / 'manifest.json'} records no digests of the files (written by an older "
+                f"clfstudy, or damaged)")
+
+    def check(path: Path, **kwargs: Any) -> str | None:
+        key = path.relative_to(rd.root).as_posix()
+        return verify_part(path, case_order, **kwargs) or digest_problem(path, recorded(recorded_digests, key))
+
+    problem = check(rd.runs_path, rows=len(case_order) * len(order))
     if problem is None:
-        table = pq.read_table(rd.runs_path, columns=["case_id", "model"])
+        table = pq.read_table(rd.runs_path, columns=["case_id", "model"], **VERIFY_PAGES)
         got = list(zip(table.column("case_id").to_pylist(), table.column("model").to_pylist()))
         if got != [(c, m) for c in case_order for m in order]:
             problem = "does not hold one row per case and model, in case order"
     if problem:
         return f"{rd.runs_path} {problem}"
     if pairs and set(MODELS) <= set(models):
-        problem = verify_part(rd.pairs_path, case_order, rows=len(case_order))
+        problem = check(rd.pairs_path, rows=len(case_order))
         if problem:
             return f"{rd.pairs_path} {problem}"
     expected = manifest.get("trajectory_rows") or {}
@@ -179,7 +217,7 @@ def verify_complete(rd: Any, case_order: Sequence[str], models: Sequence[str],
         files = rd.trajectory_files(model)
         total = 0
         for path in files:
-            problem = verify_part(path, case_order, schema=TRAJECTORY_SCHEMA)
+            problem = check(path, schema=TRAJECTORY_SCHEMA)
             if problem:
                 return f"{path} {problem}"
             total += pq.ParquetFile(path).metadata.num_rows

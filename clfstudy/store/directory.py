@@ -30,11 +30,11 @@ from .manifest import (format_problem, other_code, output_of, read_manifest, sto
                        write_manifest)
 from .names import (BOUNDARY_FILE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE, OLD_PARTS_DIR,
                     OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR, REPORT_DIR, REPORT_KEY_FILE,
-                    REPORT_TMP_PREFIX, RUNS_FILE, SENSITIVITY_FILE,
+                    REPORT_FILE_TMP_RE, REPORT_TMP_RE, RUNS_FILE, SENSITIVITY_FILE,
                     SESSION_FILE, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, is_store_file, read_text)
 from .tables import entry_problem, with_units
 
-__all__ = ["ResultsDir", "ResumeState", "other_code"]
+__all__ = ["ResultsDir", "ResumeState", "other_code", "remove_report_temps"]
 
 log = logging.getLogger("clfstudy")
 
@@ -365,25 +365,7 @@ class ResultsDir:
         list of Path
             The directories removed.
         """
-        removed: list[Path] = []
-        if entry_problem(self.report, directory=True) is not None or not self.report.is_dir():
-            return removed
-        for entry in os.scandir(self.report):
-            if not entry.name.startswith(REPORT_TMP_PREFIX) or entry.name == REPORT_KEY_FILE \
-                    or not entry.is_dir(follow_symlinks=False):
-                continue
-            pid = entry.name[len(REPORT_TMP_PREFIX):].split("-", 1)[0]
-            if not every and pid.isdigit() and _alive(int(pid)):
-                continue
-            for sub in os.scandir(entry.path):
-                if not sub.is_dir(follow_symlinks=False):
-                    os.unlink(sub.path)
-            try:
-                os.rmdir(entry.path)
-                removed.append(Path(entry.path))
-            except OSError:
-                log.warning("kept %s: it holds directories clfstudy did not write", entry.path)
-        return removed
+        return remove_report_temps(self.report, every=every)
 
     def record_report(self, paths: Iterable[os.PathLike | str], *, study_hash: str | None = None) -> None:
         """List the report's files in the manifest (so that ``--force`` knows them as ours).
@@ -488,6 +470,10 @@ class ResultsDir:
         """Write the tables from the parts (:func:`clfstudy.store.consolidation.consolidate`)."""
         return consolidation.consolidate(self, case_order, model_order=model_order)
 
+    def digests(self) -> dict[str, str]:
+        """The digests of a completed directory's files (:func:`clfstudy.store.consolidation.digests`)."""
+        return consolidation.digests(self)
+
     def trajectory_rows(self) -> dict[str, int]:
         """Rows of the trajectories per model (:func:`clfstudy.store.consolidation.trajectory_rows`)."""
         return consolidation.trajectory_rows(self)
@@ -505,6 +491,42 @@ class ResultsDir:
         path = self.root / name
         write_parquet_atomic(with_units(table), path)
         return path
+
+
+def remove_report_temps(directory: Path, *, every: bool = False) -> list[Path]:
+    """Remove from a report's ``directory`` the temp directories (``.report-<pid>-<random>``,
+    :data:`~clfstudy.store.names.REPORT_TMP_RE`) and temp files
+    (:data:`~clfstudy.store.names.REPORT_FILE_TMP_RE`) of reports whose process is gone
+    (``every``: all of them).  Only entries of exactly those names are the tool's; in a temp
+    directory only its files and links are removed (never followed), and the directory only
+    when that leaves it empty.
+
+    Returns
+    -------
+    list of Path
+        The entries removed.
+    """
+    removed: list[Path] = []
+    if entry_problem(directory, directory=True) is not None or not directory.is_dir():
+        return removed
+    for entry in os.scandir(directory):
+        match = REPORT_TMP_RE.match(entry.name) or REPORT_FILE_TMP_RE.match(entry.name)
+        if match is None or (not every and _alive(int(match.group(1)))):
+            continue
+        if not entry.is_dir(follow_symlinks=False):
+            if entry.is_file(follow_symlinks=False) and REPORT_FILE_TMP_RE.match(entry.name):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+            continue
+        for sub in os.scandir(entry.path):
+            if not sub.is_dir(follow_symlinks=False):
+                os.unlink(sub.path)
+        try:
+            os.rmdir(entry.path)
+            removed.append(Path(entry.path))
+        except OSError:
+            log.warning("kept %s: it holds directories clfstudy did not write", entry.path)
+    return removed
 
 
 def _alive(pid: int) -> bool:

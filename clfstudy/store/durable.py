@@ -34,6 +34,10 @@ STATISTICS_COLUMNS = ["case_id", "model", "t", "status"]
 """Columns whose row-group statistics are written (the readers' filters prune by case id);
 statistics of every float column of a trajectory would cost a third of the write time."""
 TMP_SUFFIX = ".tmp"
+PAGE_CHECKSUMS = {"write_page_checksum": True}
+"""Write options of every Parquet file: a CRC of each data page, verified by every read
+(:data:`clfstudy.store.integrity.VERIFY_PAGES`); the footer is not covered, so each file's
+digest (:func:`clfstudy.store.integrity.file_digest`) is recorded too (in its batch's runs part, and in the manifest of a complete study)."""
 
 log = logging.getLogger("clfstudy")
 
@@ -205,7 +209,7 @@ def parquet_writer(table: pa.Table):
     def write(fh) -> None:
         pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=dictionary_array(table),
                        write_statistics=[c for c in STATISTICS_COLUMNS if c in table.column_names],
-                       row_group_size=max(1, table.num_rows))
+                       row_group_size=max(1, table.num_rows), **PAGE_CHECKSUMS)
     return write
 
 

@@ -11,7 +11,8 @@ from .durable import LOCK_FILE, NOFOLLOW, TMP_SUFFIX
 
 __all__ = ["FORMAT_VERSION", "STUDY_FILE", "MANIFEST_FILE", "RUNS_FILE", "PAIRS_FILE", "TRAJECTORIES_DIR",
            "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SESSION_FILE",
-           "OLD_PARTS_DIR", "OWNED_ENTRIES", "REPORT_KEY_FILE", "REPORT_TMP_PREFIX",
+           "OLD_PARTS_DIR", "OWNED_ENTRIES", "REPORT_KEY_FILE", "REPORT_TMP_PREFIX", "REPORT_TMP_RE",
+           "REPORT_FILE_TMP_RE",
            "STATUS_KILLED", "BATCH_METADATA_KEY", "HASH_COMMENT", "BATCH_ID_WIDTH", "batch_id",
            "is_store_file", "read_text"]
 
@@ -40,6 +41,14 @@ REPORT_KEY_FILE = ".report-key"
 REPORT_TMP_PREFIX = ".report-"
 """Prefix of the temp directories in ``report/`` where a report is drawn
 (``.report-<pid>-<random>``); those of a process that is gone are removed."""
+REPORT_TMP_RE = re.compile(r"^\.report-(\d+)-[a-z0-9_]{8}$")
+"""The names of those temp directories, and only those: ``tempfile.mkdtemp`` with the prefix
+``.report-<pid>-`` adds eight letters, digits or underscores.  (A user's ``.report-notes`` is
+not the tool's.)"""
+REPORT_FILE_TMP_RE = re.compile(r"^\.(?:report\.pdf|index\.html|\.report-key|[A-Za-z0-9_-]+\.(?:png|svg))"
+                                r"\.(\d+)-[0-9a-f]+" + re.escape(TMP_SUFFIX) + "$")
+"""The temp names of the files a report writes atomically beside :data:`REPORT_KEY_FILE`
+(:func:`clfstudy.store.durable.atomic_file`: ``.<name>.<pid>-<hex>.tmp``)."""
 
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
                  REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, OLD_PARTS_DIR)

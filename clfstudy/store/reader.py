@@ -19,6 +19,7 @@ from ..shortrepr import clip
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 from .directory import ResultsDir
 from .durable import ResultsError, RunLock
+from .integrity import VERIFY_PAGES, digest_problem, footer_problem, recorded
 from .manifest import format_problem, output_of
 from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
 from .tables import TRAJECTORY_SCHEMA, entry_problem, units
@@ -64,6 +65,7 @@ class Results:
         self._pairs: Any = ...
         self._batches: dict[str, str] | None = None
         self._cases: dict | None = None
+        self._verified: dict[str, tuple] = {}  # file -> (size, mtime) when its digest matched
 
     @property
     def output(self) -> dict:
@@ -109,10 +111,11 @@ class Results:
         problem = entry_problem(path)
         if problem:
             raise ResultsError(f"{path} {problem}; remove it or choose another --out")
+        self._check_digest(path)  # every byte, the footer too, before the footer is decoded
         try:
             meta = pq.read_metadata(path)
             names = set(meta.schema.names)
-        except (pa.ArrowException, OSError) as exc:
+        except (pa.ArrowException, OSError, ValueError) as exc:
             raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") from None
         missing = [c for c in KEY_COLUMNS[kind] if c not in names]
         if missing:
@@ -126,8 +129,8 @@ class Results:
         if expected is not None and meta.num_rows != expected:
             raise self._damaged(path, f"{meta.num_rows} rows where the manifest records {expected}")
         try:
-            table = pq.read_table(path)
-        except (pa.ArrowException, OSError) as exc:
+            table = pq.read_table(path, **VERIFY_PAGES)
+        except (pa.ArrowException, OSError, ValueError) as exc:
             raise self._damaged(path, str(exc).splitlines()[0][:120]) from None
         for column in KEY_COLUMNS[kind]:
             if not pa.types.is_string(table.schema.field(column).type) and \
@@ -135,6 +138,39 @@ class Results:
                 raise self._damaged(path, f"column {column} is {table.schema.field(column).type}, "
                                           f"not text")
         return table
+
+    def _recorded_digests(self) -> dict | None:
+        """The digests the files were written with: the manifest's of a complete study, else
+        those the batches' runs parts record of their trajectory files (None: an older
+        complete study that records none; its pages are still checked)."""
+        if self.complete:
+            found = self.manifest.get("digests")
+            return dict(found) if isinstance(found, dict) else None
+        from .consolidation import batch_digests
+
+        return batch_digests(self.dir)
+
+    def _check_digest(self, path: Path, digests: dict | None = ...) -> None:  # type: ignore[assignment]
+        """Refuse ``path`` unless its bytes are the ones recorded in ``digests`` (default
+        :meth:`_recorded_digests`), once per file and version."""
+        if digests is ...:
+            digests = self._recorded_digests()
+        if digests is None:
+            return
+        try:
+            info = os.lstat(path)
+        except FileNotFoundError:
+            raise self._damaged(path, "missing") from None
+        stamp = (info.st_size, info.st_mtime_ns, info.st_ino)
+        key = Path(path).relative_to(self.path).as_posix()
+        if self._verified.get(key) == stamp:
+            return
+        problem = digest_problem(path, recorded(digests, key))
+        if problem == "no digest recorded":
+            problem = "not a file this study wrote (no digest recorded)"
+        if problem:
+            raise self._damaged(path, problem)
+        self._verified[key] = stamp
 
     def _row_limit(self, model: str) -> int:
         """The most trajectory rows of ``model`` these results can hold: what the manifest
@@ -155,10 +191,14 @@ class Results:
         for name in files:
             path = Path(name)
             try:
-                rows = pq.read_metadata(path).num_rows
-            except (pa.ArrowException, OSError) as exc:
+                meta = pq.read_metadata(path)
+            except (pa.ArrowException, OSError, ValueError) as exc:
                 raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") \
                     from None
+            rows = meta.num_rows
+            problem = footer_problem(meta)
+            if problem:
+                raise self._damaged(path, problem)
             model = path.parent.name
             declared[model] = declared.get(model, 0) + rows
             limit = self._row_limit(model)
@@ -170,7 +210,7 @@ class Results:
         """The trajectories as a :class:`pyarrow.dataset.Dataset` (every file of ``trajectories/``)."""
         import pyarrow.dataset as ds  # readers only: workers never pay for the import
 
-        return ds.dataset(self.dir.trajectories, format="parquet", schema=TRAJECTORY_SCHEMA)
+        return ds.dataset(self.dir.trajectories, format=_parquet_format(), schema=TRAJECTORY_SCHEMA)
 
     def case_ids(self) -> list[str]:
         """The ids of the cases stored so far, in case order."""
@@ -184,7 +224,7 @@ class Results:
                 # runs.parquet is in case order and holds every case: rank = case index,
                 # and a case lies in the batch with the largest id <= its index (a batch
                 # without trajectory files has no samples to find)
-                ids = pq.read_table(self.dir.runs_path, columns=["case_id"]).column(
+                ids = pq.read_table(self.dir.runs_path, columns=["case_id"], **VERIFY_PAGES).column(
                     "case_id").to_pylist()
                 order = list(dict.fromkeys(ids))
                 starts = sorted({int(b) for _, b, _ in self.dir.part_files()})
@@ -195,7 +235,7 @@ class Results:
             else:
                 for kind, bid, path in self.dir.part_files():
                     if kind == "runs":
-                        for cid in pq.read_table(path, columns=["case_id"]).column(
+                        for cid in pq.read_table(path, columns=["case_id"], **VERIFY_PAGES).column(
                                 "case_id").to_pylist():
                             mapping[cid] = bid
             self._batches = mapping
@@ -291,14 +331,21 @@ class Results:
             table = table.select(names)
         else:
             files = [f for f in files if entry_problem(Path(f)) is None]  # never through a link
+            digests = self._recorded_digests()
+            if not self.complete and digests is not None:
+                # a study still running: only the files of committed batches (a batch's
+                # trajectory files are renamed into place before its done marker)
+                files = [f for f in files if Path(f).relative_to(self.path).as_posix() in digests]
             self._bounded(files)
+            for f in files:
+                self._check_digest(Path(f), digests)
             if not files:  # no samples stored (e.g. every run diverged at t = 0): empty frames
                 table = TRAJECTORY_SCHEMA.empty_table().select(names)
             else:
                 try:
-                    table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
+                    table = ds.dataset(files, format=_parquet_format(), schema=TRAJECTORY_SCHEMA).to_table(
                         columns=names, filter=filt)
-                except (pa.ArrowException, OSError) as exc:
+                except (pa.ArrowException, OSError, ValueError) as exc:
                     raise ResultsError(f"{self.path}: a trajectory file is damaged "
                                        f"({str(exc).splitlines()[0][:160]}); run the same command "
                                        f"again or choose another --out") from None
@@ -419,6 +466,14 @@ def _count(value: Any) -> int | None:
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         return None
     return value
+
+
+def _parquet_format():
+    """The Parquet format of the trajectory datasets: every page's checksum verified."""
+    import pyarrow.dataset as ds
+
+    return ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
+        **VERIFY_PAGES))
 
 
 def _frame(table):

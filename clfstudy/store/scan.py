@@ -19,6 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .durable import TMP_SUFFIX
+from .integrity import VERIFY_PAGES, digest_problem, recorded, schema_digest
 from .names import BATCH_METADATA_KEY, batch_id
 from .tables import TRAJECTORY_SCHEMA, entry_problem, verify_part
 
@@ -115,9 +116,9 @@ def _check_batch(rd: Any, first: int, paths: Mapping[str, Path], case_order: Seq
     if problem:
         return (runs, problem), []
     try:
-        table = pq.read_table(runs, columns=["case_id", "model"])
-        meta = pq.read_schema(runs).metadata or {}
-    except (pa.ArrowException, OSError) as exc:
+        table = pq.read_table(runs, **VERIFY_PAGES)  # every page of the done marker, checked
+        meta = table.schema.metadata or {}
+    except (pa.ArrowException, OSError, ValueError) as exc:
         return (runs, f"unreadable ({str(exc).splitlines()[0][:120]})"), []
     rows = list(zip(table.column("case_id").to_pylist(), table.column("model").to_pylist()))
     ids = list(dict.fromkeys(c for c, _ in rows))
@@ -137,13 +138,18 @@ def _check_batch(rd: Any, first: int, paths: Mapping[str, Path], case_order: Seq
         for model, n in (announced.get("trajectories") or {}).items():
             if n:
                 expected_parts[f"part:{model}"] = int(n)
+        digests = announced.get("digests")
     except (ValueError, TypeError, AttributeError):
         return (runs, "unreadable batch metadata"), ids
+    if announced.get("schema") != schema_digest(table.schema):
+        return (runs, "its columns are not the ones written (schema digest mismatch)"), ids
     for key, n_rows in expected_parts.items():
         _, _, model = key.partition(":")
         path = paths.get(key) or (rd.trajectory_part(model, batch_id(first)) if model
                                   else rd.pairs_part(batch_id(first)))
         problem = verify_part(path, ids, rows=n_rows, schema=TRAJECTORY_SCHEMA if model else None)
+        if problem is None and path.exists():
+            problem = digest_problem(path, recorded(digests, key))
         if problem:
             return (path, problem), ids
     return None, ids

@@ -32,6 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..trajectory import BOOL_COLUMNS, TRAJECTORY_COLUMNS
+from .integrity import VERIFY_PAGES
 
 __all__ = ["unit_of", "with_units", "units", "TRAJECTORY_SCHEMA", "trajectory_table",
            "trajectories_table", "input_types", "rows_to_table", "UNITS_KEY", "column_type",
@@ -375,7 +376,7 @@ def verify_part(path: Path, expected_case_ids: Collection[str] | None = None, *,
     try:
         if schema is not None and not pq.read_schema(path).equals(schema):
             return "not of the schema this version writes"
-        part = pq.ParquetFile(path, read_dictionary=["case_id"])
+        part = pq.ParquetFile(path, read_dictionary=["case_id"], **VERIFY_PAGES)
         if rows is not None and part.metadata.num_rows != rows:
             return f"holds {part.metadata.num_rows} rows, expected {rows}"
         ids = part.read(columns=["case_id"]).column("case_id")
@@ -400,6 +401,6 @@ def read_checked(path: Path, columns: list[str] | None = None) -> pa.Table:
     if problem:
         raise ValueError(f"{path} {problem}")
     try:
-        return pq.read_table(path, columns=columns)
-    except (pa.ArrowException, OSError) as exc:
+        return pq.read_table(path, columns=columns, **VERIFY_PAGES)
+    except (pa.ArrowException, OSError, ValueError) as exc:
         raise ValueError(f"{path} is damaged ({str(exc).splitlines()[0][:120]})") from None

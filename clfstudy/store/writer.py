@@ -18,8 +18,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .directory import ResultsDir
-from .durable import (COMPRESSION, DICTIONARY_COLUMNS, NOFOLLOW, STATISTICS_COLUMNS, fsync_dir,
-                      parquet_writer, write_tmp)
+from .durable import (COMPRESSION, DICTIONARY_COLUMNS, NOFOLLOW, PAGE_CHECKSUMS, STATISTICS_COLUMNS,
+                      fsync_dir, parquet_writer, write_tmp)
+from .integrity import file_digest, schema_digest
 from .names import BATCH_METADATA_KEY
 from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
 
@@ -41,13 +42,14 @@ def _trajectory_options() -> dict:
     return {"compression": COMPRESSION,
             "use_dictionary": [n for n in DICTIONARY_COLUMNS if n in TRAJECTORY_SCHEMA.names],
             "use_byte_stream_split": [f.name for f in TRAJECTORY_SCHEMA if pa.types.is_floating(f.type)],
-            "write_statistics": [c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names]}
+            "write_statistics": [c for c in STATISTICS_COLUMNS if c in TRAJECTORY_SCHEMA.names],
+            **PAGE_CHECKSUMS}
 
 
 TRAJECTORY_OPTIONS: dict = _trajectory_options()
 """The :class:`pyarrow.parquet.ParquetWriter` options of a trajectory file: the store's codec,
-dictionaries and statistics (those of ``case_id`` prune filtered reads), and the float columns
-byte-stream split.  The only place where they are chosen.
+dictionaries and statistics (those of ``case_id`` prune filtered reads), the float columns
+byte-stream split, and a checksum of every page.  The only place where they are chosen.
 
 Chosen by ``bench/encoding.py`` (bytes and write CPU per stored run together): splitting a
 float's eight bytes into eight streams puts the slowly varying sign, exponent and leading
@@ -139,7 +141,7 @@ class BatchWriter:
     def commit(self) -> bool:
         """Make the batch visible; ``False`` (and nothing written) if a newer run took over."""
         staged: list[tuple[Path, Path]] = []
-        announced: dict = {"pairs": len(self.pairs), "trajectories": {}}
+        announced: dict = {"pairs": len(self.pairs), "trajectories": {}, "digests": {}}
         try:
             for model in sorted(self._trajectories):
                 final = self.dir.trajectory_part(model, self.bid)
@@ -150,13 +152,17 @@ class BatchWriter:
                 lengths = [len(result.columns["t"]) for _, result in runs]
                 staged.append((write_tmp(final, lambda fh: write_trajectory_part(fh, table, lengths)),
                                final))
+                announced["digests"][f"part:{model}"] = file_digest(staged[-1][0])
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
                 staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
                                            final), final))
+                announced["digests"]["pairs"] = file_digest(staged[-1][0])
             final = self.dir.runs_part(self.bid)
             runs = rows_to_table(self.runs, types=self.input_types)
-            # The done marker says what the batch's other parts hold, for the checks on resume.
+            # The done marker says what the batch's other parts hold (rows and digests, which
+            # cover their footers) and its own columns, for the checks on resume.
+            announced["schema"] = schema_digest(runs.schema)
             runs = runs.replace_schema_metadata({**(runs.schema.metadata or {}),
                                                  BATCH_METADATA_KEY: json.dumps(announced).encode()})
             staged.append((self._stage(runs, final), final))

@@ -1,0 +1,263 @@
+"""Damaged bytes never pass (issue 32): page checksums and file digests of every Parquet file
+the store writes, checked by the resume scan, the check of a completed directory and the
+readers; and the other integrity items of the issue (owned names, hard links, bounded
+footers, the manifest's size)."""
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+import _cases  # noqa: E402
+
+from clfstudy import store  # noqa: E402
+from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.study import load_study  # noqa: E402
+
+BATCH = 2
+
+
+def _run(study, out, **kw):
+    return run_study(study, out, backend="serial", batch_size=BATCH, case_fn=_cases.fake_case, **kw)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    return load_study(_cases.write_study(tmp_path_factory.mktemp("study")))
+
+
+@pytest.fixture(scope="module")
+def reference(study, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "quick"
+    _run(study, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def interrupted_ref(study, tmp_path_factory):
+    """Results interrupted (Ctrl-C) at case 4: two batches committed, the third to run."""
+    out = tmp_path_factory.mktemp("interrupted") / "quick"
+
+    def stop_at_4(case, **kw):
+        if case.index == 4:
+            raise KeyboardInterrupt
+        return _cases.fake_case(case, **kw)
+
+    assert run_study(study, out, backend="serial", batch_size=BATCH, case_fn=stop_at_4).interrupted
+    return out
+
+
+def _copy(src: Path, tmp_path: Path) -> Path:
+    out = tmp_path / "out"
+    shutil.copytree(src, out, symlinks=True)
+    return out
+
+
+def _flip(path: Path, offset: int, bit: int = 0) -> None:
+    data = bytearray(path.read_bytes())
+    data[offset] ^= 1 << bit
+    path.write_bytes(bytes(data))
+
+
+def _regions(path: Path) -> dict[str, list[int]]:
+    """Byte offsets to damage: every few bytes of the pages, the first page header of each
+    column chunk, and the footer (the Thrift metadata before its length and ``PAR1``)."""
+    size = path.stat().st_size
+    meta = pq.read_metadata(path)
+    footer_len = int.from_bytes(path.read_bytes()[-8:-4], "little")
+    footer_start = size - 8 - footer_len
+    headers = sorted({int(meta.row_group(g).column(c).data_page_offset)
+                      for g in range(meta.num_row_groups) for c in range(meta.num_columns)})
+    pages = list(range(4, footer_start, max(1, (footer_start - 4) // 40)))
+    footer = list(range(footer_start, size - 8, max(1, footer_len // 25)))
+    return {"pages": pages, "page headers": headers[:12], "footer": footer}
+
+
+def _scan(out: Path, study) -> set:
+    rd = store.ResultsDir(out)
+    done, _, _ = rd.prune_and_scan([c.case_id for c in study.cases], study.models)
+    return done
+
+
+def test_every_written_parquet_file_carries_page_checksums(reference):
+    """The page CRC is on in every file the tool writes (the trajectory files and the tables):
+    a flipped bit anywhere in the pages either fails the checked read or leaves every value
+    as it was (a bit the decoder never uses), never another value; and most flips fail."""
+    import pyarrow as pa
+
+    files = [reference / "runs.parquet", reference / "pairs.parquet",
+             *sorted((reference / "trajectories").rglob("*.parquet"))[:2]]
+    for path in files:
+        raw = path.read_bytes()
+        want = pq.read_table(path, page_checksum_verification=True)
+        footer_start = len(raw) - 8 - int.from_bytes(raw[-8:-4], "little")
+        failed = unchanged = 0
+        for offset in range(4, footer_start, max(1, footer_start // 60)):
+            data = bytearray(raw)
+            data[offset] ^= 1 << (offset % 8)
+            try:
+                got = pq.read_table(pa.BufferReader(bytes(data)), page_checksum_verification=True)
+            except (pa.ArrowException, OSError):
+                failed += 1
+                continue
+            assert got.equals(want), f"{path.name}: a flip at byte {offset} decoded to other values"
+            unchanged += 1
+        assert failed > 3 * unchanged, (path.name, failed, unchanged)
+
+
+@pytest.mark.parametrize("region", ["pages", "page headers", "footer"])
+def test_a_flipped_bit_in_a_trajectory_part_makes_its_batch_run_again(study, interrupted_ref, tmp_path,
+                                                                      region):
+    """Each flip (bytes across the pages, the page headers, the footer) of a committed
+    trajectory part of an interrupted directory: the resume scan drops that batch, never
+    the others."""
+    base = _copy(interrupted_ref, tmp_path)
+    sound = _scan(_copy(interrupted_ref, tmp_path / "sound"), study)
+    part = sorted((base / "trajectories" / "full").glob("part-*.parquet"))[0]
+    original = part.read_bytes()
+    bid_cases = {study.cases[0].case_id, study.cases[1].case_id}
+    assert bid_cases <= sound
+    for offset in _regions(part)[region]:
+        out = _copy(base, tmp_path / f"{region.replace(' ', '-')}-{offset}")
+        target = out / part.relative_to(base)
+        _flip(target, offset, bit=offset % 8)
+        assert target.read_bytes() != original
+        done = _scan(out, study)
+        assert not (done & bid_cases), f"a flip at byte {offset} ({region}) passed the scan"
+        assert done == sound - bid_cases
+        shutil.rmtree(out)
+
+
+def test_a_resumed_study_with_a_damaged_part_equals_the_uninterrupted_run(study, reference,
+                                                                           interrupted_ref, tmp_path):
+    """End to end: a flipped bit in a trajectory page and one in a pairs part's page header;
+    the run warns, recomputes those batches and ends with tables identical to a run that was
+    never interrupted (the promise "its batch runs again" is kept)."""
+    out = _copy(interrupted_ref, tmp_path)
+    part = sorted((out / "trajectories" / "full").glob("part-*.parquet"))[0]
+    _flip(part, _regions(part)["pages"][20], bit=3)
+    pairs = sorted((out / "parts").glob("pairs-*.parquet"))[-1]
+    _flip(pairs, _regions(pairs)["page headers"][0] + 1, bit=1)
+    summary = _run(study, out)
+    assert summary.exit_code == 0
+    got, want = _cases.tables(out), _cases.tables(reference)
+    pd.testing.assert_frame_equal(got[0], want[0])
+    pd.testing.assert_frame_equal(got[1], want[1])
+    pd.testing.assert_frame_equal(got[2], want[2])
+
+
+@pytest.mark.parametrize("name", ["runs.parquet", "pairs.parquet"])
+def test_a_flipped_bit_in_a_complete_table_is_refused_by_load_and_rebuilt_by_run(study, reference,
+                                                                                  tmp_path, name):
+    base = _copy(reference, tmp_path)
+    manifest = store.load(base).manifest
+    regions = _regions(base / name)
+    case_order = [c.case_id for c in study.cases]
+    for region, offsets in regions.items():
+        for offset in offsets:
+            out = _copy(base, tmp_path / f"{region.replace(' ', '-')}-{offset}")
+            _flip(out / name, offset, bit=(offset * 5) % 8)
+            problem = store.ResultsDir(out).verify_complete(case_order, study.models, manifest)
+            assert problem is not None and name in problem, (region, offset)
+            results = store.load(out)
+            with pytest.raises(store.ResultsError, match=rf"{name} is damaged"):
+                _ = results.runs if name == "runs.parquet" else results.pairs
+            shutil.rmtree(out)
+    out = _copy(base, tmp_path / "rerun")
+    _flip(out / name, regions["footer"][3])
+    assert _run(study, out).exit_code == 0  # the study runs again
+    got, want = _cases.tables(out), _cases.tables(reference)
+    pd.testing.assert_frame_equal(got[0], want[0])
+    pd.testing.assert_frame_equal(got[1], want[1])
+    assert store.ResultsDir(out).verify_complete(case_order, study.models, store.load(out).manifest) is None
+
+
+def test_a_flipped_bit_in_a_complete_trajectory_file_is_refused_by_the_reader(study, reference, tmp_path):
+    out = _copy(reference, tmp_path)
+    results = store.load(out)
+    case = results.case_ids()[0]
+    part = sorted((out / "trajectories" / "full").glob("part-*.parquet"))[0]
+    for offset in _regions(part)["footer"][::4] + _regions(part)["pages"][::8]:
+        original = part.read_bytes()
+        _flip(part, offset, bit=2)
+        with pytest.raises(store.ResultsError, match=rf"{part.name} is damaged"):
+            store.load(out).trajectories(case_id=case, model="full")
+        case_order = [c.case_id for c in study.cases]
+        problem = store.ResultsDir(out).verify_complete(case_order, study.models, results.manifest)
+        assert problem is not None and part.name in problem
+        part.write_bytes(original)
+    assert len(store.load(out).trajectories(case_id=case, model="full"))
+
+
+# --------------------------------------------------------------------------- R3, R6: the report's temp names
+@pytest.fixture
+def one_page(monkeypatch):
+    """The report cut to its provenance page (where the files go is the question here)."""
+    from clfstudy.report import registry
+
+    monkeypatch.setattr(registry, "FIGURES", {"provenance": registry.FIGURES["provenance"]})
+
+
+def _dead_pid() -> int:
+    import subprocess
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    return dead.pid
+
+
+def test_the_tools_temp_names_are_the_ones_tempfile_makes(tmp_path):
+    import tempfile
+
+    made = Path(tempfile.mkdtemp(prefix=f"{store.REPORT_TMP_PREFIX}{os.getpid()}-", dir=tmp_path))
+    assert store.REPORT_TMP_RE.match(made.name)
+    for name in (".report-notes", ".report-k9q2", ".report-2024-draft", ".report-12-abcdefghi"):
+        assert not store.REPORT_TMP_RE.match(name)
+
+
+def test_a_users_report_dot_entry_survives_report_show_and_run(study, reference, tmp_path, one_page):
+    """``report/.report-notes/thesis.tex`` is the user's: report, show, run and run --force
+    leave it (issue 32, R3)."""
+    from clfstudy.casework import show_case
+    from clfstudy.report import build_report
+
+    out = _copy(reference, tmp_path)
+    notes = out / "report" / ".report-notes"
+    notes.mkdir(parents=True)
+    (notes / "thesis.tex").write_text("my thesis\n")
+    stale = out / "report" / f".report-{_dead_pid()}-abcd_123"  # a killed report's: the tool's
+    stale.mkdir()
+    (stale / "summary.png").write_bytes(b"half")
+    build_report(out)
+    assert not stale.exists()
+    show_case(out, store.load(out).case_ids()[0])
+    _run(study, out)
+    _run(study, out, force=True)
+    assert (notes / "thesis.tex").read_text() == "my thesis\n"
+
+
+def test_a_report_elsewhere_works_after_a_killed_one(reference, tmp_path, one_page):
+    """A report drawn with ``--out O`` killed mid-drawing leaves the tool's temp names in O;
+    the next report into O draws (issue 32, R6) and removes them."""
+    from clfstudy.report import build_report
+
+    out = _copy(reference, tmp_path)
+    target = tmp_path / "elsewhere"
+    build_report(out, out=target)
+    pid = _dead_pid()
+    tmp_dir = target / f".report-{pid}-x1y2z3_4"
+    tmp_dir.mkdir()
+    (tmp_dir / "provenance.png").write_bytes(b"half")
+    tmp_key = target / f"..report-key.{pid}-0123abcd.tmp"
+    tmp_key.write_text("{")
+    paths = build_report(out, out=target, force=True)
+    assert paths and all(p.exists() for p in paths)
+    assert not tmp_dir.exists() and not tmp_key.exists()
+    build_report(out, out=target)  # again, without --force
