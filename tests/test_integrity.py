@@ -261,3 +261,73 @@ def test_a_report_elsewhere_works_after_a_killed_one(reference, tmp_path, one_pa
     assert paths and all(p.exists() for p in paths)
     assert not tmp_dir.exists() and not tmp_key.exists()
     build_report(out, out=target)  # again, without --force
+
+
+# --------------------------------------------------------------------------- R5: footers bounded
+def test_a_small_file_that_would_decode_to_gigabytes_is_refused_from_its_footer(study, reference, tmp_path):
+    """A trajectory file of about 100 KB with the right row count whose model column is one
+    4 MiB string (dictionary encoded: each row decodes to the whole string): refused by name
+    before any value is decoded; ``run`` finds the file is not the one written and runs the
+    study again (issue 32, R5)."""
+    import pyarrow as pa
+
+    out = _copy(reference, tmp_path)
+    case = store.load(out).case_ids()[0]
+    part = min((out / "trajectories" / "full").glob("part-*.parquet"))
+    n = pq.read_metadata(part).num_rows
+    huge = "x" * (4 << 20)
+    columns = {}
+    for f in store.TRAJECTORY_SCHEMA:
+        if f.name == "case_id":
+            columns[f.name] = pa.array([case] * n, f.type)
+        elif f.name == "model":
+            columns[f.name] = pa.DictionaryArray.from_arrays(pa.array([0] * n, pa.int32()),
+                                                             pa.array([huge])).cast(f.type)
+        else:
+            columns[f.name] = pa.nulls(n, f.type)
+    pq.write_table(pa.table(columns, schema=store.TRAJECTORY_SCHEMA), part, compression="zstd",
+                   compression_level=19)
+    assert part.stat().st_size < 200_000
+    with pytest.raises(store.ResultsError, match=rf"{part.name} is damaged \(column model .* may decode to"):
+        store.load(out).trajectories(case_id=case, model="full")
+    with pytest.raises(store.ResultsError, match=rf"{part.name} is damaged"):
+        store.load(out).trajectories()
+    problem = store.ResultsDir(out).verify_complete([c.case_id for c in study.cases], study.models,
+                                                    store.load(out).manifest)
+    assert problem is not None and part.name in problem
+
+
+# --------------------------------------------------------------------------- R4: hard-linked snapshots
+def _snapshot(src: Path, dst: Path) -> Path:
+    """``cp -al``: the same tree, every file a hard link to the original's."""
+    shutil.copytree(src, dst, copy_function=os.link, symlinks=True)
+    return dst
+
+
+def _contents(root: Path) -> dict:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("shared", [".session", ".lock"])
+def test_a_hard_linked_snapshot_never_rewrites_the_originals_files(study, interrupted_ref, reference,
+                                                                  tmp_path, shared):
+    """A ``cp -al`` snapshot of an interrupted directory: ``parts/.session`` and a stale ``.lock``
+    are shared with the original, so a run in the snapshot is refused naming the file; once
+    the user removes it there, the run resumes in the snapshot, writing every file new and
+    renaming it into place: the original's files keep their bytes (issue 32, R4)."""
+    original = _copy(interrupted_ref, tmp_path / "original")
+    if shared == ".lock":
+        (original / ".lock").write_text("clfstudy run lock, pid 999999\n")  # a killed run's
+    before = _contents(original)
+    snap = _snapshot(original, tmp_path / "snap")
+    name = snap / ("parts/.session" if shared == ".session" else ".lock")
+    with pytest.raises(store.ResultsError, match=rf"{name} has 2 hard links .*remove"):
+        _run(study, snap)
+    assert _contents(original) == before
+    for path in (snap / "parts/.session", snap / ".lock"):
+        path.unlink(missing_ok=True)
+    assert _run(study, snap).exit_code == 0
+    assert _contents(original) == before
+    got, want = _cases.tables(snap), _cases.tables(reference)
+    pd.testing.assert_frame_equal(got[0], want[0])
+    pd.testing.assert_frame_equal(got[2], want[2])

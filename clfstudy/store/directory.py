@@ -24,7 +24,7 @@ import pyarrow as pa
 
 from ..trajectory import MODELS
 from . import consolidation, scan
-from .durable import (LOCK_FILE, NOFOLLOW, ManifestLock, ResultsError, RunLock, write_parquet_atomic,
+from .durable import (LOCK_FILE, NOFOLLOW, ManifestLock, ResultsError, RunLock, refuse_shared, write_parquet_atomic,
                       write_text_atomic)
 from .manifest import (format_problem, other_code, output_of, read_manifest, stored_output,
                        write_manifest)
@@ -66,6 +66,7 @@ class _SessionLock:
         if not stat.S_ISREG(os.fstat(self.fd).st_mode):
             os.close(self.fd)
             raise ResultsError(f"{self.path} is not a regular file; remove it")
+        refuse_shared(self.fd, self.path)
         fcntl.flock(self.fd, fcntl.LOCK_EX)
         return self.fd
 

@@ -280,6 +280,7 @@ class RunLock:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             os.close(fd)
             raise ResultsError(f"{self.path} is not a regular file; remove it or choose another --out")
+        refuse_shared(fd, self.path)
         return fd
 
     def _busy(self, fd: int) -> ResultsError:
@@ -384,6 +385,26 @@ class RunLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def refuse_shared(fd: int, path: Path) -> None:
+    """Refuse (and close) the open file ``fd`` at ``path`` when it has other hard links: a file
+    the store keeps and rewrites in place (``.lock``, ``parts/.session``) must be this
+    directory's alone, or a snapshot (``cp -al``, ``rsync --link-dest``) would share its lock
+    with the original and rewrite the original's file.
+
+    Raises
+    ------
+    ResultsError
+        Naming ``path`` and what to do.
+    """
+    links = os.fstat(fd).st_nlink
+    if links > 1:
+        os.close(fd)
+        raise ResultsError(f"{path} has {links} hard links (a copy made with cp -al or rsync "
+                           f"--link-dest shares it with another directory); clfstudy never writes "
+                           f"a file it shares: remove {path} in this copy (its original keeps its "
+                           f"own) and run the same command again")
 
 
 def _only_shared(fd: int) -> bool:

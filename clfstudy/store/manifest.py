@@ -138,6 +138,9 @@ def write_manifest(path: Path, manifest: Mapping[str, Any]) -> None:
         if exc.errno not in (errno.ENOSPC, errno.EDQUOT) or not os.path.lexists(path):
             raise
         fd = os.open(path, os.O_WRONLY | NOFOLLOW)
+        if os.fstat(fd).st_nlink > 1:  # never the manifest of another directory (a cp -al copy)
+            os.close(fd)
+            raise
         try:
             data = text.encode()
             os.write(fd, data)
