@@ -331,3 +331,52 @@ def test_a_hard_linked_snapshot_never_rewrites_the_originals_files(study, interr
     got, want = _cases.tables(snap), _cases.tables(reference)
     pd.testing.assert_frame_equal(got[0], want[0])
     pd.testing.assert_frame_equal(got[2], want[2])
+
+
+# --------------------------------------------------------------------------- R12, R13: the CLI
+ESC = "\x1b[2J"
+
+
+def test_control_characters_of_the_users_strings_never_reach_the_terminal(tmp_path):
+    """A study path, ``--out`` and overrides with escape sequences: every line the CLI prints
+    (progress, summary, errors, log lines) has them escaped (issue 32, R12)."""
+    from click.testing import CliRunner
+
+    from clfstudy.cli import main
+
+    study = tmp_path / f"s{ESC}.yaml"
+    study.write_text("name: tiny\ngrid:\n  aircraft.mass: [9200]\nsimulation: {t_end: 0.1, dt_out: 0.05}\n")
+    out = tmp_path / f"o{ESC}"
+    runs = [["run", str(study), "--out", str(out), "--no-report", "--backend", "serial", "-v"],
+            ["run", str(study), "--out", str(out), "--no-report", "--backend", "serial", "--force"],
+            ["run", str(study), "--out", str(tmp_path / "o2"), "--no-report", f"aircraft.ma{ESC}ss=9300"],
+            ["run", str(study), "--out", str(tmp_path / "o3"), "--no-report", f"aircraft.mass={ESC}"],
+            ["validate", str(tmp_path / f"none{ESC}.yaml")],
+            ["report", str(tmp_path / f"none{ESC}")],
+            ["report", str(out), "--out", str(out / f"r{ESC}")]]
+    for args in runs:
+        result = CliRunner().invoke(main, args)
+        text = result.output + (result.stderr if result.stderr_bytes is not None else "")
+        assert "\x1b" not in text, (args, text)
+        assert "\\x1b" in text, (args, text)
+
+
+def test_a_report_error_inside_run_is_bad_input_exit_2(study, reference, tmp_path, monkeypatch):
+    """The report step of ``run`` refusing (a ``ResultsError``) exits 2 with its message, not
+    "internal error" exit 3 (issue 32, R13)."""
+    from click.testing import CliRunner
+
+    import clfstudy.report
+    from clfstudy.cli import main
+
+    out = _copy(reference, tmp_path)
+    study_file = _cases.write_study(tmp_path)
+
+    def refuse(*args, **kwargs):
+        raise store.ResultsError(f"{out}/runs.parquet is damaged (planted); run the same command again")
+
+    monkeypatch.setattr(clfstudy.report, "build_report", refuse)
+    result = CliRunner().invoke(main, ["run", str(study_file), "--out", str(out), "--backend", "serial"])
+    assert result.exit_code == 2, result.output
+    assert "runs.parquet is damaged (planted)" in result.stderr
+    assert "internal error" not in result.stderr and "Traceback" not in result.stderr

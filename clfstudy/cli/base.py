@@ -39,15 +39,22 @@ AXES_SHOWN = 10
 
 
 class BadInput(click.ClickException):
-    """One clear message on stderr, exit status 2."""
+    """One clear message on stderr, exit status 2 (control characters escaped)."""
 
     exit_code = EXIT_BAD_INPUT
 
+    def format_message(self) -> str:
+        return printable(self.message)
+
 
 class EnvironmentFailure(click.ClickException):
-    """The environment failed (no dask worker): one message on stderr, exit status 3."""
+    """The environment failed (no dask worker): one message on stderr, exit status 3 (control
+    characters escaped)."""
 
     exit_code = EXIT_ENVIRONMENT
+
+    def format_message(self) -> str:
+        return printable(self.message)
 
 
 def global_options(command):
@@ -74,7 +81,7 @@ def echo(message: str = "", *, err: bool = False, nl: bool = True) -> None:
     if name in _CLOSED:
         return
     try:
-        click.echo(message, err=err, nl=nl)
+        click.echo(printable(message, lines=True), err=err, nl=nl)
     except BrokenPipeError:
         drop_stream(name)
 
@@ -106,10 +113,13 @@ def echo_json(payload: dict) -> None:
     echo(json.dumps(payload, indent=2, default=str))
 
 
-def printable(text: str) -> str:
-    """``text`` with control characters (terminal escape sequences, line breaks...) escaped."""
+def printable(text: str, *, lines: bool = False) -> str:
+    """``text`` with control characters (terminal escape sequences, line breaks...) escaped;
+    with ``lines``, line breaks and tabs are kept (a text of several lines)."""
+    keep = ("\n", "\t") if lines else ()
     return "".join(ch.encode("unicode_escape").decode("ascii")
-                   if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp") else ch for ch in str(text))
+                   if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp") and ch not in keep else ch
+                   for ch in str(text))
 
 
 def _classify(exc: BaseException, command: str | None = None) -> tuple[int, str]:
@@ -192,12 +202,19 @@ def _interrupt(signum, frame) -> None:
 
 
 
+class _PrintableFormatter(logging.Formatter):
+    """Log lines with control characters escaped (a path or id never reaches the terminal raw)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return printable(super().format(record), lines=True)
+
+
 def _setup_logging(verbose: int, quiet: bool) -> None:
     logger = logging.getLogger("clfstudy")
     for handler in [h for h in logger.handlers if getattr(h, "_clfstudy_cli", False)]:
         logger.removeHandler(handler)
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("clfstudy: %(message)s"))
+    handler.setFormatter(_PrintableFormatter("clfstudy: %(message)s"))
     handler._clfstudy_cli = True
     logger.addHandler(handler)
     logger.setLevel(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)

@@ -136,4 +136,4 @@ def schema(out: Path | None) -> None:
         click.echo(text, nl=False)
     else:
         out.write_text(text, encoding="utf-8")
-        click.echo(str(out))
+        click.echo(printable(str(out)))

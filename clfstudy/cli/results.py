@@ -64,10 +64,10 @@ def rerun(results_dir: Path, case_id: str, dt_out: float | None, rtol: float | N
     except (CaseNotFound, ResultsError, StudyError) as exc:
         raise BadInput(str(exc)) from None
     if out is not None:
-        click.echo(outcome.format())
+        click.echo(printable(outcome.format(), lines=True))
         sys.exit(outcome.exit_code)
     for row in outcome.runs:
-        click.echo(f"{row['model']}: {row['status']}, t_final {row['t_final']:.4g} s, "
+        click.echo(f"{printable(row['model'])}: {printable(row['status'])}, t_final {row['t_final']:.4g} s, "
                    f"max |e_theta| {row['max_abs_e_theta']:.4g} rad, {len(outcome.trajectories[row['model']])} "
                    f"samples")
     if outcome.pair is not None:

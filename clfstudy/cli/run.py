@@ -264,9 +264,13 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
     if not (quiet or as_json):
         echo(f"drawing the report ({summary.n_cases} cases) ...", err=True)
     start = time.perf_counter()
-    paths = build_report(out, axes=axes, study=the_study)
+    try:
+        paths = build_report(out, axes=axes, study=the_study)
+        ResultsDir(out).record_report(paths)
+    except (ResultsError, ValueError) as exc:  # the report's own refusal: bad input, exit 2
+        raise BadInput(f"{exc} (the study's results are stored in {out}; the "
+                       f"report was not drawn)") from None
     report_s = time.perf_counter() - start
-    ResultsDir(out).record_report(paths)
     return summary, paths, report_s
 
 
