@@ -110,7 +110,7 @@ def study_keys_table() -> str:
 
     what = {
         "name": ("required", "names `results/<name>/`; letters, digits, `_` and `-`"),
-        "description": ("empty", "free text, shown in the report"),
+        "description": ("empty", "free text of at most 10000 characters, shown in the report"),
         "base": ("nominal case", "a partial case tree (the groups below) over the nominal case; "
                                  "`engine: {failure: {t, fraction}}` for one thrust failure"),
         "grid": ("none", "dotted path (or a whole group) -> non-empty list of values (numbers also "

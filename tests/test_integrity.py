@@ -380,3 +380,33 @@ def test_a_report_error_inside_run_is_bad_input_exit_2(study, reference, tmp_pat
     assert result.exit_code == 2, result.output
     assert "runs.parquet is damaged (planted)" in result.stderr
     assert "internal error" not in result.stderr and "Traceback" not in result.stderr
+
+
+# --------------------------------------------------------------------------- R8: the manifest's size
+def test_a_long_description_is_refused_at_validate_with_the_cap(tmp_path):
+    from clfstudy.study import StudyError
+    from clfstudy.study.limits import MAX_DESCRIPTION_LENGTH
+
+    path = tmp_path / "long.yaml"
+    path.write_text(_cases.study_yaml().replace("description: a tiny test study",
+                                                "description: " + "é" * (MAX_DESCRIPTION_LENGTH + 1)),
+                    encoding="utf-8")
+    with pytest.raises(StudyError, match=rf"description.*{MAX_DESCRIPTION_LENGTH + 1} characters, more than "
+                                         rf"{MAX_DESCRIPTION_LENGTH}"):
+        load_study(path)
+
+
+def test_the_manifest_stores_non_ascii_text_as_utf8(tmp_path):
+    """A description of non-ASCII text at the cap takes about its UTF-8 size in the manifest,
+    not six bytes per character (issue 32, R8)."""
+    from clfstudy.study.limits import MAX_DESCRIPTION_LENGTH
+
+    path = tmp_path / "wide.yaml"
+    text = "ü" * MAX_DESCRIPTION_LENGTH
+    path.write_text(_cases.study_yaml().replace("description: a tiny test study", f"description: {text}"),
+                    encoding="utf-8")
+    out = tmp_path / "out"
+    _run(load_study(path), out)
+    raw = (out / "manifest.json").read_text(encoding="utf-8")
+    assert store.load(out).manifest["description"] == text
+    assert text in raw and "\\u00fc" not in raw  # two bytes a character, not six

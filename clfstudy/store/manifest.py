@@ -131,7 +131,12 @@ def read_manifest(path: Path) -> dict | None:
 def write_manifest(path: Path, manifest: Mapping[str, Any]) -> None:
     """Write ``manifest`` to ``path`` atomically; on a full disk, in place (the blocks of the
     old file are reused), so that the manifest still says how the run ended."""
-    text = json.dumps(manifest, indent=2, sort_keys=False) + "\n"
+    # (ensure_ascii=False: text as UTF-8, not six bytes per character of non-ASCII text)
+    text = json.dumps(manifest, indent=2, sort_keys=False, ensure_ascii=False) + "\n"
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:  # a lone surrogate (YAML's "\ud800"): escaped, as JSON can
+        text = json.dumps(manifest, indent=2, sort_keys=False) + "\n"
     try:
         write_text_atomic(text, path)
     except OSError as exc:

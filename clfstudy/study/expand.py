@@ -209,6 +209,10 @@ def _check_sections(data: Mapping, ctx: Context) -> tuple:
     if not isinstance(description, str):
         ctx.check(ctx.fail, ("description",), f"expected text, got {describe(description)}; write e.g. "
                                               f"description: \"mass robustness\"")
+    elif len(description) > limits.MAX_DESCRIPTION_LENGTH:
+        ctx.check(ctx.fail, ("description",), f"the description has {len(description)} characters, more "
+                                              f"than {limits.MAX_DESCRIPTION_LENGTH} (it is stored in the "
+                                              f"manifest and shown in the report); shorten it")
     models = ctx.check(check_models, ctx, data.get("models"), default=tuple(MODELS))
     tolerances, channels, adequacy = ctx.check(check_adequacy, ctx, data.get("adequacy"),
                                                default=({}, (), True))

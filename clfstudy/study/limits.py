@@ -4,6 +4,7 @@ from __future__ import annotations
 import re
 
 __all__ = ["MAX_CASES", "MAX_STUDY_BYTES", "MAX_DEPTH", "MAX_INTEGER_DIGITS", "MAX_NAME_LENGTH",
+           "MAX_DESCRIPTION_LENGTH",
            "MAX_SAMPLES_PER_RUN", "MAX_OUTPUT_BYTES", "BYTES_PER_SAMPLE", "ID_HEX_DIGITS",
            "NAME_PATTERN", "WHOLE_RATIO_RTOL"]
 
@@ -17,6 +18,9 @@ MAX_INTEGER_DIGITS = 30
 """Longest plain whole number accepted [digits] (a larger one is a typo, not an input)."""
 MAX_NAME_LENGTH = 100
 """Longest study name [characters]: it names a directory, at most 255 bytes on most file systems."""
+MAX_DESCRIPTION_LENGTH = 10_000
+"""Longest study description [characters]: it is shown in the report and stored in the
+manifest, whose readers cap what they read (a few pages of text are plenty)."""
 MAX_SAMPLES_PER_RUN = 20_001
 """Most output samples per run, round(t_end / dt_out) + 1: the discrete Frechet distance (B4)
 costs the square of it, and a run's trajectory holds that many rows in memory."""

@@ -51,7 +51,7 @@ class Section:
 
 SECTIONS: tuple[Section, ...] = (
     Section("name", "names results/<name>/; letters, digits, '_' and '-'", required=True),
-    Section("description", "free text, shown in the report"),
+    Section("description", "free text of at most 10000 characters, shown in the report"),
     Section("base", "a partial case tree over the nominal case"),
     Section("grid", "cartesian product: dotted path -> list of values"),
     Section("zip", "equal-length lists varied together (one axis)"),
