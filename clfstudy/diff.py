@@ -196,7 +196,10 @@ def _verdicts(results: Any) -> dict:
 
 
 def _by_run(results: Any, columns: list[str]) -> dict:
-    frame = results.trajectories(columns=["t", *columns])
+    if results.output["trajectories"] == "none":  # stores no samples: computed again, by case
+        frame = results.trajectories(case_id=results.case_ids(), columns=["t", *columns])
+    else:
+        frame = results.trajectories(columns=["t", *columns])
     return {(str(cid), str(m)): g for (cid, m), g in frame.groupby(["case_id", "model"], sort=False,
                                                                      observed=True)}
 

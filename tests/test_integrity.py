@@ -410,3 +410,29 @@ def test_the_manifest_stores_non_ascii_text_as_utf8(tmp_path):
     raw = (out / "manifest.json").read_text(encoding="utf-8")
     assert store.load(out).manifest["description"] == text
     assert text in raw and "\\u00fc" not in raw  # two bytes a character, not six
+
+
+# --------------------------------------------------------------------------- R7: diff of a "none" study
+def test_diff_of_a_study_that_stores_no_samples_compares_the_recomputed_samples(tmp_path):
+    """``diff`` of two runs of a ``trajectories: none`` study: the samples are computed again
+    (bit for bit the stored ones of an ``all`` study), no UserWarning, every case compared
+    with all its samples in common and no difference (issue 32, R7)."""
+    import math
+    import warnings
+
+    from clfstudy.diff import diff
+    from clfstudy.study import parse_study
+
+    text = ("name: none\ngrid: {aircraft.mass: [9207, 9393]}\nsimulation: {t_end: 0.5, dt_out: 0.05}\n"
+            "output: {trajectories: none}\n")
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        assert run_study(parse_study(text), out, backend="serial").exit_code == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = diff(a, b)
+    frame = result.to_pandas()
+    assert len(frame) == 2
+    assert result.times_differ == 0
+    assert all(c.n_common >= 11 and c.same_times for c in result.cases)  # 11 output times a run
+    assert not math.isnan(result.largest) and result.largest == 0.0
