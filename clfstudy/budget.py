@@ -8,7 +8,7 @@ from typing import Any, Iterable, Sequence
 from . import store
 
 __all__ = ["DISK_MARGIN", "TABLE_BYTES_PER_CASE", "FILE_BYTES_PER_BATCH", "FINISH_BYTES",
-           "disk_need", "check_disk_space"]
+           "REPORT_BYTES", "disk_need", "check_disk_space"]
 
 DISK_MARGIN = 1.1
 """Free space asked for, relative to :func:`disk_need`."""
@@ -25,6 +25,13 @@ FINISH_BYTES = 1024 * 1024
 the manifest, their footers)."""
 
 
+REPORT_BYTES = 32 * 1024 * 1024
+"""Bytes of the report ``run`` draws into ``report/`` (the PDF, a PNG per figure, the HTML page),
+counted twice: the new files are drawn beside the old ones they replace.  The figures are a
+fixed set whose size grows little with the cases (the shipped quick study's report: about
+6.5 MB)."""
+
+
 def _samples(cases: Sequence[Any], positions: Iterable[int], output: Any) -> int:
     """The stored samples of a run of each case at ``positions``, summed (``output``: the study's
     ``output`` block)."""
@@ -38,12 +45,13 @@ def _samples(cases: Sequence[Any], positions: Iterable[int], output: Any) -> int
 
 
 def disk_need(cases: Sequence[Any], models: Sequence[str], *, positions: Iterable[int] | None = None,
-              n_batches: int = 1, output: Any = None) -> int:
+              n_batches: int = 1, output: Any = None, report: bool = False) -> int:
     """The peak bytes a run of ``cases`` (those at ``positions``, default all) in ``n_batches``
     batches adds to its results directory: the trajectories (:data:`clfstudy.study.
     BYTES_PER_SAMPLE` per stored output sample and run; ``output``: the study's ``output``
     block, default every sample), the batches' runs and pairs parts, and the consolidated
-    tables the end phase writes beside them.
+    tables the end phase writes beside them; with ``report``, also the report
+    (:data:`REPORT_BYTES`, twice).
 
     Returns
     -------
@@ -53,23 +61,26 @@ def disk_need(cases: Sequence[Any], models: Sequence[str], *, positions: Iterabl
     from .study import BYTES_PER_SAMPLE
 
     positions = range(len(cases)) if positions is None else list(positions)
+    drawn = 2 * REPORT_BYTES if report else 0
     if not len(positions):
-        return 0
-    return (_samples(cases, positions, output) * len(models) * BYTES_PER_SAMPLE
+        return drawn
+    return drawn + (_samples(cases, positions, output) * len(models) * BYTES_PER_SAMPLE
             + len(positions) * TABLE_BYTES_PER_CASE + max(1, n_batches) * FILE_BYTES_PER_BATCH
             + FINISH_BYTES)
 
 
 def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
                      positions: Iterable[int] | None = None, n_batches: int = 1,
-                     output: Any = None) -> None:
+                     output: Any = None, report: bool = True) -> None:
     """Refuse (:class:`clfstudy.store.ResultsError`) when the peak a run of ``cases`` (those at
     ``positions``) reaches (:func:`disk_need`, with :data:`DISK_MARGIN`) would not fit in the
-    free space of the file system of ``root`` (its nearest existing ancestor)."""
+    free space of the file system of ``root`` (its nearest existing ancestor); ``report``: the
+    report ``run`` draws at the end is counted too."""
     from .study import format_bytes
 
     positions = range(len(cases)) if positions is None else list(positions)
-    need = disk_need(cases, models, positions=positions, n_batches=n_batches, output=output) * DISK_MARGIN
+    need = disk_need(cases, models, positions=positions, n_batches=n_batches, output=output,
+                     report=report) * DISK_MARGIN
     where = Path(root)
     while not where.exists() and where != where.parent:
         where = where.parent
@@ -81,5 +92,5 @@ def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
         raise store.ResultsError(
             f"{root}: the study needs about {format_bytes(need)} for its results "
             f"({len(positions)} cases to run: trajectories, tables and the end phase's copy of "
-            f"the tables, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free on that "
+            f"the tables{', the report' if report else ''}, x{DISK_MARGIN} margin) but only {format_bytes(free)} is free on that "
             f"file system; free some space or choose another --out")

@@ -436,3 +436,45 @@ def test_diff_of_a_study_that_stores_no_samples_compares_the_recomputed_samples(
     assert result.times_differ == 0
     assert all(c.n_common >= 11 and c.same_times for c in result.cases)  # 11 output times a run
     assert not math.isnan(result.largest) and result.largest == 0.0
+
+
+# --------------------------------------------------------------------------- R10: the report's space
+def test_the_free_space_check_counts_the_report(tmp_path, monkeypatch):
+    """Free space for the results but not for the report ``run`` draws: refused before
+    anything is written, the report named in the message (issue 32, R10)."""
+    from collections import namedtuple
+
+    import clfstudy.budget as budget
+
+    study = load_study(_cases.write_study(tmp_path))
+    without = budget.disk_need(study.cases, study.models, n_batches=3) * budget.DISK_MARGIN
+    assert budget.disk_need(study.cases, study.models, n_batches=3, report=True) - \
+        budget.disk_need(study.cases, study.models, n_batches=3) == 2 * budget.REPORT_BYTES
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(budget.shutil, "disk_usage", lambda path: usage(10**12, 0, int(without) + 1))
+    out = tmp_path / "out"
+    with pytest.raises(store.ResultsError, match=r"the report, x1.1 margin\) but only"):
+        _run(study, out)
+    assert not out.exists()
+
+
+def test_a_full_disk_while_run_draws_the_report_names_the_path_and_says_the_results_are_complete(
+        reference, tmp_path, monkeypatch):
+    import errno
+
+    from click.testing import CliRunner
+
+    import clfstudy.report
+    from clfstudy.cli import main
+
+    out = _copy(reference, tmp_path)
+    study_file = _cases.write_study(tmp_path)
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")  # (matplotlib's: no file name)
+
+    monkeypatch.setattr(clfstudy.report, "build_report", full)
+    result = CliRunner().invoke(main, ["run", str(study_file), "--out", str(out), "--backend", "serial"])
+    assert result.exit_code == 3, result.output
+    assert f"{out / 'report'}: no space left on the device" in result.stderr
+    assert f"results are complete in {out}" in result.stderr and "clfstudy report" in result.stderr

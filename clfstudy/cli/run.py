@@ -1,6 +1,7 @@
 """``clfstudy run``: run a study with a progress view, then draw its report."""
 from __future__ import annotations
 
+import errno
 import math
 import shlex
 import sys
@@ -270,6 +271,16 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
     except (ResultsError, ValueError) as exc:  # the report's own refusal: bad input, exit 2
         raise BadInput(f"{exc} (the study's results are stored in {out}; the "
                        f"report was not drawn)") from None
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else out / "report"
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise EnvironmentFailure(
+                f"{where}: no space left on the device (disk full) while drawing the report; the "
+                f"study's results are complete in {out}: free some space and draw the report with "
+                f"clfstudy report {shlex.quote(str(out))}") from None
+        if exc.filename is None:
+            exc.filename = str(where)  # say where, when the system did not
+        raise
     report_s = time.perf_counter() - start
     return summary, paths, report_s
 
