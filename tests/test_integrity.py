@@ -478,3 +478,28 @@ def test_a_full_disk_while_run_draws_the_report_names_the_path_and_says_the_resu
     assert result.exit_code == 3, result.output
     assert f"{out / 'report'}: no space left on the device" in result.stderr
     assert f"results are complete in {out}" in result.stderr and "clfstudy report" in result.stderr
+
+
+# --------------------------------------------------------------------------- R14: links mid-run
+@pytest.mark.parametrize("swapped", ["parts", "trajectories/full"])
+def test_a_directory_swapped_for_a_link_mid_run_is_refused_at_the_commit(study, tmp_path, swapped):
+    """After the first batch, ``parts/`` (or a model directory) is replaced by a link to a
+    copy elsewhere (the same session token, so only the link itself can stop the commit):
+    the next commit is refused naming it, and nothing is written into the link's target
+    (issue 32, R14)."""
+    out = tmp_path / "out"
+    target = tmp_path / "target"
+
+    def swap_at_2(case, **kw):
+        if case.index == 2:
+            inner = out / swapped
+            shutil.copytree(inner, target)
+            inner.rename(inner.with_name(inner.name + "-real"))
+            inner.symlink_to(target, target_is_directory=True)
+        return _cases.fake_case(case, **kw)
+
+    with pytest.raises(store.ResultsError, match=rf"{out / swapped} is a symbolic link"
+                                                 rf"{' or not a directory .it changed' if swapped == 'parts' else ''}"):
+        run_study(study, out, backend="serial", batch_size=BATCH, case_fn=swap_at_2)
+    assert sorted(p.name for p in target.iterdir()) == sorted(
+        p.name for p in (out / (swapped + "-real")).iterdir()), "a file was written into the link's target"

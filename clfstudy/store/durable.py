@@ -63,19 +63,30 @@ NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 an error (ELOOP), never followed."""
 
 
-def _open_new(path: Path, mode: str, **kwargs: Any):
-    """Open a file that must not exist yet (``O_EXCL``: never an existing file or a link)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW | getattr(os, "O_CLOEXEC", 0),
-                 0o644)
+def _open_new(path: Path, mode: str, *, root: Path | None = None, **kwargs: Any):
+    """Open a file that must not exist yet (``O_EXCL``: never an existing file or a link); with
+    ``root``, through a descriptor of its directory opened from ``root`` without following a
+    link (:func:`open_dir_inside`)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+    if root is None:
+        fd = os.open(path, flags, 0o644)
+    else:
+        dir_fd = open_dir_inside(path.parent, root)
+        try:
+            fd = os.open(path.name, flags, 0o644, dir_fd=dir_fd)
+        finally:
+            os.close(dir_fd)
     return os.fdopen(fd, mode, **kwargs)
 
 
-def write_tmp(final: Path, write: Any, *, text: bool = False) -> Path:
+def write_tmp(final: Path, write: Any, *, text: bool = False, root: Path | None = None) -> Path:
     """Write a hidden temp file beside ``final`` with ``write(fh)``, fsynced; returns its path.
-    An error names ``final`` (the file being written), not the temp file."""
+    With ``root``, its directory is opened from ``root`` without following a link.  An error
+    names ``final`` (the file being written), not the temp file."""
     tmp = _tmp_path(final)
     try:
-        with _open_new(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
+        with _open_new(tmp, "w" if text else "wb", root=root,
+                       **({"encoding": "utf-8"} if text else {})) as fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
@@ -97,6 +108,64 @@ def _write_atomic(final: Path, write: Any, *, text: bool = False) -> None:
     finally:
         _discard(tmp)
     fsync_dir(final.parent)
+
+
+def open_dir_inside(directory: Path, root: Path) -> int:
+    """A descriptor of ``directory`` (``root`` or inside it), opened component by component
+    from ``root`` without following a link (``O_NOFOLLOW`` with ``dir_fd``, openat-style): a
+    directory swapped for a link at any moment is refused at the write that uses the
+    descriptor, never written through.  (``root`` itself may be the user's link.)
+
+    Raises
+    ------
+    ResultsError
+        A component is a link or not a directory.
+    """
+    root, directory = Path(os.path.abspath(root)), Path(os.path.abspath(directory))
+    parts = directory.relative_to(root).parts
+    fd = os.open(root, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+    here = root
+    try:
+        for part in parts:
+            here = here / part
+            try:
+                inner = os.open(part, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | NOFOLLOW
+                                | getattr(os, "O_CLOEXEC", 0), dir_fd=fd)
+            except OSError as exc:
+                if exc.errno in (errno.ELOOP, errno.ENOTDIR):
+                    raise ResultsError(f"{here} is a symbolic link or not a directory (it changed "
+                                       f"while clfstudy wrote there; clfstudy never writes through a "
+                                       f"link); remove it and run the same command again") from None
+                raise
+            os.close(fd)
+            fd = inner
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def replace_inside(pairs: list[tuple[Path, Path]], root: Path) -> None:
+    """Rename each temp file over its final name (``(tmp, final)``, both in one directory
+    inside ``root``), through a descriptor of that directory (:func:`open_dir_inside`), and
+    fsync the directory: a directory swapped for a link is refused, never written through."""
+    by_dir: dict[Path, list[tuple[Path, Path]]] = {}
+    for tmp, final in pairs:
+        by_dir.setdefault(final.parent, []).append((tmp, final))
+    for directory, items in by_dir.items():
+        fd = open_dir_inside(directory, root)
+        try:
+            for tmp, final in items:
+                try:
+                    os.replace(tmp.name, final.name, src_dir_fd=fd, dst_dir_fd=fd)
+                except OSError as exc:
+                    _name_final(exc, tmp, final)
+                    if exc.filename is None or exc.filename == tmp.name:
+                        exc.filename = str(final)
+                    raise
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 def check_inside(path: Path, root: Path) -> None:
@@ -163,17 +232,22 @@ def atomic_file(final: str | os.PathLike, *, root: str | os.PathLike | None = No
         check_inside(final, Path(root))
     tmp = _tmp_path(final)
     try:
-        with _open_new(tmp, "w" if text else "wb", **({"encoding": "utf-8"} if text else {})) as fh:
+        with _open_new(tmp, "w" if text else "wb", root=None if root is None else Path(root),
+                       **({"encoding": "utf-8"} if text else {})) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, final)
+        if root is None:
+            os.replace(tmp, final)
+        else:  # through the directory's descriptor: a directory swapped for a link is refused
+            replace_inside([(tmp, final)], Path(root))
     except OSError as exc:
         _name_final(exc, tmp, final)
         raise
     finally:
         _discard(tmp)
-    fsync_dir(final.parent)
+    if root is None:
+        fsync_dir(final.parent)
 
 
 def _discard(tmp: Path) -> None:

@@ -19,9 +19,9 @@ import pyarrow.parquet as pq
 
 from .directory import ResultsDir
 from .durable import (COMPRESSION, DICTIONARY_COLUMNS, NOFOLLOW, PAGE_CHECKSUMS, STATISTICS_COLUMNS,
-                      fsync_dir, parquet_writer, write_tmp)
+                      open_dir_inside, parquet_writer, replace_inside, write_tmp)
 from .integrity import file_digest, schema_digest
-from .names import BATCH_METADATA_KEY
+from .names import BATCH_METADATA_KEY, SESSION_FILE
 from .tables import TRAJECTORY_SCHEMA, rows_to_table, trajectories_table
 
 __all__ = ["BatchWriter", "stored_run", "write_trajectory_part", "trajectory_writer", "TRAJECTORY_OPTIONS", "ROW_GROUP_BYTES", "row_bytes"]
@@ -150,8 +150,8 @@ class BatchWriter:
                 table = trajectories_table(runs, model=model)
                 announced["trajectories"][model] = table.num_rows
                 lengths = [len(result.columns["t"]) for _, result in runs]
-                staged.append((write_tmp(final, lambda fh: write_trajectory_part(fh, table, lengths)),
-                               final))
+                staged.append((write_tmp(final, lambda fh: write_trajectory_part(fh, table, lengths),
+                                         root=self.dir.root), final))
                 announced["digests"][f"part:{model}"] = file_digest(staged[-1][0])
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
@@ -173,27 +173,27 @@ class BatchWriter:
             self.abort()
 
     def _stage(self, table: pa.Table, final: Path) -> Path:
-        return write_tmp(final, parquet_writer(table))
+        return write_tmp(final, parquet_writer(table), root=self.dir.root)
 
     def _replace_all(self, staged: list[tuple[Path, Path]]) -> bool:
+        # Every directory is opened from the results directory without following a link
+        # (openat-style): parts/ or a model directory swapped for a link meanwhile is refused
+        # here, never committed into.
+        parts_fd = open_dir_inside(self.dir.parts, self.dir.root)
         try:
-            fd = os.open(self.dir.session_path, os.O_RDONLY | NOFOLLOW)
-        except (FileNotFoundError, OSError):  # gone, or a link in its place: not our session
-            return False
+            try:
+                fd = os.open(SESSION_FILE, os.O_RDONLY | NOFOLLOW, dir_fd=parts_fd)
+            except (FileNotFoundError, OSError):  # gone, or a link in its place: not our session
+                return False
+        finally:
+            os.close(parts_fd)
         try:
             fcntl.flock(fd, fcntl.LOCK_SH)
             if os.read(fd, 64).decode() != self.session:
                 return False
-            for tmp, final in staged:
-                if final.parent != self.dir.parts:
-                    os.replace(tmp, final)
-            for d in sorted({final.parent for _, final in staged}):
-                if d != self.dir.parts:
-                    fsync_dir(d)  # the trajectories are durable before the done marker
-            for tmp, final in staged:
-                if final.parent == self.dir.parts:  # pairs, then runs (the done marker) last
-                    os.replace(tmp, final)
-            fsync_dir(self.dir.parts)
+            # the trajectories are durable before the done marker; pairs, then runs, last
+            replace_inside([(t, f) for t, f in staged if f.parent != self.dir.parts], self.dir.root)
+            replace_inside([(t, f) for t, f in staged if f.parent == self.dir.parts], self.dir.root)
             return True
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
