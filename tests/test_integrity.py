@@ -503,3 +503,79 @@ def test_a_directory_swapped_for_a_link_mid_run_is_refused_at_the_commit(study, 
         run_study(study, out, backend="serial", batch_size=BATCH, case_fn=swap_at_2)
     assert sorted(p.name for p in target.iterdir()) == sorted(
         p.name for p in (out / (swapped + "-real")).iterdir()), "a file was written into the link's target"
+
+
+# --------------------------------------------------------------------------- R15: what run would repair
+def _manifest(out: Path) -> dict:
+    import json
+
+    return json.loads((out / "manifest.json").read_text())
+
+
+def _write_manifest(out: Path, manifest: dict) -> None:
+    import json
+
+    (out / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_a_deleted_trajectory_file_is_refused_by_the_reader(study, reference, tmp_path):
+    out = _copy(reference, tmp_path)
+    results = store.load(out)
+    case = results.case_ids()[-1]  # in the last batch
+    part = max((out / "trajectories" / "full").glob("part-*.parquet"))
+    part.unlink()
+    with pytest.raises(store.ResultsError, match=rf"{part.name} is damaged \(missing"):
+        store.load(out).trajectories(case_id=case, model="full")
+    with pytest.raises(store.ResultsError, match=rf"{part.name} is damaged \(missing"):
+        store.load(out).trajectories()
+    assert _run(study, out).exit_code == 0  # run repairs it (the study runs again)
+    assert len(store.load(out).trajectories(case_id=case, model="full"))
+
+
+@pytest.mark.parametrize("damage", ["trajectory case ids", "pairs case ids", "model zzz", "status"])
+def test_foreign_values_are_refused_by_the_reader_even_without_digests(study, reference, tmp_path, damage):
+    """The values are checked against the runs and the declared domains on their own (a
+    directory whose manifest records no digests, as an older clfstudy wrote): foreign case ids
+    in the trajectories or pairs, a model ``zzz``, an unknown status are refused; ``run``
+    repairs each (issue 32, R15)."""
+    import pyarrow as pa
+
+    out = _copy(reference, tmp_path)
+    manifest = _manifest(out)
+    del manifest["digests"]
+    _write_manifest(out, manifest)
+    if damage == "trajectory case ids":
+        part = min((out / "trajectories" / "full").glob("part-*.parquet"))
+        table = pq.read_table(part)
+        table = table.set_column(0, "case_id", pa.array(["0123456789abcdef"] * table.num_rows))
+        pq.write_table(table.cast(store.TRAJECTORY_SCHEMA), part)
+        with pytest.raises(store.ResultsError, match="hold 1 case id.* the runs do not hold"):
+            store.load(out).trajectories()
+    else:
+        name = "pairs.parquet" if damage == "pairs case ids" else "runs.parquet"
+        table = pq.read_table(out / name)
+        column, value = {"pairs case ids": ("case_id", "0123456789abcdef"), "model zzz": ("model", "zzz"),
+                         "status": ("status", "exploded")}[damage]
+        values = table.column(column).to_pylist()
+        values[-1] = value
+        table = table.set_column(table.schema.get_field_index(column), column, pa.array(values))
+        pq.write_table(table, out / name)
+        with pytest.raises(store.ResultsError, match=rf"{name} is damaged"):
+            _ = store.load(out).pairs if name == "pairs.parquet" else store.load(out).runs
+    assert _run(study, out).exit_code == 0  # run repairs it
+    results = store.load(out)
+    assert len(results.runs) and len(results.trajectories())
+
+
+@pytest.mark.parametrize("entry, value", [("output", []), ("trajectory_rows", [1, 2]), ("models", ["zzz"]),
+                                          ("models", {"full": 1}), ("n_cases", "6")])
+def test_a_manifest_entry_of_the_wrong_kind_is_refused_by_load_and_repaired_by_run(
+        study, reference, tmp_path, entry, value):
+    out = _copy(reference, tmp_path)
+    manifest = _manifest(out)
+    manifest[entry] = value
+    _write_manifest(out, manifest)
+    with pytest.raises(store.ResultsError, match=r"manifest.json is damaged \(its "):
+        store.load(out)
+    assert _run(study, out).exit_code == 0
+    assert len(store.load(out).runs) == len(study.cases) * len(study.models)

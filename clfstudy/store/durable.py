@@ -74,6 +74,10 @@ def _open_new(path: Path, mode: str, *, root: Path | None = None, **kwargs: Any)
         dir_fd = open_dir_inside(path.parent, root)
         try:
             fd = os.open(path.name, flags, 0o644, dir_fd=dir_fd)
+        except OSError as exc:
+            if exc.filename == path.name:
+                exc.filename = str(path)  # the whole path, as an open by path would say
+            raise
         finally:
             os.close(dir_fd)
     return os.fdopen(fd, mode, **kwargs)

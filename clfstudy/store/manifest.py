@@ -13,7 +13,15 @@ from .durable import NOFOLLOW, ResultsError, write_text_atomic
 from .names import FORMAT_VERSION, read_text
 
 __all__ = ["versions", "new_manifest", "finish_manifest", "read_manifest", "write_manifest",
-           "other_code", "format_problem", "stored_output", "output_of"]
+           "other_code", "format_problem", "stored_output", "output_of", "manifest_problem",
+           "ENTRY_TYPES"]
+
+ENTRY_TYPES: dict = {"study": str, "study_hash": str, "status": str, "models": list, "axes": list,
+                     "channels": list, "sections": list, "sessions": list, "description": str,
+                     "tolerances": dict, "output": dict, "counts": dict, "code": dict,
+                     "versions": dict, "trajectory_rows": dict, "digests": dict,
+                     "report_files": list, "n_cases": int, "n_runs": int}
+"""The JSON type of each entry of the manifest (absent entries aside): what the readers rely on."""
 
 DEFAULT_OUTPUT = {"trajectories": "all", "every": 1}
 """The ``output`` of a study without an ``output`` block (every sample stored)."""
@@ -111,7 +119,8 @@ def read_manifest(path: Path) -> dict | None:
     Raises
     ------
     ResultsError
-        When ``path`` is a link, not a file, or not a JSON object.
+        When ``path`` is a link, not a file, not a JSON object, or an entry is not of its
+        kind (:func:`manifest_problem`).
     """
     try:
         text = read_text(path)
@@ -125,6 +134,10 @@ def read_manifest(path: Path) -> dict | None:
         raise ResultsError(f"{path}: damaged manifest (not JSON: {exc})") from None
     if not isinstance(manifest, dict):
         raise ResultsError(f"{path}: damaged manifest (not a JSON object)")
+    problem = manifest_problem(manifest)
+    if problem:
+        raise ResultsError(f"{path} is damaged ({problem}); run the same command again (a run writes "
+                           f"it anew) or choose another --out")
     return manifest
 
 
@@ -153,6 +166,27 @@ def write_manifest(path: Path, manifest: Mapping[str, Any]) -> None:
             os.fsync(fd)
         finally:
             os.close(fd)
+
+
+def manifest_problem(manifest: Mapping[str, Any]) -> str | None:
+    """What is wrong with the entries of a manifest (a list where a mapping belongs, a model that
+    is not one of :data:`clfstudy.trajectory.MODELS`, a negative count), or ``None``."""
+    from ..trajectory import MODELS
+
+    for key, kind in ENTRY_TYPES.items():
+        value = manifest.get(key)
+        if value is None:
+            continue
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            return f"its entry {key!r} is {type(value).__name__}, not {kind.__name__}"
+    models = manifest.get("models") or []
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        return f"its models {unknown} are not among {list(MODELS)}"
+    for key in ("n_cases", "n_runs"):
+        if isinstance(manifest.get(key), int) and manifest[key] < 0:
+            return f"its entry {key!r} is negative"
+    return None
 
 
 def format_problem(manifest: Mapping[str, Any] | None) -> str:

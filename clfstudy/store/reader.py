@@ -21,7 +21,7 @@ from .directory import ResultsDir
 from .durable import ResultsError, RunLock
 from .integrity import VERIFY_PAGES, digest_problem, footer_problem, recorded
 from .manifest import format_problem, output_of
-from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
+from .names import MANIFEST_FILE, PART_RE, STATUS_KILLED, batch_id
 from .tables import TRAJECTORY_SCHEMA, entry_problem, units
 
 __all__ = ["Results", "load"]
@@ -92,13 +92,35 @@ class Results:
 
     def _table(self, path: Path, kind: str):
         if path.exists() and self.complete:
-            return _frame(self._read_table(path, kind))
+            return _frame(self._checked_values(self._read_table(path, kind), path, kind))
         table = self.dir.read_parts(kind) if self.dir.parts.is_dir() else None
         if table is None:
             if kind == "pairs":
                 return None
             raise ResultsError(f"{self.path}: no runs stored yet")
-        return _frame(table)
+        return _frame(self._checked_values(table, self.dir.parts, kind))
+
+    def _checked_values(self, table, where: Path, kind: str):
+        """Refuse a table whose key values are not the study's: a model outside the manifest's
+        models, a status not among :data:`clfstudy.trajectory.STATUSES`, pairs of case ids
+        the runs do not hold."""
+        from ..trajectory import STATUSES
+
+        if kind == "runs":
+            models = set(self.manifest.get("models") or MODELS)
+            found = set(table.column("model").unique().to_pylist())
+            if found - models:
+                raise self._damaged(where, f"it holds runs of model(s) {sorted(map(str, found - models))[:3]}, "
+                                           f"not of the study's {sorted(models)}")
+            statuses = set(table.column("status").unique().to_pylist())
+            if statuses - set(STATUSES):
+                raise self._damaged(where, f"status {sorted(map(str, statuses - set(STATUSES)))[:3]} is not "
+                                           f"one of {list(STATUSES)}")
+        elif kind == "pairs":
+            foreign = set(table.column("case_id").unique().to_pylist()) - set(self.case_ids())
+            if foreign:
+                raise self._damaged(where, f"it holds {len(foreign)} case id(s) the runs do not hold")
+        return table
 
     def _damaged(self, path: Path, what: str) -> ResultsError:
         return ResultsError(f"{path} is damaged ({what}); run the same command again (`clfstudy run "
@@ -172,6 +194,25 @@ class Results:
             raise self._damaged(path, problem)
         self._verified[key] = stamp
 
+    def _recorded_present(self, digests: dict | None, models: Sequence[str] | None,
+                          bids: Sequence[str] | None) -> None:
+        """Refuse when a trajectory file the complete study recorded (of ``models``, of the
+        batches ``bids``; None: all) is missing: its cases would read as empty."""
+        if not self.complete or digests is None:
+            return
+        for key in digests:
+            parts = key.split("/")
+            if len(parts) != 3 or parts[0] != self.dir.trajectories.name:
+                continue
+            if models is not None and parts[1] not in models:
+                continue
+            if bids is not None and not any(parts[2] == self.dir.trajectory_part("_", b).name
+                                            for b in bids):
+                continue
+            path = self.path / key
+            if not os.path.lexists(path):
+                raise self._damaged(path, "missing (the manifest records it)")
+
     def _row_limit(self, model: str) -> int:
         """The most trajectory rows of ``model`` these results can hold: what the manifest
         records of a complete study, else every run at the sample cap."""
@@ -184,7 +225,7 @@ class Results:
         n_cases = _count(self.manifest.get("n_cases")) or 0
         return n_cases * MAX_SAMPLES_PER_RUN
 
-    def _bounded(self, files: list[str]) -> None:
+    def _bounded(self, files: list[str]) -> dict[str, int]:
         """Refuse trajectory files that declare more rows than these results can hold (their
         footers, read before any row: a damaged or planted file never fills the memory)."""
         declared: dict[str, int] = {}
@@ -196,15 +237,22 @@ class Results:
                 raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") \
                     from None
             rows = meta.num_rows
-            problem = footer_problem(meta)
-            if problem:
-                raise self._damaged(path, problem)
             model = path.parent.name
             declared[model] = declared.get(model, 0) + rows
             limit = self._row_limit(model)
             if declared[model] > limit:
                 raise self._damaged(path, f"declares {rows} rows; the trajectories of {model} hold at "
                                           f"most {limit} here")
+            problem = footer_problem(meta)
+            if problem:
+                raise self._damaged(path, problem)
+            try:
+                schema = meta.schema.to_arrow_schema()
+            except (pa.ArrowException, ValueError) as exc:
+                raise self._damaged(path, f"unreadable schema: {str(exc).splitlines()[0][:120]}") from None
+            if not schema.remove_metadata().equals(TRAJECTORY_SCHEMA.remove_metadata()):
+                raise self._damaged(path, "not of the trajectory schema this version writes")
+        return declared
 
     def dataset(self) -> pyarrow.dataset.Dataset:
         """The trajectories as a :class:`pyarrow.dataset.Dataset` (every file of ``trajectories/``)."""
@@ -227,7 +275,11 @@ class Results:
                 ids = pq.read_table(self.dir.runs_path, columns=["case_id"], **VERIFY_PAGES).column(
                     "case_id").to_pylist()
                 order = list(dict.fromkeys(ids))
-                starts = sorted({int(b) for _, b, _ in self.dir.part_files()})
+                # the batches the manifest records (a deleted file is then missed, not another
+                # batch's file read in its place), and the files there
+                recorded = [PART_RE.match(Path(k).name) for k in (self._recorded_digests() or {})]
+                starts = sorted({int(b) for _, b, _ in self.dir.part_files()}
+                                | {int(m.group(2)) for m in recorded if m and m.group(1) == "part"})
                 for index, cid in enumerate(order):
                     k = bisect.bisect_right(starts, index) - 1
                     if k >= 0:
@@ -332,11 +384,18 @@ class Results:
         else:
             files = [f for f in files if entry_problem(Path(f)) is None]  # never through a link
             digests = self._recorded_digests()
+            self._recorded_present(digests, models, bids=None if case_id is None else bids)
             if not self.complete and digests is not None:
                 # a study still running: only the files of committed batches (a batch's
                 # trajectory files are renamed into place before its done marker)
                 files = [f for f in files if Path(f).relative_to(self.path).as_posix() in digests]
-            self._bounded(files)
+            declared = self._bounded(files)
+            recorded_rows = self.manifest.get("trajectory_rows") or {}
+            for m, n in declared.items() if case_id is None and self.complete else ():
+                if isinstance(recorded_rows.get(m), int) and n != recorded_rows[m]:
+                    raise ResultsError(f"{self.dir.model_dir(m)}: the trajectory files hold {n} rows, the "
+                                       f"manifest records {recorded_rows[m]}; run the same command "
+                                       f"again or choose another --out")
             for f in files:
                 self._check_digest(Path(f), digests)
             if not files:  # no samples stored (e.g. every run diverged at t = 0): empty frames
@@ -349,6 +408,13 @@ class Results:
                     raise ResultsError(f"{self.path}: a trajectory file is damaged "
                                        f"({str(exc).splitlines()[0][:160]}); run the same command "
                                        f"again or choose another --out") from None
+        if case_id is None and stored and table.num_rows:
+            found = table.column("case_id").unique().to_pylist()
+            foreign = set(found) - set(self.case_ids())
+            if foreign:
+                raise ResultsError(f"{self.path}: the trajectory files hold {len(foreign)} case id(s) the "
+                                   f"runs do not hold (e.g. {sorted(foreign)[0]!r}); run the same command "
+                                   f"again or choose another --out")
         frame = _frame(table)
         if note:
             frame.attrs["note"] = note
