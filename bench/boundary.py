@@ -6,7 +6,7 @@ Usage::
 
 Measures, in one run:
 
-1. ``studies/boundary.yaml`` end to end (``clfstudy.runner.run_study``, loky, no report): its
+1. ``studies/boundary.yaml`` end to end (``clfstudy.run.runner.run_study``, loky, no report): its
    cases (the grid's and the refinement's) and its wall time;
 2. a dense grid of the same resolution over the same ranges (spacing = the refine tolerance on
    every refine axis): its number of cases, counted, and its wall time, estimated from dense
@@ -59,8 +59,8 @@ def main() -> None:
     parser.add_argument("--study", default=str(ROOT / "studies" / "boundary.yaml"))
     args = parser.parse_args()
 
-    from clfstudy.refine import TARGETS
-    from clfstudy.runner import run_study
+    from clfstudy.run.refine import TARGETS
+    from clfstudy.run.runner import run_study
     from clfstudy.study import load_study, study_from_mapping
 
     data = yaml.safe_load(Path(args.study).read_text())

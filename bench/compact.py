@@ -55,7 +55,7 @@ def _result(rng: np.random.Generator, model: str):
 def build(root: Path, n_cases: int, jobs: int) -> list[str]:
     """The parts of ``n_cases`` cases under ``root``; returns the case ids."""
     from clfstudy import store
-    from clfstudy.runner import batch_starts, default_batch_size
+    from clfstudy.run.runner import batch_starts, default_batch_size
     from clfstudy.trajectory import MODELS
 
     rd = store.ResultsDir(root)

@@ -6,7 +6,7 @@ Usage::
 
 Computes the trajectories of ``--n-cases`` cases near the nominal one (the nominal horizon,
 629 samples per run, both models; half of them in turbulence, so that the wind columns
-hold values) with :func:`clfstudy.pipeline.run_case`, builds each model's table as the
+hold values) with :func:`clfstudy.run.pipeline.run_case`, builds each model's table as the
 store's batch writer does, and writes one batch file per model to memory with
 :func:`clfstudy.store.writer.write_trajectory_part` under each candidate's
 :class:`pyarrow.parquet.ParquetWriter` options (codecs and levels, byte-stream-split
@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 def trajectories(n_cases: int) -> dict:
     """model -> (table, run lengths) of ``n_cases`` cases, as the batch writer builds them."""
-    from clfstudy.pipeline import run_case
+    from clfstudy.run.pipeline import run_case
     from clfstudy.store.tables import trajectories_table
     from clfstudy.study import parse_study
 

@@ -27,15 +27,15 @@ import time
 import numpy as np
 from numba import njit
 
-from clfstudy.aircraft import resolve
-from clfstudy.control import N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind
-from clfstudy.engine import simulate, warm_up
-from clfstudy.model import param_vector
-from clfstudy.reference import simulate_reference
-from clfstudy.wind import wind_table
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.control import N_CONTROL, closed_loop_rhs, closed_loop_rhs_wind
+from clfstudy.sim.engine import simulate, warm_up
+from clfstudy.sim.model import param_vector
+from clfstudy.sim.reference import simulate_reference
+from clfstudy.sim.wind import wind_table
 
 RTOL, ATOL = 1e-8, 1e-10
-START_SCRIPT = "import time; t=time.perf_counter(); import clfstudy.engine as e; e.warm_up(); print(time.perf_counter()-t)"
+START_SCRIPT = "import time; t=time.perf_counter(); import clfstudy.sim.engine as e; e.warm_up(); print(time.perf_counter()-t)"
 
 
 @njit(cache=True)

@@ -30,9 +30,9 @@ import numpy as np
 from numba import carray, cfunc, njit, types
 
 import clfstudy
-from clfstudy.aircraft import resolve
-from clfstudy.control import N_CONTROL
-from clfstudy.model import N_PARAMS
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.control import N_CONTROL
+from clfstudy.sim.model import N_PARAMS
 
 RTOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 MODELS = ("simplified", "full")
@@ -98,7 +98,7 @@ def theta_error_deg(theta, ref):
 
 
 NOMINAL = resolve({})
-"""The nominal case, resolved once: a :class:`clfstudy.aircraft.CaseParams` is taken as it is, as the
+"""The nominal case, resolved once: a :class:`clfstudy.sim.aircraft.CaseParams` is taken as it is, as the
 peers take the arguments :func:`clfstudy.rhs_arguments` built once (validating a case tree costs
 about 0.25 ms a call, measured by :func:`python_overhead`)."""
 
@@ -206,8 +206,8 @@ def python_overhead(rounds=300):
     """Microseconds of Python around one call, on a run of one output step (t_end = dt_out = 1 ms):
     ``simulate`` on a resolved case (both output forms), the compiled integration alone on the
     same run, and the validation of a case tree (``simulate(None)`` does it on every call)."""
-    from clfstudy import engine
-    from clfstudy.model import N_STATE, param_vector
+    from clfstudy.sim import engine
+    from clfstudy.sim.model import N_STATE, param_vector
     from clfstudy.study import check_case
 
     short = resolve({"simulation": {"t_end": 1e-3, "dt_out": 1e-3}})

@@ -72,7 +72,7 @@ def study_text(name: str, n_cases: int, *, trajectories: str | None) -> str:
 
 def run_whole_study(path: Path, out: Path, jobs: int) -> dict:
     """Load, validate and expand ``path``, then run it (loky, no report): wall times, peak RSS."""
-    from clfstudy.runner import check_study, run_study
+    from clfstudy.run.runner import check_study, run_study
     from clfstudy.study import load_study
 
     start = time.perf_counter()
@@ -140,7 +140,7 @@ def main(argv=None) -> None:
     jobs = args.jobs
     none = label = "none"
 
-    from clfstudy.pipeline import warm_up
+    from clfstudy.run.pipeline import warm_up
 
     print(f"numba warm-up (compile or load the cache): {warm_up():.2f} s")
     print(f"{jobs} jobs, {os.cpu_count()} cores seen, load average {os.getloadavg()[0]:.2f}")

@@ -29,7 +29,7 @@ SCRIPT = """
 import json, sys, time
 t0 = time.perf_counter()
 from clfstudy.study import load_study
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 summary = run_study(load_study(sys.argv[1]), sys.argv[2], jobs=int(sys.argv[3]), backend="loky")
 print(json.dumps({"wall_s": summary.wall_s, "compute_s": (summary.phases or {}).get("compute_s"),
                   "process_s": time.perf_counter() - t0}))

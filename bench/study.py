@@ -9,7 +9,7 @@ Measures, on ``--jobs`` cores (default 2), in one run:
 1. the study without the adequacy metrics (``adequacy: {enabled: false}`` in the study
    file): a grid over mass x thrust x rho_scale near nominal (10 x 10 x 10 for 1000
    cases), validated, simulated on both models and written
-   (``clfstudy.runner.run_study``, loky, no report): runs/s and peak RSS (parent +
+   (``clfstudy.run.runner.run_study``, loky, no report): runs/s and peak RSS (parent +
    children), also for a quarter-size study (memory should stay flat);
 2. the same study with the adequacy metrics (canonical spectra of both runs, B1-B4,
    T1-T5, the pairs table), as ``clfstudy run`` does: runs/s, the adequacy cost per
@@ -22,7 +22,7 @@ Measures, on ``--jobs`` cores (default 2), in one run:
    Dormand-Prince pair at the same tolerances), a serial loop timed on >= 5 runs
    per model and scaled by the number of cores: runs/s, and the study's ratio to it;
 4. the engine's own rate on >= 100 of the cases, both models, no I/O (joblib over
-   ``clfstudy.engine.simulate`` on warm workers): the limit, and the fraction of it
+   ``clfstudy.sim.engine.simulate`` on warm workers): the limit, and the fraction of it
    the study (1) achieves.
 
 Prints measured numbers only; nothing is asserted.
@@ -104,7 +104,7 @@ def fresh_workers():
 
 def run_whole_study(name: str, n_cases: int, jobs: int, workdir: Path, *, adequacy: bool,
                     out: str | None = None) -> dict:
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
     from clfstudy.study import load_study
 
     path = workdir / f"{name}.yaml"
@@ -129,7 +129,7 @@ def cpu_seconds() -> float:
 
 def reference_rate(cases, models, per_model: int, jobs: int) -> tuple[float, int]:
     """Runs/s of the SciPy path on ``jobs`` cores, from a serial loop of ``per_model`` runs per model."""
-    from clfstudy.reference import simulate_reference
+    from clfstudy.sim.reference import simulate_reference
 
     times = []
     picks = [cases[i] for i in np.linspace(0, len(cases) - 1, per_model).round().astype(int)]
@@ -143,7 +143,7 @@ def reference_rate(cases, models, per_model: int, jobs: int) -> tuple[float, int
 
 
 def _engine_runs(trees, models):
-    from clfstudy.engine import simulate
+    from clfstudy.sim.engine import simulate
 
     for tree in trees:
         for model in models:
@@ -185,7 +185,7 @@ def main(argv=None) -> None:
     n_engine = 20 if args.quick else max(100, min(n_cases, 200))
     jobs = args.jobs
 
-    from clfstudy.engine import warm_up
+    from clfstudy.sim.engine import warm_up
 
     print(f"numba warm-up (compile or load the cache): {warm_up():.2f} s")
     with tempfile.TemporaryDirectory(prefix="clfstudy-bench-") as tmp:

@@ -29,25 +29,19 @@ points, which load the module they call.
 * vocabulary — :mod:`.shortrepr` (the reprs' length rule), :mod:`.version` (the package version, the kernel and metric hashes of the
   code), :mod:`.trajectory` (the state order, the model names, :class:`RunResult`),
   :mod:`.leaves` (the table of inputs: one row per leaf of the case tree);
-* physics — :mod:`.aircraft` (the nominal case and the parameter record :class:`CaseParams`),
-  :mod:`.wind` (gusts and Dryden turbulence), :mod:`.model` (the plant (1) with (2) or (3)),
-  :mod:`.control` (phi, laws (10) and (12), the limits, the trim), :mod:`.dop853` (the
-  DOP853 method's coefficients, step and dense output), :mod:`.columns` (the trajectory
-  columns in one compiled pass), :mod:`.engine` (the compiled integrator and the run loop),
-  :mod:`.rhs` (the compiled right-hand side and its arguments, for other integrators), :mod:`.canonical` (the canonical error dynamics'
-  Jacobian), :mod:`.zerodyn` (the zero dynamics of the speed on the tracking
-  manifold), :mod:`.reference` (the same equations through SciPy, an independent check);
+* physics — :mod:`.sim` (the aircraft and :class:`CaseParams`, the wind, the two plants, the
+  control law, the integrators and the compiled engine, the canonical Jacobian, the speed's zero
+  dynamics, the SciPy reference: its docstring lists its modules);
 * metrics — :mod:`.adequacy` (the metrics of a pair of trajectories, the run outcomes and the
   pair's verdict), :mod:`.runsummary` (the per-run figures of runs.parquet);
 * the study — :mod:`.inputs` (the flat input columns of runs and pairs), :mod:`.study` (a
   study file -> validated cases with stable ids; it validates against the registries of
   the layers above: model names, turbulence presets, metric tolerances and channels),
   :mod:`.studyschema` (its JSON Schema);
-* running — :mod:`.pipeline` (one case: both runs, their rows, the pair's metrics),
-  :mod:`.store` (the results directory), :mod:`.executors` (one batch in a worker, the
-  backends, each held for a whole study), :mod:`.preload` (what the loky workers' fork server
-  loads first), :mod:`.refine` and :mod:`.sensitivity` (boundary refinement and sensitivity
-  over a study's tables), :mod:`.runner` (the batches of a study, resume, the manifest, progress events);
+* storage — :mod:`.store` (the results directory: it reads and writes, and knows nothing of the
+  simulation; the recomputation of unstored samples is handed to it by :func:`load`);
+* running — :mod:`.run` (one case, the batches, the backends, resume, recomputation, refinement
+  and sensitivity: its docstring lists its modules);
 * output — :mod:`.report` (the figures, the PDF and the HTML page), :mod:`.casework` (one
   stored case again: rerun, show), :mod:`.notebook` (the results that draw a case's page),
   :mod:`.diff` (two results directories compared), :mod:`.docgen` (the generated reference tables of
@@ -71,12 +65,12 @@ from .version import __version__
 if TYPE_CHECKING:  # the heavy modules load when a function is called, not on import
     import numpy as np
 
-    from .aircraft import CaseParams
-    from .pipeline import CaseOutcome
-    from .runner import StudySummary
+    from .sim.aircraft import CaseParams
+    from .run.pipeline import CaseOutcome
+    from .run.runner import StudySummary
     from .notebook import StudyResults
     from .study import Case, Study
-    from .rhs import RhsArguments
+    from .sim.rhs import RhsArguments
     from .trajectory import RunResult
 
 __all__ = ["__version__", "simulate", "run_pair", "load_study", "run_study", "load", "diff",
@@ -100,16 +94,16 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
         study file's ``base`` (e.g. ``{"aircraft": {"CY_dm": 0.3}, "engine": {"thrust":
         44000}}``), validated with the study file's rules: an unknown key gets the
         nearest valid name.  None: the nominal case.  A resolved
-        :class:`clfstudy.aircraft.CaseParams` is used as it is.
+        :class:`clfstudy.sim.aircraft.CaseParams` is used as it is.
     model : {"simplified", "full"}
         The plant; the controller is the same for both.
     rtol, atol : float, optional
         Override the case's ``simulation.rtol`` / ``simulation.atol`` [-].
     max_steps : int, optional
         Step budget of the run (accepted plus rejected steps); default
-        :data:`clfstudy.engine.MAX_STEPS`.
+        :data:`clfstudy.sim.engine.MAX_STEPS`.
     h_max : float, optional
-        Largest step [s]; default :data:`clfstudy.engine.MAX_STEP`.
+        Largest step [s]; default :data:`clfstudy.sim.engine.MAX_STEP`.
     first_step : float
         First step of each thrust segment [s]; 0 chooses it automatically.
     method : {"auto", "dop853", "dp5"}, optional
@@ -132,8 +126,8 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
     ValueError
         An unknown model, or a tolerance that is not a positive number.
     """
-    from . import engine
-    from .aircraft import CaseParams as _CaseParams
+    from .sim import engine
+    from .sim.aircraft import CaseParams as _CaseParams
     from .study import check_case
     from .trajectory import MODELS
 
@@ -177,9 +171,9 @@ def compiled_rhs() -> Any:
         ``f(t, y, p, dy, work)``: ``t`` [s], ``y`` and ``dy`` float64 arrays (6,) of the state
         (``dy`` written), ``p`` the parameter vector and ``work`` the controller's scratch array,
         both from :func:`rhs_arguments`.  Callable from Python, from numba code, or inside a
-        ``numba.cfunc``; see :func:`clfstudy.rhs.compiled_rhs`.
+        ``numba.cfunc``; see :func:`clfstudy.sim.rhs.compiled_rhs`.
     """
-    from .rhs import compiled_rhs as _compiled_rhs
+    from .sim.rhs import compiled_rhs as _compiled_rhs
 
     return _compiled_rhs()
 
@@ -199,14 +193,14 @@ def rhs_arguments(case: Mapping[str, Any] | CaseParams | None = None, model: str
     -------
     RhsArguments
         ``y0`` (6,) the initial state, ``p`` the parameter vector, ``work`` the scratch array,
-        ``t_out`` the output times [s] (:func:`clfstudy.rhs.rhs_arguments`).
+        ``t_out`` the output times [s] (:func:`clfstudy.sim.rhs.rhs_arguments`).
 
     Raises
     ------
     ValueError
         A case with wind or a thrust schedule (the message names the key and the fix).
     """
-    from .rhs import rhs_arguments as _rhs_arguments
+    from .sim.rhs import rhs_arguments as _rhs_arguments
 
     tree = case
     if case is not None and not _is_params(case):
@@ -217,7 +211,7 @@ def rhs_arguments(case: Mapping[str, Any] | CaseParams | None = None, model: str
 
 
 def _is_params(case: Any) -> bool:
-    from .aircraft import CaseParams as _CaseParams
+    from .sim.aircraft import CaseParams as _CaseParams
 
     return isinstance(case, _CaseParams)
 
@@ -227,7 +221,7 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
     """Both runs of one case, their rows and the pair's metrics and verdict, in memory.
 
     This is the computation a study does for each of its cases (the same function,
-    :func:`clfstudy.pipeline.run_case`, on the case a study file's ``base`` would give), so
+    :func:`clfstudy.run.pipeline.run_case`, on the case a study file's ``base`` would give), so
     its rows equal the rows a one-case study stores; nothing is written.
 
     Parameters
@@ -247,7 +241,7 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
 
     Returns
     -------
-    clfstudy.pipeline.CaseOutcome
+    clfstudy.run.pipeline.CaseOutcome
         ``case_id`` (the id a study gives this case), ``runs`` (one row of runs.parquet per
         model, a dict), ``pair`` (the row of pairs.parquet, with ``verdict``; None when
         ``adequacy`` is False), ``trajectories`` (model -> :class:`RunResult`) and
@@ -268,7 +262,7 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
     >>> out.verdict in clfstudy.adequacy.VERDICTS
     True
     """
-    from .pipeline import run_case
+    from .run.pipeline import run_case
     from .study import Case as _Case
     from .study import check_case, make_case
     from .study.messages import Context
@@ -329,13 +323,13 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
     jobs : int, optional
         Processes that run cases; default all cores.
     backend : {"loky", "dask", "serial"}
-        How cases run in parallel (:data:`clfstudy.executors.BACKENDS`).
+        How cases run in parallel (:data:`clfstudy.run.executors.BACKENDS`).
     scheduler : str, optional
         The address of a running dask scheduler (``backend="dask"``).
     force : bool
         Delete the results of another study found in ``out_dir`` and start over.
     on_batch : callable, optional
-        Called with a :class:`clfstudy.runner.Progress` at the start, after every batch and
+        Called with a :class:`clfstudy.run.runner.Progress` at the start, after every batch and
         when a refinement round adds cases (e.g. to draw a progress bar); the library
         itself prints nothing.
 
@@ -349,14 +343,14 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
     ------
     clfstudy.study.StudyError
         An invalid study file or a case whose initial state has no solution.
-    clfstudy.runner.RunOptionError
+    clfstudy.run.runner.RunOptionError
         An invalid option.
     clfstudy.store.ResultsError
         ``out_dir`` holds another study's results (without ``force``) or is busy.
     """
     from pathlib import Path
 
-    from .runner import run_study as _run_study
+    from .run.runner import run_study as _run_study
 
     if isinstance(study, (str, os.PathLike)):
         study = load_study(study)
@@ -388,8 +382,9 @@ def load(path: str | os.PathLike) -> StudyResults:
         ``path`` is not a results directory.
     """
     from .notebook import StudyResults
+    from .run.recompute import recompute_trajectories
 
-    return StudyResults(path)
+    return StudyResults(path, recompute=recompute_trajectories)
 
 
 def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,
@@ -409,10 +404,10 @@ def canonical_spectrum(case: Mapping[str, Any] | CaseParams | None, model: str,
     numpy.ndarray of complex, shape (len(times), 4)
         Sorted by real part [1/s]; a row of NaN where the time is not valid (a limit
         active or phi infeasible) or not reached.  See
-        :func:`clfstudy.canonical.canonical_spectrum`.
+        :func:`clfstudy.sim.canonical.canonical_spectrum`.
     """
-    from .aircraft import CaseParams as _CaseParams
-    from .canonical import canonical_spectrum as _canonical_spectrum
+    from .sim.aircraft import CaseParams as _CaseParams
+    from .sim.canonical import canonical_spectrum as _canonical_spectrum
     from .study import check_case
 
     tree = case if isinstance(case, _CaseParams) else check_case(case)
@@ -442,7 +437,7 @@ def zero_dynamics(case: Mapping[str, Any] | CaseParams | None, model: str,
     numpy.ndarray of float, shape (len(times),)
         lambda_zd [1/s], evaluated at the run's own ``(t, v(t), h(t))``; NaN where the
         manifold controls have no solution within the limits, or the run stopped before
-        the time.  See :func:`clfstudy.zerodyn.zero_dynamics`.
+        the time.  See :func:`clfstudy.sim.zerodyn.zero_dynamics`.
 
     Examples
     --------
@@ -451,9 +446,9 @@ def zero_dynamics(case: Mapping[str, Any] | CaseParams | None, model: str,
     >>> bool((lam > 0).all())  # the speed is unstable on the manifold of the nominal case
     True
     """
-    from .aircraft import CaseParams as _CaseParams
+    from .sim.aircraft import CaseParams as _CaseParams
     from .study import check_case
-    from .zerodyn import zero_dynamics as _zero_dynamics
+    from .sim.zerodyn import zero_dynamics as _zero_dynamics
 
     tree = case if isinstance(case, _CaseParams) else check_case(case)
     return _zero_dynamics(tree, model, times)
@@ -486,9 +481,9 @@ def dryden(t: Sequence[float] | np.ndarray, *, V: float, h: float, sigma_u: floa
     -------
     u_g, w_g : numpy.ndarray
         Headwind and upward components [m/s] in the flight-path axes.  See
-        :func:`clfstudy.wind.dryden` for the algorithm.
+        :func:`clfstudy.sim.wind.dryden` for the algorithm.
     """
-    from .wind import dryden as _dryden
+    from .sim.wind import dryden as _dryden
 
     return _dryden(t, V=V, h=h, sigma_u=sigma_u, sigma_w=sigma_w, intensity=intensity, L_u=L_u,
                    L_w=L_w, seed=seed)

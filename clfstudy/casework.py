@@ -6,7 +6,7 @@ of them again, e.g. at a finer output step or a tighter tolerance, in memory or 
 new results directory of its own; :func:`show_case` draws its case page (the report's
 page for one case) to a PNG, PDF or SVG file.  The CLI's ``rerun`` and ``show`` call these.
 A study that stores no trajectories (``output: {trajectories: none}``) is shown and run again
-the same way: the samples of the case are computed again (:mod:`clfstudy.store.recompute`).
+the same way: the samples of the case are computed again (:mod:`clfstudy.run.recompute`).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .store.recompute import tree_from_inputs  # noqa: F401 - part of this module's API
+from .run.recompute import tree_from_inputs  # noqa: F401 - part of this module's API
 
 __all__ = ["study_cases", "find_case", "rerun_case", "show_case", "CaseNotFound", "tree_from_inputs"]
 
@@ -25,20 +25,14 @@ class CaseNotFound(ValueError):
 
 
 def _stored_study(results_dir: Path) -> Any:
-    from .store import STUDY_FILE, ResultsError, load
-    from .study import StudyError, parse_study
+    from .store import load
 
-    load(results_dir)  # a results directory, or ResultsError
-    path = Path(results_dir) / STUDY_FILE
-    try:
-        return parse_study(path.read_text(encoding="utf-8"), source=str(path))
-    except (OSError, StudyError) as exc:
-        raise ResultsError(f"{path}: cannot rebuild the study's cases ({exc})") from None
+    return load(results_dir).study()  # a results directory with its study, or ResultsError
 
 
 def study_cases(results_dir: str | os.PathLike) -> tuple:
     """Every case of the study stored in ``results_dir`` (:class:`clfstudy.study.Case`)."""
-    from .runner import grow_refinement
+    from .run.runner import grow_refinement
     from .store import ResultsDir
 
     study = _stored_study(Path(results_dir))
@@ -111,7 +105,7 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
 
     Returns
     -------
-    clfstudy.pipeline.CaseOutcome or clfstudy.runner.StudySummary
+    clfstudy.run.pipeline.CaseOutcome or clfstudy.run.runner.StudySummary
         In memory: the runs, the pair and the trajectories; with ``out``: the summary.
 
     Raises
@@ -121,7 +115,7 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
     clfstudy.study.StudyError
         ``dt_out`` or ``rtol`` not accepted (the study file's rules).
     """
-    from .pipeline import run_case
+    from .run.pipeline import run_case
     from .study import check_case, make_case, study_from_mapping
 
     study, case = find_case(results_dir, case_id)
@@ -136,7 +130,7 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
     if out is None:
         return run_case(make_case(tree, 0), models=study.models, tolerances=study.tolerances,
                         channels=study.channels, adequacy=study.adequacy)
-    from .runner import run_study
+    from .run.runner import run_study
 
     one = study_from_mapping({
         "name": f"{study.name}-{case_id}", "description": f"case {case_id} of {study.name}, again",
@@ -167,7 +161,7 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         ``out`` has another suffix (checked before anything is read or drawn).
     CaseNotFound
         ``case_id`` is not a case of ``results_dir``.
-    clfstudy.store.recompute.RecomputeRefused
+    clfstudy.run.recompute.RecomputeRefused
         A study that stores no trajectories (``output: {trajectories: none}``), whose case
         samples are computed again, read with other code than the recorded one.
     clfstudy.store.ResultsError
@@ -175,13 +169,13 @@ def show_case(results_dir: str | os.PathLike, case_id: str, *,
         (``report/`` or the directory itself).  A link at ``out`` is replaced, never its target.
     """
     from .report.output import FILE_FORMATS
-    from .store import load
+    from .run.recompute import load_results
 
     if out is not None and Path(out).suffix.lower().lstrip(".") not in FILE_FORMATS:
         raise ValueError(f"out: {str(out)!r} has the suffix {Path(out).suffix or '(none)'!r}; the case "
                          f"page is written as {', '.join('.' + f for f in FILE_FORMATS)}: name the "
                          f"file with one of them")
-    results = load(results_dir)
+    results = load_results(results_dir)
     ids = set(results.runs["case_id"])
     if case_id not in ids:
         near = difflib.get_close_matches(str(case_id), sorted(ids), n=1, cutoff=0.5)

@@ -253,9 +253,9 @@ def diff(a: str | os.PathLike, b: str | os.PathLike, *, by: Sequence[str] | None
         a channel without a tolerance.
     """
     from . import adequacy
-    from .store import load
+    from .run.recompute import load_results
 
-    ra, rb = load(a), load(b)
+    ra, rb = load_results(a), load_results(b)
     by = tuple(by) if by else None
     chans = tuple(channels) if channels else tuple(ra.manifest.get("channels")
                                                     or adequacy.DEFAULT_CHANNELS)

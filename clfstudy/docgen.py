@@ -89,14 +89,14 @@ def _value(v: Any) -> str:
 
 
 def _targets() -> list[str]:
-    from .refine import TARGETS
+    from .run.refine import TARGETS
 
     return list(TARGETS)
 
 
 def refine_targets_table() -> str:
-    """The refine targets of :data:`clfstudy.refine.TARGETS`."""
-    from .refine import TARGETS
+    """The refine targets of :data:`clfstudy.run.refine.TARGETS`."""
+    from .run.refine import TARGETS
 
     lines = [_row("target", "models needed", "yes means"), _row("---", "---", "---")]
     for name, target in TARGETS.items():

@@ -6,16 +6,16 @@ SI, its default (the nominal data set of the seed paper), the words it accepts b
 numbers (``ref``, ``trim``) and what they mean, an example for messages, and a one-line
 description.  Everything else is derived from :data:`ROWS`:
 
-* the nominal case tree (:func:`nominal_tree`, :data:`clfstudy.aircraft.NOMINAL_CASE`);
+* the nominal case tree (:func:`nominal_tree`, :data:`clfstudy.sim.aircraft.NOMINAL_CASE`);
 * the validator's table (:func:`group_table`, used by :mod:`clfstudy.study.casetree`, whose
   line-numbered messages take their examples from here);
-* the SI conversion of :func:`clfstudy.aircraft.resolve` (:func:`to_si`);
+* the SI conversion of :func:`clfstudy.sim.aircraft.resolve` (:func:`to_si`);
 * the input columns of runs and pairs and their stored units (:mod:`clfstudy.inputs`);
 * the study-file reference page (:mod:`clfstudy.docgen`) and the JSON Schema
   (:mod:`clfstudy.studyschema`, ``clfstudy schema``).
 
 Adding a leaf is one row here plus its physics (the field of
-:class:`clfstudy.aircraft.CaseParams` and the equations that use it);
+:class:`clfstudy.sim.aircraft.CaseParams` and the equations that use it);
 ``tests/test_leaves.py`` walks the table and checks every row reaches each of these.
 The rules across leaves (the axes, ``t_end`` a whole number of ``dt_out``, one of
 ``engine.thrust`` / ``engine.schedule``) stay code, in :mod:`clfstudy.study.casetree`.
@@ -75,7 +75,7 @@ class Leaf:
         The unit a user writes (and the results store) the value in; ``""`` dimensionless.
     si : float
         Factor from ``unit`` to SI (``DEG`` for the ``_deg`` leaves), applied by
-        :func:`clfstudy.aircraft.resolve`.
+        :func:`clfstudy.sim.aircraft.resolve`.
     words : mapping of str to str
         Words accepted beside numbers -> what they mean.
     choices : tuple of str
@@ -240,7 +240,7 @@ def to_si(path: str, value: Any) -> float:
 
 def nested_table() -> dict:
     """The table as a study file writes it: group -> key -> row, with the sub-groups of
-    :data:`clfstudy.aircraft.SUBGROUPS` nested (``controller -> aircraft -> mass``).
+    :data:`clfstudy.sim.aircraft.SUBGROUPS` nested (``controller -> aircraft -> mass``).
 
     The input columns of runs and pairs (:mod:`clfstudy.inputs`) and the study file's JSON
     Schema (:mod:`clfstudy.studyschema`) are generated from it; the validator uses the flat

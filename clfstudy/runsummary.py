@@ -15,7 +15,7 @@ RUN_SUMMARY_UNITS: dict[str, str] = {
     "final_abs_e_pitch": "rad", "frac_dm_limited": "1", "frac_dP_limited": "1", "frac_infeasible": "1",
     **{name: unit for name, unit in RUN_FIGURE_UNITS.items() if unit},
 }
-"""Unit of every numeric column :func:`clfstudy.pipeline.run_case` writes to runs.parquet."""
+"""Unit of every numeric column :func:`clfstudy.run.pipeline.run_case` writes to runs.parquet."""
 
 
 def run_summary(run: RunResult) -> dict:

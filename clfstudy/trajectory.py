@@ -72,7 +72,7 @@ class SolverOptions(NamedTuple):
     first_step: float
     """First step of each thrust segment [s]; 0 chose it automatically."""
     method: str = "dop853"
-    """The integration method used (``dop853`` or ``dp5``, :data:`clfstudy.engine.METHODS`; ``auto``
+    """The integration method used (``dop853`` or ``dp5``, :data:`clfstudy.sim.engine.METHODS`; ``auto``
     resolved)."""
 
 

@@ -29,12 +29,12 @@ __version__ = "0.1.0"
 __all__ = ["__version__", "KERNEL_MODULES", "METRIC_MODULES", "CODE_GROUPS", "module_digests",
            "kernel_hash", "metric_hash", "code_record", "changed_modules"]
 
-KERNEL_MODULES = ("leaves.py", "aircraft.py", "model.py", "control.py", "engine.py", "wind.py",
-                  "canonical.py", "trajectory.py", "_numba_cache.py",
-                  "dop853.py", "dp5.py", "columns.py")
+KERNEL_MODULES = ("leaves.py", "sim/aircraft.py", "sim/model.py", "sim/control.py", "sim/engine.py", "sim/wind.py",
+                  "sim/canonical.py", "trajectory.py", "sim/_numba_cache.py",
+                  "sim/dop853.py", "sim/dp5.py", "sim/columns.py")
 """Modules (relative to the package) whose source defines what a run computes."""
-METRIC_MODULES = ("pipeline.py", "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
-                  "adequacy/topology.py", "adequacy/outcome.py", "zerodyn.py", "runsummary.py")
+METRIC_MODULES = ("run/pipeline.py", "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
+                  "adequacy/topology.py", "adequacy/outcome.py", "sim/zerodyn.py", "runsummary.py")
 """Modules whose source defines the figures computed from the runs (runs and pairs rows)."""
 CODE_GROUPS = {"kernel": KERNEL_MODULES, "metric": METRIC_MODULES}
 """Group name -> its modules; the manifest records one entry per group."""
@@ -87,7 +87,7 @@ def metric_hash() -> str:
 def code_record() -> dict[str, dict]:
     """What the manifest records of the code: per group its hash and its modules' digests.
 
-    ``{"kernel": {"hash": ..., "modules": {"model.py": ..., ...}}, "metric": {...}}``.
+    ``{"kernel": {"hash": ..., "modules": {"sim/model.py": ..., ...}}, "metric": {...}}``.
     """
     out = {}
     for name in CODE_GROUPS:

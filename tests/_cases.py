@@ -1,4 +1,4 @@
-"""Test-local case functions with the shape of :func:`clfstudy.pipeline.run_case`.
+"""Test-local case functions with the shape of :func:`clfstudy.run.pipeline.run_case`.
 
 They are importable by worker processes and subprocesses (the tests put this
 directory on ``sys.path`` / ``PYTHONPATH``).  Every value is a deterministic

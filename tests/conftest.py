@@ -24,7 +24,7 @@ def compiled_kernels() -> float:
     float
         Seconds the warm-up took (shown in the session's summary).
     """
-    from clfstudy.pipeline import warm_up
+    from clfstudy.run.pipeline import warm_up
 
     seconds = warm_up()
     _WARM_UP_S.append(seconds)
@@ -43,7 +43,7 @@ def quick_5s(tmp_path_factory, compiled_kernels) -> Path:
     Path
         The results directory.
     """
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
     from clfstudy.study import load_study
 
     study = load_study(QUICK, overrides={"simulation": QUICK_5S})

@@ -7,11 +7,11 @@ from numba import njit
 
 import clfstudy
 from clfstudy import adequacy
-from clfstudy.aircraft import resolve
-from clfstudy.canonical import CANONICAL_STEP, canonical_error, spectra_at
-from clfstudy.control import N_CONTROL
-from clfstudy.engine import simulate
-from clfstudy.model import param_vector
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.canonical import CANONICAL_STEP, canonical_error, spectra_at
+from clfstudy.sim.control import N_CONTROL
+from clfstudy.sim.engine import simulate
+from clfstudy.sim.model import param_vector
 
 GAIN_SETS = [
     {"a1": -1.0, "a2": -2.0, "a3": -4.0, "a4": -1.0},   # nominal (a1 = a4: a double eigenvalue)

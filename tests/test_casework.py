@@ -9,7 +9,7 @@ from click.testing import CliRunner
 
 from clfstudy.casework import CaseNotFound, rerun_case, show_case  # noqa: E402
 from clfstudy.cli import main  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import parse_study  # noqa: E402
 
 STUDY = """name: edge

@@ -26,9 +26,9 @@ def cli(tmp_path, monkeypatch):
 
 @pytest.fixture
 def fake_pipeline(monkeypatch):
-    """``clfstudy.pipeline.run_case`` replaced by the fake case function (serial runs only)."""
-    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.fake_case)
-    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
+    """``clfstudy.run.pipeline.run_case`` replaced by the fake case function (serial runs only)."""
+    monkeypatch.setattr("clfstudy.run.pipeline.run_case", _cases.fake_case)
+    monkeypatch.setattr("clfstudy.run.pipeline.check_initial_states", lambda cases: None)
 
 
 def test_version(cli):
@@ -116,8 +116,8 @@ def test_diverged_runs_are_results_exit_0_strict_1(cli, tmp_path, fake_pipeline)
 
 
 def test_failed_runs_exit_1(cli, tmp_path, monkeypatch):
-    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.flaky_case)  # one case raises
-    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
+    monkeypatch.setattr("clfstudy.run.pipeline.run_case", _cases.flaky_case)  # one case raises
+    monkeypatch.setattr("clfstudy.run.pipeline.check_initial_states", lambda cases: None)
     path = _cases.write_study(tmp_path)
     result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report"])
     assert result.exit_code == 1, result.output + result.stderr
@@ -264,7 +264,7 @@ class _Terminal:
 
 def test_the_progress_bar_on_a_terminal_follows_the_run(tmp_path):
     from clfstudy.cli import ProgressView
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
     from clfstudy.study import load_study
 
     terminal = _Terminal()
@@ -277,7 +277,7 @@ def test_the_progress_bar_on_a_terminal_follows_the_run(tmp_path):
 
 def test_quiet_draws_nothing_and_verbose_a_line_per_batch(tmp_path):
     from clfstudy.cli import ProgressView
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
     from clfstudy.study import load_study
 
     study = load_study(_cases.write_study(tmp_path))
@@ -294,7 +294,7 @@ def test_quiet_draws_nothing_and_verbose_a_line_per_batch(tmp_path):
 
 
 def test_first_use_says_the_kernels_compile_before_it_starts(cli, tmp_path, fake_pipeline, monkeypatch):
-    monkeypatch.setattr("clfstudy._numba_cache.cache_is_cold", lambda: True)
+    monkeypatch.setattr("clfstudy.sim._numba_cache.cache_is_cold", lambda: True)
     path = _cases.write_study(tmp_path, masses=(9200,))
     result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report"])
     assert result.exit_code == 0, result.output + result.stderr

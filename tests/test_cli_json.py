@@ -22,8 +22,8 @@ def cli(tmp_path, monkeypatch):
 
 
 def _fake_pipeline(monkeypatch, run_case=_cases.fake_case):
-    monkeypatch.setattr("clfstudy.pipeline.run_case", run_case)
-    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
+    monkeypatch.setattr("clfstudy.run.pipeline.run_case", run_case)
+    monkeypatch.setattr("clfstudy.run.pipeline.check_initial_states", lambda cases: None)
 
 
 def test_global_flags_after_the_subcommand(cli, tmp_path, monkeypatch):

@@ -53,7 +53,7 @@ def test_a_closed_pipe_never_stops_a_run(tmp_path):
 
 
 def test_cache_is_cold_until_the_kernels_are_compiled(tmp_path):
-    probe = [sys.executable, "-c", "from clfstudy._numba_cache import cache_is_cold; "
+    probe = [sys.executable, "-c", "from clfstudy.sim._numba_cache import cache_is_cold; "
                                    "print(cache_is_cold())"]
     empty = subprocess.run(probe, env={**ENV, "NUMBA_CACHE_DIR": str(tmp_path)},
                            capture_output=True, text=True, check=True)

@@ -16,7 +16,7 @@ from pandas.testing import assert_frame_equal
 HERE = Path(__file__).parent
 import _cases  # noqa: E402
 
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
 ROOT = HERE.parent

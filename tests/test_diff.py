@@ -14,7 +14,7 @@ import _cases
 import clfstudy
 from clfstudy.adequacy import si_tolerances
 from clfstudy.cli import main
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from clfstudy import simulate
-from clfstudy.aircraft import NOMINAL_CASE, resolve
-from clfstudy.control import TrimError, initial_state, simplified_rates
-from clfstudy.engine import (DIVERGED, HIGH_ALPHA, INSIDE, MAX_STEP, STEP_BUDGET, Integration, flow,
+from clfstudy.sim.aircraft import NOMINAL_CASE, resolve
+from clfstudy.sim.control import TrimError, initial_state, simplified_rates
+from clfstudy.sim.engine import (DIVERGED, HIGH_ALPHA, INSIDE, MAX_STEP, STEP_BUDGET, Integration, flow,
                              output_times)
-from clfstudy.model import param_vector
-from clfstudy.reference import simulate_reference
+from clfstudy.sim.model import param_vector
+from clfstudy.sim.reference import simulate_reference
 from clfstudy.trajectory import SolverOptions
 
 DEG = math.pi / 180
@@ -139,7 +139,7 @@ def test_convergence_order(method, steps, order):
 def test_the_dop853_tableau_has_its_invariants():
     """Consistency (rows of A sum to c), the weights sum to 1, the error weights E5, E3 sum to 0
     and kill a constant, and the quadrature conditions sum b_i c_i^(q-1) = 1/q hold to order 8."""
-    from clfstudy import dop853 as d
+    from clfstudy.sim import dop853 as d
 
     np.testing.assert_allclose(d.A.sum(axis=1), d.C, atol=1e-14)
     assert d.B.sum() == pytest.approx(1.0, abs=1e-14)
@@ -291,7 +291,7 @@ def test_step_budget_ends_as_solver_failed_with_partial_trajectory():
 def test_unknown_model_is_refused():
     with pytest.raises(ValueError, match=r"unknown model 'ful'; did you mean 'full'\? Allowed: simplified, full"):
         simulate(None, "ful")
-    from clfstudy.engine import simulate as engine_simulate
+    from clfstudy.sim.engine import simulate as engine_simulate
 
     with pytest.raises(ValueError, match=r"unknown model 'ful'; expected one of \['full', 'simplified'\]"):
         engine_simulate(None, "ful")
@@ -300,7 +300,7 @@ def test_unknown_model_is_refused():
 def test_the_controller_force_law_is_the_simplified_plant_bit_for_bit():
     """The premise of the design: the controller's A1s, A2s are the simplified plant's dv/dt,
     dtheta/dt (one force law, model.path_rates), whatever the stabilizer deflection."""
-    from clfstudy.model import density, plant_rhs
+    from clfstudy.sim.model import density, plant_rhs
 
     params = resolve(NOMINAL_CASE)
     p = param_vector(params, "simplified")

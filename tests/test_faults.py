@@ -28,7 +28,7 @@ import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
 from clfstudy.cli import main  # noqa: E402
-from clfstudy.runner import EnvironmentFailure, run_study  # noqa: E402
+from clfstudy.run.runner import EnvironmentFailure, run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
 SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)])}
@@ -329,7 +329,7 @@ def test_a_lock_left_by_a_killed_run_in_a_new_directory_is_ours(study, reference
 # --------------------------------------------------------------------------- kills
 def _kill_case_code(path: Path, out: Path, backend: str = "serial", jobs: int = 1,
                     case_fn: str = "killing_case") -> str:
-    return ("import sys; from clfstudy.study import load_study; from clfstudy.runner import run_study; "
+    return ("import sys; from clfstudy.study import load_study; from clfstudy.run.runner import run_study; "
             "import _cases, _faults_helpers as h; "
             f"run_study(load_study({str(path)!r}), {str(out)!r}, backend={backend!r}, jobs={jobs}, "
             f"batch_size={BATCH}, case_fn=h.{case_fn})")
@@ -403,8 +403,8 @@ def test_sigkill_of_a_worker_is_exit_3_then_resume(study, reference, tmp_path, m
 
 # --------------------------------------------------------------------------- the environment
 def _use_fake_pipeline(monkeypatch):
-    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.fake_case)
-    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
+    monkeypatch.setattr("clfstudy.run.pipeline.run_case", _cases.fake_case)
+    monkeypatch.setattr("clfstudy.run.pipeline.check_initial_states", lambda cases: None)
 
 
 def _mount(*args) -> None:
@@ -426,11 +426,11 @@ def mounted(tmp_path):
 def test_disk_full_is_exit_3_one_line_and_resumes_elsewhere(study, reference, tmp_path, mounted,
                                                            monkeypatch):
     _use_fake_pipeline(monkeypatch)
-    import clfstudy.runner
+    import clfstudy.run.runner
 
     # the disk fills after the up-front free-space check (another process writes there): the
     # check itself is tested on its own (test_too_little_free_space_*, tests/test_scale.py), here the writes meet the full disk
-    monkeypatch.setattr(clfstudy.runner, "check_disk_space", lambda *args, **kwargs: None)
+    monkeypatch.setattr(clfstudy.run.runner, "check_disk_space", lambda *args, **kwargs: None)
     small = tmp_path / "small"
     small.mkdir()
     _mount("-t", "tmpfs", "-o", "size=150k", "tmpfs", str(small))
@@ -495,7 +495,7 @@ def test_out_below_a_file_and_an_overlong_name_are_exit_2(study, tmp_path, monke
 
 
 def test_an_internal_error_has_no_traceback_unless_verbose(study, tmp_path, monkeypatch):
-    import clfstudy.runner as runner
+    import clfstudy.run.runner as runner
 
     def broken(*a, **k):
         raise TypeError("a bug")
@@ -520,7 +520,7 @@ def test_a_file_in_place_of_an_owned_directory_is_refused(study, finished):
 
 
 def test_a_dead_worker_is_exit_3_in_the_cli(study, tmp_path, monkeypatch):
-    import clfstudy.runner as runner
+    import clfstudy.run.runner as runner
 
     def dies(*a, **k):
         raise EnvironmentFailure("a worker process died (TerminatedWorkerError: killed, or out of "

@@ -29,7 +29,7 @@ from clfstudy import store  # noqa: E402
 from clfstudy.casework import show_case  # noqa: E402
 from clfstudy.cli import main  # noqa: E402
 from clfstudy.report import build_report, registry  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
 BATCH = 2
@@ -252,7 +252,7 @@ def test_a_killed_reports_temp_directory_is_removed_and_report_key_is_ours(study
 @pytest.fixture(scope="module")
 def uncompacted_ref(study, interrupted_ref, tmp_path_factory, ):
     """Killed after the tables and the ``complete`` manifest, before ``parts/`` went."""
-    import clfstudy.runner as runner
+    import clfstudy.run.runner as runner
 
     out = tmp_path_factory.mktemp("uncompacted") / "quick"
     shutil.copytree(interrupted_ref, out, symlinks=True)
@@ -371,7 +371,7 @@ def test_a_trajectory_file_declaring_more_rows_than_stored_is_refused(finished):
 
 # --------------------------------------------------------------------------- errors (D5, D8)
 def test_a_message_only_oserror_keeps_its_message(study, tmp_path, monkeypatch):
-    import clfstudy.runner as runner
+    import clfstudy.run.runner as runner
 
     def boom(*args, **kwargs):
         raise OSError("R")  # a library's OSError: a message, no errno, no file
@@ -386,7 +386,7 @@ def test_a_message_only_oserror_keeps_its_message(study, tmp_path, monkeypatch):
 @pytest.mark.parametrize("jobs", [[], ["--jobs", "2"]])
 def test_an_unreachable_scheduler_is_a_bad_option_and_nothing_is_written(study, tmp_path, monkeypatch,
                                                                           jobs):
-    import clfstudy.runner as runner
+    import clfstudy.run.runner as runner
 
     monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 0.5)
     out = tmp_path / "o"
@@ -411,7 +411,7 @@ def test_a_scheduler_lost_mid_run_is_an_environment_failure(study, tmp_path, mon
     """The CLI prints a :class:`WorkersUnavailable` as one line, exit 3 (as for no worker)."""
     from distributed import LocalCluster
 
-    from clfstudy.executors import WorkersUnavailable
+    from clfstudy.run.executors import WorkersUnavailable
 
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None)
@@ -443,7 +443,7 @@ def test_a_scheduler_lost_mid_run_is_an_environment_failure(study, tmp_path, mon
 def test_an_interrupt_in_the_end_phase_leaves_interrupted_then_resumes(study, reference, interrupted_ref,
                                                                      tmp_path, monkeypatch, where):
     """Ctrl-C or SIGTERM (the CLI's handler raises KeyboardInterrupt) at each step of the end phase."""
-    import clfstudy.runner as runner
+    import clfstudy.run.runner as runner
 
     out = tmp_path / "out"
     shutil.copytree(interrupted_ref, out, symlinks=True)

@@ -18,7 +18,7 @@ import _cases  # noqa: E402
 
 from clfstudy import version  # noqa: E402
 from clfstudy.cli import main  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
 ROOT = HERE.parent
@@ -40,7 +40,7 @@ def test_edits_outside_kernel_and_metrics_change_no_hash_and_a_metric_edit_names
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
     original = _code_record(tmp_path)
     assert original == version.code_record()
-    for name in ("report/pages.py", "cli.py", "store/directory.py", "study.py", "__init__.py"):
+    for name in ("report/pages.py", "cli/base.py", "store/directory.py", "study/expand.py", "__init__.py"):
         with open(copy / name, "a") as f:
             f.write("\n# an edit outside the kernel and metric code\n")
     assert _code_record(tmp_path) == original
@@ -51,7 +51,7 @@ def test_edits_outside_kernel_and_metrics_change_no_hash_and_a_metric_edit_names
     assert edited["metric"]["hash"] != original["metric"]["hash"]
     assert [m for m in original["metric"]["modules"]
             if edited["metric"]["modules"][m] != original["metric"]["modules"][m]] == ["adequacy/common.py"]
-    with open(copy / "model.py", "a") as f:
+    with open(copy / "sim" / "model.py", "a") as f:
         f.write("\n# an edited comment in a kernel module\n")
     assert _code_record(tmp_path)["kernel"]["hash"] != original["kernel"]["hash"]
 
@@ -144,8 +144,8 @@ if sys.argv[3]:
     # Stand-in for an edit of a metric module: one more source file in the metric set (its
     # text enters the metric hash exactly as an edited adequacy module's would).
     version.METRIC_MODULES = version.METRIC_MODULES + (sys.argv[3],)
-from clfstudy import _numba_cache, engine
-from clfstudy.runner import run_study
+from clfstudy.sim import _numba_cache, engine
+from clfstudy.run.runner import run_study
 from clfstudy.study import load_study
 study = load_study(sys.argv[1])
 summary = run_study(study, sys.argv[2], backend="serial")

@@ -47,7 +47,7 @@ HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
 import _cases  # noqa: E402
 
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
 TRIES = int(os.environ.get("CLFSTUDY_INTERRUPT_TRIES", "0"))

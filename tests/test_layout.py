@@ -8,14 +8,16 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("shortrepr",),                                   # the reprs' length rule
+    ("shortrepr", "sim", "run"),                      # the reprs' length rule; the two packages' docstrings
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
-    ("_numba_cache", "aircraft"),
-    ("wind",), ("model",), ("control",), ("dop853", "dp5", "columns"), ("engine",),  # physics
-    ("rhs", "canonical", "reference", "zerodyn"),
+    ("sim._numba_cache", "sim.aircraft"),             # physics: clfstudy/sim/
+    ("sim.wind",), ("sim.model",), ("sim.control",), ("sim.dop853", "sim.dp5", "sim.columns"), ("sim.engine",),
+    ("sim.rhs", "sim.canonical", "sim.reference", "sim.zerodyn"),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
-    ("pipeline",), ("store",), ("executors", "budget", "batches"), ("preload",), ("refine", "sensitivity"), ("runner",),  # running
+    ("store",),                                       # the results directory: nothing of sim/ or run/
+    ("run.pipeline",), ("run.recompute",), ("run.executors", "run.budget", "run.batches"), ("run.preload",),
+    ("run.refine", "run.sensitivity"), ("run.runner",),  # running: clfstudy/run/
     ("report",), ("casework",), ("notebook", "diff"), ("docgen",), ("cli",), ("__main__",),  # output
     ("__init__",),                                    # the package's entry points
 )
@@ -23,6 +25,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 package's modules among themselves are held to the cycle check only).  ``__init__`` is the
 package itself, whose entry-point functions import the module they call."""
 MAX_LINES = 800
+SPLIT_PACKAGES = ("sim", "run")
+"""Packages whose modules are layered one by one (the others' modules are one unit)."""
 
 
 def _private(name: str) -> bool:
@@ -125,6 +129,8 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 def _unit(module: str) -> str:
     """The layer unit of a module: its first part below the package (``__init__`` for the package)."""
     parts = module.split(".")
+    if len(parts) > 2 and parts[1] in SPLIT_PACKAGES:
+        return f"{parts[1]}.{parts[2]}"
     return parts[1] if len(parts) > 1 else "__init__"
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from clfstudy import docgen, leaves, studyschema
-from clfstudy.aircraft import NOMINAL_CASE
+from clfstudy.sim.aircraft import NOMINAL_CASE
 from clfstudy.store import unit_of
 from clfstudy.study import StudyError, check_case
 
@@ -80,7 +80,7 @@ def test_every_row_reaches_validation_defaults_units_docs_and_schema(path):
 
 
 def test_si_conversion_follows_the_row():
-    from clfstudy.aircraft import resolve
+    from clfstudy.sim.aircraft import resolve
 
     params = resolve(check_case({"limits": {"dm_max_deg": 12.5}, "maneuver": {"omega": 0.3}}))
     assert params.dm_max == 12.5 * leaves.DEG and params.omega == 0.3
@@ -92,7 +92,7 @@ import json
 from clfstudy import leaves
 leaves.ROWS = leaves.ROWS + (leaves.Leaf("aircraft.CZ_test", "positive", 0.75, "m", doc="a new test leaf"),)
 from clfstudy import docgen, studyschema
-from clfstudy.aircraft import NOMINAL_CASE
+from clfstudy.sim.aircraft import NOMINAL_CASE
 from clfstudy.inputs import flatten
 from clfstudy.store import unit_of
 from clfstudy.study import StudyError, check_case, parse_study

@@ -11,8 +11,8 @@ import pytest
 import _cases
 
 import clfstudy
-from clfstudy.aircraft import resolve
-from clfstudy.runner import run_study
+from clfstudy.sim.aircraft import resolve
+from clfstudy.run.runner import run_study
 from clfstudy.shortrepr import REPR_CHARS
 from clfstudy.study import load_study
 

@@ -14,9 +14,10 @@ from pandas.testing import assert_frame_equal
 from clfstudy.casework import rerun_case, show_case
 from clfstudy.cli import main
 from clfstudy.report import make_context
-from clfstudy.runner import run_study
-from clfstudy.store import ResultsError, load
-from clfstudy.store.recompute import RecomputeRefused
+from clfstudy.run.runner import run_study
+from clfstudy import load  # the entry point: it hands the store the recomputation
+from clfstudy.store import ResultsError
+from clfstudy.run.recompute import RecomputeRefused
 from clfstudy.study import OutputSpec, StudyError, output_bytes, parse_study
 from clfstudy.study.output_block import kept_samples
 from clfstudy.studyschema import study_schema
@@ -203,9 +204,9 @@ def test_recomputing_with_other_code_is_refused_naming_the_difference(stored, tm
 
 
 def test_recomputing_a_run_of_another_method_is_refused(stored, monkeypatch):
-    import clfstudy.engine
+    import clfstudy.sim.engine
 
-    monkeypatch.setattr(clfstudy.engine, "resolved_method", lambda params, method=None: "dp5")
+    monkeypatch.setattr(clfstudy.sim.engine, "resolved_method", lambda params, method=None: "dp5")
     results = load(stored["none"])
     still = results.runs.loc[results.runs["method"] == "dop853", "case_id"].iloc[0]
     with pytest.raises(RecomputeRefused, match=rf"case {still}, model \w+: the run used method dop853, "

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from clfstudy import adequacy
-from clfstudy.aircraft import resolve
-from clfstudy.engine import simulate
-from clfstudy.pipeline import check_initial_states, run_case, run_spectrum
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.engine import simulate
+from clfstudy.run.pipeline import check_initial_states, run_case, run_spectrum
 from clfstudy.study import study_from_mapping
 
 

@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import clfstudy
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import load_study
 from clfstudy.trajectory import TRAJECTORY_COLUMNS
 

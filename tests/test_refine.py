@@ -20,8 +20,8 @@ import _cases  # noqa: E402
 import clfstudy  # noqa: E402
 from clfstudy.adequacy import tracking_outcome  # noqa: E402
 from clfstudy.adequacy.common import DEFAULT_TOLERANCES, si_tolerances  # noqa: E402
-from clfstudy.refine import TARGETS, max_cases_per_crossing  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.refine import TARGETS, max_cases_per_crossing  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import StudyError, load_study, parse_study  # noqa: E402
 
 ROOT = HERE.parent
@@ -194,7 +194,7 @@ def test_sigkill_in_the_middle_of_refinement_then_resume(edge, edge_reference, t
     """Killed inside round 1 (after 11 runs parts: the 9 grid cases and 2 of round 1's 3) or
     in a later round, then run again: the tables of the uninterrupted run."""
     out = tmp_path / "edge"
-    code = ("import _cases; from clfstudy.study import load_study; from clfstudy.runner import "
+    code = ("import _cases; from clfstudy.study import load_study; from clfstudy.run.runner import "
             f"run_study; run_study(load_study({str(edge.path)!r}), {str(out)!r}, backend='loky', "
             "jobs=2, batch_size=1, case_fn=_cases.slow_threshold_case)")
     proc = subprocess.Popen([sys.executable, "-c", code], env={**SUBPROCESS_ENV,

@@ -14,7 +14,7 @@ import _cases
 from clfstudy import report, store
 from clfstudy.report import FIGURES, ROLES, build_report, find_axes, select_cases
 from clfstudy.report.context import nominal_case
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import load_study, study_from_mapping
 from clfstudy.trajectory import MODELS
 
@@ -264,7 +264,7 @@ def test_numeric_axis_sorted_and_continuous():
 # ---------------------------------------------------------------- what the store records for readers
 def test_the_store_records_axes_tolerances_channels_and_outcomes(quick, failing, monkeypatch):
     import clfstudy.study as study_mod
-    from clfstudy.pipeline import OUTCOMES
+    from clfstudy.run.pipeline import OUTCOMES
     from clfstudy.report.context import make_context
 
     study = load_study(QUICK, overrides={"simulation": SHORT})

@@ -13,7 +13,7 @@ import pytest
 import _cases
 from clfstudy import report, store
 from clfstudy.report import FIGURES, build_report, registry
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import load_study
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"

@@ -16,7 +16,7 @@ from clfstudy.cli import main
 from clfstudy.report import FIGURES, ROLES, build_report, find_axes, make_context, registry
 from clfstudy.report.context import ReportContext
 from clfstudy.report.overlay import fixed_keys, overlay_cases
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import study_from_mapping
 from clfstudy.trajectory import MODELS
 

@@ -40,7 +40,7 @@ def test_rhs_arguments_refuse_wind_and_schedules():
 
 
 def test_compiled_rhs_is_the_function_the_engine_integrates():
-    from clfstudy import engine
-    from clfstudy.control import closed_loop_rhs
+    from clfstudy.sim import engine
+    from clfstudy.sim.control import closed_loop_rhs
 
     assert clfstudy.compiled_rhs() is closed_loop_rhs is engine.closed_loop_rhs

@@ -18,7 +18,7 @@ HERE = Path(__file__).parent
 import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
-from clfstudy.runner import (TAPER_BATCHES, RunOptionError, batch_starts,  # noqa: E402
+from clfstudy.run.runner import (TAPER_BATCHES, RunOptionError, batch_starts,  # noqa: E402
                              default_batch_size, plan_batches,
                              run_study)
 from clfstudy.study import load_study  # noqa: E402
@@ -177,7 +177,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_results(tmp_path):
                               thrusts=(45000, 45100, 45200, 45300, 45400))
     study = load_study(path)
     out = tmp_path / "kill"
-    code = ("import sys; from clfstudy.study import load_study; from clfstudy.runner import "
+    code = ("import sys; from clfstudy.study import load_study; from clfstudy.run.runner import "
             "run_study; import _cases; "
             f"run_study(load_study({str(path)!r}), {str(out)!r}, backend='loky', jobs=2, "
             "batch_size=2, case_fn=_cases.slow_case)")

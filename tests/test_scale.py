@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 import clfstudy
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import StudyError, make_case, output_bytes, parse_study, study_from_mapping
 
 SHORT = {"simulation": {"t_end": 4.0, "dt_out": 0.05}}
@@ -177,7 +177,7 @@ def _bytes_under(root) -> int:
 @pytest.mark.parametrize("batch_size", [1, 4])
 def test_free_space_check_covers_the_peak_of_the_end_phase(tmp_path, monkeypatch, batch_size):
     from clfstudy import store
-    from clfstudy.budget import DISK_MARGIN, disk_need
+    from clfstudy.run.budget import DISK_MARGIN, disk_need
 
     peak = []
     consolidate = store.ResultsDir.consolidate

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from clfstudy.sensitivity import analyze_tables
+from clfstudy.run.sensitivity import analyze_tables
 from clfstudy.study import StudyError, parse_study
 
 ISHIGAMI_A, ISHIGAMI_B = 7.0, 0.1

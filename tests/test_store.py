@@ -15,7 +15,7 @@ import pytest
 import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 from clfstudy.trajectory import MODELS, TRAJECTORY_COLUMNS  # noqa: E402
 

@@ -16,7 +16,7 @@ import pytest
 from clfstudy import study as study_mod
 from clfstudy.study import limits as study_limits
 from clfstudy import version
-from clfstudy.aircraft import NOMINAL_CASE
+from clfstudy.sim.aircraft import NOMINAL_CASE
 from clfstudy.study import (
     DEFAULT_TOLERANCES, Case, StudyError, load_study, parse_study, study_from_mapping,
 )

@@ -238,8 +238,8 @@ def test_validate_prints_warnings_on_stderr_and_exits_0(cli, tmp_path):
 
 
 def test_run_with_an_override_then_its_stored_study_resumes_with_nothing_to_do(cli, tmp_path, monkeypatch):
-    monkeypatch.setattr("clfstudy.pipeline.run_case", _cases.fake_case)
-    monkeypatch.setattr("clfstudy.pipeline.check_initial_states", lambda cases: None)
+    monkeypatch.setattr("clfstudy.run.pipeline.run_case", _cases.fake_case)
+    monkeypatch.setattr("clfstudy.run.pipeline.check_initial_states", lambda cases: None)
     path = _cases.write_study(tmp_path, masses=(9200, 9300))
     first = cli.invoke(main, ["run", str(path), "aircraft.mass=9250", "engine.thrust=[45000, 45100, 45300]",
                               "--out", "res", "--backend", "serial", "--no-report"])

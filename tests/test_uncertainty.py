@@ -15,10 +15,10 @@ from scipy import signal, stats
 
 import clfstudy
 from clfstudy import simulate
-from clfstudy.aircraft import NOMINAL_CASE, resolve
-from clfstudy.reference import simulate_reference
+from clfstudy.sim.aircraft import NOMINAL_CASE, resolve
+from clfstudy.sim.reference import simulate_reference
 from clfstudy.trajectory import TRAJECTORY_COLUMNS
-from clfstudy.wind import KNOT_STEP, SCALE_LENGTH, WindError, preset_sigma, wind_table
+from clfstudy.sim.wind import KNOT_STEP, SCALE_LENGTH, WindError, preset_sigma, wind_table
 
 HERE = Path(__file__).parent
 DEG = math.pi / 180
@@ -245,7 +245,7 @@ def test_turbulence_series_is_twice_continuously_differentiable_at_the_knots():
     knots = np.arange(1, 40) * KNOT_STEP
     h = 1e-4
     table = wind_table(resolve({"atmosphere": {"turbulence": {"sigma_u": 2.0, "sigma_w": 2.0, "seed": 9}}}))
-    from clfstudy.wind import evaluate
+    from clfstudy.sim.wind import evaluate
 
     def side(sign):
         pts = knots[:, None] + sign * h * np.arange(4)[None, :]
@@ -343,7 +343,7 @@ def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path):
     from pandas.testing import assert_frame_equal
 
     from clfstudy import store
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
 
     study = _seed_study(tmp_path)
     a = run_study(study, tmp_path / "a", backend="serial")
@@ -373,7 +373,7 @@ def test_seed_pages_are_drawn_and_belief_axes_are_labelled(tmp_path):
     from clfstudy import store
     from clfstudy.report import build_report, make_context
     from clfstudy.report.cases import pass_fractions
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
 
     study = _seed_study(tmp_path)
     run_study(study, tmp_path / "r", backend="serial")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from clfstudy import adequacy
-from clfstudy.pipeline import run_case
+from clfstudy.run.pipeline import run_case
 from clfstudy.study import study_from_mapping
 
 TOL = adequacy.si_tolerances()

@@ -11,7 +11,7 @@ import pytest
 from scipy.optimize import brentq, fsolve
 
 import clfstudy
-from clfstudy.aircraft import resolve
+from clfstudy.sim.aircraft import resolve
 
 G = 9.81
 T_END = 31.4

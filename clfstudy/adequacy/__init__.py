@@ -3,7 +3,7 @@
 Every function here is pure: it takes trajectories (mappings of column name to a
 1-D array on the common output grid ``t_k = k * dt_out``, the ``columns`` of a
 :class:`clfstudy.trajectory.RunResult`), run statuses, and each run's canonical
-spectrum (:class:`RunSpectrum`, computed by :mod:`clfstudy.canonical`), and returns
+spectrum (:class:`RunSpectrum`, computed by :mod:`clfstudy.sim.canonical`), and returns
 flat dicts of plain scalars (and, for T3, lists).  :func:`compare_pair` joins all checks into one row
 of ``pairs.parquet`` (keys :data:`PAIR_COLUMNS`).
 

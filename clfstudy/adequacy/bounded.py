@@ -12,7 +12,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from numba import njit
 
-from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
+from clfstudy.sim._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 
 from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, MIN_SAMPLES, B3_SUFFIXES,
                      common_prefix, is_within, verdict_channels, si_tolerances)

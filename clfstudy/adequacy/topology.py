@@ -8,7 +8,7 @@ from typing import Mapping
 import numpy as np
 from numba import njit
 
-from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
+from clfstudy.sim._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 from clfstudy.trajectory import MODELS
 
 from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, FINAL_WINDOW_FRACTION, MIN_EVIDENCE, MIN_SAMPLES,
@@ -208,7 +208,7 @@ class RunSpectrum:
         Reached by the run, phi feasible and no limit active.
     zero_dynamics : ndarray (n,), optional
         The zero-dynamics eigenvalue of the speed, lambda_zd [1/s]
-        (:func:`clfstudy.zerodyn.zero_dynamics_at`); NaN where undefined.
+        (:func:`clfstudy.sim.zerodyn.zero_dynamics_at`); NaN where undefined.
     """
 
     times: np.ndarray

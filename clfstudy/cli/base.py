@@ -114,7 +114,7 @@ def printable(text: str) -> str:
 
 def _classify(exc: BaseException, command: str | None = None) -> tuple[int, str]:
     """(exit status, one line) for an exception that escaped ``command``."""
-    from ..runner import EnvironmentFailure as RunnerFailure
+    from ..run.runner import EnvironmentFailure as RunnerFailure
 
     if isinstance(exc, OSError) and exc.errno is None:  # a library's message-only OSError
         text = " ".join(str(a) for a in exc.args) or type(exc).__name__

@@ -44,7 +44,7 @@ def validate(study: str, overrides: tuple[str, ...], as_json: bool, show: bool, 
     PATH=VALUE overrides the study as in clfstudy run. Warnings (inputs that do nothing) go to
     stderr; they do not change the exit status.
     """
-    from ..runner import check_study
+    from ..run.runner import check_study
     from ..study import StudyError, load_study, resolved_study, varying_inputs
 
     if as_json:

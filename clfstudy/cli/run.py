@@ -62,7 +62,7 @@ PROGRESS_EVERY_FRACTION = 0.1
 
 
 class ProgressView:
-    """Draws :class:`clfstudy.runner.Progress` events: a tqdm bar on a terminal, plain lines
+    """Draws :class:`clfstudy.run.runner.Progress` events: a tqdm bar on a terminal, plain lines
     otherwise (every :data:`PROGRESS_EVERY_FRACTION` of the cases, every batch with ``-v``),
     nothing with ``-q``."""
 
@@ -221,7 +221,7 @@ def _say_compiling(quiet: bool) -> None:
     """Before the first run of a code version: the kernels compile once (else a long silence)."""
     if quiet:
         return
-    from .._numba_cache import cache_is_cold
+    from ..sim._numba_cache import cache_is_cold
 
     if cache_is_cold():
         echo(f"compiling the simulation kernels (once per installed version; about {COMPILE_S} s on "
@@ -234,8 +234,8 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
                     worker_timeout: float, as_json: bool):
     """Run the study with a progress view, then draw the report: (summary, report paths,
     report seconds); an interrupted run returns at once (no report)."""
-    from ..executors import WorkersUnavailable
-    from ..runner import RunOptionError, run_study
+    from ..run.executors import WorkersUnavailable
+    from ..run.runner import RunOptionError, run_study
     from ..store import ResultsError
     from ..study import StudyError
 

@@ -21,6 +21,7 @@ import tempfile
 from typing import Any, Iterator, Sequence
 
 from .. import store
+from ..run.recompute import load_results
 from ..version import __version__
 
 __all__ = ["FORMATS", "DEFAULT_FORMATS", "PDF_NAME", "HTML_NAME", "KEY_FILE", "build_report", "source_hash",
@@ -252,7 +253,7 @@ def build_report(results_dir: str | os.PathLike, *, axes: Sequence[str] | None =
 def _draw(results_dir: str | os.PathLike, target: Path | None, *, axes: Sequence[str] | None,
           formats: tuple[str, ...], strict: bool, force: bool, study: Any) -> list[Path]:
     """:func:`build_report` into ``target`` (None: the results' ``report/``)."""
-    results = store.load(results_dir)
+    results = load_results(results_dir)
     if target is not None:  # elsewhere: the caller holds the results' lock; nothing is written there
         return _build(results, target, target, axes=axes, formats=formats, strict=strict, force=force,
                       study=study)

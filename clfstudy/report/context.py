@@ -7,7 +7,7 @@ axes are named by the study (:attr:`clfstudy.study.Study.axes`) or, when the stu
 be used, discovered from the data (:func:`_discover_axes`).
 
 The case pages show one case per role of :data:`ROLES` (:func:`select_cases`): the nominal case
-(:func:`nominal_case`: the varying inputs all equal :data:`clfstudy.aircraft.NOMINAL_CASE`),
+(:func:`nominal_case`: the varying inputs all equal :data:`clfstudy.sim.aircraft.NOMINAL_CASE`),
 the worst adequate and worst inadequate pairs by B1, and the first case with a run that did not
 complete.
 
@@ -314,7 +314,7 @@ def select_cases(runs: pd.DataFrame, pairs: pd.DataFrame | None = None, *,
         Role -> case id, in :data:`ROLES` order:
 
         * ``nominal``: the first case whose varying inputs are all nominal
-          (:data:`clfstudy.aircraft.NOMINAL_CASE`), else the first case;
+          (:data:`clfstudy.sim.aircraft.NOMINAL_CASE`), else the first case;
         * ``worst_adequate``: the adequate pair of largest B1;
         * ``worst_inadequate``: the pair of largest B1 that is not adequate and whose
           runs both completed;
@@ -477,15 +477,11 @@ def stored_study(manifest: Mapping[str, Any]) -> StoredStudy | None:
                        study_hash=str(manifest.get("study_hash") or ""))
 
 
-def _parse_stored_study(text: str) -> Any:
-    if not text.strip():
-        return None
-    from ..study import parse_study
-
+def _parse_stored_study(results: Any) -> Any:
     try:
-        return parse_study(text, source="study.yaml")
-    except Exception as exc:  # noqa: BLE001 - the data still say what varied
-        log.warning("study.yaml could not be re-parsed (%s); axes are taken from the runs", exc)
+        return results.study()
+    except store.ResultsError as exc:  # the data still say what varied
+        log.warning("%s; axes are taken from the runs", exc)
         return None
 
 
@@ -535,7 +531,7 @@ def make_context(results: Any, *, axes: Sequence[str] | None = None,
     if study is None or getattr(study, "study_hash", None) != manifest.get("study_hash"):
         # the manifest records the axes, tolerances and channels; study.yaml is parsed (every
         # case expanded) only for results written before it did
-        study = stored_study(manifest) or _parse_stored_study(text)
+        study = stored_study(manifest) or _parse_stored_study(results)
     cases = case_table(runs, pairs)
     found = find_axes(cases, list(study.axes) if study is not None else None)
     plot_axes = _choose_axes(found, axes)

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .. import adequacy, store
-from ..aircraft import NOMINAL_CASE
+from ..sim.aircraft import NOMINAL_CASE
 
 
 # --------------------------------------------------------------------------- #

@@ -72,7 +72,7 @@ def crossing_points(ctx: ReportContext, target: str, x: str, y: str | None) -> t
 
 def fig_boundary_map(ctx: ReportContext) -> Figure | None:
     """The cases and the located crossings over the refine plane, one panel per target."""
-    from ..refine import TARGETS
+    from ..run.refine import TARGETS
 
     study = ctx.study
     boundary = _table(ctx, store.BOUNDARY_FILE)

@@ -50,7 +50,7 @@ The store is a package split by job; this module re-exports the public names of
 :mod:`clfstudy.store.compaction`      :func:`compact`, the end step of a completed study
                                       (``parts/`` removed, the trajectory files kept), and
                                       :func:`recover`
-:mod:`clfstudy.store.recompute`       the trajectories a study did not store (``output:
+:mod:`clfstudy.run.recompute`       the trajectories a study did not store (``output:
                                       {trajectories: none}``), computed again once the running
                                       code is checked to be the recorded one
 :mod:`clfstudy.store.reader`          :func:`load` and :class:`Results`, the reader side
@@ -74,12 +74,12 @@ from .manifest import finish_manifest, new_manifest, versions
 from .directory import ResultsDir, ResumeState
 from .writer import BatchWriter
 from .compaction import compact, is_compacted, recover
-from .reader import Results, load
+from .reader import Results, load, stored_study
 from .tables import (TRAJECTORY_SCHEMA, entry_problem, input_types, rows_to_table,
                      trajectories_table, trajectory_table, unit_of, units, verify_part, with_units)
 
 __all__ = [
-    "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
+    "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load", "stored_study",
     "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
     "entry_problem", "atomic_file", "check_inside", "write_file_atomic", "write_bytes_atomic",

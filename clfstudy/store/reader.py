@@ -10,7 +10,7 @@ import difflib
 import os
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -30,6 +30,12 @@ if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
 
 
+Recompute = Callable[..., "pa.Table"]
+"""What computes the samples a study did not store: ``recompute(manifest, runs, case_ids, models,
+*, cases, where) -> pyarrow.Table`` (:func:`clfstudy.run.recompute.recompute_trajectories`, handed in
+by the entry points: the store itself knows nothing of the simulation)."""
+
+
 class Results:
     """Stored results of a study, read lazily.
 
@@ -43,7 +49,8 @@ class Results:
         One row per case; ``None`` for a single-model study.
     """
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, *, recompute: Recompute | None = None):
+        self._recompute = recompute
         self.dir = ResultsDir(path)
         self.path = self.dir.root
         if not self.path.is_dir():
@@ -64,6 +71,7 @@ class Results:
         self._pairs: Any = ...
         self._batches: dict[str, str] | None = None
         self._cases: dict | None = None
+        self._study: Any = None
 
     @property
     def output(self) -> dict:
@@ -208,8 +216,8 @@ class Results:
 
         A study run with ``output: {trajectories: none}`` stores no samples: the samples of
         the cases asked for by ``case_id`` are computed again, bit for bit those an ``all``
-        study stores (:mod:`clfstudy.store.recompute`; refused with
-        :class:`clfstudy.store.recompute.RecomputeRefused` when the running code differs from
+        study stores (:mod:`clfstudy.run.recompute`; refused with
+        :class:`clfstudy.run.recompute.RecomputeRefused` when the running code differs from
         the recorded one), and without ``case_id`` the frame is empty, with a
         :class:`UserWarning` and ``attrs["note"]`` that say why.  A study with ``every: K``
         returns the samples it stored (every K-th, the first and the last).
@@ -235,7 +243,7 @@ class Results:
         ------
         ValueError
             An unknown column or model, or a case id that is not stored here.
-        clfstudy.store.recompute.RecomputeRefused
+        clfstudy.run.recompute.RecomputeRefused
             Samples to compute again (``trajectories: none``) with other code than the
             recorded one.
         """
@@ -284,9 +292,10 @@ class Results:
                 files = [str(p) for d in dirs for b in bids
                          if (p := d / self.dir.trajectory_part("_", b).name).exists()]
         if case_id is not None and not stored:
-            from .recompute import recompute_trajectories
-
-            table = recompute_trajectories(self.manifest, self.runs, list(dict.fromkeys(ids)), models,
+            if self._recompute is None:
+                raise ResultsError(f"{self.path} stores no trajectory samples ({self.output}); open it "
+                                   f"with clfstudy.load(), which computes them again on demand")
+            table = self._recompute(self.manifest, self.runs, list(dict.fromkeys(ids)), models,
                                            cases=self._study_cases, where=str(self.path))
             table = table.select(names)
         else:
@@ -316,18 +325,26 @@ class Results:
             frame.attrs["units"] = units(table.schema)
         return frame
 
-    def _study_cases(self) -> dict:
-        """case_id -> case of the stored study file (parsed once, when first needed)."""
-        if self._cases is None:
-            from ..study import StudyError, parse_study
-            from .names import STUDY_FILE, read_text
+    def study(self) -> Any:
+        """The study of these results, parsed from their ``study.yaml`` (once, when first asked;
+        :func:`stored_study`).
 
-            path = self.path / STUDY_FILE
+        Raises
+        ------
+        ResultsError
+            ``study.yaml`` is missing, unreadable or no longer a valid study.
+        """
+        if self._study is None:
+            self._study = stored_study(self.path)
+        return self._study
+
+    def _study_cases(self) -> dict:
+        """case_id -> case of the stored study file ({} when it cannot be parsed)."""
+        if self._cases is None:
             try:
-                study = parse_study(read_text(path), source=str(path))
-            except (OSError, ValueError, StudyError):
-                study = None
-            self._cases = {c.case_id: c for c in study.cases} if study is not None else {}
+                self._cases = {c.case_id: c for c in self.study().cases}
+            except ResultsError:
+                self._cases = {}
         return self._cases
 
     def __repr__(self) -> str:
@@ -428,7 +445,30 @@ def _frame(table):
     return frame
 
 
-def load(path: str | os.PathLike) -> Results:
+def stored_study(path: str | os.PathLike) -> Any:
+    """The study stored in the results directory ``path``: its ``study.yaml`` read (bounded, never
+    through a link) and parsed with the study file's rules, the one reader of that file.
+
+    Returns
+    -------
+    clfstudy.study.Study
+
+    Raises
+    ------
+    ResultsError
+        ``study.yaml`` is missing, unreadable or no longer a valid study (the message says why).
+    """
+    from ..study import StudyError, parse_study
+    from .names import STUDY_FILE, read_text
+
+    file = Path(path) / STUDY_FILE
+    try:
+        return parse_study(read_text(file), source=str(file))
+    except (OSError, ValueError, StudyError) as exc:
+        raise ResultsError(f"{file}: cannot rebuild the study's cases ({exc})") from None
+
+
+def load(path: str | os.PathLike, *, recompute: Recompute | None = None) -> Results:
     """Open a results directory: ``.runs``, ``.pairs``, ``.manifest``, ``.trajectories(...)``.
 
     Raises
@@ -436,4 +476,4 @@ def load(path: str | os.PathLike) -> Results:
     ResultsError
         When ``path`` is not a results directory.
     """
-    return Results(path)
+    return Results(path, recompute=recompute)

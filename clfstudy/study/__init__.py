@@ -1,11 +1,11 @@
 """YAML -> validated study -> cases with stable ids: the study package and its public names.
 
 A study file (see ``study-and-results.md``) names a set of cases: a ``base``
-partial case tree merged over :data:`clfstudy.aircraft.NOMINAL_CASE`, and the
+partial case tree merged over :data:`clfstudy.sim.aircraft.NOMINAL_CASE`, and the
 inputs that vary along ``grid`` axes, one ``zip`` axis, ``sample`` points and
 turbulence ``seeds``.  Leaves of sub-groups (``controller.aircraft.mass``,
 ``atmosphere.gust.w_max``) are the keys ``"aircraft.mass"`` / ``"gust.w_max"`` of their
-group (:data:`clfstudy.aircraft.SUBGROUPS`).
+group (:data:`clfstudy.sim.aircraft.SUBGROUPS`).
 This package is where every input is validated: :func:`load_study`,
 :func:`parse_study` and :func:`study_from_mapping` check the whole batch and
 either return a :class:`Study` or raise one :class:`StudyError` whose message

@@ -7,7 +7,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from clfstudy.aircraft import ENGINE_ALTERNATIVES, flat_group, merge_case
+from clfstudy.sim.aircraft import ENGINE_ALTERNATIVES, flat_group, merge_case
 
 from .casetree import CASE_SCHEMA, SEED_LEAF, check_axis_value, check_leaf, check_path, plain
 from . import limits
@@ -23,7 +23,7 @@ __all__ = ["SAMPLE_METHODS", "SAMPLE_KEYS", "SEEDS_KEYS", "Axis", "grid_axes", "
 
 SAMPLE_METHODS = ("uniform", "lhs", "sobol", "morris")
 """Sampling methods of the ``sample`` section (``sobol`` and ``morris``: the designs of
-:mod:`clfstudy.sensitivity`, built by SALib)."""
+:mod:`clfstudy.run.sensitivity`, built by SALib)."""
 SEEDS_KEYS = ("n", "first")
 SAMPLE_KEYS = ("method", "n", "seed", "ranges")
 

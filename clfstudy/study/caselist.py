@@ -6,7 +6,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, Iterator
 
-from clfstudy.aircraft import merge_case
+from clfstudy.sim.aircraft import merge_case
 
 from .cases import REFINE_ROUND, Case, flatten_inputs, stored_samples
 from .casetree import CASE_SCHEMA, floatify

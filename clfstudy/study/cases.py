@@ -106,9 +106,9 @@ class Study:
     study_hash : str
         16 hex digits over the case ids, models, tolerances, channels and ``adequacy`` (and the
         ``refine`` and ``sensitivity`` blocks when given).
-    refine : clfstudy.refine.RefineSpec or None
+    refine : clfstudy.run.refine.RefineSpec or None
         The ``refine`` block: boundary refinement after the grid.
-    sensitivity : clfstudy.sensitivity.SensitivitySpec or None
+    sensitivity : clfstudy.run.sensitivity.SensitivitySpec or None
         The ``sensitivity`` block: indices of the ``sample`` design.
     adequacy : bool
         ``adequacy.enabled``: False runs the models without the adequacy metrics (no

@@ -12,9 +12,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from clfstudy.aircraft import ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat_group
+from clfstudy.sim.aircraft import ENGINE_ALTERNATIVES, NOMINAL_CASE, SUBGROUPS, flat_group
 from clfstudy.leaves import RULES, Leaf, group_table, nested_table
-from clfstudy.wind import WindError, turbulence_settings
+from clfstudy.sim.wind import WindError, turbulence_settings
 
 from .failure import FAILURE, check_failure, has_failure
 from .limits import MAX_SAMPLES_PER_RUN, WHOLE_RATIO_RTOL

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from clfstudy.aircraft import NOMINAL_CASE, merge_case
+from clfstudy.sim.aircraft import NOMINAL_CASE, merge_case
 from clfstudy.trajectory import MODELS
 
 from .axes import Axis, count_cases, grid_axes, sample_axis, seeds_axis, zip_axis

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from clfstudy.wind import turbulence_settings
+from clfstudy.sim.wind import turbulence_settings
 
 from .failure import FAILURE_LEAVES
 from .messages import Context

@@ -2,7 +2,7 @@
 
 ``output`` is part of the study, not of its cases: it changes neither a case id nor the
 study hash, and what a study does not store is computed again on demand
-(:mod:`clfstudy.store.recompute`), bit for bit the samples it would have stored.
+(:mod:`clfstudy.run.recompute`), bit for bit the samples it would have stored.
 """
 from __future__ import annotations
 

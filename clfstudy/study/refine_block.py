@@ -1,7 +1,7 @@
 """The ``refine`` block of a study file: the registry of refine targets and the block's check.
 
 :data:`TARGETS` (name -> what it says and how it is read from the tables) drives the
-validation of the study file, the documentation and the search of :mod:`clfstudy.refine`.
+validation of the study file, the documentation and the search of :mod:`clfstudy.run.refine`.
 """
 from __future__ import annotations
 

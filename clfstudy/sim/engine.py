@@ -1,7 +1,7 @@
 """The compiled engine: adaptive Runge-Kutta pairs with dense output, and the run loop.
 
-The integrator is written once, in numba, around :func:`clfstudy.control.closed_loop_rhs`,
-with two methods (:data:`METHODS`): Hairer's DOP853 (8th order, :mod:`clfstudy.dop853`; the
+The integrator is written once, in numba, around :func:`clfstudy.sim.control.closed_loop_rhs`,
+with two methods (:data:`METHODS`): Hairer's DOP853 (8th order, :mod:`clfstudy.sim.dop853`; the
 default) and Dormand-Prince 5(4) (``dp5``).  Both step with the higher-order solution (local
 extrapolation) and sample the output grid ``t_k = k dt_out`` with their continuous extension
 (DOP853: 7th order; DP5: the quartic of Dormand and Prince, Shampine 1986, the coefficients of
@@ -42,7 +42,7 @@ from .dop853 import dop853_dense, dop853_prepare_dense, dop853_step
 from .dp5 import ERROR_EXPONENT, dp5_dense, dp5_step, rms_scaled
 from .model import DM_MAX, DP_MAX, DP_RATE_MAX, MODEL_CY_DM, N_STATE, param_vector, set_thrust
 from .columns import N_COLUMNS, STATE_COLUMNS, columns_of, fill_columns, fill_states
-from .trajectory import OUTPUTS, RunResult, SolverOptions
+from ..trajectory import OUTPUTS, RunResult, SolverOptions
 from .wind import turbulence_settings, wind_table
 
 SAFETY = 0.9
@@ -360,7 +360,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     Y : ndarray (n_out, 6)
         Output: states at the output times (filled up to the returned count).
     wind : ndarray or None, optional
-        Wind table (:func:`clfstudy.wind.wind_table`); None (default) is still air.  Every
+        Wind table (:func:`clfstudy.sim.wind.wind_table`); None (default) is still air.  Every
         right-hand side call branches on ``wind is None``, which numba decides when it
         compiles: the still-air specialisation is the still-air closed loop alone (a wrapper
         function around the two calls cost 20 % per run, measured).
@@ -651,7 +651,7 @@ def flow(params: CaseParams, model: str, y0: np.ndarray, t_out: np.ndarray, *,
          first_step: float = 0.0, wind: np.ndarray | None = None, method: str | None = None) -> Flow:
     """Integrate from ``y0`` and sample at ``t_out``: a :class:`Flow` ``(Y, result)``.
 
-    ``wind``: the case's wind table (default: :func:`clfstudy.wind.wind_table` of ``params``);
+    ``wind``: the case's wind table (default: :func:`clfstudy.sim.wind.wind_table` of ``params``);
     ``method``: ``auto`` or a name of :data:`METHODS` (default: the case's ``simulation.method``).
     """
     p = param_vector(params, model)
@@ -687,7 +687,7 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     first_step : float
         First step of each thrust segment [s]; 0 (default) chooses it automatically.
     wind : ndarray, optional
-        The case's wind table (:func:`clfstudy.wind.wind_table`), to share one series
+        The case's wind table (:func:`clfstudy.sim.wind.wind_table`), to share one series
         between the two models of a case; default: built from the case.
     method : {"auto", "dop853", "dp5"}, optional
         Override the case's ``simulation.method`` (:data:`METHODS`; ``auto``: :data:`AUTO_RULE`).

@@ -33,7 +33,7 @@ from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS  # keys the kernel cache by code version; before any @njit
 from .aircraft import G, RHO0, RHO_EXPONENT, RHO_LAPSE, CaseParams
-from .trajectory import MODEL_CY_DM, STATE_NAMES
+from ..trajectory import MODEL_CY_DM, STATE_NAMES
 
 N_STATE = len(STATE_NAMES)
 

@@ -10,7 +10,7 @@ envelope event.
 The controller's beliefs enter as a second record (the case with the believed values
 substituted, :func:`controller_params`); the wind as a function of time: the gust's
 formula written out here, the turbulence from the case's series
-(:func:`clfstudy.wind.evaluate`).  The plant in wind is written in vector form (the
+(:func:`clfstudy.sim.wind.evaluate`).  The plant in wind is written in vector form (the
 air-relative velocity, drag along it, lift normal to it), not with the angle eps.
 """
 from __future__ import annotations

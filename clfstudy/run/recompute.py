@@ -3,7 +3,7 @@
 A study with ``output: {trajectories: none}`` stores its runs and pairs only.  Its samples
 come back bit for bit as an ``all`` study would have stored them, because the engine is
 deterministic and the call is the one the study's workers made
-(:func:`clfstudy.pipeline.run_case` with the stored models, tolerances, channels and
+(:func:`clfstudy.run.pipeline.run_case` with the stored models, tolerances, channels and
 ``adequacy``).  That holds only for the same code: before anything is computed,
 :func:`code_difference` compares what the manifest recorded (the kernel and metric code,
 the versions of :data:`COMPUTE_VERSIONS`) and each run's stored ``method`` with the running
@@ -18,12 +18,12 @@ from typing import Any, Callable, Mapping, Sequence
 import pyarrow as pa
 
 from ..trajectory import MODELS
-from .durable import ResultsError
-from .manifest import other_code, versions
-from .tables import TRAJECTORY_SCHEMA, trajectories_table
+from ..store.durable import ResultsError
+from ..store.manifest import other_code, versions
+from ..store.tables import TRAJECTORY_SCHEMA, trajectories_table
 
 __all__ = ["COMPUTE_VERSIONS", "RecomputeRefused", "code_difference", "tree_from_inputs",
-           "case_of_row", "recompute_trajectories"]
+           "case_of_row", "recompute_trajectories", "load_results"]
 
 COMPUTE_VERSIONS = ("clfstudy", "numpy", "scipy", "numba", "python")
 """The recorded versions that take part in computing a run (pandas and pyarrow only store it)."""
@@ -126,9 +126,9 @@ def recompute_trajectories(manifest: Mapping[str, Any], runs: Any, case_ids: Seq
         run's stored method is not the one the running code would take, or a case's tree
         cannot be rebuilt.
     """
-    from ..aircraft import resolve
-    from ..engine import resolved_method
-    from ..pipeline import run_case
+    from ..sim.aircraft import resolve
+    from ..sim.engine import resolved_method
+    from .pipeline import run_case
 
     study_models = [m for m in MODELS if m in (manifest.get("models") or MODELS)]
     wanted = [m for m in MODELS if m in (models or study_models) and m in study_models]
@@ -159,7 +159,7 @@ def recompute_trajectories(manifest: Mapping[str, Any], runs: Any, case_ids: Seq
                     f"{where}: case {case_id}, model {model}: the run used method {was}, the running "
                     f"code would take {method}; the bits would not be the same, so its trajectories "
                     f"are not computed again")
-        # the call the study's workers made for the case (clfstudy.executors.run_batch)
+        # the call the study's workers made for the case (clfstudy.run.executors.run_batch)
         outcome = run_case(case, models=tuple(study_models),
                            tolerances=dict(manifest.get("tolerances") or {}) or None,
                            channels=tuple(manifest.get("channels") or ()) or None,
@@ -170,3 +170,12 @@ def recompute_trajectories(manifest: Mapping[str, Any], runs: Any, case_ids: Seq
                 tables[model].append((case_id, result))
     parts = [trajectories_table(tables[m], model=m) for m in wanted if tables[m]]
     return pa.concat_tables(parts) if parts else TRAJECTORY_SCHEMA.empty_table()
+
+
+def load_results(path: Any) -> Any:
+    """:func:`clfstudy.store.load` with this module's recomputation handed in: the results
+    directory at ``path``, whose :meth:`~clfstudy.store.Results.trajectories` computes again the
+    samples a study did not store (the store itself knows nothing of the simulation)."""
+    from ..store import load
+
+    return load(path, recompute=recompute_trajectories)

@@ -35,14 +35,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from . import store
+from .. import store
 from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
 from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORKER,  # noqa: F401
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
                       default_batch_size, plan_batches, plan_ranges, round_batch_size)
-from .shortrepr import clip
+from ..shortrepr import clip
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
-from .trajectory import MODELS, STATUSES
+from ..trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
            "plan_batches", "plan_ranges", "case_ids", "batch_starts",
@@ -363,11 +363,11 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
 def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
                     one_round: bool = False) -> tuple:
     """``cases`` followed by the rounds of boundary refinement that the finished cases
-    determine (:func:`clfstudy.refine.next_round`): a round is added while every case
+    determine (:func:`clfstudy.run.refine.next_round`): a round is added while every case
     before it is finished (all of them, or one round with ``one_round``).  A function of
     the finished cases only, so a resumed run finds the same rounds again."""
     from .refine import TARGET_PAIRS_COLUMNS, TARGET_RUNS_COLUMNS, next_round, target_values
-    from .study import REFINE_ROUND, make_case
+    from ..study import REFINE_ROUND, make_case
 
     runs, pairs = results.read_finished(TARGET_RUNS_COLUMNS, TARGET_PAIRS_COLUMNS)
     cases = list(cases)
@@ -412,7 +412,7 @@ def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
 
 
 def boundary_table(rows: Sequence[dict]) -> Any:
-    """The rows of :func:`clfstudy.refine.boundary_rows` as an Arrow table (the input columns
+    """The rows of :func:`clfstudy.run.refine.boundary_rows` as an Arrow table (the input columns
     with their fixed types; the same columns when no crossing was found)."""
     import pyarrow as pa
 
@@ -447,7 +447,7 @@ def check_study(study: Any) -> None:
     """What the pipeline can check before the first job (every trim has a solution);
     :class:`clfstudy.study.StudyError` naming the first case that fails."""
     from .pipeline import check_initial_states
-    from .study import StudyError
+    from ..study import StudyError
 
     try:
         check_initial_states(study.cases)
@@ -488,7 +488,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         with it).  Nothing is printed by the library itself.
     case_fn : callable, optional
         ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
-        default :func:`clfstudy.pipeline.run_case`.  A study with ``adequacy: {enabled:
+        default :func:`clfstudy.run.pipeline.run_case`.  A study with ``adequacy: {enabled:
         false}`` also passes ``adequacy=False`` (and no pair is stored).  Must be importable by the
         workers (a module-level function).
     batch_size : int, optional
@@ -518,7 +518,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     clfstudy.store.ResultsError
         ``out_dir`` holds another study's results (without ``force``), is not a
         results directory, or is in use by another run.
-    clfstudy.executors.WorkersUnavailable
+    clfstudy.run.executors.WorkersUnavailable
         ``dask``: no worker for ``worker_timeout`` seconds (finished batches are kept).
     """
     if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) \

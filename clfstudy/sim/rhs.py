@@ -1,7 +1,7 @@
 """The closed loop's compiled right-hand side and its arguments, for driving it with another integrator.
 
 :func:`compiled_rhs` is the very function the engine integrates in still air
-(:func:`clfstudy.control.closed_loop_rhs`); :func:`rhs_arguments` builds what it takes for one
+(:func:`clfstudy.sim.control.closed_loop_rhs`); :func:`rhs_arguments` builds what it takes for one
 case.  Together they let a user drive the closed loop with another solver (SciPy's
 ``solve_ivp``, or a numba ``cfunc`` around it for a compiled one) and compare with
 :func:`clfstudy.simulate`.
@@ -43,7 +43,7 @@ def compiled_rhs() -> Any:
     Returns
     -------
     numba.core.registry.CPUDispatcher
-        :func:`clfstudy.control.closed_loop_rhs`.
+        :func:`clfstudy.sim.control.closed_loop_rhs`.
     """
     from .control import closed_loop_rhs
 
@@ -57,7 +57,7 @@ def rhs_arguments(case: Mapping[str, Any] | Any | None = None, model: str = "ful
     ----------
     case : mapping or CaseParams, optional
         A (partial) case tree, merged over the nominal case as :func:`clfstudy.simulate` takes it,
-        or a resolved :class:`clfstudy.aircraft.CaseParams`.  Default: nominal.
+        or a resolved :class:`clfstudy.sim.aircraft.CaseParams`.  Default: nominal.
     model : {"simplified", "full"}
         The plant.
 
@@ -81,7 +81,7 @@ def rhs_arguments(case: Mapping[str, Any] | Any | None = None, model: str = "ful
     if len(params.schedule) > 1:
         raise ValueError("engine.schedule: compiled_rhs() has one constant thrust; give engine.thrust instead "
                          "of a schedule, or integrate each segment with its thrust set in p "
-                         "(clfstudy.model.set_thrust)")
+                         "(clfstudy.sim.model.set_thrust)")
     if wind_table(params).shape[0]:
         raise ValueError("atmosphere: compiled_rhs() is still air; remove the gust and the turbulence "
                          "(atmosphere.gust, atmosphere.turbulence) or use clfstudy.simulate for wind")

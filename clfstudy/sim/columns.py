@@ -17,7 +17,7 @@ from ._numba_cache import KERNEL_OPTIONS
 from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
                       N_CONTROL, control_law)
 from .model import A4, OMEGA, PITCH_REF, THETA_M, set_thrust, thrust_at
-from .trajectory import BOOL_COLUMNS, STATE_NAMES, TRAJECTORY_COLUMNS
+from ..trajectory import BOOL_COLUMNS, STATE_NAMES, TRAJECTORY_COLUMNS
 from .wind import wind_at
 
 N_COLUMNS = len(TRAJECTORY_COLUMNS)

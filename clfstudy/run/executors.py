@@ -7,7 +7,7 @@ and writes the batch's part files itself; on dask a worker only computes the bat
 a dask cluster) start at its first batches and serve every later call of
 :meth:`Backend.run` (the rounds of boundary refinement), which yields a
 :class:`BatchReport` per batch as it finishes.  What a batch writes depends on its cases
-alone, never on which worker ran it.  :mod:`clfstudy.runner` plans the batches, holds a
+alone, never on which worker ran it.  :mod:`clfstudy.run.runner` plans the batches, holds a
 backend and keeps the manifest.
 """
 from __future__ import annotations
@@ -23,8 +23,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-from . import store
-from .trajectory import MODELS
+from .. import store
+from ..trajectory import MODELS
 
 __all__ = ["BACKENDS", "EXECUTORS", "THREAD_ENV", "WORKER_TIMEOUT", "Backend", "BatchTask",
            "BatchReport", "BatchOutcome", "TaskQueue", "compute_batch", "write_batch", "DaskBackend", "LokyBackend", "SerialBackend", "WorkersUnavailable",
@@ -77,7 +77,7 @@ def _limit_threads() -> None:
 
 
 def _error_outcome(case: Any, models: Sequence[str], exc: BaseException, wall: float, adequacy: bool):
-    from .version import kernel_hash, metric_hash
+    from ..version import kernel_hash, metric_hash
 
     message = f"{type(exc).__name__}: {exc}"
     runs = [{"case_id": case.case_id, "model": m, **case.inputs, "status": "error",
@@ -286,8 +286,8 @@ def _worker_init(parent_pid: int, environ: dict) -> None:
                      daemon=True).start()
 
 
-PRELOAD_MODULE = "clfstudy.preload"
-"""What the fork server imports before it forks a worker (:mod:`clfstudy.preload`)."""
+PRELOAD_MODULE = "clfstudy.run.preload"
+"""What the fork server imports before it forks a worker (:mod:`clfstudy.run.preload`)."""
 
 
 def _worker_context() -> Any:
@@ -310,7 +310,7 @@ class LokyBackend(Backend):
     The pool starts at the first :meth:`run` that has work for a worker and serves every
     later :meth:`run`.  Its workers are forked by multiprocessing's fork server
     (:func:`_worker_context`), never from the caller: the server is a fresh interpreter
-    that has loaded the kernels once (:mod:`clfstudy.preload`), so a worker starts in
+    that has loaded the kernels once (:mod:`clfstudy.run.preload`), so a worker starts in
     milliseconds, with one thread (:data:`THREAD_ENV`).  A worker ignores Ctrl-C (the
     parent stops the pool) and stops within :data:`ORPHAN_POLL` seconds when the run's
     process is gone.  Who runs a batch does not change its parts (they are named by

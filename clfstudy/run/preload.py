@@ -2,8 +2,8 @@
 
 Importing this module is its job (:func:`multiprocessing.set_forkserver_preload` imports
 it in the fork server): the server limits its thread pools to one thread
-(:data:`clfstudy.executors.THREAD_ENV`, before numba or a BLAS library starts one) and loads
-the kernels of :func:`clfstudy.pipeline.run_case` from numba's cache, so that every worker
+(:data:`clfstudy.run.executors.THREAD_ENV`, before numba or a BLAS library starts one) and loads
+the kernels of :func:`clfstudy.run.pipeline.run_case` from numba's cache, so that every worker
 forked from it starts with them loaded.  Nothing else imports it.
 """
 from __future__ import annotations

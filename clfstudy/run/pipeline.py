@@ -14,18 +14,18 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import adequacy as metrics
-from .aircraft import CaseParams, resolve
-from .control import TrimError, initial_state
-from .canonical import spectra_at
-from .zerodyn import zero_dynamics_at
-from .engine import simulate, warm_up as warm_up_engine
-from .inputs import resolve_initial
-from .shortrepr import clip
-from .runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
-from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
-from .version import kernel_hash, metric_hash
-from .wind import wind_table
+from .. import adequacy as metrics
+from ..sim.aircraft import CaseParams, resolve
+from ..sim.control import TrimError, initial_state
+from ..sim.canonical import spectra_at
+from ..sim.zerodyn import zero_dynamics_at
+from ..sim.engine import simulate, warm_up as warm_up_engine
+from ..inputs import resolve_initial
+from ..shortrepr import clip
+from ..runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
+from ..trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
+from ..version import kernel_hash, metric_hash
+from ..sim.wind import wind_table
 
 
 
@@ -247,7 +247,7 @@ def warm_up(adequacy: bool = True) -> float:
     """Load (from numba's cache, or compile) every kernel :func:`run_case` uses: the engine's
     (still air and turbulence), the canonical spectrum's and the metrics'.  Returns seconds.
 
-    The loky backend's fork server runs it (:mod:`clfstudy.preload`), so that every worker
+    The loky backend's fork server runs it (:mod:`clfstudy.run.preload`), so that every worker
     starts with the kernels loaded.
     """
     start = time.perf_counter()

@@ -25,10 +25,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .study.sensitivity_block import (  # noqa: F401 (re-exported)
+from ..study.sensitivity_block import (  # noqa: F401 (re-exported)
     METHODS, MORRIS_LEVELS, RUN_OUTPUTS, SENSITIVITY_KEYS, SensitivitySpec, check_design_size,
     check_sensitivity, design, output_names, salib_problem)
-from .trajectory import MODELS
+from ..trajectory import MODELS
 
 __all__ = ["METHODS", "SensitivitySpec", "check_design_size", "design", "indices", "analyze_tables",
            "output_names", "check_sensitivity", "CONF_LEVEL", "NUM_RESAMPLES", "MORRIS_LEVELS"]

@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import pandas as pd
 
-from .study.refine_block import (REFINE_KEYS, TARGET_PAIRS_COLUMNS, TARGET_RUNS_COLUMNS, TARGETS,  # noqa: F401
+from ..study.refine_block import (REFINE_KEYS, TARGET_PAIRS_COLUMNS, TARGET_RUNS_COLUMNS, TARGETS,  # noqa: F401
                                   RefineSpec, Target, check_refine)  # (re-exported)
 
 __all__ = ["TARGETS", "TARGET_PAIRS_COLUMNS", "TARGET_RUNS_COLUMNS", "Target", "RefineSpec", "check_refine", "target_values", "next_round",
@@ -76,7 +76,7 @@ def line_key(tree: Mapping, axis: str) -> str:
 
 
 def _unit(axis: str) -> str:
-    from .study import LEAVES
+    from ..study import LEAVES
 
     node: Any = LEAVES
     for key in axis.split("."):
@@ -88,7 +88,7 @@ def _lines(cases: Sequence[Any], spec: RefineSpec) -> dict[tuple[str, str], list
     """``(axis, line key) -> [(value, case), ...]`` sorted by value, for the lines of the grid
     (a line exists where grid cases, ``refine_round`` 0, lie); refinement cases join the
     line they were made on."""
-    from .study import REFINE_ROUND
+    from ..study import REFINE_ROUND
 
     grid_keys = {(axis, line_key(c.tree, axis)) for c in cases if c.inputs.get(REFINE_ROUND, 0) == 0
                  for axis in spec.axes}
@@ -138,7 +138,7 @@ def next_round(cases: Sequence[Any], values: Mapping[str, Mapping[str, Any]], sp
         Full case trees (a bracket end's tree with the axis value halfway); empty when every
         bracket is within tolerance or the budget ``max_cases`` is spent.
     """
-    from .study import REFINE_ROUND
+    from ..study import REFINE_ROUND
 
     spent = sum(1 for c in cases if c.inputs.get(REFINE_ROUND, 0) > 0)
     left = spec.max_cases - spent
@@ -170,7 +170,7 @@ def boundary_rows(cases: Sequence[Any], values: Mapping[str, Mapping[str, bool]]
     the target (or its class) at each end, whether the bracket is within tolerance, the two cases, and
     the fixed inputs of the line (every input column of the lower case, the axis's own
     column null)."""
-    from .study import REFINE_ROUND
+    from ..study import REFINE_ROUND
 
     lines = _lines(cases, spec)
     rows = []

@@ -5,7 +5,7 @@ import shutil
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from . import store
+from .. import store
 
 __all__ = ["DISK_MARGIN", "TABLE_BYTES_PER_CASE", "FILE_BYTES_PER_BATCH", "FINISH_BYTES",
            "disk_need", "check_disk_space"]
@@ -28,7 +28,7 @@ the manifest, their footers)."""
 def _samples(cases: Sequence[Any], positions: Iterable[int], output: Any) -> int:
     """The stored samples of a run of each case at ``positions``, summed (``output``: the study's
     ``output`` block)."""
-    from .study import samples_per_run, stored_samples
+    from ..study import samples_per_run, stored_samples
 
     per_run = getattr(cases, "samples_per_run", None)  # a study's lazy list: no case built
     if per_run is None:
@@ -50,7 +50,7 @@ def disk_need(cases: Sequence[Any], models: Sequence[str], *, positions: Iterabl
     int
         Bytes [B], without the margin :data:`DISK_MARGIN`.
     """
-    from .study import BYTES_PER_SAMPLE
+    from ..study import BYTES_PER_SAMPLE
 
     positions = range(len(cases)) if positions is None else list(positions)
     if not len(positions):
@@ -66,7 +66,7 @@ def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
     """Refuse (:class:`clfstudy.store.ResultsError`) when the peak a run of ``cases`` (those at
     ``positions``) reaches (:func:`disk_need`, with :data:`DISK_MARGIN`) would not fit in the
     free space of the file system of ``root`` (its nearest existing ancestor)."""
-    from .study import format_bytes
+    from ..study import format_bytes
 
     positions = range(len(cases)) if positions is None else list(positions)
     need = disk_need(cases, models, positions=positions, n_batches=n_batches, output=output) * DISK_MARGIN

@@ -26,9 +26,9 @@ from pathlib import Path
 import numba
 from numba.core.caching import UserProvidedCacheLocator
 
-from .version import METRIC_MODULES, kernel_hash, metric_hash
+from ..version import METRIC_MODULES, kernel_hash, metric_hash
 
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parents[1]  # the clfstudy package (this file is in sim/)
 NUMBA_LOCATORS = "UserProvidedCacheLocator,InTreeCacheLocator,UserWideCacheLocator," \
                  "IPythonCacheLocator,ZipCacheLocator"
 """numba's default cache locators (by name), used after ours for files outside the package."""

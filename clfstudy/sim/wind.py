@@ -212,7 +212,7 @@ def knot_count(t_end: float, dt: float) -> int:
 
 # --------------------------------------------------------------------------- the table
 def wind_table(params: Any) -> np.ndarray:
-    """The wind table of a resolved case (:class:`clfstudy.aircraft.CaseParams`).
+    """The wind table of a resolved case (:class:`clfstudy.sim.aircraft.CaseParams`).
 
     Empty (still air) when the gust has zero amplitude and the turbulence zero intensity.
 

@@ -13,7 +13,7 @@ import copy
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from .leaves import BELIEF_KEYS, nominal_tree, to_si
+from ..leaves import BELIEF_KEYS, nominal_tree, to_si
 
 G = 9.81
 """Gravitational acceleration [m/s^2]."""
@@ -130,7 +130,7 @@ class Gust:
 class Turbulence:
     """Dryden turbulence as given: a preset ``intensity`` (``none``, ``light``, ``moderate``,
     ``severe``) or ``sigma_u`` / ``sigma_w`` [m/s]; scale lengths ``L_u`` / ``L_w`` [m]
-    (None: the presets' 533.4 m); the noise ``seed``.  :mod:`clfstudy.wind` resolves it."""
+    (None: the presets' 533.4 m); the noise ``seed``.  :mod:`clfstudy.sim.wind` resolves it."""
 
     intensity: str = "none"
     sigma_u: float | None = None
@@ -148,7 +148,7 @@ class CaseParams:
     ``(t_start [s], thrust [N])`` pairs, the first at ``t = 0``; a constant
     thrust is a one-element schedule.  Initial values that the tree gives as
     ``"ref"`` or ``"trim"`` stay ``None`` here and are computed by
-    :func:`clfstudy.control.initial_state`.
+    :func:`clfstudy.sim.control.initial_state`.
     """
 
     mass: float

@@ -10,7 +10,7 @@ design is
 and ``e_dot(t, x)`` is its derivative along the closed-loop flow of the model being
 judged (S or F, limits as applied): the model's own right-hand side for theta', alpha',
 q', and ``phi' = -(F_t + F_v v' + F_theta theta' + F_h h' + F_dP dP') / F_alpha`` with
-the implicit-function derivatives of (5) (:func:`clfstudy.control.phi_terms`).  No
+the implicit-function derivatives of (5) (:func:`clfstudy.sim.control.phi_terms`).  No
 second level of differences is taken: ``e_dot`` is exact up to round-off.
 
 The canonical Jacobian ``J_e = (d e_dot / d x_c) (d e / d x_c)^-1`` with
@@ -19,7 +19,7 @@ The canonical Jacobian ``J_e = (d e_dot / d x_c) (d e / d x_c)^-1`` with
 laws in force it is triangular on ``alpha_bar = 0`` with the gains on its diagonal.
 At each time the fold figure ``F_alpha`` (the derivative of the residual of (5) in alpha
 at phi; 0 at the fold, where phi ceases to exist) is reported with it.  The speed the
-design leaves uncontrolled is judged by its zero dynamics (:mod:`clfstudy.zerodyn`).
+design leaves uncontrolled is judged by its zero dynamics (:mod:`clfstudy.sim.zerodyn`).
 
 A time is *valid* when, at that state, phi is feasible and no limit is active
 (stabilizer position, nozzle position or rate): only there is the flow smooth and

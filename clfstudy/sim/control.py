@@ -2,7 +2,7 @@
 
 The controller always uses the simplified model (CY_dm = 0) and never reads the
 plant's CY_dm entry of the parameter vector.  It reads the *beliefs* of the parameter
-vector (``B_*`` entries, :mod:`clfstudy.model`), never the plant's aircraft, thrust or
+vector (``B_*`` entries, :mod:`clfstudy.sim.model`), never the plant's aircraft, thrust or
 density entries, and it does not see the wind.
 
 Numerical guards (also in README, "Numerical guards"):
@@ -301,10 +301,10 @@ def closed_loop_rhs(t, y, p, dy, work):
 
 @njit(**KERNEL_OPTIONS)
 def closed_loop_rhs_wind(t, y, p, wind, dy, work):
-    """The closed loop in the wind of the table ``wind`` (:func:`clfstudy.wind.wind_table`).
+    """The closed loop in the wind of the table ``wind`` (:func:`clfstudy.sim.wind.wind_table`).
 
     The controller does not see the wind.  An empty ``wind`` is still air, with the
-    still-air arithmetic (:func:`clfstudy.model.plant_rhs_wind` takes it for zero wind).
+    still-air arithmetic (:func:`clfstudy.sim.model.plant_rhs_wind` takes it for zero wind).
     """
     rho, drho = density_and_slope(y[4], p[B_RHO_SCALE])
     _control_law(t, y, p, rho, drho, work)
