@@ -18,7 +18,7 @@ sys.path.insert(0, str(HERE))
 import _cases  # noqa: E402
 
 from clfstudy import store  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
+from clfstudy.run.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
 BATCH = 2
@@ -444,7 +444,7 @@ def test_the_free_space_check_counts_the_report(tmp_path, monkeypatch):
     anything is written, the report named in the message (issue 32, R10)."""
     from collections import namedtuple
 
-    import clfstudy.budget as budget
+    import clfstudy.run.budget as budget
 
     study = load_study(_cases.write_study(tmp_path))
     without = budget.disk_need(study.cases, study.models, n_batches=3) * budget.DISK_MARGIN

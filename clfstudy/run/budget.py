@@ -5,7 +5,7 @@ import shutil
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from . import store
+from .. import store
 
 __all__ = ["DISK_MARGIN", "TABLE_BYTES_PER_CASE", "FILE_BYTES_PER_BATCH", "FINISH_BYTES",
            "REPORT_BYTES", "disk_need", "check_disk_space"]
@@ -35,7 +35,7 @@ fixed set whose size grows little with the cases (the shipped quick study's repo
 def _samples(cases: Sequence[Any], positions: Iterable[int], output: Any) -> int:
     """The stored samples of a run of each case at ``positions``, summed (``output``: the study's
     ``output`` block)."""
-    from .study import samples_per_run, stored_samples
+    from ..study import samples_per_run, stored_samples
 
     per_run = getattr(cases, "samples_per_run", None)  # a study's lazy list: no case built
     if per_run is None:
@@ -58,7 +58,7 @@ def disk_need(cases: Sequence[Any], models: Sequence[str], *, positions: Iterabl
     int
         Bytes [B], without the margin :data:`DISK_MARGIN`.
     """
-    from .study import BYTES_PER_SAMPLE
+    from ..study import BYTES_PER_SAMPLE
 
     positions = range(len(cases)) if positions is None else list(positions)
     drawn = 2 * REPORT_BYTES if report else 0
@@ -76,7 +76,7 @@ def check_disk_space(root: Path, cases: Sequence[Any], models: Sequence[str], *,
     ``positions``) reaches (:func:`disk_need`, with :data:`DISK_MARGIN`) would not fit in the
     free space of the file system of ``root`` (its nearest existing ancestor); ``report``: the
     report ``run`` draws at the end is counted too."""
-    from .study import format_bytes
+    from ..study import format_bytes
 
     positions = range(len(cases)) if positions is None else list(positions)
     need = disk_need(cases, models, positions=positions, n_batches=n_batches, output=output,
