@@ -15,11 +15,11 @@ import pytest
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
-import _cases  # noqa: E402
+import _cases
 
-from clfstudy import store  # noqa: E402
-from clfstudy.run.runner import run_study  # noqa: E402
-from clfstudy.study import load_study  # noqa: E402
+from clfstudy import store
+from clfstudy.run.runner import run_study
+from clfstudy.study import load_study
 
 BATCH = 2
 
@@ -120,7 +120,7 @@ def test_a_flipped_bit_in_a_trajectory_part_makes_its_batch_run_again(study, int
     the others."""
     base = _copy(interrupted_ref, tmp_path)
     sound = _scan(_copy(interrupted_ref, tmp_path / "sound"), study)
-    part = sorted((base / "trajectories" / "full").glob("part-*.parquet"))[0]
+    part = min((base / "trajectories" / "full").glob("part-*.parquet"))
     original = part.read_bytes()
     bid_cases = {study.cases[0].case_id, study.cases[1].case_id}
     assert bid_cases <= sound
@@ -141,9 +141,9 @@ def test_a_resumed_study_with_a_damaged_part_equals_the_uninterrupted_run(study,
     the run warns, recomputes those batches and ends with tables identical to a run that was
     never interrupted (the promise "its batch runs again" is kept)."""
     out = _copy(interrupted_ref, tmp_path)
-    part = sorted((out / "trajectories" / "full").glob("part-*.parquet"))[0]
+    part = min((out / "trajectories" / "full").glob("part-*.parquet"))
     _flip(part, _regions(part)["pages"][20], bit=3)
-    pairs = sorted((out / "parts").glob("pairs-*.parquet"))[-1]
+    pairs = max((out / "parts").glob("pairs-*.parquet"))
     _flip(pairs, _regions(pairs)["page headers"][0] + 1, bit=1)
     summary = _run(study, out)
     assert summary.exit_code == 0
@@ -183,7 +183,7 @@ def test_a_flipped_bit_in_a_complete_trajectory_file_is_refused_by_the_reader(st
     out = _copy(reference, tmp_path)
     results = store.load(out)
     case = results.case_ids()[0]
-    part = sorted((out / "trajectories" / "full").glob("part-*.parquet"))[0]
+    part = min((out / "trajectories" / "full").glob("part-*.parquet"))
     for offset in _regions(part)["footer"][::4] + _regions(part)["pages"][::8]:
         original = part.read_bytes()
         _flip(part, offset, bit=2)
@@ -444,7 +444,7 @@ def test_the_free_space_check_counts_the_report(tmp_path, monkeypatch):
     anything is written, the report named in the message (issue 32, R10)."""
     from collections import namedtuple
 
-    import clfstudy.run.budget as budget
+    from clfstudy.run import budget
 
     study = load_study(_cases.write_study(tmp_path))
     without = budget.disk_need(study.cases, study.models, n_batches=3) * budget.DISK_MARGIN

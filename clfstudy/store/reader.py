@@ -422,7 +422,7 @@ class Results:
             foreign = set(found) - set(self.case_ids())
             if foreign:
                 raise ResultsError(f"{self.path}: the trajectory files hold {len(foreign)} case id(s) the "
-                                   f"runs do not hold (e.g. {sorted(foreign)[0]!r}); run the same command "
+                                   f"runs do not hold (e.g. {min(foreign)!r}); run the same command "
                                    f"again or choose another --out")
         frame = _frame(table)
         if note:
