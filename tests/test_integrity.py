@@ -112,6 +112,7 @@ def test_every_written_parquet_file_carries_page_checksums(reference):
         assert failed > 3 * unchanged, (path.name, failed, unchanged)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("region", ["pages", "page headers", "footer"])
 def test_a_flipped_bit_in_a_trajectory_part_makes_its_batch_run_again(study, interrupted_ref, tmp_path,
                                                                       region):
@@ -142,9 +143,11 @@ def test_a_resumed_study_with_a_damaged_part_equals_the_uninterrupted_run(study,
     never interrupted (the promise "its batch runs again" is kept)."""
     out = _copy(interrupted_ref, tmp_path)
     part = min((out / "trajectories" / "full").glob("part-*.parquet"))
-    _flip(part, _regions(part)["pages"][20], bit=3)
+    chunk = pq.read_metadata(part).row_group(0).column(8)  # a float column (not case_id)
+    _flip(part, int(chunk.data_page_offset) + int(chunk.total_compressed_size) // 2, bit=3)
     pairs = max((out / "parts").glob("pairs-*.parquet"))
-    _flip(pairs, _regions(pairs)["page headers"][0] + 1, bit=1)
+    header = int(pq.read_metadata(pairs).row_group(0).column(6).data_page_offset)  # not case_id's
+    _flip(pairs, header + 2, bit=1)
     summary = _run(study, out)
     assert summary.exit_code == 0
     got, want = _cases.tables(out), _cases.tables(reference)
@@ -222,6 +225,7 @@ def test_the_tools_temp_names_are_the_ones_tempfile_makes(tmp_path):
         assert not store.REPORT_TMP_RE.match(name)
 
 
+@pytest.mark.slow
 def test_a_users_report_dot_entry_survives_report_show_and_run(study, reference, tmp_path, one_page):
     """``report/.report-notes/thesis.tex`` is the user's: report, show, run and run --force
     leave it (issue 32, R3)."""
@@ -542,7 +546,7 @@ def test_foreign_values_are_refused_by_the_reader_even_without_digests(study, re
 
     out = _copy(reference, tmp_path)
     manifest = _manifest(out)
-    del manifest["digests"]
+    manifest.pop("digests", None)
     _write_manifest(out, manifest)
     if damage == "trajectory case ids":
         part = min((out / "trajectories" / "full").glob("part-*.parquet"))
