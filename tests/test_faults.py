@@ -454,7 +454,8 @@ def test_too_little_free_space_is_refused_before_anything_runs(study, tmp_path, 
     mounted.append(small)
     with pytest.raises(store.ResultsError, match=r"x: the study needs about \d+\.\d MiB for its results "
                                                  r"\(6 cases to run: trajectories, tables and the end "
-                                                 r"phase's copy of the tables, x1\.1 margin\) but only \d+\.\d KiB is free"):
+                                                 r"phase's copy of the tables, the report, x1\.1 margin\) but only "
+                                                 r"\d+\.\d KiB is free"):
         _run(study, small / "x")
     assert list(small.iterdir()) == []
 
