@@ -1,6 +1,7 @@
 """``clfstudy run``: run a study with a progress view, then draw its report."""
 from __future__ import annotations
 
+import errno
 import math
 import shlex
 import sys
@@ -211,7 +212,8 @@ def _exit_code(summary, *, strict: bool) -> int:
         import pyarrow.parquet as pq
 
         if "outcome" in pq.read_schema(runs).names:
-            outcomes = pq.read_table(runs, columns=["outcome"]).column("outcome").to_pylist()
+            outcomes = pq.read_table(runs, columns=["outcome"], page_checksum_verification=True) \
+                .column("outcome").to_pylist()
             if any(o in ("lost", "diverged") for o in outcomes):
                 return 1
     return 0
@@ -263,9 +265,23 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
     if not (quiet or as_json):
         echo(f"drawing the report ({summary.n_cases} cases) ...", err=True)
     start = time.perf_counter()
-    paths = build_report(out, axes=axes, study=the_study)
+    try:
+        paths = build_report(out, axes=axes, study=the_study)
+        ResultsDir(out).record_report(paths)
+    except (ResultsError, ValueError) as exc:  # the report's own refusal: bad input, exit 2
+        raise BadInput(f"{exc} (the study's results are stored in {out}; the "
+                       f"report was not drawn)") from None
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else out / "report"
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise EnvironmentFailure(
+                f"{where}: no space left on the device (disk full) while drawing the report; the "
+                f"study's results are complete in {out}: free some space and draw the report with "
+                f"clfstudy report {shlex.quote(str(out))}") from None
+        if exc.filename is None:
+            exc.filename = str(where)  # say where, when the system did not
+        raise
     report_s = time.perf_counter() - start
-    ResultsDir(out).record_report(paths)
     return summary, paths, report_s
 
 
@@ -282,7 +298,7 @@ def _run_json(summary, report_paths: list[Path], report_s: float, *, total_s: fl
 
         names = [n for n in ("bounded", "equivalent", "adequate")
                  if n in pq.read_schema(pairs).names]
-        table = pq.read_table(pairs, columns=names)
+        table = pq.read_table(pairs, columns=names, page_checksum_verification=True)
         verdicts = {"pairs": table.num_rows,
                     **{n: sum(bool(v) for v in table.column(n).to_pylist()) for n in names}}
     files = {"study": root / store.STUDY_FILE, "manifest": root / store.MANIFEST_FILE,
