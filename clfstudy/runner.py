@@ -390,15 +390,38 @@ def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
     return tuple(cases)
 
 
+def _next_round(study: Any, results: Any, cases: Sequence[Any]) -> Sequence[Any]:
+    """``cases`` and the next round that the finished cases determine: of boundary refinement
+    (``study.refine``) or of the search (``study.search``); ``cases`` when there is none."""
+    if getattr(study, "search", None) is not None:
+        from .search import SEARCH_ROUND, grow_search
+
+        grown = grow_search(study, results, cases)
+        key = SEARCH_ROUND
+    elif study.refine is not None:
+        grown = grow_refinement(study, results, cases, one_round=True)
+        key = "refine_round"
+    else:
+        return cases
+    if len(grown) > len(cases):
+        log.info("%s %d: %d cases", key.replace("_", " "), grown[-1].inputs[key], len(grown) - len(cases))
+    return grown
+
+
 def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
-    """``boundary.parquet`` (a study with ``refine``) and ``sensitivity.parquet`` (with
-    ``sensitivity``) from the consolidated tables."""
-    if study.refine is None and study.sensitivity is None:
+    """``boundary.parquet`` (a study with ``refine``), ``sensitivity.parquet`` (with
+    ``sensitivity``) and ``search.json`` (with ``search``) from the consolidated tables."""
+    search = getattr(study, "search", None)
+    if study.refine is None and study.sensitivity is None and search is None:
         return
     import pandas as pd
 
     runs = pd.read_parquet(results.runs_path)
     pairs = pd.read_parquet(results.pairs_path) if results.pairs_path.exists() else None
+    if search is not None:
+        from .search import search_answer
+
+        results.write_search(search_answer(search, cases, pairs))
     if study.refine is not None:
         from .refine import boundary_rows, target_values
 
@@ -628,6 +651,11 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
     if study.refine is not None:  # the refinement rounds already run (a resumed study)
         cases = grow_refinement(study, results, cases)
         case_order = case_ids(cases)
+    if getattr(study, "search", None) is not None:  # the search's rounds already run
+        from .search import grow_search
+
+        cases = grow_search(study, results, cases)
+        case_order = case_ids(cases)
     complete = bool(previous) and previous.get("status") == "complete"
     record["complete"] = complete
     if complete and store.is_compacted(results):
@@ -676,16 +704,12 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
         # one backend (one pool, one cluster) for the grid and every refinement round
         with make_backend(backend, jobs=jobs, scheduler=scheduler,
                           worker_timeout=worker_timeout) as executor:
-            while True:  # the grid, then each round of boundary refinement (study.refine)
+            while True:  # the grid, then each round of boundary refinement or of the search
                 done = _run_pending(cases, done, size, study, state, results, case_fn, types,
                                     executor, tally, session, case_order)
-                if study.refine is None:
-                    break
-                grown = grow_refinement(study, results, cases, one_round=True)
+                grown = _next_round(study, results, cases)
                 if len(grown) == len(cases):
                     break
-                log.info("boundary refinement: round %d, %d cases",
-                         grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 check_disk_space(results.root, grown, study.models,
                                  positions=range(len(cases), len(grown)),
                                  n_batches=batch_count(len(grown) - len(cases), size),

@@ -69,7 +69,7 @@ from .durable import (COMPRESSION, DICTIONARY_COLUMNS, LOCK_FILE, ResultsError, 
                       check_inside, write_bytes_atomic, write_file_atomic)
 from .names import (BATCH_ID_WIDTH, BOUNDARY_FILE, FORMAT_VERSION, HASH_COMMENT, MANIFEST_FILE,
                     OWNED_ENTRIES, PAIRS_FILE, PARTS_DIR, REPORT_DIR, REPORT_KEY_FILE, REPORT_TMP_PREFIX,
-                    RUNS_FILE, SENSITIVITY_FILE, SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
+                    RUNS_FILE, SEARCH_FILE, SENSITIVITY_FILE, SESSION_FILE, STATUS_KILLED, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, batch_id)
 from .manifest import finish_manifest, new_manifest, versions
 from .directory import ResultsDir, ResumeState
 from .writer import BatchWriter

@@ -30,7 +30,7 @@ from .manifest import (format_problem, other_code, output_of, read_manifest, sto
                        write_manifest)
 from .names import (BOUNDARY_FILE, DIRECTORIES, FILES, HASH_COMMENT, LOCK_RE, MANIFEST_FILE, OLD_PARTS_DIR,
                     OUR_TMP_RE, PAIRS_FILE, PART_RE, PARTS_DIR, REPORT_DIR, REPORT_KEY_FILE,
-                    REPORT_TMP_PREFIX, RUNS_FILE, SENSITIVITY_FILE,
+                    REPORT_TMP_PREFIX, RUNS_FILE, SEARCH_FILE, SENSITIVITY_FILE,
                     SESSION_FILE, STUDY_FILE, TRAJECTORIES_DIR, UNITS_FILE, is_store_file, read_text)
 from .tables import entry_problem, with_units
 
@@ -504,6 +504,14 @@ class ResultsDir:
             raise ValueError(f"{name!r} is not a derived table of a results directory")
         path = self.root / name
         write_parquet_atomic(with_units(table), path)
+        return path
+
+    def write_search(self, answer: Mapping[str, Any]) -> Path:
+        """Write ``search.json`` (the answer of a study with a ``search`` block) atomically."""
+        import json
+
+        path = self.root / SEARCH_FILE
+        write_text_atomic(json.dumps(answer, indent=1, allow_nan=False) + "\n", path)
         return path
 
 

@@ -10,7 +10,7 @@ import stat
 from .durable import LOCK_FILE, NOFOLLOW, TMP_SUFFIX
 
 __all__ = ["FORMAT_VERSION", "STUDY_FILE", "MANIFEST_FILE", "RUNS_FILE", "PAIRS_FILE", "TRAJECTORIES_DIR",
-           "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SESSION_FILE",
+           "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SEARCH_FILE", "SESSION_FILE",
            "OLD_PARTS_DIR", "OWNED_ENTRIES", "REPORT_KEY_FILE", "REPORT_TMP_PREFIX",
            "STATUS_KILLED", "BATCH_METADATA_KEY", "HASH_COMMENT", "BATCH_ID_WIDTH", "batch_id",
            "is_store_file", "read_text"]
@@ -32,6 +32,8 @@ BOUNDARY_FILE = "boundary.parquet"
 """The located crossings of a study with a ``refine`` block (:mod:`clfstudy.refine`)."""
 SENSITIVITY_FILE = "sensitivity.parquet"
 """The sensitivity indices of a study with a ``sensitivity`` block (:mod:`clfstudy.sensitivity`)."""
+SEARCH_FILE = "search.json"
+"""The answer of a study with a ``search`` block (:mod:`clfstudy.search`)."""
 SESSION_FILE = ".session"
 OLD_PARTS_DIR = ".parts-old"
 """Where ``parts/`` goes to be removed at the end of a completed study."""
@@ -42,14 +44,14 @@ REPORT_TMP_PREFIX = ".report-"
 (``.report-<pid>-<random>``); those of a process that is gone are removed."""
 
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
-                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, OLD_PARTS_DIR)
+                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, SEARCH_FILE, OLD_PARTS_DIR)
 """What a results directory consists of.  ``force`` removes, inside these, only files the
 store wrote (known by name: see :meth:`clfstudy.store.ResultsDir.wipe`), and nothing else."""
 DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, OLD_PARTS_DIR)
 FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE,
-         LOCK_FILE)
+         SEARCH_FILE, LOCK_FILE)
 LOCK_RE = re.compile(r"^clfstudy run lock, pid \d+\n$")
-OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json)"
+OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json|search\.json)"
                         r"\.\d+-[0-9a-f]+" + re.escape(TMP_SUFFIX) + "$")
 PART_RE = re.compile(r"^(runs|pairs|part)-(\d+)\.parquet$")
 """Part files: ``parts/runs-<batch>``, ``parts/pairs-<batch>``, ``trajectories/<model>/part-<batch>``

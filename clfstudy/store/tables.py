@@ -51,7 +51,7 @@ UNITS_KEY = b"units"
 # searches add.
 _EXACT_UNITS: dict[str, str] = {
     # boundary refinement and sensitivity (lo, hi, width, tolerance: the unit in `axis_unit`)
-    "refine_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
+    "refine_round": "1", "search_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
 }
 
 

@@ -108,6 +108,9 @@ class Study:
         ``refine`` and ``sensitivity`` blocks when given).
     refine : clfstudy.refine.RefineSpec or None
         The ``refine`` block: boundary refinement after the grid.
+    search : clfstudy.study.search_block.SearchSpec or None
+        The ``search`` block: the worst case in a box (``cases`` then holds the search's first
+        round; the runner adds the others).
     sensitivity : clfstudy.sensitivity.SensitivitySpec or None
         The ``sensitivity`` block: indices of the ``sample`` design.
     adequacy : bool
@@ -135,6 +138,7 @@ class Study:
     adequacy: bool = True
     refine: Any = None
     sensitivity: Any = None
+    search: Any = None
     warnings: tuple[str, ...] = ()
     output: OutputSpec = OutputSpec()
 

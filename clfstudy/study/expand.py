@@ -9,7 +9,7 @@ from clfstudy.trajectory import MODELS
 
 from .axes import Axis, count_cases, grid_axes, sample_axis, seeds_axis, zip_axis
 from .caselist import CaseList, samples_along_axes
-from .cases import Study, format_bytes, short_hash
+from .cases import Study, format_bytes, make_case, short_hash
 from . import limits
 from .casetree import check_case_tree, check_group, check_tree, floatify, plain
 from .limits import BYTES_PER_SAMPLE
@@ -17,6 +17,7 @@ from .messages import Context, StudyError, describe, fmt_path
 from .output_block import OutputSpec, check_output
 from .refine_block import check_refine
 from .sections import TOP_LEVEL_KEYS, check_adequacy, check_models, check_name, top_level_message
+from .search_block import SEARCH_ROUND, check_search
 from .sensitivity_block import check_sensitivity
 from .failure import FAILURE_LEAVES, has_failure, resolve_failure
 from .notices import Notices
@@ -165,35 +166,42 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
         ctx.keep(exc)
     ctx.raise_problems()
     (name, description, models, tolerances, channels, adequacy, output, base_tree, origins, axes,
-     shown, refine_spec, sensitivity_spec, failure) = parts
-    n_cases = math.prod(len(axis.values) for axis in axes)
+     shown, refine_spec, sensitivity_spec, search_spec, failure) = parts
+    n_cases = search_spec.budget if search_spec is not None else math.prod(len(axis.values) for axis in axes)
     if n_cases > limits.MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {limits.MAX_CASES}; "
                      f"reduce the axes or sample.n")
     # the output budget from the axes alone (what the study's output stores): refused before any
     # case is built
-    size = samples_along_axes(base_tree, axes, output=output) * len(models) * BYTES_PER_SAMPLE
+    size = samples_along_axes(base_tree, axes, output=output) * len(models) * BYTES_PER_SAMPLE \
+        * (search_spec.budget if search_spec is not None else 1)
     if size > limits.MAX_OUTPUT_BYTES:
         ctx.fail((), f"the study would write about {format_bytes(size)} of trajectories "
                      f"({n_cases} cases x {len(models)} models x their output samples x "
                      f"{BYTES_PER_SAMPLE} bytes), more than the {format_bytes(limits.MAX_OUTPUT_BYTES)} limit; "
                      f"use fewer cases or a larger simulation.dt_out")
     notes = Notices(ctx)
-    case_ids = _validate_cases(ctx, base_tree, origins, axes, notes)
-    case_list = CaseList(base_tree, axes, case_ids, refine=refine_spec is not None, failure=failure)
+    if search_spec is not None:  # the search's first round: the evolution's initial population
+        case_list, shown = _search_cases(ctx, base_tree, origins, search_spec, notes)
+        case_ids = tuple(c.case_id for c in case_list)
+    else:
+        case_ids = _validate_cases(ctx, base_tree, origins, axes, notes)
+        case_list = CaseList(base_tree, axes, case_ids, refine=refine_spec is not None, failure=failure)
     identity = {"case_ids": list(case_ids), "models": list(models),
                 "tolerances": tolerances, "channels": list(channels), "adequacy": adequacy}
     if refine_spec is not None:  # (absent otherwise: the hashes of other studies are unchanged)
         identity["refine"] = refine_spec.as_dict()
     if sensitivity_spec is not None:
         identity["sensitivity"] = sensitivity_spec.as_dict()
+    if search_spec is not None:
+        identity["search"] = search_spec.as_dict()
     study_hash = short_hash(identity)
     if not source_text:
         source_text = dump_yaml(plain(data))
     return Study(name=name, description=description, source_text=source_text, path=path,
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
                  channels=channels, study_hash=study_hash, adequacy=adequacy,
-                 refine=refine_spec,
+                 refine=refine_spec, search=search_spec,
                  sensitivity=sensitivity_spec, warnings=notes.warnings(data), output=output)
 
 
@@ -236,7 +244,9 @@ def _check_sections(data: Mapping, ctx: Context) -> tuple:
                                                       if t[0] == "engine")
     ctx.check(_failure_beside_schedule, ctx, base_tree, origins, claimed)
 
-    refine_spec = sensitivity_spec = None
+    refine_spec = sensitivity_spec = search_spec = None
+    if data.get("search") is not None:
+        search_spec = ctx.check(check_search, ctx, data["search"], data=data, models=models, pairs=adequacy)
     if data.get("refine") is not None:
         refine_spec = ctx.check(check_refine, ctx, data["refine"], grid=data.get("grid"), shown=shown,
                                 models=models, pairs=adequacy)
@@ -249,7 +259,7 @@ def _check_sections(data: Mapping, ctx: Context) -> tuple:
                                      others=bool(data.get("grid") or data.get("zip")),
                                      models=models, pairs=adequacy)
     return (name, description, models, tolerances, channels, adequacy, output, base_tree, origins,
-            axes, shown, refine_spec, sensitivity_spec, failure)
+            axes, shown, refine_spec, sensitivity_spec, search_spec, failure)
 
 
 def _unknown_section(ctx: Context, key: Any) -> None:
@@ -297,6 +307,36 @@ def _validate_cases(ctx: Context, base_tree: dict, origins: dict, axes: list, no
         seen.add(case_id)
         case_ids.append(case_id)
     return tuple(case_ids)
+
+
+def search_tree(base_tree: dict, names: tuple, point: Any) -> dict:
+    """``base_tree`` with each searched input (a dotted leaf path of ``names``) set to its
+    coordinate of ``point`` (the group's sub-groups are flat: ``controller.aircraft.mass`` is
+    ``tree["controller"]["aircraft.mass"]``)."""
+    tree = {g: dict(sub) for g, sub in base_tree.items()}
+    for name, x in zip(names, point):
+        group, key = name.split(".", 1)
+        tree[group][key] = float(x)
+    return tree
+
+
+def _search_cases(ctx: Context, base_tree: dict, origins: dict, spec: Any, notes: Notices) -> tuple:
+    """The cases of the search's first round (each checked like a grid case) and the values
+    shown as the study's axes."""
+    from .search_design import replay
+
+    points = replay(spec.bounds, {}, maximize=spec.maximize, limits=spec.limits, budget=spec.budget,
+                    seed=spec.seed).rounds[0]
+    case_origins = {**origins, **{name: ("search", "over", name) for name in spec.names}}
+    cases = []
+    for index, point in enumerate(points):
+        tree = floatify(search_tree(base_tree, spec.names, point))
+        check_case_tree(ctx, index, tree, case_origins)
+        if not index:
+            notes.case(tree, case_origins)
+        cases.append(make_case(tree, index, extra={SEARCH_ROUND: 1}))
+    shown = {name: [float(p[j]) for p in points] for j, name in enumerate(spec.names)}
+    return tuple(cases), shown
 
 
 def _differences(first: list, second: list) -> str:

@@ -17,6 +17,7 @@ from .limits import MAX_NAME_LENGTH, NAME_PATTERN
 from .messages import Context, describe, real
 from .output_block import OUTPUT_KEYS
 from .refine_block import REFINE_KEYS
+from .search_block import SEARCH_KEYS
 from .sensitivity_block import SENSITIVITY_KEYS
 
 __all__ = ["Section", "SECTIONS", "TOP_LEVEL_KEYS", "ADEQUACY_KEYS", "CHANNELS", "check_name",
@@ -62,6 +63,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("adequacy", "tolerances, verdict channels, whether the metrics run", keys=ADEQUACY_KEYS),
     Section("refine", "boundary refinement after the grid", keys=REFINE_KEYS),
     Section("sensitivity", "sensitivity indices of a sobol or morris sample", keys=SENSITIVITY_KEYS),
+    Section("search", "the worst case in a box of inputs, by differential evolution", keys=SEARCH_KEYS),
     Section("output", "which trajectory samples are stored (all, none, every K-th)", keys=OUTPUT_KEYS),
 )
 """The table of top-level sections, in the order of the study-file reference; the unknown-key
