@@ -116,6 +116,7 @@ def _failure_schema(*, lists: bool) -> dict:
 def _axis_schemas(table: Mapping) -> tuple[dict, dict]:
     """(grid / zip value schemas by dotted path, sample range schemas by dotted path)."""
     from .inputs import leaves
+    from .study.axes import DISTRIBUTIONS
 
     values, ranges = {}, {}
     for group, sub in table.items():
@@ -128,9 +129,14 @@ def _axis_schemas(table: Mapping) -> tuple[dict, dict]:
         values[name] = {"type": "array", "minItems": 1, "items": one}
         if getattr(leaf, "rule", "") in _RULE_BOUNDS:
             values[name] = {"anyOf": [values[name], LINSPACE_REF]}
-            ranges[name] = {"type": "array", "minItems": 2, "maxItems": 2,
-                            "items": {"type": "number"},
-                            "description": f"{name}: [low, high], low < high"}
+            ranges[name] = {"anyOf": [
+                {"type": "array", "minItems": 2, "maxItems": 2, "items": {"type": "number"},
+                 "description": f"{name}: [low, high], low < high (uniform)"},
+                *({"type": "object", "additionalProperties": False, "required": [kind],
+                   "properties": {kind: {"type": "array", "minItems": len(params), "maxItems": len(params),
+                                         "items": {"type": "number"}}},
+                   "description": f"{name}: {{{kind}: [{', '.join(params)}]}}"}
+                  for kind, params in DISTRIBUTIONS.items())]}
     values["engine.failure"] = _failure_schema(lists=True)
     return values, ranges
 
@@ -192,6 +198,25 @@ def study_schema() -> dict:
         "description": "sensitivity indices of a sobol or morris sample",
         "properties": {"outputs": {"type": "array", "minItems": 1, "uniqueItems": True,
                                    "items": {"enum": output_names(MODELS)}}}}
+    from .study.search_block import LIMIT_KEYS, objective_columns
+    from .study.search_design import MIN_BUDGET
+
+    column = {"enum": objective_columns()}
+    known["search"] = {
+        "type": "object", "additionalProperties": False, "required": ["over", "budget"],
+        "description": "the worst case in a box of inputs, by differential evolution and a local polish",
+        "oneOf": [{"required": ["maximize"]}, {"required": ["minimize"]}],
+        "properties": {
+            "over": {"type": "object", "minProperties": 1,
+                     "additionalProperties": {"type": "array", "minItems": 2, "maxItems": 2,
+                                              "items": {"type": "number"}}},
+            "maximize": column, "minimize": column,
+            "subject_to": {"type": "object", "propertyNames": column,
+                           "additionalProperties": {"type": "object", "additionalProperties": False,
+                                                    "minProperties": 1,
+                                                    "properties": {k: {"type": "number"} for k in LIMIT_KEYS}}},
+            "budget": {"type": "integer", "minimum": MIN_BUDGET, "maximum": study.MAX_CASES},
+            "seed": {"type": "integer", "minimum": 0, "default": 0}}}
     from .study.output_block import TRAJECTORY_CHOICES
 
     known["output"] = {

@@ -13,9 +13,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("_numba_cache", "aircraft"),
     ("wind",), ("model",), ("control",), ("dop853", "dp5", "columns"), ("engine",),  # physics
     ("rhs", "canonical", "reference", "zerodyn"),
-    ("adequacy",), ("runsummary",),                   # metrics
+    ("adequacy",), ("runsummary",), ("probability",),  # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
-    ("pipeline",), ("store",), ("executors", "budget", "batches"), ("preload",), ("refine", "sensitivity"), ("runner",),  # running
+    ("pipeline",), ("store",), ("executors", "budget", "batches"), ("preload",), ("refine", "sensitivity", "search"), ("runner",),  # running
     ("report",), ("casework",), ("notebook", "diff"), ("docgen",), ("cli",), ("__main__",),  # output
     ("__init__",),                                    # the package's entry points
 )

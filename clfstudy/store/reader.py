@@ -351,6 +351,70 @@ class Results:
         return {f"{column}={k}" if column == "adequate" else str(k): int(n)
                 for k, n in counts.items()}
 
+    def search(self) -> dict:
+        """The answer of a study with a ``search`` block: ``search.json`` as a mapping
+        (``best_case_id``, ``best_value``, ``best_inputs``, ``n_evaluations``, ``feasible``,
+        ``history``, ...; docs/results.md describes every key).
+
+        Raises
+        ------
+        ResultsError
+            When the study has no search, or it has not finished (no ``search.json`` yet).
+        """
+        import json
+
+        from .names import SEARCH_FILE, read_text
+
+        path = self.path / SEARCH_FILE
+        if not path.exists():
+            raise ResultsError(f"{self.path} has no {SEARCH_FILE}: the study has no search block, or it "
+                               f"has not finished (run it again to resume)")
+        try:
+            return json.loads(read_text(path))
+        except (OSError, ValueError) as exc:
+            raise self._damaged(path, f"not JSON: {str(exc)[:120]}") from None
+
+    def probabilities(self, *, confidence: float = 0.95):
+        """The probability of each loss event over a sampled study, with exact intervals.
+
+        Parameters
+        ----------
+        confidence : float
+            The intervals' confidence level (0..1).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by event (``F_not_tracking``, ``F_departed``, ``S_not_tracking``,
+            ``unconservative``), columns ``k``, ``n``, ``p`` = k / n and the Clopper-Pearson
+            interval ``low``, ``high`` (SciPy's exact binomial interval); a study with ``seeds``
+            and no sample is indexed by (``group``, ``event``), one group per setting
+            (:func:`clfstudy.probability.event_probabilities`).
+
+        Raises
+        ------
+        ValueError
+            For a study whose cases are chosen, not drawn (a full-factorial grid, a zip, a search).
+        """
+        from ..probability import event_probabilities
+        from .tables import input_types
+
+        return event_probabilities(self.pairs, self.study_mapping(), inputs=tuple(input_types()),
+                                   confidence=confidence)
+
+    def study_mapping(self) -> dict:
+        """The stored study file (``study.yaml``) as a mapping, unchecked ({} when unreadable)."""
+        from ..study import StudyError
+        from ..study.yamlread import load_yaml
+        from .names import STUDY_FILE, read_text
+
+        path = self.path / STUDY_FILE
+        try:
+            data, _ = load_yaml(read_text(path), str(path))
+        except (OSError, ValueError, StudyError):
+            return {}
+        return dict(data) if isinstance(data, dict) else {}
+
     def _repr_html_(self) -> str:
         """A notebook's view: the study, its counts by status and its verdict distribution."""
         from html import escape

@@ -12,13 +12,13 @@ from clfstudy.aircraft import ENGINE_ALTERNATIVES, flat_group, merge_case
 from .casetree import CASE_SCHEMA, SEED_LEAF, check_axis_value, check_leaf, check_path, plain
 from . import limits
 from .cases import canonical
-from .messages import Context, describe, fmt_path, is_int
+from .messages import Context, StudyError, describe, fmt_path, is_int, real
 from .failure import FAILURE, FAILURE_LEAVES, failure_count, failure_lists
 from .generators import expand_numbers, generated_length, is_generator
 from .sensitivity_block import check_design_size, design
 from .yamlread import flow_yaml
 
-__all__ = ["SAMPLE_METHODS", "SAMPLE_KEYS", "SEEDS_KEYS", "Axis", "grid_axes", "zip_axis", "sample_axis",
+__all__ = ["SAMPLE_METHODS", "SAMPLE_KEYS", "SEEDS_KEYS", "DISTRIBUTIONS", "inverse_cdf", "Axis", "grid_axes", "zip_axis", "sample_axis",
            "seeds_axis", "count_cases", "check_list", "claim"]
 
 SAMPLE_METHODS = ("uniform", "lhs", "sobol", "morris")
@@ -165,19 +165,93 @@ def zip_axis(ctx: Context, zipped: Any, claimed: list) -> tuple[list[Axis], dict
     return [Axis(rows)], shown
 
 
+DISTRIBUTIONS = {
+    "normal": ("mean", "sd"),
+    "truncnormal": ("mean", "sd", "low", "high"),
+    "lognormal": ("mu", "sigma"),
+}
+"""The distributions a ``sample.ranges`` entry may name besides ``[low, high]`` (uniform): name ->
+its parameters, in the input's unit (``lognormal``: ``mu`` and ``sigma`` of the natural log of
+the value in the input's unit)."""
+_UNIT_EDGE = 2.0 ** -53
+"""The unit points are kept this far inside (0, 1), where every inverse CDF is finite."""
+
+
 def _sample_unit(method: str, n: int, d: int, seed: int) -> np.ndarray:
     """Points in the unit cube, shape (n, d): uniform, or Latin hypercube.
 
-    LHS puts exactly one point in each of the n equal bins of every dimension,
-    with an independent random permutation of the bins per dimension.
+    LHS (:class:`scipy.stats.qmc.LatinHypercube`) puts exactly one point in each of the n
+    equal bins of every dimension, with an independent random permutation of the bins per
+    dimension.
     """
     rng = np.random.default_rng(seed)
     if method == "uniform":
         return rng.random((n, d))
-    unit = np.empty((n, d))
-    for j in range(d):
-        unit[:, j] = (rng.permutation(n) + rng.random(n)) / n
-    return unit
+    from scipy.stats import qmc
+
+    return qmc.LatinHypercube(d=d, rng=rng).random(n)
+
+
+def _distribution(ctx: Context, kpath: tuple, target: tuple, given: Any) -> tuple[str, tuple]:
+    """A ``sample.ranges`` entry: ``("uniform", (low, high))`` for ``[low, high]``, else the
+    distribution named by a one-key mapping and its checked parameters."""
+    example = "[9200, 9400], {normal: [9300, 30]}, {truncnormal: [9300, 30, 9200, 9400]} or {lognormal: [9.14, 0.003]}"
+    if isinstance(given, Mapping):
+        if len(given) != 1:
+            ctx.fail(kpath, f"expected one distribution ({', '.join(DISTRIBUTIONS)}), got {describe(given)}; "
+                            f"write e.g. {example}")
+        (kind, params), = given.items()
+        if kind not in DISTRIBUTIONS:
+            ctx.unknown(kpath + (kind,), kind, tuple(DISTRIBUTIONS), what="distribution")
+        names = DISTRIBUTIONS[kind]
+        ppath = kpath + (kind,)
+        if not isinstance(params, (list, tuple)) or len(params) != len(names):
+            ctx.fail(ppath, f"expected [{', '.join(names)}], got {describe(params)}; write e.g. {example}")
+        values = [real(ctx, ppath + (i,), v, expected="a number", example="1.0") for i, v in enumerate(params)]
+        spread = values[1]
+        if not spread > 0:
+            ctx.fail(ppath + (1,), f"{names[1]} must be positive, got {describe(params[1])}")
+        if kind == "truncnormal":
+            if not values[2] < values[3]:
+                ctx.fail(ppath, f"low {values[2]!r} is not below high {values[3]!r}; write low < high")
+            for i in (2, 3):
+                check_leaf(ctx, ppath + (i,), *target, values[i], numbers_only=True)
+        return kind, tuple(values)
+    bounds = given
+    if not isinstance(bounds, (list, tuple)) or len(bounds) != 2:
+        ctx.fail(kpath, f"expected [low, high] or a distribution, got {describe(bounds)}; write e.g. {example}")
+    lo, hi = (check_leaf(ctx, kpath + (i,), *target, b, numbers_only=True) for i, b in enumerate(bounds))
+    if not lo < hi:
+        ctx.fail(kpath, f"low {lo!r} is not below high {hi!r}; write [low, high] with low < high")
+    return "uniform", (lo, hi)
+
+
+def _valid_draw(ctx: Context, kpath: tuple, target: tuple, kind: str, x: float) -> None:
+    """Fail when a draw of an unbounded distribution is not a valid value of its input."""
+    try:
+        check_leaf(ctx, kpath, *target, x, numbers_only=True)
+    except StudyError as exc:
+        reason = str(exc).split(": got ", 1)[-1]
+        ctx.fail(kpath, f"the {kind} distribution draws {x!r}, not a valid value ({reason}); narrow it, "
+                        f"or bound it with {{truncnormal: [mean, sd, low, high]}}")
+
+
+def inverse_cdf(kind: str, params: tuple, unit: np.ndarray) -> np.ndarray:
+    """The values of the distribution ``kind`` at the probabilities ``unit`` (its inverse CDF)."""
+    if kind == "uniform":
+        lo, hi = params
+        return lo + unit * (hi - lo)
+    from scipy import stats
+
+    u = np.clip(unit, _UNIT_EDGE, 1.0 - _UNIT_EDGE)
+    if kind == "normal":
+        return stats.norm(loc=params[0], scale=params[1]).ppf(u)
+    if kind == "truncnormal":
+        mean, sd, lo, hi = params
+        return stats.truncnorm((lo - mean) / sd, (hi - mean) / sd, loc=mean, scale=sd).ppf(u)
+    if kind == "lognormal":
+        return stats.lognorm(s=params[1], scale=np.exp(params[0])).ppf(u)
+    raise ValueError(f"unknown distribution {kind!r}; expected uniform or one of {list(DISTRIBUTIONS)}")
 
 
 def sample_axis(ctx: Context, sample: Any, claimed: list) -> tuple[list[Axis], dict]:
@@ -210,32 +284,34 @@ def sample_axis(ctx: Context, sample: Any, claimed: list) -> tuple[list[Axis], d
     ranges = sample["ranges"]
     rpath = ypath + ("ranges",)
     if not isinstance(ranges, Mapping) or not ranges:
-        ctx.fail(rpath, f"expected a non-empty mapping of dotted path -> [low, high], got {describe(ranges)}; "
+        ctx.fail(rpath, f"expected a non-empty mapping of dotted path -> [low, high] or a distribution, got {describe(ranges)}; "
                         f"write e.g. ranges: {{aircraft.mass: [9200, 9400]}}")
-    targets, lows, highs = [], [], []
-    for key, bounds in ranges.items():
+    targets, laws = [], []
+    for key, given in ranges.items():
         kpath = rpath + (key,)
         target = check_path(ctx, kpath, key, leaf_only=True)
         claim(ctx, kpath, target, claimed)
-        bounds = expand_numbers(ctx, kpath, bounds)
-        if not isinstance(bounds, (list, tuple)) or len(bounds) != 2:
-            ctx.fail(kpath, f"expected [low, high], got {describe(bounds)}; write e.g. [9200, 9400]")
-        lo, hi = (check_leaf(ctx, kpath + (i,), *target, b, numbers_only=True) for i, b in enumerate(bounds))
-        if not lo < hi:
-            ctx.fail(kpath, f"low {lo!r} is not below high {hi!r}; write [low, high] with low < high")
+        law = _distribution(ctx, kpath, target, given if isinstance(given, Mapping) and not is_generator(given)
+                            else expand_numbers(ctx, kpath, given))
+        if law[0] != "uniform" and method in ("sobol", "morris"):
+            ctx.fail(kpath, f"a {method} design samples [low, high] ranges only; give {key} as "
+                            f"[low, high] or use method uniform or lhs for a distribution")
         targets.append((key, target))
-        lows.append(lo)
-        highs.append(hi)
+        laws.append(law)
     if method in ("sobol", "morris"):
         problem = check_design_size(method, int(n), len(targets))
         if problem:
             ctx.fail(ypath + ("n",), problem)
-        points = design(method, int(n), int(seed), [(lo, hi) for lo, hi in zip(lows, highs)])
+        points = design(method, int(n), int(seed), [params for _, params in laws])
         # a point two Morris trajectories share is one case (the analysis maps rows to cases)
         points = points[np.sort(np.unique(points, axis=0, return_index=True)[1])]
     else:
         unit = _sample_unit(method, int(n), len(targets), int(seed))
-        points = np.asarray(lows) + unit * (np.asarray(highs) - np.asarray(lows))
+        points = np.column_stack([inverse_cdf(kind, params, unit[:, j]) for j, (kind, params) in enumerate(laws)])
+        for j, ((key, target), (kind, _)) in enumerate(zip(targets, laws)):
+            if kind in ("normal", "lognormal"):  # an unbounded draw must still be a valid input
+                for i in (int(np.argmin(points[:, j])), int(np.argmax(points[:, j]))):
+                    _valid_draw(ctx, rpath + (key,), target, kind, float(points[i, j]))
     rows = [[(t, float(points[i, j]), rpath + (key,)) for j, (key, t) in enumerate(targets)]
             for i in range(len(points))]
     shown = {key: [float(x) for x in points[:, j]] for j, (key, _) in enumerate(targets)}
