@@ -1,4 +1,4 @@
-"""The answer tables: counts that add up, the S x F table, Wilson intervals, the Jaccard overlap."""
+"""The answer tables: counts that add up, the S x F table, exact intervals, the Jaccard overlap."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from clfstudy.report.verdicts import (VERDICT_ORDER, adequacy_among_both_track, answer_lines, contingency,
-                                      group_verdicts, jaccard, verdict_distribution, wilson_interval)
+                                      group_verdicts, jaccard, verdict_distribution)
 
 
 def _pairs(rows):
@@ -28,12 +28,19 @@ PAIRS = _pairs([
 
 
 def test_distribution_counts_every_class_hazard_first():
-    dist = verdict_distribution(PAIRS)
+    dist = verdict_distribution(PAIRS, intervals=True)
     assert tuple(dist["verdict"]) == VERDICT_ORDER
     assert dist.iloc[0]["verdict"] == "hazard" and dist.iloc[0]["count"] == 2
     assert dist["count"].sum() == len(PAIRS)
     assert dist["fraction"].sum() == pytest.approx(1.0)
     assert (dist["low"] <= dist["fraction"]).all() and (dist["fraction"] <= dist["high"]).all()
+
+
+def test_a_grid_gets_no_interval():
+    dist = verdict_distribution(PAIRS)  # the cases are chosen: the fractions are no probabilities
+    assert dist["low"].isna().all() and dist["high"].isna().all()
+    assert not any("interval" in line for line in answer_lines(PAIRS))
+    assert any("95 % interval" in line for line in answer_lines(PAIRS, intervals=True))
 
 
 def test_unknown_class_is_listed_not_hidden():
@@ -50,20 +57,6 @@ def test_contingency_is_the_cross_tabulation():
             assert table.loc[s, f] == expected.loc[s, f]
     assert table.to_numpy().sum() == len(PAIRS)
     assert list(table.index[:4]) == ["tracking", "lost", "diverged", "failed"]
-
-
-def test_wilson_interval_closed_form_and_edges():
-    # k = 0: the upper bound is z^2 / (n + z^2)
-    z = 1.959963984540054
-    low, high = wilson_interval(0, 50)
-    assert low == pytest.approx(0.0, abs=1e-15) and high == pytest.approx(z * z / (50 + z * z))
-    low, high = wilson_interval(50, 50)
-    assert high == pytest.approx(1.0) and low == pytest.approx(50 / (50 + z * z))
-    assert all(math.isnan(v) for v in wilson_interval(0, 0))
-    # symmetric in k <-> n - k
-    a, b = wilson_interval(7, 30)
-    c, d = wilson_interval(23, 30)
-    assert a == pytest.approx(1 - d) and b == pytest.approx(1 - c)
 
 
 def test_group_verdicts_fractions_per_group():

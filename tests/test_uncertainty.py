@@ -361,12 +361,12 @@ def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path):
     assert cases.nunique() == len(study.cases)
 
 
-def test_wilson_interval_matches_scipy():
-    from clfstudy.report.cases import wilson_interval
+def test_seed_intervals_are_scipys_exact_intervals():
+    from clfstudy.probability import exact_interval
 
     for k, n in ((0, 50), (3, 50), (25, 50), (50, 50), (1, 3)):
-        ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-        assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+        ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+        assert exact_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
 
 
 def test_seed_pages_are_drawn_and_belief_axes_are_labelled(tmp_path):

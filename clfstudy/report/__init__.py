@@ -30,7 +30,7 @@ The figures, in page order:
 * ``along_axis_<k>`` — for each numeric axis (at most four): each check's pass fraction
   along it, and the canonical eigenvalues of S and F against it;
 * ``seed_envelopes``, ``seed_pass`` — Monte Carlo over turbulence seeds: per model the
-  5/50/95 % envelopes over time, and tracking / adequacy fractions with Wilson intervals;
+  5/50/95 % envelopes over time, and tracking / adequacy fractions with Clopper-Pearson intervals;
 * ``provenance`` — the study file, versions, hashes, times.
 
 Figures are plain ``Figure`` objects saved by :meth:`~matplotlib.figure.Figure.savefig`: no

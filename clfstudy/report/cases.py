@@ -18,7 +18,7 @@ seeds are the Monte Carlo samples.
   while it lasts; the panel says how many runs reach the end).
 * ``seed_pass`` — per group: the fraction of seeds for which each model is tracking
   (:func:`~clfstudy.report.maps.run_outcomes`) and the fraction of adequate pairs,
-  with 95 % Wilson score intervals.
+  with exact (Clopper-Pearson) 95 % intervals.
 """
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ from .format import (MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figu
                      figure, flag_value, input_label, value_text)
 from .casemarks import MARKER_STYLES, alpha_a_panel, case_events, draw_markers, thrust_panel, wind_panel
 from .maps import run_outcomes
-from .verdicts import wilson_interval
+from ..probability import exact_interval
 
 
 LOG_PANEL_DECADES = 8
@@ -319,6 +319,32 @@ def _turbulent(ctx: ReportContext, case_ids: list[str]) -> bool:
     return any((pd.to_numeric(s, errors="coerce").fillna(0.0) > 0).any() for s in sigmas)
 
 
+def study_design(ctx: ReportContext) -> str | None:
+    """How the study's cases are chosen (:func:`clfstudy.probability.design_of`): ``"sample"``,
+    ``"seeds"`` or None (a grid, a search, one case), from study.yaml."""
+    from ..probability import design_of
+    from ..study import StudyError
+    from ..study.yamlread import load_yaml
+
+    try:
+        data, _ = load_yaml(ctx.study_text, "study.yaml") if ctx.study_text.strip() else ({}, {})
+    except (StudyError, ValueError):
+        return None
+    return design_of(data)
+
+
+def event_probabilities(ctx: ReportContext) -> pd.DataFrame | None:
+    """The probability of each loss event with its exact interval, for a sampled study (None
+    otherwise, or without pairs): :func:`clfstudy.probability.event_probabilities`."""
+    from ..probability import event_probabilities as probabilities
+    from ..study.yamlread import load_yaml
+
+    if study_design(ctx) != "sample" or not ctx.has_pairs or "verdict" not in ctx.pairs:
+        return None
+    data, _ = load_yaml(ctx.study_text, "study.yaml")
+    return probabilities(ctx.pairs, data)
+
+
 def seed_groups(ctx: ReportContext) -> list[tuple[str, list[str]]] | None:
     """``[(group label, case ids)]`` over the other varying inputs; None without a seed axis."""
     cases = ctx.cases
@@ -396,7 +422,7 @@ def fig_seed_envelopes(ctx: ReportContext) -> Figure | None:
 
 
 def pass_fractions(ctx: ReportContext) -> pd.DataFrame | None:
-    """Per group: tracking fractions per model and the adequate fraction, with Wilson intervals.
+    """Per group: tracking fractions per model and the adequate fraction, with exact intervals.
 
     Returns
     -------
@@ -421,7 +447,7 @@ def pass_fractions(ctx: ReportContext) -> pd.DataFrame | None:
             if len(pairs):
                 rows.append((label, "adequate pair", int(flag_value(pairs, "adequate").sum()), len(pairs)))
     out = pd.DataFrame(rows, columns=["group", "what", "k", "n"])
-    bounds = [wilson_interval(k, n) for k, n in zip(out["k"], out["n"])]
+    bounds = [exact_interval(k, n) for k, n in zip(out["k"], out["n"])]
     out["fraction"] = out["k"] / out["n"]
     out["low"] = [b[0] for b in bounds]
     out["high"] = [b[1] for b in bounds]
@@ -433,7 +459,7 @@ _PASS_COLORS = {"tracking (simplified)": MODEL_COLORS["simplified"], "tracking (
 
 
 def fig_seed_pass(ctx: ReportContext) -> Figure | None:
-    """Pass fractions over the seeds per group, with 95 % Wilson intervals."""
+    """Pass fractions over the seeds per group, with exact (Clopper-Pearson) 95 % intervals."""
     table = pass_fractions(ctx)
     if table is None or table.empty:
         return None
@@ -457,8 +483,8 @@ def fig_seed_pass(ctx: ReportContext) -> Figure | None:
     ax.set_yticks(np.arange(len(groups)), groups)
     ax.invert_yaxis()
     ax.set_xlim(0.0, 1.0)
-    ax.set_xlabel("fraction of seeds [-]; bars 95 % Wilson score interval")
+    ax.set_xlabel("fraction of seeds [-]; bars 95 % Clopper-Pearson interval")
     ax.legend(loc="lower right", fontsize=9)
     fig.suptitle(f"{ctx.name}: tracking and adequacy over the turbulence seeds "
-                 f"(k/n [95 % Wilson interval])")
+                 f"(k/n [95 % Clopper-Pearson interval])")
     return fig

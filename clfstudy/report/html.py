@@ -21,7 +21,7 @@ from .. import adequacy
 from ..trajectory import STATUSES
 from ..store import write_bytes_atomic
 from ..version import __version__
-from .cases import seed_groups
+from .cases import event_probabilities, seed_groups, study_design
 from .format import numeric_column, flag_value, fmt_num, hashable
 from .registry import caption
 from .verdicts import (VERDICT_MEANINGS, adequacy_among_both_track, contingency, group_verdicts,
@@ -122,23 +122,31 @@ def _pct(x: float) -> str:
 def _answer(ctx: Any) -> str:
     """The verdict distribution, the S x F outcome table and the classes per group of seeds."""
     p = ctx.pairs
-    dist = verdict_distribution(p)
-    rows = [[r.verdict, r.count, _pct(r.fraction), f"{_pct(r.low)} – {_pct(r.high)}",
+    drawn = study_design(ctx) == "sample"  # a grid's fractions are no probabilities: no interval
+    dist = verdict_distribution(p, intervals=drawn)
+    rows = [[r.verdict, r.count, _pct(r.fraction), *([f"{_pct(r.low)} – {_pct(r.high)}"] if drawn else []),
              VERDICT_MEANINGS.get(r.verdict, "")] for r in dist.itertuples(index=False)]
     k, judged, both = adequacy_among_both_track(p)
+    head = ["verdict", "pairs", "fraction", *(["95 % Clopper-Pearson interval"] if drawn else []), "meaning"]
     parts = ["<h3>Verdicts: does the design made on S hold on F, and did S predict it?</h3>"
-             + _table(["verdict", "pairs", "fraction", "95 % Wilson interval", "meaning"], rows),
+             + _table(head, rows),
              f"<p>adequate among the pairs where both models track: {k} of {judged} judged"
              + (f" ({both - judged} too few valid times to judge)" if both > judged else "") + "</p>"]
     table = contingency(p)
     parts.append("<h3>Run outcomes: simplified (rows) × full (columns)</h3>"
                  + _table(["S \\ F", *table.columns], [[idx, *map(int, row)] for idx, row in table.iterrows()]))
+    events = event_probabilities(ctx)
+    if events is not None:
+        parts.append("<h3>Probability of loss over the sampled cases</h3>" + _table(
+            ["event", "cases with it", "of", "p", "95 % Clopper-Pearson interval"],
+            [[event, int(r.k), int(r.n), f"{r.p:.4f}", f"{r.low:.4f} – {r.high:.4f}"]
+             for event, r in events.iterrows()], left=1))
     groups = seed_groups(ctx)
     if groups:
         g = group_verdicts(p, groups)
         g = g[g["k"] > 0]
         parts.append("<h3>Verdicts per group of seeds</h3>" + _table(
-            ["group", "verdict", "pairs", "of", "fraction", "95 % Wilson interval"],
+            ["group", "verdict", "pairs", "of", "fraction", "95 % Clopper-Pearson interval"],
             [[r.group, r.verdict, r.k, r.n, _pct(r.fraction), f"{_pct(r.low)} – {_pct(r.high)}"]
              for r in g.itertuples(index=False)], left=2))
     return "\n".join(parts)

@@ -22,7 +22,7 @@ import numpy as np
 from .. import adequacy
 from ..trajectory import STATUSES, MODELS
 from ..version import __version__
-from .cases import seed_groups
+from .cases import event_probabilities, seed_groups, study_design
 from .context import ReportContext
 from .verdicts import answer_lines, group_verdicts
 from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text, b3_max,
@@ -132,11 +132,18 @@ def _summary_answer(ctx: ReportContext) -> list[str]:
     """The verdict distribution, the S x F outcome table and, with seeds, the classes per group."""
     if not ctx.has_pairs or "verdict" not in ctx.pairs:
         return []
-    lines = answer_lines(ctx.pairs)
+    lines = answer_lines(ctx.pairs, intervals=study_design(ctx) == "sample")
+    events = event_probabilities(ctx)
+    if events is not None:
+        lines += ["", f"probability of loss over the {int(events['n'].iloc[0])} sampled cases "
+                      f"[95 % Clopper-Pearson interval]"]
+        for event, row in events.iterrows():
+            lines.append(f"  {event:<21}{int(row.k):>5}/{int(row.n):<5} p = {row.p:.3f}  "
+                         f"[{row.low:.3f}, {row.high:.3f}]")
     groups = seed_groups(ctx)
     if groups and len(groups) <= SUMMARY_GROUPS:
         table = group_verdicts(ctx.pairs, groups)
-        lines += ["", "per group of seeds: share of each class [95 % Wilson interval]"]
+        lines += ["", "per group of seeds: share of each class [95 % Clopper-Pearson interval]"]
         for label, _ in groups:
             lines += wrap_text(label, HALF_CHARS - 2, indent="  ")
             sub = table[(table["group"] == label) & (table["k"] > 0)]

@@ -53,7 +53,7 @@ CAPTIONS: dict[str, str] = {
     "topology": "Topological equivalence: the canonical spectra of S and F, their margins and shift, "
                 "and the internal dynamics",
     "seed_envelopes": "Percentile envelopes over the turbulence seeds, per group and model",
-    "seed_pass": "Tracking and adequacy fractions over the turbulence seeds, with 95 % Wilson intervals",
+    "seed_pass": "Tracking and adequacy fractions over the turbulence seeds, with 95 % Clopper-Pearson intervals",
     "provenance": "Provenance: the study file, versions, hashes and times",
 }
 """The caption of each figure of fixed name; the case and per-axis pages are named by

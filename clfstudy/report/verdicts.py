@@ -2,9 +2,11 @@
 
 Pure tables (pandas, no drawing), shared by the summary page, the maps and ``index.html``:
 
-* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, hazard first;
+* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, hazard first
+  (with exact intervals for a sampled study only);
 * :func:`contingency` — the S x F table of run outcomes (tracking / lost / diverged / failed);
-* :func:`group_verdicts` — per group of seeds, each class's fraction with its Wilson 95 % interval;
+* :func:`group_verdicts` — per group of seeds, each class's fraction with its exact (Clopper-Pearson)
+  95 % interval;
 * :func:`adequacy_among_both_track` — the adequate fraction among pairs where both models track;
 * :func:`jaccard` — the overlap of the S and F tracking sets over the study's cases.
 """
@@ -14,6 +16,8 @@ import math
 from typing import Iterable, Sequence
 
 import pandas as pd
+
+from ..probability import exact_interval
 
 VERDICT_ORDER = ("hazard", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
                  "fails_on_both", "failed_run")
@@ -30,42 +34,35 @@ VERDICT_MEANINGS = {
 """One line per class, for legends and tables."""
 OUTCOME_ORDER = ("tracking", "lost", "diverged", "failed")
 """Run outcomes in table order."""
-WILSON_Z = 1.959963984540054
-"""Normal quantile of the 95 % Wilson score interval."""
-
-
-def wilson_interval(k: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n (0..1; (nan, nan) for n = 0)."""
-    if n <= 0:
-        return math.nan, math.nan
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
 def _classes(values: Iterable, order: Sequence[str]) -> list[str]:
     """``order`` followed by any other value seen (sorted), so nothing is hidden."""
     seen = {str(v) for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))}
     return list(order) + sorted(seen - set(order))
 
 
-def verdict_distribution(pairs: pd.DataFrame) -> pd.DataFrame:
+def verdict_distribution(pairs: pd.DataFrame, *, intervals: bool = False) -> pd.DataFrame:
     """Counts and fractions of each verdict class.
+
+    Parameters
+    ----------
+    pairs : pandas.DataFrame
+    intervals : bool
+        Whether the cases are random draws (a sampled study): only then is a fraction an
+        estimate of a probability, with an interval.
 
     Returns
     -------
     pandas.DataFrame
-        Columns ``verdict``, ``count``, ``fraction`` (of all pairs), ``low``, ``high`` (Wilson 95 %);
-        one row per class of :data:`VERDICT_ORDER` (zero counts included), then any other value seen.
+        Columns ``verdict``, ``count``, ``fraction`` (of all pairs), ``low``, ``high`` (the exact
+        Clopper-Pearson 95 % interval; NaN without ``intervals``); one row per class of
+        :data:`VERDICT_ORDER` (zero counts included), then any other value seen.
     """
     values = pairs["verdict"].astype(object) if "verdict" in pairs else pd.Series([], dtype=object)
     n = len(values)
     rows = []
     for cls in _classes(values, VERDICT_ORDER):
         k = int((values == cls).sum())
-        low, high = wilson_interval(k, n)
+        low, high = exact_interval(k, n) if intervals else (math.nan, math.nan)
         rows.append((cls, k, k / n if n else math.nan, low, high))
     return pd.DataFrame(rows, columns=["verdict", "count", "fraction", "low", "high"])
 
@@ -102,7 +99,8 @@ def group_verdicts(pairs: pd.DataFrame, groups: Sequence[tuple[str, Sequence[str
     Returns
     -------
     pandas.DataFrame
-        Columns ``group``, ``verdict``, ``k``, ``n``, ``fraction``, ``low``, ``high`` (Wilson 95 %);
+        Columns ``group``, ``verdict``, ``k``, ``n``, ``fraction``, ``low``, ``high`` (the exact
+        Clopper-Pearson 95 % interval);
         every class of :data:`VERDICT_ORDER` for every group.
     """
     rows = []
@@ -114,7 +112,7 @@ def group_verdicts(pairs: pd.DataFrame, groups: Sequence[tuple[str, Sequence[str
         n = len(chosen)
         for cls in classes:
             k = int((chosen == cls).sum())
-            low, high = wilson_interval(k, n)
+            low, high = exact_interval(k, n)
             rows.append((label, cls, k, n, k / n if n else math.nan, low, high))
     return pd.DataFrame(rows, columns=["group", "verdict", "k", "n", "fraction", "low", "high"])
 
@@ -149,14 +147,15 @@ def _pct(x: float) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f} %"
 
 
-def answer_lines(pairs: pd.DataFrame) -> list[str]:
-    """The answer as monospace text lines: the verdict distribution, then the S x F table."""
-    dist = verdict_distribution(pairs)
+def answer_lines(pairs: pd.DataFrame, *, intervals: bool = False) -> list[str]:
+    """The answer as monospace text lines: the verdict distribution (with the exact 95 %
+    intervals when ``intervals``: a sampled study), then the S x F table."""
+    dist = verdict_distribution(pairs, intervals=intervals)
     n = len(pairs)
     lines = [f"verdicts of {n} pairs (does the design made on S hold on F, and did S predict it?)",
-             f"  {'verdict':<21}{'pairs':>7}{'fraction':>10}   95 % interval"]
+             f"  {'verdict':<21}{'pairs':>7}{'fraction':>10}" + ("   95 % interval" if intervals else "")]
     for row in dist.itertuples(index=False):
-        interval = "" if not n else f"[{_pct(row.low)}, {_pct(row.high)}]"
+        interval = "" if not (n and intervals) else f"[{_pct(row.low)}, {_pct(row.high)}]"
         lines.append(f"  {row.verdict:<21}{row.count:>7}{_pct(row.fraction):>10}   {interval}")
     k, judged, both = adequacy_among_both_track(pairs)
     lines.append(f"  adequate among both-tracking pairs: {k}/{judged}"
