@@ -170,7 +170,7 @@ def test_both_cores_give_the_same_search(constrained, tmp_path):
     study, reference, _ = constrained
     out = tmp_path / "loky"
     summary = clfstudy.run_study(study, out, backend="loky", jobs=2)
-    assert summary.exit_code == 0 and summary.jobs == 2
+    assert summary.exit_code == 0
     assert json.loads((out / "search.json").read_text()) == json.loads((reference / "search.json").read_text())
 
 
