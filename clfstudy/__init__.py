@@ -122,7 +122,7 @@ def simulate(case: Mapping[str, Any] | CaseParams | None = None, model: str = "f
     Returns
     -------
     RunResult
-        ``status`` (completed | diverged | solver_failed), ``message``, ``n_rhs``, ...,
+        ``status`` (completed | departed | solver_failed), ``message``, ``n_rhs``, ...,
         the trajectory columns (SI, radians; :meth:`RunResult.to_pandas`).
 
     Raises
@@ -343,7 +343,7 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike | Non
     -------
     StudySummary
         ``counts`` by status, ``exit_code`` (1 when a run failed: solver_failed or error; 0
-        otherwise, diverged runs included), ``out_dir``.
+        otherwise, departed runs included), ``out_dir``.
 
     Raises
     ------

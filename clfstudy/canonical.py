@@ -262,7 +262,7 @@ def canonical_spectrum(case: Mapping | CaseParams | None, model: str,
     ndarray of complex, shape (len(times), 4)
         Eigenvalues [1/s] sorted by real part (then imaginary part); a row of NaN where
         the time is not valid (phi infeasible or a limit active) or the run stopped
-        (diverged, solver failed) before reaching it.
+        (departed, solver failed) before reaching it.
 
     Raises
     ------

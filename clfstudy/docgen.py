@@ -39,11 +39,11 @@ TRAJECTORY_MEANINGS = {
 }
 
 RUN_MEANINGS = {
-    "status": "completed, diverged, solver_failed or error",
+    "status": "completed, departed, solver_failed or error",
     "message": "why a run did not complete (null when it did)",
     "method": "the integration method the run used (`simulation.method` with `auto` resolved; null for a run "
               "that never started)",
-    "t_final": "time the integration reached (the envelope crossing for diverged)",
+    "t_final": "time the integration reached (the envelope crossing for departed)",
     "n_rhs": "right-hand-side evaluations", "n_steps": "accepted steps",
     "n_rejected": "rejected steps", "wall_s": "wall-clock time of the integration",
     "max_abs_e_theta": "max over the samples of |e_theta|",
@@ -54,7 +54,7 @@ RUN_MEANINGS = {
     "frac_dP_limited": "fraction of the samples with dP limited",
     "frac_infeasible": "fraction of the samples with phi infeasible",
     "outcome": "tracking (completed, and the tracking error within the tolerances after the first "
-               "10 % of the horizon), lost (completed, not tracking), diverged (stopped at the "
+               "10 % of the horizon), lost (completed, not tracking), departed (stopped at the "
                "envelope) or failed (solver_failed or error)",
     "track_error": "max over t >= 10 % of the horizon of max(|e_theta| / tol_theta, "
                    "|e_pitch| / tol_pitch): the figure behind `outcome` (<= 1: tracking)",
@@ -221,10 +221,10 @@ def runs_table() -> str:
 
 
 PAIR_MEANINGS = {
-    "transfer": "both_track, hazard (S tracks, F does not), conservative (F tracks, S does not), "
+    "transfer": "both_track, unconservative (S tracks, F does not), conservative (F tracks, S does not), "
                 "neither, or failed (a run failed)",
     "verdict": "transfers (both track, adequate), transfers_differs (both track, not adequate), "
-               "transfers_unchecked (both track, adequacy unknown), hazard, conservative, "
+               "transfers_unchecked (both track, adequacy unknown), unconservative, conservative, "
                "fails_on_both, failed_run",
     "performance_ratio": "rms_error_full / rms_error_simplified (null when S's is 0)",
     "T3_pass": "T3 passed; null (unknown) with fewer than 8 compared valid times",

@@ -17,7 +17,7 @@ the error control until it passes.
 
 Thrust is piecewise constant: each constant segment is integrated on its own,
 starting and ending a step exactly on the step times, so a thrust step costs no
-accuracy.  A run stops with status ``diverged`` when the state leaves the flight
+accuracy.  A run stops with status ``departed`` when the state leaves the flight
 envelope (the crossing time is located by bisection on the dense output) and with
 ``solver_failed`` when the step size collapses or the step budget is spent.
 """
@@ -73,14 +73,14 @@ AUTO_RULE = "dop853 in still air and gusts, dp5 in turbulence"
 between the segment boundaries; the turbulence's cubic spline has a jump of its third derivative
 at every knot, where the 8th-order pair rejects steps and Dormand-Prince 5(4) is the faster."""
 
-# The flight envelope: leaving it ends a run as diverged.
+# The flight envelope: leaving it ends a run as departed.
 V_MIN = 10.0
 ALPHA_MAX = 0.5 * math.pi
 Q_MAX = 5.0
 H_MIN = 0.0
 
 # Integrator return codes.
-OK, DIVERGED, STEP_COLLAPSE, STEP_BUDGET = 0, 1, 2, 3
+OK, DEPARTED, STEP_COLLAPSE, STEP_BUDGET = 0, 1, 2, 3
 # Envelope codes.
 INSIDE, LOW_SPEED, HIGH_ALPHA, LOW_ALTITUDE, HIGH_RATE, NON_FINITE = range(6)
 ENVELOPE_MESSAGES = {
@@ -139,11 +139,11 @@ class Integration(NamedTuple):
     """What :func:`integrate` returns (a named record; numba builds it in nopython mode)."""
 
     code: int
-    """How the integration ended: ``OK``, ``DIVERGED``, ``STEP_COLLAPSE`` or ``STEP_BUDGET``."""
+    """How the integration ended: ``OK``, ``DEPARTED``, ``STEP_COLLAPSE`` or ``STEP_BUDGET``."""
     n_filled: int
     """Output samples filled (rows ``Y[:n_filled]``)."""
     t_final: float
-    """Time reached [s]: the envelope crossing for ``DIVERGED``."""
+    """Time reached [s]: the envelope crossing for ``DEPARTED``."""
     n_rhs: int
     """Right-hand-side evaluations."""
     n_steps: int
@@ -151,7 +151,7 @@ class Integration(NamedTuple):
     n_rejected: int
     """Rejected steps."""
     envelope: int
-    """The envelope code of the state that ended a ``DIVERGED`` run (``INSIDE`` otherwise)."""
+    """The envelope code of the state that ended a ``DEPARTED`` run (``INSIDE`` otherwise)."""
     h_last: float
     """The last step size [s] (the collapsed one for ``STEP_COLLAPSE``)."""
 
@@ -412,7 +412,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
 
     env = envelope_code(y)
     if env != INSIDE:
-        return Integration(DIVERGED, 0, 0.0, n_rhs, n_steps, n_rej, env, h)
+        return Integration(DEPARTED, 0, 0.0, n_rhs, n_steps, n_rej, env, h)
     while k < n_out and t_out[k] <= t:
         Y[k, :] = y
         k += 1
@@ -522,7 +522,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                                        position_hold(mode))
                 t_cross = locate_crossing(method, y, K, F, t, h, env, tmp, position_hold(mode), p[DP_MAX])
                 k = emit_samples(method, y, K, F, t, h, t_cross, t_out, k, Y, tmp, position_hold(mode), p[DP_MAX])
-                return Integration(DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
+                return Integration(DEPARTED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
 
             # The samples of an accepted step, written out here rather than by emit_samples:
             # the helper cost 4 % per run here, measured (the sample at the step's end is y_new).
@@ -699,7 +699,7 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
     Returns
     -------
     RunResult
-        Status ``completed``, ``diverged`` (trajectory kept up to the envelope
+        Status ``completed``, ``departed`` (trajectory kept up to the envelope
         crossing) or ``solver_failed``; the trajectory columns.
     """
     if model not in MODEL_CY_DM:
@@ -743,8 +743,8 @@ def run_status(out: Integration, max_steps: int) -> tuple[str, str]:
     code, t_final, env, h_last = out.code, out.t_final, out.envelope, out.h_last
     if code == OK:
         return "completed", ""
-    if code == DIVERGED:
-        return "diverged", f"left the envelope ({ENVELOPE_MESSAGES[env]}) at t = {t_final:.4f} s"
+    if code == DEPARTED:
+        return "departed", f"left the envelope ({ENVELOPE_MESSAGES[env]}) at t = {t_final:.4f} s"
     if code == STEP_COLLAPSE:
         return "solver_failed", f"step size collapsed to {h_last:.3g} s at t = {t_final:.4f} s"
     return "solver_failed", f"step budget of {max_steps} steps spent at t = {t_final:.4f} s"

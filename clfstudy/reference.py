@@ -189,7 +189,7 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
     Returns
     -------
     dict
-        ``t`` (n,), ``y`` (n, 6) states, ``status`` (``completed`` | ``diverged`` |
+        ``t`` (n,), ``y`` (n, 6) states, ``status`` (``completed`` | ``departed`` |
         ``solver_failed``), ``nfev``, ``wall_s``.
     """
     pr = case if isinstance(case, CaseParams) else resolve(case or {})
@@ -218,7 +218,7 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
         ys.append(sol.sol(t_out[mask]).T if mask.any() else np.empty((0, 6)))
         y = sol.y[:, -1]
         if sol.status == 1:
-            status = "diverged"
+            status = "departed"
             break
         if sol.status < 0:
             status = "solver_failed"

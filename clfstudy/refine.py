@@ -3,7 +3,7 @@
 A study with a ``refine`` block runs its grid first.  Then, along every refine axis, each
 *line* of the grid (the grid cases that differ in that axis only) is searched for
 neighbouring cases whose target differs (e.g. the full model tracks at one thrust and not at
-the next, or the pair's verdict is ``transfers`` at one and ``hazard`` at the next); the interval between them is bisected until it is narrower than the axis's
+the next, or the pair's verdict is ``transfers`` at one and ``unconservative`` at the next); the interval between them is bisected until it is narrower than the axis's
 tolerance.  Each new point is an ordinary case (a grid case's tree with the axis value
 changed, the study's id rule), run in rounds: round ``k`` holds the midpoints of every
 bracket still too wide after round ``k - 1``.

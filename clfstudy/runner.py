@@ -13,8 +13,8 @@ workers need no shared disk.  What a batch writes
 depends on its cases alone, never on which worker ran it or when, so every
 backend and every number of jobs gives the same tables.
 
-Exit codes: 0 when every run completed, 1 when any run is ``diverged``,
-``solver_failed`` or ``error``, 130 when interrupted (finished batches are kept;
+Exit codes: 0 when every run completed, 1 when any run is
+``solver_failed`` or ``error`` (a ``departed`` run is a result), 130 when interrupted (finished batches are kept;
 run the same command again to resume).  A run that cannot be carried out raises
 instead: :class:`clfstudy.store.ResultsError` / :class:`RunOptionError` for bad
 input (exit 2 in the CLI), ``OSError`` or :class:`EnvironmentFailure` when the
@@ -54,7 +54,7 @@ log = logging.getLogger("clfstudy")
 FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
 """Run statuses other than ``completed`` (counted as ``n_failed``)."""
 RUN_FAILURES = ("solver_failed", "error")
-"""Run statuses that make the exit code 1; a ``diverged`` run is a result (exit code 0)."""
+"""Run statuses that make the exit code 1; a ``departed`` run is a result (exit code 0)."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 class RunOptionError(ValueError):
@@ -78,7 +78,7 @@ class Progress:
     initial : int
         Cases already finished by an earlier run when this one started.
     failed : int
-        Runs of this call that did not complete (diverged, solver_failed, error).
+        Runs of this call that did not complete (departed, solver_failed, error).
     batch_cases : int
         Cases of the batch just finished (0 at the start and when the total grows).
     elapsed_s : float
@@ -135,7 +135,7 @@ class StudySummary:
         Wall-clock time of this call [s].
     exit_code : int
         130 interrupted, 1 when some run failed (:data:`RUN_FAILURES`: ``solver_failed`` or
-        ``error``), else 0 (``diverged`` runs included); derived from ``counts`` and
+        ``error``), else 0 (``departed`` runs included); derived from ``counts`` and
         ``interrupted`` when the summary is made.
     """
 

@@ -21,8 +21,8 @@ CY_dm term of (2)); the simplified model (3) is the full one with CY_dm = 0."""
 MODELS = tuple(MODEL_CY_DM)
 """The plant models in registry order: the simplified model (1)-(3) and the full model (1)-(2)."""
 
-STATUSES = ("completed", "diverged", "solver_failed", "error")
-"""Run outcomes.  ``diverged``: left the flight envelope; ``solver_failed``: step size
+STATUSES = ("completed", "departed", "solver_failed", "error")
+"""Run outcomes.  ``departed``: left the flight envelope; ``solver_failed``: step size
 collapsed or too many steps; ``error``: an exception inside the run."""
 
 # name -> unit; order is the column order of trajectories.parquet after case_id, model.
@@ -89,7 +89,7 @@ class RunResult:
     message : str
         Human-readable reason for a non-completed status (empty otherwise).
     t_final : float
-        Time the integration reached [s] (the envelope crossing for ``diverged``).
+        Time the integration reached [s] (the envelope crossing for ``departed``).
     n_rhs, n_steps, n_rejected : int
         Right-hand-side evaluations, accepted and rejected steps.
     wall_s : float

@@ -7,7 +7,7 @@ description: >-
   62.8 s) at thrusts from 44 to 49 kN, every 2 N from 45 080 to 45 180 N
   (over two periods each band is only a few newtons wide and a coarser grid
   steps over it); refine bisects, along the thrust, every change of the
-  pair's transfer class (both_track, hazard, conservative, neither) to 0.5 N,
+  pair's transfer class (both_track, unconservative, conservative, neither) to 0.5 N,
   so boundary.parquet gives each model's band edges per horizon.  The band
   narrows quickly with the horizon: the speed is unstable on the tracking
   manifold (zero_dynamics_max > 0), so a thrust error grows until tracking

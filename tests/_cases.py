@@ -42,9 +42,9 @@ def _result(case, model: str) -> RunResult:
             cols[name] = np.sin(t * (k + 1) * scale) > 0.5
         else:
             cols[name] = np.sin(t * scale + k) * inp["engine.thrust"] / 45200.0
-    diverged = inp["aircraft.mass"] > 9350.0 and model == "full"
-    status = "diverged" if diverged else "completed"
-    return RunResult(model=model, status=status, message="left the envelope" if diverged else "",
+    departed = inp["aircraft.mass"] > 9350.0 and model == "full"
+    status = "departed" if departed else "completed"
+    return RunResult(model=model, status=status, message="left the envelope" if departed else "",
                      t_final=float(t[-1]), n_rhs=100 + len(t), n_steps=len(t), n_rejected=0,
                      wall_s=time.perf_counter() % 1.0, columns=cols)
 

@@ -408,10 +408,10 @@ def test_t5_monotone_decay_has_no_overshoot():
 def test_failed_full_run_is_reported_not_raised():
     s = make_traj()
     f = {k: v[:250] for k, v in s.items()}
-    row = pair(s, f, status_f="diverged", message_f="v < 10 m/s at t=12.45 s",
+    row = pair(s, f, status_f="departed", message_f="v < 10 m/s at t=12.45 s",
                spectrum_f=spectrum([-4.0, -2.0, -1.0, -1.0], valid=np.arange(ad.CANONICAL_TIMES) < 9))
-    assert row["reason"] == "full: diverged (v < 10 m/s at t=12.45 s)"
-    assert row["status_full"] == "diverged"
+    assert row["reason"] == "full: departed (v < 10 m/s at t=12.45 s)"
+    assert row["status_full"] == "departed"
     assert row["B1"] == 0.0 and row["B2"] == 0.0  # common prefix is identical
     assert row["B1_pass"] and not row["T1_pass"]
     assert not (row["bounded"] or row["equivalent"] or row["adequate"])

@@ -82,9 +82,9 @@ def test_spectrum_does_not_depend_on_the_step():
 
 def test_invalid_and_unreached_times_are_nan():
     """A limit active, or a time after the run stopped: a row of NaN."""
-    case = {"engine": {"schedule": [[0, 45200], [5, 22600]]}}  # diverges at about 20 s
+    case = {"engine": {"schedule": [[0, 45200], [5, 22600]]}}  # departs at about 20 s
     run = simulate(case, "full")
-    assert run.status == "diverged" and run.t_final < 25.0
+    assert run.status == "departed" and run.t_final < 25.0
     limited = run["t"][np.flatnonzero(run["dP_limited"])[0]]
     eig = clfstudy.canonical_spectrum(case, "full", [1.0, limited, 25.0, 1.0])
     assert np.isfinite(eig[0]).all() and np.array_equal(eig[0], eig[3])

@@ -102,14 +102,14 @@ def test_run_writes_results_and_prints_summary(cli, tmp_path, fake_pipeline):
     assert again.output.count("\n") == 1  # -q: one summary line, no "read them with"
 
 
-def test_diverged_runs_are_results_exit_0_strict_1(cli, tmp_path, fake_pipeline):
-    path = _cases.write_study(tmp_path)  # mass 9400 diverges in the fake
+def test_departed_runs_are_results_exit_0_strict_1(cli, tmp_path, fake_pipeline):
+    path = _cases.write_study(tmp_path)  # mass 9400 departs in the fake
     args = ["run", str(path), "--backend", "serial", "--no-report", "--out", "elsewhere"]
     result = cli.invoke(main, args)
     assert result.exit_code == 0, result.output + result.stderr  # the physics studied
-    assert "runs by status: completed 10, diverged 2" in result.output
+    assert "runs by status: completed 10, departed 2" in result.output
     assert json.loads((tmp_path / "elsewhere" / "manifest.json").read_text())["counts"][
-        "diverged"] == 2
+        "departed"] == 2
     strict = cli.invoke(main, args + ["--strict"])  # a no-op resume, held to --strict
     assert strict.exit_code == 1 and "(6 cases resumed)" in strict.output
     assert cli.invoke(main, args).exit_code == 0  # and the no-op resume without it

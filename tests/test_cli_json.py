@@ -58,9 +58,9 @@ def test_run_json_has_counts_paths_timings_and_verdicts(cli, tmp_path, monkeypat
     _fake_pipeline(monkeypatch)
     path = _cases.write_study(tmp_path)
     result = cli.invoke(main, ["run", str(path), "--backend", "serial", "--no-report", "--json"])
-    assert result.exit_code == 0  # the fake diverges for mass 9400: results, not failures
+    assert result.exit_code == 0  # the fake departs for mass 9400: results, not failures
     data = json.loads(result.stdout)  # nothing else on stdout
-    assert data["counts"] == {"completed": 10, "diverged": 2, "solver_failed": 0, "error": 0}
+    assert data["counts"] == {"completed": 10, "departed": 2, "solver_failed": 0, "error": 0}
     assert (data["n_cases"], data["n_runs"], data["n_failed"], data["exit_code"]) == (6, 12, 2, 0)
     assert data["verdicts"]["pairs"] == 6 and 0 <= data["verdicts"]["adequate"] <= 6
     for key in ("runs", "pairs", "manifest", "units", "trajectories"):

@@ -7,7 +7,7 @@ import pytest
 from clfstudy import simulate
 from clfstudy.aircraft import NOMINAL_CASE, resolve
 from clfstudy.control import TrimError, initial_state, simplified_rates
-from clfstudy.engine import (DIVERGED, HIGH_ALPHA, INSIDE, MAX_STEP, STEP_BUDGET, Integration, flow,
+from clfstudy.engine import (DEPARTED, HIGH_ALPHA, INSIDE, MAX_STEP, STEP_BUDGET, Integration, flow,
                              output_times)
 from clfstudy.model import param_vector
 from clfstudy.reference import simulate_reference
@@ -243,10 +243,10 @@ def test_infeasible_phi_is_flagged_and_finite():
     assert np.all(run["phi"][run["infeasible"]] > 45 * DEG)
 
 
-def test_engine_failure_departure_is_diverged_with_partial_trajectory():
+def test_engine_failure_departure_is_departed_with_partial_trajectory():
     case = {"engine": {"schedule": [[0.0, 45200.0], [2.0, 1000.0]]}}
     run = simulate(case, "full")
-    assert run.status == "diverged"
+    assert run.status == "departed"
     assert "alpha" in run.message
     assert 2.0 < run.t_final < 31.4
     assert len(run) == int(run.t_final / 0.05) + 1
@@ -334,7 +334,7 @@ def test_flow_returns_the_named_integration_record():
     Y, result = flow(params, "full", initial_state(params), t_out, rtol=params.rtol, atol=params.atol)
     assert type(result) is Integration and Integration._fields == (
         "code", "n_filled", "t_final", "n_rhs", "n_steps", "n_rejected", "envelope", "h_last")
-    assert result.code == DIVERGED and result.envelope == HIGH_ALPHA
+    assert result.code == DEPARTED and result.envelope == HIGH_ALPHA
     run = simulate(case, "full")
     assert (result.n_rhs, result.n_steps, result.n_rejected) == (run.n_rhs, run.n_steps, run.n_rejected)
     assert result.t_final == run.t_final and result.n_filled == len(run)

@@ -162,7 +162,7 @@ def test_a_damaged_resume_state_is_repaired_to_the_uninterrupted_results(
         study, reference, interrupted, kind, fault, caplog):
     _damage(interrupted / PART_FILES[kind], fault, victim=Path("/nonexistent"))
     summary = _run(study, interrupted)
-    assert summary.exit_code == 0 and summary.n_cases == 6  # the fake diverges two runs: results
+    assert summary.exit_code == 0 and summary.n_cases == 6  # the fake departs two runs: results
     _check_complete(study, reference, interrupted)
     lines = [r.getMessage() for r in caplog.records if "runs again" in r.getMessage()]
     if kind in PARTS:

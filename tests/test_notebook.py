@@ -60,7 +60,7 @@ def test_html_of_results_and_run(fake_results):
     _, _, out = fake_results
     results = clfstudy.load(out)
     page = results._repr_html_()
-    assert "quick" in page and "completed 10, diverged 2" in page
+    assert "quick" in page and "completed 10, departed 2" in page
     adequate = int(results.pairs["adequate"].sum())
     verdicts = results.verdicts()
     assert verdicts == {k: v for k, v in {"adequate=True": adequate,

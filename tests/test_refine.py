@@ -95,7 +95,7 @@ def _tracks(model: str, thrust: float) -> bool:
 
 
 def _transfer(thrust: float) -> str:
-    return {(True, True): "both_track", (True, False): "hazard", (False, True): "conservative",
+    return {(True, True): "both_track", (True, False): "unconservative", (False, True): "conservative",
             (False, False): "neither"}[(_tracks("simplified", thrust), _tracks("full", thrust))]
 
 

@@ -57,7 +57,7 @@ def quick(quick_5s, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def failing(tmp_path_factory):
-    """Two cases, one of which diverges in both models."""
+    """Two cases, one of which departs in both models."""
     study = study_from_mapping({"name": "failing", "grid": {"engine.schedule": [DROP, [[0, 45200]]]},
                                 "simulation": {"t_end": 12.0, "dt_out": 0.05}})
     return _run(study, tmp_path_factory.mktemp("report") / "failing")
@@ -132,7 +132,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
     failed = _run(study_from_mapping({"name": "down", "base": {"engine": {"schedule": DROP}},
                                       "simulation": {"t_end": 12.0, "dt_out": 0.05}}),
                   tmp_path / "down")
-    assert set(store.load(failed).runs["status"]) == {"diverged"}
+    assert set(store.load(failed).runs["status"]) == {"departed"}
     names = [p.stem for p in build_report(failed, formats=("png",), strict=True)]
     assert {"summary", "case_nominal", "case_first_failed", "provenance"} <= set(names)
 
@@ -180,7 +180,7 @@ def _tables():
     ids = ["c0", "c1", "c2", "c3", "c4"]
     mass = [9207.0, 9300.0, 9393.0, 9300.0, 9500.0]
     thrust = [45200.0, 45200.0, 45200.0, 45652.0, 45200.0]
-    status_full = ["completed", "completed", "completed", "diverged", "completed"]
+    status_full = ["completed", "completed", "completed", "departed", "completed"]
     runs = pd.DataFrame([{"case_id": c, "model": m, "aircraft.mass": ms, "engine.thrust": th,
                           "status": sf if m == "full" else "completed"}
                          for c, ms, th, sf in zip(ids, mass, thrust, status_full)
@@ -198,7 +198,7 @@ def test_select_cases_roles():
     assert list(roles) == list(ROLES)
     assert roles["nominal"] == "c1"            # mass 9300, thrust 45200: all nominal
     assert roles["worst_adequate"] == "c1"     # B1 0.9 > 0.4
-    assert roles["worst_inadequate"] == "c2"   # c3 has the larger B1 but a diverged run
+    assert roles["worst_inadequate"] == "c2"   # c3 has the larger B1 but a departed run
     assert roles["first_failed"] == "c3"
 
 
@@ -280,8 +280,8 @@ def test_the_store_records_axes_tolerances_channels_and_outcomes(quick, failing,
     assert [mirrored[(c, mo)] for c, mo in zip(runs["case_id"], runs["model"])] == list(runs["outcome"])
     failed = store.load(failing).runs
     stopped = failed.loc[failed["status"].astype(object) != "completed"]
-    assert set(stopped["outcome"].astype(object)) <= {"diverged", "failed"} and len(stopped)
-    assert all((o == "diverged") == (s == "diverged") for o, s in
+    assert set(stopped["outcome"].astype(object)) <= {"departed", "failed"} and len(stopped)
+    assert all((o == "departed") == (s == "departed") for o, s in
                zip(stopped["outcome"].astype(object), stopped["status"].astype(object)))
     # the report takes the study from the manifest: study.yaml is not parsed again
     expected = make_context(res, study=study)

@@ -303,9 +303,9 @@ def test_first_page_and_index_lead_with_the_verdicts_and_the_outcome_table(quick
     pairs = store.load(out).pairs
     first = _pdf(quick).pages[0].extract_text()
     assert "does the design made on S hold on F" in first
-    for cls in ("hazard", "transfers", "conservative", "fails_on_both", "failed_run"):
+    for cls in ("unconservative", "transfers", "conservative", "fails_on_both", "failed_run"):
         assert cls in first, cls
-    assert first.index("hazard") < first.index("runs by status")  # the answer before the counts
+    assert first.index("unconservative") < first.index("runs by status")  # the answer before the counts
     assert "run outcomes, S (rows) x F (columns)" in first
     counts = pairs["verdict"].astype(object).value_counts()
     page = (out / "report" / "index.html").read_text(encoding="utf-8")
@@ -318,15 +318,15 @@ def test_first_page_and_index_lead_with_the_verdicts_and_the_outcome_table(quick
 def test_verdict_cells_are_the_class_shares_of_their_pairs():
     from clfstudy.report.verdictmap import cell_fractions
     frame = pd.DataFrame({"x": [0, 0, 0, 0, 1, 1, np.nan], "y": [0, 0, 0, 0, 0, 0, 0],
-                          "verdict": ["transfers", "hazard", "transfers", "fails_on_both", "hazard", "hazard",
+                          "verdict": ["transfers", "unconservative", "transfers", "fails_on_both", "unconservative", "unconservative",
                                       "transfers"]})
     cells = cell_fractions(frame)
     first = cells[cells["x"] == 0]
-    assert list(first["verdict"]) == ["hazard", "transfers", "fails_on_both"]  # the class order
+    assert list(first["verdict"]) == ["unconservative", "transfers", "fails_on_both"]  # the class order
     assert list(first["k"]) == [1, 2, 1] and set(first["n"]) == {4}
     assert first["fraction"].sum() == pytest.approx(1.0)
     second = cells[cells["x"] == 1]
-    assert list(second["verdict"]) == ["hazard"] and second["fraction"].iloc[0] == 1.0
+    assert list(second["verdict"]) == ["unconservative"] and second["fraction"].iloc[0] == 1.0
     assert cells["n"].groupby(cells["x"]).first().sum() == 6  # the unplaced pair is left out
 
 
@@ -334,7 +334,7 @@ def test_tracking_shares_and_jaccard_along_an_axis():
     from clfstudy.report.answer_along import along_values
     pairs = pd.DataFrame({"engine.thrust": [1.0, 1.0, 2.0, 2.0, 3.0],
                           "outcome_simplified": ["tracking", "tracking", "tracking", "lost", "lost"],
-                          "outcome_full": ["tracking", "lost", "lost", "tracking", "diverged"]})
+                          "outcome_full": ["tracking", "lost", "lost", "tracking", "departed"]})
     table = along_values(pairs, "engine.thrust")
     assert list(table["value"]) == [1.0, 2.0, 3.0] and list(table["n"]) == [2, 2, 1]
     assert list(table["track_simplified"]) == [1.0, 0.5, 0.0]

@@ -19,18 +19,18 @@ PAIRS = _pairs([
     ("a", "tracking", "tracking", "both_track", True, "transfers"),
     ("b", "tracking", "tracking", "both_track", False, "transfers_differs"),
     ("c", "tracking", "tracking", "both_track", None, "transfers_unchecked"),
-    ("d", "tracking", "lost", "hazard", False, "hazard"),
-    ("e", "tracking", "diverged", "hazard", False, "hazard"),
+    ("d", "tracking", "lost", "unconservative", False, "unconservative"),
+    ("e", "tracking", "departed", "unconservative", False, "unconservative"),
     ("f", "lost", "tracking", "conservative", False, "conservative"),
     ("g", "lost", "lost", "neither", True, "fails_on_both"),
     ("h", "failed", "tracking", "failed", False, "failed_run"),
 ])
 
 
-def test_distribution_counts_every_class_hazard_first():
+def test_distribution_counts_every_class_unconservative_first():
     dist = verdict_distribution(PAIRS)
     assert tuple(dist["verdict"]) == VERDICT_ORDER
-    assert dist.iloc[0]["verdict"] == "hazard" and dist.iloc[0]["count"] == 2
+    assert dist.iloc[0]["verdict"] == "unconservative" and dist.iloc[0]["count"] == 2
     assert dist["count"].sum() == len(PAIRS)
     assert dist["fraction"].sum() == pytest.approx(1.0)
     assert (dist["low"] <= dist["fraction"]).all() and (dist["fraction"] <= dist["high"]).all()
@@ -49,7 +49,7 @@ def test_contingency_is_the_cross_tabulation():
         for f in expected.columns:
             assert table.loc[s, f] == expected.loc[s, f]
     assert table.to_numpy().sum() == len(PAIRS)
-    assert list(table.index[:4]) == ["tracking", "lost", "diverged", "failed"]
+    assert list(table.index[:4]) == ["tracking", "lost", "departed", "failed"]
 
 
 def test_wilson_interval_closed_form_and_edges():
@@ -73,7 +73,7 @@ def test_group_verdicts_fractions_per_group():
         sub = table[table["group"] == label]
         assert sub["k"].sum() == len(ids) and (sub["n"] == len(ids)).all()
         assert sub["fraction"].sum() == pytest.approx(1.0)
-    first = table[(table["group"] == "first") & (table["verdict"] == "hazard")].iloc[0]
+    first = table[(table["group"] == "first") & (table["verdict"] == "unconservative")].iloc[0]
     assert first["k"] == 1 and first["fraction"] == 0.25
 
 

@@ -88,10 +88,10 @@ def test_the_batch_grid_tapers_to_quarter_batches_at_the_end(n, size):
 def test_summary_counts_and_exit_code(reference, quick):
     out, summary = reference
     assert summary.n_cases == 6 and summary.n_runs == 12 and summary.n_skipped == 0
-    assert summary.counts == {"completed": 10, "diverged": 2, "solver_failed": 0, "error": 0}
-    assert summary.exit_code == 0  # diverged runs are results, not failures
+    assert summary.counts == {"completed": 10, "departed": 2, "solver_failed": 0, "error": 0}
+    assert summary.exit_code == 0  # departed runs are results, not failures
     assert summary.n_failed == 2
-    assert "runs by status: completed 10, diverged 2" in summary.format()
+    assert "runs by status: completed 10, departed 2" in summary.format()
 
 
 def test_all_completed_exit_code_zero(tmp_path):
@@ -140,7 +140,7 @@ def test_exception_in_a_case_becomes_error_rows(quick, tmp_path):
     summary = run_study(quick, tmp_path / "x", backend="loky", jobs=2,
                         case_fn=_cases.flaky_case)
     assert summary.exit_code == 1
-    assert summary.counts == {"completed": 8, "diverged": 2, "solver_failed": 0, "error": 2}
+    assert summary.counts == {"completed": 8, "departed": 2, "solver_failed": 0, "error": 2}
     res = store.load(tmp_path / "x")
     err = res.runs[res.runs["status"] == "error"]
     assert sorted(err["model"]) == ["full", "simplified"]
@@ -381,5 +381,5 @@ def test_preload_runs_in_a_thread_after_the_batches_and_its_errors_are_not_raise
 
     summary = run_study(quick, tmp_path / "p", backend="serial", case_fn=_cases.fake_case, preload=preload)
     assert seen == [False]  # called once, in a thread
-    assert summary.exit_code == 0 and not summary.interrupted  # (diverged runs are results)
-    assert summary.counts["completed"] + summary.counts["diverged"] == summary.n_runs
+    assert summary.exit_code == 0 and not summary.interrupted  # (departed runs are results)
+    assert summary.counts["completed"] + summary.counts["departed"] == summary.n_runs

@@ -107,7 +107,7 @@ def test_layout_of_results_dir(done):
 
     assert manifest["code"] == code_record()
     assert manifest["status"] == "complete"
-    assert manifest["counts"] == {"completed": 10, "diverged": 2, "solver_failed": 0, "error": 0}
+    assert manifest["counts"] == {"completed": 10, "departed": 2, "solver_failed": 0, "error": 0}
     assert manifest["started"] and manifest["finished"]
 
 
@@ -134,7 +134,7 @@ def test_pandas_reads_runs_and_trajectories_as_they_are(done):
     expected = [(c.case_id, m) for c in study.cases for m in MODELS]
     assert list(zip(runs["case_id"], runs["model"])) == expected
     assert runs.loc[runs["model"] == "full", "status"].tolist() == [
-        "completed"] * 4 + ["diverged"] * 2
+        "completed"] * 4 + ["departed"] * 2
     traj = pd.read_parquet(out / "trajectories")
     assert {"case_id", "model", "t", "theta", "dP_limited"} <= set(traj.columns)
     assert len(traj) == len(study.cases) * 2 * N_SAMPLES

@@ -24,7 +24,7 @@ CASES = (
     + [{"simulation": {"t_end": PERIOD}, "engine": {"schedule": [[0.0, 45200.0], [5.0, 20000.0]]}},
        {"simulation": {"t_end": 0.5 * PERIOD}, "engine": {"thrust": 30000.0}}]
 )
-TABLE = {(True, True): "both_track", (True, False): "hazard", (False, True): "conservative",
+TABLE = {(True, True): "both_track", (True, False): "unconservative", (False, True): "conservative",
          (False, False): "neither"}
 
 
@@ -36,8 +36,8 @@ class _Case:
 def _expected_outcome(run, t_end):
     if run.status in ("solver_failed", "error"):
         return "failed"
-    if run.status == "diverged":
-        return "diverged"
+    if run.status == "departed":
+        return "departed"
     t = run["t"]
     late = t >= 0.1 * t_end
     r = np.maximum(np.abs(run["e_theta"][late]) / TOL["theta"], np.abs(run["e_pitch"][late]) / TOL["pitch"])
@@ -79,7 +79,7 @@ def test_every_pair_gets_the_transfer_and_verdict_of_its_runs(outcomes):
         assert pair["adequate"] is adequate, tree
         if few and completed:
             assert f"too few valid times ({pair['T3_n_times']})" in pair["reason"]
-        verdict = {"hazard": "hazard", "conservative": "conservative", "neither": "fails_on_both",
+        verdict = {"unconservative": "unconservative", "conservative": "conservative", "neither": "fails_on_both",
                    "failed": "failed_run"}.get(transfer)
         if transfer == "both_track":
             verdict = {True: "transfers", False: "transfers_differs", None: "transfers_unchecked"}[adequate]
@@ -91,7 +91,7 @@ def test_every_pair_gets_the_transfer_and_verdict_of_its_runs(outcomes):
         else:
             assert math.isnan(pair["performance_ratio"])
     # the cases reach every class a simulation of these inputs can reach
-    assert {"transfers", "transfers_differs", "hazard", "conservative", "fails_on_both",
+    assert {"transfers", "transfers_differs", "unconservative", "conservative", "fails_on_both",
             "failed_run"} <= seen
 
 

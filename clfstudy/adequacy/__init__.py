@@ -40,7 +40,7 @@ from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, CANON
                      RUN_FIGURE_UNITS, RUN_FIGURES, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR,
                      OVERSHOOT_SLACK, PAIR_COLUMNS, T3_LIST_COLUMNS, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR,
                      check_status, run_columns, too_few_times, verdict_channels, si_tolerances)
-from .outcome import (DIVERGED, FAILED, LOST, OUTCOMES, TRANSFERS, VERDICTS, ZERO_DYNAMICS_TIMES,
+from .outcome import (DEPARTED, FAILED, LOST, OUTCOMES, TRANSFERS, VERDICTS, ZERO_DYNAMICS_TIMES,
                       limit_figures, performance_ratio, run_figures, run_outcome, tracking_figures,
                       transfer_class, verdict_class, zero_dynamics_figures)
 from .topology import (RunSpectrum, canonical_times, lyapunov_figures, signature_counts,
@@ -52,7 +52,7 @@ __all__ = [
     "CHECK_DESCRIPTIONS", "CHECKS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "ETA",
     "FINAL_WINDOW_FRACTION", "INTERNAL_CHANNELS", "MIN_EVIDENCE", "MIN_SAMPLES", "NO_VALID_TIME",
     "NOT_TRACKING", "NULLABLE_FLAGS", "PAIR_UNITS", "RUN_FIGURE_UNITS", "RUN_FIGURES", "OUTCOMES",
-    "TRANSFERS", "VERDICTS", "ZERO_DYNAMICS_TIMES", "LOST", "DIVERGED", "FAILED", "limit_figures",
+    "TRANSFERS", "VERDICTS", "ZERO_DYNAMICS_TIMES", "LOST", "DEPARTED", "FAILED", "limit_figures",
     "performance_ratio", "run_figures", "run_outcome", "too_few_times", "tracking_figures",
     "transfer_class", "verdict_class", "zero_dynamics_figures",
     "ONSET_TIMES", "OVERSHOOT_FRACTION", "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS",
@@ -133,7 +133,7 @@ def compare_pair(
         Keys :data:`PAIR_COLUMNS`, values plain ``float``, ``int``, ``bool`` or ``str``, and
         lists of floats for :data:`T3_LIST_COLUMNS`.  ``reason`` is empty when both runs
         completed and T3 compared a time, otherwise e.g.
-        ``"full: diverged (v < 10 m/s at t=12.3 s)"`` or ``"T3/T4: too few valid times (3)"``.
+        ``"full: departed (v < 10 m/s at t=12.3 s)"`` or ``"T3/T4: too few valid times (3)"``.
         The B-metrics are computed on the common prefix even for failed runs (they stay
         informative), but
         ``bounded = B1 and B2 and B3``, ``equivalent = T1 and ... and T5`` and

@@ -173,7 +173,7 @@ NULLABLE_FLAGS = ("T3_pass", "T4_pass", "equivalent", "adequate")
 
 TRACKING = "tracking"
 NOT_TRACKING = "not_tracking"
-"""T1's class of a run that is not tracking (lost, diverged or failed alike)."""
+"""T1's class of a run that is not tracking (lost, departed or failed alike)."""
 
 
 def _pair_units() -> dict[str, str]:

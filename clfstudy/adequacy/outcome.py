@@ -12,17 +12,17 @@ from .common import (MIN_SAMPLES, PAIR_FIGURE_UNITS, RUN_FIGURE_UNITS, RUN_FIGUR
 # the outcome classes of one run
 TRACKING = "tracking"
 LOST = "lost"
-DIVERGED = "diverged"
+DEPARTED = "departed"
 FAILED = "failed"
-OUTCOMES = (TRACKING, LOST, DIVERGED, FAILED)
+OUTCOMES = (TRACKING, LOST, DEPARTED, FAILED)
 """The values of a run's ``outcome``: ``tracking`` (completed, and the tracking error within
 the tolerances after the first 10 % of the horizon), ``lost`` (completed, not tracking),
-``diverged`` (stopped at the envelope), ``failed`` (``solver_failed`` or ``error``)."""
+``departed`` (stopped at the envelope), ``failed`` (``solver_failed`` or ``error``)."""
 
-TRANSFERS = ("both_track", "hazard", "conservative", "neither", "failed")
+TRANSFERS = ("both_track", "unconservative", "conservative", "neither", "failed")
 """The values of a pair's ``transfer``: S tracking and F tracking, S only (the design looked
 fine on S and fails on F), F only, neither, and a failed run in the pair."""
-VERDICTS = ("transfers", "transfers_differs", "transfers_unchecked", "hazard", "conservative",
+VERDICTS = ("transfers", "transfers_differs", "transfers_unchecked", "unconservative", "conservative",
             "fails_on_both", "failed_run")
 """The values of a pair's headline ``verdict``: ``both_track`` splits by ``adequate`` (true:
 ``transfers``, false: ``transfers_differs``, null: ``transfers_unchecked``); the other
@@ -72,7 +72,7 @@ def run_outcome(status: str, track_error: float) -> str:
     """The outcome class of one run (:data:`OUTCOMES`) from its status and ``track_error``."""
     if status == "completed":
         return TRACKING if track_error <= 1.0 else LOST
-    return DIVERGED if status == "diverged" else FAILED
+    return DEPARTED if status == "departed" else FAILED
 
 
 def limit_figures(cols: Mapping[str, np.ndarray], *, dm_max: float, dP_max: float) -> dict[str, float]:
@@ -191,7 +191,7 @@ def transfer_class(outcome_s: str, outcome_f: str) -> str:
     if FAILED in (outcome_s, outcome_f):
         return "failed"
     s, f = outcome_s == TRACKING, outcome_f == TRACKING
-    return {(True, True): "both_track", (True, False): "hazard", (False, True): "conservative",
+    return {(True, True): "both_track", (True, False): "unconservative", (False, True): "conservative",
             (False, False): "neither"}[(s, f)]
 
 
@@ -201,7 +201,7 @@ def verdict_class(transfer: str, adequate: bool | None) -> str:
     if transfer == "both_track":
         return "transfers_unchecked" if adequate is None else ("transfers" if adequate
                                                                else "transfers_differs")
-    return {"hazard": "hazard", "conservative": "conservative", "neither": "fails_on_both",
+    return {"unconservative": "unconservative", "conservative": "conservative", "neither": "fails_on_both",
             "failed": "failed_run"}[transfer]
 
 

@@ -3,7 +3,7 @@
 The group and the exit statuses are in :mod:`.base`; each command module registers its
 commands on :data:`main`.
 
-Exit status, one meaning each: 0 success (runs that diverged or lost tracking are results;
+Exit status, one meaning each: 0 success (runs that departed or lost tracking are results;
 ``run --strict`` makes them 1), 1 when some run failed (solver_failed or error), 2 on bad input (study file, options,
 results directory; nothing is written), 3 when the environment failed (disk
 full, read-only, permission denied, a worker process died, no dask worker, out

@@ -30,7 +30,7 @@ from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, closed_pipe, 
               show_default=True, metavar="SECONDS",
               help="With dask: give up (exit 3) when the cluster has no worker this long.")
 @click.option("--strict", is_flag=True,
-              help="Exit 1 also when a run diverged or lost tracking (by default those are results, exit 0).")
+              help="Exit 1 also when a run departed or lost tracking (by default those are results, exit 0).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object (counts, paths, timings, verdicts) on stdout.")
 @global_options
@@ -43,7 +43,7 @@ def run(obj: dict, study: str, overrides: tuple[str, ...], out: Path | None, job
     PATH=VALUE overrides the study (VALUE is YAML): a number or mapping sets that input for every
     case (aircraft.CY_dm=0.5), a list makes its grid axis (engine.thrust=[44748, 45652]).
 
-    Exit status 0 when every run completed or ended as a result of the physics (diverged, lost
+    Exit status 0 when every run completed or ended as a result of the physics (departed, lost
     tracking; with --strict those give 1 too), 1 when some run failed (solver_failed, error).
     """
     obj = {**obj, "overrides": overrides, "strict": strict}
@@ -198,11 +198,11 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
 
 
 def _exit_code(summary, *, strict: bool) -> int:
-    """The summary's exit code; with ``--strict`` also 1 when a run diverged or lost tracking
+    """The summary's exit code; with ``--strict`` also 1 when a run departed or lost tracking
     (the ``outcome`` column of runs.parquet)."""
     if summary.exit_code or not strict:
         return summary.exit_code
-    if summary.counts.get("diverged", 0):
+    if summary.counts.get("departed", 0):
         return 1
     from .. import store
 
@@ -212,7 +212,7 @@ def _exit_code(summary, *, strict: bool) -> int:
 
         if "outcome" in pq.read_schema(runs).names:
             outcomes = pq.read_table(runs, columns=["outcome"]).column("outcome").to_pylist()
-            if any(o in ("lost", "diverged") for o in outcomes):
+            if any(o in ("lost", "departed") for o in outcomes):
                 return 1
     return 0
 

@@ -14,7 +14,7 @@ The figures, in page order:
 * ``summary`` — counts by status and verdict, each check's passes, the worst pairs, the axes;
 * ``adequacy_map`` — B1 (colour, diverging at the limit 1) and the verdict (hatching) over
   two axes, small multiples over a third, aggregated over the others;
-* ``outcome_map`` — per model: tracking / lost / diverged / failed over the same axes;
+* ``outcome_map`` — per model: tracking / lost / departed / failed over the same axes;
 * ``boundary_map``, ``boundary_axes``, ``sensitivity`` — a study with ``refine`` or
   ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
   plane, the boundary along each refine axis, the inputs ranked per output;

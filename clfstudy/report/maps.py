@@ -38,11 +38,11 @@ from .mapgrid import (set_map_ticks, layout, aggregation_note, cell_size, map_fi
 log = logging.getLogger(__name__)
 
 
-OUTCOMES = ("tracking", "not_tracking", "diverged", "solver_failed", "error")
+OUTCOMES = ("tracking", "not_tracking", "departed", "solver_failed", "error")
 """Outcome classes of a run, from best to worst (the aggregate of a cell is the worst)."""
 OUTCOME_LABELS = {"tracking": "tracking", "not_tracking": "lost (not tracking)",
-                  "diverged": "diverged", "solver_failed": "solver failed", "error": "error"}
-OUTCOME_COLORS = {"tracking": "#4daf4a", "not_tracking": "#ffb000", "diverged": "#d62728",
+                  "departed": "departed", "solver_failed": "solver failed", "error": "error"}
+OUTCOME_COLORS = {"tracking": "#4daf4a", "not_tracking": "#ffb000", "departed": "#d62728",
                   "solver_failed": "#9467bd", "error": "#404040"}
 assert set(STATUSES) - {"completed"} <= set(OUTCOMES)
 
@@ -115,7 +115,7 @@ def _tracking_from_trajectories(ctx: ReportContext, wanted: set) -> dict:
 
 
 def fig_outcome_map(ctx: ReportContext) -> Figure | None:
-    """Per model: tracking / lost / diverged / failed over the map axes (worst per cell)."""
+    """Per model: tracking / lost / departed / failed over the map axes (worst per cell)."""
     lay = layout(ctx)
     if lay is None or not ctx.models:
         return None
@@ -190,7 +190,7 @@ def fig_outcome_map(ctx: ReportContext) -> Figure | None:
                 ax.set_ylabel("")
     present = set(outcomes["outcome"])
     handles = [Patch(fc=OUTCOME_COLORS[o], ec="0.25", label=OUTCOME_LABELS[o])
-               for o in OUTCOMES if o in present or o in ("tracking", "not_tracking", "diverged")]
+               for o in OUTCOMES if o in present or o in ("tracking", "not_tracking", "departed")]
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
                bbox_to_anchor=(0.5, 0.0))
     fig.suptitle(page_title, y=1.0 - 0.08 / fig.get_figheight(), va="top")

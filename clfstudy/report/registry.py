@@ -45,7 +45,7 @@ CAPTIONS: dict[str, str] = {
     "summary": "Summary: runs by status, the verdicts, each check's passes, the worst pairs and the axes",
     "verdict_map": "Verdict classes of the pairs over the study's axes",
     "adequacy_map": "Adequacy map: the tolerance-box figure B1 (colour) and the verdict (hatching) over the axes",
-    "outcome_map": "Outcome map: tracking, lost, diverged or failed runs of each model over the axes",
+    "outcome_map": "Outcome map: tracking, lost, departed or failed runs of each model over the axes",
     "boundary_map": "Boundary map: where the refine targets change, with the located crossings",
     "boundary_axes": "The located boundary along each refine axis",
     "sensitivity": "Sensitivity: the inputs ranked per output",

@@ -1,7 +1,7 @@
 """The verdict map: each cell of the map axes split into the fractions of its pairs' verdict classes.
 
 A cell that aggregates several cases (the axes not drawn, or seeds) is drawn as stacked bands,
-one per class present, each as tall as that class's share of the cell's pairs, and the hazard
+one per class present, each as tall as that class's share of the cell's pairs, and the `unconservative`
 share is written into the cell: a cell where 5 of 12 pairs transfer never looks like one where
 none do.  On a continuous axis every case is a point coloured by its class.
 """
@@ -18,7 +18,7 @@ from .mapgrid import (MAX_ANNOTATED_CELLS, aggregation_note, cell_size, frame_ma
 from .verdicts import VERDICT_MEANINGS, VERDICT_ORDER
 
 VERDICT_COLORS = {
-    "hazard": "#d62728",
+    "unconservative": "#d62728",
     "transfers": "#2ca02c",
     "transfers_differs": "#bcbd22",
     "transfers_unchecked": "#98df8a",
@@ -26,7 +26,7 @@ VERDICT_COLORS = {
     "fails_on_both": "#7f7f7f",
     "failed_run": "#3b0f4f",
 }
-"""One colour per verdict class (categorical; the hazard red)."""
+"""One colour per verdict class (categorical; unconservative in red)."""
 OTHER_COLOR = "#ffffff"
 """Colour of a class the report does not know (drawn, never hidden)."""
 
@@ -68,9 +68,9 @@ def _draw_cells(ax, fractions: pd.DataFrame, annotate: bool) -> None:
         ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1.0, 1.0, fill=False, edgecolor="0.25", linewidth=0.6))
         n = int(cell["n"].iloc[0])
         if annotate and n > 1:
-            hazard = int(cell.loc[cell["verdict"] == "hazard", "k"].sum())
+            unconservative = int(cell.loc[cell["verdict"] == "unconservative", "k"].sum())
             transfers = int(cell.loc[cell["verdict"] == "transfers", "k"].sum())
-            ax.text(x, y, f"{hazard}/{n} hazard\n{transfers}/{n} transfers", ha="center", va="center",
+            ax.text(x, y, f"{unconservative}/{n} unconservative\n{transfers}/{n} transfers", ha="center", va="center",
                     fontsize=8, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
 
 

@@ -2,8 +2,8 @@
 
 Pure tables (pandas, no drawing), shared by the summary page, the maps and ``index.html``:
 
-* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, hazard first;
-* :func:`contingency` — the S x F table of run outcomes (tracking / lost / diverged / failed);
+* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, unconservative first;
+* :func:`contingency` — the S x F table of run outcomes (tracking / lost / departed / failed);
 * :func:`group_verdicts` — per group of seeds, each class's fraction with its Wilson 95 % interval;
 * :func:`adequacy_among_both_track` — the adequate fraction among pairs where both models track;
 * :func:`jaccard` — the overlap of the S and F tracking sets over the study's cases.
@@ -15,11 +15,11 @@ from typing import Iterable, Sequence
 
 import pandas as pd
 
-VERDICT_ORDER = ("hazard", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
+VERDICT_ORDER = ("unconservative", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
                  "fails_on_both", "failed_run")
-"""The headline classes, the hazard (S fine, F not) first, as the report lists them."""
+"""The headline classes, ``unconservative`` (S fine, F not) first, as the report lists them."""
 VERDICT_MEANINGS = {
-    "hazard": "S tracks, F does not: the design looked fine on S and fails on F",
+    "unconservative": "S tracks, F does not: the design looked fine on S and fails on F",
     "transfers": "both track and S is adequate for F",
     "transfers_differs": "both track, but the closed loops differ beyond the limits",
     "transfers_unchecked": "both track; too few valid times to judge equivalence",
@@ -28,7 +28,7 @@ VERDICT_MEANINGS = {
     "failed_run": "a run failed (solver or error)",
 }
 """One line per class, for legends and tables."""
-OUTCOME_ORDER = ("tracking", "lost", "diverged", "failed")
+OUTCOME_ORDER = ("tracking", "lost", "departed", "failed")
 """Run outcomes in table order."""
 WILSON_Z = 1.959963984540054
 """Normal quantile of the 95 % Wilson score interval."""

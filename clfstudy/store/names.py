@@ -15,7 +15,7 @@ __all__ = ["FORMAT_VERSION", "STUDY_FILE", "MANIFEST_FILE", "RUNS_FILE", "PAIRS_
            "STATUS_KILLED", "BATCH_METADATA_KEY", "HASH_COMMENT", "BATCH_ID_WIDTH", "batch_id",
            "is_store_file", "read_text"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Version of the results format (this layout and the schemas of its files), recorded in the
 manifest as ``format``.  Results of another version are refused, never converted: raise it
 whenever a file name, the trajectory schema or the batch metadata changes."""

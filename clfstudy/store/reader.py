@@ -292,7 +292,7 @@ class Results:
         else:
             files = [f for f in files if entry_problem(Path(f)) is None]  # never through a link
             self._bounded(files)
-            if not files:  # no samples stored (e.g. every run diverged at t = 0): empty frames
+            if not files:  # no samples stored (e.g. every run departed at t = 0): empty frames
                 table = TRAJECTORY_SCHEMA.empty_table().select(names)
             else:
                 try:
