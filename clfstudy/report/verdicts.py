@@ -2,9 +2,9 @@
 
 Pure tables (pandas, no drawing), shared by the summary page, the maps and ``index.html``:
 
-* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, hazard first
-  (with exact intervals for a sampled study only);
-* :func:`contingency` — the S x F table of run outcomes (tracking / lost / diverged / failed);
+* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, unconservative
+  first (with exact intervals for a sampled study only);
+* :func:`contingency` — the S x F table of run outcomes (tracking / lost / departed / failed);
 * :func:`group_verdicts` — per group of seeds, each class's fraction with its exact (Clopper-Pearson)
   95 % interval;
 * :func:`adequacy_among_both_track` — the adequate fraction among pairs where both models track;
@@ -19,11 +19,11 @@ import pandas as pd
 
 from ..probability import exact_interval
 
-VERDICT_ORDER = ("hazard", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
+VERDICT_ORDER = ("unconservative", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
                  "fails_on_both", "failed_run")
-"""The headline classes, the hazard (S fine, F not) first, as the report lists them."""
+"""The headline classes, ``unconservative`` (S fine, F not) first, as the report lists them."""
 VERDICT_MEANINGS = {
-    "hazard": "S tracks, F does not: the design looked fine on S and fails on F",
+    "unconservative": "S tracks, F does not: the design looked fine on S and fails on F",
     "transfers": "both track and S is adequate for F",
     "transfers_differs": "both track, but the closed loops differ beyond the limits",
     "transfers_unchecked": "both track; too few valid times to judge equivalence",
@@ -32,8 +32,10 @@ VERDICT_MEANINGS = {
     "failed_run": "a run failed (solver or error)",
 }
 """One line per class, for legends and tables."""
-OUTCOME_ORDER = ("tracking", "lost", "diverged", "failed")
+OUTCOME_ORDER = ("tracking", "lost", "departed", "failed")
 """Run outcomes in table order."""
+
+
 def _classes(values: Iterable, order: Sequence[str]) -> list[str]:
     """``order`` followed by any other value seen (sorted), so nothing is hidden."""
     seen = {str(v) for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))}
