@@ -86,3 +86,24 @@ def test_chosen_cases_get_no_interval(study):
     assert design_of(study) is None
     with pytest.raises(ValueError, match="no probabilities and get no interval"):
         event_probabilities(PAIRS, study)
+
+
+# ------------------------------------------------------------------ known answers on the models
+@pytest.mark.slow
+@pytest.mark.parametrize("law, expected", [
+    ("[45000, 45400]", {"F_not_tracking": 0.4173, "unconservative": 0.2453}),
+    ("{normal: [45200, 100]}", {"F_not_tracking": 0.306, "unconservative": 0.208}),
+])
+def test_intervals_of_a_sampled_thrust_cover_the_reference(tmp_path, law, expected):
+    # the reference: the probabilities of the bisected band edges of an independent implementation
+    # (nominal case, one period) under the sampled thrust
+    import clfstudy
+    from clfstudy.study import parse_study
+
+    study = parse_study(f"name: p\nsample: {{method: uniform, n: 400, seed: 1, ranges: "
+                        f"{{engine.thrust: {law}}}}}\n")
+    clfstudy.run_study(study, tmp_path / "p", jobs=2)
+    table = clfstudy.load(tmp_path / "p").probabilities()
+    for event, p in expected.items():
+        assert table.loc[event, "n"] == 400
+        assert table.loc[event, "low"] <= p <= table.loc[event, "high"], (event, table.loc[event].to_dict())

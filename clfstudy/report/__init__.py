@@ -18,6 +18,8 @@ The figures, in page order:
 * ``boundary_map``, ``boundary_axes``, ``sensitivity`` — a study with ``refine`` or
   ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
   plane, the boundary along each refine axis, the inputs ranked per output;
+* ``search``, ``case_search_best`` — a study with ``search`` (:mod:`.searchpage`): the
+  convergence, the evaluated cases over the box (infeasible ones marked), the best case's page;
 * ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
   inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`), with a thrust
   P(t) panel for a scheduled thrust, wind panels for a gust or turbulence, and markers of
@@ -52,6 +54,7 @@ The modules, each importing only those above it:
 * :mod:`.casemarks` — the events of a case (thrust steps, gust window, first limit onset) as
   markers, and the thrust and wind panels;
 * :mod:`.cases` — the case pages and the seed Monte Carlo pages;
+* :mod:`.searchpage` — the search's convergence and evaluated cases, and its best case's page;
 * :mod:`.overlay` — the trajectories of one case per value of a numeric axis;
 * :mod:`.pages` — the text and statistics pages (summary, provenance, distributions, topology);
 * :mod:`.registry` — the registry :data:`FIGURES` and each figure's caption in words;

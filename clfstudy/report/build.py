@@ -153,7 +153,7 @@ def _report_key(results_dir: Path, axes: Sequence[str] | None, formats: Sequence
     except (OSError, ValueError):
         parts["results"] = None
     for name in (store.RUNS_FILE, store.PAIRS_FILE, store.STUDY_FILE, store.BOUNDARY_FILE,
-                 store.SENSITIVITY_FILE):
+                 store.SENSITIVITY_FILE, store.SEARCH_FILE):
         path = results_dir / name
         if path.exists():
             st = path.stat()

@@ -15,6 +15,7 @@ from .maps import fig_adequacy_map, fig_outcome_map
 from .overlay import fig_overlay
 from .pages import fig_provenance, fig_summary, fig_distributions, fig_topology
 from .refinement import fig_boundary_axes, fig_boundary_map, fig_sensitivity
+from .searchpage import fig_search, fig_search_case
 from .verdictmap import fig_verdict_map
 
 __all__ = ["FIGURES", "CAPTIONS", "caption"]
@@ -28,6 +29,8 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
     "boundary_map": fig_boundary_map,
     "boundary_axes": fig_boundary_axes,
     "sensitivity": fig_sensitivity,
+    "search": fig_search,
+    "case_search_best": fig_search_case,
     **{f"case_{role}": partial(fig_case, role=role) for role in ROLES},
     **{f"overlay_{k + 1}": partial(fig_overlay, index=k) for k in range(MAX_AXIS_PAGES)},
     "distributions": fig_distributions,
@@ -49,6 +52,8 @@ CAPTIONS: dict[str, str] = {
     "boundary_map": "Boundary map: where the refine targets change, with the located crossings",
     "boundary_axes": "The located boundary along each refine axis",
     "sensitivity": "Sensitivity: the inputs ranked per output",
+    "search": "Search for the worst case: convergence, and the evaluated cases over the box",
+    "case_search_best": "Case page: the best case of the search (the worst case found in the box)",
     "distributions": "Distributions of the bounded-difference figures B1 to B4 over the pairs, with their pass limits",
     "topology": "Topological equivalence: the canonical spectra of S and F, their margins and shift, "
                 "and the internal dynamics",
