@@ -118,7 +118,9 @@ def study_keys_table() -> str:
                          "slowest; `engine.failure: {t: [...], fraction: [...]}` a grid of thrust failures"),
         "zip": ("none", "dotted paths -> equal-length lists (or `linspace`), varied together (one axis)"),
         "sample": ("none", f"`method` ({', '.join(study.SAMPLE_METHODS)}), `n` (1..{study.MAX_CASES}), "
-                           f"`seed` (>= 0), `ranges` (dotted path of a number -> [low, high])"),
+                           f"`seed` (>= 0), `ranges` (dotted path of a number -> `[low, high]` "
+                           f"(uniform), `{{normal: [mean, sd]}}`, `{{truncnormal: [mean, sd, low, high]}}` or "
+                           f"`{{lognormal: [mu, sigma]}}`); see Sampling"),
         "seeds": ("none", "`n` (>= 1) or `{n, first}` (first >= 0, default 1): an axis over "
                           "`atmosphere.turbulence.seed` with the seeds first .. first + n - 1, the "
                           "fastest axis (Monte Carlo over turbulence)"),
@@ -133,6 +135,10 @@ def study_keys_table() -> str:
         "sensitivity": ("none", "`outputs` (run figures with the model as suffix, e.g. "
                                 "`track_error_full`, `zero_dynamics_max_simplified`, numeric pair "
                                 "columns); needs `sample.method` sobol or morris; see Sensitivity"),
+        "search": ("none", "`over` (dotted path of a number -> [low, high]: the box), `maximize` or "
+                           "`minimize` (a numeric column of pairs.parquet), `subject_to` (column -> "
+                           "`{min, max}`), `budget` (cases, >= 10), `seed` (>= 0, default 0); alone with "
+                           "`base` (no grid, zip, sample, seeds, refine, sensitivity); see Search"),
         "output": ("all samples", "`trajectories` (`all` or `none`: runs, pairs and the report only, the "
                                   "samples computed again when read) and `every` (>= 1, with `all`: every "
                                   "K-th sample, the first and last kept); see What is stored"),
