@@ -8,8 +8,14 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from clfstudy.probability import (EVENTS, cases_for_bound, design_of, event_probabilities, event_table,
-                                  exact_interval)
+from clfstudy.probability import (
+    EVENTS,
+    cases_for_bound,
+    design_of,
+    event_probabilities,
+    event_table,
+    exact_interval,
+)
 
 
 def test_exact_interval_is_the_beta_quantiles():

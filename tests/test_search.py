@@ -24,8 +24,8 @@ search:
 
 # ------------------------------------------------------------------ the block's checks
 @pytest.mark.parametrize("text, message", [
-    ("grid: {aircraft.mass: [9300, 9400]}\nsearch: {over: {engine.thrust: [45000, 45600]}, "
-     "maximize: B1, budget: 50}", r"grid .*cannot have 'grid'; remove grid"),
+    (("grid: {aircraft.mass: [9300, 9400]}\nsearch: {over: {engine.thrust: [45000, 45600]}, "
+      "maximize: B1, budget: 50}"), r"grid .*cannot have 'grid'; remove grid"),
     ("search: {over: {engine.thrust: [45000, 45600]}, maximize: track_error_ful, budget: 50}",
      r"search\.maximize .*did you mean 'track_error_full'"),
     ("search: {over: {engine.thrust: [45000, 45600]}, maximize: B1, minimize: B2, budget: 50}",
@@ -34,8 +34,8 @@ search:
      r"search\.budget .*from 10"),
     ("search: {over: {engine.thrust: [45600, 45000]}, maximize: B1, budget: 50}",
      r"search\.over\.engine\.thrust .*not below high"),
-    ("search: {over: {engine.thrust: [45000, 45600]}, maximize: B1, budget: 50, "
-     "subject_to: {B2: {mx: 1}}}", r"search\.subject_to\.B2\.mx .*did you mean 'max'"),
+    (("search: {over: {engine.thrust: [45000, 45600]}, maximize: B1, budget: 50, "
+      "subject_to: {B2: {mx: 1}}}"), r"search\.subject_to\.B2\.mx .*did you mean 'max'"),
     ("search: {over: {engine.thrust: [45000, 45600]}, maximize: verdict, budget: 50}",
      r"not a numeric column of pairs\.parquet"),
     ("models: [full]\nsearch: {over: {engine.thrust: [45000, 45600]}, maximize: B1, budget: 50}",
@@ -48,7 +48,7 @@ def test_bad_search_blocks_are_refused_with_the_fix(text, message):
 
 def test_the_first_round_is_the_initial_population():
     study = parse_study(CONSTRAINED)
-    popsize, maxiter = de_plan(150, 1)
+    popsize, _ = de_plan(150, 1)
     assert len(study.cases) == popsize and all(c.inputs["search_round"] == 1 for c in study.cases)
     thrusts = [c.tree["engine"]["thrust"] for c in study.cases]
     assert all(45000 <= x <= 45600 for x in thrusts)
