@@ -514,7 +514,8 @@ def test_load_study_with_overrides(tmp_path):
 SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "failure_sweep": 24, "initial_offsets": 45, "gains": 27,
            "calibration": 31, "mismatch": 225, "turbulence": 600, "gusts": 7, "horizon": 183, "boundary": 45,
            "sensitivity": 5120, "beliefs_mass": 3, "beliefs_thrust": 3, "beliefs_cy_alpha": 3,
-           "band_speed": 303, "band_tolerance_1deg": 101, "band_tolerance_3deg": 101}
+           "band_speed": 303, "band_tolerance_1deg": 101, "band_tolerance_3deg": 101,
+           "worst_case": 28}  # a search: its first round
 
 
 def test_every_shipped_study_is_known():
