@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import clfstudy
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import StudyError, parse_study
 from clfstudy.study.search_design import Evaluation, de_plan, replay
 
@@ -144,7 +144,7 @@ def test_the_constrained_thrust_search_stops_on_the_constraint(constrained):
 def test_an_interrupted_search_resumes_to_the_same_answer(constrained, tmp_path):
     study, reference, _ = constrained
     out = tmp_path / "resumed"
-    from clfstudy.pipeline import run_case
+    from clfstudy.run.pipeline import run_case
 
     def stop_in_round_3(case, **kw):
         if case.inputs["search_round"] == 3 and case.index % 2:

@@ -16,8 +16,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .study.search_block import SEARCH_ROUND, SearchSpec
-from .study.search_design import Evaluation, feasible, point_key, replay, violation
+from ..study.search_block import SEARCH_ROUND, SearchSpec
+from ..study.search_design import Evaluation, feasible, point_key, replay, violation
 
 __all__ = ["SEARCH_ROUND", "search_columns", "known_values", "grow_search", "search_answer", "point_of"]
 
@@ -69,8 +69,8 @@ def grow_search(study: Any, results: Any, cases: Sequence[Any]) -> tuple:
     """``cases`` with the rounds of the search that the finished cases determine: every round up
     to the first one that is not finished (the next round once all are).  A function of the
     finished cases only, so a resumed study finds the same rounds again."""
-    from .study import make_case
-    from .study.expand import search_tree
+    from ..study import make_case
+    from ..study.expand import search_tree
 
     spec = study.search
     _, pairs = results.read_finished(("case_id",), search_columns(spec))
