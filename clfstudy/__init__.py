@@ -33,15 +33,16 @@ points, which load the module they call.
   control law, the integrators and the compiled engine, the canonical Jacobian, the speed's zero
   dynamics, the SciPy reference: its docstring lists its modules);
 * metrics — :mod:`.adequacy` (the metrics of a pair of trajectories, the run outcomes and the
-  pair's verdict), :mod:`.runsummary` (the per-run figures of runs.parquet);
+  pair's verdict), :mod:`.runsummary` (the per-run figures of runs.parquet), :mod:`.probability`
+  (each loss event's probability over a sampled study, with its exact interval);
 * the study — :mod:`.inputs` (the flat input columns of runs and pairs), :mod:`.study` (a
   study file -> validated cases with stable ids; it validates against the registries of
   the layers above: model names, turbulence presets, metric tolerances and channels),
   :mod:`.studyschema` (its JSON Schema);
 * storage — :mod:`.store` (the results directory: it reads and writes, and knows nothing of the
   simulation; the recomputation of unstored samples is handed to it by :func:`load`);
-* running — :mod:`.run` (one case, the batches, the backends, resume, recomputation, refinement
-  and sensitivity: its docstring lists its modules);
+* running — :mod:`.run` (one case, the batches, the backends, resume, recomputation, refinement,
+  sensitivity and the search for the worst case: its docstring lists its modules);
 * output — :mod:`.report` (the figures, the PDF and the HTML page), :mod:`.casework` (one
   stored case again: rerun, show), :mod:`.notebook` (the results that draw a case's page),
   :mod:`.diff` (two results directories compared), :mod:`.docgen` (the generated reference tables of
