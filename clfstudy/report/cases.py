@@ -188,6 +188,10 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
     return clip(lines, n=12, width=width)
 
 
+PAGE_ROLES = {"search_best": "the search's best case (the worst case found in the box)"}
+"""Case pages drawn for a case other pages choose (not a role of :data:`ROLES`), by name."""
+
+
 def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figure | None:
     """S against F over time for the case of ``role`` (:data:`ROLES`), or of ``case_id``
     (``clfstudy show``); None if no such case."""
@@ -196,7 +200,7 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
         return None
     row = ctx.case_row(case_id)
     frames = _model_frames(ctx.trajectories(case_id))
-    title = f"Case page: {ROLES.get(role, 'the case asked for')}"
+    title = f"Case page: {ROLES.get(role) or PAGE_ROLES.get(role, 'the case asked for')}"
     if role == "nominal" and not ctx.nominal_exact:
         title += " (no case has all-nominal inputs: the first case)"
     title = f"{title} — case {case_id}\n" + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160))
