@@ -139,7 +139,7 @@ def replay(bounds: Sequence[tuple[float, float]], known: Mapping[tuple, Evaluati
     d = len(bounds)
     out = Replay()
     seen: set = set()
-    state = {"phase": "evolution", "spent_ok": False}
+    state = {"phase": "evolution"}
     sign = -1.0 if maximize else 1.0
     lower = np.array([lim[0] for lim in limits], dtype=float)
     upper = np.array([lim[1] for lim in limits], dtype=float)
