@@ -13,11 +13,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim._numba_cache", "sim.aircraft"),             # physics: clfstudy/sim/
     ("sim.wind",), ("sim.model",), ("sim.control",), ("sim.dop853", "sim.dp5", "sim.columns"), ("sim.engine",),
     ("sim.rhs", "sim.canonical", "sim.reference", "sim.zerodyn"),
-    ("adequacy",), ("runsummary",),                   # metrics
+    ("adequacy",), ("runsummary",), ("probability",),  # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
     ("store",),                                       # the results directory: nothing of sim/ or run/
     ("run.pipeline",), ("run.recompute",), ("run.executors", "run.budget", "run.batches"), ("run.preload",),
-    ("run.refine", "run.sensitivity"), ("run.runner",),  # running: clfstudy/run/
+    ("run.refine", "run.sensitivity", "run.search"), ("run.runner",),  # running: clfstudy/run/
     ("report",), ("casework",), ("notebook", "diff"), ("docgen",), ("cli",), ("__main__",),  # output
     ("__init__",),                                    # the package's entry points
 )

@@ -14,10 +14,12 @@ The figures, in page order:
 * ``summary`` — counts by status and verdict, each check's passes, the worst pairs, the axes;
 * ``adequacy_map`` — B1 (colour, diverging at the limit 1) and the verdict (hatching) over
   two axes, small multiples over a third, aggregated over the others;
-* ``outcome_map`` — per model: tracking / lost / diverged / failed over the same axes;
+* ``outcome_map`` — per model: tracking / lost / departed / failed over the same axes;
 * ``boundary_map``, ``boundary_axes``, ``sensitivity`` — a study with ``refine`` or
   ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
   plane, the boundary along each refine axis, the inputs ranked per output;
+* ``search``, ``case_search_best`` — a study with ``search`` (:mod:`.searchpage`): the
+  convergence, the evaluated cases over the box (infeasible ones marked), the best case's page;
 * ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
   inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`), with a thrust
   P(t) panel for a scheduled thrust, wind panels for a gust or turbulence, and markers of
@@ -30,7 +32,7 @@ The figures, in page order:
 * ``along_axis_<k>`` — for each numeric axis (at most four): each check's pass fraction
   along it, and the canonical eigenvalues of S and F against it;
 * ``seed_envelopes``, ``seed_pass`` — Monte Carlo over turbulence seeds: per model the
-  5/50/95 % envelopes over time, and tracking / adequacy fractions with Wilson intervals;
+  5/50/95 % envelopes over time, and tracking / adequacy fractions with Clopper-Pearson intervals;
 * ``provenance`` — the study file, versions, hashes, times.
 
 Figures are plain ``Figure`` objects saved by :meth:`~matplotlib.figure.Figure.savefig`: no
@@ -52,6 +54,7 @@ The modules, each importing only those above it:
 * :mod:`.casemarks` — the events of a case (thrust steps, gust window, first limit onset) as
   markers, and the thrust and wind panels;
 * :mod:`.cases` — the case pages and the seed Monte Carlo pages;
+* :mod:`.searchpage` — the search's convergence and evaluated cases, and its best case's page;
 * :mod:`.overlay` — the trajectories of one case per value of a numeric axis;
 * :mod:`.pages` — the text and statistics pages (summary, provenance, distributions, topology);
 * :mod:`.registry` — the registry :data:`FIGURES` and each figure's caption in words;

@@ -13,8 +13,8 @@ workers need no shared disk.  What a batch writes
 depends on its cases alone, never on which worker ran it or when, so every
 backend and every number of jobs gives the same tables.
 
-Exit codes: 0 when every run completed, 1 when any run is ``diverged``,
-``solver_failed`` or ``error``, 130 when interrupted (finished batches are kept;
+Exit codes: 0 when every run completed, 1 when any run is
+``solver_failed`` or ``error`` (a ``departed`` run is a result), 130 when interrupted (finished batches are kept;
 run the same command again to resume).  A run that cannot be carried out raises
 instead: :class:`clfstudy.store.ResultsError` / :class:`RunOptionError` for bad
 input (exit 2 in the CLI), ``OSError`` or :class:`EnvironmentFailure` when the
@@ -54,7 +54,7 @@ log = logging.getLogger("clfstudy")
 FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
 """Run statuses other than ``completed`` (counted as ``n_failed``)."""
 RUN_FAILURES = ("solver_failed", "error")
-"""Run statuses that make the exit code 1; a ``diverged`` run is a result (exit code 0)."""
+"""Run statuses that make the exit code 1; a ``departed`` run is a result (exit code 0)."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 class RunOptionError(ValueError):
@@ -78,7 +78,7 @@ class Progress:
     initial : int
         Cases already finished by an earlier run when this one started.
     failed : int
-        Runs of this call that did not complete (diverged, solver_failed, error).
+        Runs of this call that did not complete (departed, solver_failed, error).
     batch_cases : int
         Cases of the batch just finished (0 at the start and when the total grows).
     elapsed_s : float
@@ -135,7 +135,7 @@ class StudySummary:
         Wall-clock time of this call [s].
     exit_code : int
         130 interrupted, 1 when some run failed (:data:`RUN_FAILURES`: ``solver_failed`` or
-        ``error``), else 0 (``diverged`` runs included); derived from ``counts`` and
+        ``error``), else 0 (``departed`` runs included); derived from ``counts`` and
         ``interrupted`` when the summary is made.
     """
 
@@ -390,16 +390,39 @@ def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
     return tuple(cases)
 
 
+def _next_round(study: Any, results: Any, cases: Sequence[Any]) -> Sequence[Any]:
+    """``cases`` and the next round that the finished cases determine: of boundary refinement
+    (``study.refine``) or of the search (``study.search``); ``cases`` when there is none."""
+    if getattr(study, "search", None) is not None:
+        from .search import SEARCH_ROUND, grow_search
+
+        grown = grow_search(study, results, cases)
+        key = SEARCH_ROUND
+    elif study.refine is not None:
+        grown = grow_refinement(study, results, cases, one_round=True)
+        key = "refine_round"
+    else:
+        return cases
+    if len(grown) > len(cases):
+        log.info("%s %d: %d cases", key.replace("_", " "), grown[-1].inputs[key], len(grown) - len(cases))
+    return grown
+
+
 def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
-    """``boundary.parquet`` (a study with ``refine``) and ``sensitivity.parquet`` (with
-    ``sensitivity``) from the consolidated tables."""
-    if study.refine is None and study.sensitivity is None:
+    """``boundary.parquet`` (a study with ``refine``), ``sensitivity.parquet`` (with
+    ``sensitivity``) and ``search.json`` (with ``search``) from the consolidated tables."""
+    search = getattr(study, "search", None)
+    if study.refine is None and study.sensitivity is None and search is None:
         return
     import pandas as pd
 
     runs = pd.read_parquet(results.runs_path, page_checksum_verification=True)
     pairs = pd.read_parquet(results.pairs_path, page_checksum_verification=True) \
         if results.pairs_path.exists() else None
+    if search is not None:
+        from .search import search_answer
+
+        results.write_search(search_answer(search, cases, pairs))
     if study.refine is not None:
         from .refine import boundary_rows, target_values
 
@@ -629,6 +652,11 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
     if study.refine is not None:  # the refinement rounds already run (a resumed study)
         cases = grow_refinement(study, results, cases)
         case_order = case_ids(cases)
+    if getattr(study, "search", None) is not None:  # the search's rounds already run
+        from .search import grow_search
+
+        cases = grow_search(study, results, cases)
+        case_order = case_ids(cases)
     complete = bool(previous) and previous.get("status") == "complete"
     record["complete"] = complete
     if complete and store.is_compacted(results):
@@ -677,16 +705,12 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
         # one backend (one pool, one cluster) for the grid and every refinement round
         with make_backend(backend, jobs=jobs, scheduler=scheduler,
                           worker_timeout=worker_timeout) as executor:
-            while True:  # the grid, then each round of boundary refinement (study.refine)
+            while True:  # the grid, then each round of boundary refinement or of the search
                 done = _run_pending(cases, done, size, study, state, results, case_fn, types,
                                     executor, tally, session, case_order)
-                if study.refine is None:
-                    break
-                grown = grow_refinement(study, results, cases, one_round=True)
+                grown = _next_round(study, results, cases)
                 if len(grown) == len(cases):
                     break
-                log.info("boundary refinement: round %d, %d cases",
-                         grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 check_disk_space(results.root, grown, study.models,
                                  positions=range(len(cases), len(grown)),
                                  n_batches=batch_count(len(grown) - len(cases), size),

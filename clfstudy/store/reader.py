@@ -407,7 +407,7 @@ class Results:
                                        f"again or choose another --out")
             for f in files:
                 self._check_digest(Path(f), digests)
-            if not files:  # no samples stored (e.g. every run diverged at t = 0): empty frames
+            if not files:  # no samples stored (e.g. every run departed at t = 0): empty frames
                 table = TRAJECTORY_SCHEMA.empty_table().select(names)
             else:
                 try:
@@ -480,6 +480,71 @@ class Results:
         counts = pairs[column].astype(object).where(pairs[column].notna(), "null").value_counts()
         return {f"{column}={k}" if column == "adequate" else str(k): int(n)
                 for k, n in counts.items()}
+
+    def search(self) -> dict:
+        """The answer of a study with a ``search`` block: ``search.json`` as a mapping
+        (``best_case_id``, ``best_value``, ``best_inputs``, ``n_evaluations``, ``feasible``,
+        ``history``, ...; docs/results.md describes every key).
+
+        Raises
+        ------
+        ResultsError
+            When the study has no search, or it has not finished (no ``search.json`` yet).
+        """
+        import json
+
+        from .names import SEARCH_FILE, read_text
+
+        path = self.path / SEARCH_FILE
+        if not path.exists():
+            raise ResultsError(f"{self.path} has no {SEARCH_FILE}: the study has no search block, or it "
+                               f"has not finished (run it again to resume)")
+        try:
+            return json.loads(read_text(path))
+        except (OSError, ValueError) as exc:
+            raise self._damaged(path, f"not JSON: {str(exc)[:120]}") from None
+
+    def probabilities(self, *, confidence: float = 0.95):
+        """The probability of each loss event over a sampled study, with exact intervals.
+
+        Parameters
+        ----------
+        confidence : float
+            The intervals' confidence level (0..1).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by event (``F_not_tracking``, ``F_departed``, ``S_not_tracking``,
+            ``unconservative``), columns ``k``, ``n``, ``p`` = k / n and the Clopper-Pearson
+            interval ``low``, ``high`` (SciPy's exact binomial interval); a study with ``seeds``
+            and no sample is indexed by (``group``, ``event``), one group per setting
+            (:func:`clfstudy.probability.event_probabilities`).
+
+        Raises
+        ------
+        ValueError
+            For a study whose cases are chosen, not drawn (a full-factorial grid, a zip, a search).
+        """
+        from ..probability import event_probabilities
+        from .tables import input_types
+
+        return event_probabilities(self.pairs, self.study_mapping(), inputs=tuple(input_types()),
+                                   confidence=confidence)
+
+    def study_mapping(self) -> dict:
+        """The study file of these results as a mapping (the text :meth:`study` parsed).
+
+        Raises
+        ------
+        ResultsError
+            ``study.yaml`` is missing, unreadable or no longer a valid study.
+        """
+        from ..study.yamlread import load_yaml
+
+        study = self.study()
+        data, _ = load_yaml(study.source_text, str(self.path / "study.yaml"))
+        return dict(data) if isinstance(data, dict) else {}
 
     def _repr_html_(self) -> str:
         """A notebook's view: the study, its counts by status and its verdict distribution."""
