@@ -18,7 +18,9 @@ the study file, and is the function the command line calls):
 
 and :func:`diff`, two results directories compared case by case, :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4),
-:func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run, and
+:func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run,
+:func:`linearize` and :func:`closed_loop_eigenvalues`, the frozen-time
+linearisation of a closed loop at its own state and its eigenvalues, and
 :func:`compiled_rhs` / :func:`rhs_arguments`, the closed loop's compiled right-hand side and
 its arguments, for driving it with another integrator.
 
@@ -36,7 +38,7 @@ points, which load the module they call.
   columns in one compiled pass), :mod:`.engine` (the compiled integrator and the run loop),
   :mod:`.rhs` (the compiled right-hand side and its arguments, for other integrators), :mod:`.canonical` (the canonical error dynamics'
   Jacobian), :mod:`.zerodyn` (the zero dynamics of the speed on the tracking
-  manifold), :mod:`.reference` (the same equations through SciPy, an independent check);
+  manifold), :mod:`.linear` (the frozen-time linearisation of a closed loop), :mod:`.reference` (the same equations through SciPy, an independent check);
 * metrics — :mod:`.adequacy` (the metrics of a pair of trajectories, the run outcomes and the
   pair's verdict), :mod:`.runsummary` (the per-run figures of runs.parquet);
 * the study — :mod:`.inputs` (the flat input columns of runs and pairs), :mod:`.study` (a
@@ -77,11 +79,13 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .notebook import StudyResults
     from .study import Case, Study
     from .rhs import RhsArguments
+    from .linear import Linearization
     from .trajectory import RunResult
 
 __all__ = ["__version__", "simulate", "run_pair", "load_study", "run_study", "load", "diff",
            "canonical_spectrum",
-           "zero_dynamics", "dryden", "compiled_rhs", "rhs_arguments"]
+           "zero_dynamics", "linearize", "closed_loop_eigenvalues", "dryden",
+           "compiled_rhs", "rhs_arguments"]
 
 # bound here, first, so that importing the module clfstudy.diff later cannot replace the function
 from .diff import diff  # noqa: E402 - light: numpy and the store load when it is called
@@ -457,6 +461,97 @@ def zero_dynamics(case: Mapping[str, Any] | CaseParams | None, model: str,
 
     tree = case if isinstance(case, _CaseParams) else check_case(case)
     return _zero_dynamics(tree, model, times)
+
+
+def _case_params(case: Any) -> CaseParams:
+    # what the physics functions take: a resolved case, from a (partial) tree, a study's Case or
+    # resolved params
+    from .aircraft import CaseParams as _CaseParams
+    from .aircraft import resolve
+    from .study import Case as _Case
+    from .study import check_case
+
+    if isinstance(case, _CaseParams):
+        return case
+    if isinstance(case, _Case):
+        return resolve(case.tree)
+    return resolve(check_case(case))
+
+
+def linearize(case: Mapping[str, Any] | CaseParams | Case | None, model: str, t: float) -> Linearization:
+    """The frozen-time linearisation of one closed loop at its own state at time ``t``.
+
+    The case is simulated up to ``t`` (its own tolerances, thrust and wind) and the closed loop
+    ``x' = f(t, x, u(t, x))`` is differenced at ``(t, x(t))`` with t held (central differences
+    scaled per state, :mod:`clfstudy.linear`).
+
+    Parameters
+    ----------
+    case : mapping, CaseParams, clfstudy.study.Case or None
+        As :func:`simulate` takes it (a partial case tree over the nominal, validated), or a
+        study's case; None: the nominal case.
+    model : {"simplified", "full"}
+    t : float
+        Time [s] within ``[0, t_end]`` of the case.
+
+    Returns
+    -------
+    clfstudy.linear.Linearization
+        ``A`` (6 x 6, the closed-loop matrix; rows and columns ``state_names`` = v, theta,
+        alpha, q, h, dP), the open-loop pieces ``A_plant`` (6 x 6, controls held), ``B``
+        (6 x 2, columns ``control_names`` = dm, dP_rate) and the law's gains ``K`` (2 x 6), with
+        ``A = A_plant + B K`` where ``valid`` (no limit active, phi feasible); ``state``,
+        ``controls``, ``eigenvalues`` [1/s].
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid case tree.
+    ValueError
+        An unknown model, or a time that is not finite or outside ``[0, t_end]``.
+
+    Examples
+    --------
+    >>> import clfstudy
+    >>> lin = clfstudy.linearize(None, "simplified", 1.0)
+    >>> bool(lin.valid), round(float(lin.eigenvalues.real.max()), 3)  # the speed mode
+    (True, 0.106)
+    """
+    from .linear import linearize as _linearize
+
+    return _linearize(_case_params(case), model, t)
+
+
+def closed_loop_eigenvalues(case: Mapping[str, Any] | CaseParams | Case | None, model: str,
+                            times: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Eigenvalues of the frozen closed-loop matrix ``A_cl`` of one closed loop at ``times``.
+
+    Parameters
+    ----------
+    case : mapping, CaseParams, clfstudy.study.Case or None
+        As :func:`linearize` takes it.
+    model : {"simplified", "full"}
+    times : sequence of float
+        Times [s] within ``[0, t_end]`` of the case; any order, repeats allowed.
+
+    Returns
+    -------
+    numpy.ndarray of complex, shape (len(times), 6)
+        Eigenvalues [1/s] of ``A_cl`` at the run's own state, each row sorted by real part
+        (then imaginary part); a row of NaN where the time is not valid (a limit active, phi
+        infeasible) or the run did not reach it.  ``ln 2 / max Re`` is the time to double of
+        the fastest unstable mode.
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid case tree.
+    ValueError
+        An unknown model, or a time that is not finite or outside ``[0, t_end]``.
+    """
+    from .linear import closed_loop_eigenvalues as _closed_loop_eigenvalues
+
+    return _closed_loop_eigenvalues(_case_params(case), model, times)
 
 
 def dryden(t: Sequence[float] | np.ndarray, *, V: float, h: float, sigma_u: float | None = None,

@@ -93,6 +93,14 @@ def spectrum_index(params: CaseParams, runs: Sequence[RunResult]) -> np.ndarray:
     return np.unique(np.concatenate([planned, *(limit_onsets(r) for r in runs)]))
 
 
+def candidate_index(params: CaseParams) -> np.ndarray:
+    """Output samples of the eigenvalue criterion and of T3/T4 v4: the
+    :data:`clfstudy.adequacy.CANONICAL_TIMES` candidate times evenly spaced in [5 %, 95 %] of the
+    horizon (:func:`clfstudy.adequacy.canonical_times`), each at the nearest output sample.
+    :func:`clfstudy.linear.run_eigenvalues` takes them."""
+    return np.rint(metrics.canonical_times(params.t_end) / params.dt_out).astype(int)
+
+
 def run_spectrum(params: CaseParams, run: RunResult,
                  index: np.ndarray | None = None) -> metrics.RunSpectrum | None:
     """The run's canonical spectrum, fold figure and zero dynamics at the output samples

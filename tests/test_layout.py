@@ -12,7 +12,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
     ("_numba_cache", "aircraft"),
     ("wind",), ("model",), ("control",), ("dop853", "dp5", "columns"), ("engine",),  # physics
-    ("rhs", "canonical", "reference", "zerodyn"),
+    ("rhs", "canonical", "reference", "zerodyn", "linear"), ("margins",),
     ("adequacy",), ("runsummary",),                   # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
     ("pipeline",), ("store",), ("executors", "budget", "batches"), ("preload",), ("refine", "sensitivity"), ("runner",),  # running
