@@ -19,8 +19,9 @@ the study file, and is the function the command line calls):
 and :func:`diff`, two results directories compared case by case, :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4),
 :func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run,
-:func:`linearize` and :func:`closed_loop_eigenvalues`, the frozen-time
-linearisation of a closed loop at its own state and its eigenvalues, and
+:func:`linearize`, :func:`closed_loop_eigenvalues` and :func:`loop_margins`, the frozen-time
+linearisation of a closed loop at its own state, its eigenvalues and its loop-at-a-time
+stability margins, and
 :func:`compiled_rhs` / :func:`rhs_arguments`, the closed loop's compiled right-hand side and
 its arguments, for driving it with another integrator.
 
@@ -38,7 +39,8 @@ points, which load the module they call.
   columns in one compiled pass), :mod:`.engine` (the compiled integrator and the run loop),
   :mod:`.rhs` (the compiled right-hand side and its arguments, for other integrators), :mod:`.canonical` (the canonical error dynamics'
   Jacobian), :mod:`.zerodyn` (the zero dynamics of the speed on the tracking
-  manifold), :mod:`.linear` (the frozen-time linearisation of a closed loop), :mod:`.reference` (the same equations through SciPy, an independent check);
+  manifold), :mod:`.linear` (the frozen-time linearisation of a closed loop), :mod:`.margins`
+  (its loop-at-a-time stability margins), :mod:`.reference` (the same equations through SciPy, an independent check);
 * metrics — :mod:`.adequacy` (the metrics of a pair of trajectories, the run outcomes and the
   pair's verdict), :mod:`.runsummary` (the per-run figures of runs.parquet);
 * the study — :mod:`.inputs` (the flat input columns of runs and pairs), :mod:`.study` (a
@@ -80,11 +82,12 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .study import Case, Study
     from .rhs import RhsArguments
     from .linear import Linearization
+    from .margins import LoopMargins
     from .trajectory import RunResult
 
 __all__ = ["__version__", "simulate", "run_pair", "load_study", "run_study", "load", "diff",
            "canonical_spectrum",
-           "zero_dynamics", "linearize", "closed_loop_eigenvalues", "dryden",
+           "zero_dynamics", "linearize", "closed_loop_eigenvalues", "loop_margins", "dryden",
            "compiled_rhs", "rhs_arguments"]
 
 # bound here, first, so that importing the module clfstudy.diff later cannot replace the function
@@ -552,6 +555,43 @@ def closed_loop_eigenvalues(case: Mapping[str, Any] | CaseParams | Case | None, 
     from .linear import closed_loop_eigenvalues as _closed_loop_eigenvalues
 
     return _closed_loop_eigenvalues(_case_params(case), model, times)
+
+
+def loop_margins(case: Mapping[str, Any] | CaseParams | Case | None, model: str, t: float,
+                 loop: str) -> LoopMargins:
+    """Loop-at-a-time stability margins of one closed loop at time ``t``.
+
+    The loop ``loop`` is broken at the plant's input, the other loop closed, at the frozen-time
+    linearisation :func:`linearize` gives: ``L(s) = -K_l (sI - A_plant - B_o K_o)^-1 B_l``
+    (negative-feedback convention, ``l`` the broken control, ``o`` the other), its frequency
+    response computed on the state space (:mod:`clfstudy.margins`).
+
+    Parameters
+    ----------
+    case : mapping, CaseParams, clfstudy.study.Case or None
+        As :func:`linearize` takes it.
+    model : {"simplified", "full"}
+    t : float
+        Time [s] within ``[0, t_end]``.
+    loop : {"dm", "dP_rate"}
+        The control whose loop is broken.
+
+    Returns
+    -------
+    clfstudy.margins.LoopMargins
+        ``gain_margin_upper_db`` (inf where no phase crossover raises it), ``gain_margin_lower_db``
+        (-inf where none), ``phase_margin_deg`` (the smallest over the gain crossovers) and its
+        ``crossover_rad_s``, ``delay_margin_s`` (min over the gain crossovers of PM / omega),
+        ``disk_margin``; all NaN when the time is not valid.
+
+    Raises
+    ------
+    ValueError
+        An unknown model or loop, or a time outside ``[0, t_end]``.
+    """
+    from .margins import loop_margins as _loop_margins
+
+    return _loop_margins(_case_params(case), model, t, loop)
 
 
 def dryden(t: Sequence[float] | np.ndarray, *, V: float, h: float, sigma_u: float | None = None,

@@ -191,3 +191,111 @@ def test_bad_input():
         clfstudy.linearize(None, "fll", 1.0)
     with pytest.raises(clfstudy.study.StudyError):
         clfstudy.linearize({"aircraft": {"mas": 1.0}}, "full", 1.0)
+
+
+# ---- loop-at-a-time margins ------------------------------------------------------------------
+
+def test_margin_routine_known_answer():
+    # L(s) = (5 s + 4) / s^2: |L| = 1 at w^4 = 25 w^2 + 16, PM = atan(5 w / 4), no phase crossover
+    from clfstudy.margins import ss_margins
+
+    wc = math.sqrt((25 + math.sqrt(625 + 64)) / 2)
+    pm = math.degrees(math.atan(5 * wc / 4))
+    for A, B, C in ((np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([0.0, 1.0]), np.array([4.0, 5.0])),
+                    (np.zeros((2, 2)) + np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([4.0, 5.0]),
+                     np.array([0.0, 1.0]))):  # two realisations
+        m = ss_margins(A, B, C)
+        assert m.phase_margin_deg == pytest.approx(81.0, abs=0.05)
+        assert m.crossover_rad_s == pytest.approx(5.06, abs=0.005)
+        assert m.delay_margin_s == pytest.approx(0.279, abs=5e-4)
+        assert m.phase_margin_deg == pytest.approx(pm, abs=1e-8)
+        assert m.crossover_rad_s == pytest.approx(wc, rel=1e-9)
+        assert m.delay_margin_s == pytest.approx(math.radians(pm) / wc, rel=1e-9)
+        assert m.phase_crossovers_rad_s == ()
+        assert m.gain_margin_upper_db == math.inf and m.gain_margin_lower_db == -math.inf
+
+
+def test_margin_routine_gain_margin_and_two_crossovers():
+    from clfstudy.margins import ss_margins
+
+    # L(s) = 2 / (s + 1)^3: phase crossover at sqrt(3) rad/s where |L| = 2 / 8
+    A = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]])
+    m = ss_margins(A, np.array([0.0, 0.0, 2.0]), np.array([1.0, 0.0, 0.0]))
+    assert m.phase_crossovers_rad_s == pytest.approx((math.sqrt(3.0),), rel=1e-9)
+    assert m.gain_margin_upper_db == pytest.approx(20 * math.log10(4.0), rel=1e-9)
+    assert m.gain_margin_lower_db == -math.inf and m.gain_margin_db == m.gain_margin_upper_db
+    # a lag 0.5 / (s + 0.1) plus a resonance 0.6 s / (s^2 + 0.2 s + 25) that peaks at |L| = 3:
+    # three gain crossovers; the delay margin is the min over them of PM / w
+    A2 = np.array([[-0.1, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -25.0, -0.2]])
+    sys_b, sys_c = np.array([1.0, 0.0, 1.0]), np.array([0.5, 0.0, 0.6])
+    m2 = ss_margins(A2, sys_b, sys_c)
+    assert len(m2.gain_crossovers_rad_s) == 3
+    per = []
+    for w in m2.gain_crossovers_rad_s:
+        L = complex(sys_c @ np.linalg.solve(1j * w * np.eye(3) - A2, sys_b.astype(complex)))
+        assert abs(L) == pytest.approx(1.0, abs=1e-9)
+        pm_w = (math.degrees(np.angle(L)) + 360.0) % 360.0 - 180.0
+        per.append((pm_w, w))
+    assert m2.phase_margin_deg == pytest.approx(min(p for p, _ in per), abs=1e-8)
+    assert m2.delay_margin_s == pytest.approx(min(math.radians(p % 360) / w for p, w in per), rel=1e-9)
+
+
+@pytest.mark.parametrize("model, loop, pm, wc", [
+    ("simplified", "dm", 85.3, 4.45), ("simplified", "dP_rate", 81.2, 2.70), ("full", "dm", 86.1, 4.46)])
+def test_loop_margins_known_answers(model, loop, pm, wc):
+    m = clfstudy.loop_margins(None, model, 1.0, loop)
+    assert m.valid
+    assert m.phase_margin_deg == pytest.approx(pm, abs=1.0)
+    assert m.crossover_rad_s == pytest.approx(wc, abs=0.1)
+
+
+def _control_margins(A_o, B_l, C_l):
+    """python-control's figures on the same loop: stability_margins on a dense frequency response
+    and disk_margins (an independent implementation of the margins)."""
+    import control
+
+    sys = control.ss(A_o, B_l[:, None], C_l[None, :], 0.0)
+    w = np.logspace(-4, 2.5, 6501)
+    response = sys.frequency_response(w)
+    gm, pm, _, _, wgc, _ = control.stability_margins(control.frd(response.complex, w))
+    dm, _, _ = control.disk_margins(sys, w)
+    return pm, wgc, gm, dm
+
+
+@pytest.mark.parametrize("case, model, t", [
+    ({"aircraft": {"mass": 9400.0}}, "simplified", 6.0),
+    ({"aircraft": {"mass": 9250.0, "CY_dm": 0.5}}, "full", 11.0),
+    ({"aircraft": {"CY_dm": 1.0}}, "full", 1.7),
+    (None, "full", 1.0),
+])
+def test_loop_margins_against_independent_linearization_and_python_control(case, model, t):
+    from clfstudy.margins import loop_margins_at
+
+    params, ts, Y = reference_states(case, model, [t])
+    A_cl, A_pl, B, K = independent_linearization(params, model, ts[0], Y[0])
+    lin = linearize_at(params, model, ts, Y)[0]
+    for c, loop in enumerate(("dm", "dP_rate")):
+        o = 1 - c
+        A_o = A_pl + np.outer(B[:, o], K[o])
+        pm, wgc, gm, dm = _control_margins(A_o, B[:, c], -K[c])
+        ours = loop_margins_at(lin, loop)
+        assert ours.phase_margin_deg == pytest.approx(pm, abs=0.02)
+        assert ours.crossover_rad_s == pytest.approx(wgc, rel=1e-3)
+        assert ours.disk_margin == pytest.approx(dm, rel=2e-3)
+        # python-control's gm is the gain factor of the first phase crossover (inf for none)
+        if math.isinf(gm):
+            assert ours.phase_crossovers_rad_s == () or ours.gain_margin_upper_db == math.inf
+        else:
+            assert -20 * math.log10(1 / gm) in (pytest.approx(ours.gain_margin_upper_db, abs=0.05),
+                                                pytest.approx(ours.gain_margin_lower_db, abs=0.05))
+        # closing the broken loop gives back the closed loop
+        np.testing.assert_allclose(sorted_eig(A_o - np.outer(B[:, c], -K[c])), sorted_eig(A_cl), atol=1e-6)
+
+
+def test_loop_margins_not_valid_and_bad_loop():
+    case = {"engine": {"schedule": [[0.0, 45200.0], [2.0, 1000.0]]}}
+    run = clfstudy.simulate(case, "full")
+    m = clfstudy.loop_margins(case, "full", run.t_final + 1.0, "dm")
+    assert not m.valid and math.isnan(m.phase_margin_deg)
+    with pytest.raises(ValueError, match="dP_rate"):
+        clfstudy.loop_margins(None, "full", 1.0, "dP")
