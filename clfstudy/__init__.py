@@ -230,7 +230,8 @@ def _is_params(case: Any) -> bool:
 
 
 def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mapping[str, float] | None = None,
-             channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
+             channels: Sequence[str] | None = None, adequacy: bool = True,
+             margins: bool = True) -> CaseOutcome:
     """Both runs of one case, their rows and the pair's metrics and verdict, in memory.
 
     This is the computation a study does for each of its cases (the same function,
@@ -251,6 +252,9 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
     adequacy : bool
         False runs both models without the adequacy metrics (no pair row), as a study with
         ``adequacy: {enabled: false}``.
+    margins : bool
+        False leaves the runs' loop margins null, as ``adequacy: {margins: false}`` (the
+        closed-loop eigenvalues are computed either way).
 
     Returns
     -------
@@ -289,7 +293,9 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
         settings["channels"] = channels
     tols, chans, enabled = check_adequacy(Context("run_pair"), settings)
     one = case if isinstance(case, _Case) else make_case(check_case(case), 0)
-    return run_case(one, models=MODELS, tolerances=tols, channels=chans, adequacy=enabled)
+    if not isinstance(margins, bool):
+        raise ValueError(f"margins: expected True or False, got {margins!r}")
+    return run_case(one, models=MODELS, tolerances=tols, channels=chans, adequacy=enabled, margins=margins)
 
 
 def load_study(path: str | os.PathLike, *,

@@ -135,14 +135,16 @@ def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | 
     tree = {**case.tree, "simulation": sim}
     if out is None:
         return run_case(make_case(tree, 0), models=study.models, tolerances=study.tolerances,
-                        channels=study.channels, adequacy=study.adequacy)
+                        channels=study.channels, adequacy=study.adequacy,
+                        margins=getattr(study, "margins", True))
     from .runner import run_study
 
     one = study_from_mapping({
         "name": f"{study.name}-{case_id}", "description": f"case {case_id} of {study.name}, again",
         "base": _without_nulls(tree), "models": list(study.models),
         "adequacy": {"enabled": study.adequacy, "tolerances": dict(study.tolerances),
-                     "channels": list(study.channels)}}, source="rerun")
+                     "channels": list(study.channels), "margins": getattr(study, "margins", True)}},
+        source="rerun")
     return run_study(one, out, backend="serial")
 
 

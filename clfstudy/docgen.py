@@ -71,6 +71,23 @@ RUN_MEANINGS = {
     "zero_dynamics_growth": "exp(integral of lambda_zd) over the run's valid times (48 evenly spaced "
                             "samples): the factor by which the design multiplies a speed error",
     "zero_dynamics_coverage": "the share of the horizon the growth integral covers",
+    "unstable_mode_max": "largest real part of the frozen closed-loop matrix A_cl over the valid "
+                         "candidate times (24 in [5 %, 95 %] of the horizon; `clfstudy."
+                         "closed_loop_eigenvalues`); > 0: an unstable mode",
+    "time_to_double": "ln 2 / unstable_mode_max (null when it is <= 0): the time to double of the "
+                      "fastest unstable mode",
+    "eigen_criterion": "true when time_to_double is null or >= 55 s, MIL-F-8785C 3.2.1.2's Level 3 "
+                       "floor (null without a valid time)",
+    "phase_margin_dm": "smallest phase margin of the loop broken at dm (the nozzle loop closed) over "
+                       "6 of the candidate times (`clfstudy.loop_margins`; null with "
+                       "`adequacy.margins: false`)",
+    "phase_margin_dP_rate": "the same, the loop broken at the nozzle rate",
+    "gain_margin_dm": "the gain margin smaller in magnitude (upper > 0, lower < 0; inf where no "
+                      "phase crossover) over the same times, loop at dm",
+    "gain_margin_dP_rate": "the same, loop at dP_rate",
+    "delay_margin_dm": "smallest delay margin (min over the gain crossovers of PM / omega) over the "
+                       "same times, loop at dm",
+    "delay_margin_dP_rate": "the same, loop at dP_rate",
     "kernel_hash": "the kernel code that computed the run (`clfstudy.version.kernel_hash`)",
     "metric_hash": "the metric code that computed the row (`clfstudy.version.metric_hash`)",
 }
@@ -125,8 +142,10 @@ def study_keys_table() -> str:
         "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
         "simulation": ("nominal", "the simulation group for every case (under the axes)"),
         "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
-                                 "(default theta, pitch, alpha, q) and `enabled` (default true; "
-                                 "false: no metrics, no pairs); see the adequacy page"),
+                                 "(default theta, pitch, alpha, q), `enabled` (default true; "
+                                 "false: no metrics, no pairs) and `margins` (default true; false: "
+                                 "the runs' loop margins are null, the closed-loop eigenvalues are "
+                                 "computed either way); see the adequacy and linear-analysis pages"),
         "refine": ("none", "`target` (a name or a list: " + ", ".join(f"`{t}`" for t in _targets())
                            + "), `axes` (numeric grid axes), `tolerance` (axis -> bracket width > 0, "
                              "the axis's unit), `max_cases` (> 0); see Boundary refinement"),
@@ -241,8 +260,10 @@ def pairs_verdict_table() -> str:
     from .store.tables import column_type, unit_of
 
     lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
+    from .runsummary import LINEAR_FIGURE_UNITS
+
     names = [(f"{fig}_{MODELS[0]}`, `{fig}_{MODELS[1]}", f"{fig}_{MODELS[1]}",
-              f"the run's `{fig}` (runs.parquet)") for fig in RUN_FIGURES]
+              f"the run's `{fig}` (runs.parquet)") for fig in (*RUN_FIGURES, *LINEAR_FIGURE_UNITS)]
     names += [(name, name, meaning) for name, meaning in PAIR_MEANINGS.items()]
     for shown, name, meaning in names:
         kind = column_type(name)

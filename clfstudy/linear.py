@@ -140,6 +140,9 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B
             y[i] = Y[k, i]
             if not math.isfinite(y[i]):
                 ok = False
+        if not ok:  # not reached (NaN state): nothing to difference
+            valid[k] = False
+            continue
         closed_loop_rhs_wind(t[k], y, p, wind, f_p, work)  # the base point: its record
         dm0, rate0 = work[C_DM], work[C_DP_RATE]
         U[k, 0], U[k, 1] = dm0, rate0

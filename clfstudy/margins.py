@@ -14,7 +14,8 @@ python-control's ``margin``, which converts to a transfer function, finds a spur
 crossover at 0 rad/s on the nominal loop at dm).  The grid spans two decades beyond the
 loop's poles (:data:`GRID_DECADES`, :data:`GRID_PER_DECADE`), is widened where a crossover sits
 in its first or last interval or the trend of ``|L|`` at an edge predicts a crossover beyond
-it, and every crossing is refined by root finding (``scipy.optimize.brentq``):
+it (down to :data:`FROZEN_FREQUENCY_FLOOR` for a frozen-time loop), and every crossing is
+refined by root finding (``scipy.optimize.brentq``):
 
 * gain crossovers ``|L(j w)| = 1``: the phase margin ``PM_i = 180 deg + arg L`` (wrapped to
   (-180, 180]) at each; ``phase_margin_deg`` is the smallest, ``crossover_rad_s`` its frequency,
@@ -73,7 +74,14 @@ GRID_PER_DECADE = 24
 POLE_FLOOR = 1e-6
 """Poles slower than this [rad/s] do not set the grid's lower end (integrators, the altitude)."""
 GRID_LIMITS = (1e-7, 1e6)
-"""The widest grid [rad/s]."""
+"""The widest grid [rad/s] of :func:`ss_margins`."""
+FROZEN_FREQUENCY_FLOOR = 1e-3
+"""The lowest frequency of the loops of a frozen-time linearisation [rad/s] (a period of 105
+minutes, beyond any horizon here).  Below it the phase of these loops is set by the altitude's
+near-zero pole, whose sign changes along the run (about +-5e-4 1/s): a phase crossover there
+(found at 7e-6 rad/s, |L| = 1e6, on the nominal S loop at dP_rate at t = 23.7 s) says nothing
+about a run of a minute.  Crossovers between it and the manoeuvre's own frequency (0.2 rad/s)
+are slower than the reference moves; read them with that in mind."""
 EXTEND_DECADES = 2.0
 """Decades added at an edge where a crossover may lie beyond it."""
 MAX_EXTENSIONS = 4
@@ -191,7 +199,7 @@ def _edge_trend(logmag: np.ndarray, logw: np.ndarray, at_low: bool) -> bool:
     return np.sign(ahead) != np.sign(logmag[-1]) and abs(slope) > 1e-3
 
 
-def _crossings(loop: _Loop, lo: float, hi: float):
+def _crossings(loop: _Loop, lo: float, hi: float, w_min: float):
     # the grid, its response and the brackets of |L| = 1 and Im L = 0, widened until no bracket
     # sits in an edge interval and no edge trend predicts a gain crossover beyond the grid
     for _ in range(MAX_EXTENSIONS + 1):
@@ -201,21 +209,21 @@ def _crossings(loop: _Loop, lo: float, hi: float):
         gains = _sign_changes(logmag)
         phases = _sign_changes(Lw.imag)
         edges = np.concatenate([gains, phases])
-        widen_lo = lo > GRID_LIMITS[0] and ((edges == 0).any()
+        widen_lo = lo > w_min and ((edges == 0).any()
                                             or _edge_trend(logmag, np.log10(w), at_low=True))
         widen_hi = hi < GRID_LIMITS[1] and ((edges == len(w) - 2).any()
                                             or _edge_trend(logmag, np.log10(w), at_low=False))
         if not (widen_lo or widen_hi):
             break
         if widen_lo:
-            lo = max(GRID_LIMITS[0], lo * 10.0 ** -EXTEND_DECADES)
+            lo = max(w_min, lo * 10.0 ** -EXTEND_DECADES)
         if widen_hi:
             hi = min(GRID_LIMITS[1], hi * 10.0 ** EXTEND_DECADES)
     return w, Lw, gains, phases
 
 
 def ss_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float = 0.0, *,
-               loop: str = "L", t: float = math.nan) -> LoopMargins:
+               loop: str = "L", t: float = math.nan, w_min: float = GRID_LIMITS[0]) -> LoopMargins:
     """Stability margins of the SISO loop ``L(s) = C (sI - A)^-1 B + D`` (negative feedback).
 
     Parameters
@@ -228,6 +236,8 @@ def ss_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float = 0.0, *,
         A name for the result.
     t : float
         The time it belongs to [s], for the result.
+    w_min : float
+        The lowest frequency considered [rad/s] (default :data:`GRID_LIMITS`' lower end).
 
     Returns
     -------
@@ -245,7 +255,7 @@ def ss_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float = 0.0, *,
     sys = _Loop(A, B, C, D)
     A_closed = sys.A - np.outer(sys.B, sys.C) / (1.0 + sys.D) if sys.D != -1.0 else sys.A
     lo, hi = _grid_ends(sys.A, A_closed)
-    w, Lw, gains, phases = _crossings(sys, lo, hi)
+    w, Lw, gains, phases = _crossings(sys, max(lo, w_min), max(hi, 10.0 * w_min), w_min)
 
     def logmag(x):
         return math.log10(max(abs(sys.at(x)), 1e-300))
@@ -341,7 +351,7 @@ def loop_margins_at(lin: Linearization, loop: str) -> LoopMargins:
     A_o, B_l, C_l = loop_matrices(lin, loop)
     if not lin.valid:
         return _invalid(loop, lin.t)
-    return ss_margins(A_o, B_l, C_l, loop=loop, t=lin.t)
+    return ss_margins(A_o, B_l, C_l, loop=loop, t=lin.t, w_min=FROZEN_FREQUENCY_FLOOR)
 
 
 def loop_system(lin: Linearization, loop: str):

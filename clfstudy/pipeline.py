@@ -22,7 +22,8 @@ from .zerodyn import zero_dynamics_at
 from .engine import simulate, warm_up as warm_up_engine
 from .inputs import resolve_initial
 from .shortrepr import clip
-from .runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
+from .runsummary import (LINEAR_FIGURE_UNITS, RUN_SUMMARY_UNITS, linear_figures,  # noqa: F401 - run_summary
+                         run_summary)  # is part of this API
 from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
 from .version import kernel_hash, metric_hash
 from .wind import wind_table
@@ -156,7 +157,8 @@ OUTCOMES = metrics.OUTCOMES
 
 
 def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None = None,
-             channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
+             channels: Sequence[str] | None = None, adequacy: bool = True,
+             margins: bool = True) -> CaseOutcome:
     """Run one case on each model and compare the pair.
 
     Parameters
@@ -170,6 +172,10 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     adequacy : bool
         False skips the canonical spectra and the pair row (the study's
         ``adequacy: {enabled: false}``; also used to measure the cost of the metrics).
+    margins : bool
+        False leaves the loop margins of the linear analysis null (``adequacy: {margins:
+        false}``); its eigenvalues are computed either way
+        (:func:`clfstudy.runsummary.linear_figures`).
     """
     runs: dict[str, RunResult] = {}
     spectra: dict[str, metrics.RunSpectrum | None] = {}
@@ -198,6 +204,19 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
                 runs[model] = _failed_run(model, error)
                 spectra[model] = None
 
+    linear: dict[str, dict] = {}
+    for model, run in runs.items():
+        blank = dict.fromkeys(LINEAR_FIGURE_UNITS, math.nan) | {"eigen_criterion": None}
+        if isinstance(params, Exception) or len(run) == 0:
+            linear[model] = blank
+            continue
+        try:
+            linear[model] = linear_figures(params, run, candidate_index(params), margins=margins, wind=wind)
+        except Exception as error:  # noqa: BLE001 - as a failed simulation
+            runs[model] = _failed_run(model, error)
+            spectra[model] = None
+            linear[model] = blank
+
     rows = []
     figures = {}
     code = {"kernel_hash": kernel_hash(), "metric_hash": metric_hash()}  # the code that ran here
@@ -211,7 +230,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
                                              tolerances=tolerances, dm_max=dm_max, dP_max=dP_max,
                                              spectrum=spectra.get(model), zero_dynamics=zd)
         row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
-               **figures[model], **code}
+               **figures[model], **linear[model], **code}
         rows.append(row)
     pair = None
     if adequacy and all(m in runs for m in MODELS):
@@ -221,7 +240,8 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
             message_f=f.message, spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
             tolerances=tolerances, channels=channels, figures_s=figures[MODELS[0]],
             figures_f=figures[MODELS[1]])
-        pair = {"case_id": case.case_id, **inputs, **row}
+        pair = {"case_id": case.case_id, **inputs, **row,
+                **{f"{name}_{model}": linear[model][name] for name in LINEAR_FIGURE_UNITS for model in MODELS}}
     return CaseOutcome(case_id=case.case_id, runs=rows, pair=pair, trajectories=runs)
 
 

@@ -28,6 +28,8 @@ killed by the next one).
 """
 from __future__ import annotations
 
+import functools
+
 import logging
 import os
 import time
@@ -332,6 +334,10 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
     root = str(results.root.resolve())
     adequacy = bool(getattr(study, "adequacy", True))
     trajectories = stores_trajectories(study)
+    if not getattr(study, "margins", True):  # adequacy: {margins: false}, passed on as a keyword
+        if case_fn is None:
+            from .pipeline import run_case as case_fn
+        case_fn = functools.partial(case_fn, margins=False)
 
     def make(positions: range) -> BatchTask:
         return BatchTask(root=root, bid=store.batch_id(positions.start), session=state.session,
@@ -489,7 +495,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     case_fn : callable, optional
         ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
         default :func:`clfstudy.pipeline.run_case`.  A study with ``adequacy: {enabled:
-        false}`` also passes ``adequacy=False`` (and no pair is stored).  Must be importable by the
+        false}`` also passes ``adequacy=False`` (and no pair is stored), one with ``adequacy:
+        {margins: false}`` ``margins=False``.  Must be importable by the
         workers (a module-level function).
     batch_size : int, optional
         Cases per task; default :func:`default_batch_size`.

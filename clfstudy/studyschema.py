@@ -165,6 +165,10 @@ def study_schema() -> dict:
         "adequacy": {"type": "object",
                      "properties": {
                          "enabled": {"type": "boolean", "default": True},
+                         "margins": {"type": "boolean", "default": True,
+                                     "description": "the runs' loop-at-a-time stability margins "
+                                                    "(false: null columns; the eigenvalues are "
+                                                    "computed either way)"},
                          "tolerances": {"type": "object", "additionalProperties": False,
                                         "properties": {k: {"type": "number", "exclusiveMinimum": 0,
                                                            "default": v}

@@ -34,7 +34,8 @@ KERNEL_MODULES = ("leaves.py", "aircraft.py", "model.py", "control.py", "engine.
                   "dop853.py", "dp5.py", "columns.py")
 """Modules (relative to the package) whose source defines what a run computes."""
 METRIC_MODULES = ("pipeline.py", "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
-                  "adequacy/topology.py", "adequacy/outcome.py", "zerodyn.py", "runsummary.py")
+                  "adequacy/topology.py", "adequacy/outcome.py", "zerodyn.py", "runsummary.py",
+                  "linear.py", "margins.py")
 """Modules whose source defines the figures computed from the runs (runs and pairs rows)."""
 CODE_GROUPS = {"kernel": KERNEL_MODULES, "metric": METRIC_MODULES}
 """Group name -> its modules; the manifest records one entry per group."""

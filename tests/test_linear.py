@@ -255,7 +255,7 @@ def _control_margins(A_o, B_l, C_l):
     import control
 
     sys = control.ss(A_o, B_l[:, None], C_l[None, :], 0.0)
-    w = np.logspace(-4, 2.5, 6501)
+    w = np.logspace(-3, 2.5, 5501)  # from the frozen-time loops' floor (FROZEN_FREQUENCY_FLOOR)
     response = sys.frequency_response(w)
     gm, pm, _, _, wgc, _ = control.stability_margins(control.frd(response.complex, w))
     dm, _, _ = control.disk_margins(sys, w)
@@ -299,3 +299,130 @@ def test_loop_margins_not_valid_and_bad_loop():
     assert not m.valid and math.isnan(m.phase_margin_deg)
     with pytest.raises(ValueError, match="dP_rate"):
         clfstudy.loop_margins(None, "full", 1.0, "dP")
+
+
+# ---- the per-run figures ---------------------------------------------------------------------
+
+LINEAR_COLUMNS = ("unstable_mode_max", "time_to_double", "eigen_criterion", "phase_margin_dm",
+                  "phase_margin_dP_rate", "gain_margin_dm", "gain_margin_dP_rate", "delay_margin_dm",
+                  "delay_margin_dP_rate")
+
+
+@pytest.fixture(scope="module")
+def nominal_pair():
+    return clfstudy.run_pair(None)
+
+
+def test_run_figures_are_the_worst_over_the_valid_candidate_times(nominal_pair):
+    from clfstudy.adequacy import canonical_times
+    from clfstudy.runsummary import MARGIN_TIMES
+
+    params = resolve({})
+    times = np.rint(canonical_times(params.t_end) / params.dt_out) * params.dt_out
+    assert len(times) == 24 and times[0] == pytest.approx(0.05 * 31.4, abs=0.03)
+    for row in nominal_pair.runs:
+        model = row["model"]
+        run = nominal_pair.trajectories[model]
+        k = np.rint(times / params.dt_out).astype(int)
+        valid = ~(run["dm_limited"][k] | run["dP_limited"][k] | run["infeasible"][k])
+        eig = clfstudy.closed_loop_eigenvalues(None, model, times)
+        np.testing.assert_array_equal(np.isfinite(eig).all(axis=1), valid)
+        top = float(np.nanmax(eig.real))
+        assert row["unstable_mode_max"] == pytest.approx(top, abs=1e-4)
+        assert row["time_to_double"] == pytest.approx(math.log(2) / top, rel=1e-3)
+        assert 3.0 < row["time_to_double"] < 6.0  # a speed mode that doubles in seconds
+        assert row["eigen_criterion"] is False  # against the Level 3 floor of 55 s
+        at = np.rint(np.linspace(0, 23, MARGIN_TIMES)).astype(int)
+        for loop in ("dm", "dP_rate"):
+            found = [clfstudy.loop_margins(None, model, float(times[i]), loop) for i in at if valid[i]]
+            assert found
+            assert row[f"phase_margin_{loop}"] == pytest.approx(min(m.phase_margin_deg for m in found), abs=0.01)
+            assert row[f"delay_margin_{loop}"] == pytest.approx(min(m.delay_margin_s for m in found), rel=1e-3)
+            gm = min((m.gain_margin_db for m in found), key=abs)
+            assert row[f"gain_margin_{loop}"] == pytest.approx(gm, abs=0.01) or gm == row[f"gain_margin_{loop}"]
+            assert row[f"phase_margin_{loop}"] > 75.0  # margins look excellent all the same
+        for name in LINEAR_COLUMNS:  # mirrored in the pair
+            assert nominal_pair.pair[f"{name}_{model}"] == row[name]
+
+
+def test_eigen_criterion_is_the_level3_floor(monkeypatch):
+    import clfstudy.runsummary as rs
+
+    params = resolve({})
+    run = clfstudy.simulate(params, "simplified")
+    from clfstudy.pipeline import candidate_index
+
+    index = candidate_index(params)
+    fig = rs.linear_figures(params, run, index, margins=False)
+    assert fig["eigen_criterion"] is False and rs.LEVEL3_TIME_TO_DOUBLE == 55.0
+    monkeypatch.setattr(rs, "LEVEL3_TIME_TO_DOUBLE", fig["time_to_double"] * 0.999)
+    assert rs.linear_figures(params, run, index, margins=False)["eigen_criterion"] is True
+    monkeypatch.setattr(rs, "LEVEL3_TIME_TO_DOUBLE", fig["time_to_double"] * 1.001)
+    assert rs.linear_figures(params, run, index, margins=False)["eigen_criterion"] is False
+    # margins off: null margins, the same eigenvalue figures
+    on = rs.linear_figures(params, run, index)
+    for name in LINEAR_COLUMNS[3:]:
+        assert math.isnan(fig[name]) and not math.isnan(on[name])
+    assert on["unstable_mode_max"] == fig["unstable_mode_max"]
+    # no valid time (the run did not reach any): unknown, not passed
+    none = rs.linear_figures(params, run, np.array([len(run) + 5]))
+    assert none["eigen_criterion"] is None and math.isnan(none["unstable_mode_max"])
+
+
+def test_linear_columns_have_units_and_types():
+    from clfstudy.store.tables import column_type, unit_of
+
+    expected = {"unstable_mode_max": "1/s", "time_to_double": "s", "eigen_criterion": "bool",
+                "phase_margin_dm": "deg", "phase_margin_dP_rate": "deg", "gain_margin_dm": "dB",
+                "gain_margin_dP_rate": "dB", "delay_margin_dm": "s", "delay_margin_dP_rate": "s"}
+    for name, unit in expected.items():
+        for column in (name, f"{name}_simplified", f"{name}_full"):
+            assert unit_of(column) == unit, column
+    assert str(column_type("eigen_criterion")) == "bool"
+    assert str(column_type("eigen_criterion_full")) == "bool"
+
+
+# ---- adequacy.margins: false -----------------------------------------------------------------
+
+def _study(adequacy=None):
+    from clfstudy.study import study_from_mapping
+
+    data = {"name": "lin", "base": {"simulation": {"t_end": 4.0, "dt_out": 0.05}},
+            "grid": {"aircraft.CY_dm": [0.3, 0.6]}}
+    if adequacy is not None:
+        data["adequacy"] = adequacy
+    return study_from_mapping(data)
+
+
+def test_margins_switch_is_validated_and_hashed():
+    on, off = _study(), _study({"margins": False})
+    assert on.margins is True and off.margins is False
+    assert _study({"margins": True}).study_hash == on.study_hash != off.study_hash
+    with pytest.raises(clfstudy.study.StudyError, match=r"adequacy\.margins.*expected true or false"):
+        _study({"margins": "no"})
+    with pytest.raises(clfstudy.study.StudyError, match="margins"):
+        _study({"margin": False})  # the nearest valid name
+    from clfstudy.studyschema import study_schema
+
+    assert study_schema()["properties"]["adequacy"]["properties"]["margins"]["type"] == "boolean"
+
+
+def test_margins_off_in_a_study_stores_null_margins(tmp_path):
+    out = tmp_path / "off"
+    summary = clfstudy.run_study(_study({"margins": False}), out, backend="serial")
+    assert summary.exit_code == 0
+    res = clfstudy.load(out)
+    runs, pairs = res.runs, res.pairs
+    assert runs["phase_margin_dm"].isna().all() and runs["delay_margin_dP_rate"].isna().all()
+    assert runs["unstable_mode_max"].notna().all() and (runs["unstable_mode_max"] > 0).all()
+    assert runs.attrs["units"]["phase_margin_dm"] == "deg"
+    assert runs.attrs["units"]["unstable_mode_max"] == "1/s"
+    assert pairs.attrs["units"]["gain_margin_dm_full"] == "dB"
+    assert pairs["phase_margin_dm_full"].isna().all()
+    np.testing.assert_allclose(pairs["unstable_mode_max_full"].to_numpy(),
+                               runs[runs["model"] == "full"]["unstable_mode_max"].to_numpy())
+    assert str(runs["eigen_criterion"].dtype) in ("bool", "boolean", "object")
+    # the in-memory path agrees with the stored one
+    one = clfstudy.run_pair(_study().cases[0], margins=False)
+    assert math.isnan(one.runs[0]["phase_margin_dm"])
+    assert one.runs[0]["unstable_mode_max"] == pytest.approx(float(runs["unstable_mode_max"].iloc[0]))

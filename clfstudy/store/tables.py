@@ -87,9 +87,9 @@ def _figure_units() -> dict[str, str]:
     global _FIGURE_UNITS
     if _FIGURE_UNITS is None:
         from ..adequacy import PAIR_UNITS
-        from ..runsummary import RUN_SUMMARY_UNITS
+        from ..runsummary import LINEAR_PAIR_UNITS, RUN_SUMMARY_UNITS
 
-        _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS}
+        _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS, **LINEAR_PAIR_UNITS}
     return _FIGURE_UNITS
 
 
@@ -293,6 +293,7 @@ _PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
         (r"^(transfer|verdict)$", pa.string()),
         (r"_pass$", pa.bool_()),
         (r"^(bounded|equivalent|adequate)$", pa.bool_()),
+        (r"^eigen_criterion(_simplified|_full)?$", pa.bool_()),  # null without a valid time
     ))
 
 

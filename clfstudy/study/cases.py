@@ -113,6 +113,9 @@ class Study:
     adequacy : bool
         ``adequacy.enabled``: False runs the models without the adequacy metrics (no
         ``pairs.parquet``).
+    margins : bool
+        ``adequacy.margins``: False leaves the runs' loop margins null (the closed-loop
+        eigenvalues of the linear analysis are computed either way).
     warnings : tuple of str
         Inputs that do nothing (a thrust step or a gust at or after ``t_end``, turbulence seeds
         without turbulence, a thrust step below 1 % of the initial thrust), one line each in
@@ -133,6 +136,7 @@ class Study:
     channels: tuple[str, ...]
     study_hash: str
     adequacy: bool = True
+    margins: bool = True
     refine: Any = None
     sensitivity: Any = None
     warnings: tuple[str, ...] = ()

@@ -16,7 +16,8 @@ from .limits import BYTES_PER_SAMPLE
 from .messages import Context, StudyError, describe, fmt_path
 from .output_block import OutputSpec, check_output
 from .refine_block import check_refine
-from .sections import TOP_LEVEL_KEYS, check_adequacy, check_models, check_name, top_level_message
+from .sections import (TOP_LEVEL_KEYS, check_adequacy, check_margins, check_models, check_name,
+                       top_level_message)
 from .sensitivity_block import check_sensitivity
 from .failure import FAILURE_LEAVES, has_failure, resolve_failure
 from .notices import Notices
@@ -166,6 +167,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
     ctx.raise_problems()
     (name, description, models, tolerances, channels, adequacy, output, base_tree, origins, axes,
      shown, refine_spec, sensitivity_spec, failure) = parts
+    margins = check_margins(ctx, data.get("adequacy"))
     n_cases = math.prod(len(axis.values) for axis in axes)
     if n_cases > limits.MAX_CASES:
         ctx.fail((), f"the study expands to {n_cases} cases, more than {limits.MAX_CASES}; "
@@ -183,6 +185,8 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
     case_list = CaseList(base_tree, axes, case_ids, refine=refine_spec is not None, failure=failure)
     identity = {"case_ids": list(case_ids), "models": list(models),
                 "tolerances": tolerances, "channels": list(channels), "adequacy": adequacy}
+    if not margins:  # (absent otherwise: the hashes of other studies are unchanged)
+        identity["margins"] = False
     if refine_spec is not None:  # (absent otherwise: the hashes of other studies are unchanged)
         identity["refine"] = refine_spec.as_dict()
     if sensitivity_spec is not None:
@@ -192,7 +196,7 @@ def build(data: Any, ctx: Context, *, source_text: str, path: str | None) -> Stu
         source_text = dump_yaml(plain(data))
     return Study(name=name, description=description, source_text=source_text, path=path,
                  cases=case_list, axes=shown, models=models, tolerances=tolerances,
-                 channels=channels, study_hash=study_hash, adequacy=adequacy,
+                 channels=channels, study_hash=study_hash, adequacy=adequacy, margins=margins,
                  refine=refine_spec,
                  sensitivity=sensitivity_spec, warnings=notes.warnings(data), output=output)
 

@@ -24,7 +24,7 @@ __all__ = ["Section", "SECTIONS", "TOP_LEVEL_KEYS", "ADEQUACY_KEYS", "CHANNELS",
 
 CHANNELS = ALL_CHANNELS
 """The channels that may enter the verdict (:data:`clfstudy.adequacy.ALL_CHANNELS`)."""
-ADEQUACY_KEYS = ("enabled", "tolerances", "channels")
+ADEQUACY_KEYS = ("enabled", "tolerances", "channels", "margins")
 
 
 @dataclass(frozen=True)
@@ -152,6 +152,19 @@ def check_adequacy(ctx: Context, value: Any) -> tuple[dict, tuple[str, ...], boo
         if item in items[:i]:
             ctx.fail(cpath + (i,), f"channel {item!r} is listed twice; list each channel once")
     return tolerances, tuple(items), enabled
+
+
+def check_margins(ctx: Context, value: Any) -> bool:
+    """``adequacy.margins``: whether the runs' loop margins are computed (default true; the
+    closed-loop eigenvalues are computed either way).  ``value`` is the ``adequacy`` section."""
+    if not isinstance(value, Mapping):
+        return True  # no section, or one that check_adequacy reports
+    margins = value.get("margins", True)
+    if not isinstance(margins, (bool, np.bool_)):
+        ctx.fail(("adequacy", "margins"), f"expected true or false, got {describe(margins)}; write "
+                                          f"adequacy: {{margins: false}} to leave the loop margins of "
+                                          f"the linear analysis out (null columns)")
+    return bool(margins)
 
 
 def top_level_message(data: Any) -> str:
