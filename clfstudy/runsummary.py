@@ -7,9 +7,9 @@ import math
 import numpy as np
 
 from .adequacy import RUN_FIGURE_UNITS
-from .aircraft import CaseParams
-from .linear import LinearizedRun, linearize_at
-from .margins import LOOPS, loop_margins_at
+from .sim.aircraft import CaseParams
+from .sim.linear import LinearizedRun, linearize_at
+from .sim.margins import LOOPS, loop_margins_at
 from .trajectory import MODELS, STATE_NAMES, RunResult
 
 LINEAR_FIGURE_UNITS: dict[str, str] = {
@@ -37,7 +37,7 @@ RUN_SUMMARY_UNITS: dict[str, str] = {
     **{name: unit for name, unit in RUN_FIGURE_UNITS.items() if unit},
     **LINEAR_FIGURE_UNITS,
 }
-"""Unit of every numeric column :func:`clfstudy.pipeline.run_case` writes to runs.parquet."""
+"""Unit of every numeric column :func:`clfstudy.run.pipeline.run_case` writes to runs.parquet."""
 
 
 def margin_positions(n: int) -> np.ndarray:
@@ -59,7 +59,7 @@ def linear_figures(params: CaseParams, run: RunResult, index: np.ndarray, *, mar
         The run (its state columns are read at ``index``).
     index : ndarray of int
         Output samples of the eigenvalues (the candidate times,
-        :func:`clfstudy.pipeline.candidate_index`); the margins at :func:`margin_positions` of them.
+        :func:`clfstudy.run.pipeline.candidate_index`); the margins at :func:`margin_positions` of them.
     margins : bool
         False leaves the margin figures null (``adequacy.margins: false``).
     wind : ndarray, optional

@@ -1,7 +1,7 @@
 """The frozen-time linearisation and the closed-loop eigenvalues against known answers and an
 independent implementation.
 
-The independent path is :mod:`clfstudy.reference` (SciPy's solve_ivp for the trajectory, brentq for
+The independent path is :mod:`clfstudy.sim.reference` (SciPy's solve_ivp for the trajectory, brentq for
 phi, the paper's quotient form of law (10)) with the plant written out here from the spec's
 equations, differenced with numpy: nothing of the engine's kernels.
 """
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import clfstudy
-from clfstudy.aircraft import resolve
-from clfstudy.linear import eigenvalues_at, linearize_at, run_eigenvalues
-from clfstudy.reference import reference_control, simulate_reference
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.linear import eigenvalues_at, linearize_at, run_eigenvalues
+from clfstudy.sim.reference import reference_control, simulate_reference
 from clfstudy.trajectory import STATE_NAMES
 
 G = 9.81
@@ -197,7 +197,7 @@ def test_bad_input():
 
 def test_margin_routine_known_answer():
     # L(s) = (5 s + 4) / s^2: |L| = 1 at w^4 = 25 w^2 + 16, PM = atan(5 w / 4), no phase crossover
-    from clfstudy.margins import ss_margins
+    from clfstudy.sim.margins import ss_margins
 
     wc = math.sqrt((25 + math.sqrt(625 + 64)) / 2)
     pm = math.degrees(math.atan(5 * wc / 4))
@@ -216,7 +216,7 @@ def test_margin_routine_known_answer():
 
 
 def test_margin_routine_gain_margin_and_two_crossovers():
-    from clfstudy.margins import ss_margins
+    from clfstudy.sim.margins import ss_margins
 
     # L(s) = 2 / (s + 1)^3: phase crossover at sqrt(3) rad/s where |L| = 2 / 8
     A = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]])
@@ -269,7 +269,7 @@ def _control_margins(A_o, B_l, C_l):
     (None, "full", 1.0),
 ])
 def test_loop_margins_against_independent_linearization_and_python_control(case, model, t):
-    from clfstudy.margins import loop_margins_at
+    from clfstudy.sim.margins import loop_margins_at
 
     params, ts, Y = reference_states(case, model, [t])
     A_cl, A_pl, B, K = independent_linearization(params, model, ts[0], Y[0])
@@ -350,7 +350,7 @@ def test_eigen_criterion_is_the_level3_floor(monkeypatch):
 
     params = resolve({})
     run = clfstudy.simulate(params, "simplified")
-    from clfstudy.pipeline import candidate_index
+    from clfstudy.run.pipeline import candidate_index
 
     index = candidate_index(params)
     fig = rs.linear_figures(params, run, index, margins=False)

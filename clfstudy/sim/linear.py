@@ -55,7 +55,7 @@ from .model import (
     set_thrust,
     thrust_at,
 )
-from .trajectory import STATE_NAMES, RunResult
+from ..trajectory import STATE_NAMES, RunResult
 from .wind import wind_at
 
 __all__ = [
@@ -406,7 +406,7 @@ def run_eigenvalues(params: CaseParams, run: RunResult, index: np.ndarray, *,
         The run (its ``t`` and state columns are read).
     index : ndarray of int
         Output samples ``k`` (time ``k dt_out``), e.g. the 24 candidate times of T3
-        (:func:`clfstudy.pipeline.candidate_index`).
+        (:func:`clfstudy.run.pipeline.candidate_index`).
     wind : ndarray, optional
         The case's wind table (default: built from ``params``).
 

@@ -1,7 +1,7 @@
 """Loop-at-a-time stability margins of a frozen-time closed loop, on the state space.
 
 One control, ``dm`` or ``dP_rate``, is broken at the plant's input with the other loop closed.
-With the linearisation of :mod:`clfstudy.linear` (``x' = A_plant x + B u``, ``u = K x``), the
+With the linearisation of :mod:`clfstudy.sim.linear` (``x' = A_plant x + B u``, ``u = K x``), the
 loop seen at control ``l`` (the other control ``o``) is, in the negative-feedback convention,
 
     L(s) = -K_l (s I - A_o)^-1 B_l,    A_o = A_plant + B_o K_o,
@@ -34,7 +34,7 @@ the per-run figures evaluate 12 loops a run.
 
 None of these figures checks that the closed loop is stable (the Nyquist criterion's count of
 encirclements): along this manoeuvre it is not (the speed mode), and the margins look good all
-the same.  That is what the eigenvalue criterion (:mod:`clfstudy.linear`) is for.
+the same.  That is what the eigenvalue criterion (:mod:`clfstudy.sim.linear`) is for.
 
 python-control is imported only in this module (:func:`loop_system`).
 """
@@ -49,7 +49,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .aircraft import CaseParams
 from .linear import CONTROL_NAMES, Linearization, LinearizedRun, linearize, linearize_at
-from .trajectory import STATE_NAMES, RunResult
+from ..trajectory import STATE_NAMES, RunResult
 
 __all__ = [
     "GRID_DECADES",
@@ -247,7 +247,7 @@ def ss_margins(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float = 0.0, *,
     Examples
     --------
     >>> import numpy as np
-    >>> from clfstudy.margins import ss_margins
+    >>> from clfstudy.sim.margins import ss_margins
     >>> m = ss_margins(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([0.0, 1.0]), np.array([4.0, 5.0]))
     >>> round(m.phase_margin_deg, 1), round(m.crossover_rad_s, 2), round(m.delay_margin_s, 3)
     (81.0, 5.06, 0.279)
