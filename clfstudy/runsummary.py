@@ -9,7 +9,7 @@ import numpy as np
 from .adequacy import RUN_FIGURE_UNITS
 from .sim.aircraft import CaseParams
 from .sim.linear import LinearizedRun, linearize_at
-from .sim.margins import LOOPS, loop_margins_at
+from .sim.margins import LOOPS, batch_margins
 from .trajectory import MODELS, STATE_NAMES, RunResult
 
 LINEAR_FIGURE_UNITS: dict[str, str] = {
@@ -76,7 +76,10 @@ def linear_figures(params: CaseParams, run: RunResult, index: np.ndarray, *, mar
         [dB] and the smallest delay margin [s] (inf where a loop has no crossover).
     """
     index = np.asarray(index, dtype=int).reshape(-1)
-    lin = _linearized(params, run, index, wind)
+    at = margin_positions(len(index))
+    pieces = np.zeros(len(index), dtype=bool)
+    pieces[at] = margins
+    lin = _linearized(params, run, index, wind, pieces)
     eig = lin.eigenvalues()
     top = eig.real.max(axis=1) if len(index) else np.empty(0)
     top = top[lin.valid]
@@ -89,8 +92,9 @@ def linear_figures(params: CaseParams, run: RunResult, index: np.ndarray, *, mar
         out["eigen_criterion"] = bool(not worst > 0.0 or out["time_to_double"] >= LEVEL3_TIME_TO_DOUBLE)
     if not margins:
         return out
+    computed = batch_margins(lin, at, eig)
     for loop in LOOPS:
-        found = [loop_margins_at(lin[i], loop) for i in margin_positions(len(index)) if lin.valid[i]]
+        found = [m for m in computed[loop] if m.valid]
         if not found:
             continue
         out[f"phase_margin_{loop}"] = min(m.phase_margin_deg for m in found)
@@ -99,14 +103,15 @@ def linear_figures(params: CaseParams, run: RunResult, index: np.ndarray, *, mar
     return out
 
 
-def _linearized(params: CaseParams, run: RunResult, index: np.ndarray, wind) -> LinearizedRun:
+def _linearized(params: CaseParams, run: RunResult, index: np.ndarray, wind,
+                pieces: np.ndarray | None = None) -> LinearizedRun:
     # the run's states at index (NaN rows past its end: not valid)
     n = len(run)
     states = np.full((len(index), len(STATE_NAMES)), np.nan)
     reached = index < n
     if reached.any():
         states[reached] = np.column_stack([run[name][index[reached]] for name in STATE_NAMES])
-    return linearize_at(params, run.model, index * params.dt_out, states, wind=wind)
+    return linearize_at(params, run.model, index * params.dt_out, states, wind=wind, pieces=pieces)
 
 
 def run_summary(run: RunResult) -> dict:

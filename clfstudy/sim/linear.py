@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..trajectory import STATE_NAMES, RunResult
 from ._numba_cache import (
     KERNEL_OPTIONS,  # keys the kernel cache by code version; before any @njit
 )
@@ -55,7 +56,6 @@ from .model import (
     set_thrust,
     thrust_at,
 )
-from ..trajectory import STATE_NAMES, RunResult
 from .wind import wind_at
 
 __all__ = [
@@ -96,7 +96,7 @@ def _plant(t, y, p, wind, dm, rate, dy):
 
 
 @njit(**KERNEL_OPTIONS)
-def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B, K, U, valid):
+def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, pieces, A_cl, A_plant, B, K, U, valid):
     """The closed loop's and the open loop's Jacobians at each ``(t[k], Y[k])``.
 
     Parameters
@@ -115,6 +115,9 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B
         Central-difference step of each state at each time.
     u_steps : ndarray (2,)
         Central-difference steps of dm [rad] and dP_rate [rad/s].
+    pieces : ndarray of bool (n,)
+        Where the open-loop pieces ``A_plant`` and ``B`` are wanted (elsewhere left as they are:
+        the eigenvalues need ``A_cl`` only).
     A_cl, A_plant : ndarray (n, 6, 6)
         Output: ``d f_cl / d x`` and ``d f / d x`` (controls held).
     B : ndarray (n, 6, 2)
@@ -157,6 +160,9 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B
                 A_cl[k, i, j] = (f_p[i] - f_m[i]) / (2.0 * h)
             K[k, 0, j] = (w_p[C_DM_CMD] - w_m[C_DM_CMD]) / (2.0 * h)
             K[k, 1, j] = (w_p[C_DP_RATE_CMD] - w_m[C_DP_RATE_CMD]) / (2.0 * h)
+            if not pieces[k]:
+                y[j] = Y[k, j]
+                continue
             y[j] = Y[k, j] + h
             _plant(t[k], y, p, wind, dm0, rate0, f_p)
             y[j] = Y[k, j] - h
@@ -164,7 +170,7 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B
             y[j] = Y[k, j]
             for i in range(N_STATE):
                 A_plant[k, i, j] = (f_p[i] - f_m[i]) / (2.0 * h)
-        for c in range(2):
+        for c in range(2 if pieces[k] else 0):
             du = u_steps[c]
             if c == 0:
                 _plant(t[k], y, p, wind, dm0 + du, rate0, f_p)
@@ -176,10 +182,10 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B
                 B[k, i, c] = (f_p[i] - f_m[i]) / (2.0 * du)
         for i in range(N_STATE):
             for j in range(N_STATE):
-                if not (math.isfinite(A_cl[k, i, j]) and math.isfinite(A_plant[k, i, j])):
+                if not math.isfinite(A_cl[k, i, j]) or (pieces[k] and not math.isfinite(A_plant[k, i, j])):
                     ok = False
             for c in range(2):
-                if not (math.isfinite(B[k, i, c]) and math.isfinite(K[k, c, i])):
+                if not math.isfinite(K[k, c, i]) or (pieces[k] and not math.isfinite(B[k, i, c])):
                     ok = False
         valid[k] = ok
 
@@ -324,7 +330,7 @@ def _steps(states: np.ndarray) -> np.ndarray:
 
 
 def linearize_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarray, *,
-                 wind: np.ndarray | None = None) -> LinearizedRun:
+                 wind: np.ndarray | None = None, pieces: np.ndarray | None = None) -> LinearizedRun:
     """Linearise one closed loop at given times and states (a run's own samples; no simulation).
 
     Parameters
@@ -339,6 +345,9 @@ def linearize_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarr
         with a NaN is not valid.
     wind : ndarray, optional
         The case's wind table (default :func:`clfstudy.wind.wind_table` of ``params``).
+    pieces : ndarray of bool (n,), optional
+        Where the open-loop pieces ``A_plant`` and ``B`` are computed (default everywhere; NaN
+        elsewhere: the eigenvalues need only ``A``, the margins the pieces).
 
     Returns
     -------
@@ -361,8 +370,9 @@ def linearize_at(params: CaseParams, model: str, t: np.ndarray, states: np.ndarr
     if n:
         seg_t, seg_P = schedule_arrays(params)
         table = wind_table(params) if wind is None else np.ascontiguousarray(wind, dtype=float)
+        want = np.ones(n, dtype=bool) if pieces is None else np.ascontiguousarray(pieces, dtype=bool)
         linear_kernel(param_vector(params, model), seg_t, seg_P, table, t, states, _steps(states),
-                      CONTROL_STEP, A_cl, A_plant, B, K, U, valid)
+                      CONTROL_STEP, want, A_cl, A_plant, B, K, U, valid)
     return LinearizedRun(model=model, t=t, states=states, A=A_cl, A_plant=A_plant, B=B, K=K,
                          controls=U, valid=valid)
 
@@ -390,7 +400,8 @@ def eigenvalues_at(params: CaseParams, model: str, t: np.ndarray, states: np.nda
         not finite).
     valid : ndarray of bool (n,)
     """
-    lin = linearize_at(params, model, t, states, wind=wind)
+    n = len(np.asarray(t).reshape(-1))
+    lin = linearize_at(params, model, t, states, wind=wind, pieces=np.zeros(n, dtype=bool))  # A only
     return lin.eigenvalues(), lin.valid
 
 
