@@ -426,3 +426,42 @@ def test_margins_off_in_a_study_stores_null_margins(tmp_path):
     one = clfstudy.run_pair(_study().cases[0], margins=False)
     assert math.isnan(one.runs[0]["phase_margin_dm"])
     assert one.runs[0]["unstable_mode_max"] == pytest.approx(float(runs["unstable_mode_max"].iloc[0]))
+
+
+# ---- the report's linear_analysis page -----------------------------------------------------------
+
+def test_report_page_and_case_table(tmp_path):
+    from clfstudy.report.build import build_report
+    from clfstudy.report.context import make_context
+    from clfstudy.report.linear import LEVEL3_RATE, fig_linear_analysis, linear_sentence
+    from clfstudy.report.registry import CAPTIONS, FIGURES
+
+    assert "linear_analysis" in FIGURES and "linear_analysis" in CAPTIONS
+    out = tmp_path / "res"
+    clfstudy.run_study(_study(), out, backend="serial")
+    ctx = make_context(clfstudy.load(out))
+    fig = fig_linear_analysis(ctx)
+    assert fig is not None
+    axes = fig.get_axes()
+    # the Level 3 line on both spectra panels, at ln 2 / 55 s
+    for ax in axes[:2]:
+        assert any(np.allclose(line.get_ydata(), LEVEL3_RATE) for line in ax.get_lines())
+    title = fig._suptitle.get_text()
+    # the sentence is computed from the numbers drawn: the nominal case's fastest doubling
+    nominal = ctx.roles["nominal"]
+    runs = ctx.runs[ctx.runs["case_id"] == nominal]
+    from clfstudy.report import linear as page
+
+    along = page._along(ctx, nominal)
+    sentence = linear_sentence(along, ctx.runs)
+    assert sentence.replace("\n", " ") in title.replace("\n", " ")
+    fastest = max(float(np.nanmax(page._top(d["eig"]))) for d in along.values())
+    assert f"doubles in {math.log(2) / fastest:.1f} s" in sentence
+    assert f"{len(ctx.runs)} of {len(ctx.runs)} runs fail the eigenvalue criterion" in sentence
+    assert "classical margins do not see the unstable mode" in sentence
+    # the 4 s horizon's own per-run figures agree with the page's fastest doubling over the runs shown
+    assert float(runs["time_to_double"].min()) == pytest.approx(math.log(2) / fastest, rel=0.05)
+    files = build_report(out, formats=("html",))
+    html_text = next(p for p in files if p.suffix == ".html").read_text(encoding="utf-8")
+    assert "t2 simplified [s]" in html_text and "PM full [deg]" in html_text
+    assert 'id="linear_analysis"' in html_text

@@ -192,11 +192,28 @@ def _page_links(ctx: Any, drawn: Sequence[str], files: bool) -> dict[str, list[t
     return out
 
 
+LINEAR_SUMMARY = (("time_to_double", "t2"), ("phase_margin", "PM"))
+"""The linear analysis in the case table, per model: the fastest mode's time to double [s] and the
+smaller of the two loops' phase margins [deg]."""
+
+
+def _linear_summary(ctx: Any) -> dict:
+    # (case_id, model) -> (time_to_double, smallest phase margin) of each run
+    runs = ctx.runs
+    if "time_to_double" not in runs:
+        return {}
+    t2 = numeric_column(runs, "time_to_double")
+    pm = np.fmin(numeric_column(runs, "phase_margin_dm"), numeric_column(runs, "phase_margin_dP_rate"))
+    return {(c, m): (a, b) for c, m, a, b in zip(runs["case_id"].astype(object), runs["model"].astype(object),
+                                                 t2, pm)}
+
+
 def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
     axes = list(ctx.axes.values())
     status = {(c, m): s for c, m, s in zip(ctx.runs["case_id"].astype(object),
                                            ctx.runs["model"].astype(object),
                                            ctx.runs["status"].astype(object))}
+    linear = _linear_summary(ctx)
     pairs: dict[str, dict] = {}
     outcomes = False
     if ctx.has_pairs:
@@ -207,6 +224,9 @@ def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
         for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
             pairs[rec["case_id"]] = {**rec, "B1": b1[i], "B2": b2[i]}
     per_model = [f"outcome {m}" if outcomes else f"status {m}" for m in ctx.models]
+    if linear:
+        per_model += [f"{short} {m} [{'s' if short == 't2' else 'deg'}]" for _, short in LINEAR_SUMMARY
+                      for m in ctx.models]
     head = ["#", "case id"] + [ax.name for ax in axes] + per_model
     if pairs:
         head += ["transfer", "verdict", *VERDICT_FLAGS, "B1", "B2"]
@@ -228,6 +248,9 @@ def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
             row += [str((pair or {}).get(f"outcome_{m}") or "no pair") for m in ctx.models]
         else:
             row += [status.get((cid, m), "") for m in ctx.models]
+        if linear:
+            row += [_number(linear.get((cid, m), (np.nan, np.nan))[k]) for k in range(len(LINEAR_SUMMARY))
+                    for m in ctx.models]
         if pairs:
             if pair is None:
                 row += ["no pair", "no pair", *["n/a"] * len(VERDICT_FLAGS), _number(np.nan), _number(np.nan)]

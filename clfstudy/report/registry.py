@@ -11,6 +11,7 @@ from .along import MAX_AXIS_PAGES, fig_along_axis, numeric_axes
 from .cases import fig_case, fig_seed_envelopes, fig_seed_pass
 from .context import ROLES, ReportContext
 from .answer_along import fig_answer_along
+from .linear import fig_linear_analysis
 from .maps import fig_adequacy_map, fig_outcome_map
 from .overlay import fig_overlay
 from .pages import fig_provenance, fig_summary, fig_distributions, fig_topology
@@ -32,6 +33,7 @@ FIGURES: dict[str, Callable[[ReportContext], Figure | None]] = {
     **{f"overlay_{k + 1}": partial(fig_overlay, index=k) for k in range(MAX_AXIS_PAGES)},
     "distributions": fig_distributions,
     "topology": fig_topology,
+    "linear_analysis": fig_linear_analysis,
     **{f"answer_along_{k + 1}": partial(fig_answer_along, index=k) for k in range(MAX_AXIS_PAGES)},
     **{f"along_axis_{k + 1}": partial(fig_along_axis, index=k) for k in range(MAX_AXIS_PAGES)},
     "seed_envelopes": fig_seed_envelopes,
@@ -52,6 +54,8 @@ CAPTIONS: dict[str, str] = {
     "distributions": "Distributions of the bounded-difference figures B1 to B4 over the pairs, with their pass limits",
     "topology": "Topological equivalence: the canonical spectra of S and F, their margins and shift, "
                 "and the internal dynamics",
+    "linear_analysis": "Linear analysis along the manoeuvre: closed-loop eigenvalues of S and F with the "
+                       "Level 3 line, the fastest mode's time to double and both loops' margins",
     "seed_envelopes": "Percentile envelopes over the turbulence seeds, per group and model",
     "seed_pass": "Tracking and adequacy fractions over the turbulence seeds, with 95 % Wilson intervals",
     "provenance": "Provenance: the study file, versions, hashes and times",
