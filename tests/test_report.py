@@ -78,7 +78,8 @@ def test_quick_report_files_pages_and_names(quick):
     names = [p.stem for p in pngs]
     assert names == expected_names(quick, applicable={
         "summary", "verdict_map", "adequacy_map", "outcome_map", "overlay_1", "overlay_2",
-        "distributions", "topology", "answer_along_1", "answer_along_2", "along_axis_1", "along_axis_2", "provenance"})
+        "distributions", "topology", "linear_analysis", "answer_along_1", "answer_along_2", "along_axis_1",
+        "along_axis_2", "provenance"})
     assert "case_nominal" in names
     assert pdf_pages(pdf) == len(pngs)
     for png in pngs:
