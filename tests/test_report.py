@@ -143,7 +143,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
                   tmp_path / "single")
     assert store.load(single).pairs is None
     names = [p.stem for p in build_report(single, formats=("png",), strict=True)]
-    assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "provenance"]
+    assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "linear_analysis", "provenance"]
 
 
 def test_along_axis_flags_checks_that_did_not_discriminate(quick):
@@ -172,7 +172,7 @@ def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):
     again = run_study(study, out, jobs=1, backend="serial")  # complete: a no-op
     assert again.n_skipped == len(study.cases) and not (out / "pairs.parquet").exists()
     names = [p.stem for p in build_report(out, formats=("png",), strict=True)]
-    assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "provenance"]
+    assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "linear_analysis", "provenance"]
 
 
 # ---------------------------------------------------------------- the case roles

@@ -112,6 +112,9 @@ def linear_sentence(along: dict, runs: pd.DataFrame) -> str:
     if known:
         text += (f"; over the study, {failing} of {known} runs fail the eigenvalue criterion"
                  + (f" (fastest doubling {np.nanmin(t2):.1f} s)" if np.isfinite(t2).any() else ""))
+        pm_runs = np.fmin(numeric_column(runs, "phase_margin_dm"), numeric_column(runs, "phase_margin_dP_rate"))
+        if np.isfinite(pm_runs).any():
+            text += f" and the smallest phase margin of a run is {np.nanmin(pm_runs):.0f} deg"
     if worst > 0.0 and low >= 45.0:
         text += ": classical margins do not see the unstable mode."
     else:

@@ -127,7 +127,8 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, pieces, A_cl, A_
     U : ndarray (n, 2)
         Output: the applied controls (dm [rad], dP_rate [rad/s]) at the state.
     valid : ndarray of bool (n,)
-        Output: phi feasible, no limit active, every matrix finite.
+        Output: phi feasible and no limit active at the state and at every differenced
+        neighbour, every matrix finite.
     """
     p = p0.copy()
     y = np.empty(N_STATE)
@@ -158,6 +159,9 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, pieces, A_cl, A_
             closed_loop_rhs_wind(t[k], y, p, wind, f_m, w_m)
             for i in range(N_STATE):
                 A_cl[k, i, j] = (f_p[i] - f_m[i]) / (2.0 * h)
+            for rec in (w_p, w_m):  # a difference across a limit or the fold's clamp is no derivative
+                if rec[C_INFEASIBLE] != 0.0 or rec[C_DM_LIMITED] != 0.0 or rec[C_DP_LIMITED] != 0.0:
+                    ok = False
             K[k, 0, j] = (w_p[C_DM_CMD] - w_m[C_DM_CMD]) / (2.0 * h)
             K[k, 1, j] = (w_p[C_DP_RATE_CMD] - w_m[C_DP_RATE_CMD]) / (2.0 * h)
             if not pieces[k]:
