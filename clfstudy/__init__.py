@@ -18,7 +18,10 @@ the study file, and is the function the command line calls):
 
 and :func:`diff`, two results directories compared case by case, :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
 along a simulated run (the figures of the adequacy checks T3 and T4),
-:func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run, and
+:func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run,
+:func:`linearize`, :func:`closed_loop_eigenvalues` and :func:`loop_margins`, the frozen-time
+linearisation of a closed loop at its own state, its eigenvalues and its loop-at-a-time
+stability margins, and
 :func:`compiled_rhs` / :func:`rhs_arguments`, the closed loop's compiled right-hand side and
 its arguments, for driving it with another integrator.
 
@@ -31,7 +34,8 @@ points, which load the module they call.
   :mod:`.leaves` (the table of inputs: one row per leaf of the case tree);
 * physics — :mod:`.sim` (the aircraft and :class:`CaseParams`, the wind, the two plants, the
   control law, the integrators and the compiled engine, the canonical Jacobian, the speed's zero
-  dynamics, the SciPy reference: its docstring lists its modules);
+  dynamics, the frozen-time linearisation and its loop margins, the SciPy reference: its docstring
+  lists its modules);
 * metrics — :mod:`.adequacy` (the metrics of a pair of trajectories, the run outcomes and the
   pair's verdict), :mod:`.runsummary` (the per-run figures of runs.parquet), :mod:`.probability`
   (each loss event's probability over a sampled study, with its exact interval);
@@ -72,11 +76,14 @@ if TYPE_CHECKING:  # the heavy modules load when a function is called, not on im
     from .notebook import StudyResults
     from .study import Case, Study
     from .sim.rhs import RhsArguments
+    from .sim.linear import Linearization
+    from .sim.margins import LoopMargins
     from .trajectory import RunResult
 
 __all__ = ["__version__", "simulate", "run_pair", "load_study", "run_study", "load", "diff",
            "canonical_spectrum",
-           "zero_dynamics", "dryden", "compiled_rhs", "rhs_arguments"]
+           "zero_dynamics", "linearize", "closed_loop_eigenvalues", "loop_margins", "dryden",
+           "compiled_rhs", "rhs_arguments"]
 
 # bound here, first, so that importing the module clfstudy.diff later cannot replace the function
 from .diff import diff  # noqa: E402 - light: numpy and the store load when it is called
@@ -218,7 +225,8 @@ def _is_params(case: Any) -> bool:
 
 
 def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mapping[str, float] | None = None,
-             channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
+             channels: Sequence[str] | None = None, adequacy: bool = True,
+             margins: bool = True) -> CaseOutcome:
     """Both runs of one case, their rows and the pair's metrics and verdict, in memory.
 
     This is the computation a study does for each of its cases (the same function,
@@ -239,6 +247,9 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
     adequacy : bool
         False runs both models without the adequacy metrics (no pair row), as a study with
         ``adequacy: {enabled: false}``.
+    margins : bool
+        False leaves the runs' loop margins null, as ``adequacy: {margins: false}`` (the
+        closed-loop eigenvalues are computed either way).
 
     Returns
     -------
@@ -277,7 +288,9 @@ def run_pair(case: Mapping[str, Any] | Case | None = None, *, tolerances: Mappin
         settings["channels"] = channels
     tols, chans, enabled = check_adequacy(Context("run_pair"), settings)
     one = case if isinstance(case, _Case) else make_case(check_case(case), 0)
-    return run_case(one, models=MODELS, tolerances=tols, channels=chans, adequacy=enabled)
+    if not isinstance(margins, bool):
+        raise ValueError(f"margins: expected True or False, got {margins!r}")
+    return run_case(one, models=MODELS, tolerances=tols, channels=chans, adequacy=enabled, margins=margins)
 
 
 def load_study(path: str | os.PathLike, *,
@@ -453,6 +466,134 @@ def zero_dynamics(case: Mapping[str, Any] | CaseParams | None, model: str,
 
     tree = case if isinstance(case, _CaseParams) else check_case(case)
     return _zero_dynamics(tree, model, times)
+
+
+def _case_params(case: Any) -> CaseParams:
+    # what the physics functions take: a resolved case, from a (partial) tree, a study's Case or
+    # resolved params
+    from .sim.aircraft import CaseParams as _CaseParams
+    from .sim.aircraft import resolve
+    from .study import Case as _Case
+    from .study import check_case
+
+    if isinstance(case, _CaseParams):
+        return case
+    if isinstance(case, _Case):
+        return resolve(case.tree)
+    return resolve(check_case(case))
+
+
+def linearize(case: Mapping[str, Any] | CaseParams | Case | None, model: str, t: float) -> Linearization:
+    """The frozen-time linearisation of one closed loop at its own state at time ``t``.
+
+    The case is simulated up to ``t`` (its own tolerances, thrust and wind) and the closed loop
+    ``x' = f(t, x, u(t, x))`` is differenced at ``(t, x(t))`` with t held (central differences
+    scaled per state, :mod:`clfstudy.sim.linear`).
+
+    Parameters
+    ----------
+    case : mapping, CaseParams, clfstudy.study.Case or None
+        As :func:`simulate` takes it (a partial case tree over the nominal, validated), or a
+        study's case; None: the nominal case.
+    model : {"simplified", "full"}
+    t : float
+        Time [s] within ``[0, t_end]`` of the case.
+
+    Returns
+    -------
+    clfstudy.sim.linear.Linearization
+        ``A`` (6 x 6, the closed-loop matrix; rows and columns ``state_names`` = v, theta,
+        alpha, q, h, dP), the open-loop pieces ``A_plant`` (6 x 6, controls held), ``B``
+        (6 x 2, columns ``control_names`` = dm, dP_rate) and the law's gains ``K`` (2 x 6), with
+        ``A = A_plant + B K`` where ``valid`` (no limit active, phi feasible); ``state``,
+        ``controls``, ``eigenvalues`` [1/s].
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid case tree.
+    ValueError
+        An unknown model, or a time that is not finite or outside ``[0, t_end]``.
+
+    Examples
+    --------
+    >>> import clfstudy
+    >>> lin = clfstudy.linearize(None, "simplified", 1.0)
+    >>> bool(lin.valid), round(float(lin.eigenvalues.real.max()), 3)  # the speed mode
+    (True, 0.106)
+    """
+    from .sim.linear import linearize as _linearize
+
+    return _linearize(_case_params(case), model, t)
+
+
+def closed_loop_eigenvalues(case: Mapping[str, Any] | CaseParams | Case | None, model: str,
+                            times: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Eigenvalues of the frozen closed-loop matrix ``A_cl`` of one closed loop at ``times``.
+
+    Parameters
+    ----------
+    case : mapping, CaseParams, clfstudy.study.Case or None
+        As :func:`linearize` takes it.
+    model : {"simplified", "full"}
+    times : sequence of float
+        Times [s] within ``[0, t_end]`` of the case; any order, repeats allowed.
+
+    Returns
+    -------
+    numpy.ndarray of complex, shape (len(times), 6)
+        Eigenvalues [1/s] of ``A_cl`` at the run's own state, each row sorted by real part
+        (then imaginary part); a row of NaN where the time is not valid (a limit active, phi
+        infeasible) or the run did not reach it.  ``ln 2 / max Re`` is the time to double of
+        the fastest unstable mode.
+
+    Raises
+    ------
+    clfstudy.study.StudyError
+        An invalid case tree.
+    ValueError
+        An unknown model, or a time that is not finite or outside ``[0, t_end]``.
+    """
+    from .sim.linear import closed_loop_eigenvalues as _closed_loop_eigenvalues
+
+    return _closed_loop_eigenvalues(_case_params(case), model, times)
+
+
+def loop_margins(case: Mapping[str, Any] | CaseParams | Case | None, model: str, t: float,
+                 loop: str) -> LoopMargins:
+    """Loop-at-a-time stability margins of one closed loop at time ``t``.
+
+    The loop ``loop`` is broken at the plant's input, the other loop closed, at the frozen-time
+    linearisation :func:`linearize` gives: ``L(s) = -K_l (sI - A_plant - B_o K_o)^-1 B_l``
+    (negative-feedback convention, ``l`` the broken control, ``o`` the other), its frequency
+    response computed on the state space (:mod:`clfstudy.sim.margins`).
+
+    Parameters
+    ----------
+    case : mapping, CaseParams, clfstudy.study.Case or None
+        As :func:`linearize` takes it.
+    model : {"simplified", "full"}
+    t : float
+        Time [s] within ``[0, t_end]``.
+    loop : {"dm", "dP_rate"}
+        The control whose loop is broken.
+
+    Returns
+    -------
+    clfstudy.sim.margins.LoopMargins
+        ``gain_margin_upper_db`` (inf where no phase crossover raises it), ``gain_margin_lower_db``
+        (-inf where none), ``phase_margin_deg`` (the smallest over the gain crossovers) and its
+        ``crossover_rad_s``, ``delay_margin_s`` (min over the gain crossovers of PM / omega),
+        ``disk_margin``; all NaN when the time is not valid.
+
+    Raises
+    ------
+    ValueError
+        An unknown model or loop, or a time outside ``[0, t_end]``.
+    """
+    from .sim.margins import loop_margins as _loop_margins
+
+    return _loop_margins(_case_params(case), model, t, loop)
 
 
 def dryden(t: Sequence[float] | np.ndarray, *, V: float, h: float, sigma_u: float | None = None,
