@@ -14,8 +14,8 @@ import numpy as np
 from numba import njit
 
 from ._numba_cache import KERNEL_OPTIONS
-from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_RATE, C_INFEASIBLE, C_PHI,
-                      N_CONTROL, control_law)
+from .control import (C_DM, C_DM_CMD, C_DM_LIMITED, C_DP_LIMITED, C_DP_POS_LIMITED, C_DP_RATE,
+                      C_INFEASIBLE, C_PHI, N_CONTROL, control_law)
 from .model import A4, OMEGA, PITCH_REF, THETA_M, set_thrust, thrust_at
 from .trajectory import BOOL_COLUMNS, STATE_NAMES, TRAJECTORY_COLUMNS
 from .wind import wind_at
@@ -25,8 +25,8 @@ N_COLUMNS = len(TRAJECTORY_COLUMNS)
 STATE_COLUMNS = ("t",) + STATE_NAMES
 """The columns of ``outputs="states"``: time and the state."""
 (R_T, R_V, R_THETA, R_ALPHA, R_Q, R_H, R_PITCH, R_DP, R_DM, R_DM_CMD, R_DP_RATE, R_THETA_REF, R_PHI,
- R_E_THETA, R_E_ALPHA, R_E_PITCH, R_E_Q, R_V_CLF, R_INFEASIBLE, R_DM_LIMITED, R_DP_LIMITED, R_U_G, R_W_G,
- R_ALPHA_A, R_V_A) = range(N_COLUMNS)
+ R_E_THETA, R_E_ALPHA, R_E_PITCH, R_E_Q, R_V_CLF, R_INFEASIBLE, R_DM_LIMITED, R_DP_LIMITED, R_DP_POS_LIMITED,
+ R_U_G, R_W_G, R_ALPHA_A, R_V_A) = range(N_COLUMNS)
 BOOL_ROWS = tuple(list(TRAJECTORY_COLUMNS).index(name) for name in BOOL_COLUMNS)
 """Rows holding flags (1.0 / 0.0)."""
 
@@ -88,6 +88,7 @@ def fill_columns(p0, seg_t, seg_P, t_out, Y, n, wind, M):
         M[R_INFEASIBLE, k] = rec[C_INFEASIBLE]
         M[R_DM_LIMITED, k] = rec[C_DM_LIMITED]
         M[R_DP_LIMITED, k] = rec[C_DP_LIMITED]
+        M[R_DP_POS_LIMITED, k] = rec[C_DP_POS_LIMITED]
         if still:
             M[R_U_G, k] = 0.0
             M[R_W_G, k] = 0.0

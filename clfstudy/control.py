@@ -52,8 +52,9 @@ QSL_MIN = 1e-6
 """Smallest dynamic-pressure product 0.5 rho v^2 S l used as a divisor in law (12) [N m]."""
 
 # Indices of the controller's output record (see :func:`control_law`).
-(C_DM, C_DM_CMD, C_DP_RATE, C_DP_RATE_CMD, C_PHI, C_INFEASIBLE, C_DM_LIMITED, C_DP_LIMITED) = range(8)
-N_CONTROL = 8
+(C_DM, C_DM_CMD, C_DP_RATE, C_DP_RATE_CMD, C_PHI, C_INFEASIBLE, C_DM_LIMITED, C_DP_LIMITED,
+ C_DP_POS_LIMITED) = range(9)
+N_CONTROL = 9
 
 
 @njit(inline="always", **KERNEL_OPTIONS)  # no array passed through a call: no refcounts
@@ -244,7 +245,9 @@ def _control_law(t, y, p, rho, drho, out):
     ``out[C_DM]`` applied stabilizer deflection [rad], ``out[C_DM_CMD]`` law (12)
     before the limit, ``out[C_DP_RATE]`` applied nozzle rate [rad/s],
     ``out[C_DP_RATE_CMD]`` law (10) before the limits, ``out[C_PHI]`` phi [rad],
-    then the flags (1.0 / 0.0) infeasible, dm_limited, dP_limited.
+    then the flags (1.0 / 0.0) infeasible, dm_limited, dP_limited (either nozzle limit),
+    dP_pos_limited (the nozzle held at its position limit; the rate limit alone is
+    ``dP_limited and not dP_pos_limited``).
     """
     v, theta, alpha, q, dP = y[0], y[1], y[2], y[3], y[5]
     vs = max(v, V_GUARD)
@@ -263,7 +266,8 @@ def _control_law(t, y, p, rho, drho, out):
     rate_max = p[DP_RATE_MAX]
     rate = min(max(rate_cmd, -rate_max), rate_max)
     dP_limited = rate != rate_cmd
-    if (dP >= p[DP_MAX] and rate > 0.0) or (dP <= -p[DP_MAX] and rate < 0.0):
+    dP_pos_limited = (dP >= p[DP_MAX] and rate > 0.0) or (dP <= -p[DP_MAX] and rate < 0.0)
+    if dP_pos_limited:
         rate = 0.0
         dP_limited = True
 
@@ -283,6 +287,7 @@ def _control_law(t, y, p, rho, drho, out):
     out[C_INFEASIBLE] = 1.0 if infeasible else 0.0
     out[C_DM_LIMITED] = 1.0 if dm != dm_cmd else 0.0
     out[C_DP_LIMITED] = 1.0 if dP_limited else 0.0
+    out[C_DP_POS_LIMITED] = 1.0 if dP_pos_limited else 0.0
 
 
 @njit(**KERNEL_OPTIONS)

@@ -35,7 +35,8 @@ TRAJECTORY_MEANINGS = {
     "alpha_a": "aerodynamic angle of attack `alpha + atan2(w_g, v + u_g)` (alpha in still air)",
     "v_a": "airspeed relative to the air `sqrt((v + u_g)^2 + w_g^2)` (v in still air)",
     "infeasible": "(5) had no root on the branch (phi clamped)",
-    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active",
+    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active (position or rate)",
+    "dP_pos_limited": "the nozzle was held at its position limit (dP_limited without it: the rate limit)",
 }
 
 RUN_MEANINGS = {

@@ -18,7 +18,7 @@ from . import adequacy as metrics
 from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
 from .canonical import spectra_at
-from .zerodyn import zero_dynamics_at
+from .zerodyn import manifold_zero_dynamics, zero_dynamics_at
 from .engine import simulate, warm_up as warm_up_engine
 from .inputs import resolve_initial
 from .shortrepr import clip
@@ -128,19 +128,18 @@ def zero_dynamics_index(params: CaseParams) -> np.ndarray:
     return np.unique(np.rint(np.linspace(0.0, n_out - 1, count)).astype(int))
 
 
-def run_zero_dynamics(params: CaseParams, run: RunResult) -> dict:
-    """``zero_dynamics_growth`` and ``zero_dynamics_coverage`` of one run
-    (:func:`clfstudy.adequacy.zero_dynamics_figures` over :func:`zero_dynamics_index`; a
-    sample counts where the run reached it, phi was feasible and no limit was active)."""
-    index = zero_dynamics_index(params)
-    k = index[index < len(run)]
-    lam = np.full(len(index), np.nan)
-    valid = np.zeros(len(index), dtype=bool)
-    if len(k):
-        lam[:len(k)] = zero_dynamics_at(params, run.model, run["t"][k], run["v"][k], run["h"][k],
-                                        run["dP"][k])
-        valid[:len(k)] = ~(run["infeasible"][k] | run["dm_limited"][k] | run["dP_limited"][k])
-    return metrics.zero_dynamics_figures(index * params.dt_out, lam, valid, t_end=params.t_end)
+def run_zero_dynamics(params: CaseParams, model: str) -> dict:
+    """``zero_dynamics_growth`` and ``zero_dynamics_coverage`` of one model on its case.
+
+    lambda_zd is integrated along the tracking manifold's own speed from the initial state
+    (:func:`clfstudy.zerodyn.manifold_zero_dynamics` at :func:`zero_dynamics_index`), whether
+    or not the run itself saturates; the growth is null below
+    :data:`clfstudy.adequacy.ZERO_DYNAMICS_COVERAGE` (:func:`clfstudy.adequacy.zero_dynamics_figures`).
+    """
+    times = zero_dynamics_index(params) * params.dt_out
+    y0 = initial_state(params)
+    _, _, lam = manifold_zero_dynamics(params, model, times, v0=y0[0], h0=y0[4], dP0=y0[5])
+    return metrics.zero_dynamics_figures(times, lam, np.isfinite(lam), t_end=params.t_end)
 
 
 OUTCOMES = metrics.OUTCOMES
@@ -198,7 +197,7 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
             t_end, dm_max, dP_max, zd = math.nan, math.nan, math.nan, None
         else:
             t_end, dm_max, dP_max = params.t_end, params.dm_max, params.dP_max
-            zd = run_zero_dynamics(params, run) if adequacy and len(run) else None
+            zd = run_zero_dynamics(params, model) if adequacy and len(run) else None
         figures[model] = metrics.run_figures(run.columns, status=run.status, t_end=t_end,
                                              tolerances=tolerances, dm_max=dm_max, dP_max=dP_max,
                                              spectrum=spectra.get(model), zero_dynamics=zd)

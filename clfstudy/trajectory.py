@@ -48,12 +48,13 @@ TRAJECTORY_COLUMNS: dict[str, str] = {
     "infeasible": "bool",
     "dm_limited": "bool",
     "dP_limited": "bool",
+    "dP_pos_limited": "bool",
     "u_g": "m/s",
     "w_g": "m/s",
     "alpha_a": "rad",
     "v_a": "m/s",
 }
-BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited")
+BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited", "dP_pos_limited")
 OUTPUTS = ("all", "states")
 """What a simulation returns: every trajectory column, or time and the state alone."""
 

@@ -35,7 +35,8 @@ from .model import (CHORD, CM_A, CM_DM, DM_MAX, DP_MAX, MASS, MODEL_CY_DM, PITCH
                     CY_A, CY_DM_PLANT, CX0, K, THRUST, XP, YP, density, param_vector, path_rates,
                     set_thrust, thrust_at)
 
-__all__ = ["zero_dynamics", "zero_dynamics_at", "SPEED_STEP", "SCAN_POINTS"]
+__all__ = ["zero_dynamics", "zero_dynamics_at", "manifold_zero_dynamics", "SPEED_STEP", "SCAN_POINTS",
+           "MANIFOLD_STEP"]
 
 SPEED_STEP = 1e-3
 """Central-difference step of ``d v' / d v`` [m/s].  The manifold controls are solved to
@@ -48,6 +49,10 @@ GUESS_WINDOW = 0.05
 """Half-width of the first bracket around the run's own dP [rad]."""
 NEIGHBOUR_WINDOW = 1e-3
 """Half-width of the bracket around dP* when the controls are re-solved at v +- dv [rad]."""
+MANIFOLD_STEP = 0.05
+"""Largest step [s] of the classical Runge-Kutta integration of the manifold's own speed
+(:func:`manifold_zero_dynamics`); the speed's rate changes on the reference's time scale (1/omega,
+5 s on the nominal case), so the local error at this step is far below the speed's round-off."""
 ROOT_TOL = 1e-15
 """The bracket width at which the root of the theta equation is taken [rad]."""
 _ITERATIONS = 100
@@ -141,6 +146,103 @@ def _zero_dynamics_kernel(p0, seg_t, seg_P, t, v, h, guess, dv_step, out):
         up, _ = _manifold_speed_rate(t[k], v[k] + dv_step, h[k], p, dP, NEIGHBOUR_WINDOW)
         down, _ = _manifold_speed_rate(t[k], v[k] - dv_step, h[k], p, dP, NEIGHBOUR_WINDOW)
         out[k] = (up - down) / (2.0 * dv_step)
+
+
+@njit(**KERNEL_OPTIONS)
+def _manifold_rates(t, v, h, p, seg_t, seg_P, guess):
+    # (v', h', dP*) on the manifold at (t, v, h): NaN v' where the controls leave the limits
+    set_thrust(p, thrust_at(t, seg_t, seg_P))
+    dv, dP = _manifold_speed_rate(t, v, h, p, guess, GUESS_WINDOW)
+    th_r = theta_ref(t, p)[0]
+    return dv, v * math.sin(th_r), dP
+
+
+@njit(**KERNEL_OPTIONS)
+def _manifold_flow_kernel(p0, seg_t, seg_P, t_eval, v0, h0, dP0, step, dv_step, v_out, h_out, lam_out):
+    # v' = A1 on the manifold and h' = v sin(theta_r) by the classical Runge-Kutta method from
+    # (t_eval[0], v0, h0); lambda_zd at each t_eval.  Stops (NaN from there) where the manifold
+    # controls leave the limits.
+    p = p0.copy()
+    n = t_eval.shape[0]
+    for k in range(n):
+        v_out[k] = h_out[k] = lam_out[k] = math.nan
+    t, v, h, guess = t_eval[0], v0, h0, dP0
+    for k in range(n):
+        # advance to t_eval[k] in equal steps of at most ``step``
+        span = t_eval[k] - t
+        m = math.ceil(span / step - 1e-9) if span > 0.0 else 0
+        ok = True
+        for _ in range(m):
+            dt = span / m
+            k1v, k1h, g = _manifold_rates(t, v, h, p, seg_t, seg_P, guess)
+            k2v, k2h, _ = _manifold_rates(t + 0.5 * dt, v + 0.5 * dt * k1v, h + 0.5 * dt * k1h, p,
+                                          seg_t, seg_P, g)
+            k3v, k3h, _ = _manifold_rates(t + 0.5 * dt, v + 0.5 * dt * k2v, h + 0.5 * dt * k2h, p,
+                                          seg_t, seg_P, g)
+            k4v, k4h, _ = _manifold_rates(t + dt, v + dt * k3v, h + dt * k3h, p, seg_t, seg_P, g)
+            v += dt * (k1v + 2.0 * k2v + 2.0 * k3v + k4v) / 6.0
+            h += dt * (k1h + 2.0 * k2h + 2.0 * k3h + k4h) / 6.0
+            t += dt
+            if not (math.isfinite(v) and math.isfinite(h) and v > 0.0):
+                ok = False
+                break
+            guess = g
+        if not ok:
+            return
+        t = t_eval[k]
+        base, _, dP = _manifold_rates(t, v, h, p, seg_t, seg_P, guess)
+        if not math.isfinite(base):
+            return
+        guess = dP
+        v_out[k], h_out[k] = v, h
+        up, _ = _manifold_speed_rate(t, v + dv_step, h, p, dP, NEIGHBOUR_WINDOW)
+        down, _ = _manifold_speed_rate(t, v - dv_step, h, p, dP, NEIGHBOUR_WINDOW)
+        lam_out[k] = (up - down) / (2.0 * dv_step)
+
+
+def manifold_zero_dynamics(params: CaseParams, model: str, times: np.ndarray, *, v0: float, h0: float,
+                           dP0: float = 0.0, step: float = MANIFOLD_STEP):
+    """The speed along the tracking manifold's own flow, and lambda_zd along it.
+
+    From ``(times[0], v0, h0)`` the speed obeys ``v' = A1(t, v, theta_r, alpha*, dP*, h, dm*)``
+    and the altitude ``h' = v sin(theta_r)`` (classical Runge-Kutta, steps of at most
+    ``step``), whether or not the run itself saturates: for S it is the run itself while it
+    tracks.  At each time ``lambda_zd = d v' / d v`` is evaluated as :func:`zero_dynamics_at`.
+
+    Parameters
+    ----------
+    params : CaseParams
+    model : {"simplified", "full"}
+    times : ndarray (n,)
+        Increasing times [s]; the flow starts at ``times[0]``.
+    v0, h0 : float
+        The speed [m/s] and altitude [m] at ``times[0]``.
+    dP0 : float, optional
+        Nozzle deflection [rad] near which the first ``dP*`` is sought (the run's initial dP).
+    step : float, optional
+        Largest integration step [s].
+
+    Returns
+    -------
+    v, h, lam : ndarray (n,)
+        The manifold's speed [m/s], altitude [m] and lambda_zd [1/s]; NaN from the first time
+        the manifold controls have no solution within the limits.
+    """
+    from .engine import schedule_arrays  # the engine imports nothing from here
+
+    if model not in MODEL_CY_DM:
+        raise ValueError(f"unknown model {model!r}; expected one of {sorted(MODEL_CY_DM)}")
+    t = np.ascontiguousarray(times, dtype=float).reshape(-1)
+    if len(t) > 1 and not np.all(np.diff(t) > 0):
+        raise ValueError("times must be increasing")
+    if not (math.isfinite(step) and step > 0):
+        raise ValueError(f"step must be a finite positive time in s, got {step!r}")
+    v, h, lam = (np.full(len(t), np.nan) for _ in range(3))
+    if len(t):
+        seg_t, seg_P = schedule_arrays(params)
+        _manifold_flow_kernel(param_vector(params, model), seg_t, seg_P, t, float(v0), float(h0),
+                              float(dP0), float(step), SPEED_STEP, v, h, lam)
+    return v, h, lam
 
 
 def zero_dynamics_at(params: CaseParams, model: str, t: np.ndarray, v: np.ndarray, h: np.ndarray,

@@ -36,6 +36,9 @@ def make_traj(n=None, *, e_theta=None, e_pitch=None):
         "e_theta": e_th,
         "e_pitch": e_pi,
         "V_clf": e_th**2 + e_pi**2,
+        "dm_limited": np.zeros(len(t), dtype=bool),
+        "dP_limited": np.zeros(len(t), dtype=bool),
+        "dP_pos_limited": np.zeros(len(t), dtype=bool),
     }
 
 
@@ -54,11 +57,25 @@ def spectrum(eigs, n=ad.CANONICAL_TIMES, valid=None, fold=0.05):
                           eigenvalues=eig, fold=np.where(ok, fold, np.nan), valid=ok)
 
 
+S_LOOP = [-4.0, -2.0, -1.0, complex(-0.5, 0.3), complex(-0.5, -0.3), 0.12]
+"""Six closed-loop eigenvalues like S's on the nominal case: the cascade and the speed mode."""
+
+
+def loop(eigs, n=ad.CANONICAL_TIMES, valid=None):
+    """A LoopSpectrum with the same eigenvalues (sorted by real part) at the valid ones of n times."""
+    lam = np.sort_complex(np.asarray(eigs, dtype=complex))
+    ok = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    times = ad.canonical_times(T_END, n=max(n, ad.CANONICAL_TIMES))[:n]
+    return ad.LoopSpectrum(times=times, eigenvalues=np.where(ok[:, None], lam[None, :], np.nan + 0j))
+
+
 def pair(traj_s, traj_f, **kw):
     kw.setdefault("status_s", "completed")
     kw.setdefault("status_f", "completed")
     kw.setdefault("spectrum_s", spectrum([-4.0, -2.0, -1.0, -1.0]))
     kw.setdefault("spectrum_f", spectrum([-4.0, -2.1, -1.0, -0.7]))
+    kw.setdefault("loop_s", loop(S_LOOP))
+    kw.setdefault("loop_f", loop([-4.0, -2.1, -1.0, complex(-0.5, 0.3), complex(-0.5, -0.3), 0.13]))
     return ad.compare_pair(traj_s, traj_f, **kw)
 
 
@@ -107,13 +124,22 @@ def test_identical_runs_are_adequate_with_zero_b_metrics():
     assert row["outcome_simplified"] == row["outcome_full"] == "tracking"
     assert row["transfer"] == "both_track" and row["verdict"] == "transfers"
     assert row["T3_n_times"] == ad.CANONICAL_TIMES and row["T3_excluded"] == 0
-    assert row["T3_eig_re_full"][0] == [-4.0, -2.1, -1.0, -0.7]
-    assert row["T3_shift"] == pytest.approx(0.3) and row["T3_margin_full"] == pytest.approx(0.7)
+    assert row["T3_eig_re_full"][0] == [-4.0, -2.1, -1.0, -0.5, -0.5, 0.13]
+    assert row["T3_shift"] == pytest.approx(0.1) and row["T3_margin_full"] == pytest.approx(0.13)
+    assert row["T4_shift"] == pytest.approx(0.01) and row["T4_max_re_simplified"] == 0.12
+    # the canonical (J_e) spectrum is a diagnostic beside them
+    assert row["canonical_eig_re_full"][0] == [-4.0, -2.1, -1.0, -0.7]
+    assert row["canonical_shift"] == pytest.approx(0.3) and row["canonical_margin_full"] == pytest.approx(0.7)
+    assert row["canonical_max_re_full"] == -0.7 and row["canonical_n_times"] == ad.CANONICAL_TIMES
+    assert row["near_fold"] is False and row["B5"] == 0.0
     assert row["bounded"] and row["equivalent"] and row["adequate"]
     assert row["reason"] == ""
+    assert row["T2_first_limit_simplified"] is None and math.isnan(row["t_first_limit_full"])
     for key, value in row.items():
-        if key in ad.T3_LIST_COLUMNS:
+        if key in ad.LIST_COLUMNS:
             assert type(value) is list
+        elif key.startswith("T2_first_limit_"):
+            assert value is None
         else:
             assert type(value) in (float, int, bool, str), key
 
@@ -124,21 +150,27 @@ def test_constant_offset_gives_exact_b1_b2_and_zero_theil():
     row = pair(traj, shifted(traj, "alpha", c))
     assert row["B1_alpha"] == pytest.approx(c / TOL["alpha"], rel=1e-12)
     assert row["B1"] == row["B1_alpha"]
-    # the mean runs over the four default verdict channels
-    assert row["B2"] == pytest.approx(math.sqrt((c / TOL["alpha"]) ** 2 / 4), rel=1e-12)
+    # the mean runs over the five default verdict channels
+    assert row["B2"] == pytest.approx(math.sqrt((c / TOL["alpha"]) ** 2 / 5), rel=1e-12)
     # deviations from the initial value remove a constant offset
     assert row["B3_alpha"] == pytest.approx(0.0, abs=1e-12)
     assert row["B1_pass"] and row["B2_pass"]
 
 
-def test_internal_channels_have_flags_but_enter_the_verdict_only_when_listed():
-    assert ad.DEFAULT_CHANNELS == ("theta", "pitch", "alpha", "q")
-    assert ad.INTERNAL_CHANNELS == ("v", "h")
+def test_speed_is_a_verdict_channel_and_h_enters_only_when_listed():
+    assert ad.DEFAULT_CHANNELS == ("theta", "pitch", "alpha", "q", "v")
+    assert ad.INTERNAL_CHANNELS == ("h",)
     traj = make_traj()
-    other = shifted(traj, "v", 2.0 * TOL["v"])
+    fast = pair(traj, shifted(traj, "v", 2.0 * TOL["v"]))  # F's speed 3.08 m/s above S's
+    assert fast["B1_v"] == pytest.approx(2.0, rel=1e-12) and fast["B1"] == fast["B1_v"]
+    assert not fast["B1_v_pass"] and not fast["B1_pass"] and not fast["adequate"]
+    assert fast["verdict"] == "transfers_differs"
+    narrowed = pair(traj, shifted(traj, "v", 2.0 * TOL["v"]), channels=("theta", "pitch", "alpha", "q"))
+    assert narrowed["B1"] == 0.0 and narrowed["adequate"]
+    other = shifted(traj, "h", 2.0 * TOL["h"])
     row = pair(traj, other)
-    assert row["B1_v"] == pytest.approx(2.0, rel=1e-12)
-    assert not row["B1_v_pass"] and row["B1_h_pass"] and row["B3_v_pass"]
+    assert row["B1_h"] == pytest.approx(2.0, rel=1e-12)
+    assert not row["B1_h_pass"] and row["B1_v_pass"] and row["B3_h_pass"]
     assert row["B1"] == 0.0 and row["adequate"]
     listed = pair(traj, other, channels=ad.DEFAULT_CHANNELS + ad.INTERNAL_CHANNELS)
     assert listed["B1"] == pytest.approx(2.0, rel=1e-12)
@@ -155,7 +187,7 @@ def test_b2_over_listed_channels_and_controls_only_when_listed():
     listed = ad.b1_tolerance_box(traj, other, channels=ad.ALL_CHANNELS)
     assert listed["B1"] == pytest.approx(0.5, rel=1e-12)
     j = ad.b2_weighted_rms(traj, other, channels=ad.DEFAULT_CHANNELS + ("dm",))["B2"]
-    assert j == pytest.approx(math.sqrt(0.25 / 5), rel=1e-12)
+    assert j == pytest.approx(math.sqrt(0.25 / 6), rel=1e-12)
     assert not ad.b1_tolerance_box(traj, shifted(traj, "h", 31.0), channels=("h",))["B1_pass"]
 
 
@@ -287,56 +319,115 @@ def test_t1_ignores_initial_transient_and_detects_loss_of_tracking():
     assert ad.t1_outcome(s, s, status_s="completed", status_f="completed")["T1_pass"]
 
 
-def test_t2_bound_and_decay_closed_form():
-    lam = 0.2
-    s = make_traj(e_theta=lambda t: TOL["theta"] * np.exp(-lam * t), e_pitch=lambda t: 0 * t)
-    f = make_traj(e_theta=lambda t: 0 * t + 2 * TOL["theta"], e_pitch=lambda t: 0 * t)
-    row = ad.t2_attractor(s, f)
-    n = len(s["t"])
-    window = math.ceil(n / 10)
-    assert row["T2_V_final_simplified"] == pytest.approx(math.exp(-2 * lam * s["t"][n - window]))
-    assert row["T2_decay_simplified"] == pytest.approx(-2 * lam, rel=1e-5)
-    assert row["T2_V_final_full"] == pytest.approx(4.0)
-    assert row["T2_decay_full"] == pytest.approx(0.0, abs=1e-12)
-    assert not row["T2_pass"]
-    assert ad.t2_attractor(f, f)["T2_pass"]  # both outside the bound alike
-    assert ad.t2_attractor(s, s)["T2_pass"]
+def limited(traj, flag, t0, t1=math.inf):
+    """The trajectory with ``flag`` set on t0 <= t < t1 (``dP_pos`` sets the nozzle's position
+    flag and ``dP_limited`` with it, as the controller does)."""
+    out = dict(traj)
+    on = (traj["t"] >= t0) & (traj["t"] < t1)
+    if flag == "dP_pos":
+        out["dP_pos_limited"] = traj["dP_pos_limited"] | on
+        out["dP_limited"] = traj["dP_limited"] | on
+    else:
+        out[flag] = traj[flag] | on
+    return out
+
+
+def test_first_limit_tells_the_nozzle_position_from_its_rate():
+    traj = make_traj()
+    assert ad.first_limit(traj)[0] is None and math.isnan(ad.first_limit(traj)[1])
+    assert ad.first_limit(limited(traj, "dP_limited", 10.0)) == ("dP_rate", pytest.approx(10.0))
+    assert ad.first_limit(limited(traj, "dP_pos", 12.0)) == ("dP", pytest.approx(12.0))
+    assert ad.first_limit(limited(traj, "dm_limited", 3.0, 4.0)) == ("dm", pytest.approx(3.0))
+    # the rate limit first, then the position limit: the rate limit is the first
+    both = limited(limited(traj, "dP_limited", 5.0, 6.0), "dP_pos", 20.0)
+    assert ad.first_limit(both) == ("dP_rate", pytest.approx(5.0))
+    # a tie at one sample goes in the order of LIMIT_NAMES
+    assert ad.first_limit(limited(limited(traj, "dP_pos", 7.0), "dm_limited", 7.0))[0] == "dm"
+
+
+def test_t2_same_actuator_limit_history():
+    traj = make_traj()
+    horizon = traj["t"][-1]
+    row = ad.t2_limits(traj, traj)
+    assert row["T2_pass"] and row["T2_first_limit_simplified"] is None and row["T2_first_limit_full"] is None
+    # F reaches the nozzle's position limit, S no limit (the nominal pair): fails
+    nozzle = limited(traj, "dP_pos", 22.5)
+    row = ad.t2_limits(traj, nozzle)
+    assert not row["T2_pass"] and row["T2_first_limit_full"] == "dP"
+    assert row["T2_t_first_limit_full"] == pytest.approx(22.5)
+    assert not ad.t2_limits(nozzle, traj)["T2_pass"]
+    # the same limit first, within 5 % of the horizon: passes; just beyond: fails
+    inside = limited(traj, "dP_pos", 22.5 + 0.05 * horizon - 0.06)
+    beyond = limited(traj, "dP_pos", 22.5 + 0.05 * horizon + 0.06)
+    assert ad.t2_limits(nozzle, inside)["T2_pass"]
+    assert not ad.t2_limits(nozzle, beyond)["T2_pass"]
+    # a different limit first at the same time: fails
+    assert not ad.t2_limits(nozzle, limited(traj, "dP_limited", 22.5))["T2_pass"]
+    assert not ad.t2_limits(nozzle, limited(traj, "dm_limited", 22.5))["T2_pass"]
+    # in the pair row: the columns, the flag, and t_first_limit of each run
+    row = pair(traj, nozzle)
+    assert (row["T2_first_limit_simplified"], row["T2_first_limit_full"], row["T2_pass"]) == (None, "dP", False)
+    assert row["t_first_limit_full"] == pytest.approx(22.5) and math.isnan(row["t_first_limit_simplified"])
+    assert row["verdict"] == "transfers_differs"
+    with pytest.raises(KeyError, match="dP_pos_limited"):
+        ad.t2_limits({k: v for k, v in traj.items() if k != "dP_pos_limited"}, traj)
+
+
+def test_b5_same_margin_to_the_tolerance():
+    assert ad.b5_margin(0.97, 0.21) == {"B5": pytest.approx(0.76), "B5_pass": False}
+    assert ad.b5_margin(0.5, 0.9)["B5_pass"] and ad.b5_margin(0.2, 0.7)["B5_pass"]
+    assert not ad.b5_margin(math.nan, 0.1)["B5_pass"]
+    # in the pair: S tracks at 0.1 of the tolerance, F at 0.9, bounded alike otherwise
+    s = make_traj(e_theta=lambda t: 0.1 * TOL["theta"] + 0 * t, e_pitch=lambda t: 0 * t)
+    f = make_traj(e_theta=lambda t: 0.9 * TOL["theta"] + 0 * t, e_pitch=lambda t: 0 * t)
+    f["theta"] = s["theta"]  # the tracking errors alone differ (their columns are the judge's)
+    row = pair(s, f)
+    assert row["B5"] == pytest.approx(0.8) and not row["B5_pass"]
+    assert row["B1_pass"] and row["B2_pass"] and row["B3_pass"]
+    assert row["bounded"] is False and row["verdict"] == "transfers_differs"
+    assert "B5" in ad.checks_of("bounded") and "B4" in ad.checks_of("reported")
 
 
 def test_t3_signature_shift_and_margin_from_known_eigenvalues():
-    s = spectrum([-4.0, -2.0, complex(-1.0, 0.5), complex(-1.0, -0.5)])
-    f = spectrum([-4.0, -2.0, complex(-0.4, 0.5), complex(-0.4, -0.5)])
+    s = loop([-4.0, -2.0, complex(-1.0, 0.5), complex(-1.0, -0.5), 5e-4, 0.12])
+    f = loop([-4.0, -2.0, complex(-0.4, 0.5), complex(-0.4, -0.5), -5e-4, 0.15])
     row = ad.t3_signature(s, f)
     assert row["T3_pass"] and row["T3_n_times"] == ad.CANONICAL_TIMES
-    assert row["T3_eig_im_simplified"][0] == [0.0, 0.0, -0.5, 0.5]  # sorted by Re, then Im
+    assert row["T3_eig_im_simplified"][0] == [0.0, 0.0, -0.5, 0.5, 0.0, 0.0]  # sorted by Re, then Im
     assert row["T3_shift"] == pytest.approx(0.6, rel=1e-12)
-    assert row["T3_margin_simplified"] == pytest.approx(1.0) and row["T3_margin_full"] == pytest.approx(0.4)
-    unstable = ad.t3_signature(s, spectrum([-4.0, -2.0, -1.0, 0.01]))
-    assert not unstable["T3_pass"] and unstable["T3_margin_full"] == pytest.approx(0.01)
+    assert row["T3_margin_simplified"] == pytest.approx(5e-4) and row["T3_margin_full"] == pytest.approx(5e-4)
+    # the altitude's eigenvalue (about 5e-4 1/s) on either side of 0 does not flip the count; a
+    # speed mode that turns stable does
+    stable = ad.t3_signature(s, loop([-4.0, -2.0, -1.0, -1.0, 5e-4, -0.05]))
+    assert not stable["T3_pass"]
 
 
 def test_t3_compares_only_times_valid_in_both_runs():
     n = ad.CANONICAL_TIMES
     valid_f = np.arange(n) < 10  # e.g. the nozzle at its limit after the tenth time
-    s = spectrum([-4.0, -2.0, -1.0, -1.0])
-    f = spectrum([-4.0, -2.0, -1.0, -0.5], valid=valid_f)
+    s = loop(S_LOOP)
+    f = loop(S_LOOP, valid=valid_f)
     row = ad.t3_signature(s, f)
     assert (row["T3_n_times"], row["T3_excluded"], row["T3_pass"]) == (10, n - 10, True)
     assert row["T3_times"] == pytest.approx(list(s.times[:10]))
-    assert len(row["T3_eig_re_full"]) == 10
-    none = ad.t3_signature(s, spectrum([-1.0] * 4, valid=np.zeros(n)))
+    assert len(row["T3_eig_re_full"]) == 10 and len(row["T3_eig_re_full"][0]) == 6
+    few = ad.t3_signature(s, loop(S_LOOP, valid=np.arange(n) < ad.MIN_EVIDENCE - 1))
+    assert few["T3_pass"] is None and few["T3_n_times"] == ad.MIN_EVIDENCE - 1
+    none = ad.t3_signature(s, loop(S_LOOP, valid=np.zeros(n)))
     assert (none["T3_n_times"], none["T3_excluded"], none["T3_pass"]) == (0, n, None)
     assert math.isnan(none["T3_shift"]) and none["T3_times"] == []
     traj = make_traj()
-    row = pair(traj, traj, spectrum_f=spectrum([-1.0] * 4, valid=np.zeros(n)))
+    row = pair(traj, traj, loop_f=loop(S_LOOP, valid=np.zeros(n)))
     assert row["reason"] == ad.too_few_times(0) and row["equivalent"] is None
+    assert row["T4_pass"] is None and math.isnan(row["T4_shift"])
     assert row["adequate"] is None and row["verdict"] == "transfers_unchecked"
-    assert not ad.t3_signature(s, None)["T3_pass"]
+    assert ad.t3_signature(s, None)["T3_pass"] is None
     with pytest.raises(ValueError, match="not at the same times"):
-        ad.t3_signature(s, spectrum([-1.0] * 4, n=n - 1))
+        ad.t3_signature(s, loop(S_LOOP, n=n - 1))
 
 
 def test_t3_dead_band():
+    assert ad.ETA == 0.01
     lam = np.array([[-1.0, 0.5 * ad.ETA, -0.5 * ad.ETA, 2 * ad.ETA, -2 * ad.ETA]], dtype=complex)
     assert ad.signature_counts(lam).tolist() == [[2, 2, 1]]
     assert ad.signature_counts(np.full((1, 4), np.nan + 0j)).tolist() == [[-1, -1, -1]]
@@ -353,25 +444,49 @@ def test_canonical_times():
         ad.canonical_times(31.4, n=5)
 
 
-def test_t4_attractivity():
-    s = spectrum([-4.0, -2.0, -1.0, -1.0])
-    half = np.arange(ad.CANONICAL_TIMES) < 12
-    # F's weakest eigenvalue crosses 0 at a time that is not valid: it does not count
-    f = ad.RunSpectrum(times=s.times, eigenvalues=np.where(half[:, None], s.eigenvalues, 0.5 + 0j),
-                       fold=np.full(ad.CANONICAL_TIMES, 3e-3), valid=half)
-    row = ad.t4_attractivity(s, f)
-    assert row["T4_max_re_simplified"] == -1.0 and row["T4_max_re_full"] == -1.0 and row["T4_pass"]
-    both = dict(valid=np.ones(ad.CANONICAL_TIMES, dtype=bool), times=s.times,
-                fold=s.fold)
-    f_all = ad.RunSpectrum(eigenvalues=np.where(half[:, None], s.eigenvalues, 0.5 + 0j), **both)
-    assert ad.t4_attractivity(s, f_all)["T4_max_re_full"] == 0.5
-    assert not ad.t4_attractivity(s, f_all)["T4_pass"]
-    assert ad.t4_attractivity(f_all, f_all)["T4_pass"]  # unstable in both: same attractivity
-    none = ad.t4_attractivity(s, None)
+def test_t4_same_unstable_growth():
+    n = ad.CANONICAL_TIMES
+    ramp = np.linspace(0.11, 0.16, n)  # S's speed mode along the nominal run
+
+    def growing(top, valid=None):
+        eig = np.tile(np.array([-4.0, -2.0, -1.0, -1.0, 5e-4, 0.0], dtype=complex), (n, 1))
+        eig[:, -1] = top
+        if valid is not None:
+            eig[~np.asarray(valid)] = np.nan
+        return ad.LoopSpectrum(times=ad.canonical_times(T_END), eigenvalues=eig)
+
+    s = growing(ramp)
+    row = ad.t4_growth(s, growing(ramp + 0.04))  # within 0.25 * 0.16 + 0.01 = 0.05
+    assert row["T4_shift"] == pytest.approx(0.04) and row["T4_pass"]
+    assert row["T4_max_re_simplified"] == pytest.approx(0.16) and row["T4_max_re_full"] == pytest.approx(0.20)
+    fails = ad.t4_growth(s, growing(ramp + 0.06))
+    assert fails["T4_shift"] == pytest.approx(0.06) and not fails["T4_pass"]
+    assert not ad.t4_growth(s, growing(np.full(n, 0.34)))["T4_pass"]  # a large CY_dm
+    # no growth in S (the altitude's 5e-4 the largest): the absolute part of the threshold, 0.01 1/s
+    calm = growing(np.full(n, -0.3))
+    assert ad.t4_growth(calm, growing(np.full(n, 0.008)))["T4_pass"]
+    assert not ad.t4_growth(calm, growing(np.full(n, 0.02)))["T4_pass"]
+    # a larger growth at a time not valid in S does not count
+    half = np.arange(n) < 12
+    row = ad.t4_growth(growing(ramp, valid=half), growing(np.where(half, ramp, 0.9)))
+    assert row["T4_pass"] and row["T4_max_re_full"] == pytest.approx(ramp[11])
+    none = ad.t4_growth(s, None)
     assert math.isnan(none["T4_max_re_full"]) and none["T4_pass"] is None  # nothing compared
     with pytest.raises(ValueError, match="eigenvalues must have shape"):
-        ad.RunSpectrum(times=s.times, eigenvalues=np.zeros((3, 4)), fold=s.fold,
-                       valid=s.valid)
+        ad.LoopSpectrum(times=s.times, eigenvalues=np.zeros((3, 6)))
+
+
+def test_canonical_diagnostic_and_near_fold_stay_outside_the_verdict():
+    traj = make_traj()
+    s = spectrum([-4.0, -2.0, -1.0, -1.0])
+    unstable = spectrum([-4.0, -2.0, -1.0, 44.0], fold=0.01)  # next to the fold of (5)
+    row = pair(traj, traj, spectrum_s=s, spectrum_f=unstable)
+    assert row["canonical_max_re_full"] == 44.0 and row["canonical_shift"] == pytest.approx(45.0)
+    assert row["near_fold"] is True and row["fold_margin_full"] == pytest.approx(0.01)
+    assert row["adequate"] and row["verdict"] == "transfers"
+    assert pair(traj, traj, spectrum_s=None, spectrum_f=None)["near_fold"] is None
+    none = ad.canonical_figures(s, None)
+    assert none["canonical_n_times"] == 0 and none["canonical_max_re_simplified"] == -1.0
 
 
 def test_t5_damped_oscillation_count_closed_form():
@@ -400,6 +515,31 @@ def test_t5_damped_oscillation_count_closed_form():
     assert (row2["T5_overshoots_full"], row2["T5_pass"]) == (4, False)
 
 
+def test_t5_floor_and_a_start_on_the_reference():
+    assert ad.OVERSHOOT_FRACTION * ad.OVERSHOOT_REFERENCE_FLOOR == pytest.approx(0.005)
+    # noise around the reference, 1e-3 tolerance: below the floor's 5e-3 tolerance, no overshoot
+    wiggle = 1e-3 * TOL["theta"] * np.sin(np.linspace(0, 60, 600))
+    assert ad.significant_overshoots(wiggle, tolerance=TOL["theta"]) == 0
+    assert ad.significant_overshoots(10 * wiggle, tolerance=TOL["theta"]) > 10
+    # both runs start on the reference (|e0| < 0.1 tol on both channels): T5 compares nothing
+    calm = make_traj(e_theta=lambda t: 0 * t, e_pitch=lambda t: 0 * t)
+    busy = make_traj(e_theta=lambda t: 0.03 * TOL["theta"] * np.sin(3 * t), e_pitch=lambda t: 0 * t)
+    row = ad.t5_overshoots(calm, busy)
+    assert row["T5_pass"] and row["T5_reason"] == ad.ON_REFERENCE and row["T5_overshoots_full"] > 1
+    assert ad.ON_REFERENCE in pair(calm, busy)["reason"]
+    # with an initial error the same counts fail
+    off = make_traj(e_theta=lambda t: 0.2 * TOL["theta"] * np.cos(3 * t), e_pitch=lambda t: 0 * t)
+    row = ad.t5_overshoots(make_traj(e_pitch=lambda t: 0 * t), off)
+    assert not row["T5_pass"] and row["T5_reason"] == ""
+
+
+def test_performance_ratio_floor():
+    assert ad.performance_ratio(1e-12, 0.5) == pytest.approx(500.0)
+    assert ad.performance_ratio(0.2, 0.5) == pytest.approx(2.5)
+    assert ad.performance_ratio(0.0, 0.0) == 0.0
+    assert math.isnan(ad.performance_ratio(math.nan, 0.5))
+
+
 def test_t5_monotone_decay_has_no_overshoot():
     assert ad.significant_overshoots(np.exp(-np.linspace(0, 10, 200)), tolerance=TOL["theta"]) == 0
 
@@ -409,7 +549,8 @@ def test_failed_full_run_is_reported_not_raised():
     s = make_traj()
     f = {k: v[:250] for k, v in s.items()}
     row = pair(s, f, status_f="diverged", message_f="v < 10 m/s at t=12.45 s",
-               spectrum_f=spectrum([-4.0, -2.0, -1.0, -1.0], valid=np.arange(ad.CANONICAL_TIMES) < 9))
+               spectrum_f=spectrum([-4.0, -2.0, -1.0, -1.0], valid=np.arange(ad.CANONICAL_TIMES) < 9),
+               loop_f=loop(S_LOOP, valid=np.arange(ad.CANONICAL_TIMES) < 9))
     assert row["reason"] == "full: diverged (v < 10 m/s at t=12.45 s)"
     assert row["status_full"] == "diverged"
     assert row["B1"] == 0.0 and row["B2"] == 0.0  # common prefix is identical
@@ -428,14 +569,15 @@ def test_failed_full_run_is_reported_not_raised():
 @pytest.mark.parametrize("n", [0, 1])
 def test_short_trajectories_give_nan_and_false(n):
     s = make_traj(n)
-    row = pair(s, s, status_s="error", status_f="error", spectrum_s=None, spectrum_f=None)
-    for key in ("B1", "B2", "B4", "B1_theta", "B3_theta", "T2_V_final_full", "T2_decay_full"):
+    row = pair(s, s, status_s="error", status_f="error", spectrum_s=None, spectrum_f=None, loop_s=None,
+               loop_f=None)
+    for key in ("B1", "B2", "B4", "B5", "B1_theta", "B3_theta", "T4_shift", "canonical_shift"):
         assert math.isnan(row[key])
     assert not any(row[f"{c}_pass"] for c in ad.CHECKS)
     assert not any(row[f"B1_{ch}_pass"] or row[f"B3_{ch}_pass"] for ch in ad.ALL_CHANNELS)
     assert row["adequate"] is False and ad.too_few_times(0) in row["reason"]
     assert tuple(row) == ad.PAIR_COLUMNS
-    completed = pair(s, make_traj(), spectrum_s=None)
+    completed = pair(s, make_traj(), spectrum_s=None, loop_s=None)
     assert math.isnan(completed["B1"]) and not completed["adequate"]
 
 
@@ -447,7 +589,11 @@ def test_nan_in_trajectory_never_passes():
 
 
 def test_check_registry_matches_columns():
-    assert set(ad.CHECKS) == set(ad.CHECK_DESCRIPTIONS)
+    assert set(ad.CHECKS) == set(ad.CHECK_DESCRIPTIONS) == set(ad.CHECK_FUNCTIONS)
+    assert ad.checks_of("bounded") == ("B1", "B2", "B3", "B5")
+    assert ad.checks_of("equivalent") == ("T1", "T2", "T3", "T4", "T5")
+    with pytest.raises(ValueError, match="did you mean 'bounded'"):
+        ad.checks_of("bound")
     for check in ad.CHECKS:
         assert f"{check}_pass" in ad.PAIR_COLUMNS
     assert len(set(ad.PAIR_COLUMNS)) == len(ad.PAIR_COLUMNS)

@@ -112,3 +112,74 @@ def test_zero_dynamics_is_nan_off_the_limits_and_checks_its_input():
         clfstudy.zero_dynamics(None, "simplified", [T_END + 1])
     with pytest.raises(ValueError, match="unknown model"):
         clfstudy.zero_dynamics(None, "fuller", [1.0])
+
+
+def _scipy_manifold(params, model, times, v0, h0):
+    """The manifold's own flow v' = A1(... dP*, dm*), h' = v sin(theta_r), with solve_ivp on the
+    SciPy manifold above, up to the last of ``times`` where the manifold exists."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y):
+        th_r = params.theta_m * (1 + math.sin(params.omega * t))
+        return [_v_dot(params, model, t, y[0], y[1]), y[0] * math.sin(th_r)]
+
+    sol = solve_ivp(rhs, (times[0], times[-1]), [v0, h0], t_eval=times, rtol=1e-11, atol=1e-10)
+    return sol.y[0], sol.y[1]
+
+
+@pytest.mark.parametrize("model,case", [("simplified", {}), ("full", {"aircraft": {"CY_dm": 0.3}})])
+def test_manifold_speed_agrees_with_scipy_and_is_the_simplified_run_itself(model, case):
+    from clfstudy.control import initial_state
+    from clfstudy.pipeline import run_zero_dynamics, zero_dynamics_index
+    from clfstudy.zerodyn import manifold_zero_dynamics
+
+    params = resolve(case)
+    k = zero_dynamics_index(params)
+    times = k * params.dt_out
+    y0 = initial_state(params)
+    v, h, lam = manifold_zero_dynamics(params, model, times, v0=y0[0], h0=y0[4], dP0=y0[5])
+    ok = np.isfinite(v)
+    assert ok.sum() >= 12 and np.array_equal(ok, np.isfinite(lam))
+    v_ref, h_ref = _scipy_manifold(params, model, times[ok], y0[0], y0[4])
+    np.testing.assert_allclose(v[ok], v_ref, rtol=0, atol=2e-6)
+    np.testing.assert_allclose(h[ok], h_ref, rtol=0, atol=2e-6)
+    ref = [_lambda(params, model, t, a, b) for t, a, b in zip(times[ok], v[ok], h[ok])]
+    np.testing.assert_allclose(lam[ok], ref, rtol=0, atol=2e-6)
+    figures = run_zero_dynamics(params, model)
+    if model == "simplified":
+        # S tracks the nominal reference from a start on it: its run is the manifold's flow
+        run = clfstudy.simulate(case, model)
+        np.testing.assert_allclose(v, run["v"][k], rtol=0, atol=1e-5)
+        assert figures["zero_dynamics_coverage"] == pytest.approx(1.0)
+        integral = float(np.sum(0.5 * (lam[1:] + lam[:-1]) * np.diff(times)))
+        assert figures["zero_dynamics_growth"] == pytest.approx(math.exp(integral), rel=1e-12)
+        assert figures["zero_dynamics_growth"] > 10.0
+    else:
+        # F's exact inverse leaves the nozzle's range late in the period: the growth is null
+        # below 0.9 coverage (SciPy's manifold ends there too)
+        last = times[ok][-1]
+        nxt = times[np.flatnonzero(~ok)[0]] if not ok.all() else None
+        coverage = figures["zero_dynamics_coverage"]
+        assert coverage == pytest.approx(last / params.t_end)
+        assert (coverage >= 0.9) == math.isfinite(figures["zero_dynamics_growth"])
+        if nxt is not None:
+            # the SciPy manifold, continued from the last time in small Euler steps, ends before
+            # the next time too
+            t, a, b = last, v[ok][-1], h[ok][-1]
+            while t < nxt:
+                rate = _v_dot(params, model, t, a, b)
+                if math.isnan(rate):
+                    break
+                a, b, t = a + 0.01 * rate, b + 0.01 * a * math.sin(params.theta_m * (1 + math.sin(
+                    params.omega * t))), t + 0.01
+            assert t < nxt
+
+
+def test_manifold_flow_checks_its_input():
+    from clfstudy.zerodyn import manifold_zero_dynamics
+
+    params = resolve({})
+    with pytest.raises(ValueError, match="increasing"):
+        manifold_zero_dynamics(params, "simplified", [2.0, 1.0], v0=58.9, h0=5000.0)
+    with pytest.raises(ValueError, match="unknown model"):
+        manifold_zero_dynamics(params, "fuller", [0.0, 1.0], v0=58.9, h0=5000.0)

@@ -1,4 +1,4 @@
-"""Bounded differences B1-B4: the tolerance box, weighted RMS, Theil's U, the Frechet distance.
+"""Bounded differences B1-B5: the tolerance box, weighted RMS, Theil's U, the Frechet distance, the margin.
 
 B1, B2 and B3 of every channel come from one compiled pass over the two runs
 (:func:`channel_figures`); B4 from an exact discrete Frechet distance that visits only
@@ -14,7 +14,7 @@ from numba import njit
 
 from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 
-from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, MIN_SAMPLES, B3_SUFFIXES,
+from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, B5_LIMIT, MIN_SAMPLES, B3_SUFFIXES,
                      common_prefix, is_within, verdict_channels, si_tolerances)
 
 
@@ -434,3 +434,23 @@ def b4_frechet(
             np.column_stack([cf["theta"], cf["pitch"]]) / scale,
         )
     return {"B4": dist, "B4_pass": is_within(dist, B4_LIMIT)}
+
+
+def b5_margin(track_error_s: float, track_error_f: float) -> dict[str, float | bool]:
+    """B5, the same margin to the tolerance: ``|track_error_full - track_error_simplified|``.
+
+    Two runs at 0.97 and 0.21 of the tolerance both track, but S did not predict F's margin.
+
+    Parameters
+    ----------
+    track_error_s, track_error_f : float
+        The runs' ``track_error`` (max tracking error after the first 10 % of the horizon, in
+        tolerance units) [-].
+
+    Returns
+    -------
+    dict
+        ``B5`` [-] (NaN when either is not finite) and ``B5_pass`` (``B5 <= 0.5``).
+    """
+    diff = abs(float(track_error_f) - float(track_error_s))
+    return {"B5": diff, "B5_pass": is_within(diff, B5_LIMIT)}

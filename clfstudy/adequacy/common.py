@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -27,29 +27,60 @@ DEFAULT_TOLERANCES: dict[str, float] = {
 ALL_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h", "dm", "dP")
 """Every channel that gets B1/B3 figures and pass flags; each is a trajectory column of the same name."""
 
-DEFAULT_CHANNELS = ("theta", "pitch", "alpha", "q")
-"""The controlled channels (the coordinates of the cascade): the B1/B2/B3 verdict channels
-unless the study lists others."""
+DEFAULT_CHANNELS = ("theta", "pitch", "alpha", "q", "v")
+"""The verdict channels of B1/B2/B3 unless the study lists others: the controlled channels (the
+coordinates of the cascade) and the speed, which the design does not control and where the two
+models differ first (a prediction that misses it is not a prediction)."""
 
-INTERNAL_CHANNELS = ("v", "h")
-"""The channels the design does not control (the internal dynamics): figures and pass flags
-always, verdict only when listed."""
+INTERNAL_CHANNELS = ("h",)
+"""The internal channel outside the default verdict: figures and pass flags always, verdict only
+when listed."""
 
-CHECKS = ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
-"""Registry of checks, in report order; each has a ``<check>_pass`` column."""
 
-CHECK_DESCRIPTIONS: dict[str, str] = {
-    "B1": "tolerance box: max_t |Delta_i| / tol_i <= 1 per verdict channel",
-    "B2": "tolerance-weighted RMS of Delta over verdict channels <= 0.5",
-    "B3": "Theil inequality coefficient U <= 0.25 per verdict channel",
-    "B4": "discrete Frechet distance in the scaled (theta, pitch) plane <= 1",
-    "T1": "same outcome class (tracking or not) and same run status",
-    "T2": "same ultimate bound of V = e_theta^2 + e_pitch^2 (tolerance units)",
-    "T3": "same canonical signature: eigenvalue counts of J_e by sign of Re (dead band eta) "
-          "at every time valid in both runs",
-    "T4": "same attractivity: the largest Re of J_e over the valid times is < 0 in both or in neither",
-    "T5": "same number of significant overshoots of e_theta and e_pitch, within one",
-}
+class Check(NamedTuple):
+    """One row of the registry of checks (:data:`CHECK_TABLE`)."""
+
+    name: str
+    """The check's name; its flag is the pair column ``<name>_pass``."""
+    group: str
+    """``bounded`` or ``equivalent`` (the conjunction it enters) or ``reported`` (flag only)."""
+    description: str
+    """One line: what passes."""
+
+
+CHECK_GROUPS = ("bounded", "equivalent", "reported")
+"""The values of :attr:`Check.group`."""
+
+CHECK_TABLE: tuple[Check, ...] = (
+    Check("B1", "bounded", "tolerance box: max_t |Delta_i| / tol_i <= 1 per verdict channel"),
+    Check("B2", "bounded", "tolerance-weighted RMS of Delta over verdict channels <= 0.5"),
+    Check("B3", "bounded", "Theil inequality coefficient U <= 0.25 per verdict channel"),
+    Check("B4", "reported", "discrete Frechet distance in the scaled (theta, pitch) plane <= 1"),
+    Check("B5", "bounded", "same margin to the tolerance: |track_error_full - track_error_simplified| "
+                           "<= 0.5"),
+    Check("T1", "equivalent", "same outcome class (tracking or not) and same run status"),
+    Check("T2", "equivalent", "same actuator-limit history: both reach a limit (dm, dP, dP rate) or "
+                              "neither; when both, the same limit first, within 5 % of the horizon"),
+    Check("T3", "equivalent", "same closed-loop signature: eigenvalue counts of A_cl (all six states) "
+                              "by sign of Re (dead band 0.01 1/s) at every time valid in both runs"),
+    Check("T4", "equivalent", "same unstable growth: max over compared times of |max Re lambda_F - "
+                              "max Re lambda_S| of A_cl <= 0.25 max |max Re lambda_S| + 0.01 1/s"),
+    Check("T5", "equivalent", "same number of significant overshoots of e_theta and e_pitch, within one"),
+)
+"""The registry of checks, in report order.  ``bounded`` and ``equivalent`` are the conjunctions of
+the checks of their group; a new check is one row here plus its function in
+:data:`clfstudy.adequacy.CHECK_FUNCTIONS`."""
+CHECKS = tuple(c.name for c in CHECK_TABLE)
+"""The names of the checks, in report order; each has a ``<check>_pass`` column."""
+CHECK_DESCRIPTIONS: dict[str, str] = {c.name: c.description for c in CHECK_TABLE}
+
+
+def checks_of(group: str) -> tuple[str, ...]:
+    """The names of the checks of one group (:data:`CHECK_GROUPS`), in registry order."""
+    if group not in CHECK_GROUPS:
+        raise _unknown("check group", group, CHECK_GROUPS)
+    return tuple(c.name for c in CHECK_TABLE if c.group == group)
+
 
 # channel -> (tolerance key, factor from user unit to SI)
 _DEG = math.pi / 180.0
@@ -78,17 +109,29 @@ B4_LIMIT = 1.0
 
 TRACKING_SETTLE_FRACTION = 0.1
 """T1 ignores the first this fraction of the planned horizon (the initial transient)."""
-FINAL_WINDOW_FRACTION = 0.1
-"""T2 final window: the last this fraction of a run's samples (rounded up, at least 1)."""
-V_BOUND = 1.0
-"""T2 ultimate bound of the tolerance-scaled V [-]."""
-V_FLOOR = 1e-12
-"""Added to the scaled V before the logarithm of the T2 decay fit, so V = 0 is finite [-]."""
+B5_LIMIT = 0.5
+"""B5 passes when the two runs' track_error differ by at most this [-] (half a tolerance)."""
+LIMIT_NAMES = ("dm", "dP", "dP_rate")
+"""T2's names of the actuator limits: the stabilizer position, the nozzle position, the nozzle rate
+(the order breaks a tie when two limits first act at the same sample)."""
+LIMIT_TIME_FRACTION = 0.05
+"""T2: when both runs reach a limit, their first times differ by at most this fraction of the
+horizon [-]."""
 
-ETA = 1e-3
-"""T3 dead band of the real parts separating stable / centre / unstable [1/s]."""
+ETA = 0.01
+"""T3 dead band of the real parts separating stable / centre / unstable [1/s]: a mode slower than
+100 s is neutral over any horizon here (the altitude's eigenvalue, about 5e-4 1/s, must not flip
+the count)."""
+CANONICAL_ETA = 1e-3
+"""The dead band of the canonical (J_e) diagnostic's margins, as in v3 [1/s]."""
+T4_RELATIVE = 0.25
+"""T4 passes when ``T4_shift <= T4_RELATIVE * max |lambda_max,S| + T4_ABSOLUTE``."""
+T4_ABSOLUTE = 0.01
+"""See :data:`T4_RELATIVE` [1/s]."""
+NEAR_FOLD = 0.02
+"""A pair is ``near_fold`` when the smaller fold margin of its runs is below this [1/s]."""
 CANONICAL_TIMES = 24
-"""Number of evenly spaced times at which the canonical spectrum is evaluated for T3/T4."""
+"""Number of evenly spaced candidate times of the spectra (T3/T4 on A_cl, the J_e diagnostic)."""
 CANONICAL_SPAN = (0.05, 0.95)
 """First and last canonical time as fractions of the horizon (interior of the run)."""
 ONSET_TIMES = 24
@@ -108,9 +151,13 @@ def too_few_times(n: int) -> str:
 
 OVERSHOOT_FRACTION = 0.05
 """T5: an overshoot is significant when its extreme |e| exceeds this fraction of the reference."""
-OVERSHOOT_REFERENCE_FLOOR = 1e-3
+OVERSHOOT_REFERENCE_FLOOR = 0.1
 """T5: the reference is at least this fraction of the channel's tolerance, so that a zero
-initial error does not make every numerical wiggle significant [-]."""
+initial error does not make every numerical wiggle significant [-]; with both channels' initial
+errors below it T5 compares nothing (:data:`ON_REFERENCE`)."""
+ON_REFERENCE = "T5: start on the reference"
+"""The ``reason`` part of a pair whose runs start within 0.1 tolerance of the reference on both
+channels: T5 compares nothing and passes."""
 OVERSHOOT_SLACK = 1
 """T5 passes when the per-channel counts of S and F differ by at most this."""
 
@@ -137,25 +184,35 @@ pairs.parquet) and their units ("" for the text column ``outcome``)."""
 RUN_FIGURES = tuple(RUN_FIGURE_UNITS)
 
 PAIR_FIGURE_UNITS: dict[str, str] = {"transfer": "", "verdict": "", "performance_ratio": "1"}
+PERFORMANCE_FLOOR = 1e-3
+"""The floor of S's rms_error in ``performance_ratio`` [-] (S tracks to round-off on some cases)."""
 """The v3 figures of a pair and their units."""
 
 
 T3_LIST_COLUMNS = ("T3_times", "T3_eig_re_simplified", "T3_eig_im_simplified",
                    "T3_eig_re_full", "T3_eig_im_full")
 """The T3 columns that hold lists (Arrow ``list<double>`` for the times, ``list<list<double>>``
-for the eigenvalues: one list of four per compared time)."""
+for the eigenvalues: one list of the six eigenvalues of A_cl per compared time)."""
+CANONICAL_LIST_COLUMNS = ("canonical_times", "canonical_eig_re_simplified", "canonical_eig_im_simplified",
+                          "canonical_eig_re_full", "canonical_eig_im_full")
+"""The canonical (J_e) diagnostic's lists, as T3's (four eigenvalues per compared time)."""
+LIST_COLUMNS = T3_LIST_COLUMNS + CANONICAL_LIST_COLUMNS
+"""Every pair column that holds a list."""
 
 PAIR_COLUMNS: tuple[str, ...] = (
     ("status_simplified", "status_full", "reason")
     + tuple(f"B1_{ch}" for ch in ALL_CHANNELS)
     + ("B1", "B2")
     + tuple(f"B3_{ch}{suffix}" for ch in ALL_CHANNELS for suffix in B3_SUFFIXES)
-    + ("B4",)
-    + ("T2_V_final_simplified", "T2_V_final_full", "T2_decay_simplified", "T2_decay_full")
+    + ("B4", "B5")
+    + ("T2_first_limit_simplified", "T2_first_limit_full")
     + T3_LIST_COLUMNS
     + ("T3_shift", "T3_margin_simplified", "T3_margin_full", "T3_n_times", "T3_excluded")
-    + ("T4_max_re_simplified", "T4_max_re_full")
+    + ("T4_max_re_simplified", "T4_max_re_full", "T4_shift")
     + ("T5_overshoots_simplified", "T5_overshoots_full")
+    + CANONICAL_LIST_COLUMNS
+    + ("canonical_shift", "canonical_margin_simplified", "canonical_margin_full",
+       "canonical_max_re_simplified", "canonical_max_re_full", "canonical_n_times", "near_fold")
     + tuple(f"{fig}_{model}" for fig in RUN_FIGURES for model in MODELS)
     + ("transfer", "verdict", "performance_ratio")
     + tuple(f"{check}_pass" for check in CHECKS)
@@ -168,7 +225,7 @@ PAIR_COLUMNS: tuple[str, ...] = (
 whether or not it is a verdict channel.  ``T3_pass``, ``T4_pass``, ``equivalent`` and
 ``adequate`` may be null (unknown: too few valid times)."""
 
-NULLABLE_FLAGS = ("T3_pass", "T4_pass", "equivalent", "adequate")
+NULLABLE_FLAGS = ("T3_pass", "T4_pass", "equivalent", "adequate", "near_fold")
 """The boolean pair columns that may be null (unknown)."""
 
 TRACKING = "tracking"
@@ -182,13 +239,15 @@ def _pair_units() -> dict[str, str]:
         units[f"B1_{ch}"] = "1"
         for suffix in B3_SUFFIXES:
             units[f"B3_{ch}{suffix}"] = "1"
-    units.update({"B1": "1", "B2": "1", "B4": "1", "T3_times": "s", "T3_shift": "1/s",
-                  "T3_n_times": "1", "T3_excluded": "1"})
+    units.update({"B1": "1", "B2": "1", "B4": "1", "B5": "1", "T3_times": "s", "T3_shift": "1/s",
+                  "T3_n_times": "1", "T3_excluded": "1", "T4_shift": "1/s", "canonical_times": "s",
+                  "canonical_shift": "1/s", "canonical_n_times": "1", "near_fold": "bool"})
     for model in MODELS:
-        units.update({f"T2_V_final_{model}": "1", f"T2_decay_{model}": "1/s",
-                      f"T3_eig_re_{model}": "1/s", f"T3_eig_im_{model}": "1/s",
+        units.update({f"T3_eig_re_{model}": "1/s", f"T3_eig_im_{model}": "1/s",
                       f"T3_margin_{model}": "1/s", f"T4_max_re_{model}": "1/s",
-                      f"T5_overshoots_{model}": "1"})
+                      f"T5_overshoots_{model}": "1", f"canonical_eig_re_{model}": "1/s",
+                      f"canonical_eig_im_{model}": "1/s", f"canonical_margin_{model}": "1/s",
+                      f"canonical_max_re_{model}": "1/s"})
         units.update({f"{fig}_{model}": unit for fig, unit in RUN_FIGURE_UNITS.items() if unit})
     units.update({name: unit for name, unit in PAIR_FIGURE_UNITS.items() if unit})
     units.update({name: "bool" for name in PAIR_COLUMNS if name.endswith("_pass")})

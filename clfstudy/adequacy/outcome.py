@@ -6,7 +6,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .common import (MIN_SAMPLES, PAIR_FIGURE_UNITS, RUN_FIGURE_UNITS, RUN_FIGURES,
+from .common import (MIN_SAMPLES, PAIR_FIGURE_UNITS, PERFORMANCE_FLOOR, RUN_FIGURE_UNITS, RUN_FIGURES,
                      TRACKING_SETTLE_FRACTION, si_tolerances)
 
 # the outcome classes of one run
@@ -31,6 +31,9 @@ transfer classes map one to one (``neither`` -> ``fails_on_both``, ``failed`` ->
 
 ZERO_DYNAMICS_TIMES = 48
 """Fewest evenly spaced times of a run over which the zero-dynamics growth is integrated."""
+ZERO_DYNAMICS_COVERAGE = 0.9
+"""The growth is reported only where its integral covers at least this share of the horizon [-]
+(over lost runs v3's integral covered 30-72 % and was not comparable across cases)."""
 
 def tracking_figures(cols: Mapping[str, np.ndarray], *, t_end: float, tol_theta: float,
                      tol_pitch: float) -> dict[str, float]:
@@ -105,16 +108,17 @@ def limit_figures(cols: Mapping[str, np.ndarray], *, dm_max: float, dP_max: floa
 
 def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray, *,
                           t_end: float) -> dict[str, float]:
-    """Growth of a speed error over a run from its zero-dynamics eigenvalues.
+    """Growth of a speed error over the horizon from the zero-dynamics eigenvalues.
 
     Parameters
     ----------
     times : ndarray (n,)
         Increasing times [s], at least :data:`ZERO_DYNAMICS_TIMES` over the horizon.
     lam : ndarray (n,)
-        lambda_zd at those times [1/s] (NaN where undefined).
+        lambda_zd at those times [1/s] (NaN where undefined), along the manifold's own speed
+        (:func:`clfstudy.zerodyn.manifold_zero_dynamics`).
     valid : ndarray of bool (n,)
-        The run reached the time, phi was feasible and no limit was active.
+        Where lambda_zd counts (the manifold exists there).
     t_end : float
         The planned horizon [s].
 
@@ -122,9 +126,9 @@ def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray,
     -------
     dict
         ``zero_dynamics_growth`` = ``exp(integral of lambda_zd)`` [-] by the trapezoid rule over
-        the intervals whose both ends are valid with a finite lambda_zd (NaN without such an
-        interval), and ``zero_dynamics_coverage``, the share of the horizon those intervals
-        cover [-].
+        the intervals whose both ends are valid with a finite lambda_zd, and
+        ``zero_dynamics_coverage``, the share of the horizon those intervals cover [-]; the
+        growth is NaN (null) where the coverage is below :data:`ZERO_DYNAMICS_COVERAGE`.
     """
     times = np.asarray(times, dtype=float)
     lam = np.asarray(lam, dtype=float)
@@ -134,8 +138,9 @@ def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray,
         return {"zero_dynamics_growth": math.nan, "zero_dynamics_coverage": 0.0}
     dt = np.diff(times)
     integral = float(np.sum((0.5 * (lam[:-1] + lam[1:]) * dt)[both]))
-    return {"zero_dynamics_growth": math.exp(min(integral, 700.0)),
-            "zero_dynamics_coverage": float(np.sum(dt[both]) / t_end) if t_end > 0 else math.nan}
+    coverage = float(np.sum(dt[both]) / t_end) if t_end > 0 else math.nan
+    growth = math.exp(min(integral, 700.0)) if coverage >= ZERO_DYNAMICS_COVERAGE else math.nan
+    return {"zero_dynamics_growth": growth, "zero_dynamics_coverage": coverage}
 
 
 def run_figures(cols: Mapping[str, np.ndarray], *, status: str, t_end: float,
@@ -206,7 +211,9 @@ def verdict_class(transfer: str, adequate: bool | None) -> str:
 
 
 def performance_ratio(rms_s: float, rms_f: float) -> float:
-    """``rms_error_full / rms_error_simplified`` [-]; NaN (null) when S's is 0 or not finite."""
-    if not (math.isfinite(rms_s) and rms_s != 0.0) or not math.isfinite(rms_f):
+    """``rms_error_full / max(rms_error_simplified, PERFORMANCE_FLOOR)`` [-]; NaN (null) when
+    either is not finite.  The floor keeps a simplified run that tracks to round-off from making
+    the ratio astronomical (it reached 8e9 without it)."""
+    if not (math.isfinite(rms_s) and math.isfinite(rms_f)):
         return math.nan
-    return float(rms_f / rms_s)
+    return float(rms_f / max(rms_s, PERFORMANCE_FLOOR))

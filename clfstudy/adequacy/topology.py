@@ -1,9 +1,9 @@
-"""Topological equivalence T1-T5: outcome class, attractor, canonical signature, attractivity, overshoots."""
+"""Topological equivalence T1-T5 (outcome, actuator limits, closed-loop signature and growth, overshoots)."""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from numba import njit
@@ -11,10 +11,10 @@ from numba import njit
 from clfstudy._numba_cache import KERNEL_OPTIONS  # kernel cache keyed by code version; before any @njit
 from clfstudy.trajectory import MODELS
 
-from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, FINAL_WINDOW_FRACTION, MIN_EVIDENCE, MIN_SAMPLES,
-                     NOT_TRACKING, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR, OVERSHOOT_SLACK,
-                     TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR, check_status, run_columns,
-                     is_within, si_tolerances)
+from .common import (CANONICAL_SPAN, CANONICAL_TIMES, ETA, LIMIT_NAMES, LIMIT_TIME_FRACTION, MIN_EVIDENCE,
+                     MIN_SAMPLES, NOT_TRACKING, ON_REFERENCE, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR,
+                     OVERSHOOT_SLACK, T4_ABSOLUTE, T4_RELATIVE, TRACKING, TRACKING_SETTLE_FRACTION,
+                     check_status, run_columns, is_within, si_tolerances)
 
 def tracking_outcome(
     cols: Mapping[str, np.ndarray],
@@ -98,73 +98,71 @@ def t1_outcome(
     return {"T1_pass": bool(out_s == out_f and status_s == status_f)}
 
 
-def lyapunov_figures(cols: Mapping[str, np.ndarray], *, tol_theta: float, tol_pitch: float):
-    """Final-window bound and decay slope of the tolerance-scaled Lyapunov function.
-
-    ``V_tol = (e_theta / tol_theta)^2 + (e_pitch / tol_pitch)^2`` [-] (the canonical
-    ``V = e_theta^2 + e_pitch^2`` in tolerance units; ``V_tol <= 1`` is the ellipse
-    inscribed in the T1 box).
+def first_limit(cols: Mapping[str, np.ndarray]) -> tuple[str | None, float]:
+    """Which actuator limit one run reaches first, and when.
 
     Parameters
     ----------
     cols : mapping of str to ndarray, shape (n,)
-        ``t`` [s], ``e_theta``, ``e_pitch`` [rad].
-    tol_theta, tol_pitch : float
-        Tolerances [rad].
+        ``t`` [s] and the flags ``dm_limited``, ``dP_limited`` (either nozzle limit) and
+        ``dP_pos_limited`` (the nozzle held at its position limit).
 
     Returns
     -------
-    v_final : float
-        ``max V_tol`` over the final window, the last ``ceil(0.1 n)`` samples [-].
-    decay : float
-        Least-squares slope of ``ln(V_tol + V_FLOOR)`` against ``t`` over the whole run
-        [1/s]; negative when V decays (``V ~ exp(decay * t)``).
-    Both NaN for fewer than :data:`MIN_SAMPLES` samples.
+    name : str or None
+        ``dm``, ``dP`` (the nozzle's position) or ``dP_rate`` (its rate alone) at the first
+        sample where a limit is active (ties in the order of :data:`LIMIT_NAMES`); None when
+        no limit acted.
+    t : float
+        That sample's time [s]; NaN when no limit acted.
     """
-    t = cols["t"]
-    n = len(t)
-    if n < MIN_SAMPLES:
-        return math.nan, math.nan
-    v = (cols["e_theta"] / tol_theta) ** 2 + (cols["e_pitch"] / tol_pitch) ** 2
-    # round() first so that 0.1 * 630 = 63.00000000000001 does not round up to 64
-    window = max(1, math.ceil(round(FINAL_WINDOW_FRACTION * n, 9)))
-    v_final = float(np.max(v[-window:]))
-    y = np.log(v + V_FLOOR)
-    dt = t - t.mean()
-    decay = float(np.sum(dt * (y - y.mean())) / np.sum(dt**2))
-    return v_final, decay
+    dm = np.asarray(cols["dm_limited"], dtype=bool)
+    pos = np.asarray(cols["dP_pos_limited"], dtype=bool)
+    rate = np.asarray(cols["dP_limited"], dtype=bool) & ~pos
+    flags = np.stack([dm, pos, rate]) if len(dm) else np.zeros((3, 0), dtype=bool)
+    hit = np.flatnonzero(flags.any(axis=0))
+    if not len(hit):
+        return None, math.nan
+    k = int(hit[0])
+    return LIMIT_NAMES[int(np.flatnonzero(flags[:, k])[0])], float(np.asarray(cols["t"], dtype=float)[k])
 
 
-def t2_attractor(
+def t2_limits(
     traj_s: Mapping[str, np.ndarray],
     traj_f: Mapping[str, np.ndarray],
     *,
-    tolerances: Mapping[str, float] | None = None,
-) -> dict[str, float | bool]:
-    """T2, the same ultimate bound of V (:func:`lyapunov_figures`), each run on its own samples.
+    t_end: float | None = None,
+) -> dict[str, Any]:
+    """T2, the same actuator-limit history (:func:`first_limit` of each run on its own samples).
 
-    Passes when both final-window maxima are within the bound (``<= V_BOUND``), or both
-    outside it (the two runs fail to converge alike); NaN never passes.  The decay
-    slopes are reported, not judged.
+    Passes when neither run reaches a limit, or both do, the same limit first, at times that
+    differ by at most :data:`LIMIT_TIME_FRACTION` of the horizon.
+
+    Parameters
+    ----------
+    traj_s, traj_f : mapping of str to ndarray
+        With ``t`` [s], ``dm_limited``, ``dP_limited``, ``dP_pos_limited``.
+    t_end : float, optional
+        The planned horizon [s]; default the last time of the longer run.
 
     Returns
     -------
     dict
-        ``T2_V_final_simplified``, ``T2_V_final_full`` [-], ``T2_decay_simplified``,
-        ``T2_decay_full`` [1/s], ``T2_pass``.
+        ``T2_first_limit_simplified``, ``T2_first_limit_full`` (``dm``, ``dP``, ``dP_rate`` or
+        None), ``T2_t_first_limit_simplified``, ``T2_t_first_limit_full`` [s] (NaN without a
+        limit; the pair's ``t_first_limit_<model>`` columns) and ``T2_pass``.
     """
-    tol = si_tolerances(tolerances)
-    kw = dict(tol_theta=tol["theta"], tol_pitch=tol["pitch"])
-    vs, ds = lyapunov_figures(run_columns(traj_s, ("e_theta", "e_pitch"), MODELS[0]), **kw)
-    vf, df = lyapunov_figures(run_columns(traj_f, ("e_theta", "e_pitch"), MODELS[1]), **kw)
-    finite = math.isfinite(vs) and math.isfinite(vf)
-    return {
-        "T2_V_final_simplified": vs,
-        "T2_V_final_full": vf,
-        "T2_decay_simplified": ds,
-        "T2_decay_full": df,
-        "T2_pass": bool(finite and ((vs <= V_BOUND) == (vf <= V_BOUND))),
-    }
+    names = ("dm_limited", "dP_limited", "dP_pos_limited")
+    runs = (run_columns(traj_s, names, MODELS[0]), run_columns(traj_f, names, MODELS[1]))
+    if t_end is None:
+        t_end = max([float(c["t"][-1]) for c in runs if len(c["t"])], default=0.0)
+    (ls, ts), (lf, tf) = (first_limit(c) for c in runs)
+    if ls is None and lf is None:
+        ok = True
+    else:
+        ok = bool(ls == lf and abs(tf - ts) <= LIMIT_TIME_FRACTION * t_end)
+    return {"T2_first_limit_simplified": ls, "T2_first_limit_full": lf,
+            "T2_t_first_limit_simplified": ts, "T2_t_first_limit_full": tf, "T2_pass": ok}
 
 
 def canonical_times(t_end: float, *, n: int = CANONICAL_TIMES) -> np.ndarray:
@@ -229,6 +227,35 @@ class RunSpectrum:
                 raise ValueError(f"RunSpectrum.{name} must have shape {want} for {n} times, got {got}")
 
 
+@dataclass(frozen=True)
+class LoopSpectrum:
+    """One run's frozen closed-loop spectrum at the candidate times (:func:`canonical_times`).
+
+    Attributes
+    ----------
+    times : ndarray (n,)
+        The times [s] (output samples); the same for both runs of a pair.
+    eigenvalues : ndarray of complex (n, 6)
+        Eigenvalues of ``A_cl`` over the six states [1/s] sorted by real part (then imaginary
+        part); NaN rows where the time is not valid (not reached, a limit active or phi
+        infeasible).
+    """
+
+    times: np.ndarray
+    eigenvalues: np.ndarray
+
+    def __post_init__(self):
+        n = len(self.times)
+        if np.ndim(self.eigenvalues) != 2 or np.shape(self.eigenvalues)[0] != n:
+            raise ValueError(f"LoopSpectrum.eigenvalues must have shape (n, k) for {n} times, "
+                             f"got {np.shape(self.eigenvalues)}")
+
+    @property
+    def valid(self) -> np.ndarray:
+        """The times with a finite spectrum, bool (n,)."""
+        return np.isfinite(np.asarray(self.eigenvalues)).all(axis=1)
+
+
 def signature_counts(eigenvalues: np.ndarray, *, eta: float = ETA) -> np.ndarray:
     """Counts of eigenvalues by the sign of their real part, per time.
 
@@ -255,85 +282,125 @@ def signature_counts(eigenvalues: np.ndarray, *, eta: float = ETA) -> np.ndarray
     return counts
 
 
-def t3_signature(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None, *,
+def _compared(spec_s, spec_f, what: str) -> tuple[np.ndarray, int]:
+    """The times valid in both spectra (bool mask) and the number of candidate times."""
+    if spec_s is not None and spec_f is not None:
+        if not np.array_equal(spec_s.times, spec_f.times):
+            raise ValueError(f"the two {what} are not at the same times; evaluate both runs at "
+                             "canonical_times(t_end) of the case")
+        return spec_s.valid & spec_f.valid, len(spec_s.times)
+    one = spec_s if spec_s is not None else spec_f
+    return np.zeros(0, dtype=bool), (len(one.times) if one is not None else 0)
+
+
+def _spectrum_lists(prefix: str, spec_s, spec_f, both: np.ndarray) -> dict:
+    """``<prefix>_times``, ``<prefix>_eig_re/im_<model>``, ``<prefix>_shift`` and
+    ``<prefix>_margin_<model>`` over the compared times (empty lists / NaN without one)."""
+    out: dict = {f"{prefix}_times": [], f"{prefix}_shift": math.nan}
+    for model in MODELS:
+        out.update({f"{prefix}_eig_re_{model}": [], f"{prefix}_eig_im_{model}": [],
+                    f"{prefix}_margin_{model}": math.nan})
+    if both.any():
+        ls, lf = np.asarray(spec_s.eigenvalues)[both], np.asarray(spec_f.eigenvalues)[both]
+        out[f"{prefix}_times"] = np.asarray(spec_s.times)[both].tolist()
+        for model, lam in ((MODELS[0], ls), (MODELS[1], lf)):
+            out[f"{prefix}_eig_re_{model}"] = lam.real.tolist()
+            out[f"{prefix}_eig_im_{model}"] = lam.imag.tolist()
+            out[f"{prefix}_margin_{model}"] = float(np.min(np.abs(lam.real)))
+        out[f"{prefix}_shift"] = float(np.max(np.abs(lf - ls)))
+    return out
+
+
+def t3_signature(loop_s: LoopSpectrum | None, loop_f: LoopSpectrum | None, *,
                  eta: float = ETA) -> dict:
-    """T3, the same canonical signature at every time valid in both runs.
+    """T3, the same closed-loop signature at every candidate time valid in both runs.
 
     Parameters
     ----------
-    spectrum_s, spectrum_f : RunSpectrum or None
-        The two runs' spectra at the same planned times; None when a run produced none
-        (an ``error`` run): then nothing is compared.
+    loop_s, loop_f : LoopSpectrum or None
+        The two runs' spectra of ``A_cl`` at the same candidate times; None when a run
+        produced none (an ``error`` run): then nothing is compared.
     eta : float, optional
-        Dead band of :func:`signature_counts` [1/s].
+        Dead band of :func:`signature_counts` [1/s] (:data:`ETA`).
 
     Returns
     -------
     dict
         ``T3_times`` (list of the compared times [s]); ``T3_eig_re_simplified``,
         ``T3_eig_im_simplified``, ``T3_eig_re_full``, ``T3_eig_im_full`` (per compared time
-        a list of the four eigenvalues' real or imaginary parts, sorted by real part
-        [1/s]); ``T3_shift`` (max over compared times of ``max_i |lambda_F,i - lambda_S,i|``
-        [1/s]); ``T3_margin_simplified``, ``T3_margin_full`` (min over compared times of
-        ``min_i |Re lambda_i|`` [1/s]); ``T3_n_times`` (compared), ``T3_excluded`` (planned
+        a list of the eigenvalues' real or imaginary parts, sorted by real part [1/s]);
+        ``T3_shift`` (max over compared times of ``max_i |lambda_F,i - lambda_S,i|`` [1/s]);
+        ``T3_margin_simplified``, ``T3_margin_full`` (min over compared times of
+        ``min_i |Re lambda_i|`` [1/s]); ``T3_n_times`` (compared), ``T3_excluded`` (candidate
         times not valid in one of the runs); ``T3_pass``: equal counts at each compared time,
-        null (unknown) with fewer than :data:`MIN_EVIDENCE` compared times.  The figures are
-        NaN without a compared time.
+        null (unknown) with fewer than :data:`MIN_EVIDENCE` compared times.
     """
-    if spectrum_s is not None and spectrum_f is not None:
-        if not np.array_equal(spectrum_s.times, spectrum_f.times):
-            raise ValueError("the two spectra are not at the same times; evaluate both runs at "
-                             "canonical_times(t_end) of the case")
-        both = spectrum_s.valid & spectrum_f.valid
-        planned = len(spectrum_s.times)
-    else:
-        both = np.zeros(0, dtype=bool)
-        planned = len((spectrum_s or spectrum_f).times) if (spectrum_s or spectrum_f) else 0
-    out: dict = {"T3_times": [], "T3_eig_re_simplified": [], "T3_eig_im_simplified": [],
-                 "T3_eig_re_full": [], "T3_eig_im_full": [], "T3_shift": math.nan,
-                 "T3_margin_simplified": math.nan, "T3_margin_full": math.nan}
+    both, planned = _compared(loop_s, loop_f, "closed-loop spectra")
+    out = _spectrum_lists("T3", loop_s, loop_f, both)
     n = int(both.sum())
-    ok = False
-    if n:
-        ls, lf = spectrum_s.eigenvalues[both], spectrum_f.eigenvalues[both]
-        out["T3_times"] = spectrum_s.times[both].tolist()
-        for model, lam in ((MODELS[0], ls), (MODELS[1], lf)):
-            out[f"T3_eig_re_{model}"] = lam.real.tolist()
-            out[f"T3_eig_im_{model}"] = lam.imag.tolist()
-            out[f"T3_margin_{model}"] = float(np.min(np.abs(lam.real)))
-        out["T3_shift"] = float(np.max(np.abs(lf - ls)))
-        ok = bool(np.array_equal(signature_counts(ls, eta=eta), signature_counts(lf, eta=eta)))
+    ok = bool(n and np.array_equal(signature_counts(np.asarray(loop_s.eigenvalues)[both], eta=eta),
+                                   signature_counts(np.asarray(loop_f.eigenvalues)[both], eta=eta)))
     out["T3_n_times"] = n
     out["T3_excluded"] = int(planned - n)
     out["T3_pass"] = ok if n >= MIN_EVIDENCE else None
     return out
 
 
-def _max_over_valid(values: np.ndarray, valid: np.ndarray) -> float:
-    return float(np.max(values[valid])) if valid.any() else math.nan
-
-
-def t4_attractivity(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None) -> dict:
-    """T4, the same attractivity of the cascade.
+def t4_growth(loop_s: LoopSpectrum | None, loop_f: LoopSpectrum | None) -> dict:
+    """T4, the same unstable growth: the largest real part of ``A_cl`` at each compared time.
 
     Returns
     -------
     dict
-        ``T4_max_re_simplified``, ``T4_max_re_full``: the largest real part of J_e's
-        eigenvalues over the valid times of that run [1/s] (NaN without a valid time);
-        ``T4_pass`` when both are finite and both < 0 or both >= 0; null (unknown) when
-        fewer than :data:`MIN_EVIDENCE` times are valid in both runs.
+        ``T4_max_re_simplified``, ``T4_max_re_full``: max over the compared times of the
+        largest real part [1/s] (NaN without a compared time); ``T4_shift``: max over the
+        compared times of ``|lambda_max,F - lambda_max,S|`` [1/s]; ``T4_pass`` when
+        ``T4_shift <= T4_RELATIVE * max |lambda_max,S| + T4_ABSOLUTE``, null (unknown) with
+        fewer than :data:`MIN_EVIDENCE` compared times.
     """
-    out: dict = {}
-    for model, spec in ((MODELS[0], spectrum_s), (MODELS[1], spectrum_f)):
-        out[f"T4_max_re_{model}"] = (math.nan if spec is None else
-                                     _max_over_valid(spec.eigenvalues.real.max(axis=1), spec.valid))
-    s, f = out[f"T4_max_re_{MODELS[0]}"], out[f"T4_max_re_{MODELS[1]}"]
-    compared = (int((spectrum_s.valid & spectrum_f.valid).sum())
-                if spectrum_s is not None and spectrum_f is not None else 0)
-    out["T4_pass"] = (bool(math.isfinite(s) and math.isfinite(f) and (s < 0.0) == (f < 0.0))
-                      if compared >= MIN_EVIDENCE else None)
+    both, _ = _compared(loop_s, loop_f, "closed-loop spectra")
+    out: dict = {f"T4_max_re_{m}": math.nan for m in MODELS}
+    out["T4_shift"] = math.nan
+    n = int(both.sum())
+    ok = False
+    if n:
+        top_s = np.asarray(loop_s.eigenvalues)[both].real.max(axis=1)
+        top_f = np.asarray(loop_f.eigenvalues)[both].real.max(axis=1)
+        out[f"T4_max_re_{MODELS[0]}"] = float(top_s.max())
+        out[f"T4_max_re_{MODELS[1]}"] = float(top_f.max())
+        shift = float(np.max(np.abs(top_f - top_s)))
+        out["T4_shift"] = shift
+        ok = bool(shift <= T4_RELATIVE * float(np.max(np.abs(top_s))) + T4_ABSOLUTE)
+    out["T4_pass"] = ok if n >= MIN_EVIDENCE else None
     return out
+
+
+def canonical_figures(spectrum_s: RunSpectrum | None, spectrum_f: RunSpectrum | None) -> dict:
+    """The canonical (J_e) spectrum of the two runs: a diagnostic outside the verdict.
+
+    Next to the fold of (5) the map x -> e is singular and J_e is no spectrum of any motion;
+    its figures are reported, named ``canonical_*``, and judged by no check.
+
+    Returns
+    -------
+    dict
+        ``canonical_times``, ``canonical_eig_re_<model>``, ``canonical_eig_im_<model>``,
+        ``canonical_shift``, ``canonical_margin_<model>`` over the times valid in both runs,
+        as :func:`t3_signature`'s (four eigenvalues per time); ``canonical_max_re_<model>``,
+        the largest real part of J_e over that run's own valid times [1/s] (NaN without one),
+        and ``canonical_n_times`` (times valid in both).
+    """
+    both, _ = _compared(spectrum_s, spectrum_f, "canonical spectra")
+    out = _spectrum_lists("canonical", spectrum_s, spectrum_f, both)
+    for model, spec in ((MODELS[0], spectrum_s), (MODELS[1], spectrum_f)):
+        out[f"canonical_max_re_{model}"] = (math.nan if spec is None else _max_over_valid(
+            np.asarray(spec.eigenvalues).real.max(axis=1), spec.valid))
+    out["canonical_n_times"] = int(both.sum())
+    return out
+
+
+def _max_over_valid(values: np.ndarray, valid: np.ndarray) -> float:
+    return float(np.max(values[valid])) if valid.any() else math.nan
 
 
 def significant_overshoots(e: np.ndarray, *, tolerance: float) -> int:
@@ -342,8 +409,9 @@ def significant_overshoots(e: np.ndarray, *, tolerance: float) -> int:
     After each sign change of ``e`` (a zero crossing between two consecutive nonzero
     samples; exact zeros are skipped), the extreme ``|e|`` up to the next crossing (or the
     end) is an overshoot; it is significant when it exceeds ``OVERSHOOT_FRACTION * r``
-    with the reference ``r = max(|e[0]|, OVERSHOOT_REFERENCE_FLOOR * tolerance)``.  The
-    floor keeps a zero initial error from making every numerical wiggle significant.
+    with the reference ``r = max(|e[0]|, OVERSHOOT_REFERENCE_FLOOR * tolerance)`` (5 % of
+    max(|e0|, 0.1 tol)).  The floor keeps a zero initial error from making every numerical
+    wiggle significant.
     The monotone approach before the first crossing is not an overshoot.  Only the
     finite prefix of ``e`` is used.
 
@@ -399,17 +467,21 @@ def t5_overshoots(
     traj_f: Mapping[str, np.ndarray],
     *,
     tolerances: Mapping[str, float] | None = None,
-) -> dict[str, int | bool]:
+) -> dict[str, Any]:
     """T5, the same number of significant overshoots in e_theta and e_pitch, within one.
 
-    Each run is counted on its own samples (:func:`significant_overshoots`).
+    Each run is counted on its own samples (:func:`significant_overshoots`).  When both runs
+    start within ``OVERSHOOT_REFERENCE_FLOOR`` tolerance of the reference on both channels
+    (``|e0| < 0.1 tol``), there is no initial error whose overshoots could be compared: T5
+    compares nothing and passes, with the reason :data:`ON_REFERENCE`.
 
     Returns
     -------
     dict
         ``T5_overshoots_simplified``, ``T5_overshoots_full`` (int): the sum of the two
         channels' counts; ``T5_pass`` when, channel by channel, the counts of S and F
-        differ by at most :data:`OVERSHOOT_SLACK`.
+        differ by at most :data:`OVERSHOOT_SLACK` (or the runs start on the reference);
+        ``T5_reason``: :data:`ON_REFERENCE` or "".
     """
     tol = si_tolerances(tolerances)
     cols = (
@@ -420,9 +492,13 @@ def t5_overshoots(
         {ch: significant_overshoots(c[f"e_{ch}"], tolerance=tol[ch]) for ch in ("theta", "pitch")}
         for c in cols
     ]
-    ok = all(abs(counts[0][ch] - counts[1][ch]) <= OVERSHOOT_SLACK for ch in ("theta", "pitch"))
+    on_reference = all(len(c["t"]) and abs(c[f"e_{ch}"][0]) < OVERSHOOT_REFERENCE_FLOOR * tol[ch]
+                       for c in cols for ch in ("theta", "pitch"))
+    ok = on_reference or all(abs(counts[0][ch] - counts[1][ch]) <= OVERSHOOT_SLACK
+                             for ch in ("theta", "pitch"))
     return {
         "T5_overshoots_simplified": int(sum(counts[0].values())),
         "T5_overshoots_full": int(sum(counts[1].values())),
         "T5_pass": bool(ok),
+        "T5_reason": ON_REFERENCE if on_reference else "",
     }

@@ -280,19 +280,21 @@ _EXACT_TYPES: dict[str, pa.DataType] = {
     "reason": pa.string(), "outcome": pa.string(), "method": pa.string(), "kernel_hash": pa.string(), "metric_hash": pa.string(),
     "t_final": pa.float64(), "wall_s": pa.float64(),
     "n_rhs": pa.int64(), "n_steps": pa.int64(), "n_rejected": pa.int64(),
-    # T3's lists (native nested Arrow lists: per compared time the four eigenvalues)
-    "T3_times": pa.list_(pa.float64()),
-    **{f"T3_eig_{part}_{model}": pa.list_(pa.list_(pa.float64())) for part in ("re", "im")
-       for model in ("simplified", "full")},
-    "T3_n_times": pa.int64(), "T3_excluded": pa.int64(),
+    # the spectra's lists (native nested Arrow lists: per compared time the eigenvalues; T3's of
+    # A_cl, the canonical diagnostic's of J_e)
+    **{f"{prefix}_times": pa.list_(pa.float64()) for prefix in ("T3", "canonical")},
+    **{f"{prefix}_eig_{part}_{model}": pa.list_(pa.list_(pa.float64())) for prefix in ("T3", "canonical")
+       for part in ("re", "im") for model in ("simplified", "full")},
+    "T3_n_times": pa.int64(), "T3_excluded": pa.int64(), "canonical_n_times": pa.int64(),
 }
 _PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
     (re.compile(p), t) for p, t in (
         (r"^(status|message|reason)_", pa.string()),
         (r"^outcome_", pa.string()),
+        (r"^T2_first_limit_", pa.string()),
         (r"^(transfer|verdict)$", pa.string()),
         (r"_pass$", pa.bool_()),
-        (r"^(bounded|equivalent|adequate)$", pa.bool_()),
+        (r"^(bounded|equivalent|adequate|near_fold)$", pa.bool_()),
     ))
 
 
