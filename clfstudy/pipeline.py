@@ -18,6 +18,7 @@ from . import adequacy as metrics
 from .aircraft import CaseParams, resolve
 from .control import TrimError, initial_state
 from .canonical import spectra_at
+from .linear import run_eigenvalues
 from .zerodyn import manifold_zero_dynamics, zero_dynamics_at
 from .engine import simulate, warm_up as warm_up_engine
 from .inputs import resolve_initial
@@ -128,6 +129,16 @@ def run_spectrum(params: CaseParams, run: RunResult,
     return metrics.RunSpectrum(times=times, eigenvalues=eig, fold=fold, valid=valid, zero_dynamics=lam)
 
 
+def run_loop(params: CaseParams, run: RunResult, wind: np.ndarray | None = None) -> metrics.LoopSpectrum | None:
+    """The run's frozen closed-loop spectrum (the eigenvalues of A_cl over the six states) at the
+    candidate times of T3/T4 (:func:`candidate_index`), from its stored samples
+    (:func:`clfstudy.linear.run_eigenvalues`); None for a run without samples."""
+    if len(run) == 0:
+        return None
+    times, eig, _ = run_eigenvalues(params, run, candidate_index(params), wind=wind)
+    return metrics.LoopSpectrum(times=times, eigenvalues=eig)
+
+
 def zero_dynamics_index(params: CaseParams) -> np.ndarray:
     """Output samples of the zero-dynamics growth integral: :data:`clfstudy.adequacy.
     ZERO_DYNAMICS_TIMES` evenly spaced over the horizon, each at the nearest sample."""
@@ -167,11 +178,12 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     tolerances, channels
         Adequacy settings (see :func:`clfstudy.adequacy.compare_pair`).
     adequacy : bool
-        False skips the canonical spectra and the pair row (the study's
+        False skips the spectra (A_cl and J_e), the zero dynamics and the pair row (the study's
         ``adequacy: {enabled: false}``; also used to measure the cost of the metrics).
     """
     runs: dict[str, RunResult] = {}
     spectra: dict[str, metrics.RunSpectrum | None] = {}
+    loops: dict[str, metrics.LoopSpectrum | None] = {}
     inputs = dict(case.inputs)
     try:
         params = resolve(case.tree)
@@ -193,9 +205,10 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         for model, run in runs.items():
             try:
                 spectra[model] = run_spectrum(params, run, index)
+                loops[model] = run_loop(params, run, wind)
             except Exception as error:  # noqa: BLE001 - as a failed simulation
                 runs[model] = _failed_run(model, error)
-                spectra[model] = None
+                spectra[model] = loops[model] = None
 
     rows = []
     figures = {}
@@ -217,7 +230,8 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         s, f = runs[MODELS[0]], runs[MODELS[1]]
         row = metrics.compare_pair(
             s.columns, f.columns, status_s=s.status, status_f=f.status, message_s=s.message,
-            message_f=f.message, spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
+            message_f=f.message, loop_s=loops.get(MODELS[0]), loop_f=loops.get(MODELS[1]),
+            spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
             tolerances=tolerances, channels=channels, figures_s=figures[MODELS[0]],
             figures_f=figures[MODELS[1]])
         pair = {"case_id": case.case_id, **inputs, **row}
