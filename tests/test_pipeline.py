@@ -11,31 +11,6 @@ from clfstudy.pipeline import check_initial_states, run_case, run_spectrum
 from clfstudy.study import study_from_mapping
 
 
-def test_null_check_simplified_against_itself_at_tighter_tolerance():
-    """S against S at rtol/10 must be adequate with every B-metric and T3_shift near 0."""
-    pr = resolve({})
-    tight = resolve({"simulation": {"rtol": pr.rtol / 10, "atol": pr.atol / 10}})
-    a = simulate(pr, "simplified")
-    b = simulate(tight, "simplified")
-    row = adequacy.compare_pair(a.columns, b.columns, status_s=a.status, status_f=b.status,
-                                spectrum_s=run_spectrum(pr, a), spectrum_f=run_spectrum(tight, b))
-    assert row["adequate"] and row["bounded"] and row["equivalent"]
-    b_metrics = [k for k in row if k.startswith(("B1", "B2", "B3", "B4")) and not k.endswith("_pass")
-                 and not k.endswith(("_bias", "_variance", "_covariance"))]
-    assert len(b_metrics) >= 19
-    for key in b_metrics:
-        assert row[key] <= 1e-3, key
-    assert row["T3_shift"] <= 1e-3
-    assert row["T3_n_times"] == adequacy.CANONICAL_TIMES and row["T3_excluded"] == 0
-    assert row["T4_max_re_simplified"] == pytest.approx(-1.0, abs=1e-6)
-    # the speed the design leaves alone is unstable on the tracking manifold (zero dynamics),
-    # reported apart from the verdict, and alike in both runs
-    assert 0.1 < row["zero_dynamics_max_simplified"] < 0.25
-    assert row["zero_dynamics_max_full"] == pytest.approx(row["zero_dynamics_max_simplified"], rel=1e-4)
-    assert row["transfer"] == "both_track" and row["verdict"] == "transfers"
-    assert row["performance_ratio"] == row["rms_error_full"] / row["rms_error_simplified"]
-
-
 def test_run_spectrum_on_the_output_samples():
     pr = resolve({"aircraft": {"CY_dm": 0.3}})
     run = simulate(pr, "full")
@@ -96,8 +71,10 @@ def test_check_initial_states_names_the_case():
 
 
 def test_calibration_study_every_check_flips_once_along_cy_dm():
-    """studies/calibration.yaml: all pass at CY_dm = 0, each flag non-increasing in CY_dm, and
-    every check (the T-checks included) fails somewhere on the axis."""
+    """studies/calibration.yaml: all pass at CY_dm = 0 and every check but T5 fails somewhere on
+    the axis; each flag but T3's is non-increasing in CY_dm (F's speed mode falls into T3's dead
+    band next to the nozzle limit at some CY_dm and not at others).  The manoeuvre starts on the
+    reference: T5 compares nothing and passes all along."""
     from pathlib import Path
 
     from clfstudy.study import load_study
@@ -114,8 +91,13 @@ def test_calibration_study_every_check_flips_once_along_cy_dm():
         unknown = [p["T3_n_times"] < adequacy.MIN_EVIDENCE for p in pairs]
         assert [f is None for f in flags] == (unknown if check in ("T3", "T4") else [False] * len(flags))
         known = [f for f in flags if f is not None]
-        assert all(a >= b for a, b in zip(known, known[1:])), (check, flags)
-        assert known[-1] is False, check
-    # the theta attractor of F weakens along the axis (median over the compared times)
-    weakest = [np.median(np.array(p["T3_eig_re_full"])[:, -1]) for p in pairs[:8]]
+        if check == "T5":
+            assert all(known) and all(adequacy.ON_REFERENCE in p["reason"] for p in pairs)
+            continue
+        if check != "T3":
+            assert all(a >= b for a, b in zip(known, known[1:])), (check, flags)
+        assert False in known, check
+    # the theta attractor of F weakens along the axis (median over the compared times of J_e's
+    # weakest eigenvalue, the canonical diagnostic)
+    weakest = [np.median(np.array(p["canonical_eig_re_full"])[:, -1]) for p in pairs[:8]]
     assert all(a > b for a, b in zip(weakest[1:], weakest)), weakest

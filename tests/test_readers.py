@@ -80,14 +80,14 @@ def test_missing_values_are_nulls_not_nan_or_empty_text(results):
 
 def test_missing_figures_are_null_in_every_tool(tmp_path):
     # the nozzle starts at its limit and stays there: no sample has the laws in force, so the
-    # canonical spectrum (T3, T4, fold and zero dynamics) has no value in either run
+    # spectra (T3 and T4 of A_cl; J_e's fold and zero dynamics) have no value in either run
     study = clfstudy.study.study_from_mapping({
         "name": "held", "base": {"initial": {"dP": -0.349}},
         "simulation": {"t_end": 12.0, "dt_out": 0.1}})
     run_study(study, tmp_path / "held", backend="serial")
     pairs = pq.read_table(tmp_path / "held" / "pairs.parquet")
     assert pairs.column("T3_n_times").to_pylist() == [0]
-    assert pairs.column("reason").to_pylist() == ["T3/T4: too few valid times (0)"]
+    assert pairs.column("reason").to_pylist() == ["T3/T4: too few valid times (0); T5: start on the reference"]
     assert pairs.column("T3_pass").to_pylist() == [None] and pairs.column("adequate").to_pylist() == [None]
     nullable = [f.name for f in pairs.schema if pa.types.is_floating(f.type)
                 and pairs.column(f.name).null_count]

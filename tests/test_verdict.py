@@ -73,7 +73,7 @@ def test_every_pair_gets_the_transfer_and_verdict_of_its_runs(outcomes):
         sampled = min(len(out.trajectories[m]) for m in ("simplified", "full")) >= 2
         assert (pair["T3_pass"] is None, pair["T4_pass"] is None) == (few and sampled,) * 2, tree
         completed = pair["status_simplified"] == pair["status_full"] == "completed"
-        bounded = completed and pair["B1_pass"] and pair["B2_pass"] and pair["B3_pass"]
+        bounded = completed and pair["B1_pass"] and pair["B2_pass"] and pair["B3_pass"] and pair["B5_pass"]
         equivalent = _kleene_and([completed] + [pair[f"T{k}_pass"] for k in range(1, 6)])
         adequate = _kleene_and([bounded, equivalent])
         assert pair["adequate"] is adequate, tree
@@ -86,8 +86,8 @@ def test_every_pair_gets_the_transfer_and_verdict_of_its_runs(outcomes):
         assert pair["verdict"] == verdict, tree
         seen.add(pair["verdict"])
         rms_s, rms_f = pair["rms_error_simplified"], pair["rms_error_full"]
-        if rms_s and math.isfinite(rms_s):
-            assert pair["performance_ratio"] == pytest.approx(rms_f / rms_s, rel=1e-12)
+        if math.isfinite(rms_s) and math.isfinite(rms_f):
+            assert pair["performance_ratio"] == pytest.approx(rms_f / max(rms_s, 1e-3), rel=1e-12)
         else:
             assert math.isnan(pair["performance_ratio"])
     # the cases reach every class a simulation of these inputs can reach
@@ -140,15 +140,15 @@ def test_both_track_with_too_few_times_is_unchecked():
     """A both-tracking pair whose spectra share fewer than 8 valid times: adequacy unknown."""
     t = np.arange(0.0, 10.0 + 1e-9, 0.05)
     traj = {name: np.zeros_like(t) for name in adequacy.ALL_CHANNELS + ("e_theta", "e_pitch")}
+    traj.update({flag: np.zeros(len(t), dtype=bool) for flag in ("dm_limited", "dP_limited", "dP_pos_limited")})
     traj["t"] = t
     times = adequacy.canonical_times(10.0)
-    eig = np.tile(np.array([-4.0, -2.0, -1.0, -1.0], dtype=complex), (len(times), 1))
+    eig = np.tile(np.array([-4.0, -2.0, -1.0, -1.0, 5e-4, 0.12], dtype=complex), (len(times), 1))
     for n_valid, expected in ((7, None), (8, True)):
         valid = np.arange(len(times)) < n_valid
-        spec = adequacy.RunSpectrum(times=times, eigenvalues=eig, fold=np.full(len(times), 0.05),
-                                    valid=valid)
+        loop = adequacy.LoopSpectrum(times=times, eigenvalues=np.where(valid[:, None], eig, np.nan))
         row = adequacy.compare_pair(traj, traj, status_s="completed", status_f="completed",
-                                    spectrum_s=spec, spectrum_f=spec)
+                                    loop_s=loop, loop_f=loop)
         assert row["T3_pass"] is expected and row["T4_pass"] is expected
         assert row["equivalent"] is expected and row["adequate"] is expected
         assert row["transfer"] == "both_track"
