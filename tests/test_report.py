@@ -148,16 +148,20 @@ def test_all_runs_failed_and_single_model(tmp_path):
 def test_along_axis_flags_checks_that_did_not_discriminate(quick):
     ctx = report.make_context(store.load(quick))
     quiet = report.format.non_discriminating(ctx.pairs)
-    assert quiet == [c for c in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
-                     if ctx.pairs[f"{c}_pass"].all()]
+    checks = ("B1", "B2", "B3", "B4", "B5", "T1", "T2", "T3", "T4", "T5")
+    assert quiet == [c for c in checks if ctx.pairs[f"{c}_pass"].all()]
     assert quiet, "quick on 5 s: some check passes in every pair"
     fig = report.along.fig_along_axis(ctx, index=0)
     labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
-    assert len(labels) == 11  # nine checks and the two internal channels
-    for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
+    assert len(labels) == 11  # ten checks and the internal channel
+    for check in checks:
         label = next(lab for lab in labels if lab.startswith(check + ":"))
         assert ("did not discriminate here" in label) == (check in quiet), label
     assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [1/rad]"
+    # the spectra drawn are A_cl's, six eigenvalues per compared time
+    assert fig.axes[-1].get_ylabel() == "Re λ of A_cl [1/s]"
+    lines = [line for line in fig.axes[-1].get_lines() if line.get_marker() == "."]
+    assert len(lines) == 6
     assert report.along.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
 
 

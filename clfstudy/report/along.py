@@ -1,9 +1,9 @@
-"""The ``along_axis_<k>`` pages: the checks and the canonical spectra along one numeric axis.
+"""The ``along_axis_<k>`` pages: the checks and the closed-loop spectra along one numeric axis.
 
 One page per numeric axis (at most :data:`MAX_AXIS_PAGES`, the maps' axes first): on the
 left each check's pass fraction at every value of the axis (aggregated over the other
-axes), on the right the real parts of the canonical eigenvalues of S and of F (the
-weakest one is the theta attractor).  A check that passes in every pair of the study is
+axes), on the right the real parts of the eigenvalues of the frozen closed loop A_cl of S and
+of F at T3's compared times (the largest one is the speed mode; T3 and T4 judge these).  A check that passes in every pair of the study is
 named "did not discriminate here": its passes say nothing about this study.
 """
 from __future__ import annotations
@@ -70,13 +70,17 @@ def axis_page(ctx: ReportContext, index: int) -> tuple[Any, str, np.ndarray] | N
     return axis, col, x
 
 
-def _spectra(cell: Any) -> np.ndarray:
-    """A stored list of per-time eigenvalue lists -> array (n_times, 4)."""
+N_EIG = 6
+"""Eigenvalues of A_cl per compared time (the six states)."""
+
+
+def _spectra(cell: Any, k: int = N_EIG) -> np.ndarray:
+    """A stored list of per-time eigenvalue lists -> array (n_times, k)."""
     if cell is None or (isinstance(cell, float) and np.isnan(cell)):
-        return np.empty((0, 4))
+        return np.empty((0, k))
     rows = [np.asarray(r, dtype=float) for r in cell]
-    rows = [r for r in rows if r.shape == (4,)]
-    return np.stack(rows) if rows else np.empty((0, 4))
+    rows = [r for r in rows if r.shape == (k,)]
+    return np.stack(rows) if rows else np.empty((0, k))
 
 
 def _pass_fractions(p: pd.DataFrame, x: np.ndarray, values: np.ndarray, flags: list[str]) -> dict:
@@ -90,25 +94,27 @@ def _pass_fractions(p: pd.DataFrame, x: np.ndarray, values: np.ndarray, flags: l
 def _eigen_panel(ax, p: pd.DataFrame, x: np.ndarray, values: np.ndarray, model: str,
                  label: str) -> None:
     spectra = [_spectra(c) for c in p.get(f"T3_eig_re_{model}", pd.Series([None] * len(p)))]
-    med = np.full((len(values), 4), np.nan)
-    lo = np.full((len(values), 4), np.nan)
-    hi = np.full((len(values), 4), np.nan)
+    med = np.full((len(values), N_EIG), np.nan)
+    lo = np.full((len(values), N_EIG), np.nan)
+    hi = np.full((len(values), N_EIG), np.nan)
     for i, v in enumerate(values):
         chunks = [s for s, xv in zip(spectra, x) if xv == v and len(s)]
         if not chunks:
             continue
-        block = np.concatenate(chunks)  # (pairs x compared times, 4)
+        block = np.concatenate(chunks)  # (pairs x compared times, 6)
         med[i] = np.median(block, axis=0)
         lo[i], hi[i] = np.quantile(block, EIG_QUANTILES, axis=0)
     color = MODEL_COLORS[model]
     if not np.isfinite(med).any():
-        note(ax, f"no compared time: no canonical spectrum of the {model} model")
-    for k in range(4):
+        note(ax, f"no compared time: no closed-loop spectrum of the {model} model")
+    top = N_EIG - 1
+    for k in range(N_EIG):
         ax.fill_between(values, np.clip(lo[:, k], *EIG_YLIM), np.clip(hi[:, k], *EIG_YLIM),
                         color=color, alpha=0.12, lw=0)
         ax.plot(values, np.clip(med[:, k], *EIG_YLIM), color=color, marker=".",
-                lw=2.0 if k == 3 else 1.2, ls="-" if k == 3 else "--",
-                label="weakest (theta attractor)" if k == 3 else ("the other three" if k == 0 else None))
+                lw=2.0 if k == top else 1.2, ls="-" if k == top else "--",
+                label="largest (the speed mode)" if k == top else ("the other five" if k == 0 else None))
+    ax.axhspan(-adequacy.ETA, adequacy.ETA, color="0.6", alpha=0.3, lw=0)
     ax.axhline(0.0, color="#b22222", lw=1.0)
     ax.set_ylim(*EIG_YLIM)
     # ticks at the study's values (at most MAX_TICKS): the locator's would crowd a narrow range
@@ -116,14 +122,14 @@ def _eigen_panel(ax, p: pd.DataFrame, x: np.ndarray, values: np.ndarray, model: 
     ax.set_xticks(values[::step], [fmt_num(v) for v in values[::step]],
                   rotation=45 if len(values) > 12 else 0)
     ax.set_xlabel(label)
-    ax.set_ylabel("Re λ of J_e [1/s]")
-    ax.set_title(f"{model} model: Re λ of J_e at the compared times\n"
+    ax.set_ylabel("Re λ of A_cl [1/s]")
+    ax.set_title(f"{model} model: Re λ of A_cl at T3's compared times\n"
                  f"(median, {int(EIG_QUANTILES[0] * 100)}-{int(EIG_QUANTILES[1] * 100)} % band)")
     ax.legend(loc="best")  # the bands can reach any corner
 
 
 def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
-    """Pass fraction of each check, and the canonical eigenvalues of S and F, along one axis."""
+    """Pass fraction of each check, and the closed-loop eigenvalues of S and F, along one axis."""
     page = axis_page(ctx, index)
     if page is None:
         return None
@@ -182,6 +188,6 @@ def fig_along_axis(ctx: ReportContext, index: int = 0) -> Figure | None:
     for row, model in enumerate(MODELS):
         _eigen_panel(fig.add_subplot(gs[row, 1]), p, x, values, model, label)
     fig.suptitle(f"Adequacy along {axis.label}: where each check flips (verdict channels: "
-                 f"{', '.join(ctx.channels)}), and the canonical spectra",
+                 f"{', '.join(ctx.channels)}), and the closed-loop spectra A_cl",
                  y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
     return fig

@@ -6,9 +6,10 @@ came from (the study file, versions, hashes, times).
 
 The study-wide figures ``distributions`` (histograms of B1..B4) and ``topology`` (T3, T4) need
 pairs (None in a single-model study or with the adequacy metrics off). The histograms are on
-log scales with the pass limits; the topology page plots the largest real part of the canonical
-spectrum of S against F (T4), the distance of each run's spectrum from a bifurcation and the
-spectral shift (T3), and the internal (v, h) dynamics.
+log scales with the pass limits; the topology page plots T4's shift of the largest real part of
+the closed-loop spectrum A_cl against S's with its threshold, T3's spectral shift, the canonical
+spectrum J_e as a labelled diagnostic outside the verdict (with ``near_fold``), and the speed's
+zero dynamics.
 """
 from __future__ import annotations
 
@@ -306,7 +307,7 @@ def _scatter_pass(ax, xs, ys, passed, check: str) -> None:
 
 
 def fig_topology(ctx: ReportContext) -> Figure | None:
-    """T4 attractivity of S against F, T3 margins and spectral shift, the internal dynamics."""
+    """T4 growth of F against S, T3 spectral shift (A_cl), the J_e diagnostic, the internal dynamics."""
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
@@ -325,48 +326,47 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         hgap_in=TICK_LINE_IN + TICK_PAD_IN + LABEL_LINE_IN + TITLE_IN + 0.3))
     (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
 
-    # T4: the largest Re of J_e over each run's valid times, S against F
-    ok = np.isfinite(s4) & np.isfinite(f4)
+    # T4: the growth of F against S at the compared times, beside its threshold
+    shift4 = numeric_column(p, "T4_shift")
+    ok = np.isfinite(s4) & np.isfinite(shift4)
     passed = flag_value(p, "T4_pass").to_numpy()
-    ax4.set_xlabel("T4: max Re λ of J_e, simplified model [1/s]")
-    ax4.set_ylabel("T4: max Re λ of J_e, full model [1/s]")
-    ax4.set_title(f"T4: the cascade attracts in both or in neither — {int(passed.sum())} of {len(p)} pass")
+    ax4.set_xlabel("T4: max Re λ of A_cl, simplified model [1/s]")
+    ax4.set_ylabel("T4_shift: max |λ_max,F − λ_max,S| [1/s]")
+    ax4.set_title(f"T4: the same unstable growth — {int(passed.sum())} of {len(p)} pass")
     if ok.any():
-        lim = 1.5 * max(np.abs(s4[ok]).max(), np.abs(f4[ok]).max(), 1.0)
-        _sign_quadrants(ax4, lim)
-        _scatter_pass(ax4, s4[ok], f4[ok], passed[ok], "T4")
-        if (~ok).any():
-            ax4.plot([], [], " ", label=f"{int((~ok).sum())} pairs without a valid time in a run")
-        ax4.text(0.03, 0.03, "both attract", transform=ax4.transAxes, fontsize=9, color="#2e7d32")
-        ax4.text(0.03, 0.97, "one repels", transform=ax4.transAxes, va="top", fontsize=9, color="#b22222")
-        ax4.legend(loc="lower right")
+        _scatter_pass(ax4, s4[ok], shift4[ok], passed[ok], "T4")
+        lim = 1.2 * max(np.abs(s4[ok]).max(), 0.05)
+        grid = np.linspace(-lim, lim, 101)
+        ax4.plot(grid, adequacy.T4_RELATIVE * np.abs(grid) + adequacy.T4_ABSOLUTE, color="#b22222",
+                 ls="--", lw=1.0, label=f"threshold {adequacy.T4_RELATIVE:g} |λ_S| + "
+                                        f"{adequacy.T4_ABSOLUTE:g} 1/s")
+        ax4.axvline(0, color="0.3", lw=0.8)
+        ax4.set_ylim(bottom=0)
+        unknown = int((~ok).sum())
+        if unknown:
+            ax4.plot([], [], " ", label=f"{unknown} pairs without a compared time")
+        ax4.legend(loc="upper left")
     else:
-        note(ax4, "no pair with a valid time in both runs")
+        note(ax4, "no pair with a time valid in both runs")
 
-    # T3: how far each run's spectrum is from a bifurcation at the compared times
-    ms, mf = numeric_column(p, "T3_margin_simplified"), numeric_column(p, "T3_margin_full")
-    ok3 = np.isfinite(ms) & np.isfinite(mf)
-    passed3 = flag_value(p, "T3_pass").to_numpy()
-    ax3.set_xlabel("T3 margin, simplified: min |Re λ| over compared times [1/s]")
-    ax3.set_ylabel("T3 margin, full [1/s]")
-    ax3.set_title(f"T3: same signature at every compared time — {int(passed3.sum())} of {len(p)} pass")
+    # the canonical spectrum J_e: a diagnostic outside the verdict (singular next to the fold)
+    cs, cf = numeric_column(p, "canonical_max_re_simplified"), numeric_column(p, "canonical_max_re_full")
+    ok3 = np.isfinite(cs) & np.isfinite(cf)
+    near = flag_value(p, "near_fold").to_numpy() if "near_fold" in p else np.zeros(len(p), dtype=bool)
+    ax3.set_xlabel("diagnostic: max Re λ of J_e, simplified [1/s]")
+    ax3.set_ylabel("diagnostic: max Re λ of J_e, full [1/s]")
+    ax3.set_title(f"canonical J_e (not in the verdict) — {int(near.sum())} of {len(p)} near the fold")
     if ok3.any():
-        floor = adequacy.ETA / 10
-        xs, ys = np.maximum(ms[ok3], floor), np.maximum(mf[ok3], floor)
-        _scatter_pass(ax3, xs, ys, passed3[ok3], "T3")
-        ax3.set_xscale("log")
-        ax3.set_yscale("log")
-        ax3.xaxis.set_major_formatter(PlainLogFormatter())
-        ax3.yaxis.set_major_formatter(PlainLogFormatter())
-        for line in (ax3.axvline, ax3.axhline):
-            line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
-        ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
-        none = int((numeric_column(p, "T3_n_times") == 0).sum())
-        if none:
-            ax3.plot([], [], " ", label=f"{none} pairs without a compared time (fail)")
-        ax3.legend(loc="best")  # the margins can lie in any corner
+        lim = 1.5 * max(np.abs(cs[ok3]).max(), np.abs(cf[ok3]).max(), 1.0)
+        _sign_quadrants(ax3, lim)
+        far = ok3 & ~near
+        ax3.scatter(cs[far], cf[far], s=26, color="k", label="fold margin >= "
+                    f"{adequacy.NEAR_FOLD:g} 1/s")
+        ax3.scatter(cs[ok3 & near], cf[ok3 & near], s=36, marker="D", color="#ef6c00",
+                    label=f"near_fold (< {adequacy.NEAR_FOLD:g} 1/s): J_e is no spectrum there")
+        ax3.legend(loc="lower right")
     else:
-        note(ax3, "no pair with a time valid in both runs")
+        note(ax3, "no pair with a canonical time valid in both runs")
 
     # T3: the shift of the spectrum and how many times were compared
     shift = numeric_column(p, "T3_shift")
@@ -374,7 +374,9 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     fin = shift[np.isfinite(shift)]
     axs.set_xlabel("T3_shift: max |λ_F − λ_S| over compared times [1/s]")
     axs.set_ylabel("pairs [count]")
-    axs.set_title("T3: shift of the canonical spectrum from S to F")
+    passed3 = flag_value(p, "T3_pass").to_numpy()
+    axs.set_title(f"T3: shift of the A_cl spectrum from S to F — same signature in "
+                  f"{int(passed3.sum())} of {len(p)}")
     if fin.size:
         zero = int((fin < SHIFT_FLOOR).sum())
         shown = np.maximum(fin, SHIFT_FLOOR)
@@ -415,6 +417,6 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         axi.legend(loc="upper left")
     else:
         note(axi, "no valid time")
-    fig.suptitle("Topological equivalence on the canonical spectrum: attractivity (T4), "
-                 "signature (T3), internal dynamics", y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
+    fig.suptitle("Topological equivalence on the closed-loop spectrum A_cl: growth (T4), signature "
+                 "(T3); J_e as a diagnostic; internal dynamics", y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
     return fig

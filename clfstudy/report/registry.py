@@ -50,8 +50,8 @@ CAPTIONS: dict[str, str] = {
     "boundary_axes": "The located boundary along each refine axis",
     "sensitivity": "Sensitivity: the inputs ranked per output",
     "distributions": "Distributions of the bounded-difference figures B1 to B4 over the pairs, with their pass limits",
-    "topology": "Topological equivalence: the canonical spectra of S and F, their margins and shift, "
-                "and the internal dynamics",
+    "topology": "Topological equivalence: the closed-loop spectra A_cl of S and F (T3 shift, T4 growth), "
+                "the canonical J_e as a diagnostic, and the internal dynamics",
     "seed_envelopes": "Percentile envelopes over the turbulence seeds, per group and model",
     "seed_pass": "Tracking and adequacy fractions over the turbulence seeds, with 95 % Wilson intervals",
     "provenance": "Provenance: the study file, versions, hashes and times",
@@ -62,7 +62,7 @@ CAPTIONS: dict[str, str] = {
 _AXIS_CAPTIONS = {
     "overlay_": "Trajectories along {axis}: θ, pitch, δP and δm of S and F over time, one line per value",
     "answer_along_": "Does the design hold along {axis}? Tracking of S and F, the verdicts and the zero dynamics",
-    "along_axis_": "Adequacy checks and canonical eigenvalues along {axis}",
+    "along_axis_": "Adequacy checks and closed-loop eigenvalues (A_cl) along {axis}",
 }
 
 
