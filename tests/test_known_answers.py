@@ -65,7 +65,7 @@ def test_45315_newtons_is_unconservative():
     assert ref_s["track_error"] <= 1 < ref_f["track_error"]
     row = _pair(tree)
     assert row["outcome_simplified"] == "tracking" and row["outcome_full"] != "tracking"
-    assert row["transfer"] == row["verdict"] == adequacy.TRANSFERS[1]  # S tracks, F does not
+    assert row["transfer"] == row["verdict"] == "unconservative"  # S tracks, F does not
     assert row["track_error_full"] == pytest.approx(ref_f["track_error"], rel=1e-3)
     assert row["B5"] > adequacy.B5_LIMIT and not row["B5_pass"]
 
@@ -148,7 +148,7 @@ def test_transfer_outcomes_and_b5_match_the_scipy_reference(base):
         row = run_case(case, models=study.models, tolerances=study.tolerances, channels=study.channels).pair
         tracks = (out_s == "tracking", out_f == "tracking")
         assert (row["outcome_simplified"] == "tracking", row["outcome_full"] == "tracking") == tracks, case.inputs
-        expected = {(True, True): "both_track", (True, False): adequacy.TRANSFERS[1],
+        expected = {(True, True): "both_track", (True, False): "unconservative",
                     (False, True): "conservative", (False, False): "neither"}[tracks]
         assert row["transfer"] == expected, case.inputs
         if expected != "both_track":

@@ -46,7 +46,7 @@ from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, B5_LI
                      RUN_FIGURE_UNITS, RUN_FIGURES, T3_LIST_COLUMNS, T4_ABSOLUTE, T4_RELATIVE, TRACKING,
                      TRACKING_SETTLE_FRACTION, Check, check_status, checks_of, run_columns, si_tolerances,
                      too_few_times, verdict_channels)
-from .outcome import (DIVERGED, FAILED, LOST, OUTCOMES, TRANSFERS, VERDICTS, ZERO_DYNAMICS_COVERAGE,
+from .outcome import (DEPARTED, FAILED, LOST, OUTCOMES, TRANSFERS, VERDICTS, ZERO_DYNAMICS_COVERAGE,
                       ZERO_DYNAMICS_TIMES, limit_figures, performance_ratio, run_figures, run_outcome,
                       tracking_figures, transfer_class, verdict_class, zero_dynamics_figures)
 from .topology import (LoopSpectrum, RunSpectrum, canonical_figures, canonical_times, first_limit,
@@ -60,7 +60,7 @@ __all__ = [
     "INTERNAL_CHANNELS", "LIMIT_NAMES", "LIMIT_TIME_FRACTION", "LIST_COLUMNS", "MIN_EVIDENCE", "MIN_SAMPLES",
     "NEAR_FOLD", "NO_VALID_TIME", "NOT_TRACKING", "NULLABLE_FLAGS", "ON_REFERENCE", "PAIR_UNITS",
     "PERFORMANCE_FLOOR", "RUN_FIGURE_UNITS", "RUN_FIGURES", "OUTCOMES", "TRANSFERS", "VERDICTS",
-    "ZERO_DYNAMICS_COVERAGE", "ZERO_DYNAMICS_TIMES", "LOST", "DIVERGED", "FAILED", "Check", "PairInputs",
+    "ZERO_DYNAMICS_COVERAGE", "ZERO_DYNAMICS_TIMES", "LOST", "DEPARTED", "FAILED", "Check", "PairInputs",
     "checks_of", "limit_figures", "performance_ratio", "run_figures", "run_outcome", "too_few_times",
     "tracking_figures", "transfer_class", "verdict_class", "zero_dynamics_figures",
     "ONSET_TIMES", "OVERSHOOT_FRACTION", "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS",
@@ -200,7 +200,7 @@ def compare_pair(
         Keys :data:`PAIR_COLUMNS`, values plain ``float``, ``int``, ``bool``, ``str`` or None,
         and lists of floats for :data:`LIST_COLUMNS`.  ``reason`` is empty when both runs
         completed, T3 compared enough times and T5 compared the overshoots, otherwise e.g.
-        ``"full: diverged (v < 10 m/s at t=12.3 s)"``, ``"T3/T4: too few valid times (3)"`` or
+        ``"full: departed (v < 10 m/s at t=12.3 s)"``, ``"T3/T4: too few valid times (3)"`` or
         ``"T5: start on the reference"``.
         Each check of :data:`CHECK_TABLE` is its function in :data:`CHECK_FUNCTIONS`;
         ``bounded`` is the conjunction of the ``bounded`` group (B1, B2, B3, B5),
