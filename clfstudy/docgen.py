@@ -126,7 +126,7 @@ def study_keys_table() -> str:
         "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
         "simulation": ("nominal", "the simulation group for every case (under the axes)"),
         "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
-                                 "(default theta, pitch, alpha, q) and `enabled` (default true; "
+                                 "(default theta, pitch, alpha, q, v) and `enabled` (default true; "
                                  "false: no metrics, no pairs); see the adequacy page"),
         "refine": ("none", "`target` (a name or a list: " + ", ".join(f"`{t}`" for t in _targets())
                            + "), `axes` (numeric grid axes), `tolerance` (axis -> bracket width > 0, "
@@ -227,9 +227,22 @@ PAIR_MEANINGS = {
     "verdict": "transfers (both track, adequate), transfers_differs (both track, not adequate), "
                "transfers_unchecked (both track, adequacy unknown), unconservative, conservative, "
                "fails_on_both, failed_run",
-    "performance_ratio": "rms_error_full / rms_error_simplified (null when S's is 0)",
+    "performance_ratio": "rms_error_full / max(rms_error_simplified, 0.001)",
+    "B5": "same margin to the tolerance: abs(track_error_full - track_error_simplified); passes <= 0.5",
+    "T2_first_limit_simplified": "the actuator limit the run reaches first: dm, dP (the nozzle's position), "
+                                 "dP_rate (its rate), or null (none; T2); `T2_first_limit_full` alike",
     "T3_pass": "T3 passed; null (unknown) with fewer than 8 compared valid times",
+    "T4_shift": "max over T3's compared times of abs(max Re lambda_F - max Re lambda_S) of A_cl; T4 passes "
+                "when <= 0.25 max abs(max Re lambda_S) + 0.01 1/s",
     "T4_pass": "T4 passed; null (unknown) with fewer than 8 compared valid times",
+    "canonical_shift": "diagnostic, not in the verdict: max abs(lambda_F - lambda_S) of the canonical J_e "
+                       "over the times valid in both runs (also `canonical_times`, `canonical_eig_re_*`, "
+                       "`canonical_eig_im_*`, `canonical_margin_*`, `canonical_n_times`)",
+    "canonical_max_re_simplified": "diagnostic: the largest Re of J_e over the run's valid times; "
+                                   "`canonical_max_re_full` alike",
+    "near_fold": "min(fold_margin_simplified, fold_margin_full) < 0.02 1/s (reported, not in the verdict; "
+                 "null without a fold margin)",
+    "bounded": "B1 and B2 and B3 and B5 (false unless both runs completed)",
     "equivalent": "T1 and ... and T5 (null when a check is unknown and none failed)",
     "adequate": "bounded and equivalent (null when unknown)",
 }

@@ -34,7 +34,8 @@ RUN_OUTPUTS = ("t_final", "n_rhs", "n_steps", "n_rejected", "max_abs_e_theta", "
                "max_abs_e_pitch", "final_abs_e_pitch", "frac_dm_limited", "frac_dP_limited",
                "frac_infeasible", "track_error", "rms_error", "nozzle_margin", "stabilizer_margin",
                "fold_margin", "zero_dynamics_max", "zero_dynamics_growth", "zero_dynamics_coverage")
-_TEXT_PAIR_COLUMNS = ("status_", "reason", "outcome_", "transfer", "verdict", "T3_times", "T3_eig_")
+_TEXT_PAIR_COLUMNS = ("status_", "reason", "outcome_", "transfer", "verdict", "T3_times", "T3_eig_",
+                      "canonical_times", "canonical_eig_", "T2_first_limit_")
 
 
 def output_names(models: Sequence[str], pairs: bool = True) -> list[str]:
