@@ -49,10 +49,12 @@ GUESS_WINDOW = 0.05
 """Half-width of the first bracket around the run's own dP [rad]."""
 NEIGHBOUR_WINDOW = 1e-3
 """Half-width of the bracket around dP* when the controls are re-solved at v +- dv [rad]."""
-MANIFOLD_STEP = 0.05
+MANIFOLD_STEP = 0.2
 """Largest step [s] of the classical Runge-Kutta integration of the manifold's own speed
-(:func:`manifold_zero_dynamics`); the speed's rate changes on the reference's time scale (1/omega,
-5 s on the nominal case), so the local error at this step is far below the speed's round-off."""
+(:func:`manifold_zero_dynamics`).  The speed's rate changes on the reference's time scale (1/omega,
+5 s on the nominal case): against steps of 0.01 s, the speed's error over one nominal period is
+6e-9 m/s at 0.05 s, 8e-7 m/s at 0.2 s and 1e-5 m/s at 0.35 s (lambda_zd's 1e-10, 2e-8, 3e-7 1/s),
+at 5.2, 1.8 and 1.5 ms per run."""
 ROOT_TOL = 1e-15
 """The bracket width at which the root of the theta equation is taken [rad]."""
 _ITERATIONS = 100
