@@ -183,8 +183,8 @@ def test_every_example_of_the_readme_runs(tmp_path):
     assert "completed 1951" in out
     assert re.search(r"transfers\s+2", out) and re.search(r"fails_on_both\s+2", out), out
     assert "s 629" in out
-    heavier = re.findall(r"^\d\s+9\d{3}\.\d\s+tracking\s+tracking\s+transfers$", out, re.M)
-    assert len(heavier) == 3, out  # "all three cases print `transfers`"
+    heavier = re.findall(r"^\d\s+9\d{3}\.\d\s+tracking\s+tracking\s+(transfers\w*)$", out, re.M)
+    assert heavier == ["transfers", "transfers", "transfers_differs"], out  # the README's words
     assert "unchanged" in done.stderr  # `clfstudy report` of unchanged results draws nothing
     work = tmp_path / "clf-work"
     assert (work / "results" / "quick" / "report" / "index.html").is_file()
