@@ -56,7 +56,7 @@ def cpu_seconds() -> float:
 
 
 def timed_study(study, jobs: int) -> tuple[float, float]:
-    from clfstudy.runner import run_study
+    from clfstudy.run.runner import run_study
 
     backend = "serial" if jobs == 1 else "loky"
     with tempfile.TemporaryDirectory() as tmp:
@@ -68,11 +68,11 @@ def timed_study(study, jobs: int) -> tuple[float, float]:
 def breakdown(study) -> dict[str, float]:
     """Seconds per pair of each part of the adequacy work, on the first cases."""
     from clfstudy import adequacy
-    from clfstudy.aircraft import resolve
-    from clfstudy.engine import simulate
-    from clfstudy.pipeline import run_loop, run_spectrum, run_zero_dynamics, spectrum_index
+    from clfstudy.sim.aircraft import resolve
+    from clfstudy.sim.engine import simulate
+    from clfstudy.run.pipeline import run_loop, run_spectrum, run_zero_dynamics, spectrum_index
     from clfstudy.trajectory import MODELS
-    from clfstudy.wind import wind_table
+    from clfstudy.sim.wind import wind_table
 
     parts = {"simulation (both runs)": 0.0, "A_cl spectra (T3/T4)": 0.0,
              "J_e spectra and zero dynamics at the run's states": 0.0,
@@ -111,7 +111,7 @@ def main(argv=None) -> None:
     parser.add_argument("--t-end", type=float, default=31.4)
     args = parser.parse_args(argv)
 
-    from clfstudy.pipeline import warm_up
+    from clfstudy.run.pipeline import warm_up
 
     warm_up()  # every kernel loaded before anything is timed
     off = make_study(args.n_cases, args.t_end, adequacy=False)

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import clfstudy
-from clfstudy.aircraft import resolve
-from clfstudy.linear import eigenvalues_at, linearize_at, run_eigenvalues
-from clfstudy.reference import reference_control, simulate_reference
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.linear import eigenvalues_at, linearize_at, run_eigenvalues
+from clfstudy.sim.reference import reference_control, simulate_reference
 from clfstudy.trajectory import STATE_NAMES
 
 G = 9.81

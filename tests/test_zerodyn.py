@@ -11,7 +11,7 @@ import pytest
 from scipy.optimize import brentq, fsolve
 
 import clfstudy
-from clfstudy.aircraft import resolve
+from clfstudy.sim.aircraft import resolve
 
 G = 9.81
 T_END = 31.4
@@ -129,9 +129,9 @@ def _scipy_manifold(params, model, times, v0, h0):
 
 @pytest.mark.parametrize("model,case", [("simplified", {}), ("full", {"aircraft": {"CY_dm": 0.3}})])
 def test_manifold_speed_agrees_with_scipy_and_is_the_simplified_run_itself(model, case):
-    from clfstudy.control import initial_state
-    from clfstudy.pipeline import run_zero_dynamics, zero_dynamics_index
-    from clfstudy.zerodyn import manifold_zero_dynamics
+    from clfstudy.sim.control import initial_state
+    from clfstudy.run.pipeline import run_zero_dynamics, zero_dynamics_index
+    from clfstudy.sim.zerodyn import manifold_zero_dynamics
 
     params = resolve(case)
     k = zero_dynamics_index(params)
@@ -176,7 +176,7 @@ def test_manifold_speed_agrees_with_scipy_and_is_the_simplified_run_itself(model
 
 
 def test_manifold_flow_checks_its_input():
-    from clfstudy.zerodyn import manifold_zero_dynamics
+    from clfstudy.sim.zerodyn import manifold_zero_dynamics
 
     params = resolve({})
     with pytest.raises(ValueError, match="increasing"):

@@ -3,8 +3,8 @@
 Every function here is pure: it takes trajectories (mappings of column name to a
 1-D array on the common output grid ``t_k = k * dt_out``, the ``columns`` of a
 :class:`clfstudy.trajectory.RunResult`), run statuses, each run's frozen closed-loop
-spectrum (:class:`LoopSpectrum`, the eigenvalues of A_cl from :mod:`clfstudy.linear`) and
-its canonical spectrum (:class:`RunSpectrum`, a diagnostic from :mod:`clfstudy.canonical`),
+spectrum (:class:`LoopSpectrum`, the eigenvalues of A_cl from :mod:`clfstudy.sim.linear`) and
+its canonical spectrum (:class:`RunSpectrum`, a diagnostic from :mod:`clfstudy.sim.canonical`),
 and returns flat dicts of plain scalars (and lists of the spectra).  :func:`compare_pair`
 joins every check of the registry :data:`CHECK_TABLE` (each computed by its function in
 :data:`CHECK_FUNCTIONS`) into one row of ``pairs.parquet`` (keys :data:`PAIR_COLUMNS`).

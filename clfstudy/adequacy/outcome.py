@@ -116,7 +116,7 @@ def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray,
         Increasing times [s], at least :data:`ZERO_DYNAMICS_TIMES` over the horizon.
     lam : ndarray (n,)
         lambda_zd at those times [1/s] (NaN where undefined), along the manifold's own speed
-        (:func:`clfstudy.zerodyn.manifold_zero_dynamics`).
+        (:func:`clfstudy.sim.zerodyn.manifold_zero_dynamics`).
     valid : ndarray of bool (n,)
         Where lambda_zd counts (the manifold exists there).
     t_end : float

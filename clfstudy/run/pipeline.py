@@ -14,19 +14,19 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from . import adequacy as metrics
-from .aircraft import CaseParams, resolve
-from .control import TrimError, initial_state
-from .canonical import spectra_at
-from .linear import run_eigenvalues
-from .zerodyn import manifold_zero_dynamics, zero_dynamics_at
-from .engine import simulate, warm_up as warm_up_engine
-from .inputs import resolve_initial
-from .shortrepr import clip
-from .runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
-from .trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
-from .version import kernel_hash, metric_hash
-from .wind import wind_table
+from .. import adequacy as metrics
+from ..sim.aircraft import CaseParams, resolve
+from ..sim.control import TrimError, initial_state
+from ..sim.canonical import spectra_at
+from ..sim.linear import run_eigenvalues
+from ..sim.zerodyn import manifold_zero_dynamics, zero_dynamics_at
+from ..sim.engine import simulate, warm_up as warm_up_engine
+from ..inputs import resolve_initial
+from ..shortrepr import clip
+from ..runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
+from ..trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
+from ..version import kernel_hash, metric_hash
+from ..sim.wind import wind_table
 
 
 
@@ -98,7 +98,7 @@ def candidate_index(params: CaseParams) -> np.ndarray:
     """Output samples of the eigenvalue criterion and of T3/T4 v4: the
     :data:`clfstudy.adequacy.CANONICAL_TIMES` candidate times evenly spaced in [5 %, 95 %] of the
     horizon (:func:`clfstudy.adequacy.canonical_times`), each at the nearest output sample.
-    :func:`clfstudy.linear.run_eigenvalues` takes them."""
+    :func:`clfstudy.sim.linear.run_eigenvalues` takes them."""
     return np.rint(metrics.canonical_times(params.t_end) / params.dt_out).astype(int)
 
 
@@ -132,7 +132,7 @@ def run_spectrum(params: CaseParams, run: RunResult,
 def run_loop(params: CaseParams, run: RunResult, wind: np.ndarray | None = None) -> metrics.LoopSpectrum | None:
     """The run's frozen closed-loop spectrum (the eigenvalues of A_cl over the six states) at the
     candidate times of T3/T4 (:func:`candidate_index`), from its stored samples
-    (:func:`clfstudy.linear.run_eigenvalues`); None for a run without samples."""
+    (:func:`clfstudy.sim.linear.run_eigenvalues`); None for a run without samples."""
     if len(run) == 0:
         return None
     times, eig, _ = run_eigenvalues(params, run, candidate_index(params), wind=wind)
@@ -151,7 +151,7 @@ def run_zero_dynamics(params: CaseParams, model: str) -> dict:
     """``zero_dynamics_growth`` and ``zero_dynamics_coverage`` of one model on its case.
 
     lambda_zd is integrated along the tracking manifold's own speed from the initial state
-    (:func:`clfstudy.zerodyn.manifold_zero_dynamics` at :func:`zero_dynamics_index`), whether
+    (:func:`clfstudy.sim.zerodyn.manifold_zero_dynamics` at :func:`zero_dynamics_index`), whether
     or not the run itself saturates; the growth is null below
     :data:`clfstudy.adequacy.ZERO_DYNAMICS_COVERAGE` (:func:`clfstudy.adequacy.zero_dynamics_figures`).
     """
@@ -268,7 +268,7 @@ def warm_up(adequacy: bool = True) -> float:
     """Load (from numba's cache, or compile) every kernel :func:`run_case` uses: the engine's
     (still air and turbulence), the canonical spectrum's and the metrics'.  Returns seconds.
 
-    The loky backend's fork server runs it (:mod:`clfstudy.preload`), so that every worker
+    The loky backend's fork server runs it (:mod:`clfstudy.run.preload`), so that every worker
     starts with the kernels loaded.
     """
     start = time.perf_counter()

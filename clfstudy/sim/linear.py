@@ -55,7 +55,7 @@ from .model import (
     set_thrust,
     thrust_at,
 )
-from .trajectory import STATE_NAMES, RunResult
+from ..trajectory import STATE_NAMES, RunResult
 from .wind import wind_at
 
 __all__ = [
