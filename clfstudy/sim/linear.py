@@ -140,6 +140,9 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, A_cl, A_plant, B
             y[i] = Y[k, i]
             if not math.isfinite(y[i]):
                 ok = False
+        if not ok:  # not reached (NaN state): nothing to difference
+            valid[k] = False
+            continue
         closed_loop_rhs_wind(t[k], y, p, wind, f_p, work)  # the base point: its record
         dm0, rate0 = work[C_DM], work[C_DP_RATE]
         U[k, 0], U[k, 1] = dm0, rate0
@@ -403,7 +406,7 @@ def run_eigenvalues(params: CaseParams, run: RunResult, index: np.ndarray, *,
         The run (its ``t`` and state columns are read).
     index : ndarray of int
         Output samples ``k`` (time ``k dt_out``), e.g. the 24 candidate times of T3
-        (:func:`clfstudy.pipeline.candidate_index`).
+        (:func:`clfstudy.run.pipeline.candidate_index`).
     wind : ndarray, optional
         The case's wind table (default: built from ``params``).
 
