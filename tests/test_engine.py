@@ -274,7 +274,7 @@ def test_output_grid_includes_t_end():
 def test_to_pandas_columns(nominal):
     df = nominal["full"].to_pandas()
     assert list(df.columns)[:3] == ["t", "v", "theta"]
-    assert df.shape == (629, 25)
+    assert df.shape == (629, 26)  # the 26 trajectory columns, dP_pos_limited among them
     assert df["dP_limited"].dtype == bool
 
 

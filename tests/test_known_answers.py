@@ -160,3 +160,19 @@ def test_transfer_outcomes_and_b5_match_the_scipy_reference(base):
     # some of them (phi ceases to exist)
     assert compared >= (4 if base else len(study.cases) // 2), compared
     assert len(classes) >= (1 if base else 2), classes
+
+
+@pytest.mark.parametrize("tree", [{}, {"limits": {"dP_rate_max_deg_s": 2.0}}])
+def test_trajectory_flags_tell_the_nozzle_position_limit_from_its_rate(tree):
+    """dP_pos_limited: the nozzle sits at its position limit; dP_limited without it: the rate law
+    was clipped at the rate limit (a slow nozzle reaches it first)."""
+    pr = resolve(tree)
+    run = simulate(pr, "full")
+    pos, either = run["dP_pos_limited"], run["dP_limited"]
+    assert (either | ~pos).all()  # the position flag is one of the nozzle's limits
+    assert (np.abs(run["dP"][pos]) >= pr.dP_max * (1 - 1e-9)).all() and (run["dP_rate"][pos] == 0).all()
+    rate = either & ~pos
+    assert np.allclose(np.abs(run["dP_rate"][rate]), pr.dP_rate_max, rtol=1e-12)
+    name, _ = adequacy.first_limit(run.columns)
+    assert name == ("dP" if not tree else "dP_rate")
+    assert pos.any() if not tree else rate.any()
