@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 NOMINAL = {"aircraft.mass": 9300.0, "engine.thrust": 45200.0}
 SPREAD = 0.005

@@ -42,7 +42,7 @@ def test_no_axes_gives_the_base_case_only():
     assert s.axes == {}
     assert s.models == ("simplified", "full")
     assert s.tolerances == DEFAULT_TOLERANCES
-    assert s.channels == ("theta", "pitch", "alpha", "q")
+    assert s.channels == ("theta", "pitch", "alpha", "q", "v")
     assert s.adequacy is True
     assert s.description == ""
     assert s.path is None
@@ -249,7 +249,7 @@ def test_models_adequacy_are_normalised():
     assert s.channels == ("theta", "dm", "dP")
     assert s.adequacy is True
     off = parse_study("name: m\nadequacy: {enabled: false}\n")
-    assert off.adequacy is False and off.channels == ("theta", "pitch", "alpha", "q")
+    assert off.adequacy is False and off.channels == ("theta", "pitch", "alpha", "q", "v")
 
 
 def test_mapping_entry_point_round_trips_through_its_source_text():
