@@ -17,7 +17,8 @@ the study file, and is the function the command line calls):
   ``.plot_case(case_id)``).
 
 and :func:`diff`, two results directories compared case by case, :func:`canonical_spectrum`, the eigenvalues of the canonical error dynamics' Jacobian
-along a simulated run (the figures of the adequacy checks T3 and T4),
+along a simulated run (the canonical diagnostic of the adequacy pairs; T3 and T4 judge the
+closed loop's eigenvalues, :func:`closed_loop_eigenvalues`),
 :func:`zero_dynamics`, the speed's eigenvalue on the tracking manifold along a run,
 :func:`linearize`, :func:`closed_loop_eigenvalues` and :func:`loop_margins`, the frozen-time
 linearisation of a closed loop at its own state, its eigenvalues and its loop-at-a-time

@@ -47,7 +47,7 @@ def test_other_tolerances_match_by_inputs_not_by_id(real_pair):
     assert len(by_id.cases) == 0 and len(by_id.only_a) == len(by_id.only_b) == 4
     result = clfstudy.diff(a, b, by=BY)
     assert len(result.cases) == 4 and result.times_differ == 0
-    assert result.channels == ("theta", "pitch", "alpha", "q")
+    assert result.channels == ("theta", "pitch", "alpha", "q", "v")
     # every figure is the largest |A - B| / tol over the samples, computed here again
     ra, rb = clfstudy.load(a), clfstudy.load(b)
     tol = si_tolerances(ra.manifest["tolerances"])

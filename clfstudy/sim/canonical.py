@@ -1,4 +1,4 @@
-"""Canonical coordinates of the error dynamics and their Jacobian (the T3/T4 spectrum).
+"""Canonical coordinates of the error dynamics and their Jacobian J_e (a diagnostic of the adequacy pairs).
 
 At time t and state ``x = (v, theta, alpha, q, h, dP)`` the canonizing map of the
 design is
