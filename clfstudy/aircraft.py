@@ -13,7 +13,7 @@ import copy
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from .leaves import BELIEF_KEYS, nominal_tree, to_si
+from .leaves import BELIEF_KEYS, nominal_tree, row, to_si
 
 G = 9.81
 """Gravitational acceleration [m/s^2]."""
@@ -192,6 +192,10 @@ class CaseParams:
     turbulence: Turbulence = Turbulence()
     method: str = "auto"
     """The integration method (``simulation.method``: auto, dop853 or dp5)."""
+    departure_alpha: float = to_si("limits.departure_alpha_deg", row("limits.departure_alpha_deg").default)
+    """|alpha| [rad] (air-relative in wind) beyond which a run ends as departed."""
+    departure_v_ratio: float = float(row("limits.departure_v_ratio").default)
+    """The fraction of ``v0`` below which a run ends as departed [-]."""
 
 
 STILL_GUST = Gust()
@@ -264,4 +268,6 @@ def resolve(case: Mapping[str, Any]) -> CaseParams:
         rtol=float(sim["rtol"]), atol=float(sim["atol"]),
         controller=controller, gust=gust or STILL_GUST, turbulence=turbulence or NO_TURBULENCE,
         method=str(sim["method"]),
+        departure_alpha=to_si("limits.departure_alpha_deg", lim["departure_alpha_deg"]),
+        departure_v_ratio=float(lim["departure_v_ratio"]),
     )

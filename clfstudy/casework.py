@@ -17,7 +17,7 @@ from typing import Any
 
 from .store.recompute import tree_from_inputs  # noqa: F401 - part of this module's API
 
-__all__ = ["study_cases", "find_case", "rerun_case", "show_case", "CaseNotFound", "tree_from_inputs"]
+__all__ = ["study_cases", "find_case", "rerun_case", "stored_pair", "show_case", "CaseNotFound", "tree_from_inputs"]
 
 
 class CaseNotFound(ValueError):
@@ -89,6 +89,18 @@ def find_case(results_dir: str | os.PathLike, case_id: str) -> tuple:
     hint = f"did you mean {near[0]!r}? " if near else ""
     raise CaseNotFound(f"{results_dir}: no case {case_id!r}; {hint}the study has {len(ids)} cases "
                        f"(their ids are the case_id column of runs.parquet)")
+
+
+def stored_pair(results_dir: str | os.PathLike, case_id: str) -> dict | None:
+    """The stored row of pairs.parquet of ``case_id`` (None for a single-model study or a case
+    without a pair), to compare a rerun's verdict with."""
+    from .store import load
+
+    pairs = load(results_dir).pairs
+    if pairs is None or "case_id" not in pairs:
+        return None
+    rows = pairs[pairs["case_id"].astype(str) == str(case_id)]
+    return rows.iloc[0].to_dict() if len(rows) else None
 
 
 def rerun_case(results_dir: str | os.PathLike, case_id: str, *, dt_out: float | None = None,

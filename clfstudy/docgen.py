@@ -55,12 +55,17 @@ RUN_MEANINGS = {
     "frac_infeasible": "fraction of the samples with phi infeasible",
     "outcome": "tracking (completed, and the tracking error within the tolerances after the first "
                "10 % of the horizon), lost (completed, not tracking), departed (stopped at the "
-               "envelope) or failed (solver_failed or error)",
+               "envelope: the angle of attack beyond limits.departure_alpha_deg, v below "
+               "limits.departure_v_ratio initial.v, or a numerical guard) or failed (solver_failed or error)",
     "track_error": "max over t >= 10 % of the horizon of max(|e_theta| / tol_theta, "
                    "|e_pitch| / tol_pitch): the figure behind `outcome` (<= 1: tracking)",
     "rms_error": "the RMS of the same quantity over the same window",
     "t_lost": "the first time after 10 % of the horizon when it exceeds 1 (null while tracking; "
               "horizon-free)",
+    "t_departed": "the time the run left the envelope (the located crossing of the departure limit or "
+                  "numerical guard; null unless departed)",
+    "height_loss": "h(0) - min h over the samples: how much height the run lost (0 when it never "
+                   "went below its start)",
     "t_first_limit": "first time any limit is active (dm, dP position, dP rate); null if none",
     "nozzle_margin": "min over t of 1 - |dP| / dP_max (0 at the limit)",
     "stabilizer_margin": "min over t of 1 - |dm| / dm_max (0 at the limit)",

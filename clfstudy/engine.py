@@ -18,7 +18,8 @@ the error control until it passes.
 Thrust is piecewise constant: each constant segment is integrated on its own,
 starting and ending a step exactly on the step times, so a thrust step costs no
 accuracy.  A run stops with status ``departed`` when the state leaves the flight
-envelope (the crossing time is located by bisection on the dense output) and with
+envelope (the study's departure limits of alpha and v, then the numerical guards; the
+crossing time is located by bisection on the dense output) and with
 ``solver_failed`` when the step size collapses or the step budget is spent.
 """
 from __future__ import annotations
@@ -40,10 +41,11 @@ from .dop853 import N_STAGES as DOP853_STAGES
 from .dop853 import N_STAGES_EXTENDED as DOP853_STAGES_EXTENDED
 from .dop853 import dop853_dense, dop853_prepare_dense, dop853_step
 from .dp5 import ERROR_EXPONENT, dp5_dense, dp5_step, rms_scaled
-from .model import DM_MAX, DP_MAX, DP_RATE_MAX, MODEL_CY_DM, N_STATE, param_vector, set_thrust
+from .model import (DEPART_ALPHA, DEPART_V, DM_MAX, DP_MAX, DP_RATE_MAX, MODEL_CY_DM, N_STATE, param_vector,
+                    set_thrust)
 from .columns import N_COLUMNS, STATE_COLUMNS, columns_of, fill_columns, fill_states
 from .trajectory import OUTPUTS, RunResult, SolverOptions
-from .wind import turbulence_settings, wind_table
+from .wind import turbulence_settings, wind_at, wind_table
 
 SAFETY = 0.9
 MIN_FACTOR = 0.2
@@ -73,39 +75,46 @@ AUTO_RULE = "dop853 in still air and gusts, dp5 in turbulence"
 between the segment boundaries; the turbulence's cubic spline has a jump of its third derivative
 at every knot, where the 8th-order pair rejects steps and Dormand-Prince 5(4) is the faster."""
 
-# The flight envelope: leaving it ends a run as departed.
+# The flight envelope: leaving it ends a run as departed.  The physical limits are the study's (in
+# the parameter vector); the numerical guards below stay behind them.
 V_MIN = 10.0
-ALPHA_MAX = 0.5 * math.pi
 Q_MAX = 5.0
 H_MIN = 0.0
 
 # Integrator return codes.
 OK, DEPARTED, STEP_COLLAPSE, STEP_BUDGET = 0, 1, 2, 3
 # Envelope codes.
-INSIDE, LOW_SPEED, HIGH_ALPHA, LOW_ALTITUDE, HIGH_RATE, NON_FINITE = range(6)
-ENVELOPE_MESSAGES = {
-    LOW_SPEED: "v < 10 m/s",
-    HIGH_ALPHA: "|alpha| > 90 deg",
-    LOW_ALTITUDE: "h < 0 m",
-    HIGH_RATE: "|q| > 5 rad/s",
-    NON_FINITE: "a non-finite state",
-}
+INSIDE, LOW_SPEED, HIGH_ALPHA, LOW_ALTITUDE, HIGH_RATE, NON_FINITE, GUARD_SPEED = range(7)
+GUARD_MESSAGES = {LOW_ALTITUDE: "h < 0 m", HIGH_RATE: "|q| > 5 rad/s", NON_FINITE: "a non-finite state",
+                  GUARD_SPEED: "v < 10 m/s"}
+"""The numerical guards (each ends a run as departed, named in its message)."""
 
 
 @njit(**KERNEL_OPTIONS)
-def envelope_code(y):
-    """Which envelope limit the state violates (INSIDE when none)."""
+def envelope_code(t, y, p, wind):
+    """Which envelope limit the state ``y`` at time ``t`` [s] violates (INSIDE when none).
+
+    The physical limits first: ``|alpha_a| > p[DEPART_ALPHA]`` (``alpha_a = alpha +
+    atan2(w_g, v + u_g)``, the air-relative angle of attack; ``alpha`` in still air,
+    ``wind`` None) and ``v < p[DEPART_V]``; then the numerical guards.
+    """
     for i in range(y.shape[0]):
         if not math.isfinite(y[i]):
             return NON_FINITE
-    if y[0] < V_MIN:
-        return LOW_SPEED
-    if abs(y[2]) > ALPHA_MAX:
+    alpha = y[2]
+    if wind is not None:
+        u_g, w_g = wind_at(t, wind)
+        alpha += math.atan2(w_g, y[0] + u_g)
+    if abs(alpha) > p[DEPART_ALPHA]:
         return HIGH_ALPHA
+    if y[0] < p[DEPART_V]:
+        return LOW_SPEED
     if y[4] < H_MIN:
         return LOW_ALTITUDE
     if abs(y[3]) > Q_MAX:
         return HIGH_RATE
+    if y[0] < V_MIN:
+        return GUARD_SPEED
     return INSIDE
 
 
@@ -259,7 +268,7 @@ def emit_samples(method, y, K, F, t, h, t_stop, t_out, k, Y, tmp, hold, dP_max):
 
 
 @njit(inline="always", **KERNEL_OPTIONS)
-def locate_crossing(method, y, K, F, t, h, env, tmp, hold, dP_max):
+def locate_crossing(method, y, K, F, t, h, env, tmp, hold, p, wind):
     """The time [s] the dense output of the step ``(t, y, K, h)`` leaves the envelope.
 
     Bisection (``BISECTION_ITERATIONS``) on the step fraction for the last inside point;
@@ -270,8 +279,8 @@ def locate_crossing(method, y, K, F, t, h, env, tmp, hold, dP_max):
     if env != NON_FINITE:
         for _ in range(BISECTION_ITERATIONS):
             mid = 0.5 * (lo + hi)
-            dense_at(method, y, K, F, h, mid, tmp, hold, dP_max)
-            if envelope_code(tmp) == INSIDE:
+            dense_at(method, y, K, F, h, mid, tmp, hold, p[DP_MAX])
+            if envelope_code(t + mid * h, tmp, p, wind) == INSIDE:
                 lo = mid
             else:
                 hi = mid
@@ -410,7 +419,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     h = 0.0
     k = 0
 
-    env = envelope_code(y)
+    env = envelope_code(t, y, p, wind)
     if env != INSIDE:
         return Integration(DEPARTED, 0, 0.0, n_rhs, n_steps, n_rej, env, h)
     while k < n_out and t_out[k] <= t:
@@ -491,7 +500,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                     switching = False
                     n_rej += 1
                     continue
-                env = envelope_code(y_new)
+                env = envelope_code(t_new, y_new, p, wind)
                 if env != INSIDE:
                     break
                 # work holds the controller record at (t_new, y_new): the step's last evaluation
@@ -520,7 +529,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 if not dense_ready:
                     n_rhs += prepare_dense(method, t, y, h, y_new, f_new, p, wind, K, F, y_stage, tmp, work,
                                        position_hold(mode))
-                t_cross = locate_crossing(method, y, K, F, t, h, env, tmp, position_hold(mode), p[DP_MAX])
+                t_cross = locate_crossing(method, y, K, F, t, h, env, tmp, position_hold(mode), p, wind)
                 k = emit_samples(method, y, K, F, t, h, t_cross, t_out, k, Y, tmp, position_hold(mode), p[DP_MAX])
                 return Integration(DEPARTED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
 
@@ -732,19 +741,34 @@ def simulate(case: Mapping | CaseParams | None = None, model: str = "full", *,
         M = np.empty((N_COLUMNS, n_filled))
         fill_columns(p, seg_t, seg_P, t_out, Y, n_filled, wind, M)
     columns = columns_of(M, n_filled, outputs=outputs)
-    status, message = run_status(Integration(*out), max_steps)
+    status, message = run_status(Integration(*out), max_steps, params, windy=bool(wind.shape[0]))
     return RunResult(model=model, status=status, message=message, t_final=float(out[2]),
                      n_rhs=int(out[3]), n_steps=int(out[4]), n_rejected=int(out[5]),
                      wall_s=wall, columns=columns, params=params, solver=solver)
 
 
-def run_status(out: Integration, max_steps: int) -> tuple[str, str]:
-    """The status and message of a run from its integration record."""
+def envelope_message(env: int, params: CaseParams | None = None, *, windy: bool = False) -> str:
+    """What the envelope code ``env`` of a departed run says: the physical limit with its value
+    (``params``: the case; None: the defaults), or the numerical guard."""
+    if env in GUARD_MESSAGES:
+        return f"numerical guard {GUARD_MESSAGES[env]}"
+    params = params if params is not None else as_params(None)
+    if env == HIGH_ALPHA:
+        return f"{'|alpha_a| (air-relative)' if windy else '|alpha|'} > {math.degrees(params.departure_alpha):g} deg"
+    return f"v < {params.departure_v_ratio:g} initial.v = {params.departure_v_ratio * params.v0:.4g} m/s"
+
+
+def run_status(out: Integration, max_steps: int, params: CaseParams | None = None, *,
+               windy: bool = False) -> tuple[str, str]:
+    """The status and message of a run from its integration record (``params``: the case, for
+    the departure limits in the message; ``windy``: the case has wind)."""
     code, t_final, env, h_last = out.code, out.t_final, out.envelope, out.h_last
     if code == OK:
         return "completed", ""
     if code == DEPARTED:
-        return "departed", f"left the envelope ({ENVELOPE_MESSAGES[env]}) at t = {t_final:.4f} s"
+        what = envelope_message(env, params, windy=windy)
+        verb = "stopped by the" if env in GUARD_MESSAGES else "left the envelope:"
+        return "departed", f"{verb} {what} at t = {t_final:.4f} s"
     if code == STEP_COLLAPSE:
         return "solver_failed", f"step size collapsed to {h_last:.3g} s at t = {t_final:.4f} s"
     return "solver_failed", f"step budget of {max_steps} steps spent at t = {t_final:.4f} s"

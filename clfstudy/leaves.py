@@ -39,6 +39,7 @@ RULES = {  # rule -> (test, what it says)
     "nonnegative": (lambda x: x >= 0, "a number >= 0"),
     "nonzero": (lambda x: x != 0, "a non-zero number"),
     "unit_open": (lambda x: 0 < x < 1, "a number between 0 and 1 (both excluded)"),
+    "right_angle": (lambda x: 0 < x <= 90, "a number above 0 and at most 90"),
     "count": (lambda x: x >= 0 and x == int(x), "a whole number >= 0"),
 }
 """The number rules a leaf's value may obey: rule -> (its test on a float, what it says in a
@@ -166,6 +167,11 @@ def _rows() -> tuple[Leaf, ...]:
         L("limits.dm_max_deg", "positive", 30.0, "deg", DEG, doc="stabilizer deflection limit"),
         L("limits.dP_max_deg", "positive", 20.0, "deg", DEG, doc="nozzle deflection limit"),
         L("limits.dP_rate_max_deg_s", "positive", 60.0, "deg/s", DEG, doc="nozzle rate limit"),
+        L("limits.departure_alpha_deg", "right_angle", 60.0, "deg", DEG,
+          doc="departure: a run ends as departed when the angle of attack (in wind the air-relative alpha_a) "
+              "exceeds it in magnitude"),
+        L("limits.departure_v_ratio", "unit_open", 0.6,
+          doc="departure: a run ends as departed when v falls below this fraction of initial.v"),
         L("maneuver.theta_m_deg", "real", 5.0, "deg", DEG,
           doc="amplitude theta_m of theta_ref = theta_m (1 + sin(omega t))"),
         L("maneuver.omega", "nonnegative", 0.2, "rad/s", doc="frequency omega of theta_ref"),

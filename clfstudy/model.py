@@ -22,7 +22,7 @@ aerodynamics, through ``alpha_a = alpha + atan2(w_g, v + u_g)`` and
 Guards against division by zero (documented in README, "Numerical guards"):
 divisions by the airspeed use ``max(v, V_GUARD)``; the density law is taken as
 0 above the altitude where its base turns negative.  Both only matter far
-outside the flight envelope, which stops a run at ``v < 10 m/s`` long before.
+outside the flight envelope, which stops a run at ``v < 0.6 initial.v`` (the default) long before.
 """
 from __future__ import annotations
 
@@ -43,7 +43,9 @@ N_STATE = len(STATE_NAMES)
 # The controller's beliefs.
 (B_MASS, B_S, B_CHORD, B_IZZ, B_CY_A, B_CX0, B_K, B_CM_A, B_CM_DM, B_CM_Q, B_XP, B_YP, B_THRUST,
  B_RHO_SCALE, B_THRUST_FOLLOWS) = range(25, 40)
-N_PARAMS = 40
+# The departure limits (the envelope of clfstudy.engine): |alpha| [rad] and the speed [m/s].
+DEPART_ALPHA, DEPART_V = 40, 41
+N_PARAMS = 42
 
 
 V_GUARD = 1.0
@@ -96,6 +98,8 @@ def param_vector(params: CaseParams, model: str, *, thrust: float | None = None)
         believed_thrust = b.thrust
     p[B_THRUST_FOLLOWS] = 1.0 if believed_thrust is None else 0.0
     p[B_THRUST] = p[THRUST] if believed_thrust is None else believed_thrust
+    p[DEPART_ALPHA] = params.departure_alpha
+    p[DEPART_V] = params.departure_v_ratio * params.v0
     p.flags.writeable = False
     return p
 

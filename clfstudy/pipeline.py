@@ -201,7 +201,8 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
             zd = run_zero_dynamics(params, run) if adequacy and len(run) else None
         figures[model] = metrics.run_figures(run.columns, status=run.status, t_end=t_end,
                                              tolerances=tolerances, dm_max=dm_max, dP_max=dP_max,
-                                             spectrum=spectra.get(model), zero_dynamics=zd)
+                                             spectrum=spectra.get(model), zero_dynamics=zd,
+                                             t_final=run.t_final)
         row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
                **figures[model], **code}
         rows.append(row)

@@ -30,7 +30,8 @@ from .wind import evaluate, wind_table
 
 FA_FLOOR = 1e-12
 """Smallest dF/dalpha used as a divisor in the implicit-function derivatives [1/s]."""
-ENVELOPE = {"v_min": 10.0, "alpha_max": math.pi / 2, "h_min": 0.0, "q_max": 5.0}
+GUARDS = {"v_min": 10.0, "h_min": 0.0, "q_max": 5.0}
+"""The numerical guards (the departure limits are the case's: ``departure_alpha``, ``departure_v_ratio``)."""
 
 
 def _rho(pr: CaseParams, h: float) -> tuple[float, float]:
@@ -163,19 +164,25 @@ def reference_rhs(t: float, y: np.ndarray, pr: CaseParams, thrust: float, model:
 
 
 def _envelope_events():
-    def low_speed(t, y, *a):
-        return y[0] - ENVELOPE["v_min"]
+    # each event is called as the right-hand side: (t, y, pr, thrust, model, pc, thrust_c, wind)
+    def low_speed(t, y, pr, *a):
+        return y[0] - pr.departure_v_ratio * pr.v0
 
-    def high_alpha(t, y, *a):
-        return ENVELOPE["alpha_max"] - abs(y[2])
+    def high_alpha(t, y, pr, thrust, model, pc, thrust_c, wind):
+        u_g, w_g = (0.0, 0.0) if wind is None else wind(t)
+        alpha_a = y[2] + math.atan2(w_g, y[0] + u_g)  # the air-relative angle of attack
+        return pr.departure_alpha - abs(alpha_a)
+
+    def guard_speed(t, y, *a):
+        return y[0] - GUARDS["v_min"]
 
     def low_altitude(t, y, *a):
-        return y[4] - ENVELOPE["h_min"]
+        return y[4] - GUARDS["h_min"]
 
     def high_rate(t, y, *a):
-        return ENVELOPE["q_max"] - abs(y[3])
+        return GUARDS["q_max"] - abs(y[3])
 
-    events = [low_speed, high_alpha, low_altitude, high_rate]
+    events = [low_speed, high_alpha, guard_speed, low_altitude, high_rate]
     for e in events:
         e.terminal = True
     return events
@@ -190,7 +197,8 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
     -------
     dict
         ``t`` (n,), ``y`` (n, 6) states, ``status`` (``completed`` | ``departed`` |
-        ``solver_failed``), ``nfev``, ``wall_s``.
+        ``solver_failed``), ``t_final`` (the time reached [s]: the event's for ``departed``),
+        ``nfev``, ``wall_s``.
     """
     pr = case if isinstance(case, CaseParams) else resolve(case or {})
     rtol = pr.rtol if rtol is None else rtol
@@ -201,7 +209,7 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
     pc = controller_params(pr)
     wind = reference_wind(pr)
     starts = [t for t, _ in pr.schedule] + [t_end]
-    ts, ys, nfev, status = [], [], 0, "completed"
+    ts, ys, nfev, status, t_final = [], [], 0, "completed", 0.0
     start = time.perf_counter()
     for (t0, thrust), t1 in zip(pr.schedule, starts[1:]):
         t1 = min(t1, t_end)
@@ -217,11 +225,12 @@ def simulate_reference(case: Mapping | CaseParams | None = None, model: str = "f
         ts.append(t_out[mask])
         ys.append(sol.sol(t_out[mask]).T if mask.any() else np.empty((0, 6)))
         y = sol.y[:, -1]
+        t_final = float(sol.t[-1])
         if sol.status == 1:
             status = "departed"
             break
         if sol.status < 0:
             status = "solver_failed"
             break
-    return {"t": np.concatenate(ts), "y": np.vstack(ys), "status": status, "nfev": nfev,
+    return {"t": np.concatenate(ts), "y": np.vstack(ys), "status": status, "t_final": t_final, "nfev": nfev,
             "wall_s": time.perf_counter() - start}

@@ -36,13 +36,14 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import store
+from .adequacy import format_verdict_counts, verdict_counts
 from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
 from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORKER,  # noqa: F401
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
                       default_batch_size, plan_batches, plan_ranges, round_batch_size)
 from .shortrepr import clip
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
-from .trajectory import MODELS, STATUSES
+from .trajectory import MODELS
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
            "plan_batches", "plan_ranges", "case_ids", "batch_starts",
@@ -51,10 +52,11 @@ __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_b
 
 log = logging.getLogger("clfstudy")
 
-FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
-"""Run statuses other than ``completed`` (counted as ``n_failed``)."""
 RUN_FAILURES = ("solver_failed", "error")
 """Run statuses that make the exit code 1; a ``departed`` run is a result (exit code 0)."""
+FAILED_STATUSES = RUN_FAILURES
+"""The statuses counted as failed (``n_failed``, the progress's ``failed``): "failed" means
+``solver_failed`` or ``error`` only, never a run that departed."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 class RunOptionError(ValueError):
@@ -78,7 +80,7 @@ class Progress:
     initial : int
         Cases already finished by an earlier run when this one started.
     failed : int
-        Runs of this call that did not complete (departed, solver_failed, error).
+        Runs of this call that failed (solver_failed, error; a departed run is a result).
     batch_cases : int
         Cases of the batch just finished (0 at the start and when the total grows).
     elapsed_s : float
@@ -129,6 +131,10 @@ class StudySummary:
     ----------
     counts : dict
         Runs by status over the whole study (resumed runs included).
+    verdicts : dict or None
+        Pairs per verdict class (:func:`clfstudy.adequacy.verdict_counts`, in severity order)
+        over the whole study; None without pairs (a single-model study, adequacy off, or
+        interrupted).
     n_skipped : int
         Cases already finished by an earlier run, not run again.
     wall_s : float
@@ -153,6 +159,7 @@ class StudySummary:
     batch_size: int = 1
     n_orphans: int = 0
     n_damaged: int = 0
+    verdicts: dict | None = None
     phases: dict | None = None
     """Seconds of this call by phase: ``prepare_s`` (checks, resume scan, manifest),
     ``compute_s`` (loading the kernels, starting the workers, the batches, the final check
@@ -177,7 +184,8 @@ class StudySummary:
         share = f", the report {report_s:.1f} s" if report_s is not None else ""
         lines = [f"study {self.name!r} {state}: {self.n_cases} cases, {self.n_runs} runs "
                  f"({self.n_skipped} cases resumed) in {seconds:.1f} s{share} "
-                 f"[{self.backend}, {self.jobs} jobs]; runs by status: {counts}"]
+                 f"[{self.backend}, {self.jobs} jobs]; runs by status: {counts}"
+                 + (f"; verdicts: {format_verdict_counts(self.verdicts)}" if self.verdicts is not None else "")]
         if brief:
             return lines[0]
         lines += [f"  results: {self.out_dir}"] + [f"  report: {path}" for path in report]
@@ -192,7 +200,9 @@ class StudySummary:
     def __repr__(self) -> str:
         counts = ", ".join(f"{s} {n}" for s, n in self.counts.items() if n) or "no runs"
         return clip(f"<StudySummary {self.name!r} {'interrupted' if self.interrupted else 'done'}: "
-                    f"{self.n_cases} cases, {counts}, {self.wall_s:.1f} s, exit code "
+                    f"{self.n_cases} cases, {counts}"
+                    + (f"; verdicts: {format_verdict_counts(self.verdicts)}" if self.verdicts is not None else "")
+                    + f", {self.wall_s:.1f} s, exit code "
                     f"{self.exit_code}, in {str(self.out_dir)!r}>")
 
 
@@ -584,7 +594,20 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                         exit_code=exit_code, interrupted=interrupted, backend=backend,
                         jobs=session.get("jobs", jobs), batch_size=session.get("batch_size", 1),
                         n_orphans=state.n_orphans if state is not None else 0,
-                        n_damaged=len(state.damaged) if state is not None else 0, phases=phases)
+                        n_damaged=len(state.damaged) if state is not None else 0, phases=phases,
+                        verdicts=None if interrupted else stored_verdicts(results.root))
+
+
+def stored_verdicts(root: Any) -> dict | None:
+    """Pairs per verdict class of the study in ``root`` (its pairs.parquet), None without one."""
+    path = Path(root) / store.PAIRS_FILE
+    if not path.exists():
+        return None
+    import pyarrow.parquet as pq
+
+    if "verdict" not in pq.read_schema(path).names:
+        return None
+    return verdict_counts(pq.read_table(path, columns=["verdict"]).column("verdict").to_pylist())
 
 
 def _part_counts(results: Any) -> dict:
@@ -642,7 +665,7 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
                                 n_runs=len(cases) * len(study.models), n_skipped=len(cases),
                                 counts=counts, wall_s=time.perf_counter() - t0,
                                 exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
-                                jobs=jobs)
+                                jobs=jobs, verdicts=stored_verdicts(results.root))
         # A completed study keeps no batches to re-run one by one: it runs again whole.
         log.warning("%s; the study runs again from its first case", problem)
         results.wipe()

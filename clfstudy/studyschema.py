@@ -25,6 +25,7 @@ _RULE_BOUNDS = {  # rule -> JSON Schema keywords of the number
     "nonnegative": {"minimum": 0},
     "nonzero": {"not": {"const": 0}},
     "unit_open": {"exclusiveMinimum": 0, "exclusiveMaximum": 1},
+    "right_angle": {"exclusiveMinimum": 0, "maximum": 90},
     "count": {"type": "integer", "minimum": 0},
 }
 

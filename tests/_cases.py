@@ -63,9 +63,11 @@ def fake_case(case, *, models, tolerances, channels) -> Outcome:
     if len(models) == 2:
         s, f = trajectories["simplified"], trajectories["full"]
         b1 = float(np.max(np.abs(f["theta"] - s["theta"])) / np.radians(1.5))
+        # the fake's verdict: S always tracks; F departs for the heavy cases
+        verdict = "unconservative" if f.status == "departed" else "transfers" if b1 <= 1.0 else "transfers_differs"
         pair = {"case_id": case.case_id, **case.inputs, "status_simplified": s.status,
                 "status_full": f.status, "B1_theta": b1, "B1": b1, "B1_pass": b1 <= 1.0,
-                "adequate": b1 <= 1.0}
+                "adequate": b1 <= 1.0, "verdict": verdict}
     return Outcome(case.case_id, runs, pair, trajectories)
 
 

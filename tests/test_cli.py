@@ -14,6 +14,7 @@ import _cases  # noqa: E402
 
 from clfstudy.cli import main  # noqa: E402
 from clfstudy.version import __version__  # noqa: E402
+from clfstudy.study import load_study  # noqa: E402
 
 
 
@@ -107,11 +108,16 @@ def test_departed_runs_are_results_exit_0_strict_1(cli, tmp_path, fake_pipeline)
     args = ["run", str(path), "--backend", "serial", "--no-report", "--out", "elsewhere"]
     result = cli.invoke(main, args)
     assert result.exit_code == 0, result.output + result.stderr  # the physics studied
-    assert "runs by status: completed 10, departed 2" in result.output
+    assert "runs by status: completed 10, departed 2; verdicts: unconservative 2, " in result.output
     assert json.loads((tmp_path / "elsewhere" / "manifest.json").read_text())["counts"][
         "departed"] == 2
     strict = cli.invoke(main, args + ["--strict"])  # a no-op resume, held to --strict
     assert strict.exit_code == 1 and "(6 cases resumed)" in strict.output
+    assert "verdicts: unconservative 2" in strict.output  # the no-op resume states them too
+    # --strict says which runs made it exit 1: the two departed F runs (mass 9400)
+    assert "--strict: exit status 1 for 2 runs that departed or lost tracking: " in strict.stderr
+    heavy = [c.case_id for c in load_study(path).cases if c.inputs["aircraft.mass"] == 9400.0]
+    assert all(f"{cid}/full: departed" in strict.stderr for cid in heavy) and "simplified:" not in strict.stderr
     assert cli.invoke(main, args).exit_code == 0  # and the no-op resume without it
 
 
@@ -272,7 +278,8 @@ def test_the_progress_bar_on_a_terminal_follows_the_run(tmp_path):
     run_study(load_study(_cases.write_study(tmp_path)), tmp_path / "bar", backend="serial",
               case_fn=_cases.fake_case, on_batch=view)
     view.close()
-    assert "quick: 100%" in terminal.text and "6/6" in terminal.text and "failed=2" in terminal.text
+    # the two departed runs of the fake are results, not failures: "failed" is solver_failed or error
+    assert "quick: 100%" in terminal.text and "6/6" in terminal.text and "failed=0" in terminal.text
 
 
 def test_quiet_draws_nothing_and_verbose_a_line_per_batch(tmp_path):
@@ -290,7 +297,7 @@ def test_quiet_draws_nothing_and_verbose_a_line_per_batch(tmp_path):
     assert quiet.text == ""
     lines = verbose.text.splitlines()
     assert [line.split(" cases")[0] for line in lines] == [f"quick: {k}/6" for k in range(1, 7)]
-    assert lines[-1].startswith("quick: 6/6 cases (100 %), 2 failed runs")
+    assert lines[-1].startswith("quick: 6/6 cases (100 %), 0 failed runs")  # departed: results
 
 
 def test_first_use_says_the_kernels_compile_before_it_starts(cli, tmp_path, fake_pipeline, monkeypatch):

@@ -61,8 +61,13 @@ def test_run_json_has_counts_paths_timings_and_verdicts(cli, tmp_path, monkeypat
     assert result.exit_code == 0  # the fake departs for mass 9400: results, not failures
     data = json.loads(result.stdout)  # nothing else on stdout
     assert data["counts"] == {"completed": 10, "departed": 2, "solver_failed": 0, "error": 0}
-    assert (data["n_cases"], data["n_runs"], data["n_failed"], data["exit_code"]) == (6, 12, 2, 0)
-    assert data["verdicts"]["pairs"] == 6 and 0 <= data["verdicts"]["adequate"] <= 6
+    # n_failed counts solver_failed and error only: the departed runs are results
+    assert (data["n_cases"], data["n_runs"], data["n_failed"], data["exit_code"]) == (6, 12, 0, 0)
+    # verdicts: pairs per class, worst first, every class; the adequacy counts under adequacy
+    assert list(data["verdicts"]) == ["failed_run", "unconservative", "fails_on_both", "conservative",
+                                      "transfers_differs", "transfers_unchecked", "transfers"]
+    assert data["verdicts"]["unconservative"] == 2 and sum(data["verdicts"].values()) == 6
+    assert data["adequacy"]["pairs"] == 6 and 0 <= data["adequacy"]["adequate"] <= 6
     for key in ("runs", "pairs", "manifest", "units", "trajectories"):
         assert Path(data["files"][key]).exists(), key
     assert data["timings"]["run_s"] > 0 and data["report"] == []

@@ -233,8 +233,9 @@ def test_stabilizer_limit_holds():
 
 
 def test_infeasible_phi_is_flagged_and_finite():
-    # +1 % mass: the speed is not controlled, (5) loses its root on the branch.
-    run = simulate({"aircraft": {"mass": 9393.0}}, "simplified")
+    # +1 % mass: the speed is not controlled, (5) loses its root on the branch (with the departure
+    # limit at 90 deg: the run pitches up past the default 60 deg while phi is clamped).
+    run = simulate({"aircraft": {"mass": 9393.0}, "limits": {"departure_alpha_deg": 90.0}}, "simplified")
     assert run.status == "completed"
     assert run["infeasible"].sum() > 50
     for name, column in run.columns.items():
@@ -251,8 +252,8 @@ def test_engine_failure_departure_is_departed_with_partial_trajectory():
     assert 2.0 < run.t_final < 31.4
     assert len(run) == int(run.t_final / 0.05) + 1
     assert run["t"][-1] <= run.t_final
-    assert np.abs(run["alpha"]).max() <= math.pi / 2
-    assert np.abs(run["alpha"][-1]) > 80 * DEG  # kept up to the crossing
+    assert np.abs(run["alpha"]).max() <= 60 * DEG  # limits.departure_alpha_deg
+    assert np.abs(run["alpha"][-1]) > 55 * DEG  # kept up to the crossing
 
 
 def test_trim_initial_state_and_error():

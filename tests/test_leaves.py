@@ -18,7 +18,7 @@ from clfstudy.study import StudyError, check_case
 ROOT = Path(__file__).parent.parent
 
 # A value each rule rejects (and so every leaf of that rule).
-BAD = {"positive": -1.0, "negative": 1.0, "nonnegative": -1.0, "nonzero": 0.0, "unit_open": 2.0,
+BAD = {"positive": -1.0, "negative": 1.0, "nonnegative": -1.0, "nonzero": 0.0, "unit_open": 2.0, "right_angle": 95.0,
        "real": "nope", "count": -1, "choice": "nope", "schedule": [[1.0, 45200.0]]}
 
 

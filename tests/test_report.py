@@ -120,12 +120,11 @@ def test_failed_case_page(failing):
     res = store.load(failing)
     roles = select_cases(res.runs, res.pairs)
     bad = res.runs.loc[res.runs["status"] != "completed", "case_id"].iloc[0]
-    assert roles["first_failed"] == bad
+    assert roles["first_departed"] == bad and "first_failed" not in roles  # departed is not failed
     # The constant 45200 N schedule is the nominal thrust: that case is the nominal one.
     assert roles["nominal"] != bad
-    assert "worst_adequate" not in roles or roles["worst_adequate"] != bad
     paths = build_report(failing, formats=("png",), strict=True)
-    assert "case_first_failed" in [p.stem for p in paths]
+    assert "case_first_departed" in [p.stem for p in paths]
 
 
 def test_all_runs_failed_and_single_model(tmp_path):
@@ -134,7 +133,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
                   tmp_path / "down")
     assert set(store.load(failed).runs["status"]) == {"departed"}
     names = [p.stem for p in build_report(failed, formats=("png",), strict=True)]
-    assert {"summary", "case_nominal", "case_first_failed", "provenance"} <= set(names)
+    assert {"summary", "case_nominal", "case_first_departed", "provenance"} <= set(names)
 
     single = _run(study_from_mapping({"name": "single", "models": ["full"],
                                       "grid": {"aircraft.mass": [9207, 9300]},
@@ -180,15 +179,18 @@ def _tables():
     ids = ["c0", "c1", "c2", "c3", "c4"]
     mass = [9207.0, 9300.0, 9393.0, 9300.0, 9500.0]
     thrust = [45200.0, 45200.0, 45200.0, 45652.0, 45200.0]
-    status_full = ["completed", "completed", "completed", "departed", "completed"]
+    status_full = ["error", "completed", "completed", "departed", "completed"]
     runs = pd.DataFrame([{"case_id": c, "model": m, "aircraft.mass": ms, "engine.thrust": th,
                           "status": sf if m == "full" else "completed"}
                          for c, ms, th, sf in zip(ids, mass, thrust, status_full)
                          for m in ("simplified", "full")])
     pairs = pd.DataFrame({"case_id": ids, "aircraft.mass": mass, "engine.thrust": thrust,
                           "status_simplified": ["completed"] * 5, "status_full": status_full,
-                          "B1": [0.4, 0.9, 3.0, 50.0, np.nan],
-                          "adequate": [True, True, False, False, False]})
+                          "verdict": ["failed_run", "unconservative", "unconservative", "unconservative",
+                                      "conservative"],
+                          "track_error_full": [np.nan, 2.0, 5.0, np.nan, 0.3],
+                          "track_error_simplified": [0.2, 0.5, 0.6, 0.4, 1.7],
+                          "B1": [0.4, 0.9, 3.0, 50.0, np.nan]})
     return runs, pairs
 
 
@@ -196,26 +198,28 @@ def test_select_cases_roles():
     runs, pairs = _tables()
     roles = select_cases(runs, pairs)
     assert list(roles) == list(ROLES)
-    assert roles["nominal"] == "c1"            # mass 9300, thrust 45200: all nominal
-    assert roles["worst_adequate"] == "c1"     # B1 0.9 > 0.4
-    assert roles["worst_inadequate"] == "c2"   # c3 has the larger B1 but a departed run
-    assert roles["first_failed"] == "c3"
+    assert roles["nominal"] == "c1"                  # mass 9300, thrust 45200: all nominal
+    assert roles["worst_unconservative"] == "c2"     # F's track error 5.0 > 2.0 (c3's NaN ranks last)
+    assert roles["worst_conservative"] == "c4"
+    assert roles["first_departed"] == "c3"
+    assert roles["first_failed"] == "c0"             # failed means solver_failed or error only
 
 
 def test_select_cases_edge_cases():
     runs, pairs = _tables()
-    # A NaN B1 ranks below every number; ties go to the first case.
-    pairs.loc[:, "B1"] = [np.nan, np.nan, np.nan, 1.0, np.nan]
-    roles = select_cases(runs, pairs)
-    assert roles["worst_adequate"] == "c0" and roles["worst_inadequate"] == "c2"
+    # A NaN track error ranks below every number; ties go to the first case.
+    pairs.loc[:, "track_error_full"] = [np.nan, np.nan, np.nan, 1.0, np.nan]
+    assert select_cases(runs, pairs)["worst_unconservative"] == "c3"
+    pairs.loc[:, "track_error_full"] = np.nan
+    assert select_cases(runs, pairs)["worst_unconservative"] == "c1"
     # No pairs (a single-model study): the roles that need them are absent.
     roles = select_cases(runs[runs["model"] == "full"], None)
-    assert roles == {"nominal": "c1", "first_failed": "c3"}
-    # Nothing fails, nothing is adequate.
+    assert roles == {"nominal": "c1", "first_departed": "c3", "first_failed": "c0"}
+    # Nothing fails, nothing is unconservative or conservative: those pages are absent.
     ok_runs = runs.assign(status="completed")
-    ok_pairs = pairs.assign(adequate=False, status_full="completed")
+    ok_pairs = pairs.assign(verdict="transfers", status_full="completed")
     roles = select_cases(ok_runs, ok_pairs)
-    assert "first_failed" not in roles and "worst_adequate" not in roles
+    assert roles == {"nominal": "c1"}
 
 
 def test_nominal_case_fallback_and_schedule():

@@ -6,6 +6,7 @@ import math
 import pandas as pd
 import pytest
 
+from clfstudy.adequacy import SEVERITY_ORDER
 from clfstudy.report.verdicts import (VERDICT_ORDER, adequacy_among_both_track, answer_lines, contingency,
                                       group_verdicts, jaccard, verdict_distribution, wilson_interval)
 
@@ -27,10 +28,11 @@ PAIRS = _pairs([
 ])
 
 
-def test_distribution_counts_every_class_unconservative_first():
+def test_distribution_counts_every_class_in_severity_order():
     dist = verdict_distribution(PAIRS)
-    assert tuple(dist["verdict"]) == VERDICT_ORDER
-    assert dist.iloc[0]["verdict"] == "unconservative" and dist.iloc[0]["count"] == 2
+    assert tuple(dist["verdict"]) == VERDICT_ORDER == SEVERITY_ORDER
+    assert dist.iloc[0]["verdict"] == "failed_run" and dist.iloc[0]["count"] == 1
+    assert dist.iloc[1]["verdict"] == "unconservative" and dist.iloc[1]["count"] == 2
     assert dist["count"].sum() == len(PAIRS)
     assert dist["fraction"].sum() == pytest.approx(1.0)
     assert (dist["low"] <= dist["fraction"]).all() and (dist["fraction"] <= dist["high"]).all()

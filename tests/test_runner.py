@@ -90,8 +90,11 @@ def test_summary_counts_and_exit_code(reference, quick):
     assert summary.n_cases == 6 and summary.n_runs == 12 and summary.n_skipped == 0
     assert summary.counts == {"completed": 10, "departed": 2, "solver_failed": 0, "error": 0}
     assert summary.exit_code == 0  # departed runs are results, not failures
-    assert summary.n_failed == 2
+    assert summary.n_failed == 0  # failed means solver_failed or error: departed runs are results
     assert "runs by status: completed 10, departed 2" in summary.format()
+    assert summary.verdicts["unconservative"] == 2 and list(summary.verdicts)[:2] == ["failed_run",
+                                                                                       "unconservative"]
+    assert "; verdicts: unconservative 2, " in summary.format() and "verdicts: unconservative 2" in repr(summary)
 
 
 def test_all_completed_exit_code_zero(tmp_path):
@@ -336,7 +339,7 @@ def test_progress_events_count_every_case_and_failed_run(quick, tmp_path, capsys
     assert [e.done for e in events] == [0, 2, 4, 6]
     assert [e.batch_cases for e in events] == [0, 2, 2, 2]
     assert {e.total for e in events} == {6} and {e.name for e in events} == {"quick"}
-    assert events[-1].failed == summary.n_failed == 2
+    assert events[-1].failed == summary.n_failed == 0  # the fake's two departed runs are results
     assert all(b.elapsed_s >= a.elapsed_s for a, b in zip(events, events[1:]))
     out, err = capsys.readouterr()
     assert out == "" and err == ""  # the library prints nothing

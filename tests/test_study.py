@@ -170,9 +170,9 @@ def test_inputs_hold_every_leaf_with_the_words_in_mode_columns():
     (case,) = parse_study("name: i\n").cases
     (given,) = parse_study("name: i\nbase: {initial: {theta_deg: 4.0}}\n").cases
     assert list(case.inputs) == list(given.inputs)  # one set of columns for every study
-    # every leaf (35 of the plant and the run, 10 of wind, 14 controller beliefs), the engine's
+    # every leaf (37 of the plant and the run, 10 of wind, 14 controller beliefs), the engine's
     # alternatives both, and a mode column per word-accepting leaf
-    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 64
+    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 66
     assert case.inputs["aircraft.mass"] == 9300.0
     assert case.inputs["initial.theta_deg"] is None  # resolved by the run (inputs.resolve_initial)
     assert case.inputs["initial.theta_deg_mode"] == "ref"

@@ -40,7 +40,8 @@ from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, CANON
                      RUN_FIGURE_UNITS, RUN_FIGURES, OVERSHOOT_FRACTION, OVERSHOOT_REFERENCE_FLOOR,
                      OVERSHOOT_SLACK, PAIR_COLUMNS, T3_LIST_COLUMNS, TRACKING, TRACKING_SETTLE_FRACTION, V_BOUND, V_FLOOR,
                      check_status, run_columns, too_few_times, verdict_channels, si_tolerances)
-from .outcome import (DEPARTED, FAILED, LOST, OUTCOMES, TRANSFERS, VERDICTS, ZERO_DYNAMICS_TIMES,
+from .outcome import (DEPARTED, FAILED, LOST, OUTCOMES, SEVERITY_ORDER, TRANSFERS, VERDICTS,
+                      ZERO_DYNAMICS_TIMES, format_verdict_counts, severity_figures, verdict_counts,
                       limit_figures, performance_ratio, run_figures, run_outcome, tracking_figures,
                       transfer_class, verdict_class, zero_dynamics_figures)
 from .topology import (RunSpectrum, canonical_times, lyapunov_figures, signature_counts,
@@ -52,7 +53,8 @@ __all__ = [
     "CHECK_DESCRIPTIONS", "CHECKS", "DEFAULT_CHANNELS", "DEFAULT_TOLERANCES", "ETA",
     "FINAL_WINDOW_FRACTION", "INTERNAL_CHANNELS", "MIN_EVIDENCE", "MIN_SAMPLES", "NO_VALID_TIME",
     "NOT_TRACKING", "NULLABLE_FLAGS", "PAIR_UNITS", "RUN_FIGURE_UNITS", "RUN_FIGURES", "OUTCOMES",
-    "TRANSFERS", "VERDICTS", "ZERO_DYNAMICS_TIMES", "LOST", "DEPARTED", "FAILED", "limit_figures",
+    "TRANSFERS", "VERDICTS", "SEVERITY_ORDER", "verdict_counts", "format_verdict_counts", "severity_figures",
+    "ZERO_DYNAMICS_TIMES", "LOST", "DEPARTED", "FAILED", "limit_figures",
     "performance_ratio", "run_figures", "run_outcome", "too_few_times", "tracking_figures",
     "transfer_class", "verdict_class", "zero_dynamics_figures",
     "ONSET_TIMES", "OVERSHOOT_FRACTION", "OVERSHOOT_REFERENCE_FLOOR", "OVERSHOOT_SLACK", "PAIR_COLUMNS",

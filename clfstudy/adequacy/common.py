@@ -124,6 +124,8 @@ RUN_FIGURE_UNITS: dict[str, str] = {
     "track_error": "1",
     "rms_error": "1",
     "t_lost": "s",
+    "t_departed": "s",
+    "height_loss": "m",
     "t_first_limit": "s",
     "nozzle_margin": "1",
     "stabilizer_margin": "1",
@@ -132,7 +134,7 @@ RUN_FIGURE_UNITS: dict[str, str] = {
     "zero_dynamics_growth": "1",
     "zero_dynamics_coverage": "1",
 }
-"""The v3 figures of one run (runs.parquet; ``<name>_simplified`` / ``<name>_full`` in
+"""The v3/v4 figures of one run (runs.parquet; ``<name>_simplified`` / ``<name>_full`` in
 pairs.parquet) and their units ("" for the text column ``outcome``)."""
 RUN_FIGURES = tuple(RUN_FIGURE_UNITS)
 

@@ -29,6 +29,27 @@ VERDICTS = ("transfers", "transfers_differs", "transfers_unchecked", "unconserva
 transfer classes map one to one (``neither`` -> ``fails_on_both``, ``failed`` ->
 ``failed_run``)."""
 
+SEVERITY_ORDER = ("failed_run", "unconservative", "fails_on_both", "conservative", "transfers_differs",
+                  "transfers_unchecked", "transfers")
+"""The verdicts from the worst to the best: the one order of every table, count and page (within
+``unconservative`` and every other class, the larger F ``track_error`` first)."""
+
+
+def verdict_counts(verdicts: Any) -> dict[str, int]:
+    """Pairs per verdict class (an iterable of ``verdict`` values), in :data:`SEVERITY_ORDER`,
+    zeros included; a value outside :data:`VERDICTS` (none is written) is counted after them."""
+    out = dict.fromkeys(SEVERITY_ORDER, 0)
+    for v in verdicts:
+        if v is not None and not (isinstance(v, float) and math.isnan(v)):
+            out[str(v)] = out.get(str(v), 0) + 1
+    return out
+
+
+def format_verdict_counts(counts: Mapping[str, int]) -> str:
+    """``"unconservative 2, transfers 8"``: the non-zero classes in severity order ("no pairs")."""
+    return ", ".join(f"{k} {n}" for k, n in counts.items() if n) or "no pairs"
+
+
 ZERO_DYNAMICS_TIMES = 48
 """Fewest evenly spaced times of a run over which the zero-dynamics growth is integrated."""
 
@@ -138,11 +159,42 @@ def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray,
             "zero_dynamics_coverage": float(np.sum(dt[both]) / t_end) if t_end > 0 else math.nan}
 
 
+def severity_figures(cols: Mapping[str, np.ndarray], *, status: str,
+                     t_final: float | None = None) -> dict[str, float]:
+    """How bad a run's end is: when it departed and how much height it lost.
+
+    Parameters
+    ----------
+    cols : mapping of str to ndarray
+        ``t`` [s] and ``h`` [m] (the samples the run reached).
+    status : str
+        The run's status.
+    t_final : float, optional
+        The time the integration reached [s] (for a departed run the located envelope
+        crossing); default the last sample's time.
+
+    Returns
+    -------
+    dict
+        ``t_departed`` [s] (``t_final`` for a ``departed`` run, else NaN) and ``height_loss``
+        = ``h(0) - min h`` [m] over the samples (NaN without ``h`` or samples).
+    """
+    t = np.asarray(cols.get("t", ()), dtype=float)
+    h = np.asarray(cols["h"], dtype=float) if "h" in cols else np.empty(0)
+    if t_final is None or not math.isfinite(t_final):
+        t_final = float(t[-1]) if len(t) else math.nan
+    finite = h[np.isfinite(h)]
+    return {"t_departed": float(t_final) if status == DEPARTED else math.nan,
+            "height_loss": float(h[0] - finite.min()) if len(h) and math.isfinite(h[0]) and len(finite)
+            else math.nan}
+
+
 def run_figures(cols: Mapping[str, np.ndarray], *, status: str, t_end: float,
                 tolerances: Mapping[str, float] | None = None, dm_max: float = math.nan,
                 dP_max: float = math.nan, spectrum: Any = None,
-                zero_dynamics: Mapping[str, float] | None = None) -> dict[str, Any]:
-    """Every v3 figure of one run (:data:`RUN_FIGURES`).
+                zero_dynamics: Mapping[str, float] | None = None,
+                t_final: float | None = None) -> dict[str, Any]:
+    """Every v3/v4 figure of one run (:data:`RUN_FIGURES`).
 
     Parameters
     ----------
@@ -163,11 +215,14 @@ def run_figures(cols: Mapping[str, np.ndarray], *, status: str, t_end: float,
         its valid times (NaN without one).
     zero_dynamics : mapping, optional
         ``zero_dynamics_growth`` and ``zero_dynamics_coverage`` (:func:`zero_dynamics_figures`).
+    t_final : float, optional
+        The time the integration reached [s] (:func:`severity_figures`).
     """
     tol = si_tolerances(tolerances)
     out: dict[str, Any] = dict(tracking_figures(cols, t_end=t_end, tol_theta=tol["theta"],
                                                 tol_pitch=tol["pitch"]))
     out = {"outcome": run_outcome(status, out["track_error"]), **out}
+    out.update(severity_figures(cols, status=status, t_final=t_final))
     if all(k in cols for k in ("dm", "dP", "dm_limited", "dP_limited")):
         out.update(limit_figures(cols, dm_max=dm_max, dP_max=dP_max))
     else:

@@ -55,24 +55,43 @@ def report(results_dir: Path, axes: tuple[str, ...], formats: tuple[str, ...], f
 def rerun(results_dir: Path, case_id: str, dt_out: float | None, rtol: float | None,
           out: Path | None) -> None:
     """Run case CASE_ID of RESULTS_DIR again (e.g. at a finer --dt-out or a tighter --rtol)."""
-    from ..casework import CaseNotFound, rerun_case
+    from ..casework import CaseNotFound, rerun_case, stored_pair
     from ..store import ResultsError
     from ..study import StudyError
 
     try:
         outcome = rerun_case(results_dir, case_id, dt_out=dt_out, rtol=rtol, out=out)
+        stored = stored_pair(results_dir, case_id)
     except (CaseNotFound, ResultsError, StudyError) as exc:
         raise BadInput(str(exc)) from None
     if out is not None:
         click.echo(outcome.format())
+        try:
+            _say_verdicts(stored_pair(out, case_id) if outcome.verdicts else None, stored)
+        except (CaseNotFound, ResultsError):
+            pass  # (an interrupted rerun stores no pair: its summary said so)
         sys.exit(outcome.exit_code)
     for row in outcome.runs:
         click.echo(f"{row['model']}: {row['status']}, t_final {row['t_final']:.4g} s, "
                    f"max |e_theta| {row['max_abs_e_theta']:.4g} rad, {len(outcome.trajectories[row['model']])} "
                    f"samples")
     if outcome.pair is not None:
-        click.echo("pair: " + ", ".join(f"{k} {outcome.pair.get(k)}" for k in ("bounded", "equivalent",
-                                                                              "adequate")))
+        click.echo("adequacy: " + ", ".join(f"{k} {outcome.pair.get(k)}" for k in ("bounded", "equivalent",
+                                                                                  "adequate")))
+    _say_verdicts(outcome.pair, stored)
+
+
+def _say_verdicts(new: dict | None, stored: dict | None) -> None:
+    """The rerun's verdict in words against the stored one (the same or changed)."""
+    from ..report.verdicts import verdict_sentence
+
+    if new is None:
+        return
+    click.echo(f"verdict: {verdict_sentence(new)}")
+    if stored is not None:
+        was, now = stored.get("verdict"), new.get("verdict")
+        change = "the same class" if was == now else f"changed: {was} -> {now}"
+        click.echo(f"stored verdict: {verdict_sentence(stored)} ({change})")
 
 
 @main.command()

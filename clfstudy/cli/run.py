@@ -166,12 +166,16 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
         summary = None
     total_s = time.perf_counter() - obj.get("t0", time.perf_counter())
     if summary is not None and not summary.interrupted:
-        code = _exit_code(summary, strict=obj.get("strict", False))
+        code, why = _exit_code(summary, strict=obj.get("strict", False))
         if as_json:
-            echo_json(_run_json(summary, paths, report_s, total_s=total_s, exit_code=code))
+            payload = _run_json(summary, paths, report_s, total_s=total_s, exit_code=code)
+            if why:
+                payload["strict_runs"] = why
+            echo_json(payload)
         else:
             echo(summary.format(wall_s=total_s, report_s=report_s if paths else None,
                                 report=paths, brief=bool(obj["quiet"])))
+            _say_strict(why)
         sys.exit(code)
     resume = _resume_command(study, out, jobs, backend, scheduler, no_report, axes,
                              obj.get("overrides", ()), strict=obj.get("strict", False))
@@ -197,24 +201,49 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
     sys.exit(EXIT_INTERRUPTED)
 
 
-def _exit_code(summary, *, strict: bool) -> int:
-    """The summary's exit code; with ``--strict`` also 1 when a run departed or lost tracking
-    (the ``outcome`` column of runs.parquet)."""
-    if summary.exit_code or not strict:
-        return summary.exit_code
-    if summary.counts.get("departed", 0):
-        return 1
+STRICT_SHOWN = 10
+"""Runs ``--strict`` names when it makes the exit status 1 (the rest are counted)."""
+
+
+def _strict_runs(summary) -> list[str]:
+    """The runs that make ``--strict`` exit 1: ``"<case_id>/<model>: <outcome>"`` for each run
+    that departed or lost tracking (the ``status`` and ``outcome`` columns of runs.parquet)."""
     from .. import store
 
     runs = Path(summary.out_dir) / store.RUNS_FILE
-    if runs.exists():
-        import pyarrow.parquet as pq
+    if not runs.exists():
+        return []
+    import pyarrow.parquet as pq
 
-        if "outcome" in pq.read_schema(runs).names:
-            outcomes = pq.read_table(runs, columns=["outcome"]).column("outcome").to_pylist()
-            if any(o in ("lost", "departed") for o in outcomes):
-                return 1
-    return 0
+    names = pq.read_schema(runs).names
+    cols = [c for c in ("case_id", "model", "status", "outcome") if c in names]
+    table = pq.read_table(runs, columns=cols).to_pydict()
+    n = len(table.get("case_id", []))
+    outcomes, statuses = table.get("outcome", [None] * n), table.get("status", [None] * n)
+    out = []
+    for case_id, model, outcome, status in zip(table.get("case_id", []), table.get("model", [None] * n),
+                                               outcomes, statuses):
+        what = outcome if outcome in ("lost", "departed") else ("departed" if status == "departed" else None)
+        if what is not None:
+            out.append(f"{case_id}/{model}: {what}")
+    return out
+
+
+def _exit_code(summary, *, strict: bool) -> tuple[int, list[str]]:
+    """The summary's exit code and, when ``--strict`` made it 1, the runs that did so (a run that
+    departed or lost tracking); otherwise the runs list is empty."""
+    if summary.exit_code or not strict:
+        return summary.exit_code, []
+    why = _strict_runs(summary)
+    return (1 if why else 0), why
+
+
+def _say_strict(why: list[str]) -> None:
+    """On stderr: which runs made ``--strict`` exit 1."""
+    if why:
+        shown = "; ".join(why[:STRICT_SHOWN]) + (f"; and {len(why) - STRICT_SHOWN} more" if len(why) > STRICT_SHOWN
+                                                  else "")
+        echo(f"--strict: exit status 1 for {len(why)} runs that departed or lost tracking: {shown}", err=True)
 
 
 def _say_compiling(quiet: bool) -> None:
@@ -271,11 +300,12 @@ def _run_and_report(obj: dict, the_study, out: Path, *, jobs: int | None, backen
 
 def _run_json(summary, report_paths: list[Path], report_s: float, *, total_s: float,
               exit_code: int | None = None, resume: str | None = None) -> dict:
-    """What ``run --json`` prints: counts, paths, timings and the verdict summary."""
+    """What ``run --json`` prints: counts, paths, timings, the verdict counts (``verdicts``: pairs
+    per headline class, in severity order) and the adequacy counts (``adequacy``)."""
     from .. import store
 
     root = Path(summary.out_dir)
-    verdicts = None
+    adequacy = None
     pairs = root / store.PAIRS_FILE
     if pairs.exists() and not summary.interrupted:
         import pyarrow.parquet as pq
@@ -283,7 +313,7 @@ def _run_json(summary, report_paths: list[Path], report_s: float, *, total_s: fl
         names = [n for n in ("bounded", "equivalent", "adequate")
                  if n in pq.read_schema(pairs).names]
         table = pq.read_table(pairs, columns=names)
-        verdicts = {"pairs": table.num_rows,
+        adequacy = {"pairs": table.num_rows,
                     **{n: sum(bool(v) for v in table.column(n).to_pylist()) for n in names}}
     files = {"study": root / store.STUDY_FILE, "manifest": root / store.MANIFEST_FILE,
              "runs": root / store.RUNS_FILE, "pairs": pairs, "units": root / store.UNITS_FILE,
@@ -293,7 +323,8 @@ def _run_json(summary, report_paths: list[Path], report_s: float, *, total_s: fl
         "study": summary.name, "status": "interrupted" if summary.interrupted else "complete",
         "exit_code": summary.exit_code if exit_code is None else exit_code, "out_dir": str(root),
         "n_cases": summary.n_cases, "n_runs": summary.n_runs, "n_cases_resumed": summary.n_skipped,
-        "counts": dict(summary.counts), "n_failed": summary.n_failed, "verdicts": verdicts,
+        "counts": dict(summary.counts), "n_failed": summary.n_failed, "verdicts": summary.verdicts,
+        "adequacy": adequacy,
         "files": {k: str(v) for k, v in files.items() if v.exists()},
         "report": [str(p) for p in report_paths],
         "timings": {"total_s": round(total_s, 3), "run_s": round(summary.wall_s, 3),

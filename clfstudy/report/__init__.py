@@ -18,10 +18,11 @@ The figures, in page order:
 * ``boundary_map``, ``boundary_axes``, ``sensitivity`` — a study with ``refine`` or
   ``sensitivity`` (:mod:`.refinement`): the cases and the located crossings over the refine
   plane, the boundary along each refine axis, the inputs ranked per output;
-* ``case_<role>`` — S against F over time for the nominal, worst adequate, worst
-  inadequate and first failed cases (:data:`ROLES`, :func:`select_cases`), with a thrust
-  P(t) panel for a scheduled thrust, wind panels for a gust or turbulence, and markers of
-  the thrust steps, the gust window and the first limit onset;
+* ``case_<role>`` — S against F over time for the nominal, worst unconservative, worst
+  conservative, first departed and first failed cases (:data:`ROLES`, :func:`select_cases`),
+  opening with the verdict in words, with a thrust P(t) panel for a scheduled thrust, wind
+  panels for a gust or turbulence, and markers of the thrust steps, the gust window, the first
+  limit onset, the loss of tracking and the departure;
 * ``overlay_<k>`` — for each numeric axis (at most four): theta, pitch, dP and dm of S and F
   over time, one line per value of the axis, the other axes at their nominal or first value;
 * ``distributions`` — histograms of B1..B4 with their pass limits;

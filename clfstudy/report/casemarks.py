@@ -1,17 +1,18 @@
-"""The events of a case over time (thrust steps, the gust window, the first limit onset), drawn as
-markers, and the case page's thrust P(t) and wind panels.
+"""The events of a case over time (thrust steps, the gust window, the first limit onset, the loss
+of tracking and the departure of each run), drawn as markers, and the case page's thrust P(t) and
+wind panels.
 
 Everything is read from the case's inputs (``engine.schedule``, ``atmosphere.gust.*``,
-``atmosphere.turbulence.*``) and its runs (``t_first_limit``); the wind panels draw the stored
-wind columns ``u_g``, ``w_g`` and ``alpha_a`` of the trajectories.  Every marker line carries
-a gid ``marker:<kind>`` (``thrust step``, ``gust window``, ``first limit``) so that what a page
-marks can be read from its figure.
+``atmosphere.turbulence.*``) and its runs (``t_first_limit``, ``t_lost``, ``t_departed``); the
+wind panels draw the stored wind columns ``u_g``, ``w_g`` and ``alpha_a`` of the trajectories.
+Every marker line carries a gid ``marker:<kind>`` (``thrust step``, ``gust window``, ``first
+limit``, ``lost``, ``departed``) so that what a page marks can be read from its figure.
 """
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import pandas as pd
@@ -27,6 +28,8 @@ MARKER_STYLES: dict[str, dict] = {
     "thrust step": {"color": "#6a1b9a", "ls": "--", "lw": 1.1},
     "gust window": {"color": "#00838f", "alpha": 0.12},
     "first limit": {"color": "#b22222", "ls": ":", "lw": 1.2},
+    "lost": {"color": "#444444", "ls": "-.", "lw": 1.4},
+    "departed": {"color": "#000000", "ls": "-", "lw": 2.0},
 }
 """How each kind of marker is drawn: thrust steps and limit onsets as vertical lines, the gust
 window as a shaded span."""
@@ -46,12 +49,17 @@ class CaseEvents:
         Whether the case has Dryden turbulence.
     first_limit : dict of str to float
         Model -> time a limit first acted [s] (models in which none did are left out).
+    lost, departed : dict of str to float
+        Model -> the run's ``t_lost`` / ``t_departed`` [s] (models that kept tracking / did not
+        depart are left out).
     """
 
     schedule: tuple
     gust: tuple | None
     turbulence: bool
     first_limit: dict
+    lost: dict = field(default_factory=dict)
+    departed: dict = field(default_factory=dict)
 
     @property
     def scheduled(self) -> bool:
@@ -94,13 +102,16 @@ def case_events(row: Mapping[str, Any], runs: pd.DataFrame) -> CaseEvents:
     intensity = hashable(row.get("atmosphere.turbulence.intensity"))
     turbulence = (isinstance(intensity, str) and intensity not in ("", "none")) or any(
         _number(row, f"atmosphere.turbulence.{k}") > 0.0 for k in ("sigma_u", "sigma_w"))
-    first = {}
-    if "t_first_limit" in runs:
-        for model, t in zip(runs["model"].astype(object), runs["t_first_limit"]):
-            t = hashable(t)
-            if is_number(t) and math.isfinite(float(t)):
-                first[str(model)] = float(t)
-    return CaseEvents(schedule=_schedule(row), gust=gust, turbulence=turbulence, first_limit=first)
+    times: dict[str, dict] = {}
+    for column in ("t_first_limit", "t_lost", "t_departed"):
+        times[column] = {}
+        if column in runs:
+            for model, t in zip(runs["model"].astype(object), runs[column]):
+                t = hashable(t)
+                if is_number(t) and math.isfinite(float(t)):
+                    times[column][str(model)] = float(t)
+    return CaseEvents(schedule=_schedule(row), gust=gust, turbulence=turbulence,
+                      first_limit=times["t_first_limit"], lost=times["t_lost"], departed=times["t_departed"])
 
 
 def draw_markers(ax, events: CaseEvents, *, labels: bool = False) -> None:
@@ -133,6 +144,13 @@ def draw_markers(ax, events: CaseEvents, *, labels: bool = False) -> None:
             ax.text(t, 0.98, f" first limit ({who})", rotation=90, transform=trans, va="top", ha="left",
                     fontsize=9, color=MODEL_COLORS.get(models[0], "k") if len(models) == 1 else "0.3",
                     in_layout=False)
+    for kind, when in (("lost", events.lost), ("departed", events.departed)):
+        for model, t in when.items():
+            line = ax.axvline(t, zorder=2, **{**MARKER_STYLES[kind], "color": MODEL_COLORS.get(model, "k")})
+            line.set_gid(f"marker:{kind}")
+            if labels:
+                ax.text(t, 0.5, f" {model[0].upper()} {kind} at {fmt_num(t, 3)} s", rotation=90, transform=trans,
+                        va="center", ha="right", fontsize=9, color=MODEL_COLORS.get(model, "k"), in_layout=False)
 
 
 def thrust_panel(ax, events: CaseEvents, t_end: float) -> None:

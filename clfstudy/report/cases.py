@@ -37,11 +37,11 @@ from ..trajectory import MODELS
 from .context import ReportContext, ROLES, axis_codes
 from .format import (MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figure,
                      note, text_block, text_page, wrap_text, FLAT_NOMINAL, b3_max, numeric_column,
-                     hashable, is_number, fmt_num, truthy, verdict_text, worst_channel, PAGE_SIZE,
+                     hashable, is_number, fmt_num, truthy, adequacy_text, worst_channel, PAGE_SIZE,
                      figure, flag_value, input_label, value_text)
 from .casemarks import MARKER_STYLES, alpha_a_panel, case_events, draw_markers, thrust_panel, wind_panel
 from .maps import run_outcomes
-from .verdicts import wilson_interval
+from .verdicts import outcome_phrase, verdict_sentence, wilson_interval
 
 
 LOG_PANEL_DECADES = 8
@@ -179,13 +179,27 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
         passed = [c for c in adequacy.CHECKS if truthy(pair.get(f"{c}_pass"))]
         failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and c not in passed]
         lines.append(f"passes: {', '.join(passed) or '-'};  fails: {', '.join(failed) or '-'}")
-        lines.append(f"verdict: {verdict_text(pair)}")
+        lines.append(f"adequacy: {adequacy_text(pair)}")
         reason = str(hashable(pair.get("reason")) or "").strip()
         if reason:
             lines += wrap_text(f"reason: {reason}", width)
     elif ctx.has_pairs:
         lines.append("no pair row for this case")
     return clip(lines, n=12, width=width)
+
+
+def _case_answer(ctx: ReportContext, case_id: str) -> str:
+    """The line a case page opens with: the pair's verdict and both outcomes in words
+    (:func:`verdict_sentence`), or each run's outcome in a single-model study."""
+    pair = ctx.pair_row(case_id)
+    if pair:
+        return verdict_sentence(pair)
+    runs = ctx.runs[ctx.runs["case_id"] == case_id]
+    words = []
+    for rec in runs.to_dict("records"):
+        model = str(rec.get("model"))
+        words.append(f"{model}: {outcome_phrase({f'{k}_{model}': v for k, v in rec.items()}, model)}")
+    return "; ".join(words) or "no run"
 
 
 def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figure | None:
@@ -199,7 +213,9 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
     title = f"Case page: {ROLES.get(role, 'the case asked for')}"
     if role == "nominal" and not ctx.nominal_exact:
         title += " (no case has all-nominal inputs: the first case)"
-    title = f"{title} — case {case_id}\n" + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160))
+    answer = _case_answer(ctx, case_id)
+    title = (f"{title} — case {case_id}\n{answer}\n"
+             + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160)))
     if not frames:
         return text_page(title, [("no trajectory stored for this case: runs and metrics",
                                    _case_info(ctx, case_id, role))])
@@ -292,6 +308,10 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
         handles.append(Patch(fc=MARKER_STYLES["gust window"]["color"], alpha=0.25, label="gust window"))
     if events.first_limit:
         handles.append(Line2D([], [], label="first limit onset", **{**MARKER_STYLES["first limit"], "color": "0.3"}))
+    for kind, when, label in (("lost", events.lost, "tracking lost (t_lost)"),
+                              ("departed", events.departed, "departed (t_departed)")):
+        if when:
+            handles.append(Line2D([], [], label=label, **{**MARKER_STYLES[kind], "color": "0.3"}))
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
                bbox_to_anchor=(0.5, 0.0))
     return fig

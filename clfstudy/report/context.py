@@ -30,8 +30,7 @@ import pandas as pd
 
 from .. import adequacy, store
 from ..trajectory import MODELS
-from .format import (hashable, is_number, input_label, unit_label, value_text, FLAT_NOMINAL,
-                     flag_value)
+from .format import hashable, is_number, input_label, unit_label, value_text, FLAT_NOMINAL
 
 
 log = logging.getLogger(__name__)
@@ -216,9 +215,10 @@ def find_axes(cases: pd.DataFrame, names: Sequence[str] | None = None) -> dict[s
 
 ROLES: dict[str, str] = {
     "nominal": "the nominal case",
-    "worst_adequate": "the worst adequate case (largest B1)",
-    "worst_inadequate": "the worst inadequate case with both runs completed (largest B1)",
-    "first_failed": "the first case with a run that did not complete",
+    "worst_unconservative": "the worst unconservative case (S tracks, F does not; largest F track error)",
+    "worst_conservative": "the worst conservative case (F tracks, S does not; largest S track error)",
+    "first_departed": "the first case with a run that departed",
+    "first_failed": "the first case with a failed run (solver_failed or error)",
 }
 """Roles of the case pages, in page order; a role no case fills has no page."""
 
@@ -285,13 +285,27 @@ def nominal_case(cases: pd.DataFrame, varying: Sequence[str] | None = None) -> t
     return cases["case_id"].iloc[0], False
 
 
-def _worst(frame: pd.DataFrame, mask: pd.Series) -> str | None:
+def _worst(frame: pd.DataFrame, mask: pd.Series, column: str) -> str | None:
     chosen = frame[mask]
     if not len(chosen):
         return None
-    b1 = pd.to_numeric(chosen.get("B1", pd.Series(np.nan, index=chosen.index)), errors="coerce")
-    b1 = b1.fillna(-np.inf).to_numpy()
-    return str(chosen["case_id"].iloc[int(np.argmax(b1))])  # argmax: the first of ties
+    value = pd.to_numeric(chosen.get(column, pd.Series(np.nan, index=chosen.index)), errors="coerce")
+    value = value.fillna(-np.inf).to_numpy()
+    return str(chosen["case_id"].iloc[int(np.argmax(value))])  # argmax: the first of ties
+
+
+def _first_with(runs: pd.DataFrame | None, pairs: pd.DataFrame | None, statuses: Sequence[str]) -> str | None:
+    """The first case with a run whose status is one of ``statuses`` (from runs, else pairs)."""
+    if runs is not None and len(runs) and "status" in runs:
+        bad = runs[runs["status"].astype(object).isin(statuses)]
+        return str(bad["case_id"].iloc[0]) if len(bad) else None
+    if pairs is not None and len(pairs):
+        bad = pd.Series(False, index=pairs.index)
+        for model in MODELS:
+            if f"status_{model}" in pairs:
+                bad |= pairs[f"status_{model}"].astype(object).isin(statuses)
+        return str(pairs["case_id"][bad].iloc[0]) if bad.any() else None
+    return None
 
 
 def select_cases(runs: pd.DataFrame, pairs: pd.DataFrame | None = None, *,
@@ -315,42 +329,29 @@ def select_cases(runs: pd.DataFrame, pairs: pd.DataFrame | None = None, *,
 
         * ``nominal``: the first case whose varying inputs are all nominal
           (:data:`clfstudy.aircraft.NOMINAL_CASE`), else the first case;
-        * ``worst_adequate``: the adequate pair of largest B1;
-        * ``worst_inadequate``: the pair of largest B1 that is not adequate and whose
-          runs both completed;
-        * ``first_failed``: the first case with a run whose status is not ``completed``.
+        * ``worst_unconservative``: the ``unconservative`` pair of largest ``track_error_full``;
+        * ``worst_conservative``: the ``conservative`` pair of largest ``track_error_simplified``;
+        * ``first_departed``: the first case with a run whose status is ``departed``;
+        * ``first_failed``: the first case with a failed run (``solver_failed`` or ``error``).
 
-        A NaN B1 ranks below every number; ties go to the first case.
+        A NaN track error ranks below every number; ties go to the first case.
     """
     cases = case_table(runs, pairs)
     out: dict[str, str] = {}
     nominal, _ = nominal_case(cases, varying)
     if nominal is not None:
         out["nominal"] = str(nominal)
-    if pairs is not None and len(pairs):
-        adequate = flag_value(pairs, "adequate")
-        both = pd.Series(True, index=pairs.index)
-        for model in MODELS:
-            col = f"status_{model}"
-            if col in pairs:
-                both &= pairs[col].astype(object).eq("completed")
-        known = pairs["adequate"].notna() if "adequate" in pairs else pd.Series(True, index=pairs.index)
-        for role, mask in (("worst_adequate", adequate), ("worst_inadequate", ~adequate & both & known)):
-            case = _worst(pairs, mask)
+    if pairs is not None and len(pairs) and "verdict" in pairs:
+        verdict = pairs["verdict"].astype(object)
+        for role, cls, column in (("worst_unconservative", "unconservative", "track_error_full"),
+                                  ("worst_conservative", "conservative", "track_error_simplified")):
+            case = _worst(pairs, verdict.eq(cls), column)
             if case is not None:
                 out[role] = case
-    failed = None
-    if runs is not None and len(runs) and "status" in runs:
-        bad = runs[~runs["status"].astype(object).eq("completed")]
-        failed = str(bad["case_id"].iloc[0]) if len(bad) else None
-    elif pairs is not None and len(pairs):
-        bad = pd.Series(False, index=pairs.index)
-        for model in MODELS:
-            if f"status_{model}" in pairs:
-                bad |= ~pairs[f"status_{model}"].astype(object).eq("completed")
-        failed = str(pairs["case_id"][bad].iloc[0]) if bad.any() else None
-    if failed is not None:
-        out["first_failed"] = failed
+    for role, statuses in (("first_departed", ("departed",)), ("first_failed", ("solver_failed", "error"))):
+        case = _first_with(runs, pairs, statuses)
+        if case is not None:
+            out[role] = case
     return {role: out[role] for role in ROLES if role in out}
 
 
@@ -399,6 +400,18 @@ class ReportContext:
     @property
     def has_pairs(self) -> bool:
         return self.pairs is not None and len(self.pairs) > 0
+
+    @property
+    def sampled(self) -> bool:
+        """Whether the study's cases are a random sample (a ``sample`` section): only then does a
+        verdict fraction over all pairs get a binomial interval (a full-factorial grid gets none)."""
+        import yaml
+
+        try:
+            data = yaml.safe_load(self.study_text or "")
+        except yaml.YAMLError:
+            return False
+        return isinstance(data, Mapping) and data.get("sample") is not None
 
     def case_row(self, case_id: str) -> dict:
         rows = self.cases[self.cases["case_id"] == case_id]

@@ -371,7 +371,8 @@ def non_discriminating(pairs: pd.DataFrame) -> list[str]:
 # --------------------------------------------------------------------------- #
 # Verdicts
 # --------------------------------------------------------------------------- #
-def verdict_text(pair: Mapping) -> str:
+def adequacy_text(pair: Mapping) -> str:
+    """The pair's adequacy in words (adequate / not adequate / unknown, with the failed checks)."""
     if not pair:
         return "no pair"
     failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and hashable(pair[f"{c}_pass"]) is not None

@@ -24,8 +24,8 @@ from ..version import __version__
 from .cases import seed_groups
 from .format import numeric_column, flag_value, fmt_num, hashable
 from .registry import caption
-from .verdicts import (VERDICT_MEANINGS, adequacy_among_both_track, contingency, group_verdicts,
-                       verdict_distribution)
+from .verdicts import (VERDICT_MEANINGS, VERDICT_ORDER, adequacy_among_both_track, contingency,
+                       group_verdicts, verdict_distribution)
 
 __all__ = ["write_index"]
 
@@ -123,11 +123,14 @@ def _answer(ctx: Any) -> str:
     """The verdict distribution, the S x F outcome table and the classes per group of seeds."""
     p = ctx.pairs
     dist = verdict_distribution(p)
-    rows = [[r.verdict, r.count, _pct(r.fraction), f"{_pct(r.low)} – {_pct(r.high)}",
+    sampled = ctx.sampled  # binomial intervals for a random sample only, never for a grid
+    rows = [[r.verdict, r.count, _pct(r.fraction),
+             *([f"{_pct(r.low)} – {_pct(r.high)}"] if sampled else []),
              VERDICT_MEANINGS.get(r.verdict, "")] for r in dist.itertuples(index=False)]
     k, judged, both = adequacy_among_both_track(p)
+    head = ["verdict", "pairs", "fraction", *(["95 % Wilson interval"] if sampled else []), "meaning"]
     parts = ["<h3>Verdicts: does the design made on S hold on F, and did S predict it?</h3>"
-             + _table(["verdict", "pairs", "fraction", "95 % Wilson interval", "meaning"], rows),
+             + _table(head, rows),
              f"<p>adequate among the pairs where both models track: {k} of {judged} judged"
              + (f" ({both - judged} too few valid times to judge)" if both > judged else "") + "</p>"]
     table = contingency(p)
@@ -157,7 +160,7 @@ def _summary(ctx: Any) -> str:
     if ctx.has_pairs:
         p = ctx.pairs
         verdicts = [[v, int(flag_value(p, v).sum()), len(p)] for v in ("bounded", "equivalent", "adequate")]
-        parts.append("<h3>Verdicts</h3>" + _table(["verdict", "pairs", "of"], verdicts))
+        parts.append("<h3>Adequacy</h3>" + _table(["adequacy figure", "pairs", "of"], verdicts))
         checks = [[c, int(flag_value(p, f"{c}_pass").sum()), adequacy.CHECK_DESCRIPTIONS.get(c, "")]
                   for c in adequacy.CHECKS]
         parts.append("<h3>Checks</h3>" + _table(["check", "passes", "what"], checks))
@@ -174,7 +177,7 @@ def _number(value: Any) -> tuple[str, float | str]:
 
 
 VERDICT_FLAGS = ("bounded", "equivalent", "adequate")
-"""The pair's verdict flags shown in the case table (yes / no)."""
+"""The pair's adequacy flags shown in the case table (yes / no)."""
 
 
 def _flag(value: Any) -> str:
@@ -192,6 +195,15 @@ def _page_links(ctx: Any, drawn: Sequence[str], files: bool) -> dict[str, list[t
     return out
 
 
+def _severity_key(pair: Mapping) -> float:
+    """The sort value of a pair's verdict cell: the severity order (:data:`VERDICT_ORDER`, then the
+    larger F track error first), so that sorting the column lists the worst pairs first."""
+    rank = VERDICT_ORDER.index(pair["verdict"]) if pair.get("verdict") in VERDICT_ORDER else len(VERDICT_ORDER)
+    err = pair.get("track_error_full")
+    err = float(err) if isinstance(err, (int, float)) and math.isfinite(err) else math.nan
+    return rank + (1.0 / (1.0 + max(err, 0.0)) if math.isfinite(err) else 0.9999)
+
+
 def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
     axes = list(ctx.axes.values())
     status = {(c, m): s for c, m, s in zip(ctx.runs["case_id"].astype(object),
@@ -203,7 +215,8 @@ def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
         p = ctx.pairs
         b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
         outcomes = all(f"outcome_{m}" in p for m in ctx.models)
-        wanted = ["case_id", "transfer", "verdict", *VERDICT_FLAGS, *[f"outcome_{m}" for m in ctx.models]]
+        wanted = ["case_id", "transfer", "verdict", "track_error_full", *VERDICT_FLAGS,
+                  *[f"outcome_{m}" for m in ctx.models]]
         for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
             pairs[rec["case_id"]] = {**rec, "B1": b1[i], "B2": b2[i]}
     per_model = [f"outcome {m}" if outcomes else f"status {m}" for m in ctx.models]
@@ -232,7 +245,7 @@ def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
             if pair is None:
                 row += ["no pair", "no pair", *["n/a"] * len(VERDICT_FLAGS), _number(np.nan), _number(np.nan)]
             else:
-                row += [str(pair.get("transfer") or "n/a"), str(pair.get("verdict") or "n/a"),
+                row += [str(pair.get("transfer") or "n/a"), (str(pair.get("verdict") or "n/a"), _severity_key(pair)),
                         *[_flag(pair.get(f)) for f in VERDICT_FLAGS], _number(pair["B1"]), _number(pair["B2"])]
         mine = links.get(cid, [])
         row.append((_Markup(" ".join(f'<a href="{_e(href)}">{_e(role.replace("_", " "))}</a>'

@@ -24,16 +24,16 @@ from ..trajectory import STATUSES, MODELS
 from ..version import __version__
 from .cases import seed_groups
 from .context import ReportContext
-from .verdicts import answer_lines, group_verdicts
+from .verdicts import answer_lines, by_severity, group_verdicts, verdict_sentence
 from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text, b3_max,
-                     numeric_column, flag_value, fmt_num, verdict_text, worst_channel,
+                     numeric_column, flag_value, fmt_num, adequacy_text, worst_channel,
                      non_discriminating, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, RC,
                      fixed_figure, note, LIMITS, LABEL_LINE_IN, TICK_LINE_IN, TICK_PAD_IN, TITLE_IN,
                      grid_margins, text_width_in)
 
 
 SUMMARY_WORST = 8
-"""Rows of the worst-pairs table of the summary."""
+"""Rows of the worst-pairs table of the summary (the pairs in severity order)."""
 SUMMARY_GROUPS = 4
 """Groups of seeds whose verdict classes the summary page lists (more: index.html)."""
 
@@ -106,7 +106,7 @@ def _summary_checks(ctx: ReportContext) -> list[str]:
         if ctx.has_pairs:
             lines.append("case pages:")
         for role, cid in ctx.roles.items():
-            lines.append(f"  {role.replace('_', ' '):<17} {cid}")
+            lines.append(f"  {role.replace('_', ' '):<21} {cid}")
     return lines
 
 
@@ -116,14 +116,14 @@ def _summary_worst(ctx: ReportContext) -> list[str]:
     p = ctx.pairs.copy()
     p["_b1"] = numeric_column(p, "B1")
     p["_b3"] = b3_max(p, ctx.channels)
-    worst = p.sort_values("_b1", ascending=False, na_position="last", kind="stable")
-    lines = [f"{'#':>2}  {'case id':<18}{'B1 (channel)':<16}{'B2':>7}{'B3':>7}   verdict"]
+    worst = by_severity(p)
+    lines = [f"{'#':>2}  {'case id':<18}{'B1 (channel)':<16}{'B2':>7}{'B3':>7}   verdict (adequacy)"]
     for i, row in enumerate(worst.head(SUMMARY_WORST).to_dict("records"), 1):
         b1 = fmt_num(row["_b1"], 3)
         if np.isfinite(row["_b1"]) and row["_b1"] > 0:
             b1 += f" ({worst_channel(row, ctx.channels)})"
         lines.append(f"{i:>2}  {str(row['case_id']):<18}{b1:<16}{fmt_num(row.get('B2'), 3):>7}"
-                     f"{fmt_num(row['_b3'], 2):>7}   {verdict_text(row)}")
+                     f"{fmt_num(row['_b3'], 2):>7}   {verdict_sentence(row)} ({adequacy_text(row)})")
         lines += wrap_text(ctx.inputs_text(row["case_id"], sep="; "), FULL_CHARS, indent=" " * 24)
     return lines
 
@@ -132,7 +132,7 @@ def _summary_answer(ctx: ReportContext) -> list[str]:
     """The verdict distribution, the S x F outcome table and, with seeds, the classes per group."""
     if not ctx.has_pairs or "verdict" not in ctx.pairs:
         return []
-    lines = answer_lines(ctx.pairs)
+    lines = answer_lines(ctx.pairs, sampled=ctx.sampled)
     groups = seed_groups(ctx)
     if groups and len(groups) <= SUMMARY_GROUPS:
         table = group_verdicts(ctx.pairs, groups)
@@ -160,7 +160,9 @@ def fig_summary(ctx: ReportContext) -> Figure:
     worst = _summary_worst(ctx)
     bottom = None
     if worst:
-        bottom = (f"worst pairs by B1 (top {min(SUMMARY_WORST, len(ctx.pairs))}), with their inputs",
+        bottom = (f"the worst pairs in severity order (top {min(SUMMARY_WORST, len(ctx.pairs))}: failed_run, "
+                  f"unconservative by F's track error, fails_on_both, conservative, transfers_differs, ...), "
+                  f"with their inputs",
                   clip(worst, n=3 * SUMMARY_WORST + 1, width=FULL_CHARS))
     return text_page(f"clfstudy report: {ctx.name} — summary", columns, bottom)
 

@@ -2,22 +2,29 @@
 
 Pure tables (pandas, no drawing), shared by the summary page, the maps and ``index.html``:
 
-* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, unconservative first;
+* :func:`verdict_distribution` — counts and fractions of each headline ``verdict``, in severity order;
+* :func:`by_severity` — the pairs in severity order (the one order of every table and page);
+* :func:`verdict_sentence` — a pair's answer in words ("unconservative: S tracks (0.62 of the
+  tolerance), F lost at 23.4 s");
 * :func:`contingency` — the S x F table of run outcomes (tracking / lost / departed / failed);
-* :func:`group_verdicts` — per group of seeds, each class's fraction with its Wilson 95 % interval;
+* :func:`group_verdicts` — per group of seeds, each class's fraction with its Wilson 95 % interval
+  (intervals only for sampled groups: never for the cases of a full-factorial grid);
 * :func:`adequacy_among_both_track` — the adequate fraction among pairs where both models track;
 * :func:`jaccard` — the overlap of the S and F tracking sets over the study's cases.
 """
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
-VERDICT_ORDER = ("unconservative", "transfers", "transfers_differs", "transfers_unchecked", "conservative",
-                 "fails_on_both", "failed_run")
-"""The headline classes, ``unconservative`` (S fine, F not) first, as the report lists them."""
+from ..adequacy import SEVERITY_ORDER
+
+VERDICT_ORDER = SEVERITY_ORDER
+"""The headline classes from the worst to the best (:data:`clfstudy.adequacy.SEVERITY_ORDER`), as
+every table and page of the report lists them."""
 VERDICT_MEANINGS = {
     "unconservative": "S tracks, F does not: the design looked fine on S and fails on F",
     "transfers": "both track and S is adequate for F",
@@ -49,6 +56,56 @@ def _classes(values: Iterable, order: Sequence[str]) -> list[str]:
     """``order`` followed by any other value seen (sorted), so nothing is hidden."""
     seen = {str(v) for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))}
     return list(order) + sorted(seen - set(order))
+
+
+def by_severity(pairs: pd.DataFrame) -> pd.DataFrame:
+    """The pairs in severity order: by class (:data:`VERDICT_ORDER`, unknown classes last), then
+    the larger F ``track_error`` first (NaN last), then case order."""
+    if "verdict" not in pairs:
+        return pairs
+    rank = {cls: i for i, cls in enumerate(VERDICT_ORDER)}
+    key = pairs["verdict"].astype(object).map(lambda v: rank.get(v, len(rank)))
+    err = pd.to_numeric(pairs.get("track_error_full", pd.Series(np.nan, index=pairs.index)), errors="coerce")
+    order = np.lexsort((np.arange(len(pairs)), -err.fillna(-np.inf).to_numpy(), key.to_numpy()))
+    return pairs.iloc[order]
+
+
+def _number(value: Any) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return math.nan
+    return x
+
+
+def outcome_phrase(pair: Mapping, model: str) -> str:
+    """One model's run in words: ``tracks (0.62 of the tolerance)``, ``lost at 23.4 s``,
+    ``departed at 11.7 s, 420 m height lost``, ``failed (solver_failed)``."""
+    outcome = pair.get(f"outcome_{model}")
+    err = _number(pair.get(f"track_error_{model}"))
+    if outcome == "tracking":
+        return f"tracks ({err:.2f} of the tolerance)" if math.isfinite(err) else "tracks"
+    if outcome == "lost":
+        t = _number(pair.get(f"t_lost_{model}"))
+        return (f"lost at {t:.1f} s" if math.isfinite(t) else "lost") + (
+            f" ({err:.2f} tolerances)" if math.isfinite(err) else "")
+    if outcome == "departed":
+        t = _number(pair.get(f"t_departed_{model}"))
+        loss = _number(pair.get(f"height_loss_{model}"))
+        return (f"departed at {t:.1f} s" if math.isfinite(t) else "departed") + (
+            f", {loss:.0f} m height lost" if math.isfinite(loss) and loss >= 0.5 else "")
+    if outcome == "failed":
+        return f"failed ({pair.get(f'status_{model}') or 'error'})"
+    return str(outcome or "no run")
+
+
+def verdict_sentence(pair: Mapping) -> str:
+    """The pair's answer in words: its verdict and both runs' outcomes, e.g.
+    ``"unconservative: S tracks (0.62 of the tolerance), F lost at 23.4 s"``."""
+    if not pair or pair.get("verdict") is None:
+        return "no pair"
+    return (f"{pair['verdict']}: S {outcome_phrase(pair, 'simplified')}, "
+            f"F {outcome_phrase(pair, 'full')}")
 
 
 def verdict_distribution(pairs: pd.DataFrame) -> pd.DataFrame:
@@ -149,15 +206,20 @@ def _pct(x: float) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f} %"
 
 
-def answer_lines(pairs: pd.DataFrame) -> list[str]:
-    """The answer as monospace text lines: the verdict distribution, then the S x F table."""
+def answer_lines(pairs: pd.DataFrame, *, sampled: bool = False) -> list[str]:
+    """The answer as monospace text lines: the verdict distribution, then the S x F table.
+
+    ``sampled``: the cases are a random sample (a ``sample`` study), so that each fraction gets
+    its binomial 95 % interval; a full-factorial grid gets none (its fractions are counts of the
+    grid, not estimates).
+    """
     dist = verdict_distribution(pairs)
     n = len(pairs)
     lines = [f"verdicts of {n} pairs (does the design made on S hold on F, and did S predict it?)",
-             f"  {'verdict':<21}{'pairs':>7}{'fraction':>10}   95 % interval"]
+             f"  {'verdict':<21}{'pairs':>7}{'fraction':>10}" + ("   95 % interval" if sampled else "")]
     for row in dist.itertuples(index=False):
-        interval = "" if not n else f"[{_pct(row.low)}, {_pct(row.high)}]"
-        lines.append(f"  {row.verdict:<21}{row.count:>7}{_pct(row.fraction):>10}   {interval}")
+        interval = f"   [{_pct(row.low)}, {_pct(row.high)}]" if sampled and n else ""
+        lines.append(f"  {row.verdict:<21}{row.count:>7}{_pct(row.fraction):>10}{interval}")
     k, judged, both = adequacy_among_both_track(pairs)
     lines.append(f"  adequate among both-tracking pairs: {k}/{judged}"
                  + (f" ({both - judged} unjudged: too few valid times)" if both > judged else ""))

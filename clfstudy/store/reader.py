@@ -332,12 +332,15 @@ class Results:
 
     def __repr__(self) -> str:
         m = self.manifest
+        verdicts = ", ".join(f"{k} {n}" for k, n in self.verdicts().items())
         return clip(f"<Results {m.get('study')!r} at {str(self.path)!r}: {m.get('n_cases')} cases, "
-                    f"status {m.get('status')}, counts {m.get('counts')}>")
+                    f"status {m.get('status')}, counts {m.get('counts')}"
+                    + (f", verdicts: {verdicts}" if verdicts else "") + ">")
 
     def verdicts(self) -> dict:
-        """How many cases got each verdict: ``pairs.verdict`` (else ``adequate``); empty for a
-        single-model study or before any pair is stored."""
+        """How many cases got each verdict: ``pairs.verdict`` in severity order
+        (:data:`clfstudy.adequacy.SEVERITY_ORDER`, classes with no pair left out; else the
+        ``adequate`` counts); empty for a single-model study or before any pair is stored."""
         try:
             pairs = self.pairs
         except ResultsError:
@@ -347,6 +350,10 @@ class Results:
         column = "verdict" if "verdict" in pairs else "adequate" if "adequate" in pairs else None
         if column is None:
             return {}
+        if column == "verdict":
+            from ..adequacy import verdict_counts
+
+            return {k: n for k, n in verdict_counts(pairs[column].astype(object)).items() if n}
         counts = pairs[column].astype(object).where(pairs[column].notna(), "null").value_counts()
         return {f"{column}={k}" if column == "adequate" else str(k): int(n)
                 for k, n in counts.items()}

@@ -1,7 +1,8 @@
 """Warnings of a valid study: inputs that do nothing (a step or gust after t_end, seeds without turbulence,
-a thrust step that looks like a fraction)."""
+a thrust step that looks like a fraction) or that cannot work (a reference beyond the departure limit)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -16,6 +17,22 @@ FRACTION_LIKE_THRUST = 0.01
 """A schedule step to less than this fraction of the initial thrust is taken for a fraction
 written as a thrust (``0.75`` meant as 75 %) and warned about."""
 _SEED = "atmosphere.turbulence.seed"
+REFERENCE_SAMPLES = 2001
+"""Evenly spaced times over the horizon at which the reference's angle of attack is compared with
+the departure limit (plus the extremes of the sine that fall inside the horizon)."""
+
+
+def reference_alpha_max(tree: Mapping) -> float:
+    """The largest ``|pitch_ref - theta_ref(t)|`` [deg] over ``[0, t_end]``: the angle of attack the
+    reference itself needs (on the tracking manifold, in still air)."""
+    man, t_end = tree["maneuver"], float(tree["simulation"]["t_end"])
+    theta_m, omega, pitch_ref = (float(man[k]) for k in ("theta_m_deg", "omega", "pitch_ref_deg"))
+    times = [t_end * k / (REFERENCE_SAMPLES - 1) for k in range(REFERENCE_SAMPLES)]
+    if omega > 0:  # the extremes of sin(omega t) inside the horizon, exactly
+        n_max = int(omega * t_end / math.pi + 0.5) + 1
+        times += [(math.pi / 2 + k * math.pi) / omega for k in range(n_max)
+                  if (math.pi / 2 + k * math.pi) / omega <= t_end]
+    return max(abs(pitch_ref - theta_m * (1.0 + math.sin(omega * t))) for t in times)
 
 
 @dataclass
@@ -69,6 +86,16 @@ class Notices:
             self._note("gust_late", gust, f"the gust starts at t = {atm['gust.t_start']:g} s, at or after "
                                           f"simulation.t_end = {t_end:g} s, so it does nothing; start it "
                                           f"before t_end")
+        limit = float(tree["limits"]["departure_alpha_deg"])
+        needed = reference_alpha_max(tree)
+        if needed > limit:
+            where = (origins.get("limits.departure_alpha_deg") or origins.get("maneuver.pitch_ref_deg")
+                     or origins.get("maneuver.theta_m_deg") or ("limits", "departure_alpha_deg"))
+            self._note("reference_alpha", where,
+                       f"the reference needs an angle of attack of up to {needed:.4g} deg (pitch_ref_deg - "
+                       f"theta_ref(t)), beyond limits.departure_alpha_deg = {limit:g} deg: the run departs "
+                       f"even while it tracks; raise limits.departure_alpha_deg (at most 90) or change "
+                       f"the manoeuvre")
         if _SEED in origins:
             sigma_u, sigma_w, _, _ = turbulence_settings(
                 h=tree["initial"]["h"], sigma_u=atm["turbulence.sigma_u"], sigma_w=atm["turbulence.sigma_w"],
