@@ -94,14 +94,14 @@ def _value(v: Any) -> str:
 
 
 def _targets() -> list[str]:
-    from .refine import TARGETS
+    from .run.refine import TARGETS
 
     return list(TARGETS)
 
 
 def refine_targets_table() -> str:
-    """The refine targets of :data:`clfstudy.refine.TARGETS`."""
-    from .refine import TARGETS
+    """The refine targets of :data:`clfstudy.run.refine.TARGETS`."""
+    from .run.refine import TARGETS
 
     lines = [_row("target", "models needed", "yes means"), _row("---", "---", "---")]
     for name, target in TARGETS.items():
@@ -115,7 +115,7 @@ def study_keys_table() -> str:
 
     what = {
         "name": ("required", "names `results/<name>/`; letters, digits, `_` and `-`"),
-        "description": ("empty", "free text, shown in the report"),
+        "description": ("empty", "free text of at most 10000 characters, shown in the report"),
         "base": ("nominal case", "a partial case tree (the groups below) over the nominal case; "
                                  "`engine: {failure: {t, fraction}}` for one thrust failure"),
         "grid": ("none", "dotted path (or a whole group) -> non-empty list of values (numbers also "

@@ -18,7 +18,7 @@ from clfstudy.cli import main
 from clfstudy.report import build_report, make_context
 from clfstudy.report.cases import fig_case
 from clfstudy.report.verdicts import answer_lines, by_severity, verdict_sentence
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import study_from_mapping
 
 

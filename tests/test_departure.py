@@ -9,8 +9,8 @@ import pytest
 
 from clfstudy import run_pair, simulate
 from clfstudy.adequacy.outcome import severity_figures
-from clfstudy.aircraft import resolve
-from clfstudy.engine import (
+from clfstudy.sim.aircraft import resolve
+from clfstudy.sim.engine import (
     GUARD_SPEED,
     HIGH_ALPHA,
     INSIDE,
@@ -19,8 +19,8 @@ from clfstudy.engine import (
     envelope_code,
     envelope_message,
 )
-from clfstudy.model import param_vector
-from clfstudy.reference import simulate_reference
+from clfstudy.sim.model import param_vector
+from clfstudy.sim.reference import simulate_reference
 from clfstudy.study import StudyError, check_case, parse_study
 
 DT_OUT = 0.05  # the nominal output step [s]

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from clfstudy.wind import turbulence_settings
+from clfstudy.sim.wind import turbulence_settings
 
 from .failure import FAILURE_LEAVES
 from .messages import Context

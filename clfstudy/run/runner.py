@@ -35,15 +35,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from . import store
-from .adequacy import format_verdict_counts, verdict_counts
+from .. import store
+from ..adequacy import format_verdict_counts, verdict_counts
 from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
 from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORKER,  # noqa: F401
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
                       default_batch_size, plan_batches, plan_ranges, round_batch_size)
-from .shortrepr import clip
+from ..shortrepr import clip
 from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
-from .trajectory import MODELS
+from ..trajectory import MODELS
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
            "plan_batches", "plan_ranges", "case_ids", "batch_starts",
@@ -373,11 +373,11 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
 def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
                     one_round: bool = False) -> tuple:
     """``cases`` followed by the rounds of boundary refinement that the finished cases
-    determine (:func:`clfstudy.refine.next_round`): a round is added while every case
+    determine (:func:`clfstudy.run.refine.next_round`): a round is added while every case
     before it is finished (all of them, or one round with ``one_round``).  A function of
     the finished cases only, so a resumed run finds the same rounds again."""
     from .refine import TARGET_PAIRS_COLUMNS, TARGET_RUNS_COLUMNS, next_round, target_values
-    from .study import REFINE_ROUND, make_case
+    from ..study import REFINE_ROUND, make_case
 
     runs, pairs = results.read_finished(TARGET_RUNS_COLUMNS, TARGET_PAIRS_COLUMNS)
     cases = list(cases)
@@ -407,8 +407,9 @@ def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
         return
     import pandas as pd
 
-    runs = pd.read_parquet(results.runs_path)
-    pairs = pd.read_parquet(results.pairs_path) if results.pairs_path.exists() else None
+    runs = pd.read_parquet(results.runs_path, page_checksum_verification=True)
+    pairs = pd.read_parquet(results.pairs_path, page_checksum_verification=True) \
+        if results.pairs_path.exists() else None
     if study.refine is not None:
         from .refine import boundary_rows, target_values
 
@@ -422,7 +423,7 @@ def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
 
 
 def boundary_table(rows: Sequence[dict]) -> Any:
-    """The rows of :func:`clfstudy.refine.boundary_rows` as an Arrow table (the input columns
+    """The rows of :func:`clfstudy.run.refine.boundary_rows` as an Arrow table (the input columns
     with their fixed types; the same columns when no crossing was found)."""
     import pyarrow as pa
 
@@ -457,7 +458,7 @@ def check_study(study: Any) -> None:
     """What the pipeline can check before the first job (every trim has a solution);
     :class:`clfstudy.study.StudyError` naming the first case that fails."""
     from .pipeline import check_initial_states
-    from .study import StudyError
+    from ..study import StudyError
 
     try:
         check_initial_states(study.cases)
@@ -498,7 +499,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         with it).  Nothing is printed by the library itself.
     case_fn : callable, optional
         ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
-        default :func:`clfstudy.pipeline.run_case`.  A study with ``adequacy: {enabled:
+        default :func:`clfstudy.run.pipeline.run_case`.  A study with ``adequacy: {enabled:
         false}`` also passes ``adequacy=False`` (and no pair is stored).  Must be importable by the
         workers (a module-level function).
     batch_size : int, optional
@@ -528,7 +529,7 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     clfstudy.store.ResultsError
         ``out_dir`` holds another study's results (without ``force``), is not a
         results directory, or is in use by another run.
-    clfstudy.executors.WorkersUnavailable
+    clfstudy.run.executors.WorkersUnavailable
         ``dask``: no worker for ``worker_timeout`` seconds (finished batches are kept).
     """
     if isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float)) \
@@ -750,6 +751,7 @@ def _finish(study: Any, results: Any, outcome: dict, record: dict) -> None:
             raise
         final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
         final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+        final["digests"] = results.digests()  # every byte of every file, checked on a rerun
         final["n_cases"] = len(cases)  # the grid's and the refinement's
         final["n_runs"] = len(cases) * len(study.models)  # (the readers check the tables' rows)
         results.write_manifest(final)
