@@ -46,9 +46,10 @@ from .common import (ALL_CHANNELS, B1_LIMIT, B2_LIMIT, B3_LIMIT, B4_LIMIT, B5_LI
                      RUN_FIGURE_UNITS, RUN_FIGURES, T3_LIST_COLUMNS, T4_ABSOLUTE, T4_RELATIVE, TRACKING,
                      TRACKING_SETTLE_FRACTION, Check, check_status, checks_of, run_columns, si_tolerances,
                      too_few_times, verdict_channels)
-from .outcome import (DEPARTED, FAILED, LOST, OUTCOMES, TRANSFERS, VERDICTS, ZERO_DYNAMICS_COVERAGE,
-                      ZERO_DYNAMICS_TIMES, limit_figures, performance_ratio, run_figures, run_outcome,
-                      tracking_figures, transfer_class, verdict_class, zero_dynamics_figures)
+from .outcome import (DEPARTED, FAILED, LOST, OUTCOMES, SEVERITY_ORDER, TRANSFERS, VERDICTS,
+                      ZERO_DYNAMICS_COVERAGE, ZERO_DYNAMICS_TIMES, format_verdict_counts, limit_figures,
+                      performance_ratio, run_figures, run_outcome, severity_figures, tracking_figures,
+                      transfer_class, verdict_class, verdict_counts, zero_dynamics_figures)
 from .topology import (LoopSpectrum, RunSpectrum, canonical_figures, canonical_times, first_limit,
                        signature_counts, significant_overshoots, t1_outcome, t2_limits, t3_signature, t4_growth,
                        t5_overshoots, tracking_outcome)
@@ -60,6 +61,7 @@ __all__ = [
     "INTERNAL_CHANNELS", "LIMIT_NAMES", "LIMIT_TIME_FRACTION", "LIST_COLUMNS", "MIN_EVIDENCE", "MIN_SAMPLES",
     "NEAR_FOLD", "NO_VALID_TIME", "NOT_TRACKING", "NULLABLE_FLAGS", "ON_REFERENCE", "PAIR_UNITS",
     "PERFORMANCE_FLOOR", "RUN_FIGURE_UNITS", "RUN_FIGURES", "OUTCOMES", "TRANSFERS", "VERDICTS",
+    "SEVERITY_ORDER", "verdict_counts", "format_verdict_counts", "severity_figures",
     "ZERO_DYNAMICS_COVERAGE", "ZERO_DYNAMICS_TIMES", "LOST", "DEPARTED", "FAILED", "Check", "PairInputs",
     "checks_of", "limit_figures", "performance_ratio", "run_figures", "run_outcome", "too_few_times",
     "tracking_figures", "transfer_class", "verdict_class", "zero_dynamics_figures",
