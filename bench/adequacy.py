@@ -68,11 +68,16 @@ def timed_study(study, jobs: int) -> tuple[float, float]:
 def breakdown(study) -> dict[str, float]:
     """Seconds per pair of each part of the adequacy work, on the first cases."""
     from clfstudy import adequacy
+    from clfstudy.run.pipeline import (
+        run_loop,
+        run_spectrum,
+        run_zero_dynamics,
+        spectrum_index,
+    )
     from clfstudy.sim.aircraft import resolve
     from clfstudy.sim.engine import simulate
-    from clfstudy.run.pipeline import run_loop, run_spectrum, run_zero_dynamics, spectrum_index
-    from clfstudy.trajectory import MODELS
     from clfstudy.sim.wind import wind_table
+    from clfstudy.trajectory import MODELS
 
     parts = {"simulation (both runs)": 0.0, "A_cl spectra (T3/T4)": 0.0,
              "J_e spectra and zero dynamics at the run's states": 0.0,

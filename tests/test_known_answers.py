@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from clfstudy import adequacy
+from clfstudy.run.pipeline import run_case, run_loop, run_spectrum
 from clfstudy.sim.aircraft import resolve
 from clfstudy.sim.engine import simulate
-from clfstudy.run.pipeline import run_case, run_loop, run_spectrum
 from clfstudy.sim.reference import simulate_reference
 from clfstudy.study import study_from_mapping
 
