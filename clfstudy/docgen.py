@@ -35,7 +35,8 @@ TRAJECTORY_MEANINGS = {
     "alpha_a": "aerodynamic angle of attack `alpha + atan2(w_g, v + u_g)` (alpha in still air)",
     "v_a": "airspeed relative to the air `sqrt((v + u_g)^2 + w_g^2)` (v in still air)",
     "infeasible": "(5) had no root on the branch (phi clamped)",
-    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active",
+    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active (position or rate)",
+    "dP_pos_limited": "the nozzle was held at its position limit (dP_limited without it: the rate limit)",
 }
 
 RUN_MEANINGS = {
@@ -55,12 +56,17 @@ RUN_MEANINGS = {
     "frac_infeasible": "fraction of the samples with phi infeasible",
     "outcome": "tracking (completed, and the tracking error within the tolerances after the first "
                "10 % of the horizon), lost (completed, not tracking), departed (stopped at the "
-               "envelope) or failed (solver_failed or error)",
+               "envelope: the angle of attack beyond limits.departure_alpha_deg, v below "
+               "limits.departure_v_ratio initial.v, or a numerical guard) or failed (solver_failed or error)",
     "track_error": "max over t >= 10 % of the horizon of max(|e_theta| / tol_theta, "
                    "|e_pitch| / tol_pitch): the figure behind `outcome` (<= 1: tracking)",
     "rms_error": "the RMS of the same quantity over the same window",
     "t_lost": "the first time after 10 % of the horizon when it exceeds 1 (null while tracking; "
               "horizon-free)",
+    "t_departed": "the time the run left the envelope (the located crossing of the departure limit or "
+                  "numerical guard; null unless departed)",
+    "height_loss": "h(0) - min h over the samples: how much height the run lost (0 when it never "
+                   "went below its start)",
     "t_first_limit": "first time any limit is active (dm, dP position, dP rate); null if none",
     "nozzle_margin": "min over t of 1 - |dP| / dP_max (0 at the limit)",
     "stabilizer_margin": "min over t of 1 - |dm| / dm_max (0 at the limit)",
@@ -144,7 +150,7 @@ def study_keys_table() -> str:
         "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
         "simulation": ("nominal", "the simulation group for every case (under the axes)"),
         "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
-                                 "(default theta, pitch, alpha, q), `enabled` (default true; "
+                                 "(default theta, pitch, alpha, q, v), `enabled` (default true; "
                                  "false: no metrics, no pairs) and `margins` (default true; false: "
                                  "the runs' loop margins are null, the closed-loop eigenvalues are "
                                  "computed either way); see the adequacy and linear-analysis pages"),
@@ -251,9 +257,22 @@ PAIR_MEANINGS = {
     "verdict": "transfers (both track, adequate), transfers_differs (both track, not adequate), "
                "transfers_unchecked (both track, adequacy unknown), unconservative, conservative, "
                "fails_on_both, failed_run",
-    "performance_ratio": "rms_error_full / rms_error_simplified (null when S's is 0)",
+    "performance_ratio": "rms_error_full / max(rms_error_simplified, 0.001)",
+    "B5": "same margin to the tolerance: abs(track_error_full - track_error_simplified); passes <= 0.5",
+    "T2_first_limit_simplified": "the actuator limit the run reaches first: dm, dP (the nozzle's position), "
+                                 "dP_rate (its rate), or null (none; T2); `T2_first_limit_full` alike",
     "T3_pass": "T3 passed; null (unknown) with fewer than 8 compared valid times",
+    "T4_shift": "max over T3's compared times of abs(max Re lambda_F - max Re lambda_S) of A_cl; T4 passes "
+                "when <= 0.25 max abs(max Re lambda_S) + 0.01 1/s",
     "T4_pass": "T4 passed; null (unknown) with fewer than 8 compared valid times",
+    "canonical_shift": "diagnostic, not in the verdict: max abs(lambda_F - lambda_S) of the canonical J_e "
+                       "over the times valid in both runs (also `canonical_times`, `canonical_eig_re_*`, "
+                       "`canonical_eig_im_*`, `canonical_margin_*`, `canonical_n_times`)",
+    "canonical_max_re_simplified": "diagnostic: the largest Re of J_e over the run's valid times; "
+                                   "`canonical_max_re_full` alike",
+    "near_fold": "min(fold_margin_simplified, fold_margin_full) < 0.02 1/s (reported, not in the verdict; "
+                 "null without a fold margin)",
+    "bounded": "B1 and B2 and B3 and B5 (false unless both runs completed)",
     "equivalent": "T1 and ... and T5 (null when a check is unknown and none failed)",
     "adequate": "bounded and equivalent (null when unknown)",
 }

@@ -121,12 +121,11 @@ def test_failed_case_page(failing):
     res = store.load(failing)
     roles = select_cases(res.runs, res.pairs)
     bad = res.runs.loc[res.runs["status"] != "completed", "case_id"].iloc[0]
-    assert roles["first_failed"] == bad
+    assert roles["first_departed"] == bad and "first_failed" not in roles  # departed is not failed
     # The constant 45200 N schedule is the nominal thrust: that case is the nominal one.
     assert roles["nominal"] != bad
-    assert "worst_adequate" not in roles or roles["worst_adequate"] != bad
     paths = build_report(failing, formats=("png",), strict=True)
-    assert "case_first_failed" in [p.stem for p in paths]
+    assert "case_first_departed" in [p.stem for p in paths]
 
 
 def test_all_runs_failed_and_single_model(tmp_path):
@@ -135,7 +134,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
                   tmp_path / "down")
     assert set(store.load(failed).runs["status"]) == {"departed"}
     names = [p.stem for p in build_report(failed, formats=("png",), strict=True)]
-    assert {"summary", "case_nominal", "case_first_failed", "provenance"} <= set(names)
+    assert {"summary", "case_nominal", "case_first_departed", "provenance"} <= set(names)
 
     single = _run(study_from_mapping({"name": "single", "models": ["full"],
                                       "grid": {"aircraft.mass": [9207, 9300]},
@@ -149,16 +148,20 @@ def test_all_runs_failed_and_single_model(tmp_path):
 def test_along_axis_flags_checks_that_did_not_discriminate(quick):
     ctx = report.make_context(store.load(quick))
     quiet = report.format.non_discriminating(ctx.pairs)
-    assert quiet == [c for c in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5")
-                     if ctx.pairs[f"{c}_pass"].all()]
+    checks = ("B1", "B2", "B3", "B4", "B5", "T1", "T2", "T3", "T4", "T5")
+    assert quiet == [c for c in checks if ctx.pairs[f"{c}_pass"].all()]
     assert quiet, "quick on 5 s: some check passes in every pair"
     fig = report.along.fig_along_axis(ctx, index=0)
     labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
-    assert len(labels) == 11  # nine checks and the two internal channels
-    for check in ("B1", "B2", "B3", "B4", "T1", "T2", "T3", "T4", "T5"):
+    assert len(labels) == 11  # ten checks and the internal channel
+    for check in checks:
         label = next(lab for lab in labels if lab.startswith(check + ":"))
         assert ("did not discriminate here" in label) == (check in quiet), label
     assert fig.axes[0].get_xlabel() == "aircraft.CY_dm [1/rad]"
+    # the spectra drawn are A_cl's, six eigenvalues per compared time
+    assert fig.axes[-1].get_ylabel() == "Re λ of A_cl [1/s]"
+    lines = [line for line in fig.axes[-1].get_lines() if line.get_marker() == "."]
+    assert len(lines) == 6
     assert report.along.fig_along_axis(ctx, index=2) is None  # quick has two numeric axes
 
 
@@ -181,15 +184,18 @@ def _tables():
     ids = ["c0", "c1", "c2", "c3", "c4"]
     mass = [9207.0, 9300.0, 9393.0, 9300.0, 9500.0]
     thrust = [45200.0, 45200.0, 45200.0, 45652.0, 45200.0]
-    status_full = ["completed", "completed", "completed", "departed", "completed"]
+    status_full = ["error", "completed", "completed", "departed", "completed"]
     runs = pd.DataFrame([{"case_id": c, "model": m, "aircraft.mass": ms, "engine.thrust": th,
                           "status": sf if m == "full" else "completed"}
                          for c, ms, th, sf in zip(ids, mass, thrust, status_full)
                          for m in ("simplified", "full")])
     pairs = pd.DataFrame({"case_id": ids, "aircraft.mass": mass, "engine.thrust": thrust,
                           "status_simplified": ["completed"] * 5, "status_full": status_full,
-                          "B1": [0.4, 0.9, 3.0, 50.0, np.nan],
-                          "adequate": [True, True, False, False, False]})
+                          "verdict": ["failed_run", "unconservative", "unconservative", "unconservative",
+                                      "conservative"],
+                          "track_error_full": [np.nan, 2.0, 5.0, np.nan, 0.3],
+                          "track_error_simplified": [0.2, 0.5, 0.6, 0.4, 1.7],
+                          "B1": [0.4, 0.9, 3.0, 50.0, np.nan]})
     return runs, pairs
 
 
@@ -197,26 +203,28 @@ def test_select_cases_roles():
     runs, pairs = _tables()
     roles = select_cases(runs, pairs)
     assert list(roles) == list(ROLES)
-    assert roles["nominal"] == "c1"            # mass 9300, thrust 45200: all nominal
-    assert roles["worst_adequate"] == "c1"     # B1 0.9 > 0.4
-    assert roles["worst_inadequate"] == "c2"   # c3 has the larger B1 but a departed run
-    assert roles["first_failed"] == "c3"
+    assert roles["nominal"] == "c1"                  # mass 9300, thrust 45200: all nominal
+    assert roles["worst_unconservative"] == "c2"     # F's track error 5.0 > 2.0 (c3's NaN ranks last)
+    assert roles["worst_conservative"] == "c4"
+    assert roles["first_departed"] == "c3"
+    assert roles["first_failed"] == "c0"             # failed means solver_failed or error only
 
 
 def test_select_cases_edge_cases():
     runs, pairs = _tables()
-    # A NaN B1 ranks below every number; ties go to the first case.
-    pairs.loc[:, "B1"] = [np.nan, np.nan, np.nan, 1.0, np.nan]
-    roles = select_cases(runs, pairs)
-    assert roles["worst_adequate"] == "c0" and roles["worst_inadequate"] == "c2"
+    # A NaN track error ranks below every number; ties go to the first case.
+    pairs.loc[:, "track_error_full"] = [np.nan, np.nan, np.nan, 1.0, np.nan]
+    assert select_cases(runs, pairs)["worst_unconservative"] == "c3"
+    pairs.loc[:, "track_error_full"] = np.nan
+    assert select_cases(runs, pairs)["worst_unconservative"] == "c1"
     # No pairs (a single-model study): the roles that need them are absent.
     roles = select_cases(runs[runs["model"] == "full"], None)
-    assert roles == {"nominal": "c1", "first_failed": "c3"}
-    # Nothing fails, nothing is adequate.
+    assert roles == {"nominal": "c1", "first_departed": "c3", "first_failed": "c0"}
+    # Nothing fails, nothing is unconservative or conservative: those pages are absent.
     ok_runs = runs.assign(status="completed")
-    ok_pairs = pairs.assign(adequate=False, status_full="completed")
+    ok_pairs = pairs.assign(verdict="transfers", status_full="completed")
     roles = select_cases(ok_runs, ok_pairs)
-    assert "first_failed" not in roles and "worst_adequate" not in roles
+    assert roles == {"nominal": "c1"}
 
 
 def test_nominal_case_fallback_and_schedule():

@@ -24,8 +24,8 @@ from ..version import __version__
 from .cases import event_probabilities, seed_groups, study_design
 from .format import numeric_column, flag_value, fmt_num, hashable
 from .registry import caption
-from .verdicts import (VERDICT_MEANINGS, adequacy_among_both_track, contingency, group_verdicts,
-                       verdict_distribution)
+from .verdicts import (VERDICT_MEANINGS, VERDICT_ORDER, adequacy_among_both_track, contingency,
+                       group_verdicts, verdict_distribution)
 
 __all__ = ["write_index"]
 
@@ -165,7 +165,7 @@ def _summary(ctx: Any) -> str:
     if ctx.has_pairs:
         p = ctx.pairs
         verdicts = [[v, int(flag_value(p, v).sum()), len(p)] for v in ("bounded", "equivalent", "adequate")]
-        parts.append("<h3>Verdicts</h3>" + _table(["verdict", "pairs", "of"], verdicts))
+        parts.append("<h3>Adequacy</h3>" + _table(["adequacy figure", "pairs", "of"], verdicts))
         checks = [[c, int(flag_value(p, f"{c}_pass").sum()), adequacy.CHECK_DESCRIPTIONS.get(c, "")]
                   for c in adequacy.CHECKS]
         parts.append("<h3>Checks</h3>" + _table(["check", "passes", "what"], checks))
@@ -182,7 +182,7 @@ def _number(value: Any) -> tuple[str, float | str]:
 
 
 VERDICT_FLAGS = ("bounded", "equivalent", "adequate")
-"""The pair's verdict flags shown in the case table (yes / no)."""
+"""The pair's adequacy flags shown in the case table (yes / no)."""
 
 
 def _flag(value: Any) -> str:
@@ -216,6 +216,15 @@ def _linear_summary(ctx: Any) -> dict:
                                                  t2, pm)}
 
 
+def _severity_key(pair: Mapping) -> float:
+    """The sort value of a pair's verdict cell: the severity order (:data:`VERDICT_ORDER`, then the
+    larger F track error first), so that sorting the column lists the worst pairs first."""
+    rank = VERDICT_ORDER.index(pair["verdict"]) if pair.get("verdict") in VERDICT_ORDER else len(VERDICT_ORDER)
+    err = pair.get("track_error_full")
+    err = float(err) if isinstance(err, (int, float)) and math.isfinite(err) else math.nan
+    return rank + (1.0 / (1.0 + max(err, 0.0)) if math.isfinite(err) else 0.9999)
+
+
 def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
     axes = list(ctx.axes.values())
     status = {(c, m): s for c, m, s in zip(ctx.runs["case_id"].astype(object),
@@ -228,7 +237,8 @@ def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
         p = ctx.pairs
         b1, b2 = numeric_column(p, "B1"), numeric_column(p, "B2")
         outcomes = all(f"outcome_{m}" in p for m in ctx.models)
-        wanted = ["case_id", "transfer", "verdict", *VERDICT_FLAGS, *[f"outcome_{m}" for m in ctx.models]]
+        wanted = ["case_id", "transfer", "verdict", "track_error_full", *VERDICT_FLAGS,
+                  *[f"outcome_{m}" for m in ctx.models]]
         for i, rec in enumerate(p[[c for c in wanted if c in p]].to_dict("records")):
             pairs[rec["case_id"]] = {**rec, "B1": b1[i], "B2": b2[i]}
     per_model = [f"outcome {m}" if outcomes else f"status {m}" for m in ctx.models]
@@ -263,7 +273,7 @@ def _cases(ctx: Any, drawn: Sequence[str] = (), *, files: bool = False) -> str:
             if pair is None:
                 row += ["no pair", "no pair", *["n/a"] * len(VERDICT_FLAGS), _number(np.nan), _number(np.nan)]
             else:
-                row += [str(pair.get("transfer") or "n/a"), str(pair.get("verdict") or "n/a"),
+                row += [str(pair.get("transfer") or "n/a"), (str(pair.get("verdict") or "n/a"), _severity_key(pair)),
                         *[_flag(pair.get(f)) for f in VERDICT_FLAGS], _number(pair["B1"]), _number(pair["B2"])]
         mine = links.get(cid, [])
         row.append((_Markup(" ".join(f'<a href="{_e(href)}">{_e(role.replace("_", " "))}</a>'

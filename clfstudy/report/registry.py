@@ -57,8 +57,8 @@ CAPTIONS: dict[str, str] = {
     "search": "Search for the worst case: convergence, and the evaluated cases over the box",
     "case_search_best": "Case page: the best case of the search (the worst case found in the box)",
     "distributions": "Distributions of the bounded-difference figures B1 to B4 over the pairs, with their pass limits",
-    "topology": "Topological equivalence: the canonical spectra of S and F, their margins and shift, "
-                "and the internal dynamics",
+    "topology": "Topological equivalence: the closed-loop spectra A_cl of S and F (T3 shift, T4 growth), "
+                "the canonical J_e as a diagnostic, and the internal dynamics",
     "linear_analysis": "Linear analysis along the manoeuvre: closed-loop eigenvalues of S and F with the "
                        "Level 3 line, the fastest mode's time to double and both loops' margins",
     "seed_envelopes": "Percentile envelopes over the turbulence seeds, per group and model",
@@ -71,7 +71,7 @@ CAPTIONS: dict[str, str] = {
 _AXIS_CAPTIONS = {
     "overlay_": "Trajectories along {axis}: θ, pitch, δP and δm of S and F over time, one line per value",
     "answer_along_": "Does the design hold along {axis}? Tracking of S and F, the verdicts and the zero dynamics",
-    "along_axis_": "Adequacy checks and canonical eigenvalues along {axis}",
+    "along_axis_": "Adequacy checks and closed-loop eigenvalues (A_cl) along {axis}",
 }
 
 
