@@ -140,6 +140,20 @@ def copy_results(results_dir, directory):
     return Path(shutil.copytree(src, Path(directory) / src.name))
 
 
+REPORT_FORMATS = ("pdf", "png", "svg", "html")
+"""The formats of the session's shared report (``conftest.quick_report``): every format."""
+
+
+def copy_report(drawn, directory):
+    """A copy of a results directory with its report, ``(results, paths)`` as
+    ``conftest.quick_report`` returns them, under ``directory`` (files and their times as they
+    are, so the copy's report is unchanged for :func:`clfstudy.report.build_report`); the paths
+    point into the copy."""
+    out, paths = drawn
+    copy = copy_results(out, directory)
+    return copy, [copy / p.relative_to(out) for p in paths]
+
+
 WALL_COLUMNS = ("wall_s",)
 """Columns that measure time and so differ between any two runs."""
 

@@ -15,6 +15,8 @@ import _cases  # noqa: E402
 from clfstudy.cli import main  # noqa: E402
 from clfstudy.version import __version__  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 
 
 @pytest.fixture
@@ -145,6 +147,7 @@ def test_report_of_a_missing_results_dir_exit_2(cli):
     assert "results/none: no such results directory" in result.stderr
 
 
+@pytest.mark.slow  # the CLI end to end: a loky pool, a real study and its report
 def test_run_end_to_end_with_the_report(cli, tmp_path):
     path = _cases.write_study(tmp_path, "real", masses=(9300,), thrusts=(45200, 44000))
     result = cli.invoke(main, ["run", str(path), "--jobs", "2"])
@@ -218,6 +221,7 @@ def test_terminal_escapes_in_the_description_are_not_echoed_raw(cli, tmp_path):
     assert "\x1b" not in result.output and "\x07" not in result.output
 
 
+@pytest.mark.slow  # a signal trial: a real run in a subprocess
 def test_sigterm_is_an_interrupt_exit_130(tmp_path):
     """SIGTERM is handled as Ctrl-C: the finished batches are kept, the manifest says
     interrupted, exit 130 (run in a subprocess: a real signal, the real pipeline)."""

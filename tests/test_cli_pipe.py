@@ -8,7 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import _cases
+
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
 
 HERE = Path(__file__).resolve().parent
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)])}
@@ -35,6 +39,7 @@ def test_validate_into_a_closed_pipe_ends_quietly(tmp_path):
     assert code in CLOSED_PIPE_STATUSES and err == ""
 
 
+@pytest.mark.slow  # two real runs and a report in subprocesses
 def test_a_closed_pipe_never_stops_a_run(tmp_path):
     path = _cases.write_study(tmp_path, "closed", masses=(9300,), thrusts=(45200,))
     # stdout's reader gone (run ... | head -1): the run and its report finish, no message

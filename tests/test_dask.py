@@ -19,6 +19,8 @@ import _cases  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
+pytestmark = pytest.mark.slow  # cluster starts: a LocalCluster, a scheduler and workers as processes
+
 ROOT = HERE.parent
 GUARD_ENV = "CLFSTUDY_TEST_GUARDED_OUT"
 """The results directory a worker process must not touch (set by the test)."""

@@ -163,6 +163,8 @@ def test_the_readme_synopsis_lists_every_option_of_every_command():
                     assert opt in block, f"clfstudy {name}: {opt} missing from the README"
 
 
+@pytest.mark.slow  # the README end to end: a clone, a real study, its report, in subprocesses
+@pytest.mark.usefixtures("compiled_kernels")
 def test_every_example_of_the_readme_runs(tmp_path):
     """The README's flow, run as a user would from a clone (the CLI and Python from this tree)."""
     clone = tmp_path / "clone"

@@ -31,6 +31,8 @@ from clfstudy.cli import main  # noqa: E402
 from clfstudy.runner import EnvironmentFailure, run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)])}
 BATCH = 2  # cases per batch: three batches (ids 00000000, 00000002, 00000004)
 
@@ -335,6 +337,7 @@ def _kill_case_code(path: Path, out: Path, backend: str = "serial", jobs: int = 
             f"batch_size={BATCH}, case_fn=h.{case_fn})")
 
 
+@pytest.mark.slow  # the SIGKILL sweep: a subprocess killed at several points
 @pytest.mark.parametrize("at_case", [0, 3, 5])
 def test_sigkill_of_the_parent_at_several_points_then_resume(study, reference, tmp_path, at_case):
     """The parent killed before the first commit, mid-run and at the last case: the manifest is
@@ -355,6 +358,7 @@ def test_sigkill_of_the_parent_at_several_points_then_resume(study, reference, t
     assert manifest["sessions"][0]["ended"] == "killed"
 
 
+@pytest.mark.slow  # SIGKILL of a parent with a loky pool, in a subprocess
 def test_a_worker_dies_with_its_killed_parent_and_leaves_the_lock_free(study, reference, tmp_path):
     """SIGKILL of the parent while a (forked) worker is busy: the worker does not compute on
     as an orphan, the directory's lock is free at once, and the resumed run is identical."""
@@ -378,6 +382,7 @@ def test_a_worker_dies_with_its_killed_parent_and_leaves_the_lock_free(study, re
     _same(reference, out)
 
 
+@pytest.mark.slow  # SIGKILL of a worker
 def test_sigkill_of_a_worker_is_exit_3_then_resume(study, reference, tmp_path, monkeypatch):
     from joblib.externals.loky import get_reusable_executor
 
@@ -423,6 +428,7 @@ def mounted(tmp_path):
         subprocess.run(["umount", "-l", str(point)], capture_output=True)
 
 
+@pytest.mark.slow  # the disk-full mount
 def test_disk_full_is_exit_3_one_line_and_resumes_elsewhere(study, reference, tmp_path, mounted,
                                                            monkeypatch):
     _use_fake_pipeline(monkeypatch)
@@ -447,6 +453,7 @@ def test_disk_full_is_exit_3_one_line_and_resumes_elsewhere(study, reference, tm
     _same(reference, moved)
 
 
+@pytest.mark.slow  # a tmpfs mount
 def test_too_little_free_space_is_refused_before_anything_runs(study, tmp_path, mounted):
     small = tmp_path / "tiny"
     small.mkdir()
@@ -459,6 +466,7 @@ def test_too_little_free_space_is_refused_before_anything_runs(study, tmp_path, 
     assert list(small.iterdir()) == []
 
 
+@pytest.mark.slow  # a read-only bind mount
 def test_read_only_out_and_report_are_exit_3(study, finished, tmp_path, mounted, monkeypatch):
     _use_fake_pipeline(monkeypatch)
     ro = tmp_path / "ro"

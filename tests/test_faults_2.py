@@ -32,6 +32,8 @@ from clfstudy.report import build_report, registry  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 BATCH = 2
 SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent), str(HERE)])}
 VICTIM_TEXT = "someone else's file\n"
@@ -405,8 +407,7 @@ def test_jobs_beyond_any_machine_are_refused(study, tmp_path):
     assert "is more than 4096" in result.stderr and not out.exists()
 
 
-@pytest.mark.skipif(not os.environ.get("CLFSTUDY_SLOW_TESTS"), reason="about 45 s (the dask client's "
-                    "reconnection attempts); set CLFSTUDY_SLOW_TESTS=1 to run it")
+@pytest.mark.slow  # about 45 s (the dask client's reconnection attempts), a cluster start
 def test_a_scheduler_lost_mid_run_is_an_environment_failure(study, tmp_path, monkeypatch):
     """The CLI prints a :class:`WorkersUnavailable` as one line, exit 3 (as for no worker)."""
     from distributed import LocalCluster

@@ -21,6 +21,8 @@ from clfstudy.cli import main  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 ROOT = HERE.parent
 PACKAGE = ROOT / "clfstudy"
 

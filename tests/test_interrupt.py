@@ -50,6 +50,9 @@ import _cases  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
 from clfstudy.study import load_study  # noqa: E402
 
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("compiled_kernels")]
+"""The signal sweeps: long trials (a real study per phase, in a subprocess), the slow tier."""
+
 TRIES = int(os.environ.get("CLFSTUDY_INTERRUPT_TRIES", "0"))
 SEED = int(os.environ.get("CLFSTUDY_INTERRUPT_SEED", "17"))
 OVERSHOOT = 1.1

@@ -24,6 +24,8 @@ from clfstudy.refine import TARGETS, max_cases_per_crossing  # noqa: E402
 from clfstudy.runner import run_study  # noqa: E402
 from clfstudy.study import StudyError, load_study, parse_study  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 ROOT = HERE.parent
 SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(HERE)])}
 KNOWN_T_END = 10.0
@@ -158,6 +160,7 @@ def test_every_crossing_of_a_known_boundary_is_located(edge_reference):
     assert runs["refine_round"].max() == 7
 
 
+@pytest.mark.slow  # a cluster start (what it counts)
 def test_refinement_on_dask_starts_one_cluster_and_equals_serial(tmp_path, monkeypatch):
     """Every round of boundary refinement runs on the one local cluster of the study (3 rounds,
     1000 N to 125 N), and the tables are those of the serial run."""
@@ -189,6 +192,7 @@ def test_the_budget_stops_refinement(tmp_path):
     assert len(boundary) == 3 and not boundary["converged"].all()
 
 
+@pytest.mark.slow  # the SIGKILL sweep of refinement, in a subprocess
 @pytest.mark.parametrize("after_parts", [11, 16])
 def test_sigkill_in_the_middle_of_refinement_then_resume(edge, edge_reference, tmp_path, after_parts):
     """Killed inside round 1 (after 11 runs parts: the 9 grid cases and 2 of round 1's 3) or

@@ -40,6 +40,13 @@ def png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
+def figure_names(results_dir: Path) -> list[str]:
+    """The pages of ``results_dir``'s report, in order: every figure of the registry drawn on its
+    context (as :func:`build_report` draws them, strict), not saved; those that apply."""
+    ctx = report.make_context(store.load(results_dir))
+    return [name for name, draw in FIGURES.items() if draw(ctx) is not None]
+
+
 def expected_names(results_dir: Path, *, applicable: set[str]) -> list[str]:
     """Registry names in order: ``applicable`` plus the case pages of the roles that exist."""
     res = store.load(results_dir)
@@ -108,11 +115,11 @@ def test_axes_option(quick):
 def test_one_case_study(tmp_path):
     out = _run(study_from_mapping({"name": "one", "simulation": {"t_end": 3.0, "dt_out": 0.05}}),
                tmp_path / "one")
-    paths = build_report(out, strict=True)
-    names = [p.stem for p in paths if p.suffix == ".png"]
+    names = figure_names(out)  # drawn, not saved
     # No axis: no maps; the single case is the nominal one.
     assert "adequacy_map" not in names and "outcome_map" not in names
     assert names[0] == "summary" and names[-1] == "provenance" and "case_nominal" in names
+    paths = build_report(out, formats=("pdf",), strict=True)
     assert pdf_pages(paths[0]) == len(names)
 
 
@@ -124,8 +131,7 @@ def test_failed_case_page(failing):
     # The constant 45200 N schedule is the nominal thrust: that case is the nominal one.
     assert roles["nominal"] != bad
     assert "worst_adequate" not in roles or roles["worst_adequate"] != bad
-    paths = build_report(failing, formats=("png",), strict=True)
-    assert "case_first_failed" in [p.stem for p in paths]
+    assert "case_first_failed" in figure_names(failing)  # drawn, not saved
 
 
 def test_all_runs_failed_and_single_model(tmp_path):
@@ -133,7 +139,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
                                       "simulation": {"t_end": 12.0, "dt_out": 0.05}}),
                   tmp_path / "down")
     assert set(store.load(failed).runs["status"]) == {"diverged"}
-    names = [p.stem for p in build_report(failed, formats=("png",), strict=True)]
+    names = figure_names(failed)  # drawn, not saved
     assert {"summary", "case_nominal", "case_first_failed", "provenance"} <= set(names)
 
     single = _run(study_from_mapping({"name": "single", "models": ["full"],
@@ -141,7 +147,7 @@ def test_all_runs_failed_and_single_model(tmp_path):
                                       "simulation": {"t_end": 3.0, "dt_out": 0.05}}),
                   tmp_path / "single")
     assert store.load(single).pairs is None
-    names = [p.stem for p in build_report(single, formats=("png",), strict=True)]
+    names = figure_names(single)  # drawn, not saved
     assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "provenance"]
 
 
@@ -170,7 +176,7 @@ def test_report_without_adequacy_has_no_adequacy_pages(tmp_path):
     assert not (out / "pairs.parquet").exists()
     again = run_study(study, out, jobs=1, backend="serial")  # complete: a no-op
     assert again.n_skipped == len(study.cases) and not (out / "pairs.parquet").exists()
-    names = [p.stem for p in build_report(out, formats=("png",), strict=True)]
+    names = figure_names(out)  # drawn, not saved
     assert names == ["summary", "outcome_map", "case_nominal", "overlay_1", "provenance"]
 
 

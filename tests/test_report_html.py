@@ -23,10 +23,10 @@ REQUIRE_ENV = "CLFSTUDY_REQUIRE_CHROMIUM"
 
 
 @pytest.fixture(scope="module")
-def drawn(quick_5s, tmp_path_factory):
-    """studies/quick.yaml on a 5 s horizon (a copy of the session's run) and its report."""
-    out = _cases.copy_results(quick_5s, tmp_path_factory.mktemp("html"))
-    return out, build_report(out, strict=True)
+def drawn(quick_report, tmp_path_factory):
+    """studies/quick.yaml on a 5 s horizon and its report in every format (a copy of the
+    session's, :data:`_cases.REPORT_FORMATS`)."""
+    return _cases.copy_report(quick_report, tmp_path_factory.mktemp("html"))
 
 
 def _browser(page: Path, profile: Path) -> tuple[str, list[str]]:
@@ -60,6 +60,7 @@ def test_index_is_self_contained_with_every_figure_and_a_row_per_case(drawn):
         assert cid in table
 
 
+@pytest.mark.slow  # the browser
 def test_index_loads_in_a_headless_browser_without_errors(drawn, tmp_path):
     out, paths = drawn
     n = sum(p.suffix == ".png" for p in paths)
@@ -68,6 +69,7 @@ def test_index_loads_in_a_headless_browser_without_errors(drawn, tmp_path):
     assert f'data-images="{n}/{n}"' in dom
 
 
+@pytest.mark.slow  # the browser
 def test_the_browser_check_sees_a_broken_page(drawn, tmp_path):
     out, _ = drawn
     text = (out / "report" / "index.html").read_text(encoding="utf-8")
@@ -86,10 +88,10 @@ def test_an_unchanged_report_is_not_redrawn(drawn, monkeypatch):
     before = {p: p.stat().st_mtime_ns for p in paths}
     store.ResultsDir(out).record_report(paths)  # the CLI lists the files in the manifest
     monkeypatch.setattr(registry, "FIGURES", {})  # drawing anything now would drop every page
-    assert build_report(out) == paths
+    assert build_report(out, formats=_cases.REPORT_FORMATS) == paths
     assert {p: p.stat().st_mtime_ns for p in paths} == before
     monkeypatch.undo()
-    assert build_report(out, force=True) == paths  # forced: drawn again, the same pages
+    assert build_report(out, formats=_cases.REPORT_FORMATS, force=True) == paths  # forced: drawn again
     assert {p.name for p in paths} >= {f"{n}.png" for n in ("summary", "provenance")}
     assert all(p.stat().st_mtime_ns >= before[p] for p in paths)
     assert list(FIGURES)  # the registry is intact
@@ -98,9 +100,9 @@ def test_an_unchanged_report_is_not_redrawn(drawn, monkeypatch):
 def test_the_unchanged_short_cut_imports_no_plotting_library(drawn):
     """An unchanged report costs the store, not matplotlib, pandas or numba (a new process)."""
     out, paths = drawn
-    build_report(out)  # the key of this code and these results
+    build_report(out, formats=_cases.REPORT_FORMATS)  # the key of this code and these results
     code = ("import sys; from clfstudy.report import build_report; "
-            f"paths = build_report({str(out)!r}); "
+            f"paths = build_report({str(out)!r}, formats={_cases.REPORT_FORMATS!r}); "
             "print(len(paths), *sorted(m for m in ('matplotlib', 'pandas', 'numba') if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert proc.stdout.split() == [str(len(paths))], proc.stdout + proc.stderr

@@ -19,7 +19,7 @@ import pytest
 import _cases
 from clfstudy import store
 from clfstudy.cli import main
-from clfstudy.report import FIGURES, build_report, make_context
+from clfstudy.report import FIGURES, build_report, make_context, registry
 from clfstudy.report.format import PAGE_SIZE, PNG_DPI, RC, text_width_in
 from clfstudy.report.pages import PlainLogFormatter
 from clfstudy.runner import run_study
@@ -30,12 +30,10 @@ PT_PER_IN = 72.0
 
 
 @pytest.fixture(scope="module")
-def quick(quick_5s, tmp_path_factory):
-    """studies/quick.yaml on a 5 s horizon (4 cases; a copy of the session's run), and its
-    report in every format."""
-    out = _cases.copy_results(quick_5s, tmp_path_factory.mktemp("output"))
-    paths = build_report(out, formats=("pdf", "png", "svg", "html"), strict=True)
-    return out, paths
+def quick(quick_report, tmp_path_factory):
+    """studies/quick.yaml on a 5 s horizon (4 cases) and its report in every format: a copy of
+    the session's (the tests draw into it)."""
+    return _cases.copy_report(quick_report, tmp_path_factory.mktemp("output"))
 
 
 @pytest.fixture(scope="module")
@@ -115,8 +113,10 @@ def test_every_figure_is_written_as_png_and_svg(quick):
         assert head.startswith("<?xml") and "<svg" in head, svg.name
 
 
-def test_report_format_svg_through_the_cli(quick):
+def test_report_format_svg_through_the_cli(quick, monkeypatch):
     out, _ = quick
+    # two pages (the files are what is tested, not every figure: test_every_figure_is_written_as_png_and_svg)
+    monkeypatch.setattr(registry, "FIGURES", {n: FIGURES[n] for n in ("summary", "provenance")})
     got = CliRunner().invoke(main, ["report", str(out), "--format", "svg", "--force"])
     assert got.exit_code == 0, got.output
     listed = [Path(line) for line in got.output.split()]

@@ -23,6 +23,8 @@ from clfstudy.runner import (TAPER_BATCHES, RunOptionError, batch_starts,  # noq
                              run_study)
 from clfstudy.study import load_study  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 ROOT = HERE.parent
 HELPER_PROCESSES = ("multiprocessing.forkserver", "resource_tracker")
 """Command-line marks of the processes multiprocessing and loky keep for a process's pools."""
@@ -112,12 +114,12 @@ def test_loky_equals_serial_in_case_order(reference, quick, tmp_path):
     assert runs["case_id"].tolist()[::2] == [c.case_id for c in quick.cases]
 
 
-def test_real_pipeline_serial_loky_dask_are_bit_identical(tmp_path):
+def test_real_pipeline_serial_loky_dask_are_bit_identical(tmp_path, dask_scheduler):
     """The one proof that the backends agree: the same tables, bit for bit, from each."""
     study = load_study(_cases.write_study(tmp_path, "real", masses=(9300,), thrusts=(45200, 44000)))
     a = run_study(study, tmp_path / "a", backend="serial")
     b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1)
-    c = run_study(study, tmp_path / "c", backend="dask", jobs=2)
+    c = run_study(study, tmp_path / "c", backend="dask", scheduler=dask_scheduler)  # the session's cluster
     assert a.counts == b.counts == c.counts
     assert a.counts["completed"] == 4
     _assert_same_results(tmp_path / "a", tmp_path / "b")
@@ -172,6 +174,7 @@ def test_resume_recomputes_only_unfinished_batches(reference, quick, tmp_path):
     assert third.n_skipped == 6 and third.counts == again.counts
 
 
+@pytest.mark.slow  # SIGKILL of a run in a subprocess
 def test_resume_after_sigkill_gives_the_uninterrupted_results(tmp_path):
     path = _cases.write_study(tmp_path, "kill", masses=list(range(9200, 9400, 25)),
                               thrusts=(45000, 45100, 45200, 45300, 45400))
@@ -359,13 +362,9 @@ def test_progress_of_a_resumed_run_starts_at_the_finished_cases(reference, quick
     assert events[0].done == events[0].initial == 4 and events[-1].done == 6
 
 
-def test_dask_with_a_scheduler_address(reference, quick, tmp_path):
-    from distributed import LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
-        summary = run_study(quick, tmp_path / "remote", backend="dask",
-                            scheduler=cluster.scheduler_address, case_fn=_cases.fake_case)
+def test_dask_with_a_scheduler_address(reference, quick, tmp_path, dask_scheduler):
+    summary = run_study(quick, tmp_path / "remote", backend="dask",  # the session's cluster
+                        scheduler=dask_scheduler, case_fn=_cases.fake_case)
     assert summary.jobs == 2  # the cluster's threads
     _assert_same_results(reference[0], tmp_path / "remote")
 

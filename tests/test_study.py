@@ -207,7 +207,10 @@ def test_ids_are_the_same_in_another_process():
     code = ("from clfstudy.study import load_study; "
             f"print(' '.join(c.case_id for c in load_study({str(STUDIES / 'quick.yaml')!r}).cases))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         cwd=STUDIES.parent, env={"PYTHONHASHSEED": "123", "PATH": ""})
+                         cwd=STUDIES.parent, env={"PYTHONHASHSEED": "123", "PATH": "",
+                                                  # nothing written into the package tree
+                                                  "PYTHONDONTWRITEBYTECODE": "1",
+                                                  "NUMBA_CACHE_DIR": os.environ["NUMBA_CACHE_DIR"]})
     assert out.stdout.split() == [c.case_id for c in load_study(STUDIES / "quick.yaml").cases]
 
 

@@ -20,6 +20,8 @@ from clfstudy.reference import simulate_reference
 from clfstudy.trajectory import TRAJECTORY_COLUMNS
 from clfstudy.wind import KNOT_STEP, SCALE_LENGTH, WindError, preset_sigma, wind_table
 
+pytestmark = pytest.mark.usefixtures("compiled_kernels")  # they run kernels in workers or subprocesses
+
 HERE = Path(__file__).parent
 DEG = math.pi / 180
 MODELS = ("simplified", "full")
@@ -339,7 +341,7 @@ def _seed_study(tmp_path):
     return load_study(path)
 
 
-def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path):
+def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path, dask_scheduler):
     from pandas.testing import assert_frame_equal
 
     from clfstudy import store
@@ -348,7 +350,7 @@ def test_seeds_give_the_same_series_on_serial_loky_and_dask(tmp_path):
     study = _seed_study(tmp_path)
     a = run_study(study, tmp_path / "a", backend="serial")
     b = run_study(study, tmp_path / "b", backend="loky", jobs=2, batch_size=1)
-    c = run_study(study, tmp_path / "c", backend="dask", jobs=2)
+    c = run_study(study, tmp_path / "c", backend="dask", scheduler=dask_scheduler)  # the session's cluster
     assert a.counts == b.counts == c.counts
     frames = [store.load(tmp_path / x).trajectories(columns=["t", "u_g", "w_g", "theta"]) for x in "abc"]
     assert_frame_equal(frames[0], frames[1], check_exact=True)
