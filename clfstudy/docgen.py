@@ -1,7 +1,7 @@
 """The generated parts of ``docs/``: the study-file reference and the results schema.
 
-The tables are built from the code's own tables (the leaf table, the input columns,
-:data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`, the run figures), between the markers
+The tables are built from the code's own tables (the table of inputs, the table of outputs
+:mod:`clfstudy.store.schema`), between the markers
 ``<!-- generated: NAME -->`` and ``<!-- end generated -->`` of a page; the tests check
 that the pages are current.  ``python -m clfstudy.docgen`` rewrites them.
 """
@@ -12,69 +12,10 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["BLOCKS", "study_keys_table", "case_tree_table", "trajectory_table", "runs_table",
-           "pairs_verdict_table", "render", "update"]
+__all__ = ["BLOCKS", "study_keys_table", "case_tree_table", "columns_table", "trajectory_table",
+           "runs_table", "pairs_table", "boundary_table", "sensitivity_table", "render", "update"]
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-
-TRAJECTORY_MEANINGS = {
-    "t": "output time, `t_k = k dt_out`",
-    "v": "airspeed (state)", "theta": "flight-path angle (state)", "alpha": "angle of attack (state)",
-    "q": "pitch rate (state)", "h": "altitude (state)", "dP": "nozzle deflection (state)",
-    "pitch": "pitch attitude `theta + alpha`",
-    "dm": "stabilizer deflection applied (law (12), limited)",
-    "dm_cmd": "stabilizer deflection commanded by law (12) before the limit",
-    "dP_rate": "nozzle rate applied (law (10) after the rate and position limits)",
-    "theta_ref": "the reference `theta_m (1 + sin(omega t))`",
-    "phi": "the solution of (5) for alpha on the front-side branch",
-    "e_theta": "`theta - theta_ref`", "e_alpha": "`alpha - phi`",
-    "e_pitch": "`pitch - pitch_ref`", "e_q": "`q - a4 e_pitch`",
-    "V_clf": "canonical Lyapunov function `e_theta^2 + e_pitch^2`",
-    "u_g": "wind along the flight path, positive as a headwind (0 in still air)",
-    "w_g": "wind perpendicular to the path in the vertical plane, positive upward (0 in still air)",
-    "alpha_a": "aerodynamic angle of attack `alpha + atan2(w_g, v + u_g)` (alpha in still air)",
-    "v_a": "airspeed relative to the air `sqrt((v + u_g)^2 + w_g^2)` (v in still air)",
-    "infeasible": "(5) had no root on the branch (phi clamped)",
-    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active",
-}
-
-RUN_MEANINGS = {
-    "status": "completed, diverged, solver_failed or error",
-    "message": "why a run did not complete (null when it did)",
-    "method": "the integration method the run used (`simulation.method` with `auto` resolved; null for a run "
-              "that never started)",
-    "t_final": "time the integration reached (the envelope crossing for diverged)",
-    "n_rhs": "right-hand-side evaluations", "n_steps": "accepted steps",
-    "n_rejected": "rejected steps", "wall_s": "wall-clock time of the integration",
-    "max_abs_e_theta": "max over the samples of |e_theta|",
-    "final_abs_e_theta": "|e_theta| at the last sample",
-    "max_abs_e_pitch": "max over the samples of |e_pitch|",
-    "final_abs_e_pitch": "|e_pitch| at the last sample",
-    "frac_dm_limited": "fraction of the samples with dm limited",
-    "frac_dP_limited": "fraction of the samples with dP limited",
-    "frac_infeasible": "fraction of the samples with phi infeasible",
-    "outcome": "tracking (completed, and the tracking error within the tolerances after the first "
-               "10 % of the horizon), lost (completed, not tracking), diverged (stopped at the "
-               "envelope) or failed (solver_failed or error)",
-    "track_error": "max over t >= 10 % of the horizon of max(|e_theta| / tol_theta, "
-                   "|e_pitch| / tol_pitch): the figure behind `outcome` (<= 1: tracking)",
-    "rms_error": "the RMS of the same quantity over the same window",
-    "t_lost": "the first time after 10 % of the horizon when it exceeds 1 (null while tracking; "
-              "horizon-free)",
-    "t_first_limit": "first time any limit is active (dm, dP position, dP rate); null if none",
-    "nozzle_margin": "min over t of 1 - |dP| / dP_max (0 at the limit)",
-    "stabilizer_margin": "min over t of 1 - |dm| / dm_max (0 at the limit)",
-    "fold_margin": "min over the valid canonical times of F_alpha, the slope of the residual of (5) "
-                   "in alpha at phi (0 at the fold, where phi ceases to exist)",
-    "zero_dynamics_max": "max over the valid canonical times of lambda_zd, the speed's eigenvalue on "
-                         "the tracking manifold (`clfstudy.zero_dynamics`; > 0: unstable)",
-    "zero_dynamics_growth": "exp(integral of lambda_zd) over the run's valid times (48 evenly spaced "
-                            "samples): the factor by which the design multiplies a speed error",
-    "zero_dynamics_coverage": "the share of the horizon the growth integral covers",
-    "kernel_hash": "the kernel code that computed the run (`clfstudy.version.kernel_hash`)",
-    "metric_hash": "the metric code that computed the row (`clfstudy.version.metric_hash`)",
-}
-
 
 def _row(*cells: Any) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
@@ -179,76 +120,66 @@ def case_tree_table() -> str:
     return "\n".join(lines)
 
 
-def trajectory_table() -> str:
-    """The trajectory columns: unit, Arrow type, meaning."""
-    from .store.tables import TRAJECTORY_SCHEMA
+def _type(kind: Any) -> str:
+    return str(kind).replace("item: ", "").replace("element: ", "")
 
-    lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
-    for f in TRAJECTORY_SCHEMA:
-        unit = (f.metadata or {}).get(b"unit", b"").decode() or "-"
-        meaning = {"case_id": "the case (16 hex digits)", "model": "simplified or full"}.get(
-            f.name, TRAJECTORY_MEANINGS.get(f.name, ""))
-        lines.append(_row(f"`{f.name}`", unit, str(f.type), meaning))
+
+def columns_table(table: str, *, inputs: bool = True) -> str:
+    """The columns of the output table ``table`` (the rows of :mod:`clfstudy.store.schema`):
+    unit, Arrow type, whether it may be null, meaning.  A generated family (``B1_<ch>``,
+    ``track_error_<model>``) is one row naming its members; ``inputs=False`` shows the input
+    columns as one row (they are listed under runs.parquet)."""
+    from .store import schema
+
+    lines = [_row("column", "unit", "type", "null", "meaning"), _row("---", "---", "---", "---", "---")]
+    input_names = set(schema.input_names())
+    rows = list(schema.columns(table).values())
+    members: dict[str, list[str]] = {}
+    for col in rows:
+        if col.family:
+            members.setdefault(col.family, []).append(f"`{col.name}`")
+    shown: set[str] = set()
+    for col in rows:
+        if col.name in input_names and not inputs:
+            if "inputs" not in shown:
+                shown.add("inputs")
+                lines.append(_row("every input column", "as in runs.parquet", "", "yes",
+                                  "the inputs of the case (see runs.parquet)"))
+            continue
+        if col.family:
+            if col.family in shown:
+                continue
+            shown.add(col.family)
+            name = ", ".join(members[col.family])
+        else:
+            name = f"`{col.name}`"
+        lines.append(_row(name, col.unit or "-", _type(col.type), "yes" if col.nullable else "no", col.doc))
     return "\n".join(lines)
+
+
+def trajectory_table() -> str:
+    """The columns of a trajectory file."""
+    return columns_table("trajectories")
 
 
 def runs_table() -> str:
-    """The columns of runs.parquet: the inputs (one schema for every study), then the figures."""
-    from .inputs import MODE_SUFFIX, input_arrow_types, input_columns
-    from .store.tables import column_type, unit_of
-
-    types = input_arrow_types()
-    lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---"),
-             _row("`case_id`", "-", "string", "the case (16 hex digits)"),
-             _row("`model`", "-", "string", "simplified or full")]
-    for name, kind, unit in input_columns():
-        if kind == "mode":
-            meaning = (f"how `{name[:-len(MODE_SUFFIX)]}` was given: the word (`ref`, `trim`) "
-                       f"or `given`")
-        elif kind == "schedule":
-            meaning = "the thrust steps; null when the thrust is constant"
-        elif name == "engine.thrust":
-            meaning = "the initial thrust (also with a schedule)"
-        else:
-            meaning = "input (resolved number)" if f"{name}{MODE_SUFFIX}" in types else "input"
-        lines.append(_row(f"`{name}`", unit or "-", str(types[name]), meaning))
-    for name in RUN_MEANINGS:
-        unit = unit_of(name) or "-"
-        kind = column_type(name)
-        lines.append(_row(f"`{name}`", unit, str(kind) if kind is not None else "double",
-                          RUN_MEANINGS.get(name, "")))
-    return "\n".join(lines)
+    """The columns of runs.parquet: the keys, the inputs (one schema for every study), the figures."""
+    return columns_table("runs")
 
 
-PAIR_MEANINGS = {
-    "transfer": "both_track, hazard (S tracks, F does not), conservative (F tracks, S does not), "
-                "neither, or failed (a run failed)",
-    "verdict": "transfers (both track, adequate), transfers_differs (both track, not adequate), "
-               "transfers_unchecked (both track, adequacy unknown), hazard, conservative, "
-               "fails_on_both, failed_run",
-    "performance_ratio": "rms_error_full / rms_error_simplified (null when S's is 0)",
-    "T3_pass": "T3 passed; null (unknown) with fewer than 8 compared valid times",
-    "T4_pass": "T4 passed; null (unknown) with fewer than 8 compared valid times",
-    "equivalent": "T1 and ... and T5 (null when a check is unknown and none failed)",
-    "adequate": "bounded and equivalent (null when unknown)",
-}
+def pairs_table() -> str:
+    """The columns of pairs.parquet (the inputs as one row)."""
+    return columns_table("pairs", inputs=False)
 
 
-def pairs_verdict_table() -> str:
-    """The v3 columns of pairs.parquet: each run figure per model, the transfer and the verdict."""
-    from .adequacy import RUN_FIGURES
-    from .trajectory import MODELS
-    from .store.tables import column_type, unit_of
+def boundary_table() -> str:
+    """The columns of boundary.parquet (the inputs as one row)."""
+    return columns_table("boundary", inputs=False)
 
-    lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
-    names = [(f"{fig}_{MODELS[0]}`, `{fig}_{MODELS[1]}", f"{fig}_{MODELS[1]}",
-              f"the run's `{fig}` (runs.parquet)") for fig in RUN_FIGURES]
-    names += [(name, name, meaning) for name, meaning in PAIR_MEANINGS.items()]
-    for shown, name, meaning in names:
-        kind = column_type(name)
-        lines.append(_row(f"`{shown}`", unit_of(name) or "-", str(kind) if kind is not None else "double",
-                          meaning))
-    return "\n".join(lines)
+
+def sensitivity_table() -> str:
+    """The columns of sensitivity.parquet."""
+    return columns_table("sensitivity")
 
 
 BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
@@ -257,7 +188,9 @@ BLOCKS: dict[str, tuple[str, Callable[[], str]]] = {
     "refine-targets": ("study-file.md", refine_targets_table),
     "trajectories": ("results.md", trajectory_table),
     "runs": ("results.md", runs_table),
-    "pairs-verdict": ("results.md", pairs_verdict_table),
+    "pairs": ("results.md", pairs_table),
+    "boundary": ("results.md", boundary_table),
+    "sensitivity": ("results.md", sensitivity_table),
 }
 """Generated block name -> (page in docs/, generator)."""
 

@@ -408,25 +408,19 @@ def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
         from .sensitivity import analyze_tables
 
         frame = analyze_tables(study, runs, pairs)
-        results.write_table(store.SENSITIVITY_FILE, store.rows_to_table(frame.to_dict("records")))
+        results.write_table(store.SENSITIVITY_FILE, store.rows_to_table(frame.to_dict("records"), table="sensitivity"))
 
 
 def boundary_table(rows: Sequence[dict]) -> Any:
-    """The rows of :func:`clfstudy.refine.boundary_rows` as an Arrow table (the input columns
-    with their fixed types; the same columns when no crossing was found)."""
+    """The rows of :func:`clfstudy.refine.boundary_rows` as an Arrow table of the declared
+    columns of boundary.parquet (:mod:`clfstudy.store.schema`; every column when no crossing
+    was found)."""
     import pyarrow as pa
 
-    from .refine import BOUNDARY_COLUMNS
-
-    types = {**store.input_types(), "axis": pa.string(), "axis_unit": pa.string(), "lo": pa.float64(),
-             "hi": pa.float64(), "width": pa.float64(), "tolerance": pa.float64(),
-             "converged": pa.bool_(), "target": pa.string(), "target_lo": pa.bool_(),
-             "target_hi": pa.bool_(), "class_lo": pa.string(), "class_hi": pa.string(), "case_id_lo": pa.string(), "case_id_hi": pa.string(),
-             "n_cases_line": pa.int64()}
     if not rows:
-        names = list(BOUNDARY_COLUMNS) + [k for k in store.input_types() if k not in BOUNDARY_COLUMNS]
-        return store.with_units(pa.table({n: pa.array([], type=types[n]) for n in names}))
-    return store.rows_to_table(rows, types=types)
+        declared = store.schema_of("boundary")
+        return pa.Table.from_arrays([pa.array([], type=f.type) for f in declared], schema=declared)
+    return store.rows_to_table(rows, table="boundary")
 
 
 def _start_preload(preload: Callable[[], Any]) -> Any:
@@ -669,7 +663,7 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
         record["manifest"] = manifest
         # a study's lazy list: every case has the same input columns (the leaf table's, and
         # refine_round); other cases are typed over all of them
-        types = store.input_types(cases[:1] if hasattr(cases, "case_ids") else cases)
+        types = store.input_types()
         done = set(state.done_case_ids)
         outcome["t_compute"] = time.perf_counter()
         tally = _Tally(study.name, len(cases), n_skipped, on_batch)

@@ -54,6 +54,10 @@ TRAJECTORY_COLUMNS: dict[str, str] = {
     "v_a": "m/s",
 }
 BOOL_COLUMNS = ("infeasible", "dm_limited", "dP_limited")
+ADEQUACY_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h", "dm", "dP")
+"""Every channel that gets B1/B3 figures and pass flags in pairs.parquet, each a trajectory column
+of the same name (the registry :data:`clfstudy.adequacy.ALL_CHANNELS`; declared here, light, for the
+table of outputs :mod:`clfstudy.store.schema`)."""
 OUTPUTS = ("all", "states")
 """What a simulation returns: every trajectory column, or time and the state alone."""
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -197,40 +196,35 @@ def test_load_rejects_bad_arguments(done, tmp_path):
         store.load(tmp_path / "nothing")
 
 
-def test_rows_to_table_unions_keys_and_keeps_mixed_values():
-    table = store.rows_to_table([{"a": 1, "t_final": 2.0}, {"a": 2, "b": "x"},
-                                 {"a": 3, "b": 4.5}], types={"a": pa.float64()})
-    assert table.column_names == ["a", "t_final", "b"]
-    assert table.column("a").type == pa.float64()
+def test_rows_to_table_unions_keys_in_the_declared_order():
+    table = store.rows_to_table([{"case_id": "a", "t_final": 2.0}, {"case_id": "b", "message": "x"},
+                                 {"case_id": "c", "n_rhs": 4}], table="runs")
+    assert table.column_names == ["case_id", "message", "t_final", "n_rhs"]  # clfstudy/store/schema.py's order
     assert table.column("t_final").to_pylist() == [2.0, None, None]
-    assert table.column("b").to_pylist() == [None, "x", "4.5"]
-    assert store.units(table.schema) == {"t_final": "s"}
-    assert json.loads(table.schema.metadata[b"units"]) == {"t_final": "s"}
+    assert table.column("message").to_pylist() == [None, "x", None]
+    assert table.column("n_rhs").type == pa.int64()
+    assert store.units(table.schema) == {"t_final": "s", "n_rhs": "1"}
+    assert json.loads(table.schema.metadata[b"units"]) == {"t_final": "s", "n_rhs": "1"}
 
 
 def test_rows_to_table_stores_nulls_not_nan_or_empty_text():
-    table = store.rows_to_table([{"t_final": float("nan"), "message": "", "x": None},
-                                 {"t_final": 1.0, "message": "left", "x": None}])
+    table = store.rows_to_table([{"t_final": float("nan"), "message": "", "t_lost": None},
+                                 {"t_final": 1.0, "message": "left", "t_lost": None}], table="runs")
     assert table.column("t_final").to_pylist() == [None, 1.0]
     assert table.column("message").to_pylist() == [None, "left"]
     assert table.column("t_final").null_count == 1
     # a column null throughout still has a type that concatenates with other studies'
-    assert table.column("x").type == pa.float64()
+    assert table.column("t_lost").type == pa.float64()
     assert table.column("message").type == pa.string()
-    nested = store.rows_to_table([{"sig": [[1.0, float("nan")], [2.0, 3.0]]}, {"sig": None}])
-    assert nested.column("sig").type == pa.list_(pa.list_(pa.float64()))  # a native nested list
-    assert nested.column("sig").to_pylist() == [[[1.0, None], [2.0, 3.0]], None]
+    nested = store.rows_to_table([{"engine.schedule": [[1.0, float("nan")], [2.0, 3.0]]},
+                                  {"engine.schedule": None}], table="runs")
+    assert nested.column("engine.schedule").type == pa.list_(pa.list_(pa.float64()))  # a native nested list
+    assert nested.column("engine.schedule").to_pylist() == [[[1.0, None], [2.0, 3.0]], None]
 
 
 def test_input_types_are_fixed_per_study():
-    class C:
-        def __init__(self, inputs):
-            self.inputs = inputs
-
-    types = store.input_types([C({"m": 1, "x": 1.5, "w": "ref", "b": True}),
-                               C({"m": 2, "x": 2, "w": 5.0, "b": False})])
-    extra = {k: v for k, v in types.items() if "." not in k}
-    assert extra == {"m": pa.int64(), "x": pa.float64(), "w": pa.string(), "b": pa.bool_()}
+    types = store.input_types()
+    assert [k for k in types if "." not in k] == ["refine_round"]
     # the leaf table's inputs have one type whatever the cases
     assert types["initial.theta_deg"] == pa.float64()
     assert types["initial.theta_deg_mode"] == pa.string()

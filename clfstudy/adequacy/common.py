@@ -7,7 +7,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from clfstudy.trajectory import MODELS, STATUSES
+from clfstudy.trajectory import ADEQUACY_CHANNELS, MODELS, STATUSES
 
 # --------------------------------------------------------------------------- #
 # Registries and tuning constants
@@ -24,7 +24,7 @@ DEFAULT_TOLERANCES: dict[str, float] = {
 }
 """Default tolerances in user units (deg, m/s, deg/s, m), after FAA 14 CFR Part 60."""
 
-ALL_CHANNELS = ("theta", "pitch", "alpha", "v", "q", "h", "dm", "dP")
+ALL_CHANNELS = ADEQUACY_CHANNELS
 """Every channel that gets B1/B3 figures and pass flags; each is a trajectory column of the same name."""
 
 DEFAULT_CHANNELS = ("theta", "pitch", "alpha", "q")

@@ -28,14 +28,16 @@ after the next run has started.  Commits therefore happen under a shared lock on
 own; a new run takes the lock exclusively to install its token, which waits for
 commits in flight to finish and fences off every older worker.
 
-Column units: :mod:`clfstudy.store.tables`.
+Every column's type, unit and nullability: the table of outputs, :mod:`clfstudy.store.schema`.
 
 The store is a package split by job; this module re-exports the public names of
 
 ====================================  ============================================================
+:mod:`clfstudy.store.schema`          the table of outputs: one row (name, Arrow type, unit,
+                                      nullable, description) per column of every table
 :mod:`clfstudy.store.durable`         durable atomic file writes, the Parquet write options, and
                                       :class:`RunLock` (one run at a time per directory)
-:mod:`clfstudy.store.tables`          column units, the Arrow tables of the part files, and the
+:mod:`clfstudy.store.tables`          the Arrow tables of the part files (of the declared schema), the
                                       checks of a part file or an entry before it is trusted
 :mod:`clfstudy.store.names`           file and directory names, batch ids, the results format
                                       version
@@ -75,12 +77,18 @@ from .directory import ResultsDir, ResumeState
 from .writer import BatchWriter
 from .compaction import compact, is_compacted, recover
 from .reader import Results, load
+from .schema import UndeclaredColumn, schema_of
 from .tables import (TRAJECTORY_SCHEMA, entry_problem, input_types, rows_to_table,
                      trajectories_table, trajectory_table, unit_of, units, verify_part, with_units)
 
 __all__ = [
     "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load",
-    "unit_of", "with_units", "rows_to_table", "trajectory_table", "TRAJECTORY_SCHEMA",
+    "unit_of", "with_units", "rows_to_table", "schema_of", "UndeclaredColumn", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
     "entry_problem", "atomic_file", "check_inside", "write_file_atomic", "write_bytes_atomic",
+    "COMPRESSION", "DICTIONARY_COLUMNS", "LOCK_FILE", "BATCH_ID_WIDTH", "BOUNDARY_FILE", "FORMAT_VERSION",
+    "HASH_COMMENT", "MANIFEST_FILE", "OWNED_ENTRIES", "PAIRS_FILE", "PARTS_DIR", "REPORT_DIR",
+    "REPORT_KEY_FILE", "REPORT_TMP_PREFIX", "RUNS_FILE", "SENSITIVITY_FILE", "SESSION_FILE",
+    "STATUS_KILLED", "STUDY_FILE", "TRAJECTORIES_DIR", "UNITS_FILE", "finish_manifest", "new_manifest",
+    "ResumeState", "trajectories_table", "units",
 ]

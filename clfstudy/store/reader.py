@@ -21,6 +21,7 @@ from .directory import ResultsDir
 from .durable import ResultsError, RunLock
 from .manifest import format_problem, output_of
 from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
+from .schema import schema_problem
 from .tables import TRAJECTORY_SCHEMA, entry_problem, units
 
 __all__ = ["Results", "load"]
@@ -134,6 +135,9 @@ class Results:
                     not pa.types.is_dictionary(table.schema.field(column).type):
                 raise self._damaged(path, f"column {column} is {table.schema.field(column).type}, "
                                           f"not text")
+        problem = schema_problem(kind, table.schema)  # every column declared, of its type
+        if problem:
+            raise self._damaged(path, problem)
         return table
 
     def _row_limit(self, model: str) -> int:

@@ -6,10 +6,11 @@ Every column of known unit carries it twice: as Arrow field metadata
 DuckDB's ``parquet_kv_metadata`` and polars' ``read_parquet_metadata`` show).
 Columns are SI with angles in radians.
 
-The input columns have one type in every study (:mod:`clfstudy.inputs`, from the leaf
-table); a missing value is a null, never NaN or an empty string.  The table builders
-turn what a worker computed (rows of figures, trajectories) into Arrow tables and
-neither read nor write files.
+Every column has one type in every study, declared with its unit and nullability in
+the table of outputs (:mod:`clfstudy.store.schema`; the input columns from the table of
+inputs); a missing value is a null, never NaN or an empty string.  The table builders
+turn what a worker computed (rows of figures, trajectories) into Arrow tables of the
+declared schema and neither read nor write files.
 
 :func:`verify_part` looks at one Parquet file the store wrote and says what is
 wrong with it, or ``None``; :func:`entry_problem` says whether a name the store
@@ -23,74 +24,34 @@ import json
 import math
 import os
 from pathlib import Path
-import re
 import stat
-from typing import Any, Iterable, Mapping, Sequence, Collection
+from typing import Any, Mapping, Sequence, Collection
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..trajectory import BOOL_COLUMNS, TRAJECTORY_COLUMNS
+from . import schema
+from .schema import UNITS_KEY
 
 __all__ = ["unit_of", "with_units", "units", "TRAJECTORY_SCHEMA", "trajectory_table",
-           "trajectories_table", "input_types", "rows_to_table", "UNITS_KEY", "column_type",
+           "trajectories_table", "input_types", "rows_to_table", "UNITS_KEY",
            "verify_part", "entry_problem", "read_checked"]
 
 
-UNITS_KEY = b"units"
-"""Schema (Parquet key-value) metadata key of the JSON map column -> unit."""
 
 
 # --------------------------------------------------------------------------- units
-# Every unit is declared where its column is computed: the inputs in the leaf table
-# (:func:`clfstudy.inputs.input_units`), the trajectory columns in
-# :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`, the run figures in
-# :data:`clfstudy.runsummary.RUN_SUMMARY_UNITS`, the pair figures in
-# :data:`clfstudy.adequacy.PAIR_UNITS`; here only the columns the store and the study
-# searches add.
-_EXACT_UNITS: dict[str, str] = {
-    # boundary refinement and sensitivity (lo, hi, width, tolerance: the unit in `axis_unit`)
-    "refine_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
-}
-
-
+# Every column's type, unit and nullability is a row of the table of outputs
+# (:mod:`clfstudy.store.schema`); nothing here infers a type from values.
 def unit_of(column: str) -> str | None:
-    """The unit of a column of runs, pairs or trajectories, or ``None`` when unknown.
+    """The unit of a column of runs, pairs, trajectories, boundary or sensitivity (a row of
+    :mod:`clfstudy.store.schema`), or ``None`` for text and for a name no row declares.
 
-    Trajectory columns take theirs from :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`.
     ``"1"`` marks a dimensionless number (tolerance units for the adequacy figures),
-    ``"bool"`` a flag; text columns have none.
+    ``"bool"`` a flag.
     """
-    if column in TRAJECTORY_COLUMNS:
-        return TRAJECTORY_COLUMNS[column]
-    for table in (_input_units(), _figure_units(), _EXACT_UNITS):
-        if column in table:
-            return table[column]
-    return None
-
-
-_INPUT_UNITS: dict[str, str] | None = None
-_FIGURE_UNITS: dict[str, str] | None = None
-
-
-def _input_units() -> dict[str, str]:
-    global _INPUT_UNITS
-    if _INPUT_UNITS is None:
-        from ..inputs import input_units
-
-        _INPUT_UNITS = input_units()
-    return _INPUT_UNITS
-
-
-def _figure_units() -> dict[str, str]:
-    global _FIGURE_UNITS
-    if _FIGURE_UNITS is None:
-        from ..adequacy import PAIR_UNITS
-        from ..runsummary import RUN_SUMMARY_UNITS
-
-        _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS}
-    return _FIGURE_UNITS
+    return schema.unit_of(column)
 
 
 def with_units(table: pa.Table) -> pa.Table:
@@ -115,19 +76,10 @@ def units(schema: pa.Schema) -> dict[str, str]:
             if f.metadata and b"unit" in f.metadata}
 
 
-def _trajectory_schema() -> pa.Schema:
-    fields = [pa.field("case_id", pa.string(), nullable=False),
-              pa.field("model", pa.string(), nullable=False)]
-    for name, unit in TRAJECTORY_COLUMNS.items():
-        kind = pa.bool_() if name in BOOL_COLUMNS else pa.float64()
-        fields.append(pa.field(name, kind, metadata={"unit": unit}))
-    meta = {UNITS_KEY: json.dumps(dict(TRAJECTORY_COLUMNS)).encode()}
-    return pa.schema(fields, metadata=meta)
-
-
-TRAJECTORY_SCHEMA = _trajectory_schema()
+TRAJECTORY_SCHEMA = schema.schema_of("trajectories")
 """Schema of a trajectory file: ``case_id``, ``model`` (a plain string, as in runs and
-pairs), then :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS`."""
+pairs), then :data:`clfstudy.trajectory.TRAJECTORY_COLUMNS` (the rows of
+:mod:`clfstudy.store.schema`)."""
 
 
 def trajectory_table(case_id: str, result: Any, model: str | None = None) -> pa.Table:
@@ -177,47 +129,11 @@ def trajectories_table(runs: Sequence[tuple[str, Any]], model: str | None = None
 
 
 # --------------------------------------------------------------------------- rows
-def input_types(cases: Iterable[Any] = ()) -> dict[str, pa.DataType]:
-    """One Arrow type per flat input column, the same for every study.
-
-    The input columns of the leaf table (:func:`clfstudy.inputs.input_arrow_types`)
-    have fixed types; a key of ``Case.inputs`` that is not a leaf of the table (a
-    custom case function's input) is typed over all ``cases``: all bool -> bool, all
-    int -> int64, all numbers -> float64, anything else -> string.
-    """
-    from ..inputs import input_arrow_types
-
-    fixed = input_arrow_types()
-    kinds: dict[str, set] = {}
-    for case in cases:
-        for key, value in case.inputs.items():
-            if key in fixed:
-                continue
-            if value is None:
-                kind = "null"
-            elif isinstance(value, (bool, np.bool_)):
-                kind = "bool"
-            elif isinstance(value, (int, np.integer)):
-                kind = "int"
-            elif isinstance(value, (float, np.floating)):
-                kind = "float"
-            else:
-                kind = "str"
-            kinds.setdefault(key, set()).add(kind)
-    out = {}
-    for key, ks in kinds.items():
-        ks = ks - {"null"}
-        if not ks:
-            out[key] = pa.null()
-        elif ks == {"bool"}:
-            out[key] = pa.bool_()
-        elif ks == {"int"}:
-            out[key] = pa.int64()
-        elif ks <= {"int", "float"}:
-            out[key] = pa.float64()
-        else:
-            out[key] = pa.string()
-    return {**fixed, **out}
+def input_types() -> dict[str, pa.DataType]:
+    """One Arrow type per flat input column (and ``refine_round``), the same for every study:
+    the rows of :mod:`clfstudy.store.schema` (from the table of inputs)."""
+    return {name: col.type for name, col in schema.columns("runs").items()
+            if name in schema.input_names() or name == "refine_round"}
 
 
 def _missing(value: Any) -> Any:
@@ -251,81 +167,72 @@ def _floats(values: list) -> np.ndarray | None:
     return np.array([math.nan if v is None else v for v in values], dtype=np.float64)
 
 
-def _column(values: list, kind: pa.DataType | None) -> pa.Array:
-    if kind is None or pa.types.is_floating(kind):  # the figures: most columns, a fast path
+def _column(values: list, field: pa.Field, table: str) -> pa.Array:
+    """The values of one declared column as an Arrow array of its declared type."""
+    kind = field.type
+    if pa.types.is_floating(kind):  # the figures: most columns, a fast path
         floats = _floats(values)
-        if floats is not None and (kind is not None or any(type(v) is float for v in values)):
+        if floats is not None:
             nan = np.isnan(floats)
-            return pa.array(floats, pa.float64(), mask=nan if nan.any() else None)
+            array = pa.array(floats, kind, mask=nan if nan.any() else None)
+            return _nulls_checked(array, field, table)
     values = [_missing(v) for v in values]
-    if kind is not None:
-        if pa.types.is_string(kind):
-            values = [None if v is None else (v if isinstance(v, str) else json.dumps(v)
-                                              if isinstance(v, (list, dict)) else str(v))
-                      for v in values]
-        return pa.array(values, type=kind)
+    if pa.types.is_string(kind):
+        values = [None if v is None else (v if isinstance(v, str) else json.dumps(v)
+                                          if isinstance(v, (list, dict)) else str(v))
+                  for v in values]
     try:
-        return pa.array(values)
-    except (pa.ArrowInvalid, pa.ArrowTypeError):
-        # Mixed kinds (e.g. a number and a word): keep every value, as text.
-        return pa.array([None if v is None else str(v) for v in values], pa.string())
+        array = pa.array(values, type=kind)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, TypeError, ValueError, OverflowError) as exc:
+        bad = next((v for v in values if v is not None), None)
+        raise ValueError(f"column {field.name!r} of {table} is declared {kind} in {schema.SCHEMA_FILE}, "
+                         f"but a value is {bad!r} ({str(exc).splitlines()[0][:120]})") from None
+    return _nulls_checked(array, field, table)
 
 
-# Types of the run and pair columns that must not depend on the values of one study
-# (an all-null column would otherwise be typed null, and a text column of one study
-# could not be concatenated with another's).  Exact names, then patterns; a column of
-# none of these that is null throughout is float64.
-_EXACT_TYPES: dict[str, pa.DataType] = {
-    "case_id": pa.string(), "model": pa.string(), "status": pa.string(), "message": pa.string(),
-    "reason": pa.string(), "outcome": pa.string(), "method": pa.string(), "kernel_hash": pa.string(), "metric_hash": pa.string(),
-    "t_final": pa.float64(), "wall_s": pa.float64(),
-    "n_rhs": pa.int64(), "n_steps": pa.int64(), "n_rejected": pa.int64(),
-    # T3's lists (native nested Arrow lists: per compared time the four eigenvalues)
-    "T3_times": pa.list_(pa.float64()),
-    **{f"T3_eig_{part}_{model}": pa.list_(pa.list_(pa.float64())) for part in ("re", "im")
-       for model in ("simplified", "full")},
-    "T3_n_times": pa.int64(), "T3_excluded": pa.int64(),
-}
-_PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
-    (re.compile(p), t) for p, t in (
-        (r"^(status|message|reason)_", pa.string()),
-        (r"^outcome_", pa.string()),
-        (r"^(transfer|verdict)$", pa.string()),
-        (r"_pass$", pa.bool_()),
-        (r"^(bounded|equivalent|adequate)$", pa.bool_()),
-    ))
+def _nulls_checked(array: pa.Array, field: pa.Field, table: str) -> pa.Array:
+    if not field.nullable and array.null_count:
+        raise ValueError(f"column {field.name!r} of {table} is null in {array.null_count} row(s), "
+                         f"but it is declared not nullable in {schema.SCHEMA_FILE}")
+    return array
 
 
-def column_type(column: str) -> pa.DataType | None:
-    """The fixed type of a run / pair column, or None when its values decide."""
-    if column in _EXACT_TYPES:
-        return _EXACT_TYPES[column]
-    for pattern, kind in _PATTERN_TYPES:
-        if pattern.search(column):
-            return kind
-    return None
-
-
-def rows_to_table(rows: Sequence[Mapping[str, Any]], *,
+def rows_to_table(rows: Sequence[Mapping[str, Any]], *, table: str,
                   types: Mapping[str, pa.DataType] | None = None) -> pa.Table:
-    """Rows (dicts) -> an Arrow table with units.
+    """Rows (dicts) -> an Arrow table of the declared ``table`` (``runs``, ``pairs``,
+    ``boundary``, ``sensitivity``), with units.
 
-    Columns are the union of the rows' keys in order of first appearance (a key
-    missing from a row is null, and so are NaN and empty strings).  ``types`` fixes
-    the type of some columns.
+    The columns are those the rows have, in the table's order, each of its declared type
+    (:func:`clfstudy.store.schema.schema_of`): a key missing from a row is null, and so are
+    NaN and empty strings.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+    table : str
+        The declared table the rows belong to.
+    types : mapping, optional
+        Types the caller expects for some columns: each must be the declared one.
+
+    Raises
+    ------
+    clfstudy.store.schema.UndeclaredColumn
+        A row has a column no row of the table of outputs declares (it names the column
+        and the file where its row goes).
+    ValueError
+        A value that is not of its column's declared type, or a null where none may be.
     """
     names: dict[str, None] = {}
     for row in rows:
         for key in row:
             names.setdefault(key, None)
-    types = types or {}
-    arrays = []
-    for name in names:
-        array = _column([row.get(name) for row in rows], types.get(name) or column_type(name))
-        if pa.types.is_null(array.type):
-            array = array.cast(pa.float64())
-        arrays.append(array)
-    return with_units(pa.Table.from_arrays(arrays, names=list(names)))
+    declared = schema.schema_of(table, names)
+    for name, kind in (types or {}).items():
+        if name in names and not declared.field(name).type.equals(kind):
+            raise ValueError(f"column {name!r} of {table}: {kind} expected by the caller, "
+                             f"{declared.field(name).type} declared in {schema.SCHEMA_FILE}")
+    arrays = [_column([row.get(f.name) for row in rows], f, table) for f in declared]
+    return pa.Table.from_arrays(arrays, schema=declared)
 
 
 def entry_problem(path: Path, *, directory: bool = False) -> str | None:

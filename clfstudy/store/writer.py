@@ -152,10 +152,10 @@ class BatchWriter:
                                final))
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
-                staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
+                staged.append((self._stage(rows_to_table(self.pairs, table="pairs", types=self.input_types),
                                            final), final))
             final = self.dir.runs_part(self.bid)
-            runs = rows_to_table(self.runs, types=self.input_types)
+            runs = rows_to_table(self.runs, table="runs", types=self.input_types)
             # The done marker says what the batch's other parts hold, for the checks on resume.
             runs = runs.replace_schema_metadata({**(runs.schema.metadata or {}),
                                                  BATCH_METADATA_KEY: json.dumps(announced).encode()})
