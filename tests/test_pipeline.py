@@ -1,5 +1,4 @@
 """One case end to end: the adequacy null check, the spectra of a run, failure isolation."""
-import math
 
 import numpy as np
 import pytest

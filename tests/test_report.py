@@ -1,7 +1,6 @@
 """The report: files and pages from real results, degenerate studies, the case roles."""
 from __future__ import annotations
 
-import re
 import struct
 from pathlib import Path
 

@@ -11,10 +11,8 @@ from pathlib import Path
 import pytest
 
 import _cases
-from clfstudy import report, store
+from clfstudy import store
 from clfstudy.report import FIGURES, build_report, registry
-from clfstudy.runner import run_study
-from clfstudy.study import load_study
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
 CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)

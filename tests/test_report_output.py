@@ -23,7 +23,7 @@ from clfstudy.report import FIGURES, build_report, make_context, registry
 from clfstudy.report.format import PAGE_SIZE, PNG_DPI, RC, text_width_in
 from clfstudy.report.pages import PlainLogFormatter
 from clfstudy.runner import run_study
-from clfstudy.study import load_study, study_from_mapping
+from clfstudy.study import study_from_mapping
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
 PT_PER_IN = 72.0

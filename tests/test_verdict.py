@@ -13,7 +13,6 @@ import pytest
 
 from clfstudy import adequacy
 from clfstudy.pipeline import run_case
-from clfstudy.study import study_from_mapping
 
 TOL = adequacy.si_tolerances()
 PERIOD = 31.4

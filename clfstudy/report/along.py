@@ -18,7 +18,7 @@ import pandas as pd
 from .. import adequacy
 from ..trajectory import MODELS
 from .context import ReportContext
-from .format import (input_label, MODEL_COLORS, figure, flag_value, fmt_num, PAGE_SIZE, note,
+from .format import (input_label, MODEL_COLORS, flag_value, fmt_num, PAGE_SIZE, note,
                      hashable, is_number, unit_label, non_discriminating, RC,
                      LABEL_LINE_IN, TICK_LINE_IN, TICK_PAD_IN, TITLE_IN,
                      grid_margins, text_width_in)

@@ -27,7 +27,7 @@ from .. import adequacy
 from ..trajectory import MODELS, STATUSES
 from .context import ReportContext
 from .format import (MODEL_COLORS, fit_title, numeric_column, MISSING_COLOR, LIMITS, flag_value,
-                     fmt_num, note, RC, LABEL_LINE_IN, TICK_PAD_IN,
+                     fmt_num, RC, LABEL_LINE_IN, TICK_PAD_IN,
                      text_width_in)
 from .refinement import crossing_points
 from .mapgrid import (set_map_ticks, layout, aggregation_note, cell_size, map_figure_size,

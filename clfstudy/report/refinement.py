@@ -22,7 +22,7 @@ import pandas as pd
 
 from .. import store
 from .context import ReportContext
-from .format import (figure, note, unit_label, NEUTRAL_COLOR)
+from .format import (figure, unit_label, NEUTRAL_COLOR)
 
 
 TARGET_COLORS = {True: "#4daf4a", False: "#ffb000"}
