@@ -196,7 +196,10 @@ def _verdicts(results: Any) -> dict:
 
 
 def _by_run(results: Any, columns: list[str]) -> dict:
-    frame = results.trajectories(columns=["t", *columns])
+    if results.output["trajectories"] == "none":  # stores no samples: computed again, by case
+        frame = results.trajectories(case_id=results.case_ids(), columns=["t", *columns])
+    else:
+        frame = results.trajectories(columns=["t", *columns])
     return {(str(cid), str(m)): g for (cid, m), g in frame.groupby(["case_id", "model"], sort=False,
                                                                      observed=True)}
 
@@ -253,9 +256,9 @@ def diff(a: str | os.PathLike, b: str | os.PathLike, *, by: Sequence[str] | None
         a channel without a tolerance.
     """
     from . import adequacy
-    from .store import load
+    from .run.recompute import load_results
 
-    ra, rb = load(a), load(b)
+    ra, rb = load_results(a), load_results(b)
     by = tuple(by) if by else None
     chans = tuple(channels) if channels else tuple(ra.manifest.get("channels")
                                                     or adequacy.DEFAULT_CHANNELS)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from clfstudy import adequacy
-from clfstudy.pipeline import run_case
+from clfstudy.run.pipeline import run_case
 
 TOL = adequacy.si_tolerances()
 PERIOD = 31.4

@@ -10,7 +10,7 @@ import difflib
 import os
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -19,8 +19,9 @@ from ..shortrepr import clip
 from ..trajectory import MODELS, TRAJECTORY_COLUMNS
 from .directory import ResultsDir
 from .durable import ResultsError, RunLock
+from .integrity import VERIFY_PAGES, digest_problem, footer_problem, recorded
 from .manifest import format_problem, output_of
-from .names import MANIFEST_FILE, STATUS_KILLED, batch_id
+from .names import MANIFEST_FILE, PART_RE, STATUS_KILLED, batch_id
 from .schema import schema_problem
 from .tables import TRAJECTORY_SCHEMA, entry_problem, units
 
@@ -29,6 +30,12 @@ __all__ = ["Results", "load"]
 
 if TYPE_CHECKING:  # the dataset module is imported by the readers that need it
     import pyarrow.dataset
+
+
+Recompute = Callable[..., "pa.Table"]
+"""What computes the samples a study did not store: ``recompute(manifest, runs, case_ids, models,
+*, cases, where) -> pyarrow.Table`` (:func:`clfstudy.run.recompute.recompute_trajectories`, handed in
+by the entry points: the store itself knows nothing of the simulation)."""
 
 
 class Results:
@@ -44,7 +51,8 @@ class Results:
         One row per case; ``None`` for a single-model study.
     """
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, *, recompute: Recompute | None = None):
+        self._recompute = recompute
         self.dir = ResultsDir(path)
         self.path = self.dir.root
         if not self.path.is_dir():
@@ -65,6 +73,8 @@ class Results:
         self._pairs: Any = ...
         self._batches: dict[str, str] | None = None
         self._cases: dict | None = None
+        self._verified: dict[str, tuple] = {}  # file -> (size, mtime) when its digest matched
+        self._study: Any = None
 
     @property
     def output(self) -> dict:
@@ -91,13 +101,35 @@ class Results:
 
     def _table(self, path: Path, kind: str):
         if path.exists() and self.complete:
-            return _frame(self._read_table(path, kind))
+            return _frame(self._checked_values(self._read_table(path, kind), path, kind))
         table = self.dir.read_parts(kind) if self.dir.parts.is_dir() else None
         if table is None:
             if kind == "pairs":
                 return None
             raise ResultsError(f"{self.path}: no runs stored yet")
-        return _frame(table)
+        return _frame(self._checked_values(table, self.dir.parts, kind))
+
+    def _checked_values(self, table, where: Path, kind: str):
+        """Refuse a table whose key values are not the study's: a model outside the manifest's
+        models, a status not among :data:`clfstudy.trajectory.STATUSES`, pairs of case ids
+        the runs do not hold."""
+        from ..trajectory import STATUSES
+
+        if kind == "runs":
+            models = set(self.manifest.get("models") or MODELS)
+            found = set(table.column("model").unique().to_pylist())
+            if found - models:
+                raise self._damaged(where, f"it holds runs of model(s) {sorted(map(str, found - models))[:3]}, "
+                                           f"not of the study's {sorted(models)}")
+            statuses = set(table.column("status").unique().to_pylist())
+            if statuses - set(STATUSES):
+                raise self._damaged(where, f"status {sorted(map(str, statuses - set(STATUSES)))[:3]} is not "
+                                           f"one of {list(STATUSES)}")
+        elif kind == "pairs":
+            foreign = set(table.column("case_id").unique().to_pylist()) - set(self.case_ids())
+            if foreign:
+                raise self._damaged(where, f"it holds {len(foreign)} case id(s) the runs do not hold")
+        return table
 
     def _damaged(self, path: Path, what: str) -> ResultsError:
         return ResultsError(f"{path} is damaged ({what}); run the same command again (`clfstudy run "
@@ -110,10 +142,11 @@ class Results:
         problem = entry_problem(path)
         if problem:
             raise ResultsError(f"{path} {problem}; remove it or choose another --out")
+        self._check_digest(path)  # every byte, the footer too, before the footer is decoded
         try:
             meta = pq.read_metadata(path)
             names = set(meta.schema.names)
-        except (pa.ArrowException, OSError) as exc:
+        except (pa.ArrowException, OSError, ValueError) as exc:
             raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") from None
         missing = [c for c in KEY_COLUMNS[kind] if c not in names]
         if missing:
@@ -127,8 +160,8 @@ class Results:
         if expected is not None and meta.num_rows != expected:
             raise self._damaged(path, f"{meta.num_rows} rows where the manifest records {expected}")
         try:
-            table = pq.read_table(path)
-        except (pa.ArrowException, OSError) as exc:
+            table = pq.read_table(path, **VERIFY_PAGES)
+        except (pa.ArrowException, OSError, ValueError) as exc:
             raise self._damaged(path, str(exc).splitlines()[0][:120]) from None
         for column in KEY_COLUMNS[kind]:
             if not pa.types.is_string(table.schema.field(column).type) and \
@@ -139,6 +172,58 @@ class Results:
         if problem:
             raise self._damaged(path, problem)
         return table
+
+    def _recorded_digests(self) -> dict | None:
+        """The digests the files were written with: the manifest's of a complete study, else
+        those the batches' runs parts record of their trajectory files (None: an older
+        complete study that records none; its pages are still checked)."""
+        if self.complete:
+            found = self.manifest.get("digests")
+            return dict(found) if isinstance(found, dict) else None
+        from .consolidation import batch_digests
+
+        return batch_digests(self.dir)
+
+    def _check_digest(self, path: Path, digests: dict | None = ...) -> None:  # type: ignore[assignment]
+        """Refuse ``path`` unless its bytes are the ones recorded in ``digests`` (default
+        :meth:`_recorded_digests`), once per file and version."""
+        if digests is ...:
+            digests = self._recorded_digests()
+        if digests is None:
+            return
+        try:
+            info = os.lstat(path)
+        except FileNotFoundError:
+            raise self._damaged(path, "missing") from None
+        stamp = (info.st_size, info.st_mtime_ns, info.st_ino)
+        key = Path(path).relative_to(self.path).as_posix()
+        if self._verified.get(key) == stamp:
+            return
+        problem = digest_problem(path, recorded(digests, key))
+        if problem == "no digest recorded":
+            problem = "not a file this study wrote (no digest recorded)"
+        if problem:
+            raise self._damaged(path, problem)
+        self._verified[key] = stamp
+
+    def _recorded_present(self, digests: dict | None, models: Sequence[str] | None,
+                          bids: Sequence[str] | None) -> None:
+        """Refuse when a trajectory file the complete study recorded (of ``models``, of the
+        batches ``bids``; None: all) is missing: its cases would read as empty."""
+        if not self.complete or digests is None:
+            return
+        for key in digests:
+            parts = key.split("/")
+            if len(parts) != 3 or parts[0] != self.dir.trajectories.name:
+                continue
+            if models is not None and parts[1] not in models:
+                continue
+            if bids is not None and not any(parts[2] == self.dir.trajectory_part("_", b).name
+                                            for b in bids):
+                continue
+            path = self.path / key
+            if not os.path.lexists(path):
+                raise self._damaged(path, "missing (the manifest records it)")
 
     def _row_limit(self, model: str) -> int:
         """The most trajectory rows of ``model`` these results can hold: what the manifest
@@ -152,29 +237,40 @@ class Results:
         n_cases = _count(self.manifest.get("n_cases")) or 0
         return n_cases * MAX_SAMPLES_PER_RUN
 
-    def _bounded(self, files: list[str]) -> None:
+    def _bounded(self, files: list[str]) -> dict[str, int]:
         """Refuse trajectory files that declare more rows than these results can hold (their
         footers, read before any row: a damaged or planted file never fills the memory)."""
         declared: dict[str, int] = {}
         for name in files:
             path = Path(name)
             try:
-                rows = pq.read_metadata(path).num_rows
-            except (pa.ArrowException, OSError) as exc:
+                meta = pq.read_metadata(path)
+            except (pa.ArrowException, OSError, ValueError) as exc:
                 raise self._damaged(path, f"not a Parquet file: {str(exc).splitlines()[0][:120]}") \
                     from None
+            rows = meta.num_rows
             model = path.parent.name
             declared[model] = declared.get(model, 0) + rows
             limit = self._row_limit(model)
             if declared[model] > limit:
                 raise self._damaged(path, f"declares {rows} rows; the trajectories of {model} hold at "
                                           f"most {limit} here")
+            problem = footer_problem(meta)
+            if problem:
+                raise self._damaged(path, problem)
+            try:
+                schema = meta.schema.to_arrow_schema()
+            except (pa.ArrowException, ValueError) as exc:
+                raise self._damaged(path, f"unreadable schema: {str(exc).splitlines()[0][:120]}") from None
+            if not schema.remove_metadata().equals(TRAJECTORY_SCHEMA.remove_metadata()):
+                raise self._damaged(path, "not of the trajectory schema this version writes")
+        return declared
 
     def dataset(self) -> pyarrow.dataset.Dataset:
         """The trajectories as a :class:`pyarrow.dataset.Dataset` (every file of ``trajectories/``)."""
         import pyarrow.dataset as ds  # readers only: workers never pay for the import
 
-        return ds.dataset(self.dir.trajectories, format="parquet", schema=TRAJECTORY_SCHEMA)
+        return ds.dataset(self.dir.trajectories, format=_parquet_format(), schema=TRAJECTORY_SCHEMA)
 
     def case_ids(self) -> list[str]:
         """The ids of the cases stored so far, in case order."""
@@ -188,10 +284,14 @@ class Results:
                 # runs.parquet is in case order and holds every case: rank = case index,
                 # and a case lies in the batch with the largest id <= its index (a batch
                 # without trajectory files has no samples to find)
-                ids = pq.read_table(self.dir.runs_path, columns=["case_id"]).column(
+                ids = pq.read_table(self.dir.runs_path, columns=["case_id"], **VERIFY_PAGES).column(
                     "case_id").to_pylist()
                 order = list(dict.fromkeys(ids))
-                starts = sorted({int(b) for _, b, _ in self.dir.part_files()})
+                # the batches the manifest records (a deleted file is then missed, not another
+                # batch's file read in its place), and the files there
+                recorded = [PART_RE.match(Path(k).name) for k in (self._recorded_digests() or {})]
+                starts = sorted({int(b) for _, b, _ in self.dir.part_files()}
+                                | {int(m.group(2)) for m in recorded if m and m.group(1) == "part"})
                 for index, cid in enumerate(order):
                     k = bisect.bisect_right(starts, index) - 1
                     if k >= 0:
@@ -199,7 +299,7 @@ class Results:
             else:
                 for kind, bid, path in self.dir.part_files():
                     if kind == "runs":
-                        for cid in pq.read_table(path, columns=["case_id"]).column(
+                        for cid in pq.read_table(path, columns=["case_id"], **VERIFY_PAGES).column(
                                 "case_id").to_pylist():
                             mapping[cid] = bid
             self._batches = mapping
@@ -212,8 +312,8 @@ class Results:
 
         A study run with ``output: {trajectories: none}`` stores no samples: the samples of
         the cases asked for by ``case_id`` are computed again, bit for bit those an ``all``
-        study stores (:mod:`clfstudy.store.recompute`; refused with
-        :class:`clfstudy.store.recompute.RecomputeRefused` when the running code differs from
+        study stores (:mod:`clfstudy.run.recompute`; refused with
+        :class:`clfstudy.run.recompute.RecomputeRefused` when the running code differs from
         the recorded one), and without ``case_id`` the frame is empty, with a
         :class:`UserWarning` and ``attrs["note"]`` that say why.  A study with ``every: K``
         returns the samples it stored (every K-th, the first and the last).
@@ -239,7 +339,7 @@ class Results:
         ------
         ValueError
             An unknown column or model, or a case id that is not stored here.
-        clfstudy.store.recompute.RecomputeRefused
+        clfstudy.run.recompute.RecomputeRefused
             Samples to compute again (``trajectories: none``) with other code than the
             recorded one.
         """
@@ -288,24 +388,46 @@ class Results:
                 files = [str(p) for d in dirs for b in bids
                          if (p := d / self.dir.trajectory_part("_", b).name).exists()]
         if case_id is not None and not stored:
-            from .recompute import recompute_trajectories
-
-            table = recompute_trajectories(self.manifest, self.runs, list(dict.fromkeys(ids)), models,
+            if self._recompute is None:
+                raise ResultsError(f"{self.path} stores no trajectory samples ({self.output}); open it "
+                                   f"with clfstudy.load(), which computes them again on demand")
+            table = self._recompute(self.manifest, self.runs, list(dict.fromkeys(ids)), models,
                                            cases=self._study_cases, where=str(self.path))
             table = table.select(names)
         else:
             files = [f for f in files if entry_problem(Path(f)) is None]  # never through a link
-            self._bounded(files)
+            digests = self._recorded_digests()
+            self._recorded_present(digests, models, bids=None if case_id is None else bids)
+            if not self.complete and digests is not None:
+                # a study still running: only the files of committed batches (a batch's
+                # trajectory files are renamed into place before its done marker)
+                files = [f for f in files if Path(f).relative_to(self.path).as_posix() in digests]
+            declared = self._bounded(files)
+            recorded_rows = self.manifest.get("trajectory_rows") or {}
+            for m, n in declared.items() if case_id is None and self.complete else ():
+                if isinstance(recorded_rows.get(m), int) and n != recorded_rows[m]:
+                    raise ResultsError(f"{self.dir.model_dir(m)}: the trajectory files hold {n} rows, the "
+                                       f"manifest records {recorded_rows[m]}; run the same command "
+                                       f"again or choose another --out")
+            for f in files:
+                self._check_digest(Path(f), digests)
             if not files:  # no samples stored (e.g. every run diverged at t = 0): empty frames
                 table = TRAJECTORY_SCHEMA.empty_table().select(names)
             else:
                 try:
-                    table = ds.dataset(files, format="parquet", schema=TRAJECTORY_SCHEMA).to_table(
+                    table = ds.dataset(files, format=_parquet_format(), schema=TRAJECTORY_SCHEMA).to_table(
                         columns=names, filter=filt)
-                except (pa.ArrowException, OSError) as exc:
+                except (pa.ArrowException, OSError, ValueError) as exc:
                     raise ResultsError(f"{self.path}: a trajectory file is damaged "
                                        f"({str(exc).splitlines()[0][:160]}); run the same command "
                                        f"again or choose another --out") from None
+        if case_id is None and stored and table.num_rows:
+            found = table.column("case_id").unique().to_pylist()
+            foreign = set(found) - set(self.case_ids())
+            if foreign:
+                raise ResultsError(f"{self.path}: the trajectory files hold {len(foreign)} case id(s) the "
+                                   f"runs do not hold (e.g. {min(foreign)!r}); run the same command "
+                                   f"again or choose another --out")
         frame = _frame(table)
         if note:
             frame.attrs["note"] = note
@@ -320,18 +442,26 @@ class Results:
             frame.attrs["units"] = units(table.schema)
         return frame
 
-    def _study_cases(self) -> dict:
-        """case_id -> case of the stored study file (parsed once, when first needed)."""
-        if self._cases is None:
-            from ..study import StudyError, parse_study
-            from .names import STUDY_FILE, read_text
+    def study(self) -> Any:
+        """The study of these results, parsed from their ``study.yaml`` (once, when first asked;
+        :func:`stored_study`).
 
-            path = self.path / STUDY_FILE
+        Raises
+        ------
+        ResultsError
+            ``study.yaml`` is missing, unreadable or no longer a valid study.
+        """
+        if self._study is None:
+            self._study = stored_study(self.path)
+        return self._study
+
+    def _study_cases(self) -> dict:
+        """case_id -> case of the stored study file ({} when it cannot be parsed)."""
+        if self._cases is None:
             try:
-                study = parse_study(read_text(path), source=str(path))
-            except (OSError, ValueError, StudyError):
-                study = None
-            self._cases = {c.case_id: c for c in study.cases} if study is not None else {}
+                self._cases = {c.case_id: c for c in self.study().cases}
+            except ResultsError:
+                self._cases = {}
         return self._cases
 
     def __repr__(self) -> str:
@@ -425,6 +555,14 @@ def _count(value: Any) -> int | None:
     return value
 
 
+def _parquet_format():
+    """The Parquet format of the trajectory datasets: every page's checksum verified."""
+    import pyarrow.dataset as ds
+
+    return ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
+        **VERIFY_PAGES))
+
+
 def _frame(table):
     """A pandas frame of an Arrow table, with ``attrs["units"]`` (column -> unit)."""
     frame = table.to_pandas()
@@ -432,7 +570,30 @@ def _frame(table):
     return frame
 
 
-def load(path: str | os.PathLike) -> Results:
+def stored_study(path: str | os.PathLike) -> Any:
+    """The study stored in the results directory ``path``: its ``study.yaml`` read (bounded, never
+    through a link) and parsed with the study file's rules, the one reader of that file.
+
+    Returns
+    -------
+    clfstudy.study.Study
+
+    Raises
+    ------
+    ResultsError
+        ``study.yaml`` is missing, unreadable or no longer a valid study (the message says why).
+    """
+    from ..study import StudyError, parse_study
+    from .names import STUDY_FILE, read_text
+
+    file = Path(path) / STUDY_FILE
+    try:
+        return parse_study(read_text(file), source=str(file))
+    except (OSError, ValueError, StudyError) as exc:
+        raise ResultsError(f"{file}: cannot rebuild the study's cases ({exc})") from None
+
+
+def load(path: str | os.PathLike, *, recompute: Recompute | None = None) -> Results:
     """Open a results directory: ``.runs``, ``.pairs``, ``.manifest``, ``.trajectories(...)``.
 
     Raises
@@ -440,4 +601,4 @@ def load(path: str | os.PathLike) -> Results:
     ResultsError
         When ``path`` is not a results directory.
     """
-    return Results(path)
+    return Results(path, recompute=recompute)
