@@ -13,6 +13,7 @@ import pytest
 
 from clfstudy import store
 from clfstudy.store import schema
+from clfstudy.store.integrity import file_digest
 from clfstudy.store.tables import rows_to_table
 
 
@@ -123,5 +124,11 @@ def test_the_reader_refuses_a_column_of_another_type_or_not_declared(quick_5s, t
             table = table.append_column("e_q_max", pa.array([1.0] * table.num_rows))
             expected = r"column 'e_q_max' is not a column of runs"
         pq.write_table(table, path)
+        # the manifest records the new file's digest: only the check of the columns can refuse it
+        manifest_path = copy / store.MANIFEST_FILE
+        manifest = json.loads(manifest_path.read_text())
+        assert "runs.parquet" in manifest["digests"]
+        manifest["digests"]["runs.parquet"] = file_digest(path)
+        manifest_path.write_text(json.dumps(manifest))
         with pytest.raises(store.ResultsError, match=rf"runs.parquet is damaged \({expected}"):
             store.load(copy).runs
