@@ -370,7 +370,8 @@ def test_eigen_criterion_is_the_level3_floor(monkeypatch):
 
 
 def test_linear_columns_have_units_and_types():
-    from clfstudy.store.tables import column_type, unit_of
+    from clfstudy.store import schema
+    from clfstudy.store.tables import unit_of
 
     expected = {"unstable_mode_max": "1/s", "time_to_double": "s", "eigen_criterion": "bool",
                 "phase_margin_dm": "deg", "phase_margin_dP_rate": "deg", "gain_margin_dm": "dB",
@@ -378,8 +379,8 @@ def test_linear_columns_have_units_and_types():
     for name, unit in expected.items():
         for column in (name, f"{name}_simplified", f"{name}_full"):
             assert unit_of(column) == unit, column
-    assert str(column_type("eigen_criterion")) == "bool"
-    assert str(column_type("eigen_criterion_full")) == "bool"
+    assert str(schema.column("runs", "eigen_criterion").type) == "bool"
+    assert str(schema.column("pairs", "eigen_criterion_full").type) == "bool"
 
 
 # ---- adequacy.margins: false -----------------------------------------------------------------

@@ -22,6 +22,7 @@ from .durable import ResultsError, RunLock
 from .integrity import VERIFY_PAGES, digest_problem, footer_problem, recorded
 from .manifest import format_problem, output_of
 from .names import MANIFEST_FILE, PART_RE, STATUS_KILLED, batch_id
+from .schema import schema_problem
 from .tables import TRAJECTORY_SCHEMA, entry_problem, units
 
 __all__ = ["Results", "load"]
@@ -167,6 +168,9 @@ class Results:
                     not pa.types.is_dictionary(table.schema.field(column).type):
                 raise self._damaged(path, f"column {column} is {table.schema.field(column).type}, "
                                           f"not text")
+        problem = schema_problem(kind, table.schema)  # every column declared, of its type
+        if problem:
+            raise self._damaged(path, problem)
         return table
 
     def _recorded_digests(self) -> dict | None:

@@ -155,11 +155,11 @@ class BatchWriter:
                 announced["digests"][f"part:{model}"] = file_digest(staged[-1][0])
             if self.pairs:
                 final = self.dir.pairs_part(self.bid)
-                staged.append((self._stage(rows_to_table(self.pairs, types=self.input_types),
+                staged.append((self._stage(rows_to_table(self.pairs, table="pairs", types=self.input_types),
                                            final), final))
                 announced["digests"]["pairs"] = file_digest(staged[-1][0])
             final = self.dir.runs_part(self.bid)
-            runs = rows_to_table(self.runs, types=self.input_types)
+            runs = rows_to_table(self.runs, table="runs", types=self.input_types)
             # The done marker says what the batch's other parts hold (rows and digests, which
             # cover their footers) and its own columns, for the checks on resume.
             announced["schema"] = schema_digest(runs.schema)
