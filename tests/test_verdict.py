@@ -133,7 +133,9 @@ def test_tracking_band_narrows_with_the_horizon(outcomes):
     s = {(tree["simulation"]["t_end"], tree["engine"].get("thrust")): out.pair["outcome_simplified"]
          for tree, out in outcomes if "thrust" in tree.get("engine", {})}
     assert s[(0.5 * PERIOD, 45000.0)] == s[(0.5 * PERIOD, 45150.0)] == s[(PERIOD, 45150.0)] == "tracking"
-    assert s[(PERIOD, 45000.0)] == s[(2 * PERIOD, 45150.0)] == "lost"
+    assert s[(PERIOD, 45000.0)] == "lost"
+    # over two periods the speed error grows on until alpha passes the 60 deg departure limit
+    assert s[(2 * PERIOD, 45150.0)] == "departed"
 
 
 def test_both_track_with_too_few_times_is_unchecked():
