@@ -61,10 +61,10 @@ def test_html_of_results_and_run(fake_results):
     results = clfstudy.load(out)
     page = results._repr_html_()
     assert "quick" in page and "completed 10, departed 2" in page
-    adequate = int(results.pairs["adequate"].sum())
-    verdicts = results.verdicts()
-    assert verdicts == {k: v for k, v in {"adequate=True": adequate,
-                                          "adequate=False": 6 - adequate}.items() if v}
+    verdicts = results.verdicts()  # the verdict classes, worst first, the empty ones left out
+    expected = results.pairs["verdict"].value_counts().to_dict()
+    assert verdicts == expected and list(verdicts)[0] == "unconservative" and verdicts["unconservative"] == 2
+    assert "verdicts: unconservative 2" in repr(results)
     assert all(f"{k} {v}" in page for k, v in verdicts.items())
     run = clfstudy.simulate(SHORT, "full")
     html = run._repr_html_()

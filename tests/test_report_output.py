@@ -322,8 +322,8 @@ def test_verdict_cells_are_the_class_shares_of_their_pairs():
                                       "transfers"]})
     cells = cell_fractions(frame)
     first = cells[cells["x"] == 0]
-    assert list(first["verdict"]) == ["unconservative", "transfers", "fails_on_both"]  # the class order
-    assert list(first["k"]) == [1, 2, 1] and set(first["n"]) == {4}
+    assert list(first["verdict"]) == ["unconservative", "fails_on_both", "transfers"]  # the severity order
+    assert list(first["k"]) == [1, 1, 2] and set(first["n"]) == {4}
     assert first["fraction"].sum() == pytest.approx(1.0)
     second = cells[cells["x"] == 1]
     assert list(second["verdict"]) == ["unconservative"] and second["fraction"].iloc[0] == 1.0
