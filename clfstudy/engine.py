@@ -136,7 +136,13 @@ def _initial_step(t, y, f, p, wind, rtol, atol, work, tmp_y, tmp_f):
 
 
 class Integration(NamedTuple):
-    """What :func:`integrate` returns (a named record; numba builds it in nopython mode)."""
+    """How an integration went: the fields of the plain tuple :func:`integrate` returns, named
+    on the Python side (``Integration(*out)``, as :func:`flow` does).
+
+    The kernel itself returns no named tuple: numba boxes one by calling the class, Python code
+    inside the compiled call, where a signal handler that raises (Ctrl-C) makes numba call a null
+    pointer; a plain tuple of numbers is boxed without running any Python code.
+    """
 
     code: int
     """How the integration ended: ``OK``, ``DIVERGED``, ``STEP_COLLAPSE`` or ``STEP_BUDGET``."""
@@ -369,8 +375,9 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
 
     Returns
     -------
-    Integration
-        The named record (code, n_filled, t_final, n_rhs, n_steps, n_rejected, envelope, h_last).
+    tuple
+        A plain tuple of the fields of :class:`Integration` (code, n_filled, t_final, n_rhs,
+        n_steps, n_rejected, envelope, h_last): ``Integration(*out)`` names them.
 
     Notes
     -----
@@ -412,7 +419,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
 
     env = envelope_code(y)
     if env != INSIDE:
-        return Integration(DIVERGED, 0, 0.0, n_rhs, n_steps, n_rej, env, h)
+        return (DIVERGED, 0, 0.0, n_rhs, n_steps, n_rej, env, h)
     while k < n_out and t_out[k] <= t:
         Y[k, :] = y
         k += 1
@@ -450,9 +457,9 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
             locates = 0
             while True:
                 if h < min_step:
-                    return Integration(STEP_COLLAPSE, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
+                    return (STEP_COLLAPSE, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
                 if n_steps + n_rej >= max_steps:
-                    return Integration(STEP_BUDGET, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
+                    return (STEP_BUDGET, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
                 t_new = t_seg_end if last else t + h
                 if method == DOP853:
                     err = dop853_step(t, y, f, h, t_new, p, wind, rtol, atol, K, y_stage, y_new,
@@ -522,7 +529,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                                        position_hold(mode))
                 t_cross = locate_crossing(method, y, K, F, t, h, env, tmp, position_hold(mode), p[DP_MAX])
                 k = emit_samples(method, y, K, F, t, h, t_cross, t_out, k, Y, tmp, position_hold(mode), p[DP_MAX])
-                return Integration(DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
+                return (DIVERGED, k, t_cross, n_rhs, n_steps, n_rej, env, h)
 
             # The samples of an accepted step, written out here rather than by emit_samples:
             # the helper cost 4 % per run here, measured (the sample at the step's end is y_new).
@@ -562,7 +569,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
                 new_mode = switch_mode(y, p, work, 0)
             mode = new_mode
             h *= factor
-    return Integration(OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
+    return (OK, k, t, n_rhs, n_steps, n_rej, INSIDE, h)
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:
