@@ -26,7 +26,8 @@ Modules, in layers: each imports only modules of the layers above it, function-l
 imports included; the one exception is this package's own functions above, the entry
 points, which load the module they call.
 
-* vocabulary — :mod:`.shortrepr` (the reprs' length rule), :mod:`.version` (the package version, the kernel and metric hashes of the
+* vocabulary — :mod:`.shortrepr` (the reprs' length rule), :mod:`.interrupts` (Ctrl-C and
+  SIGTERM at safe points), :mod:`.version` (the package version, the kernel and metric hashes of the
   code), :mod:`.trajectory` (the state order, the model names, :class:`RunResult`),
   :mod:`.leaves` (the table of inputs: one row per leaf of the case tree);
 * physics — :mod:`.aircraft` (the nominal case and the parameter record :class:`CaseParams`),
@@ -66,7 +67,12 @@ import difflib
 import os
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
-from .version import __version__
+from . import interrupts as _interrupts
+
+if _interrupts.is_program_start():  # the clfstudy program: its signal handlers before any import
+    _interrupts.start_program()
+
+from .version import __version__  # noqa: E402 - after the program's signal handlers
 
 if TYPE_CHECKING:  # the heavy modules load when a function is called, not on import
     import numpy as np

@@ -8,7 +8,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("shortrepr",),                                   # the reprs' length rule
+    ("shortrepr", "interrupts"),                      # the reprs' length rule, Ctrl-C at safe points
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
     ("_numba_cache", "aircraft"),
     ("wind",), ("model",), ("control",), ("dop853", "dp5", "columns"), ("engine",),  # physics

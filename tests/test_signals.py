@@ -139,3 +139,73 @@ def test_a_loop_of_simulate_or_run_pair_survives_many_interrupts(tmp_path, call,
     assert proc.returncode == 130, (proc.returncode, "".join(lines), err)
     interrupted = int("".join(lines).split("interrupted ")[1].split()[0])
     assert interrupted == SENT and "Traceback" not in err, (lines, err)
+
+
+def test_a_held_block_turns_ctrl_c_into_a_keyboard_interrupt_at_its_end():
+    from clfstudy import interrupts
+
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    reached = []
+    with pytest.raises(KeyboardInterrupt), interrupts.held():
+        signal.raise_signal(signal.SIGINT)
+        reached.append("after the signal")  # not cut here
+        with interrupts.held():  # nested: still held
+            reached.append("nested")
+        reached.append("end of the block")
+    assert reached == ["after the signal", "nested", "end of the block"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    with pytest.raises(KeyboardInterrupt):  # outside a block: at once, as Python does
+        signal.raise_signal(signal.SIGINT)
+    with interrupts.held():  # no signal: nothing raised
+        pass
+
+
+def test_importing_the_package_installs_no_signal_handler():
+    code = ("import signal, clfstudy; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler,"
+            " signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)")
+    out = subprocess.run([sys.executable, "-c", code], env=ENV, capture_output=True, text=True, check=False,
+                         timeout=60)
+    assert out.stdout.split() == ["True", "True"], out
+
+
+CONSOLE_SCRIPT = "import sys\nfrom clfstudy.cli import entry\nsys.exit(entry())\n"
+"""What pip writes as the ``clfstudy`` console script (``clfstudy.cli:entry``)."""
+
+
+def _caught_sigterm(pid: int) -> bool:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) & (1 << (signal.SIGTERM - 1)))
+    except OSError:
+        pass
+    return False
+
+
+EARLY_DELAYS = (0.0, 0.002, 0.01, 0.03, 0.06, 0.1, 0.15)
+"""Seconds after the program catches SIGTERM (its first act) when a trial sends its signal."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("program", ["python -m clfstudy", "console script"])
+def test_a_signal_while_the_program_loads_exits_130_with_one_line(tmp_path, program):
+    script = tmp_path / "clfstudy"
+    script.write_text(CONSOLE_SCRIPT)
+    study = ROOT / "studies" / "quick.yaml"
+    command = ([sys.executable, "-m", "clfstudy"] if program == "python -m clfstudy"
+               else [sys.executable, str(script)])
+    for k, delay in enumerate(EARLY_DELAYS):
+        signum = (signal.SIGINT, signal.SIGTERM)[k % 2]
+        proc = subprocess.Popen([*command, "run", str(study), "--out", str(tmp_path / f"o{k}")],
+                                env=ENV, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        deadline = time.monotonic() + 30
+        while not _caught_sigterm(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.0005)
+        time.sleep(delay)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, (program, delay, signum, proc.returncode, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and "interrupted" in lines[0] and "resume with: clfstudy run" in lines[0], \
+            (program, delay, err)

@@ -16,6 +16,7 @@ import unicodedata
 
 import click
 
+from .. import interrupts
 from ..version import __version__
 
 EXIT_BAD_INPUT = 2
@@ -147,11 +148,14 @@ class _Main(click.Group):
     def invoke(self, ctx: click.Context):
         previous = {}
         try:
-            for signum in _INTERRUPTS:  # SIGTERM as Ctrl-C: keep what is finished
-                previous[signum] = signal.signal(signum, _interrupt)
+            for signum in interrupts.STOP_SIGNALS:  # SIGTERM as Ctrl-C: keep what is finished
+                previous[signum] = signal.signal(signum, interrupts.once)
         except ValueError:  # not the main thread
             previous = {}
+        started = False
         try:
+            interrupts.release_start()  # a signal while the program loaded: stop here
+            started = True
             return super().invoke(ctx)
         except (click.exceptions.Exit, click.ClickException, click.Abort):
             raise
@@ -159,7 +163,8 @@ class _Main(click.Group):
             command_line = [a for a in ctx.meta.get(_ARGV, []) if a not in ("-v", "-q")]
             again = (f"; resume with: clfstudy {shlex.join(command_line)}"
                      if command_line[:1] == ["run"] else "")
-            echo(f"clfstudy: interrupted{again}", err=True)
+            when = "" if started else " before the command started (nothing written)"
+            echo(f"clfstudy: interrupted{when}{again}", err=True)
             ctx.exit(EXIT_INTERRUPTED)
         except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
             if closed_pipe(exc):  # the reader has gone (| head): end quietly, as by SIGPIPE
@@ -176,20 +181,9 @@ class _Main(click.Group):
                 signal.signal(signum, signal.SIG_IGN if _AS_PROGRAM else handler)
 
 
-_INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
 _ARGV = "clfstudy.argv"
 _AS_PROGRAM = False
 """Set by :func:`entry`: this process is the ``clfstudy`` program, not a caller of :func:`main`."""
-
-
-def _interrupt(signum, frame) -> None:
-    """Ctrl-C or SIGTERM: a ``KeyboardInterrupt`` once; later signals are ignored while the
-    run stops its workers and records the interruption (a few seconds at most), so that a
-    second Ctrl-C cannot cut that short."""
-    for other in _INTERRUPTS:
-        signal.signal(other, signal.SIG_IGN)
-    raise KeyboardInterrupt
-
 
 
 def _setup_logging(verbose: int, quiet: bool) -> None:
@@ -247,5 +241,6 @@ def entry() -> None:
     after which Ctrl-C and SIGTERM are ignored while the interpreter shuts down (the command has
     finished and said how; a late signal must not end the process by the signal instead)."""
     global _AS_PROGRAM
+    interrupts.start_program()  # (the package did, when it saw the program start)
     _AS_PROGRAM = True
     main()
