@@ -1,8 +1,8 @@
 """The executors of a study's batches: one batch in a worker, and the backends that run them.
 
-:func:`run_batch` runs one :class:`BatchTask` where it lands (a loky worker or this process)
-and writes the batch's part files itself; on dask a worker only computes the batch
-(:func:`compute_batch`) and this process writes it (:func:`write_batch`).  A backend of :data:`EXECUTORS`
+:func:`run_batch` runs one :class:`BatchTask` in this process and writes the batch's part
+files; on loky and dask a worker only computes the batch (:func:`compute_batch`) and this
+process writes it (:func:`write_batch`).  A backend of :data:`EXECUTORS`
 (serial, loky, dask) is a context manager held for a whole study: its workers (a loky pool,
 a dask cluster) start at its first batches and serve every later call of
 :meth:`Backend.run` (the rounds of boundary refinement), which yields a
@@ -16,19 +16,34 @@ import dataclasses
 import logging
 import math
 import os
-import queue as _queue
 import signal
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-from . import store
+from . import interrupts, store
 from .trajectory import MODELS
 
-__all__ = ["BACKENDS", "EXECUTORS", "THREAD_ENV", "WORKER_TIMEOUT", "Backend", "BatchTask",
-           "BatchReport", "BatchOutcome", "TaskQueue", "compute_batch", "write_batch", "DaskBackend", "LokyBackend", "SerialBackend", "WorkersUnavailable",
-           "make_backend", "run_batch"]
+__all__ = [
+    "BACKENDS",
+    "EXECUTORS",
+    "THREAD_ENV",
+    "WORKER_TIMEOUT",
+    "Backend",
+    "BatchOutcome",
+    "BatchReport",
+    "BatchTask",
+    "DaskBackend",
+    "LokyBackend",
+    "SerialBackend",
+    "WorkersUnavailable",
+    "compute_batch",
+    "make_backend",
+    "run_batch",
+    "write_batch",
+]
 
 log = logging.getLogger("clfstudy")
 
@@ -141,7 +156,15 @@ def compute_batch(task: BatchTask) -> BatchOutcome:
 
 
 def write_batch(task: BatchTask, outcome: BatchOutcome) -> BatchReport:
-    """Write and commit the parts of one computed batch (:class:`clfstudy.store.BatchWriter`)."""
+    """Write and commit the parts of one computed batch (:class:`clfstudy.store.BatchWriter`).
+
+    Ctrl-C and SIGTERM are held meanwhile (:func:`clfstudy.interrupts.held`): an interruption
+    comes before or after the batch's commit, never inside it."""
+    with interrupts.held():
+        return _write_batch(task, outcome)
+
+
+def _write_batch(task: BatchTask, outcome: BatchOutcome) -> BatchReport:
     start = time.perf_counter()
     writer = store.BatchWriter(task.root, task.bid, task.session, input_types=task.input_types,
                                output=task.output)
@@ -158,40 +181,8 @@ def write_batch(task: BatchTask, outcome: BatchOutcome) -> BatchReport:
 
 
 def run_batch(task: BatchTask) -> BatchReport:
-    """Run one batch and write its parts where it runs (a loky worker, or this process)."""
+    """Run one batch in this process and write its parts."""
     return write_batch(task, compute_batch(task))
-
-
-class TaskQueue:
-    """The batches of a run, taken from the front by several threads, built as they are taken.
-
-    Parameters
-    ----------
-    tasks : iterable of BatchTask
-        Typically a generator: a task (and its cases) is built when it is taken, so the
-        parent never holds every case of a study.
-    """
-
-    def __init__(self, tasks: Any) -> None:
-        self._tasks = iter(tasks)
-        self._lock = threading.Lock()
-        self._closed = False
-
-    def popleft(self) -> BatchTask:
-        """The next task; ``IndexError`` when there is none (or after :meth:`clear`)."""
-        with self._lock:
-            if self._closed:
-                raise IndexError("no batch left")
-            try:
-                return next(self._tasks)
-            except StopIteration:
-                self._closed = True
-                raise IndexError("no batch left") from None
-
-    def clear(self) -> None:
-        """Take no more tasks."""
-        with self._lock:
-            self._closed = True
 
 
 # --------------------------------------------------------------------------- backends
@@ -206,7 +197,7 @@ class Backend:
     Parameters
     ----------
     jobs : int
-        Processes that run batches (for loky this process and ``jobs - 1`` workers).
+        Processes that compute batches (loky and dask: workers; this process writes them).
     """
 
     name = ""
@@ -250,38 +241,54 @@ def _watch_parent(parent_pid: int) -> None:
         try:
             os.kill(parent_pid, 0)
         except ProcessLookupError:
-            os._exit(EXIT_ORPHAN)  # a half-written batch is never committed: the next run redoes it
+            os._exit(EXIT_ORPHAN)  # it computes for nobody: the next run redoes the batch
         except PermissionError:  # the pid is another user's process now: ours is gone
             os._exit(EXIT_ORPHAN)
         time.sleep(ORPHAN_POLL)
 
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-"""The signals that stop a run: the parent's to answer (it stops the workers and records the
-interruption), although a terminal sends Ctrl-C to every process of the group."""
+@contextmanager
+def _children_hold_stop_signals() -> Iterator[None]:
+    """Block :data:`~clfstudy.interrupts.STOP_SIGNALS` in this thread for the block: a process
+    started meanwhile (the fork server, loky's resource tracker, a worker) inherits the block
+    and keeps it until :func:`_worker_init` ignores them, so a process that is starting never
+    sees Ctrl-C.  This process's own answer is :func:`clfstudy.interrupts.held`'s."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, interrupts.STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _hold_stop_signals() -> None:
-    """Hold :data:`STOP_SIGNALS` back in this (our own, non-main) thread for good: a process
-    it starts inherits the block (the fork server, and so every worker forked from it), so a
-    worker never sees Ctrl-C, not even while it starts (loky starts its resource tracker the
-    same way).  Python answers a signal in the main thread whatever this thread blocks."""
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+def _start_fork_server(context: Any) -> None:
+    """Start the fork server of ``context`` (if it is ``forkserver`` and not running yet) with
+    the stop signals blocked (:func:`_children_hold_stop_signals`): every worker it forks
+    inherits the block.  multiprocessing's resource tracker is started first: its start unblocks
+    them in the thread that starts it (it starts with them blocked, then ignores them)."""
+    if context.get_start_method() != "forkserver":
+        return
+    from multiprocessing import forkserver, resource_tracker
+
+    resource_tracker.ensure_running()
+    with _children_hold_stop_signals():
+        forkserver.ensure_running()
 
 
 def _worker_init(parent_pid: int, environ: dict) -> None:
     """First thing in a loky worker: take the run's environment ``environ`` (the fork server
     was started with the environment of the first pool of this process, not this one's), ignore
-    :data:`STOP_SIGNALS` (then drop the block it was started with, see
-    :func:`_hold_stop_signals`), and stop when the run's process ``parent_pid`` is gone (an
-    orphan must not compute on)."""
+    Ctrl-C and SIGTERM (the parent answers them and stops the pool), then drop the block it was
+    started with (:func:`_children_hold_stop_signals`), and stop when the run's process
+    ``parent_pid`` is gone (an orphan must not compute on)."""
     os.environ.update(environ)
     os.environ.update(THREAD_ENV)  # (the fork server has them already; a spawned worker not)
-    for signum in STOP_SIGNALS:
+    for signum in interrupts.STOP_SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, interrupts.STOP_SIGNALS)
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="clfstudy-orphan-watch",
                      daemon=True).start()
 
@@ -303,18 +310,28 @@ def _worker_context() -> Any:
     return context
 
 
-class LokyBackend(Backend):
-    """``jobs - 1`` worker processes (a loky pool) and this process take batches from the
-    front of the queue, in case order (the last ones are the small ones of the taper).
+IN_FLIGHT_PER_WORKER = 2
+"""Batches submitted per worker ahead of this process's writes: one computing, one waiting, so
+that no worker idles while this process writes; few enough that it holds little."""
+POLL_S = 0.1
+"""Seconds this process waits for a loky batch at a time, signals held (the delay of Ctrl-C)."""
 
-    The pool starts at the first :meth:`run` that has work for a worker and serves every
-    later :meth:`run`.  Its workers are forked by multiprocessing's fork server
+
+class LokyBackend(Backend):
+    """``jobs`` worker processes (a loky pool) compute the batches; this process submits them
+    in case order, a bounded window ahead (:data:`IN_FLIGHT_PER_WORKER`), and writes each
+    as it finishes (:func:`write_batch`).
+
+    The pool starts at the first :meth:`run` with more than one batch and serves every later
+    :meth:`run`.  Its workers are forked by multiprocessing's fork server
     (:func:`_worker_context`), never from the caller: the server is a fresh interpreter
     that has loaded the kernels once (:mod:`clfstudy.preload`), so a worker starts in
     milliseconds, with one thread (:data:`THREAD_ENV`).  A worker ignores Ctrl-C (the
     parent stops the pool) and stops within :data:`ORPHAN_POLL` seconds when the run's
-    process is gone.  Who runs a batch does not change its parts (they are named by
-    batch), so the results are the same as with any other backend.
+    process is gone.  This process holds Ctrl-C while it submits, waits (:data:`POLL_S` at
+    a time) and writes (:func:`clfstudy.interrupts.held`): the ``KeyboardInterrupt`` comes
+    between those steps.  A single batch, or ``jobs`` 1, runs in this process.  Who runs a
+    batch does not change its parts (they are named by batch).
     """
 
     name = "loky"
@@ -327,43 +344,44 @@ class LokyBackend(Backend):
         if self._executor is None:
             from joblib.externals.loky import ProcessPoolExecutor
 
-            self._executor = ProcessPoolExecutor(max_workers=self.jobs - 1,
-                                                 context=_worker_context(),
+            context = _worker_context()
+            _start_fork_server(context)
+            self._executor = ProcessPoolExecutor(max_workers=self.jobs, context=context,
                                                  initializer=_worker_init,
                                                  initargs=(os.getpid(), dict(os.environ)))
         return self._executor
 
     def run(self, tasks: Sequence[BatchTask]) -> Iterator[BatchReport]:
-        queue = TaskQueue(tasks)
-        n_workers = min(self.jobs - 1, len(tasks) - 1)
-        if n_workers < 1:
-            for task in iter(_take(queue), None):
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        if self.jobs < 2 or len(tasks) < 2:
+            for task in tasks:
                 yield run_batch(dataclasses.replace(task, limit_threads=False))
             return
-        executor = self._pool()
-        reports: _queue.Queue = _queue.Queue()
-        stop = threading.Event()
-        # the workers are fed from a thread (which also starts them): the main thread, which
-        # Ctrl-C interrupts, never waits for a process to start
-        feeder = threading.Thread(target=_feed_workers,
-                                  args=(queue, executor, n_workers, reports, stop),
-                                  name="clfstudy-loky", daemon=True)
-        feeder.start()
-        workers_done = False
+        queue = iter(tasks)  # (a lazy sequence: a task's cases are built when it is submitted)
+        in_flight: dict = {}  # future -> its task, in submission order
+        window = IN_FLIGHT_PER_WORKER * self.jobs
+        finished = False
         try:
-            # in order, as the workers: the small batches come last
-            for task in iter(_take(queue), None):
-                yield run_batch(dataclasses.replace(task, limit_threads=False))
-                while not workers_done and not reports.empty():
-                    workers_done = (yield from _forward(reports.get()))
-            while not workers_done:
-                workers_done = (yield from _forward(reports.get()))
+            while True:
+                with interrupts.held():
+                    while len(in_flight) < window:
+                        task = next(queue, None)
+                        if task is None:
+                            break
+                        executor = self._pool()
+                        with _children_hold_stop_signals():  # (spawned workers inherit it)
+                            in_flight[executor.submit(compute_batch, task)] = task
+                    if not in_flight:
+                        break
+                    done, _ = wait(list(in_flight), timeout=POLL_S, return_when=FIRST_COMPLETED)
+                for future in [f for f in in_flight if f in done]:  # in submission order
+                    task = in_flight.pop(future)
+                    yield write_batch(task, future.result())  # a worker's error is raised here
+            finished = True
         finally:
-            if not workers_done:  # interrupted or failed: stop feeding, stop the workers
-                stop.set()
-                queue.clear()
+            if not finished:  # interrupted or failed: the batches in flight are lost
                 self.close(abort=True)
-            feeder.join(timeout=FEEDER_JOIN_S)
 
     def close(self, *, abort: bool = False) -> None:
         executor, self._executor = self._executor, None
@@ -371,71 +389,11 @@ class LokyBackend(Backend):
             executor.shutdown(wait=True, kill_workers=abort)
 
 
-FEEDER_JOIN_S = 10.0
-"""Seconds to wait for the loky feeding thread once its pool is stopped."""
-
-_WORKERS_DONE = object()
-
-
-def _forward(item: Any) -> Iterator[BatchReport]:
-    """Yield a worker's report; re-raise a worker's error; True when the workers are done."""
-    if item is _WORKERS_DONE:
-        return True
-    if isinstance(item, BaseException):
-        raise item
-    yield item
-    return False
-
-
-def _take(queue: TaskQueue) -> Callable[[], BatchTask | None]:
-    """``queue.popleft`` returning None once it is empty (for ``iter(callable, None)``)."""
-    def take() -> BatchTask | None:
-        try:
-            return queue.popleft()
-        except IndexError:
-            return None
-    return take
-
-
-def _feed_workers(queue: TaskQueue, executor: Any, n_workers: int, reports: _queue.Queue,
-                  stop: threading.Event) -> None:
-    """Feed batches from the front of ``queue`` to ``n_workers`` processes of ``executor``
-    (a thread; its first submission starts the workers).  One batch is in flight per worker,
-    so that the parent can still take any batch not yet started."""
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    _hold_stop_signals()
-    pending: set = set()
-    try:
-        while True:
-            while not stop.is_set() and len(pending) < n_workers:
-                try:
-                    task = queue.popleft()
-                except IndexError:
-                    break
-                pending.add(executor.submit(run_batch, task))
-            if not pending:
-                return
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                reports.put(future.result())
-    except BaseException as exc:  # noqa: BLE001 - handed to the main thread
-        reports.put(exc)
-    finally:
-        reports.put(_WORKERS_DONE)
-
-
 WORKER_TIMEOUT = 60.0
 """Default seconds a dask run waits while the cluster has no worker (at the start, or after
 losing them all) before it stops with :class:`WorkersUnavailable`."""
 WORKER_POLL = 2.0
 """Seconds between two looks at the dask cluster's workers while waiting."""
-
-
-IN_FLIGHT_PER_WORKER = 2
-"""Batches sent to the dask cluster per worker thread ahead of the client's writes: enough to
-keep every worker busy while the client writes a batch, few enough that the client holds
-little."""
 
 
 class WorkersUnavailable(RuntimeError):

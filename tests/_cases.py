@@ -7,6 +7,7 @@ function of the case's inputs, so serial, loky and dask runs must agree exactly.
 from __future__ import annotations
 
 import os
+import signal
 import time
 from dataclasses import dataclass, field
 
@@ -79,26 +80,23 @@ PARENT_ENV = "CLFSTUDY_TEST_PARENT_PID"
 MARKER_ENV = "CLFSTUDY_TEST_MARKER"
 
 
-WAIT_S = 120.0
-"""How long :func:`parent_interrupting_case` waits in the parent for a worker [s]."""
 _worker_cases = 0
 
 
 def parent_interrupting_case(case, *, models, tolerances, channels) -> Outcome:
-    """:func:`slow_case`; a worker touches the file ``$CLFSTUDY_TEST_MARKER`` when it starts its
-    second case (its first batch is committed by then, with one case per batch), and the process
-    whose pid is ``$CLFSTUDY_TEST_PARENT_PID`` (the parent, which runs batches itself with loky)
-    waits for that file, then raises KeyboardInterrupt (Ctrl-C)."""
+    """:func:`slow_case`; a worker, at its second case (its first batch is committed by then,
+    with one case per batch), touches the file ``$CLFSTUDY_TEST_MARKER`` and sends Ctrl-C
+    (SIGINT) to the run's process ``$CLFSTUDY_TEST_PARENT_PID``, once."""
     global _worker_cases
     marker = os.environ[MARKER_ENV]
-    if str(os.getpid()) == os.environ.get(PARENT_ENV):
-        deadline = time.monotonic() + WAIT_S
-        while not os.path.exists(marker) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        raise KeyboardInterrupt
     _worker_cases += 1
     if _worker_cases >= 2:
-        open(marker, "a").close()
+        try:
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))  # one worker only
+        except FileExistsError:
+            pass
+        else:
+            os.kill(int(os.environ[PARENT_ENV]), signal.SIGINT)
     return slow_case(case, models=models, tolerances=tolerances, channels=channels)
 
 

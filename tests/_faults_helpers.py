@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 
 import _cases
 
@@ -14,8 +13,6 @@ KILL_AT_ENV = "CLFSTUDY_TEST_KILL_AT"
 """:func:`killing_case` SIGKILLs its own process when it reaches the case of this index."""
 KILL_WORKER_ENV = "CLFSTUDY_TEST_KILL_WORKER"
 """Marker file: :func:`worker_killing_case` SIGKILLs the first worker that runs a case, once."""
-WAIT_S = 60.0
-"""How long the parent waits for a worker to take a batch [s]."""
 
 
 def killing_case(case, **kw):
@@ -26,15 +23,9 @@ def killing_case(case, **kw):
 
 
 def worker_killing_case(case, **kw):
-    """:func:`_cases.fake_case`; the first loky worker to run a case dies (SIGKILL), and the
-    parent (``$CLFSTUDY_TEST_PARENT_PID``) waits for that before its first case, so that a
-    worker surely takes a batch."""
+    """:func:`_cases.fake_case`; the first loky worker to run a case dies (SIGKILL)."""
     marker = os.environ[KILL_WORKER_ENV]
-    if str(os.getpid()) == os.environ.get(_cases.PARENT_ENV):
-        deadline = time.monotonic() + WAIT_S
-        while not os.path.exists(marker) and time.monotonic() < deadline:
-            time.sleep(0.02)
-    elif not os.path.exists(marker):
+    if str(os.getpid()) != os.environ.get(_cases.PARENT_ENV) and not os.path.exists(marker):
         open(marker, "w").close()
         os.kill(os.getpid(), signal.SIGKILL)
     return _cases.fake_case(case, **kw)
@@ -45,17 +36,13 @@ WORKER_PID_ENV = "CLFSTUDY_TEST_WORKER_PID_FILE"
 
 
 def parent_killing_case(case, **kw):
-    """:func:`_cases.slow_case`; a worker writes its pid to ``$CLFSTUDY_TEST_WORKER_PID_FILE``,
-    and the parent (``$CLFSTUDY_TEST_PARENT_PID``) SIGKILLs itself once that file exists, so
-    that a worker is busy when its parent dies."""
+    """:func:`_cases.slow_case`; the first worker to run a case writes its pid to
+    ``$CLFSTUDY_TEST_WORKER_PID_FILE`` and SIGKILLs the parent (``$CLFSTUDY_TEST_PARENT_PID``),
+    so that a worker is busy when its parent dies."""
     pid_file = os.environ[WORKER_PID_ENV]
-    if str(os.getpid()) == os.environ.get(_cases.PARENT_ENV):
-        deadline = time.monotonic() + WAIT_S
-        while not os.path.exists(pid_file) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        os.kill(os.getpid(), signal.SIGKILL)
-    elif not os.path.exists(pid_file):
+    if str(os.getpid()) != os.environ.get(_cases.PARENT_ENV) and not os.path.exists(pid_file):
         with open(pid_file + ".tmp", "w") as fh:
             fh.write(str(os.getpid()))
         os.replace(pid_file + ".tmp", pid_file)
+        os.kill(int(os.environ[_cases.PARENT_ENV]), signal.SIGKILL)
     return _cases.slow_case(case, **kw)

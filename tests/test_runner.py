@@ -231,9 +231,10 @@ def test_interrupt_keeps_finished_batches(reference, quick, tmp_path):
     _assert_same_results(reference[0], out)
 
 
-def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monkeypatch):
-    """With loky the parent runs batches too; a Ctrl-C in the parent stops the worker as well,
-    keeps what was committed, and the resumed study equals the uninterrupted one."""
+def test_loky_ctrl_c_in_the_parent_stops_the_workers_too(tmp_path, monkeypatch):
+    """With loky the workers compute and the parent writes; a Ctrl-C sent to the parent (by a
+    worker, mid-run) stops the workers as well, keeps what was committed, and the resumed study
+    equals the uninterrupted one."""
     import psutil
 
     before = {p.pid for p in psutil.Process().children(recursive=True)}
@@ -245,7 +246,7 @@ def test_loky_parent_and_worker_share_the_queue_and_stop_together(tmp_path, monk
     out = tmp_path / "p"
     summary = run_study(study, out, backend="loky", jobs=2, batch_size=1,
                         case_fn=_cases.parent_interrupting_case)
-    assert (tmp_path / "worker-ran").exists()  # the worker was busy when the parent stopped
+    assert (tmp_path / "worker-ran").exists()  # a worker was busy when the parent stopped
     assert summary.interrupted and summary.exit_code == 130
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
     # the worker was stopped too: no process of this run outlives it (multiprocessing's fork
