@@ -2,9 +2,15 @@
 and the results of studies that several test files read, run once per session."""
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
+
+# The kernel cache away from the package tree (before any test imports the kernels; the
+# subprocesses of the tests inherit it): a user's NUMBA_CACHE_DIR is kept.
+os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(tempfile.gettempdir()) / "clfstudy-test-kernels"))
 
 QUICK = Path(__file__).resolve().parents[1] / "studies" / "quick.yaml"
 QUICK_5S = {"t_end": 5.0, "dt_out": 0.05}

@@ -152,7 +152,7 @@ summary = run_study(study, sys.argv[2], backend="serial")
 kernels = [engine.integrate, engine.closed_loop_rhs]
 print(json.dumps({
     "case_ids": [c.case_id for c in study.cases], "counts": summary.counts,
-    "kernel_dir": _numba_cache.CACHE_DIR, "metric_dir": _numba_cache.METRIC_CACHE_DIR,
+    "kernel_dir": _numba_cache.CACHE_DIR,
     "hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
     "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels),
     "metric_hash": version.metric_hash()}))
@@ -174,22 +174,18 @@ def test_a_metric_edit_keeps_the_case_ids_and_reuses_the_compiled_kernels(tmp_pa
 
     before = run("before", "")  # compiles the kernels if this is the first run of this code
     after = run("after", str(edit))
-    try:
-        assert after["case_ids"] == before["case_ids"]
-        assert before["counts"]["completed"] == after["counts"]["completed"] == 2
-        assert after["metric_hash"] != before["metric_hash"]
-        assert after["metric_dir"] != before["metric_dir"]
-        assert after["kernel_dir"] == before["kernel_dir"]
-        # the edited code loaded every kernel it ran from the cache: nothing compiled
-        assert after["hits"] > 0 and after["misses"] == 0
-        import pandas as pd
+    assert after["case_ids"] == before["case_ids"]
+    assert before["counts"]["completed"] == after["counts"]["completed"] == 2
+    assert after["metric_hash"] != before["metric_hash"]
+    assert after["kernel_dir"] == before["kernel_dir"] and after["kernel_dir"]
+    # the edited code loaded every kernel it ran from the cache: nothing compiled
+    assert after["hits"] > 0 and after["misses"] == 0
+    import pandas as pd
 
-        runs = {name: pd.read_parquet(tmp_path / name / "runs.parquet") for name in ("before", "after")}
-        assert list(runs["before"]["case_id"]) == list(runs["after"]["case_id"])
-        assert set(runs["after"]["metric_hash"]) == {after["metric_hash"]}
-        assert set(runs["before"]["kernel_hash"]) == set(runs["after"]["kernel_hash"])
-    finally:
-        shutil.rmtree(after["metric_dir"], ignore_errors=True)  # the stand-in's (empty) directory
+    runs = {name: pd.read_parquet(tmp_path / name / "runs.parquet") for name in ("before", "after")}
+    assert list(runs["before"]["case_id"]) == list(runs["after"]["case_id"])
+    assert set(runs["after"]["metric_hash"]) == {after["metric_hash"]}
+    assert set(runs["before"]["kernel_hash"]) == set(runs["after"]["kernel_hash"])
 
 
 def test_error_rows_record_the_code_and_a_stopped_outcome(tmp_path):

@@ -277,3 +277,72 @@ def test_a_signal_at_a_random_moment_is_clean_and_the_run_resumes(study_file, ex
     time.sleep(max(fraction * first_run["times"]["report"] - run.times["start"], 0.0))
     sent = run.signal(signum)
     _check_interrupted(study_file, out, expected, run.finish(), sent)
+
+
+COMMIT_REPEATS = int(os.environ.get("CLFSTUDY_COMMIT_REPEATS", "1"))
+"""How many times each batch-commit trial below runs (``CLFSTUDY_COMMIT_REPEATS=5`` for more)."""
+COMMITS = [(k, signum, r) for k in range(1, 6) for signum in (signal.SIGINT, signal.SIGTERM)
+           for r in range(COMMIT_REPEATS)]
+
+
+def _wait_for_commits(run: Watched, count: int) -> bool:
+    """Wait until the run has announced ``count`` committed batches (progress lines)."""
+    deadline = time.monotonic() + ANNOUNCE_TIMEOUT_S
+    with run.changed:
+        while any(r.is_alive() for r in run.readers):
+            if sum(bool(PROGRESS.match(line)) for line in run.err) >= count:
+                return True
+            assert time.monotonic() < deadline, f"no {count} batches in {ANNOUNCE_TIMEOUT_S} s"
+            run.changed.wait(0.01)
+    return False
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("commits, signum, repeat", COMMITS,
+                         ids=[f"{s.name}-at-commit-{k}-{r}" for k, s, r in COMMITS])
+def test_a_signal_as_a_batch_is_committed_is_clean_and_the_run_resumes(study_file, expected, tmp_path,
+                                                                       commits, signum, repeat):
+    """SIGINT or SIGTERM the moment the run announces its k-th committed batch (the parent then
+    writes the next batch while the workers compute): exit 130, manifest ``interrupted``, no
+    alarm, resume identical (never -11: the kernels box nothing through Python)."""
+    out = tmp_path / "ctrlc"
+    run = Watched(_command(study_file, out) + ["--no-report"])
+    run.wait_for_start()
+    sent = run.signal(signum) if _wait_for_commits(run, commits) else False
+    ended = run.finish()
+    assert ended[0] != -signal.SIGSEGV, ended
+    _check_interrupted(study_file, out, expected, ended, sent, statuses=("interrupted", "complete"))
+
+
+ROBUST = HERE.parent / "studies" / "robust.yaml"
+ROBUST_TRIALS = int(os.environ.get("CLFSTUDY_ROBUST_TRIALS", "3"))
+"""Random Ctrl-C trials on studies/robust.yaml (``CLFSTUDY_ROBUST_TRIALS=20`` for the full count)."""
+ROBUST_SEED = int(os.environ.get("CLFSTUDY_ROBUST_SEED", "30"))
+
+
+@pytest.fixture(scope="module")
+def robust_expected(tmp_path_factory):
+    """studies/robust.yaml's tables, uninterrupted (serial, in this process)."""
+    out = tmp_path_factory.mktemp("robust-reference") / "robust"
+    summary = run_study(load_study(ROBUST), out, backend="serial")
+    assert summary.exit_code == 0
+    return _cases.tables(out), summary.wall_s
+
+
+@pytest.mark.slow
+def test_random_ctrl_c_on_the_robust_study_is_clean(robust_expected, tmp_path):
+    """``clfstudy run studies/robust.yaml --jobs 2 --no-report`` sent SIGINT at random moments
+    (up to the length of an uninterrupted serial run): every trial ends within the time limit
+    (no hang) with exit 130 (or 0 when the run had finished), the manifest ``interrupted``, no
+    alarm on stderr, no process left, and the resumed tables identical."""
+    expected, serial_s = robust_expected
+    rng = random.Random(ROBUST_SEED)
+    for trial in range(ROBUST_TRIALS):
+        out = tmp_path / f"robust-{trial}"
+        run = Watched(_command(ROBUST, out) + ["--no-report"])
+        run.wait_for_start()
+        time.sleep(rng.uniform(0.0, 0.6 * serial_s))
+        sent = run.signal(signal.SIGINT)
+        ended = run.finish()
+        _check_interrupted(ROBUST, out, expected, ended, sent,
+                           statuses=(None, "interrupted", "complete"))
