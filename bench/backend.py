@@ -31,10 +31,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from clfstudy import executors  # noqa: E402
-from clfstudy.pipeline import warm_up  # noqa: E402
-from clfstudy.runner import run_study  # noqa: E402
-from clfstudy.study import study_from_mapping  # noqa: E402
+from clfstudy import executors
+from clfstudy.pipeline import warm_up
+from clfstudy.runner import run_study
+from clfstudy.study import study_from_mapping
 
 
 class ComputingParent(executors.LokyBackend):

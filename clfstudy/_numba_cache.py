@@ -38,9 +38,8 @@ STALE_AFTER_S = 86_400
 def _writable(path: Path) -> bool:
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=path, delete=True)
-        probe.close()
-        return True
+        with tempfile.NamedTemporaryFile(dir=path):
+            return True
     except OSError:
         return False
 

@@ -37,11 +37,13 @@ __all__ = [
     "BatchTask",
     "DaskBackend",
     "LokyBackend",
+    "MAIN_GUARD_HELP",
     "SerialBackend",
     "WorkersUnavailable",
     "compute_batch",
     "make_backend",
     "run_batch",
+    "unguarded_main_call",
     "write_batch",
 ]
 
@@ -542,6 +544,60 @@ def _lost_types() -> tuple:
     from distributed.comm.core import CommClosedError
 
     return (KilledWorker, CommClosedError, asyncio.CancelledError, concurrent.futures.CancelledError)
+
+
+def unguarded_main_call(stack: Sequence[Any] | None = None) -> str | None:
+    """Where a script's top level starts this run without ``if __name__ == "__main__":``
+    (``"FILE, line N"``), else None.
+
+    The worker processes of the loky backend and of a local dask cluster are started by
+    multiprocessing's fork server or afresh (spawn), which imports the main module again in
+    every worker: a script whose top level calls :func:`clfstudy.run_study` unguarded would
+    start the study again in each of them.  Found from the calling frames (``stack``, default
+    :func:`inspect.stack`): the frame of ``__main__``'s module code that leads to this call,
+    and whether its line lies inside a top-level ``if __name__ == "__main__":`` block of the
+    script (read with :mod:`ast`).  A notebook or an interactive session has no main file:
+    None.
+    """
+    import ast
+    import inspect
+    import sys
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    name = getattr(getattr(main, "__spec__", None), "name", None) or ""
+    if not path or name == "__main__" or name.endswith(".__main__"):
+        return None  # nothing to import again (multiprocessing skips a package's __main__)
+    frames = stack if stack is not None else inspect.stack(context=0)
+    line = next((f.lineno for f in frames if f.frame.f_code.co_name == "<module>"
+                 and f.frame.f_globals is vars(main)), None)
+    if line is None:
+        return None
+    try:
+        with open(path, encoding="utf-8") as fh:
+            tree = ast.parse(fh.read())
+    except (OSError, SyntaxError, ValueError):
+        return None
+    for node in tree.body:
+        if isinstance(node, ast.If) and _is_main_test(node.test) \
+                and node.lineno <= line <= (node.end_lineno or node.lineno):
+            return None
+    return f"{path}, line {line}"
+
+
+def _is_main_test(test: Any) -> bool:
+    """Whether ``test`` is ``__name__ == "__main__"`` (either way round)."""
+    import ast
+
+    if not (isinstance(test, ast.Compare) and len(test.ops) == 1 and isinstance(test.ops[0], ast.Eq)):
+        return False
+    sides = [test.left, test.comparators[0]]
+    return any(isinstance(a, ast.Name) and a.id == "__name__" for a in sides) and \
+        any(isinstance(a, ast.Constant) and a.value == "__main__" for a in sides)
+
+
+MAIN_GUARD_HELP = "run_study in a script needs `if __name__ == '__main__':`, see docs/python.md"
+"""The message of a run started by a script's top level (:func:`unguarded_main_call`)."""
 
 
 EXECUTORS = {"serial": SerialBackend, "loky": LokyBackend, "dask": DaskBackend}

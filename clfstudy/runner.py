@@ -41,7 +41,8 @@ from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORK
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
                       default_batch_size, plan_batches, plan_ranges, round_batch_size)
 from .shortrepr import clip
-from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
+from .executors import (BACKENDS, MAIN_GUARD_HELP, WORKER_TIMEOUT, Backend, BatchTask, make_backend,
+                        unguarded_main_call)
 from .trajectory import MODELS, STATUSES
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
@@ -219,6 +220,11 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
         raise RunOptionError(f"study models {list(study.models)}: expected some of {list(MODELS)}")
     if backend == "serial":
         return 1
+    if (backend == "loky" and jobs != 1) or (backend == "dask" and scheduler is None):
+        where = unguarded_main_call()  # its worker processes would run the script again
+        if where is not None:
+            raise RunOptionError(f"{where}: {MAIN_GUARD_HELP} (every worker process imports the "
+                                 f"script again, which would start the study again)")
     if jobs is not None:
         return jobs
     if backend == "dask" and scheduler is not None:

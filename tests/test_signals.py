@@ -9,6 +9,7 @@ code); a signal handler that raises inside that call makes numba 0.68 call a nul
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import pkgutil
 import random
@@ -209,3 +210,70 @@ def test_a_signal_while_the_program_loads_exits_130_with_one_line(tmp_path, prog
         lines = err.strip().splitlines()
         assert len(lines) == 1 and "interrupted" in lines[0] and "resume with: clfstudy run" in lines[0], \
             (program, delay, err)
+
+
+GUARD_SCRIPT = """
+import _cases
+from clfstudy.runner import run_study
+from clfstudy.study import load_study
+
+study = load_study({study!r})
+{guard}run_study(study, {out!r}, backend="loky", jobs=2, case_fn=_cases.fake_case)
+"""
+
+
+def _script_run(tmp_path, guarded: bool) -> tuple[subprocess.CompletedProcess, Path]:
+    import _cases
+
+    study = _cases.write_study(tmp_path, "guard", masses=(9300,), thrusts=(45000, 45100, 45200))
+    out = tmp_path / "out"
+    script = tmp_path / "myscript.py"
+    script.write_text(GUARD_SCRIPT.format(study=str(study), out=str(out),
+                                          guard='if __name__ == "__main__":\n    ' if guarded else ""))
+    done = subprocess.run([sys.executable, str(script)], env=ENV, cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300, check=False)
+    return done, out
+
+
+def test_run_study_at_a_scripts_top_level_without_the_main_guard_is_refused_by_name(tmp_path):
+    from clfstudy.executors import MAIN_GUARD_HELP
+
+    done, out = _script_run(tmp_path, guarded=False)
+    assert done.returncode == 1 and "RunOptionError" in done.stderr, done.stderr
+    assert f"myscript.py, line 7: {MAIN_GUARD_HELP}" in done.stderr, done.stderr
+    assert "worker process died" not in done.stderr
+    assert not out.exists()  # refused before anything was written
+
+
+@pytest.mark.slow
+def test_the_same_script_with_the_main_guard_runs(tmp_path):
+    done, out = _script_run(tmp_path, guarded=True)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+
+
+def test_the_guard_check_reads_the_calling_line_of_the_main_module(tmp_path, monkeypatch):
+    """unguarded_main_call against a stand-in main module: a top-level call, a call inside the
+    guard (either way round), a notebook (no file), ``python -m pkg`` (a package's __main__)."""
+    import types
+
+    from clfstudy.executors import unguarded_main_call
+
+    script = tmp_path / "s.py"
+    script.write_text("x = 1\nrun()\nif '__main__' == __name__:\n    run()\n")
+    main = types.ModuleType("__main__")
+    main.__file__ = str(script)
+    monkeypatch.setitem(sys.modules, "__main__", main)
+
+    def calls(line: int):
+        frame = types.SimpleNamespace(f_code=types.SimpleNamespace(co_name="<module>"),
+                                      f_globals=vars(main))
+        return unguarded_main_call([types.SimpleNamespace(frame=frame, lineno=line)])
+
+    assert calls(2) == f"{script}, line 2"
+    assert calls(4) is None
+    main.__spec__ = types.SimpleNamespace(name="pkg.__main__")
+    assert calls(2) is None
+    main.__spec__ = None
+    del main.__file__
+    assert calls(2) is None
