@@ -478,9 +478,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         The results directory (created).  If it holds results of the same study,
         finished cases are kept and skipped (resume).
     jobs : int, optional
-        Processes that run cases; default all cores (``loky``: this process and
-        ``jobs - 1`` loky workers; ``serial``: 1; ``dask`` with a
-        scheduler: the cluster's threads).
+        Processes that run cases; default all cores (``loky``: ``jobs`` worker processes,
+        this one submits and writes the batches; ``jobs=1`` runs in this process;
+        ``serial``: 1; ``dask`` with a scheduler: the cluster's threads).
     backend : {"loky", "dask", "serial"}
     scheduler : str, optional
         Address of a running dask scheduler (``backend="dask"``): the workers compute

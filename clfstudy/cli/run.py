@@ -19,7 +19,7 @@ from .base import (EXIT_INTERRUPTED, BadInput, EnvironmentFailure, closed_pipe, 
 @click.argument("overrides", nargs=-1, metavar="[PATH=VALUE]...", shell_complete=complete_override)
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Results directory [default: results/<name>/].")
-@click.option("--jobs", "-j", type=click.IntRange(min=1), help="Processes that run cases (loky: this one and N-1 workers) [default: all cores].")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), help="Processes that run cases (loky: N workers; this one writes) [default: all cores].")
 @click.option("--backend", type=click.Choice(["loky", "dask", "serial"]), default="loky",
               show_default=True)
 @click.option("--scheduler", metavar="ADDRESS", help="A running dask scheduler (with --backend dask).")
