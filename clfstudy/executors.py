@@ -41,6 +41,7 @@ __all__ = [
     "SerialBackend",
     "WorkersUnavailable",
     "compute_batch",
+    "load_kernels",
     "make_backend",
     "run_batch",
     "unguarded_main_call",
@@ -184,7 +185,30 @@ def _write_batch(task: BatchTask, outcome: BatchOutcome) -> BatchReport:
 
 def run_batch(task: BatchTask) -> BatchReport:
     """Run one batch in this process and write its parts."""
+    if task.case_fn is None:
+        load_kernels()
     return write_batch(task, compute_batch(task))
+
+
+def load_kernels() -> None:
+    """Load (or compile) the kernels of :func:`clfstudy.pipeline.run_case` in this process,
+    Ctrl-C held meanwhile: numba's compiler calls back into Python from compiled code (llvmlite's
+    object cache), where a ``KeyboardInterrupt`` would be swallowed and the interruption lost.
+    Once per process."""
+    if _LOADED:
+        return
+    from .pipeline import warm_up
+
+    with interrupts.held():
+        try:
+            warm_up()
+        except Exception as exc:  # noqa: BLE001 - an optimisation: a case loads what it needs
+            log.debug("the kernels were not loaded ahead: %s", exc)
+    _LOADED.append(True)
+
+
+_LOADED: list = []
+"""Non-empty once :func:`load_kernels` has loaded the kernels in this process."""
 
 
 # --------------------------------------------------------------------------- backends

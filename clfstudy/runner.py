@@ -28,6 +28,7 @@ killed by the next one).
 """
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import time
@@ -41,6 +42,7 @@ from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORK
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
                       default_batch_size, plan_batches, plan_ranges, round_batch_size)
 from .shortrepr import clip
+from . import interrupts
 from .executors import (BACKENDS, MAIN_GUARD_HELP, WORKER_TIMEOUT, Backend, BatchTask, make_backend,
                         unguarded_main_call)
 from .trajectory import MODELS, STATUSES
@@ -455,8 +457,11 @@ def check_study(study: Any) -> None:
     from .pipeline import check_initial_states
     from .study import StudyError
 
+    cases = iter(study.cases)
     try:
-        check_initial_states(study.cases)
+        with interrupts.held():  # the first case loads (or compiles) the trim's kernels
+            check_initial_states(itertools.islice(cases, 1))
+        check_initial_states(cases)
     except StudyError:
         raise
     except ValueError as exc:
