@@ -31,9 +31,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from clfstudy import executors
-from clfstudy.pipeline import warm_up
-from clfstudy.runner import run_study
+from clfstudy.run import executors
+from clfstudy.run.pipeline import warm_up
+from clfstudy.run.runner import run_study
 from clfstudy.study import study_from_mapping
 
 

@@ -36,7 +36,7 @@ def _compiled_kernels():
 
     found = {}
     for info in pkgutil.walk_packages(clfstudy.__path__, "clfstudy."):
-        if info.name.startswith(("clfstudy.cli", "clfstudy.report", "clfstudy.preload", "clfstudy.__main__")):
+        if info.name.startswith(("clfstudy.cli", "clfstudy.report", "clfstudy.run.preload", "clfstudy.__main__")):
             continue  # no kernel there (preload warms up and __main__ runs on import)
         module = importlib.import_module(info.name)
         for name, value in vars(module).items():
@@ -65,7 +65,7 @@ def test_no_kernel_returns_a_value_whose_boxing_calls_python():
     kernels = _compiled_kernels()
     checked = {f"{name}{tuple(sig.args)}": sig.return_type for name, kernel in kernels.items()
                for sig in kernel.nopython_signatures}
-    assert "clfstudy.engine.integrate" in kernels and any(k.startswith("clfstudy.engine.integrate(")
+    assert "clfstudy.sim.engine.integrate" in kernels and any(k.startswith("clfstudy.sim.engine.integrate(")
                                                           for k in checked)
     assert len(checked) > 10, checked
     bad = {k: str(t) for k, t in checked.items() if not _boxed_without_python(t)}
@@ -214,7 +214,7 @@ def test_a_signal_while_the_program_loads_exits_130_with_one_line(tmp_path, prog
 
 GUARD_SCRIPT = """
 import _cases
-from clfstudy.runner import run_study
+from clfstudy.run.runner import run_study
 from clfstudy.study import load_study
 
 study = load_study({study!r})
@@ -236,7 +236,7 @@ def _script_run(tmp_path, guarded: bool) -> tuple[subprocess.CompletedProcess, P
 
 
 def test_run_study_at_a_scripts_top_level_without_the_main_guard_is_refused_by_name(tmp_path):
-    from clfstudy.executors import MAIN_GUARD_HELP
+    from clfstudy.run.executors import MAIN_GUARD_HELP
 
     done, out = _script_run(tmp_path, guarded=False)
     assert done.returncode == 1 and "RunOptionError" in done.stderr, done.stderr
@@ -257,7 +257,7 @@ def test_the_guard_check_reads_the_calling_line_of_the_main_module(tmp_path, mon
     guard (either way round), a notebook (no file), ``python -m pkg`` (a package's __main__)."""
     import types
 
-    from clfstudy.executors import unguarded_main_call
+    from clfstudy.run.executors import unguarded_main_call
 
     script = tmp_path / "s.py"
     script.write_text("x = 1\nrun()\nif '__main__' == __name__:\n    run()\n")

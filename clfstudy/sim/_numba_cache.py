@@ -26,9 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from .version import kernel_hash
+from ..version import kernel_hash
 
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parents[1]  # the clfstudy package (this file is in sim/)
 PREFIX = "clfstudy-numba-"
 """The start of a kernel directory's name (then the kernel hash)."""
 STALE_AFTER_S = 86_400
