@@ -84,7 +84,7 @@ LOOP = textwrap.dedent("""
         signal.signal(signal.SIGTERM, signal.default_int_handler)
     expected = call()
     sends, rng = int(sys.argv[3]), random.Random(int(sys.argv[4]))
-    state = {"sent": 0, "caught": 0, "entered": 0}
+    state = {"sent": 0, "caught": 0, "entered": -1}  # (-1: the loop is not in its try yet)
 
     def sender():
         # one signal at a time, each sent once the loop is back inside its try after the last
