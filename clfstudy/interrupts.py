@@ -17,6 +17,7 @@ exit status 130 and one line.  Nothing here imports more than the standard libra
 """
 from __future__ import annotations
 
+import _thread
 import os
 import signal
 import sys
@@ -38,6 +39,8 @@ class _State:
     """The program is starting (:func:`start_program` until :func:`release_start`)."""
     requested = False
     """A signal came while held."""
+    unraisablehook = sys.unraisablehook
+    """The hook :func:`_unraisable` hands every other exception to."""
 
 
 def request() -> None:
@@ -119,6 +122,32 @@ def start_program() -> None:
     for signum in STOP_SIGNALS:
         signal.signal(signum, once)
     _State.starting = True
+    _State.unraisablehook = sys.unraisablehook
+    sys.unraisablehook = _unraisable
+
+
+def _unraisable(info) -> None:
+    """A ``KeyboardInterrupt`` raised inside a callback that Python calls from C (a weakref's,
+    a ``__del__``, a ctypes callback of numba's compiler) is swallowed and would be lost: it is
+    delivered again, from a thread, once this hook has returned (:func:`_again`)."""
+    if isinstance(info.exc_value, KeyboardInterrupt):
+        signal.signal(signal.SIGINT, _again)
+        threading.Timer(REDELIVER_S, _thread.interrupt_main).start()
+        return
+    _State.unraisablehook(info)
+
+
+REDELIVER_S = 0.01
+"""Seconds after a swallowed interruption when it is delivered again."""
+
+
+def _again(signum, frame) -> None:
+    """The swallowed interruption delivered again, as :func:`once` does (again later when it
+    lands in a callback's hook)."""
+    if frame is not None and frame.f_code is _unraisable.__code__:
+        threading.Timer(REDELIVER_S, _thread.interrupt_main).start()
+        return
+    once(signum, frame)
 
 
 def release_start() -> None:

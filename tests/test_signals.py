@@ -277,3 +277,45 @@ def test_the_guard_check_reads_the_calling_line_of_the_main_module(tmp_path, mon
     main.__spec__ = None
     del main.__file__
     assert calls(2) is None
+
+
+SWALLOWED = """
+import signal, weakref
+from clfstudy import interrupts
+
+interrupts.start_program()
+interrupts.release_start()
+
+
+class Thing:
+    pass
+
+
+def callback(ref):  # Python swallows an exception raised in a weakref's callback
+    signal.raise_signal(signal.SIGINT)
+    n = 1
+    n += 1
+
+
+thing = Thing()
+ref = weakref.ref(thing, callback)
+try:
+    del thing
+    for i in range(10 ** 8):
+        pass
+    print("lost")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+def test_an_interruption_swallowed_by_a_callback_is_delivered_again(tmp_path):
+    """The program's Ctrl-C landing in a callback Python calls from C (a weakref's, a ctypes
+    callback of numba's compiler) is not lost and prints nothing: it comes again, in the code
+    that runs on."""
+    script = tmp_path / "swallowed.py"
+    script.write_text(SWALLOWED)
+    done = subprocess.run([sys.executable, str(script)], env=ENV, capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert done.stdout.split() == ["interrupted"], (done.stdout, done.stderr)
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr, done.stderr
