@@ -35,15 +35,16 @@ TRAJECTORY_MEANINGS = {
     "alpha_a": "aerodynamic angle of attack `alpha + atan2(w_g, v + u_g)` (alpha in still air)",
     "v_a": "airspeed relative to the air `sqrt((v + u_g)^2 + w_g^2)` (v in still air)",
     "infeasible": "(5) had no root on the branch (phi clamped)",
-    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active",
+    "dm_limited": "the stabilizer limit was active", "dP_limited": "a nozzle limit was active (position or rate)",
+    "dP_pos_limited": "the nozzle was held at its position limit (dP_limited without it: the rate limit)",
 }
 
 RUN_MEANINGS = {
-    "status": "completed, diverged, solver_failed or error",
+    "status": "completed, departed, solver_failed or error",
     "message": "why a run did not complete (null when it did)",
     "method": "the integration method the run used (`simulation.method` with `auto` resolved; null for a run "
               "that never started)",
-    "t_final": "time the integration reached (the envelope crossing for diverged)",
+    "t_final": "time the integration reached (the envelope crossing for departed)",
     "n_rhs": "right-hand-side evaluations", "n_steps": "accepted steps",
     "n_rejected": "rejected steps", "wall_s": "wall-clock time of the integration",
     "max_abs_e_theta": "max over the samples of |e_theta|",
@@ -54,13 +55,18 @@ RUN_MEANINGS = {
     "frac_dP_limited": "fraction of the samples with dP limited",
     "frac_infeasible": "fraction of the samples with phi infeasible",
     "outcome": "tracking (completed, and the tracking error within the tolerances after the first "
-               "10 % of the horizon), lost (completed, not tracking), diverged (stopped at the "
-               "envelope) or failed (solver_failed or error)",
+               "10 % of the horizon), lost (completed, not tracking), departed (stopped at the "
+               "envelope: the angle of attack beyond limits.departure_alpha_deg, v below "
+               "limits.departure_v_ratio initial.v, or a numerical guard) or failed (solver_failed or error)",
     "track_error": "max over t >= 10 % of the horizon of max(|e_theta| / tol_theta, "
                    "|e_pitch| / tol_pitch): the figure behind `outcome` (<= 1: tracking)",
     "rms_error": "the RMS of the same quantity over the same window",
     "t_lost": "the first time after 10 % of the horizon when it exceeds 1 (null while tracking; "
               "horizon-free)",
+    "t_departed": "the time the run left the envelope (the located crossing of the departure limit or "
+                  "numerical guard; null unless departed)",
+    "height_loss": "h(0) - min h over the samples: how much height the run lost (0 when it never "
+                   "went below its start)",
     "t_first_limit": "first time any limit is active (dm, dP position, dP rate); null if none",
     "nozzle_margin": "min over t of 1 - |dP| / dP_max (0 at the limit)",
     "stabilizer_margin": "min over t of 1 - |dm| / dm_max (0 at the limit)",
@@ -71,6 +77,23 @@ RUN_MEANINGS = {
     "zero_dynamics_growth": "exp(integral of lambda_zd) over the run's valid times (48 evenly spaced "
                             "samples): the factor by which the design multiplies a speed error",
     "zero_dynamics_coverage": "the share of the horizon the growth integral covers",
+    "unstable_mode_max": "largest real part of the frozen closed-loop matrix A_cl over the valid "
+                         "candidate times (24 in [5 %, 95 %] of the horizon; `clfstudy."
+                         "closed_loop_eigenvalues`); > 0: an unstable mode",
+    "time_to_double": "ln 2 / unstable_mode_max (null when it is <= 0): the time to double of the "
+                      "fastest unstable mode",
+    "eigen_criterion": "true when time_to_double is null or >= 55 s, MIL-F-8785C 3.2.1.2's Level 3 "
+                       "floor (null without a valid time)",
+    "phase_margin_dm": "smallest phase margin of the loop broken at dm (the nozzle loop closed) over "
+                       "6 of the candidate times (`clfstudy.loop_margins`; null with "
+                       "`adequacy.margins: false`)",
+    "phase_margin_dP_rate": "the same, the loop broken at the nozzle rate",
+    "gain_margin_dm": "the gain margin smaller in magnitude (upper > 0, lower < 0; inf where no "
+                      "phase crossover) over the same times, loop at dm",
+    "gain_margin_dP_rate": "the same, loop at dP_rate",
+    "delay_margin_dm": "smallest delay margin (min over the gain crossovers of PM / omega) over the "
+                       "same times, loop at dm",
+    "delay_margin_dP_rate": "the same, loop at dP_rate",
     "kernel_hash": "the kernel code that computed the run (`clfstudy.version.kernel_hash`)",
     "metric_hash": "the metric code that computed the row (`clfstudy.version.metric_hash`)",
 }
@@ -110,7 +133,7 @@ def study_keys_table() -> str:
 
     what = {
         "name": ("required", "names `results/<name>/`; letters, digits, `_` and `-`"),
-        "description": ("empty", "free text, shown in the report"),
+        "description": ("empty", "free text of at most 10000 characters, shown in the report"),
         "base": ("nominal case", "a partial case tree (the groups below) over the nominal case; "
                                  "`engine: {failure: {t, fraction}}` for one thrust failure"),
         "grid": ("none", "dotted path (or a whole group) -> non-empty list of values (numbers also "
@@ -118,21 +141,29 @@ def study_keys_table() -> str:
                          "slowest; `engine.failure: {t: [...], fraction: [...]}` a grid of thrust failures"),
         "zip": ("none", "dotted paths -> equal-length lists (or `linspace`), varied together (one axis)"),
         "sample": ("none", f"`method` ({', '.join(study.SAMPLE_METHODS)}), `n` (1..{study.MAX_CASES}), "
-                           f"`seed` (>= 0), `ranges` (dotted path of a number -> [low, high])"),
+                           f"`seed` (>= 0), `ranges` (dotted path of a number -> `[low, high]` "
+                           f"(uniform), `{{normal: [mean, sd]}}`, `{{truncnormal: [mean, sd, low, high]}}` or "
+                           f"`{{lognormal: [mu, sigma]}}`); see Sampling"),
         "seeds": ("none", "`n` (>= 1) or `{n, first}` (first >= 0, default 1): an axis over "
                           "`atmosphere.turbulence.seed` with the seeds first .. first + n - 1, the "
                           "fastest axis (Monte Carlo over turbulence)"),
         "models": ("both", "non-empty list of `simplified`, `full`; a pair per case with both"),
         "simulation": ("nominal", "the simulation group for every case (under the axes)"),
         "adequacy": ("defaults", "`tolerances` (positive numbers), `channels` of the verdict "
-                                 "(default theta, pitch, alpha, q) and `enabled` (default true; "
-                                 "false: no metrics, no pairs); see the adequacy page"),
+                                 "(default theta, pitch, alpha, q, v), `enabled` (default true; "
+                                 "false: no metrics, no pairs) and `margins` (default true; false: "
+                                 "the runs' loop margins are null, the closed-loop eigenvalues are "
+                                 "computed either way); see the adequacy and linear-analysis pages"),
         "refine": ("none", "`target` (a name or a list: " + ", ".join(f"`{t}`" for t in _targets())
                            + "), `axes` (numeric grid axes), `tolerance` (axis -> bracket width > 0, "
                              "the axis's unit), `max_cases` (> 0); see Boundary refinement"),
         "sensitivity": ("none", "`outputs` (run figures with the model as suffix, e.g. "
                                 "`track_error_full`, `zero_dynamics_max_simplified`, numeric pair "
                                 "columns); needs `sample.method` sobol or morris; see Sensitivity"),
+        "search": ("none", "`over` (dotted path of a number -> [low, high]: the box), `maximize` or "
+                           "`minimize` (a numeric column of pairs.parquet), `subject_to` (column -> "
+                           "`{min, max}`), `budget` (cases, >= 10), `seed` (>= 0, default 0); alone with "
+                           "`base` (no grid, zip, sample, seeds, refine, sensitivity); see Search"),
         "output": ("all samples", "`trajectories` (`all` or `none`: runs, pairs and the report only, the "
                                   "samples computed again when read) and `every` (>= 1, with `all`: every "
                                   "K-th sample, the first and last kept); see What is stored"),
@@ -221,14 +252,27 @@ def runs_table() -> str:
 
 
 PAIR_MEANINGS = {
-    "transfer": "both_track, hazard (S tracks, F does not), conservative (F tracks, S does not), "
+    "transfer": "both_track, unconservative (S tracks, F does not), conservative (F tracks, S does not), "
                 "neither, or failed (a run failed)",
     "verdict": "transfers (both track, adequate), transfers_differs (both track, not adequate), "
-               "transfers_unchecked (both track, adequacy unknown), hazard, conservative, "
+               "transfers_unchecked (both track, adequacy unknown), unconservative, conservative, "
                "fails_on_both, failed_run",
-    "performance_ratio": "rms_error_full / rms_error_simplified (null when S's is 0)",
+    "performance_ratio": "rms_error_full / max(rms_error_simplified, 0.001)",
+    "B5": "same margin to the tolerance: abs(track_error_full - track_error_simplified); passes <= 0.5",
+    "T2_first_limit_simplified": "the actuator limit the run reaches first: dm, dP (the nozzle's position), "
+                                 "dP_rate (its rate), or null (none; T2); `T2_first_limit_full` alike",
     "T3_pass": "T3 passed; null (unknown) with fewer than 8 compared valid times",
+    "T4_shift": "max over T3's compared times of abs(max Re lambda_F - max Re lambda_S) of A_cl; T4 passes "
+                "when <= 0.25 max abs(max Re lambda_S) + 0.01 1/s",
     "T4_pass": "T4 passed; null (unknown) with fewer than 8 compared valid times",
+    "canonical_shift": "diagnostic, not in the verdict: max abs(lambda_F - lambda_S) of the canonical J_e "
+                       "over the times valid in both runs (also `canonical_times`, `canonical_eig_re_*`, "
+                       "`canonical_eig_im_*`, `canonical_margin_*`, `canonical_n_times`)",
+    "canonical_max_re_simplified": "diagnostic: the largest Re of J_e over the run's valid times; "
+                                   "`canonical_max_re_full` alike",
+    "near_fold": "min(fold_margin_simplified, fold_margin_full) < 0.02 1/s (reported, not in the verdict; "
+                 "null without a fold margin)",
+    "bounded": "B1 and B2 and B3 and B5 (false unless both runs completed)",
     "equivalent": "T1 and ... and T5 (null when a check is unknown and none failed)",
     "adequate": "bounded and equivalent (null when unknown)",
 }
@@ -241,8 +285,10 @@ def pairs_verdict_table() -> str:
     from .store.tables import column_type, unit_of
 
     lines = [_row("column", "unit", "type", "meaning"), _row("---", "---", "---", "---")]
+    from .runsummary import LINEAR_FIGURE_UNITS
+
     names = [(f"{fig}_{MODELS[0]}`, `{fig}_{MODELS[1]}", f"{fig}_{MODELS[1]}",
-              f"the run's `{fig}` (runs.parquet)") for fig in RUN_FIGURES]
+              f"the run's `{fig}` (runs.parquet)") for fig in (*RUN_FIGURES, *LINEAR_FIGURE_UNITS)]
     names += [(name, name, meaning) for name, meaning in PAIR_MEANINGS.items()]
     for shown, name, meaning in names:
         kind = column_type(name)

@@ -34,7 +34,8 @@ KERNEL_MODULES = ("leaves.py", "sim/aircraft.py", "sim/model.py", "sim/control.p
                   "sim/dop853.py", "sim/dp5.py", "sim/columns.py")
 """Modules (relative to the package) whose source defines what a run computes."""
 METRIC_MODULES = ("run/pipeline.py", "adequacy/__init__.py", "adequacy/common.py", "adequacy/bounded.py",
-                  "adequacy/topology.py", "adequacy/outcome.py", "sim/zerodyn.py", "runsummary.py")
+                  "adequacy/topology.py", "adequacy/outcome.py", "sim/zerodyn.py", "runsummary.py",
+                  "sim/linear.py", "sim/margins.py")
 """Modules whose source defines the figures computed from the runs (runs and pairs rows)."""
 CODE_GROUPS = {"kernel": KERNEL_MODULES, "metric": METRIC_MODULES}
 """Group name -> its modules; the manifest records one entry per group."""

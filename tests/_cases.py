@@ -43,9 +43,9 @@ def _result(case, model: str) -> RunResult:
             cols[name] = np.sin(t * (k + 1) * scale) > 0.5
         else:
             cols[name] = np.sin(t * scale + k) * inp["engine.thrust"] / 45200.0
-    diverged = inp["aircraft.mass"] > 9350.0 and model == "full"
-    status = "diverged" if diverged else "completed"
-    return RunResult(model=model, status=status, message="left the envelope" if diverged else "",
+    departed = inp["aircraft.mass"] > 9350.0 and model == "full"
+    status = "departed" if departed else "completed"
+    return RunResult(model=model, status=status, message="left the envelope" if departed else "",
                      t_final=float(t[-1]), n_rhs=100 + len(t), n_steps=len(t), n_rejected=0,
                      wall_s=time.perf_counter() % 1.0, columns=cols)
 
@@ -64,9 +64,11 @@ def fake_case(case, *, models, tolerances, channels) -> Outcome:
     if len(models) == 2:
         s, f = trajectories["simplified"], trajectories["full"]
         b1 = float(np.max(np.abs(f["theta"] - s["theta"])) / np.radians(1.5))
+        # the fake's verdict: S always tracks; F departs for the heavy cases
+        verdict = "unconservative" if f.status == "departed" else "transfers" if b1 <= 1.0 else "transfers_differs"
         pair = {"case_id": case.case_id, **case.inputs, "status_simplified": s.status,
                 "status_full": f.status, "B1_theta": b1, "B1": b1, "B1_pass": b1 <= 1.0,
-                "adequate": b1 <= 1.0}
+                "adequate": b1 <= 1.0, "verdict": verdict}
     return Outcome(case.case_id, runs, pair, trajectories)
 
 

@@ -162,7 +162,7 @@ def test_a_damaged_resume_state_is_repaired_to_the_uninterrupted_results(
         study, reference, interrupted, kind, fault, caplog):
     _damage(interrupted / PART_FILES[kind], fault, victim=Path("/nonexistent"))
     summary = _run(study, interrupted)
-    assert summary.exit_code == 0 and summary.n_cases == 6  # the fake diverges two runs: results
+    assert summary.exit_code == 0 and summary.n_cases == 6  # the fake departs two runs: results
     _check_complete(study, reference, interrupted)
     lines = [r.getMessage() for r in caplog.records if "runs again" in r.getMessage()]
     if kind in PARTS:
@@ -454,7 +454,8 @@ def test_too_little_free_space_is_refused_before_anything_runs(study, tmp_path, 
     mounted.append(small)
     with pytest.raises(store.ResultsError, match=r"x: the study needs about \d+\.\d MiB for its results "
                                                  r"\(6 cases to run: trajectories, tables and the end "
-                                                 r"phase's copy of the tables, x1\.1 margin\) but only \d+\.\d KiB is free"):
+                                                 r"phase's copy of the tables, the report, x1\.1 margin\) but only "
+                                                 r"\d+\.\d KiB is free"):
         _run(study, small / "x")
     assert list(small.iterdir()) == []
 

@@ -42,7 +42,7 @@ def test_no_axes_gives_the_base_case_only():
     assert s.axes == {}
     assert s.models == ("simplified", "full")
     assert s.tolerances == DEFAULT_TOLERANCES
-    assert s.channels == ("theta", "pitch", "alpha", "q")
+    assert s.channels == ("theta", "pitch", "alpha", "q", "v")
     assert s.adequacy is True
     assert s.description == ""
     assert s.path is None
@@ -170,9 +170,9 @@ def test_inputs_hold_every_leaf_with_the_words_in_mode_columns():
     (case,) = parse_study("name: i\n").cases
     (given,) = parse_study("name: i\nbase: {initial: {theta_deg: 4.0}}\n").cases
     assert list(case.inputs) == list(given.inputs)  # one set of columns for every study
-    # every leaf (35 of the plant and the run, 10 of wind, 14 controller beliefs), the engine's
+    # every leaf (37 of the plant and the run, 10 of wind, 14 controller beliefs), the engine's
     # alternatives both, and a mode column per word-accepting leaf
-    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 64
+    assert len(case.inputs) == sum(len(group) for group in NOMINAL_CASE.values()) + 1 + 3 == 66
     assert case.inputs["aircraft.mass"] == 9300.0
     assert case.inputs["initial.theta_deg"] is None  # resolved by the run (inputs.resolve_initial)
     assert case.inputs["initial.theta_deg_mode"] == "ref"
@@ -249,7 +249,7 @@ def test_models_adequacy_are_normalised():
     assert s.channels == ("theta", "dm", "dP")
     assert s.adequacy is True
     off = parse_study("name: m\nadequacy: {enabled: false}\n")
-    assert off.adequacy is False and off.channels == ("theta", "pitch", "alpha", "q")
+    assert off.adequacy is False and off.channels == ("theta", "pitch", "alpha", "q", "v")
 
 
 def test_mapping_entry_point_round_trips_through_its_source_text():
@@ -514,7 +514,8 @@ def test_load_study_with_overrides(tmp_path):
 SHIPPED = {"quick": 4, "robust": 324, "engine_failure": 16, "failure_sweep": 24, "initial_offsets": 45, "gains": 27,
            "calibration": 31, "mismatch": 225, "turbulence": 600, "gusts": 7, "horizon": 183, "boundary": 45,
            "sensitivity": 5120, "beliefs_mass": 3, "beliefs_thrust": 3, "beliefs_cy_alpha": 3,
-           "band_speed": 303, "band_tolerance_1deg": 101, "band_tolerance_3deg": 101}
+           "band_speed": 303, "band_tolerance_1deg": 101, "band_tolerance_3deg": 101,
+           "worst_case": 28}  # a search: its first round
 
 
 def test_every_shipped_study_is_known():

@@ -6,31 +6,55 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .common import (MIN_SAMPLES, PAIR_FIGURE_UNITS, RUN_FIGURE_UNITS, RUN_FIGURES,
+from .common import (MIN_SAMPLES, PAIR_FIGURE_UNITS, PERFORMANCE_FLOOR, RUN_FIGURE_UNITS, RUN_FIGURES,
                      TRACKING_SETTLE_FRACTION, si_tolerances)
 
 # the outcome classes of one run
 TRACKING = "tracking"
 LOST = "lost"
-DIVERGED = "diverged"
+DEPARTED = "departed"
 FAILED = "failed"
-OUTCOMES = (TRACKING, LOST, DIVERGED, FAILED)
+OUTCOMES = (TRACKING, LOST, DEPARTED, FAILED)
 """The values of a run's ``outcome``: ``tracking`` (completed, and the tracking error within
 the tolerances after the first 10 % of the horizon), ``lost`` (completed, not tracking),
-``diverged`` (stopped at the envelope), ``failed`` (``solver_failed`` or ``error``)."""
+``departed`` (stopped at the envelope), ``failed`` (``solver_failed`` or ``error``)."""
 
-TRANSFERS = ("both_track", "hazard", "conservative", "neither", "failed")
+TRANSFERS = ("both_track", "unconservative", "conservative", "neither", "failed")
 """The values of a pair's ``transfer``: S tracking and F tracking, S only (the design looked
 fine on S and fails on F), F only, neither, and a failed run in the pair."""
-VERDICTS = ("transfers", "transfers_differs", "transfers_unchecked", "hazard", "conservative",
+VERDICTS = ("transfers", "transfers_differs", "transfers_unchecked", "unconservative", "conservative",
             "fails_on_both", "failed_run")
 """The values of a pair's headline ``verdict``: ``both_track`` splits by ``adequate`` (true:
 ``transfers``, false: ``transfers_differs``, null: ``transfers_unchecked``); the other
 transfer classes map one to one (``neither`` -> ``fails_on_both``, ``failed`` ->
 ``failed_run``)."""
 
+SEVERITY_ORDER = ("failed_run", "unconservative", "fails_on_both", "conservative", "transfers_differs",
+                  "transfers_unchecked", "transfers")
+"""The verdicts from the worst to the best: the one order of every table, count and page (within
+``unconservative`` and every other class, the larger F ``track_error`` first)."""
+
+
+def verdict_counts(verdicts: Any) -> dict[str, int]:
+    """Pairs per verdict class (an iterable of ``verdict`` values), in :data:`SEVERITY_ORDER`,
+    zeros included; a value outside :data:`VERDICTS` (none is written) is counted after them."""
+    out = dict.fromkeys(SEVERITY_ORDER, 0)
+    for v in verdicts:
+        if v is not None and not (isinstance(v, float) and math.isnan(v)):
+            out[str(v)] = out.get(str(v), 0) + 1
+    return out
+
+
+def format_verdict_counts(counts: Mapping[str, int]) -> str:
+    """``"unconservative 2, transfers 8"``: the non-zero classes in severity order ("no pairs")."""
+    return ", ".join(f"{k} {n}" for k, n in counts.items() if n) or "no pairs"
+
+
 ZERO_DYNAMICS_TIMES = 48
 """Fewest evenly spaced times of a run over which the zero-dynamics growth is integrated."""
+ZERO_DYNAMICS_COVERAGE = 0.9
+"""The growth is reported only where its integral covers at least this share of the horizon [-]
+(over lost runs v3's integral covered 30-72 % and was not comparable across cases)."""
 
 def tracking_figures(cols: Mapping[str, np.ndarray], *, t_end: float, tol_theta: float,
                      tol_pitch: float) -> dict[str, float]:
@@ -72,7 +96,7 @@ def run_outcome(status: str, track_error: float) -> str:
     """The outcome class of one run (:data:`OUTCOMES`) from its status and ``track_error``."""
     if status == "completed":
         return TRACKING if track_error <= 1.0 else LOST
-    return DIVERGED if status == "diverged" else FAILED
+    return DEPARTED if status == "departed" else FAILED
 
 
 def limit_figures(cols: Mapping[str, np.ndarray], *, dm_max: float, dP_max: float) -> dict[str, float]:
@@ -105,16 +129,17 @@ def limit_figures(cols: Mapping[str, np.ndarray], *, dm_max: float, dP_max: floa
 
 def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray, *,
                           t_end: float) -> dict[str, float]:
-    """Growth of a speed error over a run from its zero-dynamics eigenvalues.
+    """Growth of a speed error over the horizon from the zero-dynamics eigenvalues.
 
     Parameters
     ----------
     times : ndarray (n,)
         Increasing times [s], at least :data:`ZERO_DYNAMICS_TIMES` over the horizon.
     lam : ndarray (n,)
-        lambda_zd at those times [1/s] (NaN where undefined).
+        lambda_zd at those times [1/s] (NaN where undefined), along the manifold's own speed
+        (:func:`clfstudy.sim.zerodyn.manifold_zero_dynamics`).
     valid : ndarray of bool (n,)
-        The run reached the time, phi was feasible and no limit was active.
+        Where lambda_zd counts (the manifold exists there).
     t_end : float
         The planned horizon [s].
 
@@ -122,9 +147,9 @@ def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray,
     -------
     dict
         ``zero_dynamics_growth`` = ``exp(integral of lambda_zd)`` [-] by the trapezoid rule over
-        the intervals whose both ends are valid with a finite lambda_zd (NaN without such an
-        interval), and ``zero_dynamics_coverage``, the share of the horizon those intervals
-        cover [-].
+        the intervals whose both ends are valid with a finite lambda_zd, and
+        ``zero_dynamics_coverage``, the share of the horizon those intervals cover [-]; the
+        growth is NaN (null) where the coverage is below :data:`ZERO_DYNAMICS_COVERAGE`.
     """
     times = np.asarray(times, dtype=float)
     lam = np.asarray(lam, dtype=float)
@@ -134,15 +159,47 @@ def zero_dynamics_figures(times: np.ndarray, lam: np.ndarray, valid: np.ndarray,
         return {"zero_dynamics_growth": math.nan, "zero_dynamics_coverage": 0.0}
     dt = np.diff(times)
     integral = float(np.sum((0.5 * (lam[:-1] + lam[1:]) * dt)[both]))
-    return {"zero_dynamics_growth": math.exp(min(integral, 700.0)),
-            "zero_dynamics_coverage": float(np.sum(dt[both]) / t_end) if t_end > 0 else math.nan}
+    coverage = float(np.sum(dt[both]) / t_end) if t_end > 0 else math.nan
+    growth = math.exp(min(integral, 700.0)) if coverage >= ZERO_DYNAMICS_COVERAGE else math.nan
+    return {"zero_dynamics_growth": growth, "zero_dynamics_coverage": coverage}
+
+
+def severity_figures(cols: Mapping[str, np.ndarray], *, status: str,
+                     t_final: float | None = None) -> dict[str, float]:
+    """How bad a run's end is: when it departed and how much height it lost.
+
+    Parameters
+    ----------
+    cols : mapping of str to ndarray
+        ``t`` [s] and ``h`` [m] (the samples the run reached).
+    status : str
+        The run's status.
+    t_final : float, optional
+        The time the integration reached [s] (for a departed run the located envelope
+        crossing); default the last sample's time.
+
+    Returns
+    -------
+    dict
+        ``t_departed`` [s] (``t_final`` for a ``departed`` run, else NaN) and ``height_loss``
+        = ``h(0) - min h`` [m] over the samples (NaN without ``h`` or samples).
+    """
+    t = np.asarray(cols.get("t", ()), dtype=float)
+    h = np.asarray(cols["h"], dtype=float) if "h" in cols else np.empty(0)
+    if t_final is None or not math.isfinite(t_final):
+        t_final = float(t[-1]) if len(t) else math.nan
+    finite = h[np.isfinite(h)]
+    return {"t_departed": float(t_final) if status == DEPARTED else math.nan,
+            "height_loss": float(h[0] - finite.min()) if len(h) and math.isfinite(h[0]) and len(finite)
+            else math.nan}
 
 
 def run_figures(cols: Mapping[str, np.ndarray], *, status: str, t_end: float,
                 tolerances: Mapping[str, float] | None = None, dm_max: float = math.nan,
                 dP_max: float = math.nan, spectrum: Any = None,
-                zero_dynamics: Mapping[str, float] | None = None) -> dict[str, Any]:
-    """Every v3 figure of one run (:data:`RUN_FIGURES`).
+                zero_dynamics: Mapping[str, float] | None = None,
+                t_final: float | None = None) -> dict[str, Any]:
+    """Every v3/v4 figure of one run (:data:`RUN_FIGURES`).
 
     Parameters
     ----------
@@ -163,11 +220,14 @@ def run_figures(cols: Mapping[str, np.ndarray], *, status: str, t_end: float,
         its valid times (NaN without one).
     zero_dynamics : mapping, optional
         ``zero_dynamics_growth`` and ``zero_dynamics_coverage`` (:func:`zero_dynamics_figures`).
+    t_final : float, optional
+        The time the integration reached [s] (:func:`severity_figures`).
     """
     tol = si_tolerances(tolerances)
     out: dict[str, Any] = dict(tracking_figures(cols, t_end=t_end, tol_theta=tol["theta"],
                                                 tol_pitch=tol["pitch"]))
     out = {"outcome": run_outcome(status, out["track_error"]), **out}
+    out.update(severity_figures(cols, status=status, t_final=t_final))
     if all(k in cols for k in ("dm", "dP", "dm_limited", "dP_limited")):
         out.update(limit_figures(cols, dm_max=dm_max, dP_max=dP_max))
     else:
@@ -191,7 +251,7 @@ def transfer_class(outcome_s: str, outcome_f: str) -> str:
     if FAILED in (outcome_s, outcome_f):
         return "failed"
     s, f = outcome_s == TRACKING, outcome_f == TRACKING
-    return {(True, True): "both_track", (True, False): "hazard", (False, True): "conservative",
+    return {(True, True): "both_track", (True, False): "unconservative", (False, True): "conservative",
             (False, False): "neither"}[(s, f)]
 
 
@@ -201,12 +261,14 @@ def verdict_class(transfer: str, adequate: bool | None) -> str:
     if transfer == "both_track":
         return "transfers_unchecked" if adequate is None else ("transfers" if adequate
                                                                else "transfers_differs")
-    return {"hazard": "hazard", "conservative": "conservative", "neither": "fails_on_both",
+    return {"unconservative": "unconservative", "conservative": "conservative", "neither": "fails_on_both",
             "failed": "failed_run"}[transfer]
 
 
 def performance_ratio(rms_s: float, rms_f: float) -> float:
-    """``rms_error_full / rms_error_simplified`` [-]; NaN (null) when S's is 0 or not finite."""
-    if not (math.isfinite(rms_s) and rms_s != 0.0) or not math.isfinite(rms_f):
+    """``rms_error_full / max(rms_error_simplified, PERFORMANCE_FLOOR)`` [-]; NaN (null) when
+    either is not finite.  The floor keeps a simplified run that tracks to round-off from making
+    the ratio astronomical (it reached 8e9 without it)."""
+    if not (math.isfinite(rms_s) and math.isfinite(rms_f)):
         return math.nan
-    return float(rms_f / rms_s)
+    return float(rms_f / max(rms_s, PERFORMANCE_FLOOR))

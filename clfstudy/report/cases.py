@@ -18,7 +18,7 @@ seeds are the Monte Carlo samples.
   while it lasts; the panel says how many runs reach the end).
 * ``seed_pass`` — per group: the fraction of seeds for which each model is tracking
   (:func:`~clfstudy.report.maps.run_outcomes`) and the fraction of adequate pairs,
-  with 95 % Wilson score intervals.
+  with exact (Clopper-Pearson) 95 % intervals.
 """
 from __future__ import annotations
 
@@ -37,11 +37,12 @@ from ..trajectory import MODELS
 from .context import ReportContext, ROLES, axis_codes
 from .format import (MODEL_COLORS, MODEL_STYLES, COMMAND_STYLE, clip, fixed_figure,
                      note, text_block, text_page, wrap_text, FLAT_NOMINAL, b3_max, numeric_column,
-                     hashable, is_number, fmt_num, truthy, verdict_text, worst_channel, PAGE_SIZE,
+                     hashable, is_number, fmt_num, truthy, adequacy_text, worst_channel, PAGE_SIZE,
                      figure, flag_value, input_label, value_text)
 from .casemarks import MARKER_STYLES, alpha_a_panel, case_events, draw_markers, thrust_panel, wind_panel
 from .maps import run_outcomes
-from .verdicts import wilson_interval
+from ..probability import exact_interval
+from .verdicts import outcome_phrase, verdict_sentence
 
 
 LOG_PANEL_DECADES = 8
@@ -179,13 +180,31 @@ def _case_info(ctx: ReportContext, case_id: str, role: str) -> list[str]:
         passed = [c for c in adequacy.CHECKS if truthy(pair.get(f"{c}_pass"))]
         failed = [c for c in adequacy.CHECKS if f"{c}_pass" in pair and c not in passed]
         lines.append(f"passes: {', '.join(passed) or '-'};  fails: {', '.join(failed) or '-'}")
-        lines.append(f"verdict: {verdict_text(pair)}")
+        lines.append(f"adequacy: {adequacy_text(pair)}")
         reason = str(hashable(pair.get("reason")) or "").strip()
         if reason:
             lines += wrap_text(f"reason: {reason}", width)
     elif ctx.has_pairs:
         lines.append("no pair row for this case")
     return clip(lines, n=12, width=width)
+
+
+PAGE_ROLES = {"search_best": "the search's best case (the worst case found in the box)"}
+"""Case pages drawn for a case other pages choose (not a role of :data:`ROLES`), by name."""
+
+
+def _case_answer(ctx: ReportContext, case_id: str) -> str:
+    """The line a case page opens with: the pair's verdict and both outcomes in words
+    (:func:`verdict_sentence`), or each run's outcome in a single-model study."""
+    pair = ctx.pair_row(case_id)
+    if pair:
+        return verdict_sentence(pair)
+    runs = ctx.runs[ctx.runs["case_id"] == case_id]
+    words = []
+    for rec in runs.to_dict("records"):
+        model = str(rec.get("model"))
+        words.append(f"{model}: {outcome_phrase({f'{k}_{model}': v for k, v in rec.items()}, model)}")
+    return "; ".join(words) or "no run"
 
 
 def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figure | None:
@@ -196,10 +215,12 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
         return None
     row = ctx.case_row(case_id)
     frames = _model_frames(ctx.trajectories(case_id))
-    title = f"Case page: {ROLES.get(role, 'the case asked for')}"
+    title = f"Case page: {ROLES.get(role) or PAGE_ROLES.get(role, 'the case asked for')}"
     if role == "nominal" and not ctx.nominal_exact:
         title += " (no case has all-nominal inputs: the first case)"
-    title = f"{title} — case {case_id}\n" + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160))
+    answer = _case_answer(ctx, case_id)
+    title = (f"{title} — case {case_id}\n{answer}\n"
+             + "\n".join(wrap_text(ctx.inputs_text(case_id, sep="; "), 160)))
     if not frames:
         return text_page(title, [("no trajectory stored for this case: runs and metrics",
                                    _case_info(ctx, case_id, role))])
@@ -292,6 +313,10 @@ def fig_case(ctx: ReportContext, role: str, case_id: str | None = None) -> Figur
         handles.append(Patch(fc=MARKER_STYLES["gust window"]["color"], alpha=0.25, label="gust window"))
     if events.first_limit:
         handles.append(Line2D([], [], label="first limit onset", **{**MARKER_STYLES["first limit"], "color": "0.3"}))
+    for kind, when, label in (("lost", events.lost, "tracking lost (t_lost)"),
+                              ("departed", events.departed, "departed (t_departed)")):
+        if when:
+            handles.append(Line2D([], [], label=label, **{**MARKER_STYLES[kind], "color": "0.3"}))
     fig.legend(handles=handles, loc="lower center", ncols=len(handles), frameon=False,
                bbox_to_anchor=(0.5, 0.0))
     return fig
@@ -317,6 +342,32 @@ def _turbulent(ctx: ReportContext, case_ids: list[str]) -> bool:
     if intensity is not None and (intensity.astype(object) != "none").any():
         return True
     return any((pd.to_numeric(s, errors="coerce").fillna(0.0) > 0).any() for s in sigmas)
+
+
+def study_design(ctx: ReportContext) -> str | None:
+    """How the study's cases are chosen (:func:`clfstudy.probability.design_of`): ``"sample"``,
+    ``"seeds"`` or None (a grid, a search, one case), from study.yaml."""
+    from ..probability import design_of
+    from ..study import StudyError
+    from ..study.yamlread import load_yaml
+
+    try:
+        data, _ = load_yaml(ctx.study_text, "study.yaml") if ctx.study_text.strip() else ({}, {})
+    except (StudyError, ValueError):
+        return None
+    return design_of(data)
+
+
+def event_probabilities(ctx: ReportContext) -> pd.DataFrame | None:
+    """The probability of each loss event with its exact interval, for a sampled study (None
+    otherwise, or without pairs): :func:`clfstudy.probability.event_probabilities`."""
+    from ..probability import event_probabilities as probabilities
+    from ..study.yamlread import load_yaml
+
+    if study_design(ctx) != "sample" or not ctx.has_pairs or "verdict" not in ctx.pairs:
+        return None
+    data, _ = load_yaml(ctx.study_text, "study.yaml")
+    return probabilities(ctx.pairs, data)
 
 
 def seed_groups(ctx: ReportContext) -> list[tuple[str, list[str]]] | None:
@@ -396,7 +447,7 @@ def fig_seed_envelopes(ctx: ReportContext) -> Figure | None:
 
 
 def pass_fractions(ctx: ReportContext) -> pd.DataFrame | None:
-    """Per group: tracking fractions per model and the adequate fraction, with Wilson intervals.
+    """Per group: tracking fractions per model and the adequate fraction, with exact intervals.
 
     Returns
     -------
@@ -421,7 +472,7 @@ def pass_fractions(ctx: ReportContext) -> pd.DataFrame | None:
             if len(pairs):
                 rows.append((label, "adequate pair", int(flag_value(pairs, "adequate").sum()), len(pairs)))
     out = pd.DataFrame(rows, columns=["group", "what", "k", "n"])
-    bounds = [wilson_interval(k, n) for k, n in zip(out["k"], out["n"])]
+    bounds = [exact_interval(k, n) for k, n in zip(out["k"], out["n"])]
     out["fraction"] = out["k"] / out["n"]
     out["low"] = [b[0] for b in bounds]
     out["high"] = [b[1] for b in bounds]
@@ -433,7 +484,7 @@ _PASS_COLORS = {"tracking (simplified)": MODEL_COLORS["simplified"], "tracking (
 
 
 def fig_seed_pass(ctx: ReportContext) -> Figure | None:
-    """Pass fractions over the seeds per group, with 95 % Wilson intervals."""
+    """Pass fractions over the seeds per group, with exact (Clopper-Pearson) 95 % intervals."""
     table = pass_fractions(ctx)
     if table is None or table.empty:
         return None
@@ -457,8 +508,8 @@ def fig_seed_pass(ctx: ReportContext) -> Figure | None:
     ax.set_yticks(np.arange(len(groups)), groups)
     ax.invert_yaxis()
     ax.set_xlim(0.0, 1.0)
-    ax.set_xlabel("fraction of seeds [-]; bars 95 % Wilson score interval")
+    ax.set_xlabel("fraction of seeds [-]; bars 95 % Clopper-Pearson interval")
     ax.legend(loc="lower right", fontsize=9)
     fig.suptitle(f"{ctx.name}: tracking and adequacy over the turbulence seeds "
-                 f"(k/n [95 % Wilson interval])")
+                 f"(k/n [95 % Clopper-Pearson interval])")
     return fig

@@ -6,9 +6,10 @@ came from (the study file, versions, hashes, times).
 
 The study-wide figures ``distributions`` (histograms of B1..B4) and ``topology`` (T3, T4) need
 pairs (None in a single-model study or with the adequacy metrics off). The histograms are on
-log scales with the pass limits; the topology page plots the largest real part of the canonical
-spectrum of S against F (T4), the distance of each run's spectrum from a bifurcation and the
-spectral shift (T3), and the internal (v, h) dynamics.
+log scales with the pass limits; the topology page plots T4's shift of the largest real part of
+the closed-loop spectrum A_cl against S's with its threshold, T3's spectral shift, the canonical
+spectrum J_e as a labelled diagnostic outside the verdict (with ``near_fold``), and the speed's
+zero dynamics.
 """
 from __future__ import annotations
 
@@ -22,18 +23,18 @@ import numpy as np
 from .. import adequacy
 from ..trajectory import STATUSES, MODELS
 from ..version import __version__
-from .cases import seed_groups
+from .cases import event_probabilities, seed_groups, study_design
 from .context import ReportContext
-from .verdicts import answer_lines, group_verdicts
+from .verdicts import answer_lines, by_severity, group_verdicts, verdict_sentence
 from .format import (FULL_CHARS, HALF_CHARS, TEXT_WIDTH, clip, text_page, wrap_text, b3_max,
-                     numeric_column, flag_value, fmt_num, verdict_text, worst_channel,
+                     numeric_column, flag_value, fmt_num, adequacy_text, worst_channel,
                      non_discriminating, MODEL_COLORS, NEUTRAL_COLOR, PAGE_SIZE, RC,
                      fixed_figure, note, LIMITS, LABEL_LINE_IN, TICK_LINE_IN, TICK_PAD_IN, TITLE_IN,
                      grid_margins, text_width_in)
 
 
 SUMMARY_WORST = 8
-"""Rows of the worst-pairs table of the summary."""
+"""Rows of the worst-pairs table of the summary (the pairs in severity order)."""
 SUMMARY_GROUPS = 4
 """Groups of seeds whose verdict classes the summary page lists (more: index.html)."""
 
@@ -106,7 +107,7 @@ def _summary_checks(ctx: ReportContext) -> list[str]:
         if ctx.has_pairs:
             lines.append("case pages:")
         for role, cid in ctx.roles.items():
-            lines.append(f"  {role.replace('_', ' '):<17} {cid}")
+            lines.append(f"  {role.replace('_', ' '):<21} {cid}")
     return lines
 
 
@@ -116,14 +117,14 @@ def _summary_worst(ctx: ReportContext) -> list[str]:
     p = ctx.pairs.copy()
     p["_b1"] = numeric_column(p, "B1")
     p["_b3"] = b3_max(p, ctx.channels)
-    worst = p.sort_values("_b1", ascending=False, na_position="last", kind="stable")
-    lines = [f"{'#':>2}  {'case id':<18}{'B1 (channel)':<16}{'B2':>7}{'B3':>7}   verdict"]
+    worst = by_severity(p)
+    lines = [f"{'#':>2}  {'case id':<18}{'B1 (channel)':<16}{'B2':>7}{'B3':>7}   verdict (adequacy)"]
     for i, row in enumerate(worst.head(SUMMARY_WORST).to_dict("records"), 1):
         b1 = fmt_num(row["_b1"], 3)
         if np.isfinite(row["_b1"]) and row["_b1"] > 0:
             b1 += f" ({worst_channel(row, ctx.channels)})"
         lines.append(f"{i:>2}  {str(row['case_id']):<18}{b1:<16}{fmt_num(row.get('B2'), 3):>7}"
-                     f"{fmt_num(row['_b3'], 2):>7}   {verdict_text(row)}")
+                     f"{fmt_num(row['_b3'], 2):>7}   {verdict_sentence(row)} ({adequacy_text(row)})")
         lines += wrap_text(ctx.inputs_text(row["case_id"], sep="; "), FULL_CHARS, indent=" " * 24)
     return lines
 
@@ -132,11 +133,18 @@ def _summary_answer(ctx: ReportContext) -> list[str]:
     """The verdict distribution, the S x F outcome table and, with seeds, the classes per group."""
     if not ctx.has_pairs or "verdict" not in ctx.pairs:
         return []
-    lines = answer_lines(ctx.pairs)
+    lines = answer_lines(ctx.pairs, intervals=study_design(ctx) == "sample")
+    events = event_probabilities(ctx)
+    if events is not None:
+        lines += ["", f"probability of loss over the {int(events['n'].iloc[0])} sampled cases "
+                      f"[95 % Clopper-Pearson interval]"]
+        for event, row in events.iterrows():
+            lines.append(f"  {event:<21}{int(row.k):>5}/{int(row.n):<5} p = {row.p:.3f}  "
+                         f"[{row.low:.3f}, {row.high:.3f}]")
     groups = seed_groups(ctx)
     if groups and len(groups) <= SUMMARY_GROUPS:
         table = group_verdicts(ctx.pairs, groups)
-        lines += ["", "per group of seeds: share of each class [95 % Wilson interval]"]
+        lines += ["", "per group of seeds: share of each class [95 % Clopper-Pearson interval]"]
         for label, _ in groups:
             lines += wrap_text(label, HALF_CHARS - 2, indent="  ")
             sub = table[(table["group"] == label) & (table["k"] > 0)]
@@ -160,7 +168,9 @@ def fig_summary(ctx: ReportContext) -> Figure:
     worst = _summary_worst(ctx)
     bottom = None
     if worst:
-        bottom = (f"worst pairs by B1 (top {min(SUMMARY_WORST, len(ctx.pairs))}), with their inputs",
+        bottom = (f"the worst pairs in severity order (top {min(SUMMARY_WORST, len(ctx.pairs))}: failed_run, "
+                  f"unconservative by F's track error, fails_on_both, conservative, transfers_differs, ...), "
+                  f"with their inputs",
                   clip(worst, n=3 * SUMMARY_WORST + 1, width=FULL_CHARS))
     return text_page(f"clfstudy report: {ctx.name} — summary", columns, bottom)
 
@@ -306,7 +316,7 @@ def _scatter_pass(ax, xs, ys, passed, check: str) -> None:
 
 
 def fig_topology(ctx: ReportContext) -> Figure | None:
-    """T4 attractivity of S against F, T3 margins and spectral shift, the internal dynamics."""
+    """T4 growth of F against S, T3 spectral shift (A_cl), the J_e diagnostic, the internal dynamics."""
     if not ctx.has_pairs:
         return None
     p = ctx.pairs
@@ -325,48 +335,47 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         hgap_in=TICK_LINE_IN + TICK_PAD_IN + LABEL_LINE_IN + TITLE_IN + 0.3))
     (ax4, ax3), (axs, axi) = fig.subplots(2, 2)
 
-    # T4: the largest Re of J_e over each run's valid times, S against F
-    ok = np.isfinite(s4) & np.isfinite(f4)
+    # T4: the growth of F against S at the compared times, beside its threshold
+    shift4 = numeric_column(p, "T4_shift")
+    ok = np.isfinite(s4) & np.isfinite(shift4)
     passed = flag_value(p, "T4_pass").to_numpy()
-    ax4.set_xlabel("T4: max Re λ of J_e, simplified model [1/s]")
-    ax4.set_ylabel("T4: max Re λ of J_e, full model [1/s]")
-    ax4.set_title(f"T4: the cascade attracts in both or in neither — {int(passed.sum())} of {len(p)} pass")
+    ax4.set_xlabel("T4: max Re λ of A_cl, simplified model [1/s]")
+    ax4.set_ylabel("T4_shift: max |λ_max,F − λ_max,S| [1/s]")
+    ax4.set_title(f"T4: the same unstable growth — {int(passed.sum())} of {len(p)} pass")
     if ok.any():
-        lim = 1.5 * max(np.abs(s4[ok]).max(), np.abs(f4[ok]).max(), 1.0)
-        _sign_quadrants(ax4, lim)
-        _scatter_pass(ax4, s4[ok], f4[ok], passed[ok], "T4")
-        if (~ok).any():
-            ax4.plot([], [], " ", label=f"{int((~ok).sum())} pairs without a valid time in a run")
-        ax4.text(0.03, 0.03, "both attract", transform=ax4.transAxes, fontsize=9, color="#2e7d32")
-        ax4.text(0.03, 0.97, "one repels", transform=ax4.transAxes, va="top", fontsize=9, color="#b22222")
-        ax4.legend(loc="lower right")
+        _scatter_pass(ax4, s4[ok], shift4[ok], passed[ok], "T4")
+        lim = 1.2 * max(np.abs(s4[ok]).max(), 0.05)
+        grid = np.linspace(-lim, lim, 101)
+        ax4.plot(grid, adequacy.T4_RELATIVE * np.abs(grid) + adequacy.T4_ABSOLUTE, color="#b22222",
+                 ls="--", lw=1.0, label=f"threshold {adequacy.T4_RELATIVE:g} |λ_S| + "
+                                        f"{adequacy.T4_ABSOLUTE:g} 1/s")
+        ax4.axvline(0, color="0.3", lw=0.8)
+        ax4.set_ylim(bottom=0)
+        unknown = int((~ok).sum())
+        if unknown:
+            ax4.plot([], [], " ", label=f"{unknown} pairs without a compared time")
+        ax4.legend(loc="upper left")
     else:
-        note(ax4, "no pair with a valid time in both runs")
+        note(ax4, "no pair with a time valid in both runs")
 
-    # T3: how far each run's spectrum is from a bifurcation at the compared times
-    ms, mf = numeric_column(p, "T3_margin_simplified"), numeric_column(p, "T3_margin_full")
-    ok3 = np.isfinite(ms) & np.isfinite(mf)
-    passed3 = flag_value(p, "T3_pass").to_numpy()
-    ax3.set_xlabel("T3 margin, simplified: min |Re λ| over compared times [1/s]")
-    ax3.set_ylabel("T3 margin, full [1/s]")
-    ax3.set_title(f"T3: same signature at every compared time — {int(passed3.sum())} of {len(p)} pass")
+    # the canonical spectrum J_e: a diagnostic outside the verdict (singular next to the fold)
+    cs, cf = numeric_column(p, "canonical_max_re_simplified"), numeric_column(p, "canonical_max_re_full")
+    ok3 = np.isfinite(cs) & np.isfinite(cf)
+    near = flag_value(p, "near_fold").to_numpy() if "near_fold" in p else np.zeros(len(p), dtype=bool)
+    ax3.set_xlabel("diagnostic: max Re λ of J_e, simplified [1/s]")
+    ax3.set_ylabel("diagnostic: max Re λ of J_e, full [1/s]")
+    ax3.set_title(f"canonical J_e (not in the verdict) — {int(near.sum())} of {len(p)} near the fold")
     if ok3.any():
-        floor = adequacy.ETA / 10
-        xs, ys = np.maximum(ms[ok3], floor), np.maximum(mf[ok3], floor)
-        _scatter_pass(ax3, xs, ys, passed3[ok3], "T3")
-        ax3.set_xscale("log")
-        ax3.set_yscale("log")
-        ax3.xaxis.set_major_formatter(PlainLogFormatter())
-        ax3.yaxis.set_major_formatter(PlainLogFormatter())
-        for line in (ax3.axvline, ax3.axhline):
-            line(adequacy.ETA, color="#b22222", ls="--", lw=1.0)
-        ax3.plot([], [], color="#b22222", ls="--", label=f"dead band eta = {adequacy.ETA:g} 1/s")
-        none = int((numeric_column(p, "T3_n_times") == 0).sum())
-        if none:
-            ax3.plot([], [], " ", label=f"{none} pairs without a compared time (fail)")
-        ax3.legend(loc="best")  # the margins can lie in any corner
+        lim = 1.5 * max(np.abs(cs[ok3]).max(), np.abs(cf[ok3]).max(), 1.0)
+        _sign_quadrants(ax3, lim)
+        far = ok3 & ~near
+        ax3.scatter(cs[far], cf[far], s=26, color="k", label="fold margin >= "
+                    f"{adequacy.NEAR_FOLD:g} 1/s")
+        ax3.scatter(cs[ok3 & near], cf[ok3 & near], s=36, marker="D", color="#ef6c00",
+                    label=f"near_fold (< {adequacy.NEAR_FOLD:g} 1/s): J_e is no spectrum there")
+        ax3.legend(loc="lower right")
     else:
-        note(ax3, "no pair with a time valid in both runs")
+        note(ax3, "no pair with a canonical time valid in both runs")
 
     # T3: the shift of the spectrum and how many times were compared
     shift = numeric_column(p, "T3_shift")
@@ -374,7 +383,9 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
     fin = shift[np.isfinite(shift)]
     axs.set_xlabel("T3_shift: max |λ_F − λ_S| over compared times [1/s]")
     axs.set_ylabel("pairs [count]")
-    axs.set_title("T3: shift of the canonical spectrum from S to F")
+    passed3 = flag_value(p, "T3_pass").to_numpy()
+    axs.set_title(f"T3: shift of the A_cl spectrum from S to F — same signature in "
+                  f"{int(passed3.sum())} of {len(p)}")
     if fin.size:
         zero = int((fin < SHIFT_FLOOR).sum())
         shown = np.maximum(fin, SHIFT_FLOOR)
@@ -415,6 +426,6 @@ def fig_topology(ctx: ReportContext) -> Figure | None:
         axi.legend(loc="upper left")
     else:
         note(axi, "no valid time")
-    fig.suptitle("Topological equivalence on the canonical spectrum: attractivity (T4), "
-                 "signature (T3), internal dynamics", y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
+    fig.suptitle("Topological equivalence on the closed-loop spectrum A_cl: growth (T4), signature "
+                 "(T3); J_e as a diagnostic; internal dynamics", y=1.0 - 0.08 / PAGE_SIZE[1], va="top")
     return fig

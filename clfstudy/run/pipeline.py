@@ -18,11 +18,13 @@ from .. import adequacy as metrics
 from ..sim.aircraft import CaseParams, resolve
 from ..sim.control import TrimError, initial_state
 from ..sim.canonical import spectra_at
-from ..sim.zerodyn import zero_dynamics_at
+from ..sim.linear import run_eigenvalues
+from ..sim.zerodyn import manifold_zero_dynamics, zero_dynamics_at
 from ..sim.engine import simulate, warm_up as warm_up_engine
 from ..inputs import resolve_initial
 from ..shortrepr import clip
-from ..runsummary import RUN_SUMMARY_UNITS, run_summary  # noqa: F401 - run_summary is part of this API
+from ..runsummary import (LINEAR_FIGURE_UNITS, RUN_SUMMARY_UNITS, linear_figures,  # noqa: F401 - run_summary
+                          run_summary)  # is part of this API
 from ..trajectory import MODELS, STATE_NAMES, TRAJECTORY_COLUMNS, RunResult
 from ..version import kernel_hash, metric_hash
 from ..sim.wind import wind_table
@@ -93,6 +95,14 @@ def spectrum_index(params: CaseParams, runs: Sequence[RunResult]) -> np.ndarray:
     return np.unique(np.concatenate([planned, *(limit_onsets(r) for r in runs)]))
 
 
+def candidate_index(params: CaseParams) -> np.ndarray:
+    """Output samples of the eigenvalue criterion and of T3/T4 v4: the
+    :data:`clfstudy.adequacy.CANONICAL_TIMES` candidate times evenly spaced in [5 %, 95 %] of the
+    horizon (:func:`clfstudy.adequacy.canonical_times`), each at the nearest output sample.
+    :func:`clfstudy.sim.linear.run_eigenvalues` takes them."""
+    return np.rint(metrics.canonical_times(params.t_end) / params.dt_out).astype(int)
+
+
 def run_spectrum(params: CaseParams, run: RunResult,
                  index: np.ndarray | None = None) -> metrics.RunSpectrum | None:
     """The run's canonical spectrum, fold figure and zero dynamics at the output samples
@@ -120,6 +130,16 @@ def run_spectrum(params: CaseParams, run: RunResult,
     return metrics.RunSpectrum(times=times, eigenvalues=eig, fold=fold, valid=valid, zero_dynamics=lam)
 
 
+def run_loop(params: CaseParams, run: RunResult, wind: np.ndarray | None = None) -> metrics.LoopSpectrum | None:
+    """The run's frozen closed-loop spectrum (the eigenvalues of A_cl over the six states) at the
+    candidate times of T3/T4 (:func:`candidate_index`), from its stored samples
+    (:func:`clfstudy.sim.linear.run_eigenvalues`); None for a run without samples."""
+    if len(run) == 0:
+        return None
+    times, eig, _ = run_eigenvalues(params, run, candidate_index(params), wind=wind)
+    return metrics.LoopSpectrum(times=times, eigenvalues=eig)
+
+
 def zero_dynamics_index(params: CaseParams) -> np.ndarray:
     """Output samples of the zero-dynamics growth integral: :data:`clfstudy.adequacy.
     ZERO_DYNAMICS_TIMES` evenly spaced over the horizon, each at the nearest sample."""
@@ -128,19 +148,18 @@ def zero_dynamics_index(params: CaseParams) -> np.ndarray:
     return np.unique(np.rint(np.linspace(0.0, n_out - 1, count)).astype(int))
 
 
-def run_zero_dynamics(params: CaseParams, run: RunResult) -> dict:
-    """``zero_dynamics_growth`` and ``zero_dynamics_coverage`` of one run
-    (:func:`clfstudy.adequacy.zero_dynamics_figures` over :func:`zero_dynamics_index`; a
-    sample counts where the run reached it, phi was feasible and no limit was active)."""
-    index = zero_dynamics_index(params)
-    k = index[index < len(run)]
-    lam = np.full(len(index), np.nan)
-    valid = np.zeros(len(index), dtype=bool)
-    if len(k):
-        lam[:len(k)] = zero_dynamics_at(params, run.model, run["t"][k], run["v"][k], run["h"][k],
-                                        run["dP"][k])
-        valid[:len(k)] = ~(run["infeasible"][k] | run["dm_limited"][k] | run["dP_limited"][k])
-    return metrics.zero_dynamics_figures(index * params.dt_out, lam, valid, t_end=params.t_end)
+def run_zero_dynamics(params: CaseParams, model: str) -> dict:
+    """``zero_dynamics_growth`` and ``zero_dynamics_coverage`` of one model on its case.
+
+    lambda_zd is integrated along the tracking manifold's own speed from the initial state
+    (:func:`clfstudy.sim.zerodyn.manifold_zero_dynamics` at :func:`zero_dynamics_index`), whether
+    or not the run itself saturates; the growth is null below
+    :data:`clfstudy.adequacy.ZERO_DYNAMICS_COVERAGE` (:func:`clfstudy.adequacy.zero_dynamics_figures`).
+    """
+    times = zero_dynamics_index(params) * params.dt_out
+    y0 = initial_state(params)
+    _, _, lam = manifold_zero_dynamics(params, model, times, v0=y0[0], h0=y0[4], dP0=y0[5])
+    return metrics.zero_dynamics_figures(times, lam, np.isfinite(lam), t_end=params.t_end)
 
 
 OUTCOMES = metrics.OUTCOMES
@@ -148,7 +167,8 @@ OUTCOMES = metrics.OUTCOMES
 
 
 def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None = None,
-             channels: Sequence[str] | None = None, adequacy: bool = True) -> CaseOutcome:
+             channels: Sequence[str] | None = None, adequacy: bool = True,
+             margins: bool = True) -> CaseOutcome:
     """Run one case on each model and compare the pair.
 
     Parameters
@@ -160,11 +180,16 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
     tolerances, channels
         Adequacy settings (see :func:`clfstudy.adequacy.compare_pair`).
     adequacy : bool
-        False skips the canonical spectra and the pair row (the study's
+        False skips the spectra (A_cl and J_e), the zero dynamics and the pair row (the study's
         ``adequacy: {enabled: false}``; also used to measure the cost of the metrics).
+    margins : bool
+        False leaves the loop margins of the linear analysis null (``adequacy: {margins:
+        false}``); its eigenvalues are computed either way
+        (:func:`clfstudy.runsummary.linear_figures`).
     """
     runs: dict[str, RunResult] = {}
     spectra: dict[str, metrics.RunSpectrum | None] = {}
+    loops: dict[str, metrics.LoopSpectrum | None] = {}
     inputs = dict(case.inputs)
     try:
         params = resolve(case.tree)
@@ -186,9 +211,23 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
         for model, run in runs.items():
             try:
                 spectra[model] = run_spectrum(params, run, index)
+                loops[model] = run_loop(params, run, wind)
             except Exception as error:  # noqa: BLE001 - as a failed simulation
                 runs[model] = _failed_run(model, error)
-                spectra[model] = None
+                spectra[model] = loops[model] = None
+
+    linear: dict[str, dict] = {}
+    for model, run in runs.items():
+        blank = dict.fromkeys(LINEAR_FIGURE_UNITS, math.nan) | {"eigen_criterion": None}
+        if isinstance(params, Exception) or len(run) == 0:
+            linear[model] = blank
+            continue
+        try:
+            linear[model] = linear_figures(params, run, candidate_index(params), margins=margins, wind=wind)
+        except Exception as error:  # noqa: BLE001 - as a failed simulation
+            runs[model] = _failed_run(model, error)
+            spectra[model] = None
+            linear[model] = blank
 
     rows = []
     figures = {}
@@ -198,22 +237,25 @@ def run_case(case, *, models: Sequence[str] = MODELS, tolerances: Mapping | None
             t_end, dm_max, dP_max, zd = math.nan, math.nan, math.nan, None
         else:
             t_end, dm_max, dP_max = params.t_end, params.dm_max, params.dP_max
-            zd = run_zero_dynamics(params, run) if adequacy and len(run) else None
+            zd = run_zero_dynamics(params, model) if adequacy and len(run) else None
         figures[model] = metrics.run_figures(run.columns, status=run.status, t_end=t_end,
                                              tolerances=tolerances, dm_max=dm_max, dP_max=dP_max,
-                                             spectrum=spectra.get(model), zero_dynamics=zd)
+                                             spectrum=spectra.get(model), zero_dynamics=zd,
+                                             t_final=run.t_final)
         row = {"case_id": case.case_id, "model": model, **inputs, **run_summary(run),
-               **figures[model], **code}
+               **figures[model], **linear[model], **code}
         rows.append(row)
     pair = None
     if adequacy and all(m in runs for m in MODELS):
         s, f = runs[MODELS[0]], runs[MODELS[1]]
         row = metrics.compare_pair(
             s.columns, f.columns, status_s=s.status, status_f=f.status, message_s=s.message,
-            message_f=f.message, spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
+            message_f=f.message, loop_s=loops.get(MODELS[0]), loop_f=loops.get(MODELS[1]),
+            spectrum_s=spectra.get(MODELS[0]), spectrum_f=spectra.get(MODELS[1]),
             tolerances=tolerances, channels=channels, figures_s=figures[MODELS[0]],
             figures_f=figures[MODELS[1]])
-        pair = {"case_id": case.case_id, **inputs, **row}
+        pair = {"case_id": case.case_id, **inputs, **row,
+                **{f"{name}_{model}": linear[model][name] for name in LINEAR_FIGURE_UNITS for model in MODELS}}
     return CaseOutcome(case_id=case.case_id, runs=rows, pair=pair, trajectories=runs)
 
 

@@ -13,8 +13,8 @@ workers need no shared disk.  What a batch writes
 depends on its cases alone, never on which worker ran it or when, so every
 backend and every number of jobs gives the same tables.
 
-Exit codes: 0 when every run completed, 1 when any run is ``diverged``,
-``solver_failed`` or ``error``, 130 when interrupted (finished batches are kept;
+Exit codes: 0 when every run completed, 1 when any run is
+``solver_failed`` or ``error`` (a ``departed`` run is a result), 130 when interrupted (finished batches are kept;
 run the same command again to resume).  A run that cannot be carried out raises
 instead: :class:`clfstudy.store.ResultsError` / :class:`RunOptionError` for bad
 input (exit 2 in the CLI), ``OSError`` or :class:`EnvironmentFailure` when the
@@ -28,7 +28,9 @@ killed by the next one).
 """
 from __future__ import annotations
 
+import functools
 import itertools
+
 import logging
 import os
 import time
@@ -37,6 +39,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .. import store
+from ..adequacy import format_verdict_counts, verdict_counts
 from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - part of this API
 from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORKER,  # noqa: F401
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
@@ -45,7 +48,7 @@ from .. import interrupts
 from ..shortrepr import clip
 from .executors import (BACKENDS, MAIN_GUARD_HELP, WORKER_TIMEOUT, Backend, BatchTask, make_backend,
                         unguarded_main_call)
-from ..trajectory import MODELS, STATUSES
+from ..trajectory import MODELS
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
            "plan_batches", "plan_ranges", "case_ids", "batch_starts",
@@ -54,10 +57,11 @@ __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_b
 
 log = logging.getLogger("clfstudy")
 
-FAILED_STATUSES = tuple(s for s in STATUSES if s != "completed")
-"""Run statuses other than ``completed`` (counted as ``n_failed``)."""
 RUN_FAILURES = ("solver_failed", "error")
-"""Run statuses that make the exit code 1; a ``diverged`` run is a result (exit code 0)."""
+"""Run statuses that make the exit code 1; a ``departed`` run is a result (exit code 0)."""
+FAILED_STATUSES = RUN_FAILURES
+"""The statuses counted as failed (``n_failed``, the progress's ``failed``): "failed" means
+``solver_failed`` or ``error`` only, never a run that departed."""
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 class RunOptionError(ValueError):
@@ -81,7 +85,7 @@ class Progress:
     initial : int
         Cases already finished by an earlier run when this one started.
     failed : int
-        Runs of this call that did not complete (diverged, solver_failed, error).
+        Runs of this call that failed (solver_failed, error; a departed run is a result).
     batch_cases : int
         Cases of the batch just finished (0 at the start and when the total grows).
     elapsed_s : float
@@ -132,13 +136,17 @@ class StudySummary:
     ----------
     counts : dict
         Runs by status over the whole study (resumed runs included).
+    verdicts : dict or None
+        Pairs per verdict class (:func:`clfstudy.adequacy.verdict_counts`, in severity order)
+        over the whole study; None without pairs (a single-model study, adequacy off, or
+        interrupted).
     n_skipped : int
         Cases already finished by an earlier run, not run again.
     wall_s : float
         Wall-clock time of this call [s].
     exit_code : int
         130 interrupted, 1 when some run failed (:data:`RUN_FAILURES`: ``solver_failed`` or
-        ``error``), else 0 (``diverged`` runs included); derived from ``counts`` and
+        ``error``), else 0 (``departed`` runs included); derived from ``counts`` and
         ``interrupted`` when the summary is made.
     """
 
@@ -156,6 +164,7 @@ class StudySummary:
     batch_size: int = 1
     n_orphans: int = 0
     n_damaged: int = 0
+    verdicts: dict | None = None
     phases: dict | None = None
     """Seconds of this call by phase: ``prepare_s`` (checks, resume scan, manifest),
     ``compute_s`` (loading the kernels, starting the workers, the batches, the final check
@@ -180,7 +189,8 @@ class StudySummary:
         share = f", the report {report_s:.1f} s" if report_s is not None else ""
         lines = [f"study {self.name!r} {state}: {self.n_cases} cases, {self.n_runs} runs "
                  f"({self.n_skipped} cases resumed) in {seconds:.1f} s{share} "
-                 f"[{self.backend}, {self.jobs} jobs]; runs by status: {counts}"]
+                 f"[{self.backend}, {self.jobs} jobs]; runs by status: {counts}"
+                 + (f"; verdicts: {format_verdict_counts(self.verdicts)}" if self.verdicts is not None else "")]
         if brief:
             return lines[0]
         lines += [f"  results: {self.out_dir}"] + [f"  report: {path}" for path in report]
@@ -195,7 +205,9 @@ class StudySummary:
     def __repr__(self) -> str:
         counts = ", ".join(f"{s} {n}" for s, n in self.counts.items() if n) or "no runs"
         return clip(f"<StudySummary {self.name!r} {'interrupted' if self.interrupted else 'done'}: "
-                    f"{self.n_cases} cases, {counts}, {self.wall_s:.1f} s, exit code "
+                    f"{self.n_cases} cases, {counts}"
+                    + (f"; verdicts: {format_verdict_counts(self.verdicts)}" if self.verdicts is not None else "")
+                    + f", {self.wall_s:.1f} s, exit code "
                     f"{self.exit_code}, in {str(self.out_dir)!r}>")
 
 
@@ -340,6 +352,10 @@ def _run_pending(cases, done, size, study, state, results, case_fn, types, backe
     root = str(results.root.resolve())
     adequacy = bool(getattr(study, "adequacy", True))
     trajectories = stores_trajectories(study)
+    if not getattr(study, "margins", True):  # adequacy: {margins: false}, passed on as a keyword
+        if case_fn is None:
+            from .pipeline import run_case as case_fn
+        case_fn = functools.partial(case_fn, margins=False)
 
     def make(positions: range) -> BatchTask:
         return BatchTask(root=root, bid=store.batch_id(positions.start), session=state.session,
@@ -398,15 +414,39 @@ def grow_refinement(study: Any, results: Any, cases: Sequence[Any], *,
     return tuple(cases)
 
 
+def _next_round(study: Any, results: Any, cases: Sequence[Any]) -> Sequence[Any]:
+    """``cases`` and the next round that the finished cases determine: of boundary refinement
+    (``study.refine``) or of the search (``study.search``); ``cases`` when there is none."""
+    if getattr(study, "search", None) is not None:
+        from .search import SEARCH_ROUND, grow_search
+
+        grown = grow_search(study, results, cases)
+        key = SEARCH_ROUND
+    elif study.refine is not None:
+        grown = grow_refinement(study, results, cases, one_round=True)
+        key = "refine_round"
+    else:
+        return cases
+    if len(grown) > len(cases):
+        log.info("%s %d: %d cases", key.replace("_", " "), grown[-1].inputs[key], len(grown) - len(cases))
+    return grown
+
+
 def write_derived(study: Any, results: Any, cases: Sequence[Any]) -> None:
-    """``boundary.parquet`` (a study with ``refine``) and ``sensitivity.parquet`` (with
-    ``sensitivity``) from the consolidated tables."""
-    if study.refine is None and study.sensitivity is None:
+    """``boundary.parquet`` (a study with ``refine``), ``sensitivity.parquet`` (with
+    ``sensitivity``) and ``search.json`` (with ``search``) from the consolidated tables."""
+    search = getattr(study, "search", None)
+    if study.refine is None and study.sensitivity is None and search is None:
         return
     import pandas as pd
 
-    runs = pd.read_parquet(results.runs_path)
-    pairs = pd.read_parquet(results.pairs_path) if results.pairs_path.exists() else None
+    runs = pd.read_parquet(results.runs_path, page_checksum_verification=True)
+    pairs = pd.read_parquet(results.pairs_path, page_checksum_verification=True) \
+        if results.pairs_path.exists() else None
+    if search is not None:
+        from .search import search_answer
+
+        results.write_search(search_answer(search, cases, pairs))
     if study.refine is not None:
         from .refine import boundary_rows, target_values
 
@@ -500,7 +540,8 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
     case_fn : callable, optional
         ``case_fn(case, *, models, tolerances, channels) -> CaseOutcome``;
         default :func:`clfstudy.run.pipeline.run_case`.  A study with ``adequacy: {enabled:
-        false}`` also passes ``adequacy=False`` (and no pair is stored).  Must be importable by the
+        false}`` also passes ``adequacy=False`` (and no pair is stored), one with ``adequacy:
+        {margins: false}`` ``margins=False``.  Must be importable by the
         workers (a module-level function).
     batch_size : int, optional
         Cases per task; default :func:`default_batch_size`.
@@ -595,7 +636,20 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
                         exit_code=exit_code, interrupted=interrupted, backend=backend,
                         jobs=session.get("jobs", jobs), batch_size=session.get("batch_size", 1),
                         n_orphans=state.n_orphans if state is not None else 0,
-                        n_damaged=len(state.damaged) if state is not None else 0, phases=phases)
+                        n_damaged=len(state.damaged) if state is not None else 0, phases=phases,
+                        verdicts=None if interrupted else stored_verdicts(results.root))
+
+
+def stored_verdicts(root: Any) -> dict | None:
+    """Pairs per verdict class of the study in ``root`` (its pairs.parquet), None without one."""
+    path = Path(root) / store.PAIRS_FILE
+    if not path.exists():
+        return None
+    import pyarrow.parquet as pq
+
+    if "verdict" not in pq.read_schema(path).names:
+        return None
+    return verdict_counts(pq.read_table(path, columns=["verdict"]).column("verdict").to_pylist())
 
 
 def _part_counts(results: Any) -> dict:
@@ -639,6 +693,11 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
     if study.refine is not None:  # the refinement rounds already run (a resumed study)
         cases = grow_refinement(study, results, cases)
         case_order = case_ids(cases)
+    if getattr(study, "search", None) is not None:  # the search's rounds already run
+        from .search import grow_search
+
+        cases = grow_search(study, results, cases)
+        case_order = case_ids(cases)
     complete = bool(previous) and previous.get("status") == "complete"
     record["complete"] = complete
     if complete and store.is_compacted(results):
@@ -653,7 +712,7 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
                                 n_runs=len(cases) * len(study.models), n_skipped=len(cases),
                                 counts=counts, wall_s=time.perf_counter() - t0,
                                 exit_code=EXIT_FAILED if failed else EXIT_OK, backend=backend,
-                                jobs=jobs)
+                                jobs=jobs, verdicts=stored_verdicts(results.root))
         # A completed study keeps no batches to re-run one by one: it runs again whole.
         log.warning("%s; the study runs again from its first case", problem)
         results.wipe()
@@ -687,16 +746,12 @@ def _locked_run(study: Any, results: Any, cases: Sequence[Any], record: dict, ou
         # one backend (one pool, one cluster) for the grid and every refinement round
         with make_backend(backend, jobs=jobs, scheduler=scheduler,
                           worker_timeout=worker_timeout) as executor:
-            while True:  # the grid, then each round of boundary refinement (study.refine)
+            while True:  # the grid, then each round of boundary refinement or of the search
                 done = _run_pending(cases, done, size, study, state, results, case_fn, types,
                                     executor, tally, session, case_order)
-                if study.refine is None:
-                    break
-                grown = grow_refinement(study, results, cases, one_round=True)
+                grown = _next_round(study, results, cases)
                 if len(grown) == len(cases):
                     break
-                log.info("boundary refinement: round %d, %d cases",
-                         grown[-1].inputs["refine_round"], len(grown) - len(cases))
                 check_disk_space(results.root, grown, study.models,
                                  positions=range(len(cases), len(grown)),
                                  n_batches=batch_count(len(grown) - len(cases), size),
@@ -738,6 +793,7 @@ def _finish(study: Any, results: Any, outcome: dict, record: dict) -> None:
             raise
         final = store.finish_manifest(manifest, status="complete", counts=finished, **session)
         final["trajectory_rows"] = results.trajectory_rows()  # checked on a rerun
+        final["digests"] = results.digests()  # every byte of every file, checked on a rerun
         final["n_cases"] = len(cases)  # the grid's and the refinement's
         final["n_runs"] = len(cases) * len(study.models)  # (the readers check the tables' rows)
         results.write_manifest(final)

@@ -7,6 +7,7 @@ are kept), :mod:`.aircraft` (the nominal case and :class:`~clfstudy.sim.aircraft
 (the methods' tableaux, steps and dense output), :mod:`.columns` (the trajectory columns in one
 compiled pass), :mod:`.engine` (the compiled integrator and the run loop), :mod:`.rhs` (the
 compiled right-hand side for other integrators), :mod:`.canonical` (the canonical error
-dynamics' Jacobian), :mod:`.zerodyn` (the speed's zero dynamics) and :mod:`.reference` (the same
-equations through SciPy, an independent check).  Nothing here reads or writes files of a study.
+dynamics' Jacobian), :mod:`.zerodyn` (the speed's zero dynamics), :mod:`.linear` (the frozen-time linearisation of a
+closed loop at its own state), :mod:`.margins` (its loop-at-a-time stability margins) and
+:mod:`.reference` (the same equations through SciPy, an independent check).  Nothing here reads or writes files of a study.
 """

@@ -10,12 +10,13 @@ import stat
 from .durable import LOCK_FILE, NOFOLLOW, TMP_SUFFIX
 
 __all__ = ["FORMAT_VERSION", "STUDY_FILE", "MANIFEST_FILE", "RUNS_FILE", "PAIRS_FILE", "TRAJECTORIES_DIR",
-           "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SESSION_FILE",
-           "OLD_PARTS_DIR", "OWNED_ENTRIES", "REPORT_KEY_FILE", "REPORT_TMP_PREFIX",
+           "PARTS_DIR", "REPORT_DIR", "UNITS_FILE", "BOUNDARY_FILE", "SENSITIVITY_FILE", "SEARCH_FILE", "SESSION_FILE",
+           "OLD_PARTS_DIR", "OWNED_ENTRIES", "REPORT_KEY_FILE", "REPORT_TMP_PREFIX", "REPORT_TMP_RE",
+           "REPORT_FILE_TMP_RE",
            "STATUS_KILLED", "BATCH_METADATA_KEY", "HASH_COMMENT", "BATCH_ID_WIDTH", "batch_id",
            "is_store_file", "read_text"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Version of the results format (this layout and the schemas of its files), recorded in the
 manifest as ``format``.  Results of another version are refused, never converted: raise it
 whenever a file name, the trajectory schema or the batch metadata changes."""
@@ -32,6 +33,8 @@ BOUNDARY_FILE = "boundary.parquet"
 """The located crossings of a study with a ``refine`` block (:mod:`clfstudy.run.refine`)."""
 SENSITIVITY_FILE = "sensitivity.parquet"
 """The sensitivity indices of a study with a ``sensitivity`` block (:mod:`clfstudy.run.sensitivity`)."""
+SEARCH_FILE = "search.json"
+"""The answer of a study with a ``search`` block (:mod:`clfstudy.run.search`)."""
 SESSION_FILE = ".session"
 OLD_PARTS_DIR = ".parts-old"
 """Where ``parts/`` goes to be removed at the end of a completed study."""
@@ -40,16 +43,24 @@ REPORT_KEY_FILE = ".report-key"
 REPORT_TMP_PREFIX = ".report-"
 """Prefix of the temp directories in ``report/`` where a report is drawn
 (``.report-<pid>-<random>``); those of a process that is gone are removed."""
+REPORT_TMP_RE = re.compile(r"^\.report-(\d+)-[a-z0-9_]{8}$")
+"""The names of those temp directories, and only those: ``tempfile.mkdtemp`` with the prefix
+``.report-<pid>-`` adds eight letters, digits or underscores.  (A user's ``.report-notes`` is
+not the tool's.)"""
+REPORT_FILE_TMP_RE = re.compile(r"^\.(?:report\.pdf|index\.html|\.report-key|[A-Za-z0-9_-]+\.(?:png|svg))"
+                                r"\.(\d+)-[0-9a-f]+" + re.escape(TMP_SUFFIX) + "$")
+"""The temp names of the files a report writes atomically beside :data:`REPORT_KEY_FILE`
+(:func:`clfstudy.store.durable.atomic_file`: ``.<name>.<pid>-<hex>.tmp``)."""
 
 OWNED_ENTRIES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, TRAJECTORIES_DIR, PARTS_DIR,
-                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, OLD_PARTS_DIR)
+                 REPORT_DIR, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE, SEARCH_FILE, OLD_PARTS_DIR)
 """What a results directory consists of.  ``force`` removes, inside these, only files the
 store wrote (known by name: see :meth:`clfstudy.store.ResultsDir.wipe`), and nothing else."""
 DIRECTORIES = (TRAJECTORIES_DIR, PARTS_DIR, REPORT_DIR, OLD_PARTS_DIR)
 FILES = (STUDY_FILE, MANIFEST_FILE, RUNS_FILE, PAIRS_FILE, UNITS_FILE, BOUNDARY_FILE, SENSITIVITY_FILE,
-         LOCK_FILE)
+         SEARCH_FILE, LOCK_FILE)
 LOCK_RE = re.compile(r"^clfstudy run lock, pid \d+\n$")
-OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json)"
+OUR_TMP_RE = re.compile(r"^\.(manifest\.json|study\.yaml|runs\.parquet|pairs\.parquet|units\.json|search\.json)"
                         r"\.\d+-[0-9a-f]+" + re.escape(TMP_SUFFIX) + "$")
 PART_RE = re.compile(r"^(runs|pairs|part)-(\d+)\.parquet$")
 """Part files: ``parts/runs-<batch>``, ``parts/pairs-<batch>``, ``trajectories/<model>/part-<batch>``

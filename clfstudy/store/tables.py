@@ -32,6 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..trajectory import BOOL_COLUMNS, TRAJECTORY_COLUMNS
+from .integrity import VERIFY_PAGES
 
 __all__ = ["unit_of", "with_units", "units", "TRAJECTORY_SCHEMA", "trajectory_table",
            "trajectories_table", "input_types", "rows_to_table", "UNITS_KEY", "column_type",
@@ -51,7 +52,7 @@ UNITS_KEY = b"units"
 # searches add.
 _EXACT_UNITS: dict[str, str] = {
     # boundary refinement and sensitivity (lo, hi, width, tolerance: the unit in `axis_unit`)
-    "refine_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
+    "refine_round": "1", "search_round": "1", "n_cases_line": "1", "S1": "1", "S1_conf": "1", "ST": "1", "ST_conf": "1",
 }
 
 
@@ -87,9 +88,9 @@ def _figure_units() -> dict[str, str]:
     global _FIGURE_UNITS
     if _FIGURE_UNITS is None:
         from ..adequacy import PAIR_UNITS
-        from ..runsummary import RUN_SUMMARY_UNITS
+        from ..runsummary import LINEAR_PAIR_UNITS, RUN_SUMMARY_UNITS
 
-        _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS}
+        _FIGURE_UNITS = {**RUN_SUMMARY_UNITS, **PAIR_UNITS, **LINEAR_PAIR_UNITS}
     return _FIGURE_UNITS
 
 
@@ -280,19 +281,22 @@ _EXACT_TYPES: dict[str, pa.DataType] = {
     "reason": pa.string(), "outcome": pa.string(), "method": pa.string(), "kernel_hash": pa.string(), "metric_hash": pa.string(),
     "t_final": pa.float64(), "wall_s": pa.float64(),
     "n_rhs": pa.int64(), "n_steps": pa.int64(), "n_rejected": pa.int64(),
-    # T3's lists (native nested Arrow lists: per compared time the four eigenvalues)
-    "T3_times": pa.list_(pa.float64()),
-    **{f"T3_eig_{part}_{model}": pa.list_(pa.list_(pa.float64())) for part in ("re", "im")
-       for model in ("simplified", "full")},
-    "T3_n_times": pa.int64(), "T3_excluded": pa.int64(),
+    # the spectra's lists (native nested Arrow lists: per compared time the eigenvalues; T3's of
+    # A_cl, the canonical diagnostic's of J_e)
+    **{f"{prefix}_times": pa.list_(pa.float64()) for prefix in ("T3", "canonical")},
+    **{f"{prefix}_eig_{part}_{model}": pa.list_(pa.list_(pa.float64())) for prefix in ("T3", "canonical")
+       for part in ("re", "im") for model in ("simplified", "full")},
+    "T3_n_times": pa.int64(), "T3_excluded": pa.int64(), "canonical_n_times": pa.int64(),
 }
 _PATTERN_TYPES: tuple[tuple[re.Pattern, pa.DataType], ...] = tuple(
     (re.compile(p), t) for p, t in (
         (r"^(status|message|reason)_", pa.string()),
         (r"^outcome_", pa.string()),
+        (r"^T2_first_limit_", pa.string()),
         (r"^(transfer|verdict)$", pa.string()),
         (r"_pass$", pa.bool_()),
-        (r"^(bounded|equivalent|adequate)$", pa.bool_()),
+        (r"^(bounded|equivalent|adequate|near_fold)$", pa.bool_()),
+        (r"^eigen_criterion(_simplified|_full)?$", pa.bool_()),  # null without a valid time
     ))
 
 
@@ -375,7 +379,7 @@ def verify_part(path: Path, expected_case_ids: Collection[str] | None = None, *,
     try:
         if schema is not None and not pq.read_schema(path).equals(schema):
             return "not of the schema this version writes"
-        part = pq.ParquetFile(path, read_dictionary=["case_id"])
+        part = pq.ParquetFile(path, read_dictionary=["case_id"], **VERIFY_PAGES)
         if rows is not None and part.metadata.num_rows != rows:
             return f"holds {part.metadata.num_rows} rows, expected {rows}"
         ids = part.read(columns=["case_id"]).column("case_id")
@@ -400,6 +404,6 @@ def read_checked(path: Path, columns: list[str] | None = None) -> pa.Table:
     if problem:
         raise ValueError(f"{path} {problem}")
     try:
-        return pq.read_table(path, columns=columns)
-    except (pa.ArrowException, OSError) as exc:
+        return pq.read_table(path, columns=columns, **VERIFY_PAGES)
+    except (pa.ArrowException, OSError, ValueError) as exc:
         raise ValueError(f"{path} is damaged ({str(exc).splitlines()[0][:120]})") from None

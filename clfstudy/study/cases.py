@@ -108,11 +108,17 @@ class Study:
         ``refine`` and ``sensitivity`` blocks when given).
     refine : clfstudy.run.refine.RefineSpec or None
         The ``refine`` block: boundary refinement after the grid.
+    search : clfstudy.study.search_block.SearchSpec or None
+        The ``search`` block: the worst case in a box (``cases`` then holds the search's first
+        round; the runner adds the others).
     sensitivity : clfstudy.run.sensitivity.SensitivitySpec or None
         The ``sensitivity`` block: indices of the ``sample`` design.
     adequacy : bool
         ``adequacy.enabled``: False runs the models without the adequacy metrics (no
         ``pairs.parquet``).
+    margins : bool
+        ``adequacy.margins``: False leaves the runs' loop margins null (the closed-loop
+        eigenvalues of the linear analysis are computed either way).
     warnings : tuple of str
         Inputs that do nothing (a thrust step or a gust at or after ``t_end``, turbulence seeds
         without turbulence, a thrust step below 1 % of the initial thrust), one line each in
@@ -133,8 +139,10 @@ class Study:
     channels: tuple[str, ...]
     study_hash: str
     adequacy: bool = True
+    margins: bool = True
     refine: Any = None
     sensitivity: Any = None
+    search: Any = None
     warnings: tuple[str, ...] = ()
     output: OutputSpec = OutputSpec()
 

@@ -17,6 +17,7 @@ from .limits import MAX_NAME_LENGTH, NAME_PATTERN
 from .messages import Context, describe, real
 from .output_block import OUTPUT_KEYS
 from .refine_block import REFINE_KEYS
+from .search_block import SEARCH_KEYS
 from .sensitivity_block import SENSITIVITY_KEYS
 
 __all__ = ["Section", "SECTIONS", "TOP_LEVEL_KEYS", "ADEQUACY_KEYS", "CHANNELS", "check_name",
@@ -24,7 +25,7 @@ __all__ = ["Section", "SECTIONS", "TOP_LEVEL_KEYS", "ADEQUACY_KEYS", "CHANNELS",
 
 CHANNELS = ALL_CHANNELS
 """The channels that may enter the verdict (:data:`clfstudy.adequacy.ALL_CHANNELS`)."""
-ADEQUACY_KEYS = ("enabled", "tolerances", "channels")
+ADEQUACY_KEYS = ("enabled", "tolerances", "channels", "margins")
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ class Section:
 
 SECTIONS: tuple[Section, ...] = (
     Section("name", "names results/<name>/; letters, digits, '_' and '-'", required=True),
-    Section("description", "free text, shown in the report"),
+    Section("description", "free text of at most 10000 characters, shown in the report"),
     Section("base", "a partial case tree over the nominal case"),
     Section("grid", "cartesian product: dotted path -> list of values"),
     Section("zip", "equal-length lists varied together (one axis)"),
@@ -62,6 +63,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("adequacy", "tolerances, verdict channels, whether the metrics run", keys=ADEQUACY_KEYS),
     Section("refine", "boundary refinement after the grid", keys=REFINE_KEYS),
     Section("sensitivity", "sensitivity indices of a sobol or morris sample", keys=SENSITIVITY_KEYS),
+    Section("search", "the worst case in a box of inputs, by differential evolution", keys=SEARCH_KEYS),
     Section("output", "which trajectory samples are stored (all, none, every K-th)", keys=OUTPUT_KEYS),
 )
 """The table of top-level sections, in the order of the study-file reference; the unknown-key
@@ -152,6 +154,19 @@ def check_adequacy(ctx: Context, value: Any) -> tuple[dict, tuple[str, ...], boo
         if item in items[:i]:
             ctx.fail(cpath + (i,), f"channel {item!r} is listed twice; list each channel once")
     return tolerances, tuple(items), enabled
+
+
+def check_margins(ctx: Context, value: Any) -> bool:
+    """``adequacy.margins``: whether the runs' loop margins are computed (default true; the
+    closed-loop eigenvalues are computed either way).  ``value`` is the ``adequacy`` section."""
+    if not isinstance(value, Mapping):
+        return True  # no section, or one that check_adequacy reports
+    margins = value.get("margins", True)
+    if not isinstance(margins, (bool, np.bool_)):
+        ctx.fail(("adequacy", "margins"), f"expected true or false, got {describe(margins)}; write "
+                                          f"adequacy: {{margins: false}} to leave the loop margins of "
+                                          f"the linear analysis out (null columns)")
+    return bool(margins)
 
 
 def top_level_message(data: Any) -> str:
