@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-
 import logging
 import os
 import time
@@ -234,11 +233,8 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
         raise RunOptionError(f"study models {list(study.models)}: expected some of {list(MODELS)}")
     if backend == "serial":
         return 1
-    if (backend == "loky" and jobs != 1) or (backend == "dask" and scheduler is None):
-        where = unguarded_main_call()  # its worker processes would run the script again
-        if where is not None:
-            raise RunOptionError(f"{where}: {MAIN_GUARD_HELP} (every worker process imports the "
-                                 f"script again, which would start the study again)")
+    if (where := unguarded_main_call() if jobs != 1 and scheduler is None else None) is not None:
+        raise RunOptionError(f"{where}: {MAIN_GUARD_HELP} (each worker would start the study again)")
     if jobs is not None:
         return jobs
     if backend == "dask" and scheduler is not None:

@@ -145,13 +145,8 @@ def _initial_step(t, y, f, p, wind, rtol, atol, work, tmp_y, tmp_f):
 
 
 class Integration(NamedTuple):
-    """How an integration went: the fields of the plain tuple :func:`integrate` returns, named
-    on the Python side (``Integration(*out)``, as :func:`flow` does).
-
-    The kernel itself returns no named tuple: numba boxes one by calling the class, Python code
-    inside the compiled call, where a signal handler that raises (Ctrl-C) makes numba call a null
-    pointer; a plain tuple of numbers is boxed without running any Python code.
-    """
+    """The fields of :func:`integrate`'s plain tuple, named here (numba boxes a named tuple by
+    calling its class: Python code, where a raising signal handler made it call null)."""
 
     code: int
     """How the integration ended: ``OK``, ``DEPARTED``, ``STEP_COLLAPSE`` or ``STEP_BUDGET``."""
@@ -385,8 +380,7 @@ def integrate(p0, seg_t, seg_P, y0, t_out, rtol, atol, h_max, max_steps, first_s
     Returns
     -------
     tuple
-        A plain tuple of the fields of :class:`Integration` (code, n_filled, t_final, n_rhs,
-        n_steps, n_rejected, envelope, h_last): ``Integration(*out)`` names them.
+        The fields of :class:`Integration`, plain: ``Integration(*out)`` names them.
 
     Notes
     -----
