@@ -8,7 +8,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "clfstudy"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("shortrepr", "sim", "run"),                      # the reprs' length rule; the two packages' docstrings
+    ("shortrepr", "interrupts", "sim", "run"),        # the reprs' length rule, Ctrl-C at safe points; the two packages' docstrings
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
     ("sim._numba_cache", "sim.aircraft"),             # physics: clfstudy/sim/
     ("sim.wind",), ("sim.model",), ("sim.control",), ("sim.dop853", "sim.dp5", "sim.columns"), ("sim.engine",),

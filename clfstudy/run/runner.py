@@ -29,7 +29,7 @@ killed by the next one).
 from __future__ import annotations
 
 import functools
-
+import itertools
 import logging
 import os
 import time
@@ -43,8 +43,10 @@ from .budget import DISK_MARGIN, check_disk_space, disk_need  # noqa: F401 - par
 from .batches import (BATCHES_PER_WORKER, MAX_BATCH_SIZE, ROUND_BATCHES_PER_WORKER,  # noqa: F401
                       TAPER_BATCHES, TAPER_FACTOR, Tasks, batch_count, batch_starts, case_ids,
                       default_batch_size, plan_batches, plan_ranges, round_batch_size)
+from .. import interrupts
 from ..shortrepr import clip
-from .executors import BACKENDS, WORKER_TIMEOUT, Backend, BatchTask, make_backend
+from .executors import (BACKENDS, MAIN_GUARD_HELP, WORKER_TIMEOUT, Backend, BatchTask, make_backend,
+                        unguarded_main_call)
 from ..trajectory import MODELS
 
 __all__ = ["run_study", "StudySummary", "Progress", "RunOptionError", "default_batch_size",
@@ -231,6 +233,8 @@ def _check_options(study: Any, jobs: int | None, backend: str, scheduler: str | 
         raise RunOptionError(f"study models {list(study.models)}: expected some of {list(MODELS)}")
     if backend == "serial":
         return 1
+    if (where := unguarded_main_call() if jobs != 1 and scheduler is None else None) is not None:
+        raise RunOptionError(f"{where}: {MAIN_GUARD_HELP} (each worker would start the study again)")
     if jobs is not None:
         return jobs
     if backend == "dask" and scheduler is not None:
@@ -483,8 +487,11 @@ def check_study(study: Any) -> None:
     from .pipeline import check_initial_states
     from ..study import StudyError
 
+    cases = iter(study.cases)
     try:
-        check_initial_states(study.cases)
+        with interrupts.held():  # the first case loads (or compiles) the trim's kernels
+            check_initial_states(itertools.islice(cases, 1))
+        check_initial_states(cases)
     except StudyError:
         raise
     except ValueError as exc:
@@ -506,9 +513,9 @@ def run_study(study: Any, out_dir: str | os.PathLike, *, jobs: int | None = None
         The results directory (created).  If it holds results of the same study,
         finished cases are kept and skipped (resume).
     jobs : int, optional
-        Processes that run cases; default all cores (``loky``: this process and
-        ``jobs - 1`` loky workers; ``serial``: 1; ``dask`` with a
-        scheduler: the cluster's threads).
+        Processes that run cases; default all cores (``loky``: ``jobs`` worker processes,
+        this one submits and writes the batches; ``jobs=1`` runs in this process;
+        ``serial``: 1; ``dask`` with a scheduler: the cluster's threads).
     backend : {"loky", "dask", "serial"}
     scheduler : str, optional
         Address of a running dask scheduler (``backend="dask"``): the workers compute
