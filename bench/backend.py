@@ -31,10 +31,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from clfstudy.run import executors
-from clfstudy.run.pipeline import warm_up
-from clfstudy.run.runner import run_study
-from clfstudy.study import study_from_mapping
+from clfstudy.run import executors  # noqa: E402 - after the path / the signal handlers
+from clfstudy.run.pipeline import warm_up  # noqa: E402 - after the path / the signal handlers
+from clfstudy.run.runner import run_study  # noqa: E402 - after the path / the signal handlers
+from clfstudy.study import study_from_mapping  # noqa: E402 - after the path / the signal handlers
 
 
 class ComputingParent(executors.LokyBackend):

@@ -28,7 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import yaml
+import yaml  # noqa: E402 - after the path / the signal handlers
 
 
 def _study(path: Path, *, margins: bool, cases: int | None):

@@ -62,7 +62,7 @@ def test_a_grid_gets_no_binomial_interval_a_sample_does():
                           "outcome_full": ["tracking", "lost", "tracking"]})
     grid = "\n".join(answer_lines(pairs))
     assert "interval" not in grid and "[" not in grid.split("run outcomes")[0]
-    sample = "\n".join(answer_lines(pairs, sampled=True))
+    sample = "\n".join(answer_lines(pairs, intervals=True))
     assert "95 % interval" in sample and "[" in sample
     # the lines list the classes worst first
     rows = [line.split()[0] for line in grid.splitlines()[2:9]]

@@ -85,9 +85,11 @@ def test_the_cli_prints_the_table_and_json(real_pair):
 
 
 def _verdict_by_rtol(case, *, models, tolerances, channels):
-    """:func:`_cases.fake_case` whose pairs are adequate exactly when rtol < 1e-8."""
+    """:func:`_cases.fake_case` whose pairs are adequate exactly when rtol < 1e-8 (both models track:
+    ``transfers`` then, else ``transfers_differs``)."""
     out = _cases.fake_case(case, models=models, tolerances=tolerances, channels=channels)
     out.pair["adequate"] = case.inputs["simulation.rtol"] < 1e-8
+    out.pair["verdict"] = "transfers" if out.pair["adequate"] else "transfers_differs"
     return out
 
 
@@ -104,7 +106,7 @@ def test_other_output_times_are_compared_where_both_have_samples(tmp_path):
     assert result.largest == 0.0
     assert all(c.n_common == 2 * 21 for c in result.cases)  # t = 0, 0.1, ..., 2.0 per model
     assert len(result.changed) == 6  # adequate at rtol 1e-9, not at the default 1e-8
-    assert {(c.verdict_a, c.verdict_b) for c in result.changed} == {(False, True)}
+    assert {(c.verdict_a, c.verdict_b) for c in result.changed} == {("transfers_differs", "transfers")}
     text = CliRunner().invoke(main, ["diff", str(tmp_path / "fine"), str(tmp_path / "coarse"),
                                      "--by", "aircraft.mass,engine.thrust"]).output
     assert "the output times differ in 6 cases: compared on the times both have" in text

@@ -36,7 +36,9 @@ def test_reprs_of_public_objects_are_short(fake_results):
     results = clfstudy.load(out)
     objects = {"Study": robust, "Case": robust.cases[-1], "StudySummary": summary,
                "Results": results, "RunResult": run, "RhsArguments": clfstudy.rhs_arguments(SHORT),
-               "StudyDiff": clfstudy.diff(out, out), "CaseOutcome": clfstudy.run_pair(SHORT)}
+               "StudyDiff": clfstudy.diff(out, out), "CaseOutcome": clfstudy.run_pair(SHORT),
+               "Linearization": clfstudy.linearize(SHORT, "full", 1.0),
+               "LoopMargins": clfstudy.loop_margins(SHORT, "full", 1.0, "dm")}
     for name, obj in objects.items():
         text = repr(obj)
         assert 0 < len(text) <= REPR_CHARS, (name, len(text))
@@ -49,7 +51,7 @@ def test_reprs_of_public_objects_are_short(fake_results):
     # every object the public functions return is covered, or is numpy's own (arrays)
     returned = {"simulate": "RunResult", "load_study": "Study", "run_study": "StudySummary",
                 "load": "StudyResults", "diff": "StudyDiff", "rhs_arguments": "RhsArguments",
-                "run_pair": "CaseOutcome"}
+                "run_pair": "CaseOutcome", "linearize": "Linearization", "loop_margins": "LoopMargins"}
     for fn in clfstudy.__all__[1:]:
         annotation = str(clfstudy.__dict__[fn].__annotations__.get("return", ""))
         assert fn in returned or "ndarray" in annotation or fn == "compiled_rhs" or \

@@ -1,7 +1,6 @@
 """The answer tables: counts that add up, the S x F table, exact intervals, the Jaccard overlap."""
 from __future__ import annotations
 
-import math
 
 import pandas as pd
 import pytest

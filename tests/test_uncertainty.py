@@ -109,7 +109,8 @@ def test_still_air_is_bit_identical_to_the_code_before_wind_and_beliefs():
     here = ([platform.machine(), sys.platform], np.__version__, numba.__version__)
     if here != (ref["platform"], ref["numpy"], ref["numba"]):
         pytest.skip(f"hashes recorded on {ref['platform']} numpy {ref['numpy']} numba {ref['numba']}")
-    columns = [c for c in TRAJECTORY_COLUMNS if c not in WIND_COLUMNS]
+    columns = ref["columns"]  # the columns the recording hashed (later columns are outside it)
+    assert set(columns) <= set(TRAJECTORY_COLUMNS) - set(WIND_COLUMNS)
     for key, want in ref["runs"].items():
         name, model = key.split("/")
         run = simulate(ref["cases"][name], model)

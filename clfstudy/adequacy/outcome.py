@@ -6,7 +6,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .common import (MIN_SAMPLES, PAIR_FIGURE_UNITS, PERFORMANCE_FLOOR, RUN_FIGURE_UNITS, RUN_FIGURES,
+from .common import (MIN_SAMPLES, PERFORMANCE_FLOOR, RUN_FIGURES,
                      TRACKING_SETTLE_FRACTION, si_tolerances)
 
 # the outcome classes of one run

@@ -401,18 +401,6 @@ class ReportContext:
     def has_pairs(self) -> bool:
         return self.pairs is not None and len(self.pairs) > 0
 
-    @property
-    def sampled(self) -> bool:
-        """Whether the study's cases are a random sample (a ``sample`` section): only then does a
-        verdict fraction over all pairs get a binomial interval (a full-factorial grid gets none)."""
-        import yaml
-
-        try:
-            data = yaml.safe_load(self.study_text or "")
-        except yaml.YAMLError:
-            return False
-        return isinstance(data, Mapping) and data.get("sample") is not None
-
     def case_row(self, case_id: str) -> dict:
         rows = self.cases[self.cases["case_id"] == case_id]
         return rows.iloc[0].to_dict() if len(rows) else {}

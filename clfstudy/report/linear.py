@@ -107,7 +107,7 @@ def linear_sentence(along: dict, runs: pd.DataFrame) -> str:
         text = f"Nominal case: {margin}, and no closed-loop mode grows"
     t2 = numeric_column(runs, "time_to_double")
     criterion = runs["eigen_criterion"] if "eigen_criterion" in runs else pd.Series(dtype=object)
-    failing = int((criterion.astype(object) == False).sum())
+    failing = int(criterion.astype(object).map(lambda v: v is False or v is np.False_).sum())
     known = int(criterion.notna().sum())
     if known:
         text += (f"; over the study, {failing} of {known} runs fail the eigenvalue criterion"

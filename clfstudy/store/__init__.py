@@ -85,7 +85,7 @@ from .tables import (TRAJECTORY_SCHEMA, entry_problem, input_types, rows_to_tabl
                      trajectories_table, trajectory_table, unit_of, units, verify_part, with_units)
 
 __all__ = [
-    "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load", "stored_study",
+    "ResultsError", "ResultsDir", "Results", "BatchWriter", "RunLock", "load", "stored_study", "SEARCH_FILE",
     "unit_of", "with_units", "rows_to_table", "schema_of", "UndeclaredColumn", "trajectory_table", "TRAJECTORY_SCHEMA",
     "input_types", "versions", "batch_id", "compact", "is_compacted", "recover", "verify_part",
     "entry_problem", "atomic_file", "check_inside", "write_file_atomic", "write_bytes_atomic",
