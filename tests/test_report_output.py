@@ -162,6 +162,7 @@ def test_show_with_another_suffix_is_exit_2_and_writes_nothing(quick, tmp_path):
 
 
 # ---------------------------------------------------------------- no fork
+@pytest.mark.slow  # a long trial (the slow tier)
 def test_build_report_forks_nothing(quick):
     """The report is drawn in the calling process: no fork (``os.register_at_fork`` sees every
     ``os.fork``, including a fork-context process pool's)."""

@@ -150,6 +150,7 @@ BYTES_PER_CASE = 400
 repeats): 10^6 cases validate within 400 MB."""
 
 
+@pytest.mark.slow  # a long trial (the slow tier)
 def test_validation_holds_ids_not_case_trees():
     import tracemalloc
 

@@ -141,6 +141,7 @@ def test_the_constrained_thrust_search_stops_on_the_constraint(constrained):
     assert values == sorted(values)  # the convergence history never gets worse
 
 
+@pytest.mark.slow  # a long trial (the slow tier)
 def test_an_interrupted_search_resumes_to_the_same_answer(constrained, tmp_path):
     study, reference, _ = constrained
     out = tmp_path / "resumed"
@@ -166,6 +167,7 @@ def test_an_interrupted_search_resumes_to_the_same_answer(constrained, tmp_path)
     assert (out / "search.json").read_text() == (reference / "search.json").read_text()
 
 
+@pytest.mark.slow  # a long trial (the slow tier)
 def test_both_cores_give_the_same_search(constrained, tmp_path):
     study, reference, _ = constrained
     out = tmp_path / "loky"

@@ -372,6 +372,7 @@ def test_seed_intervals_are_scipys_exact_intervals():
         assert exact_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
 
 
+@pytest.mark.slow  # a long trial (the slow tier)
 def test_seed_pages_are_drawn_and_belief_axes_are_labelled(tmp_path):
     from clfstudy import store
     from clfstudy.report import build_report, make_context
