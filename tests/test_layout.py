@@ -12,7 +12,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("version", "trajectory", "leaves"),              # vocabulary: no import of ours but the reprs' rule
     ("sim._numba_cache", "sim.aircraft"),             # physics: clfstudy/sim/
     ("sim.wind",), ("sim.model",), ("sim.control",), ("sim.dop853", "sim.dp5", "sim.columns"), ("sim.engine",),
-    ("sim.rhs", "sim.canonical", "sim.reference", "sim.zerodyn", "sim.linear"), ("sim.margins",),
+    ("sim.rhs", "sim.canonical", "sim.reference", "sim.zerodyn"), ("sim.linear",), ("sim.margins",),
     ("adequacy",), ("runsummary",), ("probability",),  # metrics
     ("inputs",), ("study",), ("studyschema",),        # the study: YAML -> cases
     ("store",),                                       # the results directory: nothing of sim/ or run/

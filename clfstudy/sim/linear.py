@@ -35,6 +35,7 @@ from ._numba_cache import (
     KERNEL_OPTIONS,  # keys the kernel cache by code version; before any @njit
 )
 from .aircraft import CaseParams
+from .canonical import sorted_eigenvalues  # one sort of a stack's eigenvalues for J_e and A_cl
 from .control import (
     C_DM,
     C_DM_CMD,
@@ -192,28 +193,6 @@ def linear_kernel(p0, seg_t, seg_P, wind, t, Y, steps, u_steps, pieces, A_cl, A_
                 if not math.isfinite(K[k, c, i]) or (pieces[k] and not math.isfinite(B[k, i, c])):
                     ok = False
         valid[k] = ok
-
-
-def sorted_eigenvalues(matrices: np.ndarray) -> np.ndarray:
-    """Eigenvalues of a stack of square matrices, each row sorted by real part (then imaginary).
-
-    Parameters
-    ----------
-    matrices : ndarray (n, k, k)
-
-    Returns
-    -------
-    ndarray of complex (n, k)
-        NaN rows where a matrix is not finite.
-    """
-    mats = np.asarray(matrices, dtype=float)
-    out = np.full(mats.shape[:2], np.nan + 0j, dtype=complex)
-    finite = np.isfinite(mats).all(axis=(1, 2))
-    if finite.any():
-        eig = np.linalg.eigvals(mats[finite])
-        order = np.lexsort((eig.imag, eig.real), axis=-1)
-        out[finite] = np.take_along_axis(eig, order, axis=-1)
-    return out
 
 
 @dataclass(frozen=True)
