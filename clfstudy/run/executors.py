@@ -341,6 +341,9 @@ IN_FLIGHT_PER_WORKER = 2
 that no worker idles while this process writes; few enough that it holds little."""
 POLL_S = 0.1
 """Seconds this process waits for a loky batch at a time, signals held (the delay of Ctrl-C)."""
+ABORT_SETTLE_S = 0.05
+"""Seconds an interrupted loky run pauses before it kills the workers, so that loky's manager
+thread has taken every submitted batch off its queue (see :meth:`LokyBackend.close`)."""
 
 
 class LokyBackend(Backend):
@@ -412,6 +415,13 @@ class LokyBackend(Backend):
     def close(self, *, abort: bool = False) -> None:
         executor, self._executor = self._executor, None
         if executor is not None:
+            if abort:
+                # loky's manager thread moves a submitted batch from its id queue to the call
+                # queue when it next wakes; a shutdown with kill_workers in that moment (a
+                # Ctrl-C right after a submit) makes it look the id up after clearing the
+                # pending items, and its thread dies with a KeyError traceback on stderr.
+                # One settle pause lets it take the ids first; nothing else waits here.
+                time.sleep(ABORT_SETTLE_S)
             executor.shutdown(wait=True, kill_workers=abort)
 
 
