@@ -183,7 +183,9 @@ def test_every_example_of_the_readme_runs(tmp_path):
     out = done.stdout
     # The values the README's comments state.
     assert "completed 1951" in out
-    assert re.search(r"transfers\s+2", out) and re.search(r"fails_on_both\s+2", out), out
+    counts = {verdict: int(n) for verdict, n in re.findall(r"^(\w+)[ \t]+(\d+)$", out, re.M)
+              if verdict in ("transfers", "transfers_differs", "fails_on_both")}  # value_counts lines
+    assert counts == {"transfers": 1, "transfers_differs": 1, "fails_on_both": 2}, out
     assert "s 629" in out
     heavier = re.findall(r"^\d\s+9\d{3}\.\d\s+tracking\s+tracking\s+(transfers\w*)$", out, re.M)
     assert heavier == ["transfers", "transfers", "transfers_differs"], out  # the README's words
