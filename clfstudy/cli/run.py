@@ -185,8 +185,10 @@ def _run(obj: dict, study: str, out: Path | None, jobs: int | None, backend: str
     # nothing is imported here: the interrupt may have cut an import (numpy's, pyarrow's) short,
     # and the store is loaded only once the run has started
     manifest_file = getattr(sys.modules.get("clfstudy.store"), "MANIFEST_FILE", None)
-    if summary is not None or (out is not None and manifest_file is not None
-                               and (out / manifest_file).exists()):
+    root = Path(summary.out_dir) if summary is not None else out
+    # what is on disk decides the words: a run stopped while it validated returns a summary too,
+    # before it has written anything
+    if root is not None and manifest_file is not None and (root / manifest_file).exists():
         echo(f"interrupted: the finished batches are kept in {out}; resume with: {resume}",
              err=True)
     else:
